@@ -32,11 +32,19 @@ from firefly_vlp.localize import (
 )
 from firefly_vlp.localize.base import STATUS_OK
 from firefly_vlp.localize.height import (
+    ACCELERATION,
+    ATTITUDE,
+    BAROMETER,
     HeightFilterParams,
     debiased_acceleration,
+    event_order,
     initial_state,
     on_acceleration,
+    on_attitude,
+    on_barometer,
+    on_epoch,
 )
+from firefly_vlp.localize.height_scan import _prefix_products, fuse_height
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.synthetic import synthetic_flight
 from firefly_vlp.testbed import Testbed
@@ -87,8 +95,11 @@ def _streamed(method: str, log: FlightLog) -> Estimates:
 
 
 def _assert_same(estimates: Estimates, batch: Estimates) -> None:
+    # The batch height filter is a product of linear maps, the streaming one steps them one by
+    # one: heights agree to ~1e-13 m, and the 2D solve, which stops once its step is below
+    # 0.1 µm, can end a step apart.  So positions agree to that tolerance, not to the last bit.
     np.testing.assert_array_equal(estimates.t_s, batch.t_s)
-    np.testing.assert_allclose(estimates.position_m, batch.position_m, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(estimates.position_m, batch.position_m, atol=2e-7, rtol=0)
     np.testing.assert_array_equal(estimates.status, batch.status)
     np.testing.assert_array_equal(estimates.evals, batch.evals)
     np.testing.assert_array_equal(estimates.n_leds, batch.n_leds)
@@ -166,6 +177,54 @@ def test_the_height_filters_running_bias_is_the_vectorised_one() -> None:
         streamed.append(state.a_z_mps2)
     np.testing.assert_array_equal(streamed, debiased_acceleration(acc_z[:, None], 40)[:, 0])
     assert state.acc_bias_count == 40
+
+
+def _height_step_by_step(log: FlightLog, ih_m: np.ndarray, params: HeightFilterParams) -> np.ndarray:
+    """The height filter's event functions stepped one sample at a time (the streaming form)."""
+    acc, att, baro, t = log.acceleration, log.attitude, log.barometer, log.power.t_s
+    state = initial_state(log.takeoff_height_m)
+    out = np.full(len(t), np.nan)
+    for kind, i in zip(*event_order(acc.t_s, att.t_s, baro.t_s, t), strict=True):
+        if kind == ACCELERATION:
+            state = on_acceleration(state, acc.t_s[i], float(acc.values[i, 2]), params)
+        elif kind == ATTITUDE:
+            state = on_attitude(state, att.t_s[i], float(att.values[i, 0]), float(att.values[i, 1]), params)
+        elif kind == BAROMETER:
+            state = on_barometer(state, baro.t_s[i], float(baro.values[i, 0]), params)
+        else:
+            state, out[i] = on_epoch(state, t[i], float(ih_m[i]), params, log.testbed.room_m[2])
+    return out
+
+
+@pytest.mark.parametrize("takeoff", [True, False])
+def test_the_batch_height_filter_is_the_event_functions_stepped_one_by_one(takeoff: bool) -> None:
+    """The linear-scan batch filter against the streaming event functions, drift pull active."""
+    log = synthetic_flight(Testbed.paper(), np.random.default_rng(6))
+    if not takeoff:
+        log = dataclasses.replace(log, takeoff_height_m=None)
+    rng = np.random.default_rng(7)
+    t = log.power.t_s
+    # Indirect-H heights at some epochs only (NaN elsewhere), none at the first ones; a strong
+    # pull and a wide gate, so that eq. 9 acts at many barometer samples.
+    ih = np.where(rng.random(len(t)) < 0.3, log.truth.latest(t)[:, 2] + rng.normal(0, 0.1, len(t)), np.nan)
+    ih[:5] = np.nan
+    params = HeightFilterParams(epsilon=0.05, tilt_gate_deg=10.0)
+    expected = _height_step_by_step(log, ih, params)
+    got = fuse_height(log, t, ih, params)
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(expected))
+    np.testing.assert_allclose(got, expected, atol=1e-10, rtol=0)
+    assert np.isnan(got[:5]).all() != takeoff  # without a take-off height it waits for Indirect-H
+    pulled = fuse_height(log, t, ih, dataclasses.replace(params, epsilon=0.0))
+    assert np.nanmax(np.abs(pulled - got)) > 1e-3  # the drift correction did act
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 8, 33, 1000])
+def test_the_scan_equals_the_sequential_matrix_product(n: int) -> None:
+    maps = np.random.default_rng(n).uniform(-0.5, 0.5, (n, 4, 4))
+    sequential = [maps[0]]
+    for m in maps[1:]:
+        sequential.append(m @ sequential[-1])
+    np.testing.assert_allclose(_prefix_products(maps), np.array(sequential), rtol=1e-12, atol=1e-15)
 
 
 @pytest.mark.parametrize("coarse", [None, 0.01])

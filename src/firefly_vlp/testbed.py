@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -139,6 +140,13 @@ class Noise:
         return np.sqrt(self.log_std**2 + (self.floor_w / power) ** 2)
 
 
+def _frozen(rows: list) -> FloatArray:
+    """A read-only float array of ``rows``."""
+    array = np.array(rows, dtype=float)
+    array.flags.writeable = False
+    return array
+
+
 @dataclass(frozen=True, kw_only=True)
 class Testbed:
     """LEDs, photodiode, noise, and the room's extent ``room_m`` (x, y, z from the origin)."""
@@ -173,26 +181,29 @@ class Testbed:
     def n_leds(self) -> int:
         return len(self.leds)
 
-    @property
+    # The per-LED arrays are built once per testbed (the localizers read them at every
+    # iteration) and are read-only, so a caller cannot change the testbed through them.
+
+    @cached_property
     def led_positions_m(self) -> FloatArray:
         """(L, 3) LED positions."""
-        return np.array([led.position_m for led in self.leds], dtype=float)
+        return _frozen([led.position_m for led in self.leds])
 
-    @property
+    @cached_property
     def led_normals(self) -> FloatArray:
         """(L, 3) unit emission axes."""
-        return np.array([led.normal for led in self.leds], dtype=float)
+        return _frozen([led.normal for led in self.leds])
 
-    @property
+    @cached_property
     def lambertian_orders(self) -> FloatArray:
         """(L,) Lambertian orders m."""
-        return np.array([led.lambertian_order for led in self.leds], dtype=float)
+        return _frozen([led.lambertian_order for led in self.leds])
 
-    @property
+    @cached_property
     def power_constants_w(self) -> FloatArray:
         """(L,) K_i = Pt · gain_i · gain_pd · (m+1)/(2π) · Ar: the channel's scale per LED (W·m²)."""
         pd = self.photodiode
-        return np.array(
+        return _frozen(
             [
                 led.pt_w * led.gain * pd.gain * (led.lambertian_order + 1) / (2 * math.pi) * pd.area_m2
                 for led in self.leds

@@ -19,7 +19,8 @@ from firefly_vlp.errors import InputError
 from firefly_vlp.localize.base import Estimates, Localizer
 from firefly_vlp.localize.firefly import Firefly, FireflyParams
 from firefly_vlp.localize.fusion import Fusion, FusionParams
-from firefly_vlp.localize.height import HeightFilterParams, fuse_height
+from firefly_vlp.localize.height import HeightFilterParams
+from firefly_vlp.localize.height_scan import fuse_height
 from firefly_vlp.localize.indirect_h import IndirectH, IndirectHParams, indirect_h_fix
 from firefly_vlp.localize.pso import Pso, PsoParams, pso_fix
 from firefly_vlp.localize.streaming import (

@@ -47,7 +47,8 @@ import numpy as np
 from firefly_vlp.channel import parallel_distance
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize.base import Estimates, hold_missing, usable_leds
-from firefly_vlp.localize.height import HeightFilterParams, fuse_height
+from firefly_vlp.localize.height import HeightFilterParams
+from firefly_vlp.localize.height_scan import fuse_height
 from firefly_vlp.localize.indirect_h import IndirectHParams, indirect_h_fix
 from firefly_vlp.localize.trilateration import linear_ls_2d, ml_2d
 from firefly_vlp.log import FlightLog

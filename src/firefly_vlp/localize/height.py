@@ -22,10 +22,11 @@ The filter is event-driven and its recursive state is explicit: a :class:`Height
 one pure function per kind of event, each stepping eq. 7-8 from the state's time to the event's
 with the latest inputs held and then taking the event in: :func:`on_acceleration`,
 :func:`on_attitude`, :func:`on_barometer` and :func:`on_epoch` (a power epoch: takes the
-Indirect-H height in and reports z).  The batch :func:`fuse_height` walks a log's samples in
-:func:`event_order` through these functions; the streaming localizers
-(:mod:`~firefly_vlp.localize.streaming`) call the same functions as samples arrive.  A sample at
-the same time as an epoch is used by it (causal: ≤ t).
+Indirect-H height in and reports z).  The streaming localizers
+(:mod:`~firefly_vlp.localize.streaming`) call these functions as samples arrive, in
+:func:`event_order`.  The batch path, :func:`~firefly_vlp.localize.height_scan.fuse_height`,
+runs the same filter over a whole log as one product of linear maps.  A sample at the same time
+as an epoch is used by it (causal: ≤ t).
 """
 
 from __future__ import annotations
@@ -37,7 +38,6 @@ from typing import NamedTuple
 import numpy as np
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray
 
 
@@ -248,42 +248,3 @@ def event_order(
     index = np.concatenate([np.arange(len(s)) for s in streams])
     order = np.lexsort((kinds, times))
     return kinds[order], index[order]
-
-
-def fuse_height(
-    log: FlightLog,
-    query_t_s: FloatArray,
-    indirect_h_m: FloatArray,
-    params: HeightFilterParams | None = None,
-) -> FloatArray:
-    """Fused height (m, testbed frame) at each query time (n,), causally.
-
-    ``indirect_h_m`` (n,) is the Indirect-H height available from each query time on (NaN where
-    none was computed).  The filter starts at the log's take-off height, or else at the first
-    finite Indirect-H height; before it has started the output is NaN.
-    """
-    params = params or HeightFilterParams()
-    ceiling = float(log.testbed.room_m[2])
-    acc_t, att_t, baro_t = log.acceleration.t_s, log.attitude.t_s, log.barometer.t_s
-    query_t = np.asarray(query_t_s, dtype=float)
-    kinds, index = event_order(acc_t, att_t, baro_t, query_t)
-    # Python floats: the loop runs once per sample, and numpy scalars are slow one at a time.
-    times = (acc_t.tolist(), att_t.tolist(), baro_t.tolist(), query_t.tolist())
-    acc_z = log.acceleration.values[:, 2].tolist()
-    roll, pitch = log.attitude.values[:, 0].tolist(), log.attitude.values[:, 1].tolist()
-    baro = log.barometer.values[:, 0].tolist()
-    ih = np.asarray(indirect_h_m, dtype=float).tolist()
-
-    out = [math.nan] * len(query_t)
-    state = initial_state(log.takeoff_height_m)
-    for kind, i in zip(kinds.tolist(), index.tolist(), strict=True):
-        t = times[kind][i]
-        if kind == ACCELERATION:
-            state = on_acceleration(state, t, acc_z[i], params)
-        elif kind == ATTITUDE:
-            state = on_attitude(state, t, roll[i], pitch[i], params)
-        elif kind == BAROMETER:
-            state = on_barometer(state, t, baro[i], params)
-        else:
-            state, out[i] = on_epoch(state, t, ih[i], params, ceiling)
-    return np.array(out, dtype=float)

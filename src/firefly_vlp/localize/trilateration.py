@@ -90,15 +90,14 @@ def _damped_step(jac: FloatArray, r: FloatArray, lam: FloatArray) -> FloatArray:
 
     ``jac`` (k, L, 2) and ``r`` (k, L) are the weighted residuals' Jacobian and values, ``lam`` (k,).
     """
-    jtj = np.einsum("nli,nlj->nij", jac, jac)
-    jtr = np.einsum("nli,nl->ni", jac, r)
-    a = jtj[:, 0, 0] + lam * np.maximum(jtj[:, 0, 0], 1e-12)
-    d = jtj[:, 1, 1] + lam * np.maximum(jtj[:, 1, 1], 1e-12)
-    b, c = jtj[:, 0, 1], jtj[:, 1, 0]
-    det = a * d - b * c
+    jx, jy = jac[..., 0], jac[..., 1]
+    xx, yy, xy = (jx * jx).sum(-1), (jy * jy).sum(-1), (jx * jy).sum(-1)
+    gx, gy = (jx * r).sum(-1), (jy * r).sum(-1)
+    a = xx + lam * np.maximum(xx, 1e-12)
+    d = yy + lam * np.maximum(yy, 1e-12)
+    det = a * d - xy * xy
     with np.errstate(invalid="ignore", divide="ignore"):
-        numerator = np.stack([d * jtr[:, 0] - b * jtr[:, 1], a * jtr[:, 1] - c * jtr[:, 0]], axis=-1)
-        step = numerator / -det[:, None]
+        step = np.stack([d * gx - xy * gy, a * gy - xy * gx], axis=-1) / -det[:, None]
     return np.nan_to_num(step)
 
 
@@ -112,6 +111,7 @@ def ml_2d(
     *,
     max_iterations: int = 30,
     tolerance_m: float = 1e-7,
+    cost_tolerance: float = 1e-8,
 ) -> MlSolution:
     """Maximum-likelihood (x, y) at heights ``z_m`` (n,) from powers (n, L); see module docstring.
 
@@ -126,13 +126,14 @@ def ml_2d(
     xy = np.clip(np.where(ok[:, None], start_xy_m, 0.5 * hi), lo, hi)
     w = usable.astype(float)
     log_p = np.log(np.where(usable, power_w, 1.0))
+    inv_sigma_all = w / testbed.noise.log_std_at(np.where(usable, power_w, 1.0))
     attitude = None if attitude_rad is None else np.asarray(attitude_rad, dtype=float)
 
     def cost_and_jac(xy_now: FloatArray, rows: np.ndarray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Cost (k,), weighted residuals (k, L) and their Jacobian (k, L, 2) of the given rows."""
         att = None if attitude is None else attitude[rows]
         log_m, dlog = _log_model(testbed, xy_now, z[rows], att)
-        inv_sigma = w[rows] / testbed.noise.log_std_at(np.exp(log_m))
+        inv_sigma = inv_sigma_all[rows]
         r = (log_p[rows] - log_m) * inv_sigma
         jac = -dlog * inv_sigma[..., None]
         return np.sum(r**2, axis=-1), r, jac
@@ -150,7 +151,9 @@ def ml_2d(
         trial = np.clip(xy_a + _damped_step(jac[active], r[active], lam_a), lo, hi)
         t_cost, t_r, t_jac = cost_and_jac(trial, active)
         evals[active] += 1
-        better = t_cost <= cost[active]
+        old_cost = cost[active]
+        better = t_cost <= old_cost
+        flat = better & (old_cost - t_cost <= cost_tolerance * old_cost)
         moved = np.hypot(trial[:, 0] - xy_a[:, 0], trial[:, 1] - xy_a[:, 1])
         won = active[better]
         xy[won] = trial[better]
@@ -159,6 +162,6 @@ def ml_2d(
         jac[won] = t_jac[better]
         lam_a = np.where(better, lam_a / 3.0, lam_a * 4.0)
         lam[active] = lam_a
-        active = active[~((moved < tolerance_m) | (lam_a > 1e8))]
+        active = active[~((moved < tolerance_m) | flat | (lam_a > 1e8))]
     xy = np.where(ok[:, None], xy, np.nan)
     return MlSolution(xy_m=xy, evals=np.where(ok, evals, 0), cost=np.where(ok, cost, np.nan))

@@ -11,11 +11,16 @@ LED, so that the result does not depend on LED order) leaves a linear system::
 *Maximum likelihood* (the fix).  With the log-normal power noise of :class:`~firefly_vlp.testbed.Noise`,
 the negative log-likelihood of (x, y) at height z is Σ_i (log P_i − log M_i(x, y, z))² / σ_i²,
 where M is the one forward model :func:`~firefly_vlp.channel.received_power`, with or without
-the receiver's attitude.  It is minimised by Levenberg–Marquardt with the analytic gradient
-∇ log M = ∇M / M (channel eq. 2), each step kept inside the room.  A row stops when its proposed
-step moves it less than ``tolerance_m`` (0.1 µm), whether or not the step lowered the cost (at
-the optimum, rounding alone decides that), or when the damping has grown past 1e8; each
-iteration works only on the rows still going.
+the receiver's attitude.  σ_i is the noise model's spread at the *measured* power P_i, so the
+weights do not move with (x, y): the cost is a fixed weighted least squares, whose
+Gauss–Newton step is exact.  (Weighting at the model power M instead made the weights part of
+the cost's gradient that the step ignores; near the noise floor the step then pointed uphill
+and the solve crept on for tens of rejected steps.)  It is minimised by Levenberg–Marquardt
+with the analytic gradient ∇ log M = ∇M / M (channel eq. 2), each step kept inside the room.
+A row stops when its proposed step moves it less than ``tolerance_m`` (0.1 µm), whether or not
+the step lowered the cost (at the optimum, rounding alone decides that), when an accepted step
+lowered the cost by less than ``cost_tolerance`` (1e-8, scipy's ``ftol``) of itself, or when
+the damping has grown past 1e8; each iteration works only on the rows still going.
 """
 
 from __future__ import annotations

@@ -57,8 +57,8 @@ from firefly_vlp.testbed import Testbed
 STATUS_DEGRADED = "degraded"
 _TINY_W = 1e-15
 _ACC, _ATT, _BARO, _POWER = 0, 1, 2, 3
-# State layout: position, velocity, barometer offset, then one β per LED.
-_P, _V, _B, _BETA = slice(0, 3), slice(3, 6), 6, 7
+# State layout: position, velocity, barometer offset.
+_P, _V, _B, _DIM = slice(0, 3), slice(3, 6), 6, 7
 _CHI2_2DOF_999 = 13.8155
 
 
@@ -71,18 +71,23 @@ class FusionParams:
     logs' hover segments); σ_b lets its zero drift wander by centimetres per second.
     """
 
-    acc_std_mps2: float = 1.0
+    vertical_acc_std_mps2: float = 0.5
+    horizontal_acc_std_mps2: float = 2.0
+    horizontal_velocity_time_s: float = 1.0
+    use_horizontal_acceleration: bool = False
     baro_std_m: float = 0.2
     baro_drift_std_m_per_sqrt_s: float = 0.03
-    power_white_log_std: float = 0.2
-    led_error_log_std: float = 0.45
-    led_error_time_s: float = 1.0
+    power_log_std: float = 1.0
     initial_xy_std_m: float = 1.0
     initial_z_std_m: float = 0.05
     gate_sigma: float = 3.0
-    #: After this many barometer samples in a row (2 s) fail the gate, the barometer is taken to have
-    #: jumped (a step in its zero), and its offset is re-anchored to the filter's height.
+    #: Barometer guard: a sample that fails the gate opens a *suspect* spell in which barometer
+    #: samples are held out (their innovations kept).  The spell ends as a transient (the
+    #: propeller spin-up dip on the pad, a gust) once ``baro_clear_after`` samples in a row pass
+    #: the gate again; if it lasts ``baro_reanchor_after`` samples (2 s), the barometer is taken
+    #: to have jumped, and its offset moves by the median innovation of the spell's first half.
     baro_reanchor_after: int = 40
+    baro_clear_after: int = 5
     #: Longest time (s) the horizontal state is coasted on the IMU alone: after a longer gap in
     #: the power stream, the next fix re-initialises it (the accelerometer's in-flight offsets make
     #: a longer dead-reckoning worse than a fresh fix).
@@ -92,7 +97,7 @@ class FusionParams:
     #: at the filter's height, with ``fix_xy_std_m`` as its uncertainty.  A linearised update
     #: from a far-off guess would be unsafe in the strongly curved power model.
     init_xy_std_m: float = 0.5
-    fix_xy_std_m: float = 0.3
+    fix_xy_std_m: float = 0.15
     min_snr: float = 3.0
     #: Divergence: after this many epochs in a row in which the epoch's own Firefly 2D fix lies
     #: outside the filter's 99.9 % horizontal ellipse (widened by the fix's uncertainty), the
@@ -104,19 +109,26 @@ class FusionParams:
 
     def __post_init__(self) -> None:
         positive = (
-            self.acc_std_mps2,
+            self.vertical_acc_std_mps2,
+            self.horizontal_acc_std_mps2,
+            self.horizontal_velocity_time_s,
             self.baro_std_m,
             self.initial_xy_std_m,
             self.initial_z_std_m,
             self.gate_sigma,
             self.degraded_trace_m2,
-            self.power_white_log_std,
-            self.led_error_time_s,
+            self.power_log_std,
             self.max_coast_s,
         )
-        if min(positive) <= 0 or min(self.baro_drift_std_m_per_sqrt_s, self.led_error_log_std) < 0:
+        if min(positive) <= 0 or self.baro_drift_std_m_per_sqrt_s < 0:
             raise InputError("fusion noise levels and gates must be positive")
-        counts = (self.iterations, self.acc_bias_samples, self.lost_after_epochs, self.baro_reanchor_after)
+        counts = (
+            self.iterations,
+            self.acc_bias_samples,
+            self.lost_after_epochs,
+            self.baro_reanchor_after,
+            self.baro_clear_after,
+        )
         if min(counts) < 1:
             raise InputError("fusion iteration and sample counts must be >= 1")
 
@@ -146,7 +158,6 @@ class Fusion:
 
 def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
     testbed = log.testbed
-    n_led = testbed.n_leds
     lo = np.array([0.0, 0.0, float(testbed.led_positions_m[:, 2].max()) + 0.01])
     hi = np.asarray(testbed.room_m, dtype=float)
     acc = debiased_acceleration(log.acceleration.values, prm.acc_bias_samples)
@@ -164,16 +175,9 @@ def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
     index = np.concatenate([np.arange(len(s)) for s in streams])
     order = np.lexsort((kinds, times))
 
-    dim = _BETA + n_led
-    x = np.zeros(dim)
+    x = np.zeros(_DIM)
     x[_P] = [*(0.5 * hi[:2]), z0]
-    cov = np.diag(
-        [prm.initial_xy_std_m**2] * 2
-        + [z0_std**2]
-        + [0.1**2] * 3
-        + [0.05**2]
-        + [prm.led_error_log_std**2] * n_led
-    )
+    cov = np.diag([prm.initial_xy_std_m**2] * 2 + [z0_std**2] + [0.1**2] * 3 + [0.05**2])
     a_now = np.zeros(3)
     attitude = np.zeros(3)
     t_prev = times[order[0]] if len(order) else 0.0
@@ -182,10 +186,11 @@ def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
     out_cov = np.full((n, 3, 3), np.nan)
     status = np.full(n, STATUS_NONE, dtype=object)
     evals = np.zeros(n, dtype=int)
-    h_baro = np.zeros(dim)
+    h_baro = np.zeros(_DIM)
     h_baro[2] = h_baro[_B] = 1.0
     off_in_a_row = 0
-    baro_rejected = 0
+    suspect: list[float] = []  # innovations of the barometer's current suspect spell
+    cleared = 0  # samples in a row inside the gate during it
     last_power_t = -math.inf
     initialised = False  # no estimate is reported before the first horizontal fix
 
@@ -202,32 +207,45 @@ def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
         elif kind == _BARO:
             innovation = baro_rel[i] - (x[2] + x[_B])
             s = h_baro @ cov @ h_baro + prm.baro_std_m**2
-            if innovation**2 <= prm.gate_sigma**2 * s:
-                gain = cov @ h_baro / s
-                x = x + gain * innovation
-                cov = cov - np.outer(gain, h_baro @ cov)
-                baro_rejected = 0
-            else:
-                baro_rejected += 1
-                if baro_rejected >= prm.baro_reanchor_after:
-                    x[_B] = baro_rel[i] - x[2]
-                    cov[_B, :] = cov[:, _B] = 0.0
-                    cov[_B, _B] = prm.baro_std_m**2
-                    baro_rejected = 0
+            inside = innovation**2 <= prm.gate_sigma**2 * s
+            if suspect:
+                suspect.append(innovation)
+                cleared = cleared + 1 if inside else 0
+                if len(suspect) >= prm.baro_reanchor_after:  # a step in the zero: re-anchor
+                    # The spell's first half measures the step best: the height the innovations
+                    # are taken against has coasted least then.
+                    first = suspect[: len(suspect) // 2]
+                    x[_B] += float(np.median(first))
+                    cov[_B, _B] += prm.baro_std_m**2 / len(first)
+                    suspect, cleared = [], 0
+                    continue
+                if cleared < prm.baro_clear_after:
+                    continue
+                suspect, cleared = [], 0  # a transient, over: this sample is used again
+            elif not inside:
+                suspect = [innovation]
+                continue
+            gain = cov @ h_baro / s
+            x = x + gain * innovation
+            cov = cov - np.outer(gain, h_baro @ cov)
         else:
             spent_init = 0
             strong = usable[i] & (power[i] >= prm.min_snr * testbed.noise.floor_w)
+            apart = False
             if strong.sum() >= 3:
                 fix, spent_init = _fix_xy(testbed, x, power[i], usable[i], attitude)
                 uncertain = np.sqrt(np.linalg.eigvalsh(cov[:2, :2])[-1]) > prm.init_xy_std_m
                 apart = _outside_ellipse(fix, x, cov, prm.fix_xy_std_m)
-                off_in_a_row = off_in_a_row + 1 if apart else 0
                 lost = off_in_a_row >= prm.lost_after_epochs or t - last_power_t > prm.max_coast_s
                 if np.all(np.isfinite(fix)) and (uncertain or lost or not initialised):
                     x, cov = _initialise_xy(x, cov, fix, prm)
-                    off_in_a_row = 0
+                    off_in_a_row, apart = 0, False
                     initialised = True
             x, cov, used, spent = _power_update(testbed, x, cov, power[i], usable[i], attitude, prm)
+            # One LED out of the gate is an outlier; two or more say the state is off (a gated
+            # filter that drifts away keeps gating out the LEDs that would pull it back).
+            inconsistent = int(usable[i].sum()) - used >= 2
+            off_in_a_row = off_in_a_row + 1 if (apart or inconsistent) else 0
             last_power_t = t
             x[_P] = np.clip(x[_P], lo, hi)
             evals[i] = spent + spent_init
@@ -282,22 +300,25 @@ def _initialise_xy(
 def _predict(
     x: np.ndarray, cov: np.ndarray, a: np.ndarray, dt: float, prm: FusionParams
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 10-11 over dt with the acceleration held (white over the step)."""
-    dim = len(x)
-    decay = math.exp(-dt / prm.led_error_time_s)
-    f = np.eye(dim)
-    f[_P, _V] = dt * np.eye(3)
-    f[_BETA:, _BETA:] *= decay
+    """Eq. 10-11 over dt: vertical axis driven by the held acceleration, horizontal velocity decaying."""
+    phi = math.exp(-dt / prm.horizontal_velocity_time_s)
+    f = np.eye(_DIM)
+    f[2, 5] = dt
+    for axis in (0, 1):
+        f[axis, 3 + axis] = prm.horizontal_velocity_time_s * (1 - phi)
+        f[3 + axis, 3 + axis] = phi
     x = f @ x
-    x[_P] += 0.5 * a * dt * dt
-    x[_V] += a * dt
-    q_a = prm.acc_std_mps2**2
-    q = np.zeros((dim, dim))
-    q[_P, _P] = q_a * dt**4 / 4 * np.eye(3)
-    q[_P, _V] = q[_V, _P] = q_a * dt**3 / 2 * np.eye(3)
-    q[_V, _V] = q_a * dt**2 * np.eye(3)
+    driven = [2, 0, 1] if prm.use_horizontal_acceleration else [2]
+    x[driven] += 0.5 * a[driven] * dt * dt
+    x[[3 + k for k in driven]] += a[driven] * dt
+    q = np.zeros((_DIM, _DIM))
+    stds = (prm.horizontal_acc_std_mps2, prm.horizontal_acc_std_mps2, prm.vertical_acc_std_mps2)
+    for axis, std in enumerate(stds):
+        q_a = std**2
+        q[axis, axis] = q_a * dt**4 / 4
+        q[axis, 3 + axis] = q[3 + axis, axis] = q_a * dt**3 / 2
+        q[3 + axis, 3 + axis] = q_a * dt**2
     q[_B, _B] = prm.baro_drift_std_m_per_sqrt_s**2 * dt
-    q[_BETA:, _BETA:] = prm.led_error_log_std**2 * (1 - decay**2) * np.eye(dim - _BETA)
     return x, f @ cov @ f.T + q
 
 
@@ -315,12 +336,12 @@ def _power_update(
         return x, cov, 0, 0
     noise = testbed.noise
     n_led = testbed.n_leds
-    log_p = np.log(np.where(usable, power, 1.0))
+    reading = np.where(usable, power, 1.0)
+    log_p = np.log(reading)
     x_prior = x
     x_i = x.copy()
     keep = usable.copy()
-    h = np.zeros((n_led, len(x)))
-    h[:, _BETA:] = np.eye(n_led)
+    h = np.zeros((n_led, _DIM))
     spent = 0
     for it in range(prm.iterations):
         pr, grad = received_power_gradient(testbed, x_i[_P], attitude)
@@ -329,9 +350,9 @@ def _power_update(
         # floor a reading says little, and its gradient says so too.
         expected = np.maximum(noise.expected_reading_w(pr), _TINY_W)
         h[:, _P] = grad * (pr / expected**2)[:, None]
-        r_var = prm.power_white_log_std**2 + (noise.floor_w / expected) ** 2
+        r_var = prm.power_log_std**2 + (noise.floor_w / reading) ** 2
         # IEKF: linearise at x_i, innovation relative to the prior.
-        innovation = log_p - (np.log(expected) + x_i[_BETA:]) - h @ (x_prior - x_i)
+        innovation = log_p - np.log(expected) - h @ (x_prior - x_i)
         if it == 0:
             s_diag = np.einsum("lk,kj,lj->l", h, cov, h) + r_var
             keep = usable & (innovation**2 <= prm.gate_sigma**2 * s_diag)

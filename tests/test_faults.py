@@ -73,16 +73,12 @@ def test_one_led_dropped_for_five_seconds(flight: FlightLog, method: str) -> Non
     assert np.all(estimates.n_leds[dropped] == 3)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 5 open: fusion gates the step and re-anchors after 2 s, but coasting the height on "
-    "the VLP alone meanwhile costs more than twice the clean error",
-)
-def test_barometer_step_of_one_metre(flight: FlightLog) -> None:
+@pytest.mark.parametrize("step_m", [1.0, -1.0])
+def test_barometer_step_of_one_metre(flight: FlightLog, step_m: float) -> None:
     b = flight.barometer
     t0 = flight.power.t_s[0] + FAULT_START_S
     faulty = dataclasses.replace(
-        flight, barometer=Stream(b.t_s, b.values + np.where(b.t_s >= t0, 1.0, 0.0)[:, None])
+        flight, barometer=Stream(b.t_s, b.values + np.where(b.t_s >= t0, step_m, 0.0)[:, None])
     )
     # A step does not end: the fault is taken to last the 2 s the filter needs to call it a step.
     _check("fusion", flight, faulty, t0 + 2.0, (t0, t0 + 5.0))

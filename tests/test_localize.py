@@ -131,7 +131,10 @@ def test_epochs_with_fewer_than_three_leds_are_held_not_crashed(method: str) -> 
         assert np.all(est.status[gap] == STATUS_DEGRADED)
         assert np.all(np.isfinite(est.position_m[gap]))
         assert np.all(est.status[t < 0.35] == STATUS_NONE)
-        assert np.all(est.status[t >= 9.5] == STATUS_OK)
+        # Back to "ok" after the gap while flying; on the pad the LEDs are seen beyond the angle
+        # the filter trusts, and fewer than three count.
+        flying = log.truth.latest(t)[:, 2] > 0.5
+        assert np.all(est.status[(t >= 9.5) & flying] == STATUS_OK)
         return
     assert np.all(est.status[gap] == STATUS_HELD)
     assert np.all(est.n_leds[gap] == 2)

@@ -1,42 +1,53 @@
 """``fusion``: a causal, multi-rate extended Kalman filter over VLP, IMU and barometer.
 
-State x = [p (3), v (3), b, β (L)] — position and velocity in the testbed frame, the
-barometer's zero offset b (m), and one slowly varying error β_i of each LED's log power.  The
-real logs' residuals log(P / model) are strongly correlated in time (lag-one correlation ≈ 0.9
-at 10 Hz, about 0.4 after one second): an unmodelled radiation pattern, reflections, gain.
-Treating them as white would make the filter far too sure of itself; modelling them as a
-first-order Gauss-Markov state (time constant τ, stationary spread σ_β) is the standard remedy
-for coloured measurement noise, and lets the filter learn a gain error while flying.
+State x = [p (3), v (3), b] — position and velocity in the testbed frame and the barometer's
+zero offset b (m).  Streams are consumed in time order as they arrive; an estimate is reported
+at each received-power epoch, after every sample at or before it.
 
-Streams are consumed in time order as they arrive; an estimate is reported at each
-received-power epoch, after every sample at or before it.
+*Prediction* over dt (at every sample of any stream)::
 
-*Prediction* at each acceleration sample, with the world-frame, gravity-removed acceleration a
-(bias removed causally, as in the height filter) held over dt::
+    vertical:    p_z ← p_z + v_z·dt + a_z·dt²/2,   v_z ← v_z + a_z·dt                (eq. 10)
+    horizontal:  v ← φ·v,  p ← p + τ·(1 − φ)·v,    φ = e^(−dt/τ)
+    P ← F P Fᵀ + Q: white acceleration (σ_z vertically, σ_h horizontally), random-walk b (eq. 11)
 
-    p ← p + v·dt + a·dt²/2,   v ← v + a·dt,   b ← b,   β ← e^(−dt/τ)·β            (eq. 10)
-    P ← F P Fᵀ + Q: white acceleration σ_a, random-walk offset σ_b, and
-    σ_β²·(1 − e^(−2dt/τ)) for each β                                                (eq. 11)
+a_z is the world-frame, gravity-removed vertical acceleration with its bias removed causally
+(as in the height filter), held between samples.  The horizontal velocity is a decaying random
+walk (time constant τ) rather than the integral of the logged horizontal acceleration: on the
+real logs that acceleration carries an in-flight offset of 0.2-0.36 m/s² in x and 0.05-0.16 m/s²
+in y (against the motion capture's second derivative; correlation 0.6-0.85), and integrating it
+made the horizontal error worse even with the offset as a state (``use_horizontal_acceleration``
+turns it back on for a better IMU).
 
-*Barometer* (relative altitude y = asl − asl₀ + z₀): y = p_z + b + n,  n ~ N(0, σ_baro²).
+*Barometer* (relative altitude y = asl − asl₀ + z₀): y = p_z + b + n,  n ~ N(0, σ_baro²), behind
+a guard against its two real faults: the propeller spin-up dip on the pad (−1 to −2.5 m for
+about half a second in every real flight) and a step in its zero (see ``baro_reanchor_after``).
 
 *Received power*, LED by LED, in log space through the one forward model with the receiver's
 latest attitude (tilt-aware incidence angle)::
 
-    log P_i = log E_i + β_i + n_i,   E_i = sqrt(M_i(p, attitude)² + floor²),
-    n_i ~ N(0, σ_w² + (floor / E_i)²)                                               (eq. 12)
+    log P_i = log E_i + n_i,   E_i = sqrt(M_i(p, attitude)² + floor²),
+    n_i ~ N(0, σ_P² + (floor / P_i)²)                                               (eq. 12)
 
-(E is the FFT bin's mean reading, :meth:`~firefly_vlp.testbed.Noise.expected_reading_w`),
-linearised with ∇ log E = M·∇M / E² (channel eq. 2) and iterated (IEKF) because log M is strongly
-curved at the Lambertian orders of real LEDs.  Every update is *gated*: an LED whose normalised
-innovation exceeds ``gate_sigma`` is left out of that epoch, and so is a barometer sample —
-which is what keeps a dropped-out LED, a saturated reading, or a barometer jump from pulling
-the estimate.  The height is kept above the LED plane.
+(E is the FFT bin's mean reading, :meth:`~firefly_vlp.testbed.Noise.expected_reading_w`; the
+noise is taken at the measured reading P_i, not at E_i, so that a filter gone astray cannot
+discount the LEDs it mispredicts as "near the floor"), linearised with ∇ log E = M·∇M / E²
+(channel eq. 2) and iterated (IEKF) because log M is strongly curved at the Lambertian orders
+of real LEDs.  σ_P (1.0) is about twice the residual spread of the calibrated model on the real
+flights (0.49): those residuals are correlated in time (lag-one correlation ≈ 0.9 at 10 Hz) and
+half common to the four LEDs, and a white model at their spread made the filter overconfident.
+(Per-LED Gauss-Markov error states, the textbook remedy, absorbed the height information along
+with the error and were worse on the real flights: 24.7 against 16.3 cm.)
 
-The noise levels are the spreads measured on the real logs (see :class:`FusionParams`), so
-the covariance means what it says; the tests check its consistency on simulated flights.
-Estimates whose position covariance trace exceeds ``degraded_trace_m2``, or that used fewer
-than three LEDs, are reported as "degraded".
+Every update is *gated*: an LED whose normalised innovation exceeds ``gate_sigma``, or that is
+seen beyond ``max_emission_angle_deg`` off its axis, is left out of that epoch.  One LED out is
+an outlier; two or more count as a sign the state is off (below).  The height is kept above the
+LED plane.  The horizontal state is (re-)initialised from the epoch's own Firefly 2D fix at the
+filter's height at the start, after a gap, and when fixes and filter disagree for
+``lost_after_epochs`` epochs.
+
+The noise levels were chosen on the real flights t1-t4 (leave-one-flight-out calibrated) and
+checked on t5-t8.  Estimates whose position covariance trace exceeds ``degraded_trace_m2``, or
+that used fewer than three LEDs, are reported as "degraded".
 """
 
 from __future__ import annotations
@@ -46,7 +57,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from firefly_vlp.channel import received_power_gradient
+from firefly_vlp.channel import geometry, received_power_gradient
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize.base import STATUS_NONE, STATUS_OK, Estimates, usable_leds
 from firefly_vlp.localize.firefly import trilaterate_twice
@@ -66,9 +77,12 @@ _CHI2_2DOF_999 = 13.8155
 class FusionParams:
     """Noise model and gates of the fusion filter (SI units).
 
-    Defaults: σ_a covers the logged world-frame acceleration's error and the unmodelled jerk of
-    a small quadrotor; σ_baro is the spread of the Crazyflie barometer (0.1-0.3 m in the real
-    logs' hover segments); σ_b lets its zero drift wander by centimetres per second.
+    Defaults: σ_z (``vertical_acc_std_mps2``) covers the logged vertical acceleration's error;
+    σ_h and τ the horizontal manoeuvres of a small quadrotor (the stationary speed spread is
+    σ_h·sqrt(τ/2) = 1.4 m/s); σ_baro is the spread of the Crazyflie barometer (0.1-0.3 m in the
+    real logs' hover segments); σ_b lets its zero drift wander by centimetres per second; σ_P
+    (``power_log_std``) is explained in the module docstring.  Chosen on the real flights t1-t4:
+    see the module docstring.
     """
 
     vertical_acc_std_mps2: float = 0.5
@@ -81,6 +95,11 @@ class FusionParams:
     initial_xy_std_m: float = 1.0
     initial_z_std_m: float = 0.05
     gate_sigma: float = 3.0
+    #: LEDs seen further off their axis than this are left out of the update.  On the real
+    #: flights the calibrated Lambertian model's log residual is within ±0.5 up to about 50°
+    #: and reaches +0.7 to +1.0 beyond 55° (the LEDs emit more off-axis than cos^m says), so
+    #: there the model would pull the estimate rather than inform it.
+    max_emission_angle_deg: float = 60.0
     #: Barometer guard: a sample that fails the gate opens a *suspect* spell in which barometer
     #: samples are held out (their innovations kept).  The spell ends as a transient (the
     #: propeller spin-up dip on the pad, a gust) once ``baro_clear_after`` samples in a row pass
@@ -139,6 +158,20 @@ class FusionResult:
 
     estimates: Estimates
     position_cov_m2: np.ndarray
+
+    def nees(self, log: FlightLog, min_true_height_m: float = 0.25) -> np.ndarray:
+        """Normalised estimation error squared eᵀ·P⁻¹·e of the position at each epoch with an
+        estimate, while the true height exceeds ``min_true_height_m`` (as scored).
+
+        A consistent filter's NEES averages the state dimension, 3.
+        """
+        if log.truth is None:
+            raise InputError(f"flight {log.name}: NEES needs ground truth")
+        truth = log.truth.latest(self.estimates.t_s)
+        error = self.estimates.position_m - truth
+        keep = (truth[:, 2] > min_true_height_m) & np.all(np.isfinite(error), axis=-1)
+        cov = self.position_cov_m2[keep]
+        return np.einsum("ni,ni->n", error[keep], np.linalg.solve(cov, error[keep][..., None])[..., 0])
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -356,6 +389,9 @@ def _power_update(
         if it == 0:
             s_diag = np.einsum("lk,kj,lj->l", h, cov, h) + r_var
             keep = usable & (innovation**2 <= prm.gate_sigma**2 * s_diag)
+            # Beyond the calibrated pattern's range the model is not trusted (see FusionParams).
+            _, _, cos_psi, _ = geometry(testbed, x_i[_P], attitude)
+            keep &= cos_psi >= math.cos(math.radians(prm.max_emission_angle_deg))
             if not keep.any():
                 return x, cov, 0, spent
         hk = h[keep]

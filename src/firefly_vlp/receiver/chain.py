@@ -62,7 +62,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.receiver.adc import Adc, SamplingSchedule, digitise_v
+from firefly_vlp.receiver.adc import Adc, SamplingSchedule, digitise_v, sample_times_s
 from firefly_vlp.receiver.ambient import AmbientLight, ambient_power_w
 from firefly_vlp.receiver.demodulate import (
     BinPicking,
@@ -212,4 +212,18 @@ def demodulated_power(
     return epoch_t_s, power_w
 
 
-__all__ = ["ChainParams", "demodulated_power", "photodiode_voltage_v"]
+def dark_floor_w(params: ChainParams, testbed: Testbed, *, duration_s: float = 30.0, seed: int = 0) -> float:
+    """The chain's noise floor (W): the RMS reading with no LED light, ambient and noise only.
+
+    What :attr:`~firefly_vlp.testbed.Noise.floor_w` means (the real logs' floor is this RMS on
+    the take-off pad); measured here by running the chain in the dark for ``duration_s`` with
+    its own seeded generator, so a scenario's estimators can believe the floor its receiver has.
+    """
+    t = sample_times_s(params.sampling, duration_s)
+    _, readings = demodulated_power(
+        params, testbed, t, np.zeros((t.size, testbed.n_leds)), np.random.default_rng(seed)
+    )
+    return float(np.sqrt(np.mean(readings**2)))
+
+
+__all__ = ["ChainParams", "dark_floor_w", "demodulated_power", "photodiode_voltage_v"]

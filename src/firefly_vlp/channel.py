@@ -103,11 +103,19 @@ def received_power(
 
 
 def received_power_gradient(
-    testbed: Testbed, position_m: FloatArray, attitude_rad: FloatArray | None = None
+    testbed: Testbed,
+    position_m: FloatArray,
+    attitude_rad: FloatArray | None = None,
+    *,
+    up_axis: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
-    """Received power (..., L) and its gradient with respect to position (..., L, 3), eq. 2."""
+    """Received power (..., L) and its gradient with respect to position (..., L, 3), eq. 2.
+
+    ``up_axis`` is :func:`receiver_up_axis` of the attitude when the caller has it already
+    (an iterative solver at fixed attitudes computes it once).
+    """
     p = np.asarray(position_m, dtype=float)
-    up = receiver_up_axis(attitude_rad, p.shape[:-1])
+    up = receiver_up_axis(attitude_rad, p.shape[:-1]) if up_axis is None else up_axis
     v, d, cos_psi, cos_theta = geometry(testbed, p, attitude_rad, up_axis=up)
     visible = _visible(testbed, cos_psi, cos_theta)
     m = testbed.lambertian_orders

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from firefly_vlp.channel import received_power_gradient
+from firefly_vlp.channel import received_power_gradient, receiver_up_axis
 from firefly_vlp.testbed import FloatArray, Testbed
 
 #: Smallest model power taken into log space (W); LEDs outside the field of view get this.
@@ -78,11 +78,11 @@ class MlSolution:
 
 
 def _log_model(
-    testbed: Testbed, xy: FloatArray, z: FloatArray, attitude_rad: FloatArray | None
+    testbed: Testbed, xy: FloatArray, z: FloatArray, up_axis: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """log M (n, L) and its gradient in (x, y) (n, L, 2) at positions (xy, z)."""
+    """log M (n, L) and its gradient in (x, y) (n, L, 2) at positions (xy, z), receivers' up axes (n, 3)."""
     p = np.concatenate([xy, z[:, None]], axis=-1)
-    pr, grad = received_power_gradient(testbed, p, attitude_rad)
+    pr, grad = received_power_gradient(testbed, p, up_axis=up_axis)
     visible = pr > _TINY_W
     log_m = np.log(np.maximum(pr, _TINY_W))
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -132,12 +132,12 @@ def ml_2d(
     w = usable.astype(float)
     log_p = np.log(np.where(usable, power_w, 1.0))
     inv_sigma_all = w / testbed.noise.log_std_at(np.where(usable, power_w, 1.0))
-    attitude = None if attitude_rad is None else np.asarray(attitude_rad, dtype=float)
+    # The receivers' up axes, once: the attitude does not change while the solve iterates.
+    up = receiver_up_axis(None if attitude_rad is None else np.asarray(attitude_rad, dtype=float), (n,))
 
     def cost_and_jac(xy_now: FloatArray, rows: np.ndarray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Cost (k,), weighted residuals (k, L) and their Jacobian (k, L, 2) of the given rows."""
-        att = None if attitude is None else attitude[rows]
-        log_m, dlog = _log_model(testbed, xy_now, z[rows], att)
+        log_m, dlog = _log_model(testbed, xy_now, z[rows], up[rows])
         inv_sigma = inv_sigma_all[rows]
         r = (log_p[rows] - log_m) * inv_sigma
         jac = -dlog * inv_sigma[..., None]

@@ -94,3 +94,25 @@ def test_two_second_gap_in_the_power_stream(flight: FlightLog, method: str) -> N
     _check(method, flight, faulty, t0 + 2.0, (t0 + 2.0, t0 + 3.0))
     estimates = get_localizer(method).locate(faulty)
     assert estimates.status[np.searchsorted(estimates.t_s, t0 + 2.0)] in (STATUS_OK, "degraded")
+
+
+@pytest.mark.parametrize("method", ["fusion", "firefly"])
+def test_accelerometer_spike(flight: FlightLog, method: str) -> None:
+    """A 0.2 s burst of ±30 m/s² on every axis (a knock on the frame, a clipped sensor)."""
+    a = flight.acceleration
+    t0 = flight.power.t_s[0] + FAULT_START_S
+    spike = (a.t_s >= t0) & (a.t_s < t0 + 0.2)
+    values = a.values.copy()
+    values[spike] += np.where(np.arange(spike.sum()) % 2 == 0, 30.0, -30.0)[:, None]
+    faulty = dataclasses.replace(flight, acceleration=Stream(a.t_s, values))
+    _check(method, flight, faulty, t0 + 0.2, (t0, t0 + 2.2))
+
+
+@pytest.mark.parametrize("stream", ["acceleration", "barometer"])
+@pytest.mark.parametrize("method", ["fusion", "firefly"])
+def test_two_second_gap_in_a_sensor_stream(flight: FlightLog, method: str, stream: str) -> None:
+    s = getattr(flight, stream)
+    t0 = flight.power.t_s[0] + FAULT_START_S
+    keep = ~((s.t_s >= t0) & (s.t_s < t0 + 2.0))
+    faulty = dataclasses.replace(flight, **{stream: Stream(s.t_s[keep], s.values[keep])})
+    _check(method, flight, faulty, t0 + 2.0, (t0, t0 + 2.0))

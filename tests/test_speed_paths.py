@@ -196,12 +196,28 @@ def _height_step_by_step(log: FlightLog, ih_m: np.ndarray, params: HeightFilterP
     return out
 
 
+def _without(stream: Stream, start_s: float, end_s: float) -> Stream:
+    keep = (stream.t_s < start_s) | (stream.t_s >= end_s)
+    return Stream(stream.t_s[keep], stream.values[keep])
+
+
+@pytest.mark.parametrize("faults", [False, True])
 @pytest.mark.parametrize("takeoff", [True, False])
-def test_the_batch_height_filter_is_the_event_functions_stepped_one_by_one(takeoff: bool) -> None:
-    """The linear-scan batch filter against the streaming event functions, drift pull active."""
+def test_the_batch_height_filter_is_the_event_functions_stepped_one_by_one(
+    takeoff: bool, faults: bool
+) -> None:
+    """The linear-scan batch filter against the streaming event functions, drift pull active;
+    with faults, gaps in the acceleration and barometer streams (stale inputs) and a knock."""
     log = synthetic_flight(Testbed.paper(), np.random.default_rng(6))
     if not takeoff:
         log = dataclasses.replace(log, takeoff_height_m=None)
+    if faults:
+        acc = _without(log.acceleration, 6.0, 7.5)
+        knock = (acc.t_s >= 9.0) & (acc.t_s < 9.1)
+        values = acc.values + np.where(knock, 40.0, 0.0)[:, None]
+        log = dataclasses.replace(
+            log, acceleration=Stream(acc.t_s, values), barometer=_without(log.barometer, 12.0, 14.0)
+        )
     rng = np.random.default_rng(7)
     t = log.power.t_s
     # Indirect-H heights at some epochs only (NaN elsewhere), none at the first ones; a strong

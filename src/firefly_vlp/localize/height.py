@@ -50,6 +50,14 @@ class HeightFilterParams:
     tilt_gate_deg: float = 3.0
     acc_bias_samples: int = 40
     baro_average_samples: int = 5
+    #: Robustness (not in the paper).  A debiased vertical acceleration is clipped to ± this
+    #: (m/s²): a Crazyflie's thrust gives it about 1 g upward at most, so more is a knock on the
+    #: frame or a clipped sensor, which integrated twice would throw the height off for seconds.
+    max_acceleration_mps2: float = 9.81
+    #: An input older than this (s) is no longer held: without fresh acceleration samples the
+    #: filter integrates none (holding the last one through a gap integrates it as a constant),
+    #: and without fresh barometer samples eq. 7-8 stop pulling toward the stale h_bar.
+    max_hold_s: float = 0.5
 
     def __post_init__(self) -> None:
         if not all(g > 0 for g in self.gains):
@@ -58,6 +66,8 @@ class HeightFilterParams:
             raise InputError(f"height filter epsilon must be in [0, 1), got {self.epsilon}")
         if self.acc_bias_samples < 1 or self.baro_average_samples < 1:
             raise InputError("height filter sample counts must be at least 1")
+        if not (self.max_acceleration_mps2 > 0 and self.max_hold_s > 0):
+            raise InputError("height filter max_acceleration_mps2 and max_hold_s must be positive")
 
 
 def debiased_acceleration(acceleration_mps2: FloatArray, bias_samples: int) -> FloatArray:
@@ -78,8 +88,7 @@ class HeightFilterState(NamedTuple):
     """The height filter between two events (SI units; NaN where not known yet).
 
     An immutable record, replaced (not modified) by each event function.  (A named tuple rather
-    than a frozen dataclass: it is rebuilt once per sample, and building a tuple is cheaper.
-    The event functions build it positionally, in this field order, for the same reason.)
+    than a frozen dataclass: it is rebuilt once per sample, and building a tuple is cheaper.)
     """
 
     #: Time of the last event taken in (s, log clock).
@@ -101,6 +110,9 @@ class HeightFilterState(NamedTuple):
     #: Sum and count of the first ``acc_bias_samples`` vertical accelerations (the bias).
     acc_bias_sum_mps2: float
     acc_bias_count: int
+    #: Times of the latest acceleration and barometer samples (s; NaN before the first).
+    acc_t_s: float
+    baro_t_s: float
 
 
 def initial_state(takeoff_height_m: float | None = None) -> HeightFilterState:
@@ -113,18 +125,27 @@ def initial_state(takeoff_height_m: float | None = None) -> HeightFilterState:
         z, v = nan, nan
     else:
         z, v = float(takeoff_height_m), 0.0
-    return HeightFilterState(nan, z, v, z, 0.0, False, nan, (), nan, 0.0, 0)
+    return HeightFilterState(nan, z, v, z, 0.0, False, nan, (), nan, 0.0, 0, nan, nan)
 
 
-def _advanced(state: HeightFilterState, t_s: float, gains: tuple[float, float]) -> tuple[float, float]:
+def held_inputs(state: HeightFilterState, params: HeightFilterParams) -> tuple[float, tuple[float, float]]:
+    """The acceleration and gains eq. 7-8 use after the state's time: zero for inputs gone stale.
+
+    An input is fresh while its latest sample is at most ``max_hold_s`` older than the state.
+    """
+    fresh_acc = state.t_s - state.acc_t_s <= params.max_hold_s  # False while NaN
+    fresh_baro = state.t_s - state.baro_t_s <= params.max_hold_s
+    return (state.a_z_mps2 if fresh_acc else 0.0), (params.gains if fresh_baro else (0.0, 0.0))
+
+
+def _advanced(state: HeightFilterState, t_s: float, params: HeightFilterParams) -> tuple[float, float]:
     """Height and vertical speed carried from the state's time to ``t_s``, inputs held (eq. 7-8)."""
     z, v, t_prev = state.z_m, state.v_mps, state.t_s
     if not (math.isfinite(z) and math.isfinite(t_prev)):
         return z, v
-    k1, k2 = gains
+    a, (k1, k2) = held_inputs(state, params)
     dt = t_s - t_prev
     e = state.h_bar_m - z
-    a = state.a_z_mps2
     return z + v * dt + k1 * e * dt + (k2 * e + a) * dt * dt / 2, v + (k2 * e + a) * dt  # (eq. 7, 8)
 
 
@@ -132,13 +153,14 @@ def on_acceleration(
     state: HeightFilterState, t_s: float, a_z_mps2: float, params: HeightFilterParams
 ) -> HeightFilterState:
     """Take in a raw vertical acceleration sample (m/s², world frame, gravity removed)."""
-    z, v = _advanced(state, t_s, params.gains)
+    z, v = _advanced(state, t_s, params)
     total, count = state.acc_bias_sum_mps2, state.acc_bias_count
     if count < params.acc_bias_samples:
         total, count = total + a_z_mps2, count + 1
-    s, a_z = state, a_z_mps2 - total / count
-    return HeightFilterState(
-        t_s, z, v, s.h_bar_m, a_z, s.level, s.h_ih_m, s.baro_window_m, s.baro_average_m, total, count
+    limit = params.max_acceleration_mps2
+    a_z = min(max(a_z_mps2 - total / count, -limit), limit)
+    return state._replace(
+        t_s=t_s, z_m=z, v_mps=v, a_z_mps2=a_z, acc_bias_sum_mps2=total, acc_bias_count=count, acc_t_s=t_s
     )
 
 
@@ -146,30 +168,16 @@ def on_attitude(
     state: HeightFilterState, t_s: float, roll_rad: float, pitch_rad: float, params: HeightFilterParams
 ) -> HeightFilterState:
     """Take in an attitude sample: it opens or closes the drift correction's tilt gate."""
-    z, v = _advanced(state, t_s, params.gains)
+    z, v = _advanced(state, t_s, params)
     gate = math.radians(params.tilt_gate_deg)
-    level = abs(roll_rad) < gate and abs(pitch_rad) < gate
-    s = state
-    return HeightFilterState(
-        t_s,
-        z,
-        v,
-        s.h_bar_m,
-        s.a_z_mps2,
-        level,
-        s.h_ih_m,
-        s.baro_window_m,
-        s.baro_average_m,
-        s.acc_bias_sum_mps2,
-        s.acc_bias_count,
-    )
+    return state._replace(t_s=t_s, z_m=z, v_mps=v, level=abs(roll_rad) < gate and abs(pitch_rad) < gate)
 
 
 def on_barometer(
     state: HeightFilterState, t_s: float, baro_m: float, params: HeightFilterParams
 ) -> HeightFilterState:
     """Take in a barometer altitude (m, any offset): its moving average's change, and eq. 9."""
-    z, v = _advanced(state, t_s, params.gains)
+    z, v = _advanced(state, t_s, params)
     window = (*state.baro_window_m, baro_m)[-params.baro_average_samples :]
     average = sum(window) / len(window)
     prev = state.baro_average_m
@@ -179,19 +187,8 @@ def on_barometer(
         h_bar += delta
         if state.level and math.isfinite(state.h_ih_m):
             h_bar = h_bar * (1 - params.epsilon) + params.epsilon * state.h_ih_m  # (eq. 9)
-    s = state
-    return HeightFilterState(
-        t_s,
-        z,
-        v,
-        h_bar,
-        s.a_z_mps2,
-        s.level,
-        s.h_ih_m,
-        window,
-        average,
-        s.acc_bias_sum_mps2,
-        s.acc_bias_count,
+    return state._replace(
+        t_s=t_s, z_m=z, v_mps=v, h_bar_m=h_bar, baro_window_m=window, baro_average_m=average, baro_t_s=t_s
     )
 
 
@@ -207,26 +204,13 @@ def on_epoch(
     The height is clipped to [0, ``ceiling_m``]; it is NaN until the filter has started (at the
     take-off height, or else at the first finite Indirect-H height).
     """
-    z, v = _advanced(state, t_s, params.gains)
+    z, v = _advanced(state, t_s, params)
     h_bar, h_ih = state.h_bar_m, state.h_ih_m
     if math.isfinite(indirect_h_m):
         h_ih = indirect_h_m
         if not math.isfinite(z):
             z, v, h_bar = h_ih, 0.0, h_ih
-    s = state
-    new = HeightFilterState(
-        t_s,
-        z,
-        v,
-        h_bar,
-        s.a_z_mps2,
-        s.level,
-        h_ih,
-        s.baro_window_m,
-        s.baro_average_m,
-        s.acc_bias_sum_mps2,
-        s.acc_bias_count,
-    )
+    new = state._replace(t_s=t_s, z_m=z, v_mps=v, h_bar_m=h_bar, h_ih_m=h_ih)
     return new, (min(max(z, 0.0), ceiling_m) if math.isfinite(z) else math.nan)
 
 

@@ -9,8 +9,9 @@ Indirect-H height h_ih), eq. 7-8 over a step dt and eq. 9 at a barometer sample 
     h_bar' = g·h_bar + c,  g = 1 − ε and c = (1 − ε)·Δbaro + ε·h_ih when level
                            and h_ih is known, else g = 1 and c = Δbaro          (eq. 9)
 
-The inputs never depend on the state: a is the debiased acceleration, the gate comes from the
-attitude samples, h_ih and Δbaro from their own streams.  So every event's map is known before
+The inputs never depend on the state: a is the debiased (and clipped) acceleration, zero once
+stale, the gains are zero once the barometer is stale, the gate comes from the attitude
+samples, h_ih and Δbaro from their own streams.  So every event's map is known before
 the filter runs, and the state after each event is a prefix product of 4 × 4 homogeneous
 matrices, which a log-depth scan computes vectorised over all events; chunks of
 :data:`SCAN_CHUNK` events keep its memory bounded and carry the state from one to the next.
@@ -68,10 +69,13 @@ def _event_maps(
     a_mps2: FloatArray,
     gain_h: FloatArray,
     offset_h_m: FloatArray,
-    gains: tuple[float, float],
+    k1: FloatArray,
+    k2: FloatArray,
 ) -> FloatArray:
-    """Each event's affine map on (z, v, h_bar, 1) as a (m, 4, 4) matrix (see module docstring)."""
-    k1, k2 = gains
+    """Each event's affine map on (z, v, h_bar, 1) as a (m, 4, 4) matrix (see module docstring).
+
+    All (m,): the step, the held acceleration, eq. 9's gain and offset, the gains of eq. 7-8.
+    """
     half_dt2 = dt_s * dt_s / 2
     maps = np.zeros((len(dt_s), 4, 4))
     maps[:, 0, 0] = 1 - k1 * dt_s - k2 * half_dt2  # (eq. 7)
@@ -142,7 +146,8 @@ def fuse_height(
 
     # The inputs each event's map holds: those taken in at the events before it.
     is_acc, is_att, is_baro, is_epoch = (kinds == k for k in (ACCELERATION, ATTITUDE, BAROMETER, EPOCH))
-    a_z = debiased_acceleration(acc.values[:, 2:3], params.acc_bias_samples)[:, 0]
+    limit = params.max_acceleration_mps2
+    a_z = np.clip(debiased_acceleration(acc.values[:, 2:3], params.acc_bias_samples)[:, 0], -limit, limit)
     gate = np.radians(params.tilt_gate_deg)
     level = np.all(np.abs(att.values[:, :2]) < gate, axis=-1).astype(float)
     ih_events = ih[index[is_epoch]]
@@ -156,6 +161,14 @@ def fuse_height(
         return np.concatenate([[initial], held[:-1]])
 
     a_before, ih_before = before(a_held, 0.0), before(ih_held, np.nan)
+    # Inputs gone stale are not held (HeightFilterParams.max_hold_s): as held_inputs does.
+    t_before = before(t, np.nan)
+    with np.errstate(invalid="ignore"):
+        fresh_acc = t_before - before(_held(is_acc, t[is_acc], np.nan), np.nan) <= params.max_hold_s
+        fresh_baro = t_before - before(_held(is_baro, t[is_baro], np.nan), np.nan) <= params.max_hold_s
+    a_before = np.where(fresh_acc, a_before, 0.0)
+    k1 = np.where(fresh_baro, params.gains[0], 0.0)
+    k2 = np.where(fresh_baro, params.gains[1], 0.0)
     dt = np.diff(t, prepend=t[:1])
     delta = np.zeros(len(t))
     delta[is_baro] = _barometer_steps(baro.values[index[is_baro], 0], params.baro_average_samples)
@@ -176,7 +189,7 @@ def fuse_height(
         first = start + 1
     else:
         first, z0 = len(t), np.nan
-    maps = _event_maps(dt[first:], a_before[first:], gain_h[first:], offset_h[first:], params.gains)
+    maps = _event_maps(dt[first:], a_before[first:], gain_h[first:], offset_h[first:], k1[first:], k2[first:])
     z[first:] = _run(maps, np.array([z0, 0.0, z0, 1.0]))[:, 0]
 
     out = np.full(len(query_t), np.nan)

@@ -41,7 +41,11 @@ def test_linear_ls_recovers_exact_ranges() -> None:
 
 @pytest.mark.parametrize("tilted", [False, True])
 def test_ml_2d_recovers_the_exact_position_from_noiseless_powers(tilted: bool) -> None:
-    testbed = Testbed.firefly_logs()
+    # Noiseless powers are those of a receiver that leaks nothing between LEDs: with the
+    # firmware's crosstalk believed, the far LEDs' exact (leak-free) readings would count as
+    # mostly leakage, and two LEDs alone leave the 2D fix ambiguous.
+    logs = Testbed.firefly_logs()
+    testbed = dataclasses.replace(logs, noise=dataclasses.replace(logs.noise, crosstalk=()))
     pos = _positions(40, 1)
     att = np.radians(np.random.default_rng(2).uniform(-7, 7, size=(40, 3))) if tilted else None
     power = received_power(testbed, pos, att)

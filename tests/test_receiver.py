@@ -25,6 +25,7 @@ from firefly_vlp.receiver import (
     SamplingSchedule,
     SquareWaves,
     adc_codes,
+    crosstalk,
     demodulated_power,
     discrete_square_wave_gain,
     frequency_ids_hz,
@@ -214,6 +215,31 @@ def test_firmware_chain_leaks_between_leds_by_its_window() -> None:
     rms = np.sqrt(np.mean(np.square(changes), axis=0))
     assert np.all((rms > 0.05) & (rms < 0.10)), rms
     assert np.max(np.abs(changes)) < 0.25
+
+
+def test_crosstalk_is_zero_for_the_coherent_chain_and_the_firmwares_is_the_logs_testbeds() -> None:
+    """The measured leakage: none where the LEDs separate exactly; the firmware's 4-14 % is what
+    ``Testbed.firefly_logs()`` carries (its table is this function's output, rounded)."""
+    testbed = Testbed.firefly_logs()
+    assert np.max(np.abs(crosstalk(ChainParams.coherent(), testbed))) < 1e-9
+    firmware = np.array(crosstalk(ChainParams.firmware(), testbed))
+    np.testing.assert_allclose(firmware, np.array(testbed.noise.crosstalk), atol=0.002)
+    off = firmware[~np.eye(4, dtype=bool)]
+    assert off.min() > 0.03 and off.max() < 0.16
+    # The 60 Hz LED leaks most into its neighbour's bins (120 Hz, 1.2-4.2 bins away).
+    assert firmware[1, 0] == firmware.max()
+
+
+def test_a_reading_beside_a_strong_led_has_the_leakage_as_its_floor() -> None:
+    noise = Testbed.firefly_logs().noise
+    readings = np.array([[10e-6, 0.01e-6, np.nan, 0.0]])  # one strong LED, one weak, two unusable
+    floor = noise.reading_floor_w(readings)[0]
+    kappa = np.array(noise.crosstalk)
+    np.testing.assert_allclose(floor[1], math.hypot(noise.floor_w, kappa[1, 0] * 10e-6))
+    np.testing.assert_allclose(floor[0], math.hypot(noise.floor_w, kappa[0, 1] * 0.01e-6))
+    # The weak reading is mostly leakage: its log spread is large; the strong one's is log_std.
+    spread = noise.reading_log_std(readings)[0]
+    assert spread[1] > 50 and abs(spread[0] - noise.log_std) < 1e-4
 
 
 def test_frequency_ids_are_the_fdma_plan() -> None:

@@ -58,7 +58,7 @@ from firefly_vlp.flight.trajectory import Trajectory
 from firefly_vlp.io.tables import build_dataclass, read_toml
 from firefly_vlp.io.testbed_toml import testbed_from_table
 from firefly_vlp.log import FlightLog
-from firefly_vlp.receiver import ChainParams, dark_floor_w
+from firefly_vlp.receiver import ChainParams, crosstalk, dark_floor_w
 from firefly_vlp.simulate import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
 
@@ -102,18 +102,24 @@ class Scenario:
     trajectory_file: Path | None = None
     flights: int = 8
     seed: int = 0
-    #: Whether the believed testbed's noise floor is the one the receiver chain really has
-    #: (:func:`~firefly_vlp.receiver.dark_floor_w`, measured as a user would on the pad), set
-    #: here whatever the testbed said.  The paper's table gives no floor, and a testbed without
-    #: one makes the estimators read the pad's noise (about 0.04 µW through the deck's
-    #: electronics) as light.  Off for ``firefly-logs``, whose testbed carries the floor measured
-    #: on the real pad, and for a scenario file whose testbed states ``noise.floor_w``.
-    floor_from_receiver: bool = True
+    #: Whether the believed testbed's noise floor and crosstalk are the ones the receiver chain
+    #: really has (:func:`~firefly_vlp.receiver.dark_floor_w`, measured as a user would on the
+    #: pad, and :func:`~firefly_vlp.receiver.crosstalk`), set here whatever the testbed said.
+    #: The paper's table gives neither, and a testbed without a floor makes the estimators read
+    #: the pad's noise (about 0.04 µW through the deck's electronics) as light.  Off for
+    #: ``firefly-logs``, whose testbed carries the floor measured on the real pad and the
+    #: firmware's crosstalk, and for a scenario file whose testbed states ``noise.floor_w``.
+    noise_from_receiver: bool = True
 
     def __post_init__(self) -> None:
-        if self.floor_from_receiver:
+        if self.noise_from_receiver:
             testbed = self.params.testbed
-            noise = dataclasses.replace(testbed.noise, floor_w=dark_floor_w(self.params.receiver, testbed))
+            receiver = self.params.receiver
+            noise = dataclasses.replace(
+                testbed.noise,
+                floor_w=dark_floor_w(receiver, testbed),
+                crosstalk=crosstalk(receiver, testbed),
+            )
             params = dataclasses.replace(self.params, testbed=dataclasses.replace(testbed, noise=noise))
             object.__setattr__(self, "params", params)
         if self.trajectory not in TRAJECTORY_KINDS:
@@ -141,7 +147,7 @@ class Scenario:
             receiver=_firmware_10hz(),
             sensors=SensorSuite.firefly_logs(),
         )
-        return cls(name="firefly-logs", params=params, trajectory="paper-route", floor_from_receiver=False)
+        return cls(name="firefly-logs", params=params, trajectory="paper-route", noise_from_receiver=False)
 
     def trajectories(self, seed: int) -> list[Trajectory]:
         """The scenario's ``flights`` trajectories (the campaign's depend on ``seed``)."""
@@ -250,10 +256,10 @@ def scenario_from_table(table: dict[str, Any], where: str, folder: Path) -> Scen
             if not isinstance(traj["file"], str):
                 raise InputError(f"{where}.trajectory.file: expected a path, got {traj['file']!r}")
             file = folder / traj["file"]
-    floor_from_receiver = base.floor_from_receiver
+    noise_from_receiver = base.noise_from_receiver
     if "testbed" in table:  # a testbed of the file's own: its floor_w if it states one
         noise = table["testbed"].get("noise", {})
-        floor_from_receiver = not (isinstance(noise, dict) and "floor_w" in noise)
+        noise_from_receiver = not (isinstance(noise, dict) and "floor_w" in noise)
     name = table.get("name", base.name)
     seed = table.get("seed", base.seed)
     flights = table.get("flights", base.flights)
@@ -267,7 +273,7 @@ def scenario_from_table(table: dict[str, Any], where: str, folder: Path) -> Scen
         trajectory_file=file,
         flights=flights,
         seed=seed,
-        floor_from_receiver=floor_from_receiver,
+        noise_from_receiver=noise_from_receiver,
     )
 
 

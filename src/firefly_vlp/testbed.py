@@ -27,6 +27,15 @@ from firefly_vlp.errors import InputError
 
 FloatArray = NDArray[np.float64]
 
+#: The Firefly firmware's leakage between the four frequency IDs (row: the LED read, column: the
+#: LED lit), from :func:`firefly_vlp.receiver.crosstalk` on the firmware chain.
+_FIRMWARE_CROSSTALK = (
+    (0.0, 0.092, 0.059, 0.041),
+    (0.136, 0.0, 0.093, 0.056),
+    (0.101, 0.097, 0.0, 0.069),
+    (0.091, 0.086, 0.072, 0.0),
+)
+
 #: LED positions of the Firefly testbed (m, testbed frame) and their frequency IDs (Hz).
 _FIREFLY_LEDS = (
     ((0.25, 1.00, 0.0), 60.0),
@@ -115,14 +124,53 @@ class Noise:
     log(P / model) measured on the real Firefly logs (about 0.3 to 0.6 by LED); it sets the
     weights of the maximum-likelihood solve and its reported uncertainty, not the fix itself,
     when every LED shares it.
+
+    ``crosstalk`` (L × L, or empty for none) is the receiver's leakage between LEDs: entry
+    (i, j) is the RMS reading in LED i's bins per watt of LED j alone (the diagonal is ignored).
+    A short FFT window leaks a strong LED into every other LED's bins (the Firefly firmware's
+    64 points: 4-14 %), so a weak LED beside a strong one reads mostly the strong one's
+    leakage; with random phases that adds like noise, and :meth:`reading_floor_w` adds it to
+    the floor.  :func:`firefly_vlp.receiver.crosstalk` measures it on a receiver chain.
     """
 
     log_std: float = 0.5
     floor_w: float = 0.0
+    crosstalk: tuple[tuple[float, ...], ...] = ()
 
     def __post_init__(self) -> None:
         _number("noise log_std", self.log_std)
         _number("noise floor_w", self.floor_w, allow_low=True)
+        rows = self.crosstalk
+        if not isinstance(rows, tuple) or not all(isinstance(r, tuple) and len(r) == len(rows) for r in rows):
+            raise InputError("noise crosstalk must be a square table (one row and column per LED)")
+        for i, row in enumerate(rows):
+            for j, value in enumerate(row):
+                _number(f"noise crosstalk[{i}][{j}]", value, allow_low=True)
+
+    def reading_floor_w(self, readings_w: FloatArray) -> FloatArray:
+        """Each reading's floor (W), (..., L) -> (..., L): sqrt(floor² + Σ_j≠i (κ_ij·P_j)²).
+
+        The additive noise a reading holds besides its own LED's light: the receiver's noise
+        floor and the other LEDs' leakage, estimated from the epoch's readings themselves.
+        Unusable readings (NaN or ≤ 0) leak nothing.
+        """
+        readings = np.asarray(readings_w, dtype=float)
+        floor2 = np.full(readings.shape, self.floor_w**2)
+        if self.crosstalk:
+            kappa = np.array(self.crosstalk, dtype=float)
+            np.fill_diagonal(kappa, 0.0)
+            light = np.where(np.isfinite(readings) & (readings > 0), readings, 0.0)
+            floor2 = floor2 + light**2 @ (kappa**2).T
+        return np.sqrt(floor2)
+
+    def reading_log_std(self, readings_w: FloatArray) -> FloatArray:
+        """Standard deviation of log P for measured readings (..., L): log_std with each
+        reading's floor (:meth:`reading_floor_w`) relative to the reading; inf where a reading
+        is unusable (NaN or ≤ 0)."""
+        readings = np.asarray(readings_w, dtype=float)
+        valid = np.isfinite(readings) & (readings > 0)
+        relative = self.reading_floor_w(readings) / np.where(valid, readings, 1.0)
+        return np.where(valid, np.sqrt(self.log_std**2 + relative**2), np.inf)
 
     def expected_reading_w(self, power_w: FloatArray) -> FloatArray:
         """Mean reading (W) for channel power ``power_w``: sqrt(M² + floor²).
@@ -168,6 +216,11 @@ class Testbed:
             raise InputError("testbed leds must be a tuple of Led")
         if len(self.leds) < 3:
             raise InputError(f"testbed {self.name!r} needs at least three LEDs, has {len(self.leds)}")
+        if self.noise.crosstalk and len(self.noise.crosstalk) != len(self.leds):
+            raise InputError(
+                f"testbed {self.name!r}: noise crosstalk is for {len(self.noise.crosstalk)} LEDs, "
+                f"the testbed has {len(self.leds)}"
+            )
         if not all(r > 0 for r in self.room_m):  # finite: checked by _vector
             raise InputError(f"testbed room_m must be positive, got {self.room_m}")
         for i, led in enumerate(self.leds):
@@ -232,10 +285,10 @@ class Testbed:
     def firefly_logs(cls) -> Testbed:
         """The testbed as the paper's real flight logs were analysed (Pt 1.35 W, π/4 convention)."""
         # Noise floor: RMS of the readings on the pad before take-off of flight t1, where no LED
-        # is in view (0.029-0.047 µW by LED).
-        return cls._firefly(
-            name="firefly-logs", pt_w=1.35, pd_gain=4.0 / math.pi, noise=Noise(floor_w=4.0e-8)
-        )
+        # is in view (0.029-0.047 µW by LED).  Crosstalk: the Firefly firmware's 64-point window
+        # at 1 kHz, as receiver.crosstalk measures it on the firmware chain (a test pins the two).
+        noise = Noise(floor_w=4.0e-8, crosstalk=_FIRMWARE_CROSSTALK)
+        return cls._firefly(name="firefly-logs", pt_w=1.35, pd_gain=4.0 / math.pi, noise=noise)
 
     @classmethod
     def _firefly(cls, *, name: str, pt_w: float, pd_gain: float, noise: Noise) -> Testbed:

@@ -26,10 +26,11 @@ about half a second in every real flight) and a step in its zero (see ``baro_rea
 latest attitude (tilt-aware incidence angle)::
 
     log P_i = log E_i + n_i,   E_i = sqrt(M_i(p, attitude)² + floor²),
-    n_i ~ N(0, σ_P² + (floor / P_i)²)                                               (eq. 12)
+    n_i ~ N(0, σ_P² + (F_i / P_i)²)                                                 (eq. 12)
 
-(E is the FFT bin's mean reading, :meth:`~firefly_vlp.testbed.Noise.expected_reading_w`; the
-noise is taken at the measured reading P_i, not at E_i, so that a filter gone astray cannot
+(E is the FFT bin's mean reading, :meth:`~firefly_vlp.testbed.Noise.expected_reading_w`; F_i
+the reading's floor with the other LEDs' leakage, :meth:`~firefly_vlp.testbed.Noise.reading_floor_w`;
+the noise is taken at the measured reading P_i, not at E_i, so that a filter gone astray cannot
 discount the LEDs it mispredicts as "near the floor"), linearised with ∇ log E = M·∇M / E²
 (channel eq. 2) and iterated (IEKF) because log M is strongly curved at the Lambertian orders
 of real LEDs.  σ_P (1.0) is about twice the residual spread of the calibrated model on the real
@@ -370,6 +371,7 @@ def _power_update(
     noise = testbed.noise
     n_led = testbed.n_leds
     reading = np.where(usable, power, 1.0)
+    floor = noise.reading_floor_w(np.where(usable, power, np.nan))  # the floor and the leakage
     log_p = np.log(reading)
     x_prior = x
     x_i = x.copy()
@@ -383,7 +385,7 @@ def _power_update(
         # floor a reading says little, and its gradient says so too.
         expected = np.maximum(noise.expected_reading_w(pr), _TINY_W)
         h[:, _P] = grad * (pr / expected**2)[:, None]
-        r_var = prm.power_log_std**2 + (noise.floor_w / reading) ** 2
+        r_var = prm.power_log_std**2 + (floor / reading) ** 2
         # IEKF: linearise at x_i, innovation relative to the prior.
         innovation = log_p - np.log(expected) - h @ (x_prior - x_i)
         if it == 0:

@@ -11,7 +11,8 @@ LED, so that the result does not depend on LED order) leaves a linear system::
 *Maximum likelihood* (the fix).  With the log-normal power noise of :class:`~firefly_vlp.testbed.Noise`,
 the negative log-likelihood of (x, y) at height z is Σ_i (log P_i − log M_i(x, y, z))² / σ_i²,
 where M is the one forward model :func:`~firefly_vlp.channel.received_power`, with or without
-the receiver's attitude.  σ_i is the noise model's spread at the *measured* power P_i, so the
+the receiver's attitude.  σ_i is the noise model's spread at the *measured* power P_i (with the
+receiver's floor and the other LEDs' leakage, :meth:`~firefly_vlp.testbed.Noise.reading_log_std`), so the
 weights do not move with (x, y): the cost is a fixed weighted least squares, whose
 Gauss–Newton step is exact.  (Weighting at the model power M instead made the weights part of
 the cost's gradient that the step ignores; near the noise floor the step then pointed uphill
@@ -131,7 +132,7 @@ def ml_2d(
     xy = np.clip(np.where(ok[:, None], start_xy_m, 0.5 * hi), lo, hi)
     w = usable.astype(float)
     log_p = np.log(np.where(usable, power_w, 1.0))
-    inv_sigma_all = w / testbed.noise.log_std_at(np.where(usable, power_w, 1.0))
+    inv_sigma_all = w / testbed.noise.reading_log_std(np.where(usable, power_w, np.nan))
     # The receivers' up axes, once: the attitude does not change while the solve iterates.
     up = receiver_up_axis(None if attitude_rad is None else np.asarray(attitude_rad, dtype=float), (n,))
 

@@ -34,7 +34,13 @@ from __future__ import annotations
 
 from firefly_vlp.receiver.adc import Adc, SamplingSchedule, adc_codes, digitise_v, sample_times_s
 from firefly_vlp.receiver.ambient import AmbientLight, ambient_power_w
-from firefly_vlp.receiver.chain import ChainParams, dark_floor_w, demodulated_power, photodiode_voltage_v
+from firefly_vlp.receiver.chain import (
+    ChainParams,
+    crosstalk,
+    dark_floor_w,
+    demodulated_power,
+    photodiode_voltage_v,
+)
 from firefly_vlp.receiver.demodulate import (
     BinPicking,
     amplitude_spectrum,
@@ -73,6 +79,7 @@ __all__ = [
     "adc_codes",
     "ambient_power_w",
     "amplitude_spectrum",
+    "crosstalk",
     "dark_floor_w",
     "demodulated_power",
     "digitise_v",

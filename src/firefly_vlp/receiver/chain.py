@@ -226,4 +226,29 @@ def dark_floor_w(params: ChainParams, testbed: Testbed, *, duration_s: float = 3
     return float(np.sqrt(np.mean(readings**2)))
 
 
-__all__ = ["ChainParams", "dark_floor_w", "demodulated_power", "photodiode_voltage_v"]
+def crosstalk(params: ChainParams, testbed: Testbed, *, phases: int = 64) -> tuple[tuple[float, ...], ...]:
+    """The chain's leakage between LEDs (L × L, diagonal 0): RMS reading of LED i per watt of LED j.
+
+    Measured as :attr:`~firefly_vlp.testbed.Noise.crosstalk` defines it: each LED lit alone at a
+    constant power through the noiseless chain for one window, at ``phases`` evenly spaced
+    phases of its square wave (the leakage depends on the phase, and a flight meets them all).
+    """
+    quiet = params.noiseless()
+    t = sample_times_s(quiet.sampling, quiet.sampling.window_s)
+    n = testbed.n_leds
+    mean_square = np.zeros((n, n))
+    for j in range(n):
+        lit = np.zeros((t.size, n))
+        lit[:, j] = 1e-6
+        for phase in 2 * math.pi * np.arange(phases) / phases:
+            waves = replace(quiet.waves, phase_rad=tuple(phase if k == j else 0.0 for k in range(n)))
+            _, readings = demodulated_power(
+                replace(quiet, waves=waves), testbed, t, lit, np.random.default_rng(0)
+            )
+            mean_square[:, j] += (readings[0] / 1e-6) ** 2 / phases
+    table = np.sqrt(mean_square)
+    np.fill_diagonal(table, 0.0)
+    return tuple(tuple(float(f"{v:.3g}") for v in row) for row in table)
+
+
+__all__ = ["ChainParams", "crosstalk", "dark_floor_w", "demodulated_power", "photodiode_voltage_v"]

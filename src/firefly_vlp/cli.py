@@ -238,12 +238,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
     logs = scenario.simulate(flights=args.flights, seed=args.seed)
     print(
         f"Simulated the paper's campaign: {len(logs)} flights over the paper's testbed, through the "
-        f"firmware-like receiver chain (scenario 'paper', seed {args.seed})\n"
+        f"firmware-like receiver chain (scenario 'paper', seed {args.seed}), scored with "
+        "leave-one-flight-out calibration as the real flights are\n"
     )
     with _progress_bar(len(logs) * len(methods), args.quiet, "simulated campaign") as progress:
-        result = evaluate(logs, methods, progress=progress)
+        result = evaluate(logs, methods, calibration=LEAVE_ONE_OUT, progress=progress)
     print(markdown_table(result), end="")
-    written = write_campaign(result, out / "simulated", "simulated paper campaign")
+    written = write_campaign(result, out / "simulated", "simulated paper campaign, LOFO calibration")
     real_dir = default_flights_dir()
     real = sorted(real_dir.glob("logcurve_t*.mat")) if real_dir.is_dir() else []
     if real:

@@ -96,16 +96,22 @@ def test_two_second_gap_in_the_power_stream(flight: FlightLog, method: str) -> N
     assert estimates.status[np.searchsorted(estimates.t_s, t0 + 2.0)] in (STATUS_OK, "degraded")
 
 
+@pytest.mark.parametrize("kind", ["one-sided", "burst"])
 @pytest.mark.parametrize("method", ["fusion", "firefly"])
-def test_accelerometer_spike(flight: FlightLog, method: str) -> None:
-    """A 0.2 s burst of ±30 m/s² on every axis (a knock on the frame, a clipped sensor)."""
+def test_accelerometer_spike(flight: FlightLog, method: str, kind: str) -> None:
+    """A knock: +30 m/s² upward for two samples (40 ms), or a 0.2 s burst of ±30 m/s² on every
+    axis (a rattling frame, a clipped sensor)."""
     a = flight.acceleration
     t0 = flight.power.t_s[0] + FAULT_START_S
-    spike = (a.t_s >= t0) & (a.t_s < t0 + 0.2)
+    length = 0.2 if kind == "burst" else 0.03
+    spike = (a.t_s >= t0) & (a.t_s < t0 + length)
     values = a.values.copy()
-    values[spike] += np.where(np.arange(spike.sum()) % 2 == 0, 30.0, -30.0)[:, None]
+    if kind == "burst":
+        values[spike] += np.where(np.arange(spike.sum()) % 2 == 0, 30.0, -30.0)[:, None]
+    else:
+        values[spike, 2] += 30.0
     faulty = dataclasses.replace(flight, acceleration=Stream(a.t_s, values))
-    _check(method, flight, faulty, t0 + 0.2, (t0, t0 + 2.2))
+    _check(method, flight, faulty, t0 + length, (t0, t0 + 2.2))
 
 
 @pytest.mark.parametrize("stream", ["acceleration", "barometer"])

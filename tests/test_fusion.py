@@ -29,7 +29,7 @@ def test_nees_of_a_perfect_estimate_is_zero_and_scales_with_the_covariance() -> 
     log = Scenario.paper().simulate(flights=1)[0]
     result = Fusion().run(log)
     estimated = np.all(np.isfinite(result.estimates.position_m), axis=-1)[:, None]
-    truth = np.where(estimated, log.truth.latest(result.estimates.t_s), np.nan)
+    truth = np.where(estimated, log.truth.interpolate(result.estimates.t_s), np.nan)
     perfect = dataclasses.replace(result, estimates=dataclasses.replace(result.estimates, position_m=truth))
     assert len(perfect.nees(log)) > 100
     np.testing.assert_allclose(perfect.nees(log), 0.0, atol=1e-20)

@@ -85,8 +85,9 @@ def trilaterate_twice(
     usable: np.ndarray,
     z_m: FloatArray,
     attitude_rad: FloatArray | None,
-) -> tuple[FloatArray, np.ndarray]:
-    """Firefly steps 2 and 3 at known heights: (n, 2) positions and (n,) model evaluations.
+) -> tuple[FloatArray, np.ndarray, FloatArray]:
+    """Firefly steps 2 and 3 at known heights: (n, 2) positions, (n,) model evaluations, and
+    (n,) the final solve's cost (the negative log-likelihood of the powers, up to a constant).
 
     Step 2: parallel-model distances (channel eq. 3), the linear start (eq. 5), the ML solve
     with a level receiver.  Step 3 (when ``attitude_rad`` (n, 3) is given): the ML solve with
@@ -108,12 +109,14 @@ def trilaterate_twice(
     level_iterations = LEVEL_START_ITERATIONS if attitude_rad is not None else 30
     first = ml_2d(testbed, power_w, usable, z, start, max_iterations=level_iterations)
     evals = 1 + first.evals
-    xy = first.xy_m
+    xy, cost = first.xy_m, first.cost
     if attitude_rad is not None:
         second = ml_2d(testbed, power_w, usable, z, xy, attitude_rad)
-        xy = np.where(np.isfinite(second.xy_m), second.xy_m, xy)
+        solved = np.all(np.isfinite(second.xy_m), axis=-1)
+        xy = np.where(solved[:, None], second.xy_m, xy)
+        cost = np.where(solved, second.cost, cost)
         evals = evals + second.evals
-    return xy, evals
+    return xy, evals, cost
 
 
 def drift_reference(
@@ -144,7 +147,7 @@ def fixes(
     ih_evals: np.ndarray,
 ) -> tuple[FloatArray, np.ndarray, np.ndarray]:
     """Steps 2 and 3 at the fused heights: positions (n, 3), whether fixed (n,), evaluations (n,)."""
-    xy, fix_evals = trilaterate_twice(testbed, power_w, usable, z_m, attitude_rad)
+    xy, fix_evals, _ = trilaterate_twice(testbed, power_w, usable, z_m, attitude_rad)
     pos = np.concatenate([xy, np.asarray(z_m, dtype=float)[:, None]], axis=-1)
     fixed = np.all(np.isfinite(pos), axis=-1)
     return pos, fixed, np.where(fixed, ih_evals + fix_evals, 0)

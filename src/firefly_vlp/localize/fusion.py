@@ -8,7 +8,7 @@ at each received-power epoch, after every sample at or before it.
 
     vertical:    p_z ← p_z + v_z·dt + a_z·dt²/2,   v_z ← v_z + a_z·dt                (eq. 10)
     horizontal:  v ← φ·v,  p ← p + τ·(1 − φ)·v,    φ = e^(−dt/τ)
-    P ← F P Fᵀ + Q: white acceleration (σ_z vertically, σ_h horizontally), random-walk b (eq. 11)
+    P ← F P Fᵀ + Q: continuous white acceleration (densities q_z, q_h), random-walk b (eq. 11)
 
 a_z is the world-frame, gravity-removed vertical acceleration with its bias removed causally
 (as in the height filter), held between samples.  The horizontal velocity is a decaying random
@@ -62,7 +62,7 @@ from firefly_vlp.channel import geometry, received_power_gradient
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize.base import STATUS_NONE, STATUS_OK, Estimates, usable_leds
 from firefly_vlp.localize.firefly import trilaterate_twice
-from firefly_vlp.localize.height import debiased_acceleration
+from firefly_vlp.localize.height import debiased_acceleration, is_fresh
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import Testbed
 
@@ -78,16 +78,17 @@ _CHI2_2DOF_999 = 13.8155
 class FusionParams:
     """Noise model and gates of the fusion filter (SI units).
 
-    Defaults: σ_z (``vertical_acc_std_mps2``) covers the logged vertical acceleration's error;
-    σ_h and τ the horizontal manoeuvres of a small quadrotor (the stationary speed spread is
-    σ_h·sqrt(τ/2) = 1.4 m/s); σ_baro is the spread of the Crazyflie barometer (0.1-0.3 m in the
+    Defaults: q_z (``vertical_acc_density``, m/s²/√Hz: white acceleration, so the filter does
+    not depend on how often samples arrive) covers the logged vertical acceleration's error;
+    q_h and τ the horizontal manoeuvres of a small quadrotor (the stationary speed spread is
+    q_h·sqrt(τ/2) = 0.18 m/s); σ_baro is the spread of the Crazyflie barometer (0.1-0.3 m in the
     real logs' hover segments); σ_b lets its zero drift wander by centimetres per second; σ_P
     (``power_log_std``) is explained in the module docstring.  Chosen on the real flights t1-t4:
     see the module docstring.
     """
 
-    vertical_acc_std_mps2: float = 0.5
-    horizontal_acc_std_mps2: float = 2.0
+    vertical_acc_density: float = 0.06
+    horizontal_acc_density: float = 0.25
     horizontal_velocity_time_s: float = 1.0
     use_horizontal_acceleration: bool = False
     baro_std_m: float = 0.2
@@ -125,12 +126,16 @@ class FusionParams:
     lost_after_epochs: int = 3
     iterations: int = 3
     acc_bias_samples: int = 40
+    #: As in the height filter (:class:`~firefly_vlp.localize.height.HeightFilterParams`): the
+    #: vertical acceleration is clipped at 1 g, and not held once older than ``max_hold_s``.
+    max_acceleration_mps2: float = 9.81
+    max_hold_s: float = 0.5
     degraded_trace_m2: float = 0.25
 
     def __post_init__(self) -> None:
         positive = (
-            self.vertical_acc_std_mps2,
-            self.horizontal_acc_std_mps2,
+            self.vertical_acc_density,
+            self.horizontal_acc_density,
             self.horizontal_velocity_time_s,
             self.baro_std_m,
             self.initial_xy_std_m,
@@ -139,6 +144,8 @@ class FusionParams:
             self.degraded_trace_m2,
             self.power_log_std,
             self.max_coast_s,
+            self.max_acceleration_mps2,
+            self.max_hold_s,
         )
         if min(positive) <= 0 or self.baro_drift_std_m_per_sqrt_s < 0:
             raise InputError("fusion noise levels and gates must be positive")
@@ -168,7 +175,7 @@ class FusionResult:
         """
         if log.truth is None:
             raise InputError(f"flight {log.name}: NEES needs ground truth")
-        truth = log.truth.latest(self.estimates.t_s)
+        truth = log.truth.interpolate(self.estimates.t_s)
         error = self.estimates.position_m - truth
         keep = (truth[:, 2] > min_true_height_m) & np.all(np.isfinite(error), axis=-1)
         cov = self.position_cov_m2[keep]
@@ -194,7 +201,8 @@ def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
     testbed = log.testbed
     lo = np.array([0.0, 0.0, float(testbed.led_positions_m[:, 2].max()) + 0.01])
     hi = np.asarray(testbed.room_m, dtype=float)
-    acc = debiased_acceleration(log.acceleration.values, prm.acc_bias_samples)
+    limit = prm.max_acceleration_mps2
+    acc = np.clip(debiased_acceleration(log.acceleration.values, prm.acc_bias_samples), -limit, limit)
     baro = log.barometer.values[:, 0]
     z0 = log.takeoff_height_m if log.takeoff_height_m is not None else 0.5 * hi[2]
     z0_std = prm.initial_z_std_m if log.takeoff_height_m is not None else hi[2]
@@ -213,7 +221,9 @@ def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
     x[_P] = [*(0.5 * hi[:2]), z0]
     cov = np.diag([prm.initial_xy_std_m**2] * 2 + [z0_std**2] + [0.1**2] * 3 + [0.05**2])
     a_now = np.zeros(3)
+    acc_t = math.nan  # time of the latest acceleration sample
     attitude = np.zeros(3)
+    last_epoch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # power, usable, attitude
     t_prev = times[order[0]] if len(order) else 0.0
     n = len(log.power)
     out = np.full((n, 3), np.nan)
@@ -232,10 +242,11 @@ def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
         t, kind, i = float(times[j]), int(kinds[j]), int(index[j])
         dt = t - t_prev
         if dt > 0:
-            x, cov = _predict(x, cov, a_now, dt, prm)
+            held = a_now if is_fresh(t_prev, acc_t, prm.max_hold_s) else np.zeros(3)
+            x, cov = _predict(x, cov, held, dt, prm)
             t_prev = t
         if kind == _ACC:
-            a_now = acc[i]
+            a_now, acc_t = acc[i], t
         elif kind == _ATT:
             attitude = att_values[i]
         elif kind == _BARO:
@@ -245,12 +256,20 @@ def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
             if suspect:
                 suspect.append(innovation)
                 cleared = cleared + 1 if inside else 0
-                if len(suspect) >= prm.baro_reanchor_after:  # a step in the zero: re-anchor
-                    # The spell's first half measures the step best: the height the innovations
-                    # are taken against has coasted least then.
-                    first = suspect[: len(suspect) // 2]
-                    x[_B] += float(np.median(first))
-                    cov[_B, _B] += prm.baro_std_m**2 / len(first)
+                if len(suspect) >= prm.baro_reanchor_after:
+                    # Two seconds of disagreement: either the barometer's zero stepped, or the
+                    # filter's height ran off (a knock integrated) and gates the barometer out.
+                    # The LEDs arbitrate: the height at which the latest epoch's 2D solve
+                    # explains the powers better is the one believed.
+                    baro_height = baro_rel[i] - x[_B]
+                    if last_epoch is not None and _explains_better(testbed, baro_height, x[2], *last_epoch):
+                        x, cov = _height_reset(x, cov, baro_height, prm.baro_std_m)
+                    else:
+                        # A step: the spell's first half measures it best, as the height the
+                        # innovations are taken against has coasted least then.
+                        first = suspect[: len(suspect) // 2]
+                        x[_B] += float(np.median(first))
+                        cov[_B, _B] += prm.baro_std_m**2 / len(first)
                     suspect, cleared = [], 0
                     continue
                 if cleared < prm.baro_clear_after:
@@ -264,6 +283,7 @@ def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
             cov = cov - np.outer(gain, h_baro @ cov)
         else:
             spent_init = 0
+            # Strong: above the receiver's noise floor (the 2D solve weights leakage itself).
             strong = usable[i] & (power[i] >= prm.min_snr * testbed.noise.floor_w)
             apart = False
             if strong.sum() >= 3:
@@ -275,10 +295,11 @@ def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
                     x, cov = _initialise_xy(x, cov, fix, prm)
                     off_in_a_row, apart = 0, False
                     initialised = True
-            x, cov, used, spent = _power_update(testbed, x, cov, power[i], usable[i], attitude, prm)
-            # One LED out of the gate is an outlier; two or more say the state is off (a gated
-            # filter that drifts away keeps gating out the LEDs that would pull it back).
-            inconsistent = int(usable[i].sum()) - used >= 2
+            x, cov, used, gated, spent = _power_update(testbed, x, cov, power[i], usable[i], attitude, prm)
+            last_epoch = (power[i], usable[i], attitude)
+            # One LED out of the innovation gate is an outlier; two or more say the state is off
+            # (a filter that drifts away keeps gating out the LEDs that would pull it back).
+            inconsistent = gated >= 2
             off_in_a_row = off_in_a_row + 1 if (apart or inconsistent) else 0
             last_power_t = t
             x[_P] = np.clip(x[_P], lo, hi)
@@ -302,8 +323,42 @@ def _fix_xy(
     testbed: Testbed, x: np.ndarray, power: np.ndarray, usable: np.ndarray, attitude: np.ndarray
 ) -> tuple[np.ndarray, int]:
     """This epoch's own Firefly 2D fix at the filter's height, and its model evaluations."""
-    xy, evals = trilaterate_twice(testbed, power[None], usable[None], x[2:3], attitude[None])
+    xy, evals, _ = trilaterate_twice(testbed, power[None], usable[None], x[2:3], attitude[None])
     return xy[0], int(evals[0])
+
+
+def _explains_better(
+    testbed: Testbed,
+    z_m: float,
+    other_z_m: float,
+    power: np.ndarray,
+    usable: np.ndarray,
+    attitude: np.ndarray,
+) -> bool:
+    """Does height ``z_m`` explain an epoch's powers better than ``other_z_m``?
+
+    Compares the costs of the epoch's Firefly 2D solve (tilt-aware ML) at the two heights.
+    """
+    heights = np.array([z_m, other_z_m])
+    _, _, cost = trilaterate_twice(
+        testbed,
+        np.repeat(power[None], 2, 0),
+        np.repeat(usable[None], 2, 0),
+        heights,
+        np.repeat(attitude[None], 2, 0),
+    )
+    return bool(np.isfinite(cost[0]) and (not np.isfinite(cost[1]) or cost[0] < cost[1]))
+
+
+def _height_reset(x: np.ndarray, cov: np.ndarray, z_m: float, std_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The height set to ``z_m`` (σ ``std_m``), its speed zeroed, their correlations reset."""
+    x = x.copy()
+    x[2], x[5] = z_m, 0.0
+    cov = cov.copy()
+    cov[[2, 5], :] = 0.0
+    cov[:, [2, 5]] = 0.0
+    cov[2, 2], cov[5, 5] = std_m**2, 0.3**2
+    return x, cov
 
 
 def _outside_ellipse(fix: np.ndarray, x: np.ndarray, cov: np.ndarray, fix_std_m: float) -> bool:
@@ -346,12 +401,12 @@ def _predict(
     x[driven] += 0.5 * a[driven] * dt * dt
     x[[3 + k for k in driven]] += a[driven] * dt
     q = np.zeros((_DIM, _DIM))
-    stds = (prm.horizontal_acc_std_mps2, prm.horizontal_acc_std_mps2, prm.vertical_acc_std_mps2)
-    for axis, std in enumerate(stds):
-        q_a = std**2
-        q[axis, axis] = q_a * dt**4 / 4
-        q[axis, 3 + axis] = q[3 + axis, axis] = q_a * dt**3 / 2
-        q[3 + axis, 3 + axis] = q_a * dt**2
+    densities = (prm.horizontal_acc_density, prm.horizontal_acc_density, prm.vertical_acc_density)
+    for axis, density in enumerate(densities):  # continuous white acceleration over dt
+        q_a = density**2
+        q[axis, axis] = q_a * dt**3 / 3
+        q[axis, 3 + axis] = q[3 + axis, axis] = q_a * dt**2 / 2
+        q[3 + axis, 3 + axis] = q_a * dt
     q[_B, _B] = prm.baro_drift_std_m_per_sqrt_s**2 * dt
     return x, f @ cov @ f.T + q
 
@@ -364,10 +419,14 @@ def _power_update(
     usable: np.ndarray,
     attitude: np.ndarray,
     prm: FusionParams,
-) -> tuple[np.ndarray, np.ndarray, int, int]:
-    """Gated iterated EKF update with the log powers of one epoch (eq. 12)."""
+) -> tuple[np.ndarray, np.ndarray, int, int, int]:
+    """Gated iterated EKF update with the log powers of one epoch (eq. 12).
+
+    Returns the state, its covariance, the LEDs used, the LEDs the innovation gate rejected
+    (not counting those beyond the trusted angle), and the model evaluations.
+    """
     if not usable.any():
-        return x, cov, 0, 0
+        return x, cov, 0, 0, 0
     noise = testbed.noise
     n_led = testbed.n_leds
     reading = np.where(usable, power, 1.0)
@@ -390,18 +449,19 @@ def _power_update(
         innovation = log_p - np.log(expected) - h @ (x_prior - x_i)
         if it == 0:
             s_diag = np.einsum("lk,kj,lj->l", h, cov, h) + r_var
-            keep = usable & (innovation**2 <= prm.gate_sigma**2 * s_diag)
             # Beyond the calibrated pattern's range the model is not trusted (see FusionParams).
             _, _, cos_psi, _ = geometry(testbed, x_i[_P], attitude)
-            keep &= cos_psi >= math.cos(math.radians(prm.max_emission_angle_deg))
+            trusted = usable & (cos_psi >= math.cos(math.radians(prm.max_emission_angle_deg)))
+            keep = trusted & (innovation**2 <= prm.gate_sigma**2 * s_diag)
+            gated = int((trusted & ~keep).sum())
             if not keep.any():
-                return x, cov, 0, spent
+                return x, cov, 0, gated, spent
         hk = h[keep]
         s = hk @ cov @ hk.T + np.diag(r_var[keep])
         gain = np.linalg.solve(s, hk @ cov).T
         x_i = x_prior + gain @ innovation[keep]
     new_cov = cov - gain @ hk @ cov
-    return x_i, 0.5 * (new_cov + new_cov.T), int(keep.sum()), spent
+    return x_i, 0.5 * (new_cov + new_cov.T), int(keep.sum()), gated, spent
 
 
 __all__ = ["STATUS_DEGRADED", "Fusion", "FusionParams", "FusionResult"]

@@ -128,13 +128,18 @@ def initial_state(takeoff_height_m: float | None = None) -> HeightFilterState:
     return HeightFilterState(nan, z, v, z, 0.0, False, nan, (), nan, 0.0, 0, nan, nan)
 
 
+def is_fresh(now_s: float, sample_t_s: float, max_hold_s: float) -> bool:
+    """Is a sample taken at ``sample_t_s`` still held at ``now_s``?  (False before any sample.)"""
+    return now_s - sample_t_s <= max_hold_s  # False while sample_t_s is NaN
+
+
 def held_inputs(state: HeightFilterState, params: HeightFilterParams) -> tuple[float, tuple[float, float]]:
     """The acceleration and gains eq. 7-8 use after the state's time: zero for inputs gone stale.
 
     An input is fresh while its latest sample is at most ``max_hold_s`` older than the state.
     """
-    fresh_acc = state.t_s - state.acc_t_s <= params.max_hold_s  # False while NaN
-    fresh_baro = state.t_s - state.baro_t_s <= params.max_hold_s
+    fresh_acc = is_fresh(state.t_s, state.acc_t_s, params.max_hold_s)
+    fresh_baro = is_fresh(state.t_s, state.baro_t_s, params.max_hold_s)
     return (state.a_z_mps2 if fresh_acc else 0.0), (params.gains if fresh_baro else (0.0, 0.0))
 
 

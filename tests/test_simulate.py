@@ -11,7 +11,9 @@ import pytest
 from firefly_vlp.cli import main
 from firefly_vlp.evaluate import evaluate
 from firefly_vlp.io import read_flight, write_flight
+from firefly_vlp.receiver import crosstalk, dark_floor_w
 from firefly_vlp.scenario import Scenario, load_scenario
+from firefly_vlp.testbed import Testbed
 
 
 def _folders_equal(a: Path, b: Path) -> bool:
@@ -149,3 +151,28 @@ def test_the_pad_reads_the_real_noise_floor_and_nothing_without_noise(tmp_path: 
     quiet = tmp_path / "quiet.toml"
     quiet.write_text("preset = 'firefly-logs'\n[noise]\nenabled = false\n")
     assert pad_floor_w(load_scenario(str(quiet))) < 1e-9
+
+
+def test_the_believed_noise_is_the_receivers_unless_the_testbed_states_it(tmp_path: Path) -> None:
+    """The paper's table states no floor or crosstalk: the scenario believes its receiver's.
+    A testbed that states them (the real logs', or a file's own) keeps them."""
+    paper = Scenario.paper().params
+    assert paper.testbed.noise.floor_w == pytest.approx(dark_floor_w(paper.receiver, paper.testbed))
+    assert paper.testbed.noise.crosstalk == crosstalk(paper.receiver, paper.testbed)
+    logs = Testbed.firefly_logs().noise
+    files = {
+        "room": 'preset = "firefly-logs"\n[testbed]\npreset = "firefly-logs"\nroom_m = [2.5, 2.5, 2.0]\n',
+        "zero": 'preset = "paper"\n[testbed]\npreset = "paper"\n[testbed.noise]\ncrosstalk = '
+        + str([[0.0] * 4] * 4)
+        + "\n",
+        "quiet": 'preset = "paper"\n[noise]\nenabled = false\n',
+    }
+    loaded = {}
+    for name, text in files.items():
+        (tmp_path / f"{name}.toml").write_text(text)
+        loaded[name] = load_scenario(str(tmp_path / f"{name}.toml")).params.testbed.noise
+    assert loaded["room"].floor_w == logs.floor_w and loaded["room"].crosstalk == logs.crosstalk
+    assert loaded["zero"].crosstalk == ((0.0,) * 4,) * 4  # stated: kept
+    assert loaded["zero"].floor_w == paper.testbed.noise.floor_w  # not stated: the receiver's
+    assert loaded["quiet"].floor_w == 0.0  # every noise source off: no floor; the window still leaks
+    assert loaded["quiet"].crosstalk == paper.testbed.noise.crosstalk

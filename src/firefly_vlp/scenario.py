@@ -58,7 +58,8 @@ from firefly_vlp.flight.trajectory import Trajectory
 from firefly_vlp.io.tables import build_dataclass, read_toml
 from firefly_vlp.io.testbed_toml import testbed_from_table
 from firefly_vlp.log import FlightLog
-from firefly_vlp.receiver import ChainParams, crosstalk, dark_floor_w
+from firefly_vlp.receiver import ChainParams, dark_floor_w
+from firefly_vlp.receiver import crosstalk as receiver_crosstalk
 from firefly_vlp.simulate import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
 
@@ -92,6 +93,25 @@ def _firmware_10hz() -> ChainParams:
     )
 
 
+def with_receiver_noise(params: SimulationParams, *, floor: bool, crosstalk: bool) -> SimulationParams:
+    """``params`` whose believed testbed has its receiver chain's noise floor and/or crosstalk.
+
+    The floor is measured as a user would on the pad (:func:`~firefly_vlp.receiver.dark_floor_w`),
+    the crosstalk with :func:`~firefly_vlp.receiver.crosstalk`.  The paper's table gives neither,
+    and a testbed without a floor makes the estimators read the pad's noise (about 0.04 µW
+    through the deck's electronics) as light.
+    """
+    if not (floor or crosstalk):
+        return params
+    testbed, receiver = params.testbed, params.receiver
+    noise = testbed.noise
+    if floor:
+        noise = dataclasses.replace(noise, floor_w=dark_floor_w(receiver, testbed))
+    if crosstalk:
+        noise = dataclasses.replace(noise, crosstalk=receiver_crosstalk(receiver, testbed))
+    return dataclasses.replace(params, testbed=dataclasses.replace(testbed, noise=noise))
+
+
 @dataclass(frozen=True, kw_only=True)
 class Scenario:
     """A named simulation setup: parameters, trajectories, how many flights, the seed."""
@@ -102,26 +122,13 @@ class Scenario:
     trajectory_file: Path | None = None
     flights: int = 8
     seed: int = 0
-    #: Whether the believed testbed's noise floor and crosstalk are the ones the receiver chain
-    #: really has (:func:`~firefly_vlp.receiver.dark_floor_w`, measured as a user would on the
-    #: pad, and :func:`~firefly_vlp.receiver.crosstalk`), set here whatever the testbed said.
-    #: The paper's table gives neither, and a testbed without a floor makes the estimators read
-    #: the pad's noise (about 0.04 µW through the deck's electronics) as light.  Off for
-    #: ``firefly-logs``, whose testbed carries the floor measured on the real pad and the
-    #: firmware's crosstalk, and for a scenario file whose testbed states ``noise.floor_w``.
-    noise_from_receiver: bool = True
+    #: Whether the believed testbed's noise floor and crosstalk were derived from the receiver
+    #: chain (:func:`with_receiver_noise`), so that a scenario file changing the receiver
+    #: derives them again.  Records, not switches: a Scenario never changes its own params.
+    floor_from_receiver: bool = False
+    crosstalk_from_receiver: bool = False
 
     def __post_init__(self) -> None:
-        if self.noise_from_receiver:
-            testbed = self.params.testbed
-            receiver = self.params.receiver
-            noise = dataclasses.replace(
-                testbed.noise,
-                floor_w=dark_floor_w(receiver, testbed),
-                crosstalk=crosstalk(receiver, testbed),
-            )
-            params = dataclasses.replace(self.params, testbed=dataclasses.replace(testbed, noise=noise))
-            object.__setattr__(self, "params", params)
         if self.trajectory not in TRAJECTORY_KINDS:
             raise InputError(
                 f"scenario {self.name}: trajectory.kind {self.trajectory!r} is not one of "
@@ -136,7 +143,14 @@ class Scenario:
 
     @classmethod
     def paper(cls) -> Scenario:
-        return cls(name="paper", params=SimulationParams(testbed=Testbed.paper(), receiver=_firmware_10hz()))
+        """The paper's table, which gives no noise floor or crosstalk: those of its receiver."""
+        params = SimulationParams(testbed=Testbed.paper(), receiver=_firmware_10hz())
+        return cls(
+            name="paper",
+            params=with_receiver_noise(params, floor=True, crosstalk=True),
+            floor_from_receiver=True,
+            crosstalk_from_receiver=True,
+        )
 
     @classmethod
     def firefly_logs(cls) -> Scenario:
@@ -147,7 +161,8 @@ class Scenario:
             receiver=_firmware_10hz(),
             sensors=SensorSuite.firefly_logs(),
         )
-        return cls(name="firefly-logs", params=params, trajectory="paper-route", noise_from_receiver=False)
+        # The testbed states both: the floor measured on the real pad, the firmware's crosstalk.
+        return cls(name="firefly-logs", params=params, trajectory="paper-route")
 
     def trajectories(self, seed: int) -> list[Trajectory]:
         """The scenario's ``flights`` trajectories (the campaign's depend on ``seed``)."""
@@ -256,10 +271,17 @@ def scenario_from_table(table: dict[str, Any], where: str, folder: Path) -> Scen
             if not isinstance(traj["file"], str):
                 raise InputError(f"{where}.trajectory.file: expected a path, got {traj['file']!r}")
             file = folder / traj["file"]
-    noise_from_receiver = base.noise_from_receiver
-    if "testbed" in table:  # a testbed of the file's own: its floor_w if it states one
-        noise = table["testbed"].get("noise", {})
-        noise_from_receiver = not (isinstance(noise, dict) and "floor_w" in noise)
+    # The believed noise: a field the file's testbed states stays; one no testbed states (a
+    # zero floor, no crosstalk) is derived from the receiver, and so is one the base derived.
+    if "testbed" in table:
+        noise_table = table["testbed"].get("noise", {})
+        stated = set(noise_table) if isinstance(noise_table, dict) else set()
+        noise = params.testbed.noise
+        floor_derived = "floor_w" not in stated and noise.floor_w == 0
+        crosstalk_derived = "crosstalk" not in stated and not noise.crosstalk
+    else:
+        floor_derived, crosstalk_derived = base.floor_from_receiver, base.crosstalk_from_receiver
+    params = with_receiver_noise(params, floor=floor_derived, crosstalk=crosstalk_derived)
     name = table.get("name", base.name)
     seed = table.get("seed", base.seed)
     flights = table.get("flights", base.flights)
@@ -273,7 +295,8 @@ def scenario_from_table(table: dict[str, Any], where: str, folder: Path) -> Scen
         trajectory_file=file,
         flights=flights,
         seed=seed,
-        noise_from_receiver=noise_from_receiver,
+        floor_from_receiver=floor_derived,
+        crosstalk_from_receiver=crosstalk_derived,
     )
 
 

@@ -274,7 +274,11 @@ class Testbed:
 
     def permuted(self, order: tuple[int, ...] | list[int]) -> Testbed:
         """A copy with the LEDs in ``order`` (used to check that order changes nothing)."""
-        return replace(self, leds=tuple(self.leds[i] for i in order))
+        table = self.noise.crosstalk
+        crosstalk = tuple(tuple(table[i][j] for j in order) for i in order) if table else ()
+        return replace(
+            self, leds=tuple(self.leds[i] for i in order), noise=replace(self.noise, crosstalk=crosstalk)
+        )
 
     @classmethod
     def paper(cls) -> Testbed:

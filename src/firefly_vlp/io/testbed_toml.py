@@ -60,6 +60,10 @@ def testbed_from_table(table: Any, where: str = "testbed") -> Testbed:
         fields["leds"] = tuple(
             build_dataclass(Led, led, f"{where}.leds[{i}]") for i, led in enumerate(table["leds"])
         )
+        noise_table = table.get("noise", {})
+        if base is not None and not (isinstance(noise_table, dict) and "crosstalk" in noise_table):
+            # The preset's crosstalk table describes the preset's LEDs, not these.
+            fields["noise"] = dataclasses.replace(fields.get("noise", base.noise), crosstalk=())
     try:
         if base is not None:
             return dataclasses.replace(base, **fields)

@@ -12,19 +12,24 @@ from __future__ import annotations
 import dataclasses
 import heapq
 import math
+import os
 import tracemalloc
+import warnings
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from firefly_vlp.channel import parallel_distance
 from firefly_vlp.errors import InputError
+from firefly_vlp.io import read_firefly_mat
 from firefly_vlp.localize import (
     Estimates,
     Firefly,
     IndirectHParams,
     get_localizer,
+    height_scan,
     indirect_h_fix,
     linear_ls_2d,
     locate_per_epoch,
@@ -201,35 +206,66 @@ def _without(stream: Stream, start_s: float, end_s: float) -> Stream:
     return Stream(stream.t_s[keep], stream.values[keep])
 
 
-@pytest.mark.parametrize("faults", [False, True])
-@pytest.mark.parametrize("takeoff", [True, False])
+def _faulty(log: FlightLog) -> FlightLog:
+    """Gaps in the acceleration and barometer streams, a knock, and a 2 s drop-out of everything."""
+    acc = _without(log.acceleration, 6.0, 7.5)
+    knock = (acc.t_s >= 9.0) & (acc.t_s < 9.1)
+    acc = _without(Stream(acc.t_s, acc.values + np.where(knock, 40.0, 0.0)[:, None]), 16.0, 18.0)
+    return dataclasses.replace(
+        log,
+        acceleration=acc,
+        attitude=_without(log.attitude, 16.0, 18.0),
+        barometer=_without(_without(log.barometer, 12.0, 14.0), 16.0, 18.0),
+        power=_without(log.power, 16.0, 18.0),
+    )
+
+
+def _real_flight() -> FlightLog:
+    folder = Path(
+        os.environ.get("FIREFLY_FLIGHTS_DIR", Path(__file__).parents[1] / "../shared/data/firefly-flights")
+    )
+    path = folder / "logcurve_t3.mat"
+    if not path.is_file():
+        pytest.skip(f"the real Firefly log {path} is not there")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return read_firefly_mat(path)
+
+
+@pytest.mark.parametrize(
+    "case",
+    ["synthetic", "no take-off height", "faults", "faults, no take-off height", "real", "real, chunks of 7"],
+)
 def test_the_batch_height_filter_is_the_event_functions_stepped_one_by_one(
-    takeoff: bool, faults: bool
+    case: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """The linear-scan batch filter against the streaming event functions, drift pull active;
-    with faults, gaps in the acceleration and barometer streams (stale inputs) and a knock."""
-    log = synthetic_flight(Testbed.paper(), np.random.default_rng(6))
-    if not takeoff:
+    """The linear-scan batch filter against the streaming event functions, drift pull active:
+    with gaps in the sensor streams (inputs going stale), a knock and a drop-out of every
+    stream; on a real log (tied time stamps), also scanned in chunks of 7 events."""
+    log = (
+        _real_flight()
+        if case.startswith("real")
+        else synthetic_flight(Testbed.paper(), np.random.default_rng(6))
+    )
+    if "chunks" in case:
+        monkeypatch.setattr(height_scan, "SCAN_CHUNK", 7)
+    if "faults" in case:
+        log = _faulty(log)
+    if "no take-off" in case:
         log = dataclasses.replace(log, takeoff_height_m=None)
-    if faults:
-        acc = _without(log.acceleration, 6.0, 7.5)
-        knock = (acc.t_s >= 9.0) & (acc.t_s < 9.1)
-        values = acc.values + np.where(knock, 40.0, 0.0)[:, None]
-        log = dataclasses.replace(
-            log, acceleration=Stream(acc.t_s, values), barometer=_without(log.barometer, 12.0, 14.0)
-        )
     rng = np.random.default_rng(7)
     t = log.power.t_s
     # Indirect-H heights at some epochs only (NaN elsewhere), none at the first ones; a strong
     # pull and a wide gate, so that eq. 9 acts at many barometer samples.
-    ih = np.where(rng.random(len(t)) < 0.3, log.truth.latest(t)[:, 2] + rng.normal(0, 0.1, len(t)), np.nan)
+    truth = log.truth.latest(t)[:, 2]
+    ih = np.where(rng.random(len(t)) < 0.3, truth + rng.normal(0, 0.1, len(t)), np.nan)
     ih[:5] = np.nan
     params = HeightFilterParams(epsilon=0.05, tilt_gate_deg=10.0)
     expected = _height_step_by_step(log, ih, params)
     got = fuse_height(log, t, ih, params)
     np.testing.assert_array_equal(np.isnan(got), np.isnan(expected))
     np.testing.assert_allclose(got, expected, atol=1e-10, rtol=0)
-    assert np.isnan(got[:5]).all() != takeoff  # without a take-off height it waits for Indirect-H
+    assert np.isnan(got[:5]).all() == ("no take-off" in case)  # without one it waits for Indirect-H
     pulled = fuse_height(log, t, ih, dataclasses.replace(params, epsilon=0.0))
     assert np.nanmax(np.abs(pulled - got)) > 1e-3  # the drift correction did act
 

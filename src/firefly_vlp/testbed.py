@@ -120,10 +120,11 @@ class Noise:
     A reading P of expected power M is log-normal about M with standard deviation ``log_std``
     in log P (gain, pattern and attitude errors scale with the power), plus an additive floor
     ``floor_w`` (W) that matters only near zero.  In log P the standard deviation is
-    ``sqrt(log_std² + (floor_w / M)²)``.  The default ``log_std`` is the spread of
-    log(P / model) measured on the real Firefly logs (about 0.3 to 0.6 by LED); it sets the
-    weights of the maximum-likelihood solve and its reported uncertainty, not the fix itself,
-    when every LED shares it.
+    ``sqrt(log_std² + (F / P)²)``, F the reading's floor (:meth:`reading_log_std`), taken at
+    the measured reading P so that the weights of a solve do not move with its estimate.
+    The default ``log_std`` is the spread of log(P / model) measured on the real Firefly logs
+    (about 0.3 to 0.6 by LED); it sets the weights of the maximum-likelihood solve and its
+    reported uncertainty, not the fix itself, when every LED shares it.
 
     ``crosstalk`` (L × L, or empty for none) is the receiver's leakage between LEDs: entry
     (i, j) is the RMS reading in LED i's bins per watt of LED j alone (the diagonal is ignored).
@@ -181,11 +182,6 @@ class Noise:
         """
         power = np.asarray(power_w, dtype=float)
         return np.sqrt(power**2 + self.floor_w**2)
-
-    def log_std_at(self, power_w: FloatArray) -> FloatArray:
-        """Standard deviation of log P for readings of expected power ``power_w`` (W)."""
-        power = np.maximum(np.asarray(power_w, dtype=float), np.finfo(float).tiny)
-        return np.sqrt(self.log_std**2 + (self.floor_w / power) ** 2)
 
 
 def _frozen(rows: list) -> FloatArray:

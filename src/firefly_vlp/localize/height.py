@@ -129,29 +129,41 @@ def initial_state(takeoff_height_m: float | None = None) -> HeightFilterState:
 
 
 def is_fresh(now_s: float, sample_t_s: float, max_hold_s: float) -> bool:
-    """Is a sample taken at ``sample_t_s`` still held at ``now_s``?  (False before any sample.)"""
-    return now_s - sample_t_s <= max_hold_s  # False while sample_t_s is NaN
+    """Is a sample taken at ``sample_t_s`` still held from ``now_s`` on?  (False before any.)
+
+    Held for ``max_hold_s`` after it was taken: fresh while now − t < max_hold.
+    """
+    return now_s - sample_t_s < max_hold_s  # False while sample_t_s is NaN
 
 
 def held_inputs(state: HeightFilterState, params: HeightFilterParams) -> tuple[float, tuple[float, float]]:
-    """The acceleration and gains eq. 7-8 use after the state's time: zero for inputs gone stale.
-
-    An input is fresh while its latest sample is at most ``max_hold_s`` older than the state.
-    """
+    """The acceleration and gains eq. 7-8 use from the state's time on: zero for inputs gone stale."""
     fresh_acc = is_fresh(state.t_s, state.acc_t_s, params.max_hold_s)
     fresh_baro = is_fresh(state.t_s, state.baro_t_s, params.max_hold_s)
     return (state.a_z_mps2 if fresh_acc else 0.0), (params.gains if fresh_baro else (0.0, 0.0))
 
 
+def stale_times(state: HeightFilterState, t_s: float, params: HeightFilterParams) -> list[float]:
+    """The times in (state's time, ``t_s``) at which a held input goes stale, in order.
+
+    A step that crosses one is split there, so that a gap in every stream (a radio drop-out)
+    integrates the last inputs for ``max_hold_s`` only, not for the whole gap.
+    """
+    ends = (state.acc_t_s + params.max_hold_s, state.baro_t_s + params.max_hold_s)
+    return sorted(end for end in ends if state.t_s < end < t_s)  # NaN compares False
+
+
 def _advanced(state: HeightFilterState, t_s: float, params: HeightFilterParams) -> tuple[float, float]:
     """Height and vertical speed carried from the state's time to ``t_s``, inputs held (eq. 7-8)."""
-    z, v, t_prev = state.z_m, state.v_mps, state.t_s
-    if not (math.isfinite(z) and math.isfinite(t_prev)):
-        return z, v
-    a, (k1, k2) = held_inputs(state, params)
-    dt = t_s - t_prev
-    e = state.h_bar_m - z
-    return z + v * dt + k1 * e * dt + (k2 * e + a) * dt * dt / 2, v + (k2 * e + a) * dt  # (eq. 7, 8)
+    if not (math.isfinite(state.z_m) and math.isfinite(state.t_s)):
+        return state.z_m, state.v_mps
+    for end in (*stale_times(state, t_s, params), t_s):
+        a, (k1, k2) = held_inputs(state, params)
+        z, v, dt = state.z_m, state.v_mps, end - state.t_s
+        e = state.h_bar_m - z
+        z, v = z + v * dt + k1 * e * dt + (k2 * e + a) * dt * dt / 2, v + (k2 * e + a) * dt  # (eq. 7, 8)
+        state = state._replace(t_s=end, z_m=z, v_mps=v)
+    return state.z_m, state.v_mps
 
 
 def on_acceleration(

@@ -10,7 +10,8 @@ Indirect-H height h_ih), eq. 7-8 over a step dt and eq. 9 at a barometer sample 
                            and h_ih is known, else g = 1 and c = Δbaro          (eq. 9)
 
 The inputs never depend on the state: a is the debiased (and clipped) acceleration, zero once
-stale, the gains are zero once the barometer is stale, the gate comes from the attitude
+stale, the gains are zero once the barometer is stale (an extra event splits the step where an
+input goes stale, as the event functions do), the gate comes from the attitude
 samples, h_ih and Δbaro from their own streams.  So every event's map is known before
 the filter runs, and the state after each event is a prefix product of 4 × 4 homogeneous
 matrices, which a log-depth scan computes vectorised over all events; chunks of
@@ -34,7 +35,6 @@ from firefly_vlp.localize.height import (
     EPOCH,
     HeightFilterParams,
     debiased_acceleration,
-    event_order,
 )
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray
@@ -53,6 +53,17 @@ def _held(at_event: np.ndarray, values: FloatArray, initial: float) -> FloatArra
     last = np.where(at_event, np.arange(len(at_event)), -1)
     last = np.maximum.accumulate(last)
     return np.where(last >= 0, filled[np.maximum(last, 0)], initial)
+
+
+#: The kind of the events at which a held input goes stale (after the four of event_order).
+STALE = EPOCH + 1
+
+
+def _stale_ends(t_s: FloatArray, max_hold_s: float) -> FloatArray:
+    """When each sample of a stream stops being held, where no newer sample came before."""
+    ends = np.asarray(t_s, dtype=float) + max_hold_s
+    following = np.append(np.asarray(t_s, dtype=float)[1:], np.inf)
+    return ends[following > ends]
 
 
 def _barometer_steps(baro_m: FloatArray, window: int) -> FloatArray:
@@ -139,10 +150,15 @@ def fuse_height(
     query_t = np.asarray(query_t_s, dtype=float)
     ih = np.asarray(indirect_h_m, dtype=float)
     acc, att, baro = log.acceleration, log.attitude, log.barometer
-    kinds, index = event_order(acc.t_s, att.t_s, baro.t_s, query_t)
-    times = np.concatenate([acc.t_s, att.t_s, baro.t_s, query_t])
-    offsets = np.cumsum([0, len(acc.t_s), len(att.t_s), len(baro.t_s)])
-    t = times[offsets[kinds] + index]
+    # Besides the samples and epochs, an event wherever a held input goes stale with no newer
+    # sample before it (the event functions split their step there: stale_times).
+    stale = [_stale_ends(s.t_s, params.max_hold_s) for s in (acc, baro)]
+    streams = (acc.t_s, att.t_s, baro.t_s, query_t, *stale)
+    times = np.concatenate(streams)
+    kinds = np.concatenate([np.full(len(s), min(k, STALE)) for k, s in enumerate(streams)])
+    index = np.concatenate([np.arange(len(s)) for s in streams])
+    order = np.lexsort((kinds, times))
+    kinds, index, t = kinds[order], index[order], times[order]
 
     # The inputs each event's map holds: those taken in at the events before it.
     is_acc, is_att, is_baro, is_epoch = (kinds == k for k in (ACCELERATION, ATTITUDE, BAROMETER, EPOCH))
@@ -164,8 +180,8 @@ def fuse_height(
     # Inputs gone stale are not held (HeightFilterParams.max_hold_s): as held_inputs does.
     t_before = before(t, np.nan)
     with np.errstate(invalid="ignore"):
-        fresh_acc = t_before - before(_held(is_acc, t[is_acc], np.nan), np.nan) <= params.max_hold_s
-        fresh_baro = t_before - before(_held(is_baro, t[is_baro], np.nan), np.nan) <= params.max_hold_s
+        fresh_acc = t_before - before(_held(is_acc, t[is_acc], np.nan), np.nan) < params.max_hold_s
+        fresh_baro = t_before - before(_held(is_baro, t[is_baro], np.nan), np.nan) < params.max_hold_s
     a_before = np.where(fresh_acc, a_before, 0.0)
     k1 = np.where(fresh_baro, params.gains[0], 0.0)
     k2 = np.where(fresh_baro, params.gains[1], 0.0)

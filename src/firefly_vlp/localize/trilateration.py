@@ -20,8 +20,11 @@ and the solve crept on for tens of rejected steps.)  It is minimised by Levenber
 with the analytic gradient ∇ log M = ∇M / M (channel eq. 2), each step kept inside the room.
 A row stops when its proposed step moves it less than ``tolerance_m`` (0.1 µm), whether or not
 the step lowered the cost (at the optimum, rounding alone decides that), when an accepted step
-lowered the cost by less than ``cost_tolerance`` (1e-8, scipy's ``ftol``) of itself, or when
-the damping has grown past 1e8; each iteration works only on the rows still going.
+lowered the cost by less than ``cost_tolerance`` (1e-8 of itself: scipy's ``ftol``, but on
+the actual decrease alone, so a tiny step under heavy damping can end a row a little early),
+or when the damping has grown past 1e8; each iteration works only on the rows still going.
+It is a local solve: from a poor start, or with most LEDs weighted out (near the floor or
+swamped by another LED's leakage), it can settle in the wrong one of two minima.
 """
 
 from __future__ import annotations

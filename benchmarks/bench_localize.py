@@ -45,7 +45,7 @@ from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.synthetic import synthetic_flight
 from firefly_vlp.testbed import Testbed
 
-STREAMING = ("firefly", "indirect-h", "indirect-h-fast", "pso")
+STREAMING = ("firefly", "indirect-h", "indirect-h-fast", "pso", "fusion")
 #: The methods the 60 s replay budget of issue 4 is about.
 CAMPAIGN = ("firefly", "indirect-h", "pso")
 

@@ -36,6 +36,7 @@ from firefly_vlp.localize import (
     streaming_localizer,
 )
 from firefly_vlp.localize.base import STATUS_OK
+from firefly_vlp.localize.fusion import STATUS_DEGRADED
 from firefly_vlp.localize.height import (
     ACCELERATION,
     ATTITUDE,
@@ -54,7 +55,7 @@ from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.synthetic import synthetic_flight
 from firefly_vlp.testbed import Testbed
 
-STREAMING_METHODS = ["firefly", "indirect-h", "indirect-h-fast", "pso"]
+STREAMING_METHODS = ["firefly", "indirect-h", "indirect-h-fast", "pso", "fusion"]
 #: The order the batch path takes samples in at equal time stamps.
 _ARRIVAL_RANK = {"acceleration": 0, "attitude": 1, "barometer": 2, "power": 3}
 
@@ -112,7 +113,8 @@ def _assert_same(estimates: Estimates, batch: Estimates) -> None:
 
 def _check_paths(method: str, log: FlightLog) -> None:
     batch = get_localizer(method).locate(log)
-    assert np.mean(batch.status == STATUS_OK) > 0.8  # a flight with fixes, not a vacuous comparison
+    # A flight with fixes, not a vacuous comparison (fusion marks its pad epochs "degraded").
+    assert np.mean(np.isin(batch.status, [STATUS_OK, STATUS_DEGRADED])) > 0.8
     _assert_same(locate_per_epoch(get_localizer(method), log), batch)
     _assert_same(_streamed(method, log), batch)
 
@@ -122,7 +124,7 @@ def test_batch_per_epoch_and_streaming_agree_on_a_synthetic_flight(method: str) 
     _check_paths(method, synthetic_flight(Testbed.paper(), np.random.default_rng(0)))
 
 
-@pytest.mark.parametrize("method", ["firefly", "indirect-h", "pso"])
+@pytest.mark.parametrize("method", ["firefly", "indirect-h", "pso", "fusion"])
 def test_batch_per_epoch_and_streaming_agree_on_a_real_flight(method: str, flight_t2: FlightLog) -> None:
     _check_paths(method, flight_t2)
 
@@ -317,5 +319,12 @@ def test_streaming_refuses_samples_out_of_time_order_and_bad_shapes() -> None:
         stream.push_power(2.0, np.ones(3))
     with pytest.raises(InputError, match="streaming acceleration: non-finite"):
         stream.push_acceleration(2.0, [0.0, math.inf, 0.0])
+
+    class Custom:  # a user's localizer: it has locate, but no streaming form
+        name = "custom"
+
+        def locate(self, log: FlightLog) -> Estimates:
+            raise NotImplementedError
+
     with pytest.raises(InputError, match="no streaming path"):
-        streaming_localizer(get_localizer("fusion"), testbed)
+        streaming_localizer(Custom(), testbed)

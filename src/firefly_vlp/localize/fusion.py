@@ -2,7 +2,9 @@
 
 State x = [p (3), v (3), b] — position and velocity in the testbed frame and the barometer's
 zero offset b (m).  Streams are consumed in time order as they arrive; an estimate is reported
-at each received-power epoch, after every sample at or before it.
+at each received-power epoch, after every sample at or before it.  :class:`FusionFilter` holds
+the recursive state and takes one sample at a time: the batch path replays a log through it,
+and ``streaming_localizer(Fusion(), ...)`` feeds it live, with the same estimates.
 
 *Prediction* over dt (at every sample of any stream)::
 
@@ -62,13 +64,12 @@ from firefly_vlp.channel import geometry, received_power_gradient
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize.base import STATUS_NONE, STATUS_OK, Estimates, usable_leds
 from firefly_vlp.localize.firefly import trilaterate_twice
-from firefly_vlp.localize.height import debiased_acceleration, is_fresh
+from firefly_vlp.localize.height import ACCELERATION, ATTITUDE, BAROMETER, event_order, is_fresh
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import Testbed
 
 STATUS_DEGRADED = "degraded"
 _TINY_W = 1e-15
-_ACC, _ATT, _BARO, _POWER = 0, 1, 2, 3
 # State layout: position, velocity, barometer offset.
 _P, _V, _B, _DIM = slice(0, 3), slice(3, 6), 6, 7
 _CHI2_2DOF_999 = 13.8155
@@ -197,123 +198,181 @@ class Fusion:
         return _run(log, self.params)
 
 
+@dataclass(frozen=True)
+class FusionFix:
+    """The filter's answer at one power epoch: position (3,) and its covariance (3, 3), NaN
+    before the first horizontal fix; status "ok" | "degraded" | "none"; model evaluations."""
+
+    position_m: np.ndarray
+    position_cov_m2: np.ndarray
+    status: str
+    evals: int
+
+
+class FusionFilter:
+    """The fusion filter's recursive state, taking samples one at a time in time order.
+
+    The batch path (:meth:`Fusion.run`) replays a log through it; the streaming localizer
+    (:mod:`~firefly_vlp.localize.streaming`) feeds it as samples arrive.  Its memory is the
+    state, the latest inputs and the barometer's suspect spell (at most
+    ``baro_reanchor_after`` innovations), whatever the flight's length.
+    """
+
+    def __init__(self, testbed: Testbed, params: FusionParams, takeoff_height_m: float | None = None) -> None:
+        prm = self.params = params
+        self.testbed = testbed
+        self._lo = np.array([0.0, 0.0, float(testbed.led_positions_m[:, 2].max()) + 0.01])
+        self._hi = np.asarray(testbed.room_m, dtype=float)
+        self._z0 = takeoff_height_m if takeoff_height_m is not None else 0.5 * self._hi[2]
+        z0_std = prm.initial_z_std_m if takeoff_height_m is not None else self._hi[2]
+        self.x = np.zeros(_DIM)
+        self.x[_P] = [*(0.5 * self._hi[:2]), self._z0]
+        self.cov = np.diag([prm.initial_xy_std_m**2] * 2 + [z0_std**2] + [0.1**2] * 3 + [0.05**2])
+        self._t = math.nan
+        self._acc_sum, self._acc_count = np.zeros(3), 0  # the running bias, as the height filter's
+        self._a = np.zeros(3)
+        self._acc_t = math.nan
+        self._attitude = np.zeros(3)
+        self._baro_first = math.nan
+        self._h_baro = np.zeros(_DIM)
+        self._h_baro[2] = self._h_baro[_B] = 1.0
+        self._suspect: list[float] = []  # innovations of the barometer's current suspect spell
+        self._cleared = 0  # samples in a row inside the gate during it
+        self._last_epoch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._last_power_t = -math.inf
+        self._off_in_a_row = 0
+        self._initialised = False  # no estimate is reported before the first horizontal fix
+
+    def _advance(self, t_s: float) -> None:
+        """Predict to ``t_s`` (eq. 10-11), with the acceleration held while fresh."""
+        if math.isnan(self._t):  # the first sample: nothing to predict over
+            self._t = t_s
+        elif t_s > self._t:
+            held = self._a if is_fresh(self._t, self._acc_t, self.params.max_hold_s) else np.zeros(3)
+            self.x, self.cov = _predict(self.x, self.cov, held, t_s - self._t, self.params)
+            self._t = t_s
+
+    def acceleration(self, t_s: float, acceleration_mps2: np.ndarray) -> None:
+        """A world-frame, gravity-removed acceleration (3,) m/s², bias removed as it comes."""
+        self._advance(t_s)
+        a = np.asarray(acceleration_mps2, dtype=float)
+        if self._acc_count < self.params.acc_bias_samples:
+            self._acc_sum, self._acc_count = self._acc_sum + a, self._acc_count + 1
+        limit = self.params.max_acceleration_mps2
+        self._a = np.clip(a - self._acc_sum / self._acc_count, -limit, limit)
+        self._acc_t = t_s
+
+    def attitude(self, t_s: float, attitude_rad: np.ndarray) -> None:
+        """Roll, pitch, yaw (3,) rad: used by the power updates that follow."""
+        self._advance(t_s)
+        self._attitude = np.asarray(attitude_rad, dtype=float)
+
+    def barometer(self, t_s: float, altitude_m: float) -> None:
+        """A barometer altitude (m, any offset): relative to the first, from the take-off height."""
+        self._advance(t_s)
+        prm, x, cov = self.params, self.x, self.cov
+        if not math.isfinite(self._baro_first):
+            self._baro_first = float(altitude_m)
+        reading = float(altitude_m) - self._baro_first + self._z0
+        innovation = reading - (x[2] + x[_B])
+        s = self._h_baro @ cov @ self._h_baro + prm.baro_std_m**2
+        inside = innovation**2 <= prm.gate_sigma**2 * s
+        if self._suspect:
+            self._suspect.append(innovation)
+            self._cleared = self._cleared + 1 if inside else 0
+            if len(self._suspect) >= prm.baro_reanchor_after:
+                # Two seconds of disagreement: either the barometer's zero stepped, or the
+                # filter's height ran off (a knock integrated) and gates the barometer out.
+                # The LEDs arbitrate: the height at which the latest epoch's 2D solve
+                # explains the powers better is the one believed.
+                baro_height = reading - x[_B]
+                epoch = self._last_epoch
+                if epoch is not None and _explains_better(self.testbed, baro_height, x[2], *epoch):
+                    self.x, self.cov = _height_reset(x, cov, baro_height, prm.baro_std_m)
+                else:
+                    # A step: the spell's first half measures it best, as the height the
+                    # innovations are taken against has coasted least then.
+                    first = self._suspect[: len(self._suspect) // 2]
+                    x[_B] += float(np.median(first))
+                    cov[_B, _B] += prm.baro_std_m**2 / len(first)
+                self._suspect, self._cleared = [], 0
+                return
+            if self._cleared < prm.baro_clear_after:
+                return
+            self._suspect, self._cleared = [], 0  # a transient, over: this sample is used again
+        elif not inside:
+            self._suspect = [innovation]
+            return
+        gain = cov @ self._h_baro / s
+        self.x = x + gain * innovation
+        self.cov = cov - np.outer(gain, self._h_baro @ cov)
+
+    def power(self, t_s: float, power_w: np.ndarray) -> FusionFix:
+        """A received-power epoch (L,) W (NaN: no reading): the update, and the estimate."""
+        self._advance(t_s)
+        prm, testbed = self.params, self.testbed
+        power = np.asarray(power_w, dtype=float)
+        usable = usable_leds(power)
+        spent_init = 0
+        # Strong: above the receiver's noise floor (the 2D solve weights leakage itself).
+        strong = usable & (power >= prm.min_snr * testbed.noise.floor_w)
+        apart = False
+        if strong.sum() >= 3:
+            fix, spent_init = _fix_xy(testbed, self.x, power, usable, self._attitude)
+            uncertain = np.sqrt(np.linalg.eigvalsh(self.cov[:2, :2])[-1]) > prm.init_xy_std_m
+            apart = _outside_ellipse(fix, self.x, self.cov, prm.fix_xy_std_m)
+            lost = self._off_in_a_row >= prm.lost_after_epochs or t_s - self._last_power_t > prm.max_coast_s
+            if np.all(np.isfinite(fix)) and (uncertain or lost or not self._initialised):
+                self.x, self.cov = _initialise_xy(self.x, self.cov, fix, prm)
+                self._off_in_a_row, apart = 0, False
+                self._initialised = True
+        self.x, self.cov, used, gated, spent = _power_update(
+            testbed, self.x, self.cov, power, usable, self._attitude, prm
+        )
+        self._last_epoch = (power, usable, self._attitude)
+        # One LED out of the innovation gate is an outlier; two or more say the state is off
+        # (a filter that drifts away keeps gating out the LEDs that would pull it back).
+        inconsistent = gated >= 2
+        self._off_in_a_row = self._off_in_a_row + 1 if (apart or inconsistent) else 0
+        self._last_power_t = t_s
+        self.x[_P] = np.clip(self.x[_P], self._lo, self._hi)
+        evals = spent + spent_init
+        if not self._initialised:
+            return FusionFix(np.full(3, np.nan), np.full((3, 3), np.nan), STATUS_NONE, evals)
+        cov_p = self.cov[_P, _P].copy()
+        degraded = used < 3 or np.trace(cov_p) > prm.degraded_trace_m2
+        return FusionFix(self.x[_P].copy(), cov_p, STATUS_DEGRADED if degraded else STATUS_OK, evals)
+
+
 def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
-    testbed = log.testbed
-    lo = np.array([0.0, 0.0, float(testbed.led_positions_m[:, 2].max()) + 0.01])
-    hi = np.asarray(testbed.room_m, dtype=float)
-    limit = prm.max_acceleration_mps2
-    acc = np.clip(debiased_acceleration(log.acceleration.values, prm.acc_bias_samples), -limit, limit)
-    baro = log.barometer.values[:, 0]
-    z0 = log.takeoff_height_m if log.takeoff_height_m is not None else 0.5 * hi[2]
-    z0_std = prm.initial_z_std_m if log.takeoff_height_m is not None else hi[2]
-    baro_rel = baro - baro[0] + z0
-    power = log.power.values
-    usable = usable_leds(power)
-    att_values = log.attitude.values
-
-    streams = (log.acceleration.t_s, log.attitude.t_s, log.barometer.t_s, log.power.t_s)
-    times = np.concatenate(streams)
-    kinds = np.concatenate([np.full(len(s), k) for k, s in enumerate(streams)])
-    index = np.concatenate([np.arange(len(s)) for s in streams])
-    order = np.lexsort((kinds, times))
-
-    x = np.zeros(_DIM)
-    x[_P] = [*(0.5 * hi[:2]), z0]
-    cov = np.diag([prm.initial_xy_std_m**2] * 2 + [z0_std**2] + [0.1**2] * 3 + [0.05**2])
-    a_now = np.zeros(3)
-    acc_t = math.nan  # time of the latest acceleration sample
-    attitude = np.zeros(3)
-    last_epoch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # power, usable, attitude
-    t_prev = times[order[0]] if len(order) else 0.0
-    n = len(log.power)
+    """The log's samples replayed through a :class:`FusionFilter` in :func:`event_order`."""
+    flt = FusionFilter(log.testbed, prm, log.takeoff_height_m)
+    acc, att, baro, power = log.acceleration, log.attitude, log.barometer, log.power
+    n = len(power)
     out = np.full((n, 3), np.nan)
     out_cov = np.full((n, 3, 3), np.nan)
     status = np.full(n, STATUS_NONE, dtype=object)
     evals = np.zeros(n, dtype=int)
-    h_baro = np.zeros(_DIM)
-    h_baro[2] = h_baro[_B] = 1.0
-    off_in_a_row = 0
-    suspect: list[float] = []  # innovations of the barometer's current suspect spell
-    cleared = 0  # samples in a row inside the gate during it
-    last_power_t = -math.inf
-    initialised = False  # no estimate is reported before the first horizontal fix
-
-    for j in order:
-        t, kind, i = float(times[j]), int(kinds[j]), int(index[j])
-        dt = t - t_prev
-        if dt > 0:
-            held = a_now if is_fresh(t_prev, acc_t, prm.max_hold_s) else np.zeros(3)
-            x, cov = _predict(x, cov, held, dt, prm)
-            t_prev = t
-        if kind == _ACC:
-            a_now, acc_t = acc[i], t
-        elif kind == _ATT:
-            attitude = att_values[i]
-        elif kind == _BARO:
-            innovation = baro_rel[i] - (x[2] + x[_B])
-            s = h_baro @ cov @ h_baro + prm.baro_std_m**2
-            inside = innovation**2 <= prm.gate_sigma**2 * s
-            if suspect:
-                suspect.append(innovation)
-                cleared = cleared + 1 if inside else 0
-                if len(suspect) >= prm.baro_reanchor_after:
-                    # Two seconds of disagreement: either the barometer's zero stepped, or the
-                    # filter's height ran off (a knock integrated) and gates the barometer out.
-                    # The LEDs arbitrate: the height at which the latest epoch's 2D solve
-                    # explains the powers better is the one believed.
-                    baro_height = baro_rel[i] - x[_B]
-                    if last_epoch is not None and _explains_better(testbed, baro_height, x[2], *last_epoch):
-                        x, cov = _height_reset(x, cov, baro_height, prm.baro_std_m)
-                    else:
-                        # A step: the spell's first half measures it best, as the height the
-                        # innovations are taken against has coasted least then.
-                        first = suspect[: len(suspect) // 2]
-                        x[_B] += float(np.median(first))
-                        cov[_B, _B] += prm.baro_std_m**2 / len(first)
-                    suspect, cleared = [], 0
-                    continue
-                if cleared < prm.baro_clear_after:
-                    continue
-                suspect, cleared = [], 0  # a transient, over: this sample is used again
-            elif not inside:
-                suspect = [innovation]
-                continue
-            gain = cov @ h_baro / s
-            x = x + gain * innovation
-            cov = cov - np.outer(gain, h_baro @ cov)
+    for kind, i in zip(*event_order(acc.t_s, att.t_s, baro.t_s, power.t_s), strict=True):
+        if kind == ACCELERATION:
+            flt.acceleration(float(acc.t_s[i]), acc.values[i])
+        elif kind == ATTITUDE:
+            flt.attitude(float(att.t_s[i]), att.values[i])
+        elif kind == BAROMETER:
+            flt.barometer(float(baro.t_s[i]), float(baro.values[i, 0]))
         else:
-            spent_init = 0
-            # Strong: above the receiver's noise floor (the 2D solve weights leakage itself).
-            strong = usable[i] & (power[i] >= prm.min_snr * testbed.noise.floor_w)
-            apart = False
-            if strong.sum() >= 3:
-                fix, spent_init = _fix_xy(testbed, x, power[i], usable[i], attitude)
-                uncertain = np.sqrt(np.linalg.eigvalsh(cov[:2, :2])[-1]) > prm.init_xy_std_m
-                apart = _outside_ellipse(fix, x, cov, prm.fix_xy_std_m)
-                lost = off_in_a_row >= prm.lost_after_epochs or t - last_power_t > prm.max_coast_s
-                if np.all(np.isfinite(fix)) and (uncertain or lost or not initialised):
-                    x, cov = _initialise_xy(x, cov, fix, prm)
-                    off_in_a_row, apart = 0, False
-                    initialised = True
-            x, cov, used, gated, spent = _power_update(testbed, x, cov, power[i], usable[i], attitude, prm)
-            last_epoch = (power[i], usable[i], attitude)
-            # One LED out of the innovation gate is an outlier; two or more say the state is off
-            # (a filter that drifts away keeps gating out the LEDs that would pull it back).
-            inconsistent = gated >= 2
-            off_in_a_row = off_in_a_row + 1 if (apart or inconsistent) else 0
-            last_power_t = t
-            x[_P] = np.clip(x[_P], lo, hi)
-            evals[i] = spent + spent_init
-            if initialised:
-                out[i] = x[_P]
-                out_cov[i] = cov[_P, _P]
-                degraded = used < 3 or np.trace(cov[_P, _P]) > prm.degraded_trace_m2
-                status[i] = STATUS_DEGRADED if degraded else STATUS_OK
+            fix = flt.power(float(power.t_s[i]), power.values[i])
+            out[i], out_cov[i], status[i], evals[i] = (
+                fix.position_m,
+                fix.position_cov_m2,
+                fix.status,
+                fix.evals,
+            )
     estimates = Estimates(
-        t_s=log.power.t_s,
+        t_s=power.t_s,
         position_m=out,
         evals=evals,
-        n_leds=usable.sum(-1),
+        n_leds=usable_leds(power.values).sum(-1),
         status=status.astype(str),
     )
     return FusionResult(estimates=estimates, position_cov_m2=out_cov)
@@ -464,4 +523,4 @@ def _power_update(
     return x_i, 0.5 * (new_cov + new_cov.T), int(keep.sum()), gated, spent
 
 
-__all__ = ["STATUS_DEGRADED", "Fusion", "FusionParams", "FusionResult"]
+__all__ = ["STATUS_DEGRADED", "Fusion", "FusionFilter", "FusionFix", "FusionParams", "FusionResult"]

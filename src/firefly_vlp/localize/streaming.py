@@ -22,8 +22,8 @@ At equal time stamps the batch path takes acceleration, attitude, barometer, the
 pushing in that order gives its estimates exactly.  :func:`locate_per_epoch` is the per-epoch
 path over a whole log: it replays the log's samples in that order through a streaming localizer.
 
-``firefly``, ``indirect-h`` (either search) and ``pso`` stream; ``fusion`` has its own causal
-filter and no streaming front end yet.
+``firefly``, ``indirect-h`` (either search), ``pso`` and ``fusion`` stream (fusion's batch
+path is itself a replay of its recursive filter, so its streamed estimates are the batch's).
 """
 
 from __future__ import annotations
@@ -43,6 +43,7 @@ from firefly_vlp.localize.base import (
     usable_leds,
 )
 from firefly_vlp.localize.firefly import Firefly, drift_reference, fixes
+from firefly_vlp.localize.fusion import Fusion, FusionFilter
 from firefly_vlp.localize.height import (
     ACCELERATION,
     ATTITUDE,
@@ -200,6 +201,39 @@ class StreamingPso(StreamingLocalizer):
         return pos[0], int(evals[0])
 
 
+class StreamingFusion(StreamingLocalizer):
+    """The fusion filter as samples arrive: the same :class:`~firefly_vlp.localize.fusion.FusionFilter`
+    the batch path replays a log through, so the estimates are the batch's exactly.
+
+    Its status is the filter's own: "none" before the first horizontal fix, then "ok" or
+    "degraded" (it keeps estimating through epochs without enough LEDs; nothing is "held").
+    """
+
+    def __init__(self, localizer: Fusion, testbed: Testbed, takeoff_height_m: float | None = None) -> None:
+        super().__init__(testbed)
+        self.params = localizer.params
+        self._filter = FusionFilter(testbed, localizer.params, takeoff_height_m)
+
+    def push_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
+        a = _vector(acceleration_mps2, 3, "acceleration")
+        self._filter.acceleration(self._take_time(t_s, "acceleration"), a)
+
+    def push_attitude(self, t_s: float, attitude_rad: FloatArray) -> None:
+        attitude = _vector(attitude_rad, 3, "attitude")
+        self._filter.attitude(self._take_time(t_s, "attitude"), attitude)
+
+    def push_barometer(self, t_s: float, altitude_m: float) -> None:
+        altitude = _vector(altitude_m, 1, "barometer")
+        self._filter.barometer(self._take_time(t_s, "barometer"), float(altitude[0]))
+
+    def push_power(self, t_s: float, power_w: FloatArray) -> EpochEstimate:
+        power = _vector(power_w, self.testbed.n_leds, "power", allow_nan=True)
+        t = self._take_time(t_s, "power")
+        fix = self._filter.power(t, power)
+        n_leds = int(usable_leds(power[None, :]).sum())
+        return EpochEstimate(t, fix.position_m, fix.evals, n_leds, fix.status)
+
+
 def streaming_localizer(
     localizer: Localizer, testbed: Testbed, takeoff_height_m: float | None = None
 ) -> StreamingLocalizer:
@@ -214,8 +248,11 @@ def streaming_localizer(
         return StreamingIndirectH(localizer, testbed)
     if isinstance(localizer, Pso):
         return StreamingPso(localizer, testbed)
+    if isinstance(localizer, Fusion):
+        return StreamingFusion(localizer, testbed, takeoff_height_m)
     raise InputError(
-        f"method {localizer.name!r} has no streaming path; streaming methods: firefly, indirect-h, pso"
+        f"method {localizer.name!r} has no streaming path; "
+        "streaming methods: firefly, indirect-h, pso, fusion"
     )
 
 

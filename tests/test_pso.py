@@ -24,7 +24,7 @@ from firefly_vlp.channel import received_power
 from firefly_vlp.errors import InputError
 from firefly_vlp.evaluate import flight_stats, score
 from firefly_vlp.io import read_firefly_mat
-from firefly_vlp.localize.base import STATUS_HELD, STATUS_NONE, STATUS_OK, usable_leds
+from firefly_vlp.localize.base import STATUS_HELD, STATUS_OK, usable_leds
 from firefly_vlp.localize.pso import Pso, PsoParams, fitness, pso_fix, search_box
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.synthetic import synthetic_flight
@@ -139,7 +139,8 @@ def test_permuting_leds_changes_nothing(order: list[int]) -> None:
     np.testing.assert_allclose(other.position_m, est.position_m, atol=1e-9)
 
 
-def test_epochs_with_fewer_than_three_leds_are_held() -> None:
+def test_held_epochs_cost_nothing_and_leave_the_other_epochs_draws_alone() -> None:
+    """PSO's side of the held-epoch rule (the rule itself: test_localize, for every method)."""
     log = synthetic_flight(Testbed.paper(), np.random.default_rng(9))
     power = log.power.values.copy()
     t = log.power.t_s
@@ -149,14 +150,8 @@ def test_epochs_with_fewer_than_three_leds_are_held() -> None:
     power[t < 0.35, :] = np.nan  # nothing at all at the start: no fix yet
     gapped = dataclasses.replace(log, power=Stream(t, power))
     est = Pso().locate(gapped)
-    assert len(est) == len(t)
     assert np.all(est.status[gap] == STATUS_HELD)
-    assert np.all(est.n_leds[gap] == 2)
     assert np.all(est.evals[gap] == 0)
-    assert np.all(est.status[t < 0.35] == STATUS_NONE)
-    assert np.all(np.isnan(est.position_m[t < 0.35]))
-    last_before = np.flatnonzero(t <= 8.0)[-1]
-    np.testing.assert_array_equal(est.position_m[gap], np.repeat(est.position_m[[last_before]], gap.sum(), 0))
     fresh = t >= 9.0
     assert np.all(est.status[fresh] == STATUS_OK)
     assert np.all(est.evals[fresh] == 200 * 21)

@@ -27,6 +27,12 @@ Indirect-H height in and reports z).  The streaming localizers
 :func:`event_order`.  The batch path, :func:`~firefly_vlp.localize.height_scan.fuse_height`,
 runs the same filter over a whole log as one product of linear maps.  A sample at the same time
 as an epoch is used by it (causal: ≤ t).
+
+Robustness, beyond the paper (see :class:`HeightFilterParams`): the debiased acceleration is
+clipped at ``max_acceleration_mps2``, and an input is held for ``max_hold_s`` only: after that
+the acceleration counts as zero and the barometer stops pulling (k1 = k2 = 0), a step being
+split where an input goes stale (:func:`stale_times`).  So a gap in a stream, or in all of them,
+neither integrates a stale acceleration nor pulls toward a stale barometer.
 """
 
 from __future__ import annotations

@@ -36,7 +36,7 @@ from firefly_vlp.localize import (
     streaming_localizer,
 )
 from firefly_vlp.localize.base import STATUS_OK
-from firefly_vlp.localize.fusion import STATUS_DEGRADED
+from firefly_vlp.localize.fusion import STATUS_DEGRADED, FusionFilter, FusionParams
 from firefly_vlp.localize.height import (
     ACCELERATION,
     ATTITUDE,
@@ -328,3 +328,38 @@ def test_streaming_refuses_samples_out_of_time_order_and_bad_shapes() -> None:
 
     with pytest.raises(InputError, match="no streaming path"):
         streaming_localizer(Custom(), testbed)
+
+
+@pytest.mark.parametrize(("t_a", "hold_s"), [(31.99, 0.5), (31.9, 0.3), (31.67, 0.5)])
+def test_a_stale_acceleration_is_integrated_for_exactly_max_hold(t_a: float, hold_s: float) -> None:
+    """One upward 2 m/s² sample at t_a, then nothing: v gains 2·hold, z 2·hold²/2 and then
+    coasts.  The barometer (two samples at the start) is long stale, so nothing else moves it.
+    Both forms, against the exact answer (the first two t_a are where (t_a + hold) − t_a < hold
+    in floating point, which a freshness test written as now − t < hold gets wrong)."""
+    log = synthetic_flight(Testbed.paper(), np.random.default_rng(6))
+    acc_t = np.append(np.arange(0.0, t_a - 0.01, 0.02), t_a)
+    acc = np.zeros((len(acc_t), 3))
+    acc[-1, 2] = 2.0
+    att_t = np.arange(0.013, t_a + 1.5, 0.05)  # events that do not fall on t_a + hold
+    log = dataclasses.replace(
+        log,
+        acceleration=Stream(acc_t, acc),
+        attitude=Stream(att_t, np.zeros((len(att_t), 3))),
+        barometer=Stream(np.array([0.0, 0.05]), np.zeros((2, 1))),
+        takeoff_height_m=0.2,
+    )
+    params = HeightFilterParams(max_hold_s=hold_s)
+    query = np.array([t_a - 0.1, t_a + hold_s, t_a + 1.0])
+    expected = 0.2 + np.array([0.0, 2.0 * hold_s**2 / 2, 2.0 * hold_s**2 / 2 + 2.0 * hold_s * (1.0 - hold_s)])
+    log = dataclasses.replace(log, power=Stream(query, np.ones((3, 4))))
+    np.testing.assert_allclose(fuse_height(log, query, np.full(3, np.nan), params), expected, atol=1e-9)
+    np.testing.assert_allclose(_height_step_by_step(log, np.full(3, np.nan), params), expected, atol=1e-9)
+
+
+def test_fusion_integrates_a_stale_acceleration_for_exactly_max_hold() -> None:
+    prm = FusionParams(acc_bias_samples=1)
+    flt = FusionFilter(Testbed.paper(), prm, takeoff_height_m=0.2)
+    flt.acceleration(0.0, np.zeros(3))  # the bias: zero
+    flt.acceleration(31.9, np.array([0.0, 0.0, 2.0]))
+    flt.attitude(33.9, np.zeros(3))  # 2 s later, nothing in between
+    assert flt.x[5] == pytest.approx(2.0 * prm.max_hold_s, abs=1e-9)  # v_z

@@ -106,8 +106,11 @@ class FusionParams:
     #: Barometer guard: a sample that fails the gate opens a *suspect* spell in which barometer
     #: samples are held out (their innovations kept).  The spell ends as a transient (the
     #: propeller spin-up dip on the pad, a gust) once ``baro_clear_after`` samples in a row pass
-    #: the gate again; if it lasts ``baro_reanchor_after`` samples (2 s), the barometer is taken
-    #: to have jumped, and its offset moves by the median innovation of the spell's first half.
+    #: the gate again.  If it lasts ``baro_reanchor_after`` samples (2 s at the logs' 20 Hz),
+    #: the LEDs arbitrate: if the latest power epoch (at most ``max_coast_s`` old) is explained
+    #: better at the barometer's height than at the filter's, the filter's height ran off and
+    #: is reset to the barometer's; otherwise the barometer is taken to have jumped, and its
+    #: offset moves by the median innovation of the spell's first half.
     baro_reanchor_after: int = 40
     baro_clear_after: int = 5
     #: Longest time (s) the horizontal state is coasted on the IMU alone: after a longer gap in
@@ -247,10 +250,14 @@ class FusionFilter:
         """Predict to ``t_s`` (eq. 10-11), with the acceleration held while fresh."""
         if math.isnan(self._t):  # the first sample: nothing to predict over
             self._t = t_s
-        elif t_s > self._t:
-            held = self._a if is_fresh(self._t, self._acc_t, self.params.max_hold_s) else np.zeros(3)
-            self.x, self.cov = _predict(self.x, self.cov, held, t_s - self._t, self.params)
-            self._t = t_s
+            return
+        # A step that crosses the time the acceleration goes stale is split there.
+        stale = self._acc_t + self.params.max_hold_s
+        for end in (stale, t_s) if self._t < stale < t_s else (t_s,):
+            if end > self._t:
+                held = self._a if is_fresh(self._t, self._acc_t, self.params.max_hold_s) else np.zeros(3)
+                self.x, self.cov = _predict(self.x, self.cov, held, end - self._t, self.params)
+                self._t = end
 
     def acceleration(self, t_s: float, acceleration_mps2: np.ndarray) -> None:
         """A world-frame, gravity-removed acceleration (3,) m/s², bias removed as it comes."""
@@ -286,7 +293,7 @@ class FusionFilter:
                 # The LEDs arbitrate: the height at which the latest epoch's 2D solve
                 # explains the powers better is the one believed.
                 baro_height = reading - x[_B]
-                epoch = self._last_epoch
+                epoch = self._last_epoch if t_s - self._last_power_t <= prm.max_coast_s else None
                 if epoch is not None and _explains_better(self.testbed, baro_height, x[2], *epoch):
                     self.x, self.cov = _height_reset(x, cov, baro_height, prm.baro_std_m)
                 else:
@@ -410,13 +417,17 @@ def _explains_better(
 
 
 def _height_reset(x: np.ndarray, cov: np.ndarray, z_m: float, std_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """The height set to ``z_m`` (σ ``std_m``), its speed zeroed, their correlations reset."""
+    """The height set to the barometer's, z = reading − b (σ ``std_m`` for the reading), its
+    speed zeroed.  The new height inherits the offset's uncertainty, against it: var z = σ² +
+    P_bb and cov(z, b) = −P_bb; its other correlations are reset."""
     x = x.copy()
     x[2], x[5] = z_m, 0.0
     cov = cov.copy()
+    p_bb = cov[_B, _B]
     cov[[2, 5], :] = 0.0
     cov[:, [2, 5]] = 0.0
-    cov[2, 2], cov[5, 5] = std_m**2, 0.3**2
+    cov[2, 2], cov[5, 5] = std_m**2 + p_bb, 0.3**2
+    cov[2, _B] = cov[_B, 2] = -p_bb
     return x, cov
 
 

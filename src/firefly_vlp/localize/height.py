@@ -137,9 +137,10 @@ def initial_state(takeoff_height_m: float | None = None) -> HeightFilterState:
 def is_fresh(now_s: float, sample_t_s: float, max_hold_s: float) -> bool:
     """Is a sample taken at ``sample_t_s`` still held from ``now_s`` on?  (False before any.)
 
-    Held for ``max_hold_s`` after it was taken: fresh while now − t < max_hold.
+    Held for ``max_hold_s`` after it was taken: fresh while now < t + max_hold (written so, not
+    as now − t < max_hold, to agree exactly with :func:`stale_times`, which splits at t + max_hold).
     """
-    return now_s - sample_t_s < max_hold_s  # False while sample_t_s is NaN
+    return now_s < sample_t_s + max_hold_s  # False while sample_t_s is NaN
 
 
 def held_inputs(state: HeightFilterState, params: HeightFilterParams) -> tuple[float, tuple[float, float]]:

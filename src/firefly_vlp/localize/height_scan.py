@@ -180,8 +180,8 @@ def fuse_height(
     # Inputs gone stale are not held (HeightFilterParams.max_hold_s): as held_inputs does.
     t_before = before(t, np.nan)
     with np.errstate(invalid="ignore"):
-        fresh_acc = t_before - before(_held(is_acc, t[is_acc], np.nan), np.nan) < params.max_hold_s
-        fresh_baro = t_before - before(_held(is_baro, t[is_baro], np.nan), np.nan) < params.max_hold_s
+        fresh_acc = t_before < before(_held(is_acc, t[is_acc], np.nan), np.nan) + params.max_hold_s
+        fresh_baro = t_before < before(_held(is_baro, t[is_baro], np.nan), np.nan) + params.max_hold_s
     a_before = np.where(fresh_acc, a_before, 0.0)
     k1 = np.where(fresh_baro, params.gains[0], 0.0)
     k2 = np.where(fresh_baro, params.gains[1], 0.0)

@@ -66,7 +66,7 @@ class EpochEstimate:
     """One power epoch's estimate: as one row of :class:`~firefly_vlp.localize.base.Estimates`.
 
     t_s; position_m (3,) testbed frame (NaN while status is "none"); evals model evaluations;
-    n_leds usable LEDs; status "ok" | "held" | "none".
+    n_leds usable LEDs; status "ok" | "held" | "none", or fusion's "ok" | "degraded" | "none".
     """
 
     t_s: float
@@ -242,6 +242,8 @@ def streaming_localizer(
     ``takeoff_height_m`` is the photodiode's height on the pad when known (Firefly's height
     filter starts there; see :func:`~firefly_vlp.localize.height.initial_state`).
     """
+    if takeoff_height_m is not None and not math.isfinite(takeoff_height_m):
+        raise InputError(f"streaming: takeoff_height_m must be finite, got {takeoff_height_m!r}")
     if isinstance(localizer, Firefly):
         return StreamingFirefly(localizer, testbed, takeoff_height_m)
     if isinstance(localizer, IndirectH):
@@ -285,8 +287,9 @@ def locate_per_epoch(localizer: Localizer, log: FlightLog) -> Estimates:
 
 
 def _vector(value: FloatArray | float, width: int, stream: str, *, allow_nan: bool = False) -> FloatArray:
-    """``value`` as a float vector (width,), or an :class:`InputError` naming the stream."""
-    v = np.asarray(value, dtype=float)
+    """``value`` as a float vector (width,) of its own (a copy: the caller may reuse its buffer),
+    or an :class:`InputError` naming the stream."""
+    v = np.array(value, dtype=float)
     if v.shape != (width,):
         v = v.reshape(-1)  # e.g. a barometer reading given as a scalar
         if v.shape != (width,):

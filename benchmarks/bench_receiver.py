@@ -2,10 +2,15 @@
 
 Run: python benchmarks/bench_receiver.py
 Prints windows × samples × LEDs, the best of 20 runs of demodulated_power (channel evaluation
-excluded, then included), and the ratio of each preset to the firmware chain.
+excluded, then included), and the ratio of each preset to the firmware chain; then the
+noiseless read-out of a lone LED per frequency ID (reading / channel power, the mean over 32
+phases) for the ideal and the firmware chains: the loss the firmware's window makes.
 """
 
 from __future__ import annotations
+
+import dataclasses
+import math
 
 import numpy as np
 
@@ -53,6 +58,28 @@ def main() -> None:
         )
     for name, seconds in times.items():
         print(f"{name:28s} {seconds / times['firmware']:.2f} × firmware")
+    _readout(testbed)
+
+
+def _readout(testbed: Testbed, phases: int = 32) -> None:
+    """Reading / channel power of each LED lit alone, noiseless, mean over its phase."""
+    frequencies = "/".join(f"{led.frequency_hz:g}" for led in testbed.leds)
+    print(f"lone-LED read-out, noiseless, mean over {phases} phases ({frequencies} Hz):")
+    for name, params in (("ideal", ChainParams.ideal()), ("firmware", ChainParams.firmware().noiseless())):
+        t_s = sample_times_s(params.sampling, params.sampling.window_s)
+        ratios = []
+        for j in range(testbed.n_leds):
+            lit = np.zeros((t_s.size, testbed.n_leds))
+            lit[:, j] = 1e-6
+            readings = []
+            for phase in 2 * math.pi * np.arange(phases) / phases:
+                waves = dataclasses.replace(
+                    params.waves, phase_rad=tuple(phase if k == j else 0.0 for k in range(testbed.n_leds))
+                )
+                run = dataclasses.replace(params, waves=waves)
+                readings.append(demodulated_power(run, testbed, t_s, lit, np.random.default_rng(0))[1][0, j])
+            ratios.append(float(np.mean(readings)) / 1e-6)
+        print(f"{name:28s} " + "  ".join(f"{r:.4f}" for r in ratios))
 
 
 if __name__ == "__main__":

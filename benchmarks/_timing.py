@@ -1,9 +1,27 @@
-"""What the benchmark scripts share: best-of-n wall time."""
+"""What the benchmark scripts share: best-of-n wall time, and the real flights when found."""
 
 from __future__ import annotations
 
+import os
 import time
+import warnings
 from collections.abc import Callable
+from pathlib import Path
+
+from firefly_vlp.io import read_firefly_mat
+from firefly_vlp.log import FlightLog
+
+
+def real_flights() -> list[FlightLog]:
+    """The eight real Firefly logs, from ``FIREFLY_FLIGHTS_DIR`` or ``../shared/data/firefly-flights``
+    beside the project; empty when they are not there."""
+    folder = Path(
+        os.environ.get("FIREFLY_FLIGHTS_DIR", Path(__file__).parents[1] / "../shared/data/firefly-flights")
+    )
+    paths = sorted(folder.glob("logcurve_t*.mat")) if folder.is_dir() else []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the logs' known trailing rows
+        return [read_firefly_mat(p) for p in paths]
 
 
 def best_of(n: int, run: Callable[[], object]) -> float:

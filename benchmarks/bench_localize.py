@@ -23,14 +23,11 @@ import os
 import resource
 import time
 import tracemalloc
-import warnings
-from pathlib import Path
 
 import numpy as np
 
-from _timing import best_of  # benchmarks/ is on sys.path when a script runs
+from _timing import best_of, real_flights  # benchmarks/ is on sys.path when a script runs
 from firefly_vlp.evaluate import evaluate
-from firefly_vlp.io import read_firefly_mat
 from firefly_vlp.localize import (
     METHODS,
     Firefly,
@@ -45,20 +42,14 @@ from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.synthetic import synthetic_flight
 from firefly_vlp.testbed import Testbed
 
-STREAMING = ("firefly", "indirect-h", "indirect-h-fast", "pso", "fusion")
 #: The methods the 60 s replay budget of issue 4 is about.
 CAMPAIGN = ("firefly", "indirect-h", "pso")
 
 
 def _flights() -> tuple[str, list[FlightLog]]:
-    folder = Path(
-        os.environ.get("FIREFLY_FLIGHTS_DIR", Path(__file__).parents[1] / "../shared/data/firefly-flights")
-    )
-    paths = sorted(folder.glob("logcurve_t*.mat")) if folder.is_dir() else []
-    if paths:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return "real Firefly flights", [read_firefly_mat(p) for p in paths]
+    real = real_flights()
+    if real:
+        return "real Firefly flights", real
     rng = np.random.default_rng(0)
     return "synthetic flights", [synthetic_flight(Testbed.paper(), rng) for _ in range(8)]
 
@@ -102,7 +93,7 @@ def _streaming(logs: list[FlightLog], batch_rates: dict[str, float]) -> None:
     epochs = sum(len(log.power) for log in logs)
     print("\n2. streaming: fixes/s, the flights replayed sample by sample (locate_per_epoch)")
     print(f"{'method':>16} {'streaming':>12} {'batch':>12} {'batch/streaming':>16}")
-    for name in STREAMING:
+    for name in METHODS:
         localizer = get_localizer(name)
         seconds = best_of(1, lambda loc=localizer: [locate_per_epoch(loc, log) for log in logs])
         rate = epochs / seconds
@@ -125,10 +116,8 @@ def _evaluations(logs: list[FlightLog]) -> None:
 
 def _replay(logs: list[FlightLog]) -> None:
     print(f"\n4. replay of the {len(logs)} flights through evaluate() (localize + score), seconds")
-    total = 0.0
     for name in METHODS:
         seconds = best_of(1, lambda n=name: evaluate(logs, [n]))
-        total += seconds if name in CAMPAIGN else 0.0
         print(f"{name:>16}: {seconds:7.2f} s")
     together = best_of(1, lambda: evaluate(logs, list(CAMPAIGN)))
     print(f"{' + '.join(CAMPAIGN)}: {together:.2f} s in one evaluate() (budget 60 s)")

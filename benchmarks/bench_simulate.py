@@ -9,34 +9,27 @@ beside the real flights (per-LED received power and each method's error) when th
 from __future__ import annotations
 
 import itertools
-import os
 import time
-import warnings
-from pathlib import Path
 
 import numpy as np
 
-from firefly_vlp.evaluate import LEAVE_ONE_OUT, evaluate, score
-from firefly_vlp.io import read_firefly_mat
-from firefly_vlp.localize import get_localizer
+from _timing import real_flights  # benchmarks/ is on sys.path when a script runs
+from firefly_vlp.evaluate import LEAVE_ONE_OUT, CampaignResult, evaluate, score
 from firefly_vlp.log import FlightLog
+from firefly_vlp.plots import errors_with_tilt
 from firefly_vlp.scenario import Scenario
 
 TILT_BINS_DEG = (0, 1, 2, 3, 4, 6, 10)
 
 
-def tilt_deg(log: FlightLog, t_s: np.ndarray) -> np.ndarray:
-    att = log.attitude.interpolate(t_s)
-    return np.degrees(np.arccos(np.cos(att[:, 0]) * np.cos(att[:, 1])))
-
-
-def error_by_tilt(logs: list[FlightLog], method: str) -> list[str]:
-    errors, tilts = [], []
-    for log in logs:
-        e = score(get_localizer(method).locate(log), log)
-        errors.append(e.error_m)
-        tilts.append(tilt_deg(log, e.t_s))
-    err, tilt = np.concatenate(errors), np.concatenate(tilts)
+def error_by_tilt(campaign: CampaignResult, method: str) -> list[str]:
+    """Mean error per tilt bin of ``method`` over the campaign's flights, from its scored estimates."""
+    pairs = [
+        errors_with_tilt(log, score(est, log))
+        for log, est in zip(campaign.logs, campaign.estimates[method], strict=True)
+    ]
+    tilt = np.concatenate([p[0] for p in pairs])
+    err = np.concatenate([p[1] for p in pairs])
     cells = []
     for lo, hi in itertools.pairwise(TILT_BINS_DEG):
         inside = (tilt >= lo) & (tilt < hi)
@@ -64,23 +57,18 @@ def main() -> None:
     seconds = time.perf_counter() - start
     samples = sum(len(log.power) for log in logs) * scenario.params.receiver.sampling.samples_per_window
     print(f"paper campaign: 8 flights, {samples} ADC samples x 4 LEDs, simulated in {seconds:.2f} s")
-    result = evaluate(logs, ["firefly", "indirect-h"]).summary.set_index("method")
+    campaign = evaluate(logs, ["firefly", "indirect-h"])
+    result = campaign.summary.set_index("method")
     for method in ("firefly", "indirect-h"):
         print(
             f"  {method:>10}: mean {100 * result.loc[method, 'mean_m']:.2f} cm; by tilt: "
-            + "; ".join(error_by_tilt(logs, method))
+            + "; ".join(error_by_tilt(campaign, method))
         )
 
-    folder = Path(
-        os.environ.get("FIREFLY_FLIGHTS_DIR", Path(__file__).parents[1] / "../shared/data/firefly-flights")
-    )
-    paths = sorted(folder.glob("logcurve_t*.mat")) if folder.is_dir() else []
-    if not paths:
+    real = real_flights()
+    if not real:
         print("real flights not found: no side-by-side comparison")
         return
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        real = [read_firefly_mat(p) for p in paths]
     simulated = Scenario.firefly_logs().simulate(flights=8, seed=1)
     print("median received power above 1 m, per LED (µW):")
     print(f"  real      {np.round(power_medians_uw(real), 3)}")

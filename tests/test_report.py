@@ -57,8 +57,8 @@ Campaign = tuple[list[FlightLog], dict[str, list[Estimates]], CampaignResult]
 @pytest.fixture(scope="module")
 def campaign() -> Campaign:
     logs = [synthetic_flight(Testbed.paper(), np.random.default_rng(0))]
-    estimates = report.locate_all(logs, METHODS)
-    return logs, estimates, evaluate(logs, METHODS, baseline="indirect-h-fast")
+    result = evaluate(logs, METHODS, baseline="indirect-h-fast")
+    return logs, result.estimates, result
 
 
 @pytest.fixture(scope="module")
@@ -259,10 +259,10 @@ def test_bounds_report_tables_match_the_maps(bounds_written: Path) -> None:
 
 def test_report_on_a_real_flight(flight_t2: FlightLog, tmp_path: Path) -> None:
     logs = [flight_t2]
-    estimates = report.locate_all(logs, ["firefly"])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         result = evaluate(logs, ["firefly"])
+        estimates = result.estimates
         folder = report.write_report(logs, estimates, result, {"flight": "t2"}, tmp_path / "t2")
     page = (folder / "index.html").read_text()
     assert "logcurve_t2" in page and page.count("<img ") == 5

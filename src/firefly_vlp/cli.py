@@ -24,6 +24,7 @@ from firefly_vlp.evaluate import (
     CampaignResult,
     calibrated_logs,
     calibration_mode,
+    campaign_csv_texts,
     evaluate,
     markdown_table,
 )
@@ -56,11 +57,8 @@ def write_campaign(result: CampaignResult, folder: Path, title: str) -> list[Pat
         raise InputError(f"{folder}: cannot create the output folder ({exc.strerror})") from None
     if not os.access(folder, os.W_OK):
         raise InputError(f"{folder}: output folder is not writable")
-    outputs = {
-        folder / "table.md": f"# {title}\n\n" + markdown_table(result),
-        folder / "summary.csv": result.summary.to_csv(index=False, float_format="%.6g"),
-        folder / "flights.csv": result.flights.to_csv(index=False, float_format="%.6g"),
-    }
+    outputs = {folder / "table.md": f"# {title}\n\n" + markdown_table(result)}
+    outputs |= {folder / name: text for name, text in campaign_csv_texts(result).items()}
     return write_texts_atomic(outputs)
 
 

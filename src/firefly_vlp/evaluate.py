@@ -166,6 +166,14 @@ def evaluate(
     return CampaignResult(flights=flights, summary=summary, logs=tuple(scored), estimates=estimates)
 
 
+def campaign_csv_texts(result: CampaignResult) -> dict[str, str]:
+    """The campaign's tables as CSV text: ``{"summary.csv": …, "flights.csv": …}`` (6 digits)."""
+    return {
+        "summary.csv": result.summary.to_csv(index=False, float_format="%.6g"),
+        "flights.csv": result.flights.to_csv(index=False, float_format="%.6g"),
+    }
+
+
 def markdown_table(result: CampaignResult) -> str:
     """The summary as the paper's table, in cm, as Markdown."""
     s = result.summary

@@ -43,9 +43,9 @@ import pandas as pd
 from firefly_vlp import plots
 from firefly_vlp.bounds import CrlbMap, HeightAmbiguity
 from firefly_vlp.errors import InputError
-from firefly_vlp.evaluate import CampaignResult, Errors, markdown_table, score
+from firefly_vlp.evaluate import CampaignResult, Errors, campaign_csv_texts, markdown_table, score
 from firefly_vlp.io.atomic import staged_folder
-from firefly_vlp.localize import Estimates, get_localizer
+from firefly_vlp.localize import Estimates
 from firefly_vlp.log import FlightLog
 
 if TYPE_CHECKING:
@@ -67,12 +67,6 @@ class ReportFigure:
     caption: str
     flight_index: int | None
     figure: Figure
-
-
-def locate_all(logs: Sequence[FlightLog], methods: Sequence[str]) -> dict[str, list[Estimates]]:
-    """Every method's estimates on every flight: ``{method: [Estimates of logs[0], …]}``."""
-    localizers = {m: get_localizer(m) for m in methods}
-    return {m: [loc.locate(log) for log in logs] for m, loc in localizers.items()}
 
 
 def _require_matplotlib() -> tuple[type[Figure], Any, Callable[..., Any]]:
@@ -432,8 +426,8 @@ def write_report(
         uris = _write_figures(tmp, figures)
         _write_text(tmp / "table.md", f"# {title}\n\n{settings_markdown(settings)}\n{markdown_table(result)}")
         _write_text(tmp / "flights.md", f"# {title}: per flight\n\n{flights_markdown(result.flights)}")
-        _write_text(tmp / "summary.csv", result.summary.to_csv(index=False, float_format="%.6g"))
-        _write_text(tmp / "flights.csv", result.flights.to_csv(index=False, float_format="%.6g"))
+        for name, text in campaign_csv_texts(result).items():
+            _write_text(tmp / name, text)
         _write_text(tmp / "index.html", _campaign_html(logs, result, settings, figures, uris))
     return folder
 
@@ -543,7 +537,6 @@ __all__ = [
     "crlb_table",
     "flights_markdown",
     "html_page",
-    "locate_all",
     "markdown_table_html",
     "settings_markdown",
     "slug",

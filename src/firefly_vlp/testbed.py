@@ -249,6 +249,11 @@ class Testbed:
         return _frozen([led.lambertian_order for led in self.leds])
 
     @cached_property
+    def transmit_powers_w(self) -> FloatArray:
+        """(L,) transmit powers Pt (W)."""
+        return _frozen([led.pt_w for led in self.leds])
+
+    @cached_property
     def power_constants_w(self) -> FloatArray:
         """(L,) K_i = Pt · gain_i · gain_pd · (m+1)/(2π) · Ar: the channel's scale per LED (W·m²)."""
         pd = self.photodiode

@@ -101,8 +101,7 @@ def trilaterate_twice(
     start = linear_ls_2d(anchors[:, :2], np.where(ok, r2, 0.0), ok)
     # Where the ranges are inconsistent the linear start can fail; the room's centre will do.
     centre = 0.5 * np.asarray(testbed.room_m[:2])
-    start = np.where(np.isfinite(start), start, centre)
-    start = np.where(np.isfinite(z)[:, None], start, np.nan)
+    start = np.where(np.isfinite(start), start, centre)  # (rows without a height: ml_2d leaves NaN)
     # With a tilt pass to follow, the level solve is only its starting point: a few steps bring it
     # into the tilted optimum's basin (converging it fully moved the final fixes by < 0.1 mm on
     # the real flights and cost half the run time).

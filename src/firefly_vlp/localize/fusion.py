@@ -60,16 +60,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from firefly_vlp.channel import geometry, received_power_gradient
+from firefly_vlp.channel import geometry, received_power_gradient, receiver_up_axis
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize.base import STATUS_NONE, STATUS_OK, Estimates, usable_leds
 from firefly_vlp.localize.firefly import trilaterate_twice
 from firefly_vlp.localize.height import ACCELERATION, ATTITUDE, BAROMETER, event_order, is_fresh
+from firefly_vlp.localize.trilateration import TINY_W
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import Testbed
 
 STATUS_DEGRADED = "degraded"
-_TINY_W = 1e-15
 # State layout: position, velocity, barometer offset.
 _P, _V, _B, _DIM = slice(0, 3), slice(3, 6), 6, 7
 _CHI2_2DOF_999 = 13.8155
@@ -502,25 +502,26 @@ def _power_update(
     reading = np.where(usable, power, 1.0)
     floor = noise.reading_floor_w(np.where(usable, power, np.nan))  # the floor and the leakage
     log_p = np.log(reading)
+    r_var = prm.power_log_std**2 + (floor / reading) ** 2  # at the readings: fixed over the iterations
+    up = receiver_up_axis(attitude)  # the attitude too
     x_prior = x
     x_i = x.copy()
     keep = usable.copy()
     h = np.zeros((n_led, _DIM))
     spent = 0
     for it in range(prm.iterations):
-        pr, grad = received_power_gradient(testbed, x_i[_P], attitude)
+        pr, grad = received_power_gradient(testbed, x_i[_P], up_axis=up)
         spent += 1
         # The reading's mean is sqrt(M² + floor²) (eq. 12 with the noise floor): near the
         # floor a reading says little, and its gradient says so too.
-        expected = np.maximum(noise.expected_reading_w(pr), _TINY_W)
+        expected = np.maximum(noise.expected_reading_w(pr), TINY_W)
         h[:, _P] = grad * (pr / expected**2)[:, None]
-        r_var = prm.power_log_std**2 + (floor / reading) ** 2
         # IEKF: linearise at x_i, innovation relative to the prior.
         innovation = log_p - np.log(expected) - h @ (x_prior - x_i)
         if it == 0:
             s_diag = np.einsum("lk,kj,lj->l", h, cov, h) + r_var
             # Beyond the calibrated pattern's range the model is not trusted (see FusionParams).
-            _, _, cos_psi, _ = geometry(testbed, x_i[_P], attitude)
+            _, _, cos_psi, _ = geometry(testbed, x_i[_P], up_axis=up)
             trusted = usable & (cos_psi >= math.cos(math.radians(prm.max_emission_angle_deg)))
             keep = trusted & (innovation**2 <= prm.gate_sigma**2 * s_diag)
             gated = int((trusted & ~keep).sum())

@@ -133,7 +133,7 @@ def _best(cost: FloatArray, xy: FloatArray, heights_m: FloatArray) -> tuple[Floa
     return cost[rows, k], np.concatenate([xy[rows, k], h[:, None]], axis=-1)
 
 
-def _candidate_heights(testbed: Testbed, params: IndirectHParams) -> tuple[FloatArray, FloatArray | None]:
+def candidate_heights(testbed: Testbed, params: IndirectHParams) -> tuple[FloatArray, FloatArray | None]:
     """The fine grid (H,) of candidate heights (m, testbed frame) and the fast search's coarse one."""
     led_z = float(testbed.led_positions_m[:, 2].max())
     top = testbed.room_m[2]
@@ -157,7 +157,7 @@ def _refinement_offsets(params: IndirectHParams) -> FloatArray:
 
 def sweep_evaluations(testbed: Testbed, params: IndirectHParams) -> int:
     """Candidate heights evaluated per fix: the fine grid, or the coarse grid plus the refinements."""
-    fine, coarse = _candidate_heights(testbed, params)
+    fine, coarse = candidate_heights(testbed, params)
     if coarse is None:
         return len(fine)
     return len(coarse) + params.candidates * len(_refinement_offsets(params))
@@ -218,7 +218,7 @@ def indirect_h_fix(
     params = params or IndirectHParams()
     power_w = np.atleast_2d(np.asarray(power_w, dtype=float))
     usable = usable_leds(power_w)
-    fine, coarse = _candidate_heights(testbed, params)
+    fine, coarse = candidate_heights(testbed, params)
     # Every candidate lies above every LED and d(K, h) grows with h, so a distance finite at the
     # lowest and the highest candidate is finite at all of them: the LEDs that enter are the same
     # at every height.

@@ -99,8 +99,7 @@ def search_box(testbed: Testbed, params: PsoParams) -> tuple[FloatArray, FloatAr
 
 def fitness(testbed: Testbed, position_m: FloatArray, target: FloatArray, usable: np.ndarray) -> FloatArray:
     """Eq. 7 at positions (n, P, 3) for targets Pr/Pt (n, L) over usable LEDs (n, L) -> (n, P)."""
-    pt_w = np.array([led.pt_w for led in testbed.leds])
-    gain = received_power(testbed, position_m) / pt_w  # level receiver: attitude None
+    gain = received_power(testbed, position_m) / testbed.transmit_powers_w  # level receiver: attitude None
     return np.sum(np.where(usable[:, None, :], (gain - target[:, None, :]) ** 2, 0.0), axis=-1)
 
 
@@ -155,8 +154,7 @@ def _swarm(
     upper: FloatArray,
 ) -> FloatArray:
     """Eq. 8-9 for epochs (m, L) that each have three usable LEDs: swarm bests (m, 3)."""
-    pt_w = np.array([led.pt_w for led in testbed.leds])
-    target = np.where(usable, power_w, 0.0) / pt_w  # Pr/Pt (m, L)
+    target = np.where(usable, power_w, 0.0) / testbed.transmit_powers_w  # Pr/Pt (m, L)
     v_max = upper - lower  # Vmax = Xmax (Eberhart & Shi 2000)
     shape = (params.n_particles, 3)
 

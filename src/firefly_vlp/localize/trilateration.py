@@ -37,7 +37,7 @@ from firefly_vlp.channel import received_power_gradient, receiver_up_axis
 from firefly_vlp.testbed import FloatArray, Testbed
 
 #: Smallest model power taken into log space (W); LEDs outside the field of view get this.
-_TINY_W = 1e-15
+TINY_W = 1e-15
 
 
 def linear_ls_gain(anchors_xy_m: FloatArray, ok: np.ndarray) -> FloatArray:
@@ -57,7 +57,7 @@ def linear_ls_gain(anchors_xy_m: FloatArray, ok: np.ndarray) -> FloatArray:
         row_0 = np.stack([ata[:, 1, 1], -ata[:, 0, 1]], axis=-1)
         row_1 = np.stack([-ata[:, 1, 0], ata[:, 0, 0]], axis=-1)
         adjugate = np.stack([row_0, row_1], axis=-2)  # (AᵀA)⁻¹ = adjugate / det
-        gain = np.einsum("nij,nlj->nil", adjugate / det[:, None, None], a * w[..., None])
+        gain = np.einsum("nij,nlj->nil", adjugate / det[:, None, None], a)  # a's rows carry w
     fixable = (count[:, 0] >= 3) & (np.abs(det) > 1e-12)
     return np.where(fixable[:, None, None], gain, np.nan)
 
@@ -87,8 +87,8 @@ def _log_model(
     """log M (n, L) and its gradient in (x, y) (n, L, 2) at positions (xy, z), receivers' up axes (n, 3)."""
     p = np.concatenate([xy, z[:, None]], axis=-1)
     pr, grad = received_power_gradient(testbed, p, up_axis=up_axis)
-    visible = pr > _TINY_W
-    log_m = np.log(np.maximum(pr, _TINY_W))
+    visible = pr > TINY_W
+    log_m = np.log(np.maximum(pr, TINY_W))
     with np.errstate(invalid="ignore", divide="ignore"):
         dlog = np.where(visible[..., None], grad[..., :2] / pr[..., None], 0.0)
     return log_m, dlog

@@ -128,7 +128,7 @@ def _long_flight(minutes: float) -> None:
     span = _span_s(chunk) + 0.1
     repeats = max(1, round(60 * minutes / span))
     acc, att, baro, power = chunk.acceleration, chunk.attitude, chunk.barometer, chunk.power
-    kinds, index = event_order(acc.t_s, att.t_s, baro.t_s, power.t_s)
+    kinds, index, _ = event_order(acc.t_s, att.t_s, baro.t_s, power.t_s)
     order = list(zip(kinds.tolist(), index.tolist(), strict=True))
 
     def run(stream, k: int) -> None:

@@ -191,7 +191,7 @@ def _height_step_by_step(log: FlightLog, ih_m: np.ndarray, params: HeightFilterP
     acc, att, baro, t = log.acceleration, log.attitude, log.barometer, log.power.t_s
     state = initial_state(log.takeoff_height_m)
     out = np.full(len(t), np.nan)
-    for kind, i in zip(*event_order(acc.t_s, att.t_s, baro.t_s, t), strict=True):
+    for kind, i, _ in zip(*event_order(acc.t_s, att.t_s, baro.t_s, t), strict=True):
         if kind == ACCELERATION:
             state = on_acceleration(state, acc.t_s[i], float(acc.values[i, 2]), params)
         elif kind == ATTITUDE:

@@ -360,7 +360,7 @@ def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
     out_cov = np.full((n, 3, 3), np.nan)
     status = np.full(n, STATUS_NONE, dtype=object)
     evals = np.zeros(n, dtype=int)
-    for kind, i in zip(*event_order(acc.t_s, att.t_s, baro.t_s, power.t_s), strict=True):
+    for kind, i, _ in zip(*event_order(acc.t_s, att.t_s, baro.t_s, power.t_s), strict=True):
         if kind == ACCELERATION:
             flt.acceleration(float(acc.t_s[i]), acc.values[i])
         elif kind == ATTITUDE:

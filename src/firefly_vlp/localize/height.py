@@ -243,16 +243,21 @@ ACCELERATION, ATTITUDE, BAROMETER, EPOCH = 0, 1, 2, 3
 
 
 def event_order(
-    acceleration_t_s: FloatArray, attitude_t_s: FloatArray, barometer_t_s: FloatArray, epoch_t_s: FloatArray
-) -> tuple[np.ndarray, np.ndarray]:
+    acceleration_t_s: FloatArray,
+    attitude_t_s: FloatArray,
+    barometer_t_s: FloatArray,
+    epoch_t_s: FloatArray,
+    *more_t_s: FloatArray,
+) -> tuple[np.ndarray, np.ndarray, FloatArray]:
     """The samples of the three sensor streams and the epochs merged in the order they are taken in.
 
-    Returns kinds (m,) (``ACCELERATION``, ``ATTITUDE``, ``BAROMETER``, ``EPOCH``) and each
-    event's index (m,) in its own stream: by time, and at equal times in that order of kinds.
+    Returns kinds (m,) (``ACCELERATION``, ``ATTITUDE``, ``BAROMETER``, ``EPOCH``, then 4, 5, …
+    for ``more_t_s``), each event's index (m,) in its own stream, and its time (m,): by time,
+    and at equal times in that order of kinds.
     """
-    streams = (acceleration_t_s, attitude_t_s, barometer_t_s, epoch_t_s)
+    streams = (acceleration_t_s, attitude_t_s, barometer_t_s, epoch_t_s, *more_t_s)
     times = np.concatenate([np.asarray(s, dtype=float) for s in streams])
     kinds = np.concatenate([np.full(len(s), k) for k, s in enumerate(streams)])
     index = np.concatenate([np.arange(len(s)) for s in streams])
     order = np.lexsort((kinds, times))
-    return kinds[order], index[order]
+    return kinds[order], index[order], times[order]

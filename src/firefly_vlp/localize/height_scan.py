@@ -35,6 +35,7 @@ from firefly_vlp.localize.height import (
     EPOCH,
     HeightFilterParams,
     debiased_acceleration,
+    event_order,
 )
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray
@@ -153,12 +154,8 @@ def fuse_height(
     # Besides the samples and epochs, an event wherever a held input goes stale with no newer
     # sample before it (the event functions split their step there: stale_times).
     stale = [_stale_ends(s.t_s, params.max_hold_s) for s in (acc, baro)]
-    streams = (acc.t_s, att.t_s, baro.t_s, query_t, *stale)
-    times = np.concatenate(streams)
-    kinds = np.concatenate([np.full(len(s), min(k, STALE)) for k, s in enumerate(streams)])
-    index = np.concatenate([np.arange(len(s)) for s in streams])
-    order = np.lexsort((kinds, times))
-    kinds, index, t = kinds[order], index[order], times[order]
+    kinds, index, t = event_order(acc.t_s, att.t_s, baro.t_s, query_t, *stale)
+    kinds = np.minimum(kinds, STALE)  # both streams of stale times: one kind
 
     # The inputs each event's map holds: those taken in at the events before it.
     is_acc, is_att, is_baro, is_epoch = (kinds == k for k in (ACCELERATION, ATTITUDE, BAROMETER, EPOCH))

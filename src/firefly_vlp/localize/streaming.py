@@ -270,7 +270,7 @@ def locate_per_epoch(localizer: Localizer, log: FlightLog) -> Estimates:
     evals = np.zeros(n, dtype=int)
     n_leds = np.zeros(n, dtype=int)
     status = np.full(n, STATUS_NONE, dtype=object)
-    kinds, index = event_order(acc.t_s, att.t_s, baro.t_s, power.t_s)
+    kinds, index, _ = event_order(acc.t_s, att.t_s, baro.t_s, power.t_s)
     for kind, i in zip(kinds.tolist(), index.tolist(), strict=True):
         if kind == ACCELERATION:
             stream.push_acceleration(acc.t_s[i], acc.values[i])

@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.flight.trajectory import HermiteTrajectory, Kinematics, check_inside_room
+from firefly_vlp.flight.trajectory import HermiteTrajectory, Kinematics, check_inside_room, smoothstep
 from firefly_vlp.testbed import FloatArray, Testbed
 
 #: Knot spacing used to sample the spirals (s): small enough that eq. 1 of trajectory.py matches
@@ -47,8 +47,8 @@ _SPIRAL_KNOT_S = 0.1
 
 
 def _smooth_terms(u: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """S(u), S'(u), S''(u) and ∫₀ᵘ S for the quintic smoothstep."""
-    s = u**3 * (10 - 15 * u + 6 * u**2)
+    """S(u), S'(u), S''(u) and ∫₀ᵘ S for the quintic smoothstep (u in [0, 1])."""
+    s = smoothstep(u)
     ds = 30 * u**2 * (1 - u) ** 2
     dds = 60 * u * (1 - u) * (1 - 2 * u)
     integral = 2.5 * u**4 - 3 * u**5 + u**6
@@ -137,10 +137,6 @@ class PaperRoute:
     def evaluate(self, t_s: ArrayLike) -> Kinematics:
         """Position, velocity, acceleration (n, 3) and yaw (n,) at ``t_s`` (n,)."""
         return self._path.evaluate(t_s)
-
-    def as_hermite(self) -> HermiteTrajectory:
-        """The route as the knot path it is evaluated from."""
-        return self._path
 
     def _centre(self) -> FloatArray:
         return np.array([*self.centre_xy_m, self.cruise_height_m])

@@ -101,10 +101,6 @@ class WaypointTrajectory:
         """Position, velocity, acceleration (n, 3) and yaw (n,) at ``t_s`` (n,)."""
         return self._path.evaluate(t_s)
 
-    def as_hermite(self) -> HermiteTrajectory:
-        """The spline as the knot path it is evaluated from."""
-        return self._path
-
 
 def read_waypoints(path: str | Path) -> WaypointTrajectory:
     """Read a way-point CSV (module docstring); a malformed file raises one-line :class:`InputError`."""

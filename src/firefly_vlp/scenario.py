@@ -281,7 +281,8 @@ def scenario_from_table(table: dict[str, Any], where: str, folder: Path) -> Scen
         crosstalk_derived = "crosstalk" not in stated and not noise.crosstalk
     else:
         floor_derived, crosstalk_derived = base.floor_from_receiver, base.crosstalk_from_receiver
-    params = with_receiver_noise(params, floor=floor_derived, crosstalk=crosstalk_derived)
+    if "testbed" in table or params.receiver != base.params.receiver:  # else the base's still hold
+        params = with_receiver_noise(params, floor=floor_derived, crosstalk=crosstalk_derived)
     name = table.get("name", base.name)
     seed = table.get("seed", base.seed)
     flights = table.get("flights", base.flights)

@@ -7,9 +7,21 @@ else is a bug and keeps its traceback.
 
 from __future__ import annotations
 
+import math
+
 
 class InputError(ValueError):
     """Bad input: the message names the file or field and what is wrong with it, on one line."""
 
     def __init__(self, message: str) -> None:
         super().__init__(" ".join(message.split()))
+
+
+def check_number(where: str, value: object, *, low: float = 0.0, allow_low: bool = False) -> float:
+    """``value`` as a finite float above ``low`` (or equal to it), else an InputError naming ``where``."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise InputError(f"{where} must be a finite number, got {value!r}")
+    if value < low or (value == low and not allow_low):
+        bound = f">= {low:g}" if allow_low else ("positive" if low == 0 else f"> {low:g}")
+        raise InputError(f"{where} must be {bound}, got {value!r}")
+    return float(value)

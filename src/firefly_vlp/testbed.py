@@ -23,7 +23,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from firefly_vlp.errors import InputError
+from firefly_vlp.errors import InputError, check_number
 
 FloatArray = NDArray[np.float64]
 
@@ -45,21 +45,11 @@ _FIREFLY_LEDS = (
 )
 
 
-def _number(where: str, value: object, *, low: float = 0.0, allow_low: bool = False) -> float:
-    """``value`` as a finite float above ``low`` (or equal to it), else an InputError."""
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise InputError(f"{where} must be a finite number, got {value!r}")
-    if value < low or (value == low and not allow_low):
-        bound = f">= {low:g}" if allow_low else ("positive" if low == 0 else f"> {low:g}")
-        raise InputError(f"{where} must be {bound}, got {value!r}")
-    return float(value)
-
-
 def _vector(where: str, value: object, length: int = 3) -> tuple[float, ...]:
     """``value`` as a tuple of ``length`` finite floats, else an InputError."""
     if not isinstance(value, tuple | list) or len(value) != length:
         raise InputError(f"{where} must be {length} numbers, got {value!r}")
-    return tuple(_number(where, c, low=-math.inf) for c in value)
+    return tuple(check_number(where, c, low=-math.inf) for c in value)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -79,10 +69,10 @@ class Led:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position_m", _vector("LED position_m", self.position_m))
-        _number("LED pt_w", self.pt_w)
-        _number("LED frequency_hz", self.frequency_hz)
-        _number("LED lambertian_order", self.lambertian_order, allow_low=True)
-        _number("LED gain", self.gain)
+        check_number("LED pt_w", self.pt_w)
+        check_number("LED frequency_hz", self.frequency_hz)
+        check_number("LED lambertian_order", self.lambertian_order, allow_low=True)
+        check_number("LED gain", self.gain)
         normal = _vector("LED normal", self.normal)
         norm = math.sqrt(sum(c * c for c in normal))
         if norm == 0:
@@ -105,12 +95,12 @@ class Photodiode:
     gain: float = 1.0
 
     def __post_init__(self) -> None:
-        _number("photodiode area_m2", self.area_m2)
-        if _number("photodiode fov_half_angle_rad", self.fov_half_angle_rad) > math.pi / 2:
+        check_number("photodiode area_m2", self.area_m2)
+        if check_number("photodiode fov_half_angle_rad", self.fov_half_angle_rad) > math.pi / 2:
             raise InputError(
                 f"photodiode fov_half_angle_rad must be in (0, pi/2], got {self.fov_half_angle_rad}"
             )
-        _number("photodiode gain", self.gain)
+        check_number("photodiode gain", self.gain)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -139,14 +129,14 @@ class Noise:
     crosstalk: tuple[tuple[float, ...], ...] = ()
 
     def __post_init__(self) -> None:
-        _number("noise log_std", self.log_std)
-        _number("noise floor_w", self.floor_w, allow_low=True)
+        check_number("noise log_std", self.log_std)
+        check_number("noise floor_w", self.floor_w, allow_low=True)
         rows = self.crosstalk
         if not isinstance(rows, tuple) or not all(isinstance(r, tuple) and len(r) == len(rows) for r in rows):
             raise InputError("noise crosstalk must be a square table (one row and column per LED)")
         for i, row in enumerate(rows):
             for j, value in enumerate(row):
-                _number(f"noise crosstalk[{i}][{j}]", value, allow_low=True)
+                check_number(f"noise crosstalk[{i}][{j}]", value, allow_low=True)
 
     def reading_floor_w(self, readings_w: FloatArray) -> FloatArray:
         """Each reading's floor (W), (..., L) -> (..., L): sqrt(floor² + Σ_j≠i (κ_ij·P_j)²).

@@ -61,7 +61,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from firefly_vlp.channel import geometry, received_power_gradient, receiver_up_axis
-from firefly_vlp.errors import InputError
+from firefly_vlp.errors import InputError, check_number
 from firefly_vlp.localize.base import STATUS_NONE, STATUS_OK, Estimates, usable_leds
 from firefly_vlp.localize.firefly import trilaterate_twice
 from firefly_vlp.localize.height import ACCELERATION, ATTITUDE, BAROMETER, event_order, is_fresh
@@ -138,21 +138,22 @@ class FusionParams:
 
     def __post_init__(self) -> None:
         positive = (
-            self.vertical_acc_density,
-            self.horizontal_acc_density,
-            self.horizontal_velocity_time_s,
-            self.baro_std_m,
-            self.initial_xy_std_m,
-            self.initial_z_std_m,
-            self.gate_sigma,
-            self.degraded_trace_m2,
-            self.power_log_std,
-            self.max_coast_s,
-            self.max_acceleration_mps2,
-            self.max_hold_s,
+            "vertical_acc_density",
+            "horizontal_acc_density",
+            "horizontal_velocity_time_s",
+            "baro_std_m",
+            "initial_xy_std_m",
+            "initial_z_std_m",
+            "gate_sigma",
+            "degraded_trace_m2",
+            "power_log_std",
+            "max_coast_s",
+            "max_acceleration_mps2",
+            "max_hold_s",
         )
-        if min(positive) <= 0 or self.baro_drift_std_m_per_sqrt_s < 0:
-            raise InputError("fusion noise levels and gates must be positive")
+        for name in positive:
+            check_number(f"fusion {name}", getattr(self, name))
+        check_number("fusion baro_drift_std_m_per_sqrt_s", self.baro_drift_std_m_per_sqrt_s, allow_low=True)
         counts = (
             self.iterations,
             self.acc_bias_samples,

@@ -246,27 +246,35 @@ class FlightMotion:
     def specific_thrust_mps2(self, t_s: ArrayLike) -> FloatArray:
         """f (n, 3), eq. 1, with the gust faded in the air."""
         t = np.asarray(t_s, dtype=float).ravel()
-        a = self.kinematics(t).acceleration_mps2
-        gust = self.disturbances.gust_mps2(t) * self.airborne_weight(t)[:, None]
-        return a + np.array([0.0, 0.0, GRAVITY_MPS2]) - gust  # (eq. 1)
+        return self._thrust(t, self.kinematics(t), self.airborne_weight(t))
 
     def attitude_rad(self, t_s: ArrayLike) -> FloatArray:
         """True roll, pitch, yaw (n, 3): eq. 2 for f plus the oscillation (eq. 4) in the air."""
         t = np.asarray(t_s, dtype=float).ravel()
-        yaw = self.kinematics(t).yaw_rad
-        wobble = self.disturbances.oscillation_rad(t) * self.airborne_weight(t)[:, None]
-        return attitude_for_thrust(self.specific_thrust_mps2(t), yaw) + wobble
+        return self._attitude(t, self.kinematics(t), self.airborne_weight(t))
 
     def pose(self, t_s: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """True position (n, 3) m and attitude (n, 3) rad at ``t_s`` (n,), testbed frame."""
         t = np.asarray(t_s, dtype=float).ravel()
-        return self.kinematics(t).position_m, self.attitude_rad(t)
+        kinematics = self.kinematics(t)
+        return kinematics.position_m, self._attitude(t, kinematics, self.airborne_weight(t))
 
     def motor_level(self, t_s: ArrayLike) -> FloatArray:
         """m (n,), eq. 5: 0 with the motors off, about 1 at hover."""
         t = np.asarray(t_s, dtype=float).ravel()
         thrust = np.linalg.norm(self.specific_thrust_mps2(t), axis=1) / GRAVITY_MPS2
         return self.motors_on(t) * thrust  # (eq. 5)
+
+    # The trajectory and the airborne weight are evaluated once per call and shared (the
+    # receiver chain asks for a pose at every 1 kHz sample).
+
+    def _thrust(self, t: FloatArray, kinematics: Kinematics, weight: FloatArray) -> FloatArray:
+        gust = self.disturbances.gust_mps2(t) * weight[:, None]
+        return kinematics.acceleration_mps2 + np.array([0.0, 0.0, GRAVITY_MPS2]) - gust  # (eq. 1)
+
+    def _attitude(self, t: FloatArray, kinematics: Kinematics, weight: FloatArray) -> FloatArray:
+        wobble = self.disturbances.oscillation_rad(t) * weight[:, None]
+        return attitude_for_thrust(self._thrust(t, kinematics, weight), kinematics.yaw_rad) + wobble
 
     def height_above_pad_m(self, t_s: ArrayLike) -> FloatArray:
         """|z − pad height| (n,); infinite without a pad."""

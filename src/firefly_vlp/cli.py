@@ -21,6 +21,7 @@ from firefly_vlp.calibrate import Calibration, fit_calibration, read_calibration
 from firefly_vlp.errors import InputError
 from firefly_vlp.evaluate import (
     LEAVE_ONE_OUT,
+    MIN_TRUE_HEIGHT_M,
     CampaignResult,
     calibrated_logs,
     calibration_mode,
@@ -31,6 +32,7 @@ from firefly_vlp.evaluate import (
 from firefly_vlp.io import load_flight, write_estimates, write_flight
 from firefly_vlp.io.atomic import staged_folder, write_texts_atomic
 from firefly_vlp.localize import METHODS, get_localizer
+from firefly_vlp.localize.base import STATUS_OK
 from firefly_vlp.log import DataWarning, FlightLog
 from firefly_vlp.scenario import load_scenario
 from firefly_vlp.testbed import PRESETS, preset
@@ -111,7 +113,7 @@ def cmd_locate(args: argparse.Namespace) -> int:
     log = calibrated_logs([load_flight(args.flight)], calibration)[0]
     estimates = localizer.locate(log)
     write_estimates(estimates, out)
-    held = int(np.sum(estimates.status != "ok"))
+    held = int(np.sum(estimates.status != STATUS_OK))
     print(f"wrote {out}: {len(estimates)} estimates by {args.method} ({held} held or without a fix)")
     return 0
 
@@ -171,7 +173,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             "methods": ", ".join(methods),
             "calibration": mode,
             "localizers": "causal, default parameters",
-            "scoring": "3D error while the true height exceeds 0.25 m",
+            "scoring": f"3D error while the true height exceeds {MIN_TRUE_HEIGHT_M:g} m",
             "firefly-vlp": __version__,
         }
         folder = write_report(list(result.logs), result.estimates, result, settings, Path(args.report))

@@ -18,7 +18,6 @@ an unbounded acceleration, and the file is rejected.
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,7 +26,14 @@ from numpy.typing import ArrayLike
 from scipy.interpolate import PPoly
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.flight.trajectory import Kinematics, frozen_array, kinematics_from, piecewise_polynomial
+from firefly_vlp.flight.trajectory import (
+    Kinematics,
+    frozen_array,
+    kinematics_from,
+    parse_numbers,
+    piecewise_polynomial,
+    read_csv_lines,
+)
 from firefly_vlp.testbed import FloatArray
 
 AXIS_NAMES = ("x", "y", "z", "yaw")
@@ -117,13 +123,7 @@ def read_crazyflie_csv(
 ) -> CrazyflieTrajectory:
     """Read a Crazyflie polynomial CSV (module docstring); a malformed file raises one-line InputError."""
     path = Path(path)
-    try:
-        with path.open(newline="") as f:
-            lines = [(n, [c.strip() for c in row]) for n, row in enumerate(csv.reader(f), start=1)]
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read the Crazyflie trajectory ({exc.strerror})") from None
-    except (UnicodeDecodeError, csv.Error) as exc:
-        raise InputError(f"{path}: not a text CSV file ({exc})") from None
+    lines = read_csv_lines(path, "the Crazyflie trajectory")
     rows = [(n, row[:-1] if row and row[-1] == "" else row) for n, row in lines if "".join(row)]
     if rows and _is_header(rows[0][1]):
         n, header = rows.pop(0)
@@ -141,15 +141,7 @@ def read_crazyflie_csv(
             raise InputError(
                 f"{path}: line {n}: expected 33 fields (Duration and 4 × 8 coefficients), got {len(row)}"
             )
-        for k, text in enumerate(row):
-            try:
-                values[i, k] = float(text)
-            except ValueError:
-                raise InputError(
-                    f"{path}: line {n}: {CRAZYFLIE_COLUMNS[k]} is not a number: {text!r}"
-                ) from None
-            if not np.isfinite(values[i, k]):
-                raise InputError(f"{path}: line {n}: {CRAZYFLIE_COLUMNS[k]} is not finite: {text!r}")
+        values[i] = parse_numbers(path, n, row, CRAZYFLIE_COLUMNS)
         if values[i, 0] <= 0:
             raise InputError(f"{path}: line {n}: Duration must be positive, got {row[0]!r}")
     try:

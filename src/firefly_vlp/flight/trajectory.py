@@ -25,7 +25,9 @@ eq. 1 is the minimum-jerk step S(u) = 10u³ − 15u⁴ + 6u⁵ (eq. 2), used for
 
 from __future__ import annotations
 
+import csv
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -223,3 +225,28 @@ def check_inside_room(
         f"trajectory leaves the room of testbed {testbed.name!r} at t_s {t[i]:.3f}: "
         f"{AXES[axis]} {p[i, axis]:.3f} is {side} {limit:.3f} m"
     )
+
+
+def read_csv_lines(path: Path, what: str) -> list[tuple[int, list[str]]]:
+    """Every line of a CSV file as (line number, its fields stripped); unreadable or non-text
+    files raise a one-line :class:`InputError` saying it could not read ``what``."""
+    try:
+        with path.open(newline="") as f:
+            return [(n, [c.strip() for c in row]) for n, row in enumerate(csv.reader(f), start=1)]
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read {what} ({exc.strerror})") from None
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise InputError(f"{path}: not a text CSV file ({exc})") from None
+
+
+def parse_numbers(path: Path, line: int, fields: list[str], names: tuple[str, ...]) -> FloatArray:
+    """A CSV line's fields as finite floats, or a one-line :class:`InputError` naming the column."""
+    values = np.empty(len(fields))
+    for k, (name, text) in enumerate(zip(names, fields, strict=True)):
+        try:
+            values[k] = float(text)
+        except ValueError:
+            raise InputError(f"{path}: line {line}: {name} is not a number: {text!r}") from None
+        if not np.isfinite(values[k]):
+            raise InputError(f"{path}: line {line}: {name} is not finite: {text!r}")
+    return values

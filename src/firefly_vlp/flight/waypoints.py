@@ -17,7 +17,6 @@ increasing, testbed frame; blank lines and lines starting with ``#`` are skipped
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,6 +30,8 @@ from firefly_vlp.flight.trajectory import (
     Kinematics,
     check_increasing,
     frozen_array,
+    parse_numbers,
+    read_csv_lines,
 )
 from firefly_vlp.testbed import FloatArray
 
@@ -105,14 +106,7 @@ class WaypointTrajectory:
 def read_waypoints(path: str | Path) -> WaypointTrajectory:
     """Read a way-point CSV (module docstring); a malformed file raises one-line :class:`InputError`."""
     path = Path(path)
-    try:
-        with path.open(newline="") as f:
-            lines = [(n, row) for n, row in enumerate(csv.reader(f), start=1)]
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read way-points ({exc.strerror})") from None
-    except (UnicodeDecodeError, csv.Error) as exc:
-        raise InputError(f"{path}: not a text CSV file ({exc})") from None
-    rows = [(n, [c.strip() for c in row]) for n, row in lines if row and "".join(row).strip()]
+    rows = [(n, row) for n, row in read_csv_lines(path, "way-points") if row and "".join(row)]
     rows = [(n, row) for n, row in rows if not row[0].startswith("#")]
     if not rows:
         raise InputError(f"{path}: no way-points (expected the header {','.join(WAYPOINT_COLUMNS)})")
@@ -126,13 +120,7 @@ def read_waypoints(path: str | Path) -> WaypointTrajectory:
             raise InputError(
                 f"{path}: line {n}: expected 4 fields ({','.join(WAYPOINT_COLUMNS)}), got {len(row)}"
             )
-        for k, (name, text) in enumerate(zip(WAYPOINT_COLUMNS, row, strict=True)):
-            try:
-                values[i, k] = float(text)
-            except ValueError:
-                raise InputError(f"{path}: line {n}: {name} is not a number: {text!r}") from None
-            if not np.isfinite(values[i, k]):
-                raise InputError(f"{path}: line {n}: {name} is not finite: {text!r}")
+        values[i] = parse_numbers(path, n, row, WAYPOINT_COLUMNS)
     if len(values) < 2:
         raise InputError(f"{path}: needs at least two way-points, has {len(values)}")
     bad = np.flatnonzero(np.diff(values[:, 0]) <= 0)

@@ -6,6 +6,7 @@ The real logs are never part of the repository: they are read in place from
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import warnings
 from collections.abc import Callable
@@ -15,7 +16,7 @@ import numpy as np
 import pytest
 
 from firefly_vlp.io import read_firefly_mat
-from firefly_vlp.log import DataWarning, FlightLog
+from firefly_vlp.log import DataWarning, FlightLog, Stream
 from firefly_vlp.synthetic import synthetic_flight
 from firefly_vlp.testbed import Testbed
 
@@ -37,6 +38,19 @@ def expected_data_warnings(flight: str) -> list[str]:
     if table is None:
         return []
     return [f"stream logcurve_{flight}.mat:{table}: dropped 1 trailing row(s) without a time stamp"]
+
+
+def gapped_flight() -> tuple[FlightLog, FlightLog, np.ndarray, np.ndarray]:
+    """A synthetic loop flight and its copy with no reading at all before 0.35 s and only two
+    LEDs between 8 and 9 s (one NaN, one zero): (clean, gapped, epoch times, the gap's mask)."""
+    log = synthetic_flight(Testbed.paper(), np.random.default_rng(9))
+    power = log.power.values.copy()
+    t = log.power.t_s
+    gap = (t > 8.0) & (t < 9.0)
+    power[gap, 0] = np.nan
+    power[gap, 2] = 0.0
+    power[t < 0.35, :] = np.nan  # nothing at all at the start: no fix yet
+    return log, dataclasses.replace(log, power=Stream(t, power)), t, gap
 
 
 @pytest.fixture(scope="session")

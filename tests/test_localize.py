@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from conftest import gapped_flight
 from firefly_vlp.channel import parallel_distance, received_power
 from firefly_vlp.localize import METHODS, get_localizer, indirect_h_fix, linear_ls_2d, ml_2d
 from firefly_vlp.localize.base import STATUS_HELD, STATUS_NONE, STATUS_OK
@@ -122,14 +123,8 @@ def test_localizers_are_causal(method: str) -> None:
 
 @pytest.mark.parametrize("method", list(METHODS))
 def test_epochs_with_fewer_than_three_leds_are_held_not_crashed(method: str) -> None:
-    log = synthetic_flight(Testbed.paper(), np.random.default_rng(9))
-    power = log.power.values.copy()
-    t = log.power.t_s
-    gap = (t > 8.0) & (t < 9.0)
-    power[gap, 0] = np.nan
-    power[gap, 2] = 0.0
-    power[t < 0.35, :] = np.nan  # nothing at all at the start: no fix yet
-    est = get_localizer(method).locate(dataclasses.replace(log, power=Stream(t, power)))
+    log, gapped, t, gap = gapped_flight()
+    est = get_localizer(method).locate(gapped)
     assert len(est) == len(t)
     if method == "fusion":  # it keeps estimating through the gap, from the IMU and the barometer
         assert np.all(est.status[gap] == STATUS_DEGRADED)

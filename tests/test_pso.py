@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from conftest import gapped_flight
 from firefly_vlp.channel import received_power
 from firefly_vlp.errors import InputError
 from firefly_vlp.evaluate import flight_stats, score
@@ -141,14 +142,7 @@ def test_permuting_leds_changes_nothing(order: list[int]) -> None:
 
 def test_held_epochs_cost_nothing_and_leave_the_other_epochs_draws_alone() -> None:
     """PSO's side of the held-epoch rule (the rule itself: test_localize, for every method)."""
-    log = synthetic_flight(Testbed.paper(), np.random.default_rng(9))
-    power = log.power.values.copy()
-    t = log.power.t_s
-    gap = (t > 8.0) & (t < 9.0)
-    power[gap, 0] = np.nan
-    power[gap, 2] = 0.0
-    power[t < 0.35, :] = np.nan  # nothing at all at the start: no fix yet
-    gapped = dataclasses.replace(log, power=Stream(t, power))
+    log, gapped, t, gap = gapped_flight()
     est = Pso().locate(gapped)
     assert np.all(est.status[gap] == STATUS_HELD)
     assert np.all(est.evals[gap] == 0)

@@ -61,13 +61,17 @@ def _check(
     assert _window_mean(e_fault, *after) <= 1.1 * _window_mean(e_clean, *after)
 
 
-@pytest.mark.parametrize("method", ["fusion", "firefly"])
-def test_one_led_dropped_for_five_seconds(flight: FlightLog, method: str) -> None:
+@pytest.mark.parametrize("reading", ["missing", "zero", "saturated"])
+@pytest.mark.parametrize("method", ["fusion", "firefly", "indirect-h", "pso"])
+def test_one_led_dropped_for_five_seconds(flight: FlightLog, method: str, reading: str) -> None:
+    """LED 2 gives no reading (occluded, off), a zero one (below the noise), or one clipped at
+    the receiver's rail (its ceiling, ``Noise.saturation_w``) for 5 s."""
     t = flight.power.t_s
     t0 = t[0] + FAULT_START_S
     power = flight.power.values.copy()
     dropped = (t >= t0) & (t < t0 + 5.0)
-    power[dropped, 1] = np.nan
+    ceiling = flight.testbed.noise.saturation_w[1]
+    power[dropped, 1] = {"missing": np.nan, "zero": 0.0, "saturated": ceiling}[reading]
     faulty = dataclasses.replace(flight, power=Stream(t, power))
     _check(method, flight, faulty, t0 + 5.0, (t0, t0 + 5.0))
     estimates = get_localizer(method).locate(faulty)
@@ -85,7 +89,7 @@ def test_barometer_step_of_one_metre(flight: FlightLog, step_m: float) -> None:
     _check("fusion", flight, faulty, t0 + 2.0, (t0, t0 + 5.0))
 
 
-@pytest.mark.parametrize("method", ["fusion", "firefly"])
+@pytest.mark.parametrize("method", ["fusion", "firefly", "indirect-h", "pso"])
 def test_two_second_gap_in_the_power_stream(flight: FlightLog, method: str) -> None:
     t = flight.power.t_s
     t0 = t[0] + FAULT_START_S

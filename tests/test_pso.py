@@ -25,7 +25,7 @@ from firefly_vlp.channel import received_power
 from firefly_vlp.errors import InputError
 from firefly_vlp.evaluate import flight_stats, score
 from firefly_vlp.io import read_firefly_mat
-from firefly_vlp.localize.base import STATUS_HELD, STATUS_OK, usable_leds
+from firefly_vlp.localize.base import STATUS_HELD, STATUS_OK
 from firefly_vlp.localize.pso import Pso, PsoParams, fitness, pso_fix, search_box
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.synthetic import synthetic_flight
@@ -57,7 +57,7 @@ def _errors(testbed: Testbed, pos: np.ndarray, params: PsoParams) -> tuple[np.nd
     fix, evals = pso_fix(testbed, power, params, np.random.default_rng(params.seed))
     assert np.all(evals == params.n_particles * (params.iterations + 1))
     pt_w = np.array([led.pt_w for led in testbed.leds])
-    f = fitness(testbed, fix[:, None, :], power / pt_w, usable_leds(power))[:, 0]
+    f = fitness(testbed, fix[:, None, :], power / pt_w, testbed.noise.usable(power))[:, 0]
     return np.linalg.norm(fix - pos, axis=-1), f
 
 
@@ -66,7 +66,7 @@ def test_fitness_is_zero_at_the_truth_and_uses_every_gain_of_the_forward_model()
     pos = _positions(20, 0)
     power = received_power(testbed, pos)
     pt_w = np.array([led.pt_w for led in testbed.leds])
-    usable = usable_leds(power)
+    usable = testbed.noise.usable(power)
     at_truth = fitness(testbed, pos[:, None, :], power / pt_w, usable)
     np.testing.assert_array_equal(at_truth, 0.0)
     moved = fitness(testbed, pos[:, None, :] + [0.01, 0.0, 0.0], power / pt_w, usable)
@@ -96,7 +96,7 @@ def test_noiseless_level_epochs_on_the_paper_testbed_land_in_the_fitness_valley(
     draws = lower + (upper - lower) * np.random.default_rng(5).random((len(pos), 200 * 21, 3))
     power = received_power(testbed, pos)
     pt_w = np.array([led.pt_w for led in testbed.leds])
-    random_best = fitness(testbed, draws, power / pt_w, usable_leds(power)).min(-1)
+    random_best = fitness(testbed, draws, power / pt_w, testbed.noise.usable(power)).min(-1)
     assert np.mean(f < random_best) > 0.9  # measured 0.95
     # A much larger swarm gets closer (measured median 0.22 m, mean 0.33 m).
     big_err, big_f = _errors(testbed, pos, PsoParams(n_particles=2000))

@@ -34,6 +34,7 @@ from firefly_vlp.receiver import (
     photodiode_voltage_v,
     readout_scale,
     sample_times_s,
+    saturation_reading_w,
     thermal_noise_std_v,
 )
 from firefly_vlp.receiver.noise import shot_noise_std_v
@@ -228,6 +229,43 @@ def test_crosstalk_is_zero_for_the_coherent_chain_and_the_firmwares_is_the_logs_
     assert off.min() > 0.03 and off.max() < 0.16
     # The 60 Hz LED leaks most into its neighbour's bins (120 Hz, 1.2-4.2 bins away).
     assert firmware[1, 0] == firmware.max()
+
+
+def test_a_reading_at_the_ceiling_is_clipped_and_one_below_is_not() -> None:
+    """The ceilings are what ``Testbed.firefly_logs()`` carries.  A lone LED driven past the
+    rail reads at its ceiling or above (within 1 %), whatever the power: caught as clipped.  At
+    70 % of the power where it first reaches the rail, it reads 70 % of that, below the ceiling,
+    as the linear chain should."""
+    testbed = Testbed.firefly_logs()
+    params = ChainParams.firmware()
+    ceilings = saturation_reading_w(params, testbed)
+    assert ceilings == testbed.noise.saturation_w
+    quiet = params.noiseless()
+    for i, ceiling in enumerate(ceilings):
+        light = np.eye(4)[i]
+        per_watt = _run(quiet, 1e-6 * light)[0, i] / 1e-6  # below the rail: linear
+        onset_w = ceiling / 0.99 / per_watt
+        for drive in (1.5, 10.0, 1000.0):
+            clipped = _run(quiet, drive * onset_w * light)[0, i]
+            assert ceiling <= clipped <= ceiling / 0.98
+        below = _run(quiet, 0.7 * onset_w * light)[0, i]
+        assert below == pytest.approx(0.7 * onset_w * per_watt, rel=1e-3) and below < ceiling
+    assert max(ceilings) < 1e-4 and min(ceilings) > 4 * 5.7e-6  # far above the logs' largest reading
+
+
+def test_clipped_zero_and_missing_readings_are_not_usable() -> None:
+    noise = Testbed.firefly_logs().noise
+    ceiling = np.array(noise.saturation_w)
+    readings = np.array([[1e-6, 0.99 * ceiling[1], np.nan, 1e-6], [0.0, 1e-6, 2 * ceiling[2], ceiling[3]]])
+    np.testing.assert_array_equal(
+        noise.usable(readings), [[True, True, False, True], [False, True, False, False]]
+    )
+    assert Testbed.paper().noise.usable(np.array([1.0, 1e3, -1.0, np.inf])).tolist() == [
+        True,
+        True,
+        False,
+        False,
+    ]
 
 
 def test_a_reading_beside_a_strong_led_has_the_leakage_as_its_floor() -> None:

@@ -10,8 +10,8 @@ import pytest
 
 from firefly_vlp.cli import main
 from firefly_vlp.evaluate import evaluate
-from firefly_vlp.io import read_flight, write_flight
-from firefly_vlp.receiver import crosstalk, dark_floor_w
+from firefly_vlp.io import read_flight, testbed_toml, write_flight
+from firefly_vlp.receiver import crosstalk, dark_floor_w, saturation_reading_w
 from firefly_vlp.scenario import Scenario, load_scenario
 from firefly_vlp.testbed import Testbed
 
@@ -159,6 +159,7 @@ def test_the_believed_noise_is_the_receivers_unless_the_testbed_states_it(tmp_pa
     paper = Scenario.paper().params
     assert paper.testbed.noise.floor_w == pytest.approx(dark_floor_w(paper.receiver, paper.testbed))
     assert paper.testbed.noise.crosstalk == crosstalk(paper.receiver, paper.testbed)
+    assert paper.testbed.noise.saturation_w == saturation_reading_w(paper.receiver, paper.testbed)
     logs = Testbed.firefly_logs().noise
     files = {
         "room": 'preset = "firefly-logs"\n[testbed]\npreset = "firefly-logs"\nroom_m = [2.5, 2.5, 2.0]\n',
@@ -172,7 +173,33 @@ def test_the_believed_noise_is_the_receivers_unless_the_testbed_states_it(tmp_pa
         (tmp_path / f"{name}.toml").write_text(text)
         loaded[name] = load_scenario(str(tmp_path / f"{name}.toml")).params.testbed.noise
     assert loaded["room"].floor_w == logs.floor_w and loaded["room"].crosstalk == logs.crosstalk
+    assert loaded["room"].saturation_w == logs.saturation_w
     assert loaded["zero"].crosstalk == ((0.0,) * 4,) * 4  # stated: kept
     assert loaded["zero"].floor_w == paper.testbed.noise.floor_w  # not stated: the receiver's
     assert loaded["quiet"].floor_w == 0.0  # every noise source off: no floor; the window still leaks
     assert loaded["quiet"].crosstalk == paper.testbed.noise.crosstalk
+
+
+def test_a_testbed_with_its_own_leds_drops_the_presets_per_led_noise() -> None:
+    """The preset's crosstalk and ceilings describe its four LEDs: a table that gives its own
+    LEDs (here three) does not inherit them, unless it states them too."""
+    leds = [
+        {"position_m": [0.5, 0.5, 0.0], "frequency_hz": 60.0, "pt_w": 1.0, "lambertian_order": 1.0},
+        {"position_m": [1.5, 0.5, 0.0], "frequency_hz": 120.0, "pt_w": 1.0, "lambertian_order": 1.0},
+        {"position_m": [1.0, 1.5, 0.0], "frequency_hz": 240.0, "pt_w": 1.0, "lambertian_order": 1.0},
+    ]
+    own = testbed_toml.testbed_from_table({"preset": "firefly-logs", "leds": leds})
+    assert own.n_leds == 3 and own.noise.crosstalk == () and own.noise.saturation_w == ()
+    assert own.noise.floor_w == Testbed.firefly_logs().noise.floor_w  # not per LED: kept
+    stated = testbed_toml.testbed_from_table(
+        {"preset": "firefly-logs", "leds": leds, "noise": {"saturation_w": [1e-5, 2e-5, 3e-5]}}
+    )
+    assert stated.noise.saturation_w == (1e-5, 2e-5, 3e-5)
+
+
+def test_permuting_the_leds_permutes_their_ceilings_and_crosstalk() -> None:
+    testbed = Testbed.firefly_logs()
+    order = [2, 0, 3, 1]
+    permuted = testbed.permuted(order).noise
+    assert permuted.saturation_w == tuple(testbed.noise.saturation_w[i] for i in order)
+    assert permuted.crosstalk[0][1] == testbed.noise.crosstalk[2][0]

@@ -56,7 +56,6 @@ import numpy as np
 
 from firefly_vlp.channel import received_power, received_power_gradient
 from firefly_vlp.errors import InputError
-from firefly_vlp.localize.base import usable_leds
 from firefly_vlp.localize.indirect_h import IndirectHParams, candidate_heights, indirect_h_costs
 from firefly_vlp.receiver.adc import Adc
 from firefly_vlp.receiver.chain import ChainParams
@@ -351,7 +350,7 @@ def height_ambiguity(
     x, y = _floor_grid(testbed, grid_step_m)
     positions = _grid_positions(x, y, height_m).reshape(-1, 3)
     power = received_power(testbed, positions)  # level receiver: the parallel model is exact
-    usable = usable_leds(power)
+    usable = testbed.noise.usable(power)
     heights, _ = candidate_heights(testbed, IndirectHParams(step_m=s.step_m))  # Indirect-H's own grid
     low, top = float(heights[0]), testbed.room_m[2]
     cost, _ = indirect_h_costs(testbed, power, heights)  # (n, H)

@@ -30,7 +30,6 @@ from firefly_vlp.channel import received_power
 from firefly_vlp.errors import InputError
 from firefly_vlp.io.atomic import write_text_atomic
 from firefly_vlp.io.tables import read_toml
-from firefly_vlp.localize.base import usable_leds
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import Testbed
 
@@ -93,7 +92,7 @@ def fit_calibration(
     pos, att, power = (np.concatenate(a) for a in (positions, attitudes, powers))
     gains, orders = [], []
     for i, led in enumerate(base.leds):
-        ok = usable_leds(power[:, i])
+        ok = base.noise.usable(power)[:, i]
         if ok.sum() < 10:
             raise InputError(f"calibration: LED {i + 1} has only {int(ok.sum())} usable readings")
         p_i, a_i, log_p = pos[ok], att[ok], np.log(power[ok, i])

@@ -37,6 +37,7 @@ a testbed with an LED outside its room, or a trajectory leaving it, likewise.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -58,10 +59,10 @@ from firefly_vlp.flight.trajectory import Trajectory
 from firefly_vlp.io.tables import build_dataclass, read_toml
 from firefly_vlp.io.testbed_toml import testbed_from_table
 from firefly_vlp.log import FlightLog
-from firefly_vlp.receiver import ChainParams, dark_floor_w
+from firefly_vlp.receiver import ChainParams, dark_floor_w, saturation_reading_w
 from firefly_vlp.receiver import crosstalk as receiver_crosstalk
 from firefly_vlp.simulate import SimulationParams, simulate_flight
-from firefly_vlp.testbed import Testbed
+from firefly_vlp.testbed import Noise, Testbed
 
 TRAJECTORY_KINDS = ("campaign", "paper-route", "waypoints", "crazyflie")
 
@@ -93,23 +94,41 @@ def _firmware_10hz() -> ChainParams:
     )
 
 
-def with_receiver_noise(params: SimulationParams, *, floor: bool, crosstalk: bool) -> SimulationParams:
-    """``params`` whose believed testbed has its receiver chain's noise floor and/or crosstalk.
+#: The believed noise fields a receiver chain measures, and how (see :func:`with_receiver_noise`).
+RECEIVER_NOISE: dict[str, Callable[[ChainParams, Testbed], Any]] = {
+    "floor_w": dark_floor_w,
+    "crosstalk": receiver_crosstalk,
+    "saturation_w": saturation_reading_w,
+}
 
-    The floor is measured as a user would on the pad (:func:`~firefly_vlp.receiver.dark_floor_w`),
-    the crosstalk with :func:`~firefly_vlp.receiver.crosstalk`.  The paper's table gives neither,
+
+def with_receiver_noise(params: SimulationParams, fields: Collection[str]) -> SimulationParams:
+    """``params`` whose believed testbed has the named noise fields of its receiver chain.
+
+    Each is measured as a user would measure it: the floor on the pad
+    (:func:`~firefly_vlp.receiver.dark_floor_w`), the crosstalk and the ceilings with one LED
+    lit at a time (:func:`~firefly_vlp.receiver.crosstalk`,
+    :func:`~firefly_vlp.receiver.saturation_reading_w`).  The paper's table gives none of them,
     and a testbed without a floor makes the estimators read the pad's noise (about 0.04 µW
     through the deck's electronics) as light.
     """
-    if not (floor or crosstalk):
+    if not fields:
         return params
     testbed, receiver = params.testbed, params.receiver
-    noise = testbed.noise
-    if floor:
-        noise = dataclasses.replace(noise, floor_w=dark_floor_w(receiver, testbed))
-    if crosstalk:
-        noise = dataclasses.replace(noise, crosstalk=receiver_crosstalk(receiver, testbed))
+    measured = {name: RECEIVER_NOISE[name](receiver, testbed) for name in fields}
+    noise = dataclasses.replace(testbed.noise, **measured)
     return dataclasses.replace(params, testbed=dataclasses.replace(testbed, noise=noise))
+
+
+def unstated_noise(noise: Noise, stated: Collection[str]) -> tuple[str, ...]:
+    """The receiver-measured noise fields that ``noise`` leaves at Noise's default and a file did
+    not state: those a scenario derives from its receiver."""
+    default = Noise()
+    return tuple(
+        name
+        for name in RECEIVER_NOISE
+        if name not in stated and getattr(noise, name) == getattr(default, name)
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -122,11 +141,10 @@ class Scenario:
     trajectory_file: Path | None = None
     flights: int = 8
     seed: int = 0
-    #: Whether the believed testbed's noise floor and crosstalk were derived from the receiver
-    #: chain (:func:`with_receiver_noise`), so that a scenario file changing the receiver
-    #: derives them again.  Records, not switches: a Scenario never changes its own params.
-    floor_from_receiver: bool = False
-    crosstalk_from_receiver: bool = False
+    #: The believed testbed's noise fields derived from the receiver chain
+    #: (:func:`with_receiver_noise`), so that a scenario file changing the receiver derives them
+    #: again.  A record, not a switch: a Scenario never changes its own params.
+    noise_from_receiver: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.trajectory not in TRAJECTORY_KINDS:
@@ -143,14 +161,10 @@ class Scenario:
 
     @classmethod
     def paper(cls) -> Scenario:
-        """The paper's table, which gives no noise floor or crosstalk: those of its receiver."""
+        """The paper's table, which gives no noise floor, crosstalk or ceilings: its receiver's."""
         params = SimulationParams(testbed=Testbed.paper(), receiver=_firmware_10hz())
-        return cls(
-            name="paper",
-            params=with_receiver_noise(params, floor=True, crosstalk=True),
-            floor_from_receiver=True,
-            crosstalk_from_receiver=True,
-        )
+        derived = tuple(RECEIVER_NOISE)
+        return cls(name="paper", params=with_receiver_noise(params, derived), noise_from_receiver=derived)
 
     @classmethod
     def firefly_logs(cls) -> Scenario:
@@ -161,7 +175,8 @@ class Scenario:
             receiver=_firmware_10hz(),
             sensors=SensorSuite.firefly_logs(),
         )
-        # The testbed states both: the floor measured on the real pad, the firmware's crosstalk.
+        # The testbed states all three: the floor measured on the real pad, the firmware's
+        # crosstalk and ceilings.
         return cls(name="firefly-logs", params=params, trajectory="paper-route")
 
     def trajectories(self, seed: int) -> list[Trajectory]:
@@ -272,17 +287,16 @@ def scenario_from_table(table: dict[str, Any], where: str, folder: Path) -> Scen
                 raise InputError(f"{where}.trajectory.file: expected a path, got {traj['file']!r}")
             file = folder / traj["file"]
     # The believed noise: a field the file's testbed states stays; one no testbed states (a
-    # zero floor, no crosstalk) is derived from the receiver, and so is one the base derived.
+    # zero floor, no crosstalk, no ceilings) is derived from the receiver, and so is one the
+    # base derived.
     if "testbed" in table:
         noise_table = table["testbed"].get("noise", {})
         stated = set(noise_table) if isinstance(noise_table, dict) else set()
-        noise = params.testbed.noise
-        floor_derived = "floor_w" not in stated and noise.floor_w == 0
-        crosstalk_derived = "crosstalk" not in stated and not noise.crosstalk
+        derived = unstated_noise(params.testbed.noise, stated)
     else:
-        floor_derived, crosstalk_derived = base.floor_from_receiver, base.crosstalk_from_receiver
+        derived = base.noise_from_receiver
     if "testbed" in table or params.receiver != base.params.receiver:  # else the base's still hold
-        params = with_receiver_noise(params, floor=floor_derived, crosstalk=crosstalk_derived)
+        params = with_receiver_noise(params, derived)
     name = table.get("name", base.name)
     seed = table.get("seed", base.seed)
     flights = table.get("flights", base.flights)
@@ -296,8 +310,7 @@ def scenario_from_table(table: dict[str, Any], where: str, folder: Path) -> Scen
         trajectory_file=file,
         flights=flights,
         seed=seed,
-        floor_from_receiver=floor_derived,
-        crosstalk_from_receiver=crosstalk_derived,
+        noise_from_receiver=derived,
     )
 
 

@@ -36,6 +36,11 @@ _FIRMWARE_CROSSTALK = (
     (0.091, 0.086, 0.072, 0.0),
 )
 
+#: The Firefly deck's largest unclipped reading per LED (W), from
+#: :func:`firefly_vlp.receiver.saturation_reading_w` on the firmware chain; the real logs read at
+#: most 5.7 µW.
+_FIRMWARE_SATURATION_W = (3.22e-05, 2.83e-05, 2.57e-05, 3.16e-05)
+
 #: LED positions of the Firefly testbed (m, testbed frame) and their frequency IDs (Hz).
 _FIREFLY_LEDS = (
     ((0.25, 1.00, 0.0), 60.0),
@@ -122,11 +127,17 @@ class Noise:
     64 points: 4-14 %), so a weak LED beside a strong one reads mostly the strong one's
     leakage; with random phases that adds like noise, and :meth:`reading_floor_w` adds it to
     the floor.  :func:`firefly_vlp.receiver.crosstalk` measures it on a receiver chain.
+
+    ``saturation_w`` (one per LED, or empty for a receiver that never clips) is each LED's
+    largest unclipped reading: at or above it the photodiode's output was at its rail, and the
+    reading says only "at least this bright", so no estimator uses it (:meth:`usable`).
+    :func:`firefly_vlp.receiver.saturation_reading_w` measures it on a receiver chain.
     """
 
     log_std: float = 0.5
     floor_w: float = 0.0
     crosstalk: tuple[tuple[float, ...], ...] = ()
+    saturation_w: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         check_number("noise log_std", self.log_std)
@@ -137,6 +148,19 @@ class Noise:
         for i, row in enumerate(rows):
             for j, value in enumerate(row):
                 check_number(f"noise crosstalk[{i}][{j}]", value, allow_low=True)
+        if not isinstance(self.saturation_w, tuple):
+            raise InputError("noise saturation_w must be a list of readings (one per LED)")
+        for i, value in enumerate(self.saturation_w):
+            check_number(f"noise saturation_w[{i}]", value)
+
+    def usable(self, readings_w: FloatArray) -> np.ndarray:
+        """Readings that say how bright their LED is, (..., L) bool: finite, positive and, where
+        the receiver clips, below its ceiling (:attr:`saturation_w`)."""
+        readings = np.asarray(readings_w, dtype=float)
+        ok = np.isfinite(readings) & (readings > 0)
+        if self.saturation_w:
+            ok &= readings < np.asarray(self.saturation_w)
+        return ok
 
     def reading_floor_w(self, readings_w: FloatArray) -> FloatArray:
         """Each reading's floor (W), (..., L) -> (..., L): sqrt(floor² + Σ_j≠i (κ_ij·P_j)²).
@@ -207,6 +231,11 @@ class Testbed:
                 f"testbed {self.name!r}: noise crosstalk is for {len(self.noise.crosstalk)} LEDs, "
                 f"the testbed has {len(self.leds)}"
             )
+        if self.noise.saturation_w and len(self.noise.saturation_w) != len(self.leds):
+            raise InputError(
+                f"testbed {self.name!r}: noise saturation_w is for {len(self.noise.saturation_w)} LEDs, "
+                f"the testbed has {len(self.leds)}"
+            )
         if not all(r > 0 for r in self.room_m):  # finite: checked by _vector
             raise InputError(f"testbed room_m must be positive, got {self.room_m}")
         for i, led in enumerate(self.leds):
@@ -265,11 +294,13 @@ class Testbed:
 
     def permuted(self, order: tuple[int, ...] | list[int]) -> Testbed:
         """A copy with the LEDs in ``order`` (used to check that order changes nothing)."""
-        table = self.noise.crosstalk
-        crosstalk = tuple(tuple(table[i][j] for j in order) for i in order) if table else ()
-        return replace(
-            self, leds=tuple(self.leds[i] for i in order), noise=replace(self.noise, crosstalk=crosstalk)
+        table, ceilings = self.noise.crosstalk, self.noise.saturation_w
+        noise = replace(
+            self.noise,
+            crosstalk=tuple(tuple(table[i][j] for j in order) for i in order) if table else (),
+            saturation_w=tuple(ceilings[i] for i in order) if ceilings else (),
         )
+        return replace(self, leds=tuple(self.leds[i] for i in order), noise=noise)
 
     @classmethod
     def paper(cls) -> Testbed:
@@ -280,9 +311,10 @@ class Testbed:
     def firefly_logs(cls) -> Testbed:
         """The testbed as the paper's real flight logs were analysed (Pt 1.35 W, π/4 convention)."""
         # Noise floor: RMS of the readings on the pad before take-off of flight t1, where no LED
-        # is in view (0.029-0.047 µW by LED).  Crosstalk: the Firefly firmware's 64-point window
-        # at 1 kHz, as receiver.crosstalk measures it on the firmware chain (a test pins the two).
-        noise = Noise(floor_w=4.0e-8, crosstalk=_FIRMWARE_CROSSTALK)
+        # is in view (0.029-0.047 µW by LED).  Crosstalk and ceilings: the Firefly firmware's
+        # 64-point window at 1 kHz on the deck, as receiver.crosstalk and
+        # receiver.saturation_reading_w measure them on the firmware chain (a test pins them).
+        noise = Noise(floor_w=4.0e-8, crosstalk=_FIRMWARE_CROSSTALK, saturation_w=_FIRMWARE_SATURATION_W)
         return cls._firefly(name="firefly-logs", pt_w=1.35, pd_gain=4.0 / math.pi, noise=noise)
 
     @classmethod

@@ -61,9 +61,11 @@ def testbed_from_table(table: Any, where: str = "testbed") -> Testbed:
             build_dataclass(Led, led, f"{where}.leds[{i}]") for i, led in enumerate(table["leds"])
         )
         noise_table = table.get("noise", {})
-        if base is not None and not (isinstance(noise_table, dict) and "crosstalk" in noise_table):
-            # The preset's crosstalk table describes the preset's LEDs, not these.
-            fields["noise"] = dataclasses.replace(fields.get("noise", base.noise), crosstalk=())
+        stated = set(noise_table) if isinstance(noise_table, dict) else set()
+        # The preset's crosstalk table and ceilings describe the preset's LEDs, not these.
+        dropped = {name: () for name in ("crosstalk", "saturation_w") if name not in stated}
+        if base is not None and dropped:
+            fields["noise"] = dataclasses.replace(fields.get("noise", base.noise), **dropped)
     try:
         if base is not None:
             return dataclasses.replace(base, **fields)

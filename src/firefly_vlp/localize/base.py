@@ -52,11 +52,6 @@ class Localizer(Protocol):
     def locate(self, log: FlightLog) -> Estimates: ...
 
 
-def usable_leds(power_w: FloatArray) -> np.ndarray:
-    """Readings that can be inverted: finite and positive, (n, L) bool."""
-    return np.isfinite(power_w) & (power_w > 0)
-
-
 def hold_missing(position_m: FloatArray, fixed: np.ndarray) -> tuple[FloatArray, np.ndarray]:
     """Hold the last fix over epochs without one; returns positions and status (causal)."""
     last = np.where(fixed, np.arange(len(fixed)), -1)
@@ -73,6 +68,6 @@ def estimates_from_fixes(log: FlightLog, position_m: FloatArray, evals: np.ndarr
         t_s=log.power.t_s,
         position_m=held,
         evals=evals,
-        n_leds=usable_leds(log.power.values).sum(-1),
+        n_leds=log.testbed.noise.usable(log.power.values).sum(-1),
         status=status,
     )

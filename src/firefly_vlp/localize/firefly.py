@@ -46,7 +46,7 @@ import numpy as np
 
 from firefly_vlp.channel import parallel_distance
 from firefly_vlp.errors import InputError
-from firefly_vlp.localize.base import Estimates, hold_missing, usable_leds
+from firefly_vlp.localize.base import Estimates, hold_missing
 from firefly_vlp.localize.height import HeightFilterParams
 from firefly_vlp.localize.height_scan import fuse_height
 from firefly_vlp.localize.indirect_h import IndirectHParams, indirect_h_fix
@@ -163,7 +163,7 @@ class Firefly:
         testbed, p = log.testbed, self.params
         t = log.power.t_s
         power = log.power.values
-        usable = usable_leds(power)
+        usable = testbed.noise.usable(power)
 
         # Step 1: height (Indirect-H every k-th epoch feeds the drift correction).
         sweep = np.arange(len(t)) % p.indirect_h_every == 0

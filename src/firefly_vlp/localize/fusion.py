@@ -66,7 +66,7 @@ import numpy as np
 
 from firefly_vlp.channel import geometry, received_power_gradient, receiver_up_axis
 from firefly_vlp.errors import InputError, check_number
-from firefly_vlp.localize.base import STATUS_NONE, STATUS_OK, Estimates, usable_leds
+from firefly_vlp.localize.base import STATUS_NONE, STATUS_OK, Estimates
 from firefly_vlp.localize.firefly import trilaterate_twice
 from firefly_vlp.localize.height import ACCELERATION, ATTITUDE, BAROMETER, event_order, is_fresh
 from firefly_vlp.localize.trilateration import TINY_W
@@ -325,7 +325,7 @@ class FusionFilter:
         self._advance(t_s)
         prm, testbed = self.params, self.testbed
         power = np.asarray(power_w, dtype=float)
-        usable = usable_leds(power)
+        usable = testbed.noise.usable(power)
         spent_init = 0
         # Strong: above the receiver's noise floor (the 2D solve weights leakage itself).
         strong = usable & (power >= prm.min_snr * testbed.noise.floor_w)
@@ -389,7 +389,7 @@ def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
         t_s=power.t_s,
         position_m=out,
         evals=evals,
-        n_leds=usable_leds(power.values).sum(-1),
+        n_leds=log.testbed.noise.usable(power.values).sum(-1),
         status=status.astype(str),
     )
     return FusionResult(estimates=estimates, position_cov_m2=out_cov)

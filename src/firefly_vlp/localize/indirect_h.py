@@ -26,7 +26,7 @@ import numpy as np
 
 from firefly_vlp.channel import parallel_distance
 from firefly_vlp.errors import InputError
-from firefly_vlp.localize.base import Estimates, estimates_from_fixes, usable_leds
+from firefly_vlp.localize.base import Estimates, estimates_from_fixes
 from firefly_vlp.localize.trilateration import linear_ls_gain
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray, Testbed
@@ -201,7 +201,7 @@ def indirect_h_costs(
     heights_2d = np.atleast_2d(heights)  # (1 or n, H)
     reference_ok = np.all(np.isfinite(_reference_distance(testbed, heights_2d)), axis=1)  # (1 or n, L)
     scale = _distance_scale(testbed, power, float(heights.max()))
-    ok = usable_leds(power) & np.isfinite(scale) & reference_ok
+    ok = testbed.noise.usable(power) & np.isfinite(scale) & reference_ok
     cost, xy = _sweep(testbed, np.where(ok, scale, 0.0), ok, heights)
     h = np.broadcast_to(heights_2d, cost.shape)
     return cost, np.concatenate([xy, h[..., None]], axis=-1)
@@ -217,7 +217,7 @@ def indirect_h_fix(
     """
     params = params or IndirectHParams()
     power_w = np.atleast_2d(np.asarray(power_w, dtype=float))
-    usable = usable_leds(power_w)
+    usable = testbed.noise.usable(power_w)
     fine, coarse = candidate_heights(testbed, params)
     # Every candidate lies above every LED and d(K, h) grows with h, so a distance finite at the
     # lowest and the highest candidate is finite at all of them: the LEDs that enter are the same

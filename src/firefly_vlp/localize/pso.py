@@ -43,7 +43,7 @@ import numpy as np
 
 from firefly_vlp.channel import received_power
 from firefly_vlp.errors import InputError
-from firefly_vlp.localize.base import Estimates, estimates_from_fixes, usable_leds
+from firefly_vlp.localize.base import Estimates, estimates_from_fixes
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray, Testbed
 
@@ -131,7 +131,7 @@ def pso_epochs(
     lower, upper = search_box(testbed, params)
     power_w = np.atleast_2d(np.asarray(power_w, dtype=float))
     n = power_w.shape[0]
-    usable = usable_leds(power_w)
+    usable = testbed.noise.usable(power_w)
     good = usable.sum(-1) >= 3
     pos = np.full((n, 3), np.nan)
     evals = np.where(good, params.n_particles * (params.iterations + 1), 0)

@@ -40,7 +40,6 @@ from firefly_vlp.localize.base import (
     STATUS_OK,
     Estimates,
     Localizer,
-    usable_leds,
 )
 from firefly_vlp.localize.firefly import Firefly, drift_reference, fixes
 from firefly_vlp.localize.fusion import Fusion, FusionFilter
@@ -107,7 +106,7 @@ class StreamingLocalizer:
         """A received-power epoch, (L,) W (NaN: no reading): its estimate, from samples so far."""
         power = _vector(power_w, self.testbed.n_leds, "power", allow_nan=True)[None, :]
         t = self._take_time(t_s, "power")
-        usable = usable_leds(power)
+        usable = self.testbed.noise.usable(power)
         position, evals = self._fix(t, power, usable)
         n_leds = int(usable.sum())
         if np.all(np.isfinite(position)):
@@ -230,7 +229,7 @@ class StreamingFusion(StreamingLocalizer):
         power = _vector(power_w, self.testbed.n_leds, "power", allow_nan=True)
         t = self._take_time(t_s, "power")
         fix = self._filter.power(t, power)
-        n_leds = int(usable_leds(power[None, :]).sum())
+        n_leds = int(self.testbed.noise.usable(power[None, :]).sum())
         return EpochEstimate(t, fix.position_m, fix.evals, n_leds, fix.status)
 
 

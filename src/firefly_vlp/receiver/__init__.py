@@ -40,6 +40,7 @@ from firefly_vlp.receiver.chain import (
     dark_floor_w,
     demodulated_power,
     photodiode_voltage_v,
+    saturation_reading_w,
 )
 from firefly_vlp.receiver.demodulate import (
     BinPicking,
@@ -97,6 +98,7 @@ __all__ = [
     "pick_bins",
     "readout_scale",
     "sample_times_s",
+    "saturation_reading_w",
     "search_bins",
     "shot_noise_std_v",
     "square_wave",

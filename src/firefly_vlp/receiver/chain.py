@@ -251,4 +251,37 @@ def crosstalk(params: ChainParams, testbed: Testbed, *, phases: int = 64) -> tup
     return tuple(tuple(float(f"{v:.3g}") for v in row) for row in table)
 
 
-__all__ = ["ChainParams", "crosstalk", "dark_floor_w", "demodulated_power", "photodiode_voltage_v"]
+def saturation_reading_w(params: ChainParams, testbed: Testbed) -> tuple[float, ...]:
+    """Each LED's largest unclipped reading (W), as :attr:`~firefly_vlp.testbed.Noise.saturation_w`
+    defines it.
+
+    Each LED is lit alone, a hundred times past the optical power that takes the output to its
+    rail (the amplifier's or the ADC's, the lower), through the noiseless chain for one window.
+    A clipped square wave reads the same whatever the power above the rail, so such a reading
+    says only "at the rail".  Less 1 %, for the read-out noise and the rounding of the wave by
+    the amplifier's bandwidth, it is the LED's ceiling; the LEDs differ by their bins' read-out
+    gains.
+    """
+    quiet = params.noiseless()
+    amp = quiet.amplifier
+    rail_v = min(amp.saturation_v, quiet.adc.full_scale_v)
+    drive_w = 100.0 * (rail_v - amp.dark_offset_v) / amp.volts_per_watt
+    t = sample_times_s(quiet.sampling, quiet.sampling.window_s)
+    n = testbed.n_leds
+    ceilings = []
+    for j in range(n):
+        lit = np.zeros((t.size, n))
+        lit[:, j] = drive_w
+        _, readings = demodulated_power(quiet, testbed, t, lit, np.random.default_rng(0))
+        ceilings.append(float(f"{0.99 * readings[0, j]:.3g}"))
+    return tuple(ceilings)
+
+
+__all__ = [
+    "ChainParams",
+    "crosstalk",
+    "dark_floor_w",
+    "demodulated_power",
+    "photodiode_voltage_v",
+    "saturation_reading_w",
+]

@@ -45,12 +45,8 @@ Every update is *gated*: an LED whose normalised innovation exceeds ``gate_sigma
 seen beyond ``max_emission_angle_deg`` off its axis, is left out of that epoch.  One LED out is
 an outlier; two or more count as a sign the state is off (below).  The height is kept above the
 LED plane.  The horizontal state is (re-)initialised from the epoch's own Firefly 2D fix at the
-start, after a gap, while it is uncertain, and when fixes and filter disagree for
-``lost_after_epochs`` epochs.  The fix is averaged over the filter's height uncertainty (fixes at
-z and z ± √3·σ_z, the three-point Gauss-Hermite rule), and the spread of the three enters its
-covariance: at take-off, with every LED at a grazing angle and the height off by the spin-up
-dip, the fix at the filter's height alone was 0.55 m off horizontally on the real flight t8;
-the average is 0.37 m off, with a covariance of that size.
+filter's height at the start, after a gap, and when fixes and filter disagree for
+``lost_after_epochs`` epochs.
 
 The noise levels were chosen on the real flights t1-t4 (leave-one-flight-out calibrated) and
 checked on t5-t8.  Estimates whose position covariance trace exceeds ``degraded_trace_m2``, or
@@ -123,8 +119,7 @@ class FusionParams:
     max_coast_s: float = 1.0
     #: While the horizontal position is this uncertain (m, 1σ), an epoch with at least three
     #: LEDs read above ``min_snr`` × the noise floor re-initialises it from a Firefly 2D fix
-    #: (averaged over the height's uncertainty), with ``fix_xy_std_m`` plus the spread the height
-    #: puts into the fix as its uncertainty.  A linearised update
+    #: at the filter's height, with ``fix_xy_std_m`` as its uncertainty.  A linearised update
     #: from a far-off guess would be unsafe in the strongly curved power model.
     init_xy_std_m: float = 0.5
     fix_xy_std_m: float = 0.15
@@ -336,11 +331,7 @@ class FusionFilter:
             apart = _outside_ellipse(fix, self.x, self.cov, prm.fix_xy_std_m)
             lost = self._off_in_a_row >= prm.lost_after_epochs or t_s - self._last_power_t > prm.max_coast_s
             if np.all(np.isfinite(fix)) and (uncertain or lost or not self._initialised):
-                fix, spread, spent_spread = _fix_over_height(
-                    testbed, self.x, self.cov, power, usable, self._attitude, fix
-                )
-                spent_init += spent_spread
-                self.x, self.cov = _initialise_xy(self.x, self.cov, fix, spread, prm)
+                self.x, self.cov = _initialise_xy(self.x, self.cov, fix, prm)
                 self._off_in_a_row, apart = 0, False
                 self._initialised = True
         self.x, self.cov, used, gated, spent = _power_update(
@@ -458,37 +449,8 @@ def _outside_ellipse(fix: np.ndarray, x: np.ndarray, cov: np.ndarray, fix_std_m:
     return float(d @ np.linalg.solve(s, d)) > _CHI2_2DOF_999
 
 
-def _fix_over_height(
-    testbed: Testbed,
-    x: np.ndarray,
-    cov: np.ndarray,
-    power: np.ndarray,
-    usable: np.ndarray,
-    attitude: np.ndarray,
-    fix: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, int]:
-    """The epoch's 2D fix averaged over the filter's height uncertainty: mean (2,), the
-    covariance (2, 2) the height puts into it, and the model evaluations spent.
-
-    ``fix`` is the fix at the filter's height z; it is taken again at z ± √3·σ_z, and the three
-    are combined with the weights 1/6, 2/3, 1/6 of the three-point Gauss-Hermite rule (the
-    unscented transform of a Gaussian height).  Near the pad every LED is seen at a grazing
-    angle and a few centimetres of height move the fix by decimetres: the mean is then better
-    than the fix at the mean height, and the covariance says how little the fix is worth.
-    """
-    floor_z = float(testbed.led_positions_m[:, 2].max()) + 0.01
-    step = math.sqrt(3.0 * max(cov[2, 2], 0.0))
-    heights = np.maximum(x[2] + np.array([-step, step]), floor_z)
-    sides, evals, _ = _fixes_at(testbed, heights, power, usable, attitude)
-    points = np.vstack([fix, np.where(np.isfinite(sides), sides, fix)])
-    weights = np.array([2.0 / 3.0, 1.0 / 6.0, 1.0 / 6.0])
-    mean = weights @ points
-    d = points - mean
-    return mean, (weights[:, None] * d).T @ d, int(evals.sum())
-
-
 def _initialise_xy(
-    x: np.ndarray, cov: np.ndarray, fix: np.ndarray, spread: np.ndarray, prm: FusionParams
+    x: np.ndarray, cov: np.ndarray, fix: np.ndarray, prm: FusionParams
 ) -> tuple[np.ndarray, np.ndarray]:
     """Horizontal state set to ``fix``; its velocity zeroed and its correlations reset."""
     x = x.copy()
@@ -498,7 +460,7 @@ def _initialise_xy(
     horizontal = [0, 1, 3, 4]
     cov[horizontal, :] = 0.0
     cov[:, horizontal] = 0.0
-    cov[:2, :2] = prm.fix_xy_std_m**2 * np.eye(2) + spread
+    cov[0, 0] = cov[1, 1] = prm.fix_xy_std_m**2
     cov[3, 3] = cov[4, 4] = 0.3**2
     return x, cov
 

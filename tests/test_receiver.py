@@ -231,25 +231,25 @@ def test_crosstalk_is_zero_for_the_coherent_chain_and_the_firmwares_is_the_logs_
     assert firmware[1, 0] == firmware.max()
 
 
-def test_a_reading_at_the_ceiling_is_clipped_and_one_below_is_not() -> None:
+def test_every_clipped_reading_is_at_the_ceiling_and_no_half_power_one_is() -> None:
     """The ceilings are what ``Testbed.firefly_logs()`` carries.  A lone LED driven past the
-    rail reads at its ceiling or above (within 1 %), whatever the power: caught as clipped.  At
-    70 % of the power where it first reaches the rail, it reads 70 % of that, below the ceiling,
-    as the linear chain should."""
+    rail reads at or above its ceiling in every window, whatever the phase of its square wave;
+    at half the power that reads the ceiling it reads below it in every window."""
     testbed = Testbed.firefly_logs()
     params = ChainParams.firmware()
     ceilings = saturation_reading_w(params, testbed)
     assert ceilings == testbed.noise.saturation_w
     quiet = params.noiseless()
+    rng = np.random.default_rng(3)
     for i, ceiling in enumerate(ceilings):
         light = np.eye(4)[i]
-        per_watt = _run(quiet, 1e-6 * light)[0, i] / 1e-6  # below the rail: linear
-        onset_w = ceiling / 0.99 / per_watt
-        for drive in (1.5, 10.0, 1000.0):
-            clipped = _run(quiet, drive * onset_w * light)[0, i]
-            assert ceiling <= clipped <= ceiling / 0.98
-        below = _run(quiet, 0.7 * onset_w * light)[0, i]
-        assert below == pytest.approx(0.7 * onset_w * per_watt, rel=1e-3) and below < ceiling
+        per_watt = _run(quiet, 1e-6 * light)[:, i].max() / 1e-6  # below the rail: linear
+        for phases in rng.uniform(0, 2 * np.pi, (6, 4)):
+            for drive in (3.0, 1000.0):
+                clipped = _run(quiet, drive * ceiling / per_watt * light, phases=phases)[:, i]
+                assert np.all(clipped >= ceiling)
+            below = _run(quiet, 0.5 * ceiling / per_watt * light, phases=phases)[:, i]
+            assert np.all(below < ceiling)
     assert max(ceilings) < 1e-4 and min(ceilings) > 4 * 5.7e-6  # far above the logs' largest reading
 
 

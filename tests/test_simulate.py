@@ -154,8 +154,9 @@ def test_the_pad_reads_the_real_noise_floor_and_nothing_without_noise(tmp_path: 
 
 
 def test_the_believed_noise_is_the_receivers_unless_the_testbed_states_it(tmp_path: Path) -> None:
-    """The paper's table states no floor or crosstalk: the scenario believes its receiver's.
-    A testbed that states them (the real logs', or a file's own) keeps them."""
+    """The paper's table states no floor, crosstalk or ceilings: the scenario believes its
+    receiver's.  A testbed that states them (the real logs', or a file's own) keeps them, unless
+    the file brings a receiver of its own: then what the file does not state is measured on it."""
     paper = Scenario.paper().params
     assert paper.testbed.noise.floor_w == pytest.approx(dark_floor_w(paper.receiver, paper.testbed))
     assert paper.testbed.noise.crosstalk == crosstalk(paper.receiver, paper.testbed)
@@ -167,6 +168,8 @@ def test_the_believed_noise_is_the_receivers_unless_the_testbed_states_it(tmp_pa
         + str([[0.0] * 4] * 4)
         + "\n",
         "quiet": 'preset = "paper"\n[noise]\nenabled = false\n',
+        "gain": 'preset = "firefly-logs"\n[receiver.amplifier]\ntransimpedance_ohm = 50000.0\n'
+        + '[testbed]\npreset = "firefly-logs"\n[testbed.noise]\nfloor_w = 4e-8\n',
     }
     loaded = {}
     for name, text in files.items():
@@ -178,6 +181,10 @@ def test_the_believed_noise_is_the_receivers_unless_the_testbed_states_it(tmp_pa
     assert loaded["zero"].floor_w == paper.testbed.noise.floor_w  # not stated: the receiver's
     assert loaded["quiet"].floor_w == 0.0  # every noise source off: no floor; the window still leaks
     assert loaded["quiet"].crosstalk == paper.testbed.noise.crosstalk
+    # The real logs' testbed with a receiver of half the gain: its ceilings double; the floor
+    # the file states stays.
+    assert loaded["gain"].floor_w == 4e-8
+    np.testing.assert_allclose(loaded["gain"].saturation_w, 2 * np.array(logs.saturation_w), rtol=0.02)
 
 
 def test_a_testbed_with_its_own_leds_drops_the_presets_per_led_noise() -> None:

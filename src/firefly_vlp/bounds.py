@@ -175,7 +175,8 @@ def fisher_information(
     noise = noise or ReadingNoise()
     power, grad = received_power_gradient(testbed, position_m, attitude_rad)
     sigma = reading_std_w(testbed, power, noise)
-    weighted = grad / sigma[..., None]
+    # A reading at the receiver's ceiling says nothing of where the receiver is.
+    weighted = np.where(testbed.noise.usable(power)[..., None], grad / sigma[..., None], 0.0)
     return np.einsum("...li,...lj->...ij", weighted, weighted)  # (eq. 2)
 
 

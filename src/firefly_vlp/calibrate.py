@@ -91,8 +91,9 @@ def fit_calibration(
         powers.append(log.power.values[keep])
     pos, att, power = (np.concatenate(a) for a in (positions, attitudes, powers))
     gains, orders = [], []
+    usable = base.noise.usable(power)
     for i, led in enumerate(base.leds):
-        ok = base.noise.usable(power)[:, i]
+        ok = usable[:, i]
         if ok.sum() < 10:
             raise InputError(f"calibration: LED {i + 1} has only {int(ok.sum())} usable readings")
         p_i, a_i, log_p = pos[ok], att[ok], np.log(power[ok, i])

@@ -114,6 +114,9 @@ def with_receiver_noise(params: SimulationParams, fields: Collection[str]) -> Si
     """
     if not fields:
         return params
+    unknown = sorted(set(fields) - set(RECEIVER_NOISE))
+    if unknown:
+        raise InputError(f"receiver noise field {unknown[0]!r} is not one of {', '.join(RECEIVER_NOISE)}")
     testbed, receiver = params.testbed, params.receiver
     measured = {name: RECEIVER_NOISE[name](receiver, testbed) for name in fields}
     noise = dataclasses.replace(testbed.noise, **measured)
@@ -158,6 +161,12 @@ class Scenario:
             )
         if self.flights < 1:
             raise InputError(f"scenario {self.name}: flights must be at least 1, got {self.flights}")
+        unknown = sorted(set(self.noise_from_receiver) - set(RECEIVER_NOISE))
+        if unknown:
+            raise InputError(
+                f"scenario {self.name}: noise_from_receiver names {unknown[0]!r}, not one of "
+                f"{', '.join(RECEIVER_NOISE)}"
+            )
 
     @classmethod
     def paper(cls) -> Scenario:
@@ -286,12 +295,15 @@ def scenario_from_table(table: dict[str, Any], where: str, folder: Path) -> Scen
             if not isinstance(traj["file"], str):
                 raise InputError(f"{where}.trajectory.file: expected a path, got {traj['file']!r}")
             file = folder / traj["file"]
-    # The believed noise: a field the file's testbed states stays; one no testbed states (a
-    # zero floor, no crosstalk, no ceilings) is derived from the receiver, and so is one the
-    # base derived.
-    if "testbed" in table:
-        noise_table = table["testbed"].get("noise", {})
-        stated = set(noise_table) if isinstance(noise_table, dict) else set()
+    # The believed noise: a field the file's testbed states stays.  A receiver of the file's own
+    # has its own floor, crosstalk and ceilings: every other field is measured on it.  With the
+    # base's receiver, a field no testbed states (a zero floor, no crosstalk, no ceilings) is
+    # derived from it, and so is one the base derived.
+    noise_table = table["testbed"].get("noise", {}) if "testbed" in table else {}
+    stated = set(noise_table) if isinstance(noise_table, dict) else set()
+    if params.receiver != base.params.receiver:
+        derived = tuple(name for name in RECEIVER_NOISE if name not in stated)
+    elif "testbed" in table:
         derived = unstated_noise(params.testbed.noise, stated)
     else:
         derived = base.noise_from_receiver

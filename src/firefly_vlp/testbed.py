@@ -36,10 +36,9 @@ _FIRMWARE_CROSSTALK = (
     (0.091, 0.086, 0.072, 0.0),
 )
 
-#: The Firefly deck's largest unclipped reading per LED (W), from
-#: :func:`firefly_vlp.receiver.saturation_reading_w` on the firmware chain; the real logs read at
-#: most 5.7 µW.
-_FIRMWARE_SATURATION_W = (3.22e-05, 2.83e-05, 2.57e-05, 3.16e-05)
+#: The Firefly deck's ceiling per LED (W), from :func:`firefly_vlp.receiver.saturation_reading_w`
+#: on the firmware chain; the real logs read at most 5.7 µW.
+_FIRMWARE_SATURATION_W = (3.18e-05, 2.71e-05, 2.57e-05, 2.55e-05)
 
 #: LED positions of the Firefly testbed (m, testbed frame) and their frequency IDs (Hz).
 _FIREFLY_LEDS = (
@@ -108,6 +107,10 @@ class Photodiode:
         check_number("photodiode gain", self.gain)
 
 
+#: The :class:`Noise` fields that hold one entry per LED (they follow the LEDs they describe).
+PER_LED_NOISE = ("crosstalk", "saturation_w")
+
+
 @dataclass(frozen=True, kw_only=True)
 class Noise:
     """Received-power noise as the estimators model it (per LED, per epoch).
@@ -129,9 +132,13 @@ class Noise:
     the floor.  :func:`firefly_vlp.receiver.crosstalk` measures it on a receiver chain.
 
     ``saturation_w`` (one per LED, or empty for a receiver that never clips) is each LED's
-    largest unclipped reading: at or above it the photodiode's output was at its rail, and the
-    reading says only "at least this bright", so no estimator uses it (:meth:`usable`).
-    :func:`firefly_vlp.receiver.saturation_reading_w` measures it on a receiver chain.
+    ceiling: a reading at or above it may have had the photodiode's output at its rail, and then
+    says only "at least this bright", so no estimator takes it as a measurement (:meth:`usable`);
+    its light still leaks into the other LEDs' bins (:meth:`reading_floor_w` counts it).  An LED
+    clipped alone reads at or above its ceiling; clipping by the light of several LEDs together
+    (each below its own ceiling, their sum past the rail) reads low and is not caught: the
+    readings do not show it.  :func:`firefly_vlp.receiver.saturation_reading_w` measures the
+    ceilings on a receiver chain.
     """
 
     log_std: float = 0.5
@@ -149,13 +156,15 @@ class Noise:
             for j, value in enumerate(row):
                 check_number(f"noise crosstalk[{i}][{j}]", value, allow_low=True)
         if not isinstance(self.saturation_w, tuple):
-            raise InputError("noise saturation_w must be a list of readings (one per LED)")
+            raise InputError(
+                f"noise saturation_w must be a tuple of readings (one per LED), got {self.saturation_w!r}"
+            )
         for i, value in enumerate(self.saturation_w):
             check_number(f"noise saturation_w[{i}]", value)
 
     def usable(self, readings_w: FloatArray) -> np.ndarray:
-        """Readings that say how bright their LED is, (..., L) bool: finite, positive and, where
-        the receiver clips, below its ceiling (:attr:`saturation_w`)."""
+        """Readings that measure their LED, (..., L) bool: finite, positive and, where the
+        receiver clips, below its ceiling (:attr:`saturation_w`)."""
         readings = np.asarray(readings_w, dtype=float)
         ok = np.isfinite(readings) & (readings > 0)
         if self.saturation_w:
@@ -167,7 +176,7 @@ class Noise:
 
         The additive noise a reading holds besides its own LED's light: the receiver's noise
         floor and the other LEDs' leakage, estimated from the epoch's readings themselves.
-        Unusable readings (NaN or ≤ 0) leak nothing.
+        Missing readings (NaN or ≤ 0) leak nothing; a clipped one leaks at least what it reads.
         """
         readings = np.asarray(readings_w, dtype=float)
         floor2 = np.full(readings.shape, self.floor_w**2)
@@ -181,7 +190,7 @@ class Noise:
     def reading_log_std(self, readings_w: FloatArray) -> FloatArray:
         """Standard deviation of log P for measured readings (..., L): log_std with each
         reading's floor (:meth:`reading_floor_w`) relative to the reading; inf where a reading
-        is unusable (NaN or ≤ 0)."""
+        is missing (NaN or ≤ 0).  A clipped reading gets one too: :meth:`usable` leaves it out."""
         readings = np.asarray(readings_w, dtype=float)
         valid = np.isfinite(readings) & (readings > 0)
         relative = self.reading_floor_w(readings) / np.where(valid, readings, 1.0)

@@ -11,7 +11,7 @@ from typing import Any
 
 from firefly_vlp.errors import InputError
 from firefly_vlp.io.tables import build_dataclass, build_dataclass_field
-from firefly_vlp.testbed import Led, Noise, Photodiode, Testbed, preset
+from firefly_vlp.testbed import PER_LED_NOISE, Led, Noise, Photodiode, Testbed, preset
 
 
 def testbed_to_table(testbed: Testbed) -> dict[str, Any]:
@@ -63,7 +63,7 @@ def testbed_from_table(table: Any, where: str = "testbed") -> Testbed:
         noise_table = table.get("noise", {})
         stated = set(noise_table) if isinstance(noise_table, dict) else set()
         # The preset's crosstalk table and ceilings describe the preset's LEDs, not these.
-        dropped = {name: () for name in ("crosstalk", "saturation_w") if name not in stated}
+        dropped = {name: () for name in PER_LED_NOISE if name not in stated}
         if base is not None and dropped:
             fields["noise"] = dataclasses.replace(fields.get("noise", base.noise), **dropped)
     try:

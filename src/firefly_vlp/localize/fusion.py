@@ -509,7 +509,7 @@ def _power_update(
     noise = testbed.noise
     n_led = testbed.n_leds
     reading = np.where(usable, power, 1.0)
-    floor = noise.reading_floor_w(np.where(usable, power, np.nan))  # the floor and the leakage
+    floor = noise.reading_floor_w(power)  # the floor and every lit LED's leakage, a clipped one's too
     log_p = np.log(reading)
     r_var = prm.power_log_std**2 + (floor / reading) ** 2  # at the readings: fixed over the iterations
     up = receiver_up_axis(attitude)  # the attitude too

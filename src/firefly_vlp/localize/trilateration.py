@@ -135,7 +135,8 @@ def ml_2d(
     xy = np.clip(np.where(ok[:, None], start_xy_m, 0.5 * hi), lo, hi)
     w = usable.astype(float)
     log_p = np.log(np.where(usable, power_w, 1.0))
-    inv_sigma_all = w / testbed.noise.reading_log_std(np.where(usable, power_w, np.nan))
+    # Every lit LED's leakage counts in the floors, a clipped or left-out one's too.
+    inv_sigma_all = w / testbed.noise.reading_log_std(power_w)
     # The receivers' up axes, once: the attitude does not change while the solve iterates.
     up = receiver_up_axis(None if attitude_rad is None else np.asarray(attitude_rad, dtype=float), (n,))
 

@@ -226,6 +226,25 @@ def dark_floor_w(params: ChainParams, testbed: Testbed, *, duration_s: float = 3
     return float(np.sqrt(np.mean(readings**2)))
 
 
+def _lone_led_readings(
+    params: ChainParams, testbed: Testbed, led: int, power_w: float, phases: int
+) -> FloatArray:
+    """Readings (phases, L) of one window with LED ``led`` alone lit at ``power_w``, at ``phases``
+    evenly spaced phases of its square wave, through the noiseless chain."""
+    quiet = params.noiseless()
+    t = sample_times_s(quiet.sampling, quiet.sampling.window_s)
+    n = testbed.n_leds
+    lit = np.zeros((t.size, n))
+    lit[:, led] = power_w
+    out = []
+    for phase in 2 * math.pi * np.arange(phases) / phases:
+        waves = replace(quiet.waves, phase_rad=tuple(phase if k == led else 0.0 for k in range(n)))
+        chain = replace(quiet, waves=waves)
+        _, readings = demodulated_power(chain, testbed, t, lit, np.random.default_rng(0))
+        out.append(readings[0])
+    return np.array(out)
+
+
 def crosstalk(params: ChainParams, testbed: Testbed, *, phases: int = 64) -> tuple[tuple[float, ...], ...]:
     """The chain's leakage between LEDs (L × L, diagonal 0): RMS reading of LED i per watt of LED j.
 
@@ -233,48 +252,34 @@ def crosstalk(params: ChainParams, testbed: Testbed, *, phases: int = 64) -> tup
     constant power through the noiseless chain for one window, at ``phases`` evenly spaced
     phases of its square wave (the leakage depends on the phase, and a flight meets them all).
     """
-    quiet = params.noiseless()
-    t = sample_times_s(quiet.sampling, quiet.sampling.window_s)
     n = testbed.n_leds
-    mean_square = np.zeros((n, n))
+    table = np.zeros((n, n))
     for j in range(n):
-        lit = np.zeros((t.size, n))
-        lit[:, j] = 1e-6
-        for phase in 2 * math.pi * np.arange(phases) / phases:
-            waves = replace(quiet.waves, phase_rad=tuple(phase if k == j else 0.0 for k in range(n)))
-            _, readings = demodulated_power(
-                replace(quiet, waves=waves), testbed, t, lit, np.random.default_rng(0)
-            )
-            mean_square[:, j] += (readings[0] / 1e-6) ** 2 / phases
-    table = np.sqrt(mean_square)
+        readings = _lone_led_readings(params, testbed, j, 1e-6, phases) / 1e-6
+        table[:, j] = np.sqrt(np.mean(readings**2, axis=0))
     np.fill_diagonal(table, 0.0)
     return tuple(tuple(float(f"{v:.3g}") for v in row) for row in table)
 
 
-def saturation_reading_w(params: ChainParams, testbed: Testbed) -> tuple[float, ...]:
-    """Each LED's largest unclipped reading (W), as :attr:`~firefly_vlp.testbed.Noise.saturation_w`
-    defines it.
+def saturation_reading_w(params: ChainParams, testbed: Testbed, *, phases: int = 64) -> tuple[float, ...]:
+    """Each LED's ceiling (W), as :attr:`~firefly_vlp.testbed.Noise.saturation_w` defines it.
 
-    Each LED is lit alone, a hundred times past the optical power that takes the output to its
-    rail (the amplifier's or the ADC's, the lower), through the noiseless chain for one window.
-    A clipped square wave reads the same whatever the power above the rail, so such a reading
-    says only "at the rail".  Less 1 %, for the read-out noise and the rounding of the wave by
-    the amplifier's bandwidth, it is the LED's ceiling; the LEDs differ by their bins' read-out
-    gains.
+    Each LED is lit alone far past the rail (at 100 × (V_rail − V_dark)/(V/W) of channel power;
+    the rail is the amplifier's or the ADC's, the lower), through the noiseless chain for one
+    window, at ``phases`` evenly spaced phases of its square wave.  A clipped square wave reads
+    about the same whatever the power above the rail, but not whatever the phase in the window;
+    the ceiling is the smallest clipped reading over the phases, less 1 % for the read-out noise.
+    So a reading at or above it may be clipped and one clipped alone reads at or above it; the
+    price is a few unclipped readings just below the rail, also given up.  The LEDs differ by
+    their bins' read-out gains.
     """
     quiet = params.noiseless()
     amp = quiet.amplifier
-    rail_v = min(amp.saturation_v, quiet.adc.full_scale_v)
-    drive_w = 100.0 * (rail_v - amp.dark_offset_v) / amp.volts_per_watt
-    t = sample_times_s(quiet.sampling, quiet.sampling.window_s)
-    n = testbed.n_leds
-    ceilings = []
-    for j in range(n):
-        lit = np.zeros((t.size, n))
-        lit[:, j] = drive_w
-        _, readings = demodulated_power(quiet, testbed, t, lit, np.random.default_rng(0))
-        ceilings.append(float(f"{0.99 * readings[0, j]:.3g}"))
-    return tuple(ceilings)
+    drive_w = 100.0 * (min(amp.saturation_v, quiet.adc.full_scale_v) - amp.dark_offset_v) / amp.volts_per_watt
+    return tuple(
+        float(f"{0.99 * _lone_led_readings(params, testbed, j, drive_w, phases)[:, j].min():.3g}")
+        for j in range(testbed.n_leds)
+    )
 
 
 __all__ = [

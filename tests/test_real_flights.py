@@ -88,7 +88,7 @@ def test_fusion_beats_firefly_and_the_papers_offline_figures(calibrated_campaign
     """Leave-one-flight-out calibrated, causal: issue 5's targets are 16 cm mean and 35 cm max."""
     summary = calibrated_campaign
     assert summary.loc["fusion", "mean_m"] <= 0.16  # paper's Firefly, offline: 23.19 cm
-    assert summary.loc["fusion", "max_m"] <= 0.40  # paper: 42.52 cm (target 35 cm: not met)
+    assert summary.loc["fusion", "max_m"] <= 0.35  # paper: 42.52 cm
     assert summary.loc["fusion", "mean_m"] < 0.85 * summary.loc["firefly", "mean_m"]
     assert summary.loc["fusion", "max_m"] < summary.loc["firefly", "max_m"]
     assert summary.loc["fusion", "height_mae_m"] < summary.loc["firefly", "height_mae_m"]

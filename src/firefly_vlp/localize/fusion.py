@@ -23,6 +23,10 @@ turns it back on for a better IMU).
 *Barometer* (relative altitude y = asl − asl₀ + z₀): y = p_z + b + n,  n ~ N(0, σ_baro²), behind
 a guard against its two real faults: the propeller spin-up dip on the pad (−1 to −2.5 m for
 about half a second in every real flight) and a step in its zero (see ``baro_reanchor_after``).
+The dip's first samples pass the gate; the pad itself stops them from pulling the height down:
+when the log gives the take-off height z₀, the height is kept at or above it (a height below is
+projected onto z₀) until the estimate first rises ``pad_margin_m`` above the pad.  On the real
+flight t8 the first fix had been taken 10 cm too low and was 0.55 m off; now it is 0.08 m off.
 
 *Received power*, LED by LED, in log space through the one forward model with the receiver's
 latest attitude (tilt-aware incidence angle)::
@@ -135,6 +139,13 @@ class FusionParams:
     max_acceleration_mps2: float = 9.81
     max_hold_s: float = 0.5
     degraded_trace_m2: float = 0.25
+    #: The take-off pad (when the log gives its height z₀): the drone cannot be below it, so
+    #: until the height estimate first rises ``pad_margin_m`` above it, an estimate below z₀ is
+    #: projected back onto it (a measurement z = z₀ of spread ``pad_std_m``, which moves the
+    #: speed and the barometer's offset with it).  The propellers' spin-up dip on the pad,
+    #: −1 to −2.65 m in the real logs, otherwise pulls the height down by its first samples.
+    pad_margin_m: float = 0.1
+    pad_std_m: float = 0.005
 
     def __post_init__(self) -> None:
         positive = (
@@ -150,10 +161,12 @@ class FusionParams:
             "max_coast_s",
             "max_acceleration_mps2",
             "max_hold_s",
+            "pad_std_m",
         )
         for name in positive:
             check_number(f"fusion {name}", getattr(self, name))
         check_number("fusion baro_drift_std_m_per_sqrt_s", self.baro_drift_std_m_per_sqrt_s, allow_low=True)
+        check_number("fusion pad_margin_m", self.pad_margin_m, allow_low=True)
         counts = (
             self.iterations,
             self.acc_bias_samples,
@@ -246,6 +259,7 @@ class FusionFilter:
         self._last_power_t = -math.inf
         self._off_in_a_row = 0
         self._initialised = False  # no estimate is reported before the first horizontal fix
+        self._pad_m = takeoff_height_m  # the pad's height while the drone may still be on it
 
     def _advance(self, t_s: float) -> None:
         """Predict to ``t_s`` (eq. 10-11), with the acceleration held while fresh."""
@@ -259,6 +273,20 @@ class FusionFilter:
                 held = self._a if is_fresh(self._t, self._acc_t, self.params.max_hold_s) else np.zeros(3)
                 self.x, self.cov = _predict(self.x, self.cov, held, end - self._t, self.params)
                 self._t = end
+        self._keep_above_pad()
+
+    def _keep_above_pad(self) -> None:
+        """Project a height below the take-off pad back onto it, until the drone has left it."""
+        if self._pad_m is None:
+            return
+        if self.x[2] > self._pad_m + self.params.pad_margin_m:
+            self._pad_m = None  # left the pad
+        elif self.x[2] < self._pad_m:
+            h = np.zeros(_DIM)
+            h[2] = 1.0
+            gain = self.cov[:, 2] / (self.cov[2, 2] + self.params.pad_std_m**2)
+            self.x = self.x + gain * (self._pad_m - self.x[2])
+            self.cov = self.cov - np.outer(gain, h @ self.cov)
 
     def acceleration(self, t_s: float, acceleration_mps2: np.ndarray) -> None:
         """A world-frame, gravity-removed acceleration (3,) m/s², bias removed as it comes."""
@@ -314,6 +342,7 @@ class FusionFilter:
         gain = cov @ self._h_baro / s
         self.x = x + gain * innovation
         self.cov = cov - np.outer(gain, self._h_baro @ cov)
+        self._keep_above_pad()
 
     def power(self, t_s: float, power_w: np.ndarray) -> FusionFix:
         """A received-power epoch (L,) W (NaN: no reading): the update, and the estimate."""
@@ -337,6 +366,7 @@ class FusionFilter:
         self.x, self.cov, used, gated, spent = _power_update(
             testbed, self.x, self.cov, power, usable, self._attitude, prm
         )
+        self._keep_above_pad()
         self._last_epoch = (power, usable, self._attitude)
         # One LED out of the innovation gate is an outlier; two or more say the state is off
         # (a filter that drifts away keeps gating out the LEDs that would pull it back).

@@ -249,3 +249,16 @@ def test_leds_above_the_floor_bound_heights_above_them() -> None:
     with pytest.raises(InputError, match="above the LEDs"):
         crlb_map(raised, 0.4)
     assert np.all(np.isfinite(crlb_map(raised, 1.2, grid_step_m=0.2).crlb_3d_m))
+
+
+def test_a_reading_at_the_ceiling_gives_no_information() -> None:
+    """An LED whose power at the receiver is past its ceiling reads only "at the rail": its
+    part of the Fisher information, and only its part (rank one), is gone."""
+    testbed = Testbed.firefly_logs()
+    position = np.array([0.4, 1.0, 0.6])  # near LED 1
+    power = received_power(testbed, position)
+    unclipped = replace(testbed, noise=replace(testbed.noise, saturation_w=(1.0,) * 4))
+    clipped = replace(testbed, noise=replace(testbed.noise, saturation_w=(0.5 * power[0], 1.0, 1.0, 1.0)))
+    full, partial = fisher_information(unclipped, position), fisher_information(clipped, position)
+    assert np.trace(partial) < np.trace(full)
+    assert np.linalg.matrix_rank(full - partial, tol=1e-9 * np.abs(full).max()) == 1

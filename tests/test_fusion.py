@@ -8,9 +8,8 @@ import numpy as np
 import pytest
 
 from firefly_vlp.evaluate import LEAVE_ONE_OUT, calibrated_logs
-from firefly_vlp.localize.fusion import Fusion, FusionFilter, FusionParams
-from firefly_vlp.localize.height import ACCELERATION, ATTITUDE, BAROMETER, event_order
-from firefly_vlp.log import FlightLog
+from firefly_vlp.localize.fusion import Fusion, FusionFilter, FusionParams, replay
+from firefly_vlp.localize.height import BAROMETER
 from firefly_vlp.scenario import Scenario
 from firefly_vlp.synthetic import synthetic_flight
 from firefly_vlp.testbed import Testbed
@@ -41,40 +40,29 @@ def test_nees_of_a_perfect_estimate_is_zero_and_scales_with_the_covariance() -> 
     np.testing.assert_allclose(doubled.nees(log), result.nees(log) / 2)
 
 
-def _heights_at_the_barometer(log: FlightLog, params: FusionParams) -> tuple[np.ndarray, np.ndarray]:
-    """The filter's height after each barometer sample (and the sample times)."""
-    flt = FusionFilter(log.testbed, params, log.takeoff_height_m)
-    acc, att, baro, power = log.acceleration, log.attitude, log.barometer, log.power
-    heights = []
-    for kind, i, _ in zip(*event_order(acc.t_s, att.t_s, baro.t_s, power.t_s), strict=True):
-        if kind == ACCELERATION:
-            flt.acceleration(float(acc.t_s[i]), acc.values[i])
-        elif kind == ATTITUDE:
-            flt.attitude(float(att.t_s[i]), att.values[i])
-        elif kind == BAROMETER:
-            flt.barometer(float(baro.t_s[i]), float(baro.values[i, 0]))
-            heights.append(flt.x[2])
-        else:
-            flt.power(float(power.t_s[i]), power.values[i])
-    return baro.t_s, np.array(heights)
-
-
 def test_the_spin_up_dip_does_not_pull_the_height_below_the_pad() -> None:
-    """The simulated barometer dips 2 m as the propellers spin up on the pad.  The pad is a
-    floor for the height until the drone has left it: the estimate stays on the pad to 2 cm
-    before lift-off; without the floor the dip pulls it 5 cm or more below in some flight."""
-    worst_with, worst_without = [], []
+    """The simulated barometer dips 2 m as the propellers spin up on the pad.  The pad bounds the
+    height until the drone has left it: the estimate stays on the pad to 2 cm before lift-off
+    (without the pad the dip pulls it 5 cm or more off in some flight), the dip does not come
+    back after lift-off through the barometer's offset (the first 2 s of the climb are no worse
+    than without the pad, and within 15 cm), and the bound lets go once the drone has climbed."""
+    on_pad_error = {True: [], False: []}
     for seed in (1, 2, 3):
         log = synthetic_flight(Testbed.firefly_logs(), np.random.default_rng(seed))
         z0 = log.takeoff_height_m
         assert z0 is not None
-        for margin, worst in ((FusionParams().pad_margin_m, worst_with), (0.0, worst_without)):
-            t, z = _heights_at_the_barometer(log, FusionParams(pad_margin_m=margin))
-            truth = log.truth.interpolate(t)[:, 2]
-            on_pad = t < t[np.argmax(truth > z0 + 0.02)]
+        climb_error = {}
+        for with_pad in (True, False):
+            flt = FusionFilter(log.testbed, FusionParams(pad_margin_m=0.1 if with_pad else 0.0), z0)
+            heights = [flt.x[2] for kind, _, _ in replay(flt, log) if kind == BAROMETER]
+            t = log.barometer.t_s
+            error = np.abs(np.array(heights) - log.truth.interpolate(t)[:, 2])
+            lift_off = t[np.argmax(log.truth.interpolate(t)[:, 2] > z0 + 0.02)]
+            on_pad, climb = t < lift_off, (t >= lift_off) & (t < lift_off + 2.0)
             assert on_pad.sum() > 20
-            worst.append(np.abs(z - truth)[on_pad].max())
-            if margin > 0:
-                assert z[on_pad].min() >= z0 - 0.001
-    assert max(worst_with) < 0.02
-    assert max(worst_without) > 0.05
+            on_pad_error[with_pad].append(error[on_pad].max())
+            climb_error[with_pad] = error[climb].max()
+            assert not flt.on_pad
+        assert climb_error[True] <= climb_error[False] and climb_error[True] < 0.15
+    assert max(on_pad_error[True]) < 0.02
+    assert max(on_pad_error[False]) > 0.05

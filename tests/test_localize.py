@@ -142,3 +142,23 @@ def test_epochs_with_fewer_than_three_leds_are_held_not_crashed(method: str) -> 
     last_before = np.flatnonzero(t <= 8.0)[-1]
     np.testing.assert_array_equal(est.position_m[gap], np.repeat(est.position_m[[last_before]], gap.sum(), 0))
     assert np.all(est.status[t >= 9.0] == STATUS_OK)
+
+
+def test_a_clipped_led_still_leaks_into_the_other_readings() -> None:
+    """A clipped reading is not a measurement, but its light is there: the other LEDs' readings
+    beside it are weighted as readings beside a bright LED, so they count for less than when
+    the bright LED is simply missing (nearly the same fix, a smaller cost)."""
+    testbed = Testbed.firefly_logs()
+    position = np.array([0.6, 1.0, 1.2])
+    power = received_power(testbed, position)[None] * np.exp([[0.0, 0.2, -0.2, 0.1]])  # model errors
+    clipped = power.copy()
+    clipped[0, 0] = 2 * testbed.noise.saturation_w[0]
+    missing = power.copy()
+    missing[0, 0] = np.nan
+    start = np.array([[0.5, 1.1]])
+    z = position[2:]
+    with_leak = ml_2d(testbed, clipped, testbed.noise.usable(clipped), z, start)
+    without = ml_2d(testbed, missing, testbed.noise.usable(missing), z, start)
+    assert not testbed.noise.usable(clipped)[0, 0]
+    np.testing.assert_allclose(with_leak.xy_m, without.xy_m, atol=0.05)
+    assert with_leak.cost[0] < 0.9 * without.cost[0]

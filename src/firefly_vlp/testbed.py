@@ -157,7 +157,7 @@ class Noise:
                 check_number(f"noise crosstalk[{i}][{j}]", value, allow_low=True)
         if not isinstance(self.saturation_w, tuple):
             raise InputError(
-                f"noise saturation_w must be a tuple of readings (one per LED), got {self.saturation_w!r}"
+                f"noise saturation_w must be one reading per LED, got {self.saturation_w!r}"
             )
         for i, value in enumerate(self.saturation_w):
             check_number(f"noise saturation_w[{i}]", value)

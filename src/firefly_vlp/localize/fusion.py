@@ -23,10 +23,11 @@ turns it back on for a better IMU).
 *Barometer* (relative altitude y = asl − asl₀ + z₀): y = p_z + b + n,  n ~ N(0, σ_baro²), behind
 a guard against its two real faults: the propeller spin-up dip on the pad (−1 to −2.5 m for
 about half a second in every real flight) and a step in its zero (see ``baro_reanchor_after``).
-The dip's first samples pass the gate; the pad itself stops them from pulling the height down:
-when the log gives the take-off height z₀, the height is kept at or above it (a height below is
-projected onto z₀) until the estimate first rises ``pad_margin_m`` above the pad.  On the real
-flight t8 the first fix had been taken 10 cm too low and was 0.55 m off; now it is 0.08 m off.
+The dip's first samples can pass the gate; the pad itself stops them: when the log gives the
+take-off height z₀, the drone cannot be below it, so until the estimate first rises
+``pad_margin_m`` above the pad a barometer sample below it (by ``pad_hold_sigma`` σ_baro) is held
+out and a height below it is projected onto z₀.  On the real flight t8 a dip sample had pulled
+the height 10 cm low and the first fix, taken there at grazing angles, was 0.55 m off.
 
 *Received power*, LED by LED, in log space through the one forward model with the receiver's
 latest attitude (tilt-aware incidence angle)::
@@ -60,6 +61,7 @@ that used fewer than three LEDs, are reported as "degraded".
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -139,13 +141,16 @@ class FusionParams:
     max_acceleration_mps2: float = 9.81
     max_hold_s: float = 0.5
     degraded_trace_m2: float = 0.25
-    #: The take-off pad (when the log gives its height z₀): the drone cannot be below it, so
-    #: until the height estimate first rises ``pad_margin_m`` above it, an estimate below z₀ is
-    #: projected back onto it (a measurement z = z₀ of spread ``pad_std_m``, which moves the
-    #: speed and the barometer's offset with it).  The propellers' spin-up dip on the pad,
-    #: −1 to −2.65 m in the real logs, otherwise pulls the height down by its first samples.
+    #: The take-off pad (when the log gives its height z₀): the drone cannot be below it.  Until
+    #: the height estimate first rises ``pad_margin_m`` above it, a barometer sample that puts
+    #: the drone more than ``pad_hold_sigma`` × σ_baro below the pad is held out (the
+    #: propellers' spin-up dip, −1 to −2.65 m in the real logs, whose first samples would
+    #: otherwise pass the gate and pull the height down or go into the barometer's offset), and
+    #: an estimate below z₀ is projected back onto it (a measurement z = z₀ of spread
+    #: ``pad_std_m``, which moves the speed and the offset with it).
     pad_margin_m: float = 0.1
     pad_std_m: float = 0.005
+    pad_hold_sigma: float = 2.0
 
     def __post_init__(self) -> None:
         positive = (
@@ -162,6 +167,7 @@ class FusionParams:
             "max_acceleration_mps2",
             "max_hold_s",
             "pad_std_m",
+            "pad_hold_sigma",
         )
         for name in positive:
             check_number(f"fusion {name}", getattr(self, name))
@@ -275,6 +281,11 @@ class FusionFilter:
                 self._t = end
         self._keep_above_pad()
 
+    @property
+    def on_pad(self) -> bool:
+        """Whether the take-off pad still bounds the height (see ``FusionParams.pad_margin_m``)."""
+        return self._pad_m is not None
+
     def _keep_above_pad(self) -> None:
         """Project a height below the take-off pad back onto it, until the drone has left it."""
         if self._pad_m is None:
@@ -310,6 +321,8 @@ class FusionFilter:
         if not math.isfinite(self._baro_first):
             self._baro_first = float(altitude_m)
         reading = float(altitude_m) - self._baro_first + self._z0
+        if self._pad_m is not None and reading - x[_B] < self._pad_m - prm.pad_hold_sigma * prm.baro_std_m:
+            return  # a height below the pad the drone sits on: the spin-up dip
         innovation = reading - (x[2] + x[_B])
         s = self._h_baro @ cov @ self._h_baro + prm.baro_std_m**2
         inside = innovation**2 <= prm.gate_sigma**2 * s
@@ -382,16 +395,12 @@ class FusionFilter:
         return FusionFix(self.x[_P].copy(), cov_p, STATUS_DEGRADED if degraded else STATUS_OK, evals)
 
 
-def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
-    """The log's samples replayed through a :class:`FusionFilter` in :func:`event_order`."""
-    flt = FusionFilter(log.testbed, prm, log.takeoff_height_m)
+def replay(flt: FusionFilter, log: FlightLog) -> Iterator[tuple[int, int, FusionFix | None]]:
+    """Feed ``log``'s samples to ``flt`` in :func:`event_order`; after each, yield its stream
+    kind, its index in that stream and, for a power epoch, the epoch's estimate."""
     acc, att, baro, power = log.acceleration, log.attitude, log.barometer, log.power
-    n = len(power)
-    out = np.full((n, 3), np.nan)
-    out_cov = np.full((n, 3, 3), np.nan)
-    status = np.full(n, STATUS_NONE, dtype=object)
-    evals = np.zeros(n, dtype=int)
     for kind, i, _ in zip(*event_order(acc.t_s, att.t_s, baro.t_s, power.t_s), strict=True):
+        fix = None
         if kind == ACCELERATION:
             flt.acceleration(float(acc.t_s[i]), acc.values[i])
         elif kind == ATTITUDE:
@@ -400,6 +409,20 @@ def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
             flt.barometer(float(baro.t_s[i]), float(baro.values[i, 0]))
         else:
             fix = flt.power(float(power.t_s[i]), power.values[i])
+        yield kind, i, fix
+
+
+def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
+    """The log's samples replayed through a :class:`FusionFilter`."""
+    flt = FusionFilter(log.testbed, prm, log.takeoff_height_m)
+    power = log.power
+    n = len(power)
+    out = np.full((n, 3), np.nan)
+    out_cov = np.full((n, 3, 3), np.nan)
+    status = np.full(n, STATUS_NONE, dtype=object)
+    evals = np.zeros(n, dtype=int)
+    for _, i, fix in replay(flt, log):
+        if fix is not None:
             out[i], out_cov[i], status[i], evals[i] = (
                 fix.position_m,
                 fix.position_cov_m2,
@@ -574,4 +597,4 @@ def _power_update(
     return x_i, 0.5 * (new_cov + new_cov.T), int(keep.sum()), gated, spent
 
 
-__all__ = ["STATUS_DEGRADED", "Fusion", "FusionFilter", "FusionFix", "FusionParams", "FusionResult"]
+__all__ = ["STATUS_DEGRADED", "Fusion", "FusionFilter", "FusionFix", "FusionParams", "FusionResult", "replay"]

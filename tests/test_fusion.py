@@ -10,6 +10,7 @@ import pytest
 from firefly_vlp.evaluate import LEAVE_ONE_OUT, calibrated_logs
 from firefly_vlp.localize.fusion import Fusion, FusionFilter, FusionParams, replay
 from firefly_vlp.localize.height import BAROMETER
+from firefly_vlp.log import Stream
 from firefly_vlp.scenario import Scenario
 from firefly_vlp.synthetic import synthetic_flight
 from firefly_vlp.testbed import Testbed
@@ -66,3 +67,21 @@ def test_the_spin_up_dip_does_not_pull_the_height_below_the_pad() -> None:
         assert climb_error[True] <= climb_error[False] and climb_error[True] < 0.15
     assert max(on_pad_error[True]) < 0.02
     assert max(on_pad_error[False]) > 0.05
+
+
+@pytest.mark.parametrize("step_m", [1.0, -1.0])
+def test_a_barometer_step_on_the_pad_is_a_step_not_an_outage(step_m: float) -> None:
+    """The barometer's zero steps by 1 m 2 s before lift-off.  A step down puts every sample
+    below the pad, where the dip's samples are dropped: after a suspect spell's length of them
+    the filter takes them for a step in its zero, as it does in flight, and the height stays
+    within 25 cm through the climb and the rest of the flight (a barometer left out until
+    lift-off let it run 0.6 m off)."""
+    for seed in (1, 2, 3):
+        log = synthetic_flight(Testbed.firefly_logs(), np.random.default_rng(seed))
+        b = log.barometer
+        stepped = Stream(b.t_s, b.values + np.where(b.t_s >= 1.0, step_m, 0.0)[:, None])
+        faulty = dataclasses.replace(log, barometer=stepped)
+        flt = FusionFilter(faulty.testbed, FusionParams(), faulty.takeoff_height_m)
+        heights = np.array([flt.x[2] for kind, _, _ in replay(flt, faulty) if kind == BAROMETER])
+        error = np.abs(heights - log.truth.interpolate(b.t_s)[:, 2])
+        assert error[b.t_s > 3.0].max() < 0.25

@@ -156,9 +156,7 @@ class Noise:
             for j, value in enumerate(row):
                 check_number(f"noise crosstalk[{i}][{j}]", value, allow_low=True)
         if not isinstance(self.saturation_w, tuple):
-            raise InputError(
-                f"noise saturation_w must be one reading per LED, got {self.saturation_w!r}"
-            )
+            raise InputError(f"noise saturation_w must be one reading per LED, got {self.saturation_w!r}")
         for i, value in enumerate(self.saturation_w):
             check_number(f"noise saturation_w[{i}]", value)
 

@@ -25,8 +25,8 @@ a guard against its two real faults: the propeller spin-up dip on the pad (−1 
 about half a second in every real flight) and a step in its zero (see ``baro_reanchor_after``).
 The dip's first samples can pass the gate; the pad itself stops them: when the log gives the
 take-off height z₀, the drone cannot be below it, so until the estimate first rises
-``pad_margin_m`` above the pad a barometer sample below it (by ``pad_hold_sigma`` σ_baro) is held
-out and a height below it is projected onto z₀.  On the real flight t8 a dip sample had pulled
+``pad_margin_m`` above the pad a barometer sample below it (by ``pad_hold_sigma`` σ_baro) is
+dropped and a height below it is projected onto z₀.  On the real flight t8 a dip sample had pulled
 the height 10 cm low and the first fix, taken there at grazing angles, was 0.55 m off.
 
 *Received power*, LED by LED, in log space through the one forward model with the receiver's
@@ -143,11 +143,15 @@ class FusionParams:
     degraded_trace_m2: float = 0.25
     #: The take-off pad (when the log gives its height z₀): the drone cannot be below it.  Until
     #: the height estimate first rises ``pad_margin_m`` above it, a barometer sample that puts
-    #: the drone more than ``pad_hold_sigma`` × σ_baro below the pad is held out (the
+    #: the drone more than ``pad_hold_sigma`` × σ_baro below the pad is dropped (the
     #: propellers' spin-up dip, −1 to −2.65 m in the real logs, whose first samples would
-    #: otherwise pass the gate and pull the height down or go into the barometer's offset), and
-    #: an estimate below z₀ is projected back onto it (a measurement z = z₀ of spread
-    #: ``pad_std_m``, which moves the speed and the offset with it).
+    #: otherwise pass the gate and pull the height down or go into the barometer's offset;
+    #: ``baro_reanchor_after`` of them in a row are a step in its zero instead), and an
+    #: estimate below z₀ is projected back onto it (a measurement z = z₀ of spread
+    #: ``pad_std_m``, which moves the speed and the offset with it).  The stated take-off
+    #: height must be right to about 5 cm: 10 cm too low, the campaign's max error grows
+    #: from 33 to 44 cm.  The bound lets go on the estimate alone: on three of the eight real
+    #: flights a barometer rising on the pad takes it past the margin before the dip.
     pad_margin_m: float = 0.1
     pad_std_m: float = 0.005
     pad_hold_sigma: float = 2.0
@@ -265,7 +269,8 @@ class FusionFilter:
         self._last_power_t = -math.inf
         self._off_in_a_row = 0
         self._initialised = False  # no estimate is reported before the first horizontal fix
-        self._pad_m = takeoff_height_m  # the pad's height while the drone may still be on it
+        self._pad_m = takeoff_height_m  # the pad's height, until the estimate has left it
+        self._below_pad: list[float] = []  # innovations of the barometer samples dropped below it
 
     def _advance(self, t_s: float) -> None:
         """Predict to ``t_s`` (eq. 10-11), with the acceleration held while fresh."""
@@ -280,6 +285,13 @@ class FusionFilter:
                 self.x, self.cov = _predict(self.x, self.cov, held, end - self._t, self.params)
                 self._t = end
         self._keep_above_pad()
+
+    def _reanchor(self, innovations: list[float]) -> None:
+        """A step in the barometer's zero, measured by a run of its innovations: the run's first
+        half measures it best, as the height they are taken against has coasted least then."""
+        first = innovations[: len(innovations) // 2]
+        self.x[_B] += float(np.median(first))
+        self.cov[_B, _B] += self.params.baro_std_m**2 / len(first)
 
     @property
     def on_pad(self) -> bool:
@@ -321,9 +333,16 @@ class FusionFilter:
         if not math.isfinite(self._baro_first):
             self._baro_first = float(altitude_m)
         reading = float(altitude_m) - self._baro_first + self._z0
-        if self._pad_m is not None and reading - x[_B] < self._pad_m - prm.pad_hold_sigma * prm.baro_std_m:
-            return  # a height below the pad the drone sits on: the spin-up dip
         innovation = reading - (x[2] + x[_B])
+        if self._pad_m is not None and reading - x[_B] < self._pad_m - prm.pad_hold_sigma * prm.baro_std_m:
+            # A height below the pad the drone sits on: the spin-up dip, dropped.  Unless it
+            # lasts as long as a suspect spell: then the barometer's zero stepped on the pad.
+            self._below_pad.append(innovation)
+            if len(self._below_pad) >= prm.baro_reanchor_after:
+                self._reanchor(self._below_pad)
+                self._below_pad = []
+            return
+        self._below_pad = []
         s = self._h_baro @ cov @ self._h_baro + prm.baro_std_m**2
         inside = innovation**2 <= prm.gate_sigma**2 * s
         if self._suspect:
@@ -339,11 +358,7 @@ class FusionFilter:
                 if epoch is not None and _explains_better(self.testbed, baro_height, x[2], *epoch):
                     self.x, self.cov = _height_reset(x, cov, baro_height, prm.baro_std_m)
                 else:
-                    # A step: the spell's first half measures it best, as the height the
-                    # innovations are taken against has coasted least then.
-                    first = self._suspect[: len(self._suspect) // 2]
-                    x[_B] += float(np.median(first))
-                    cov[_B, _B] += prm.baro_std_m**2 / len(first)
+                    self._reanchor(self._suspect)
                 self._suspect, self._cleared = [], 0
                 return
             if self._cleared < prm.baro_clear_after:

@@ -114,13 +114,18 @@ def with_receiver_noise(params: SimulationParams, fields: Collection[str]) -> Si
     """
     if not fields:
         return params
-    unknown = sorted(set(fields) - set(RECEIVER_NOISE))
-    if unknown:
-        raise InputError(f"receiver noise field {unknown[0]!r} is not one of {', '.join(RECEIVER_NOISE)}")
+    _check_receiver_noise(fields, "with_receiver_noise")
     testbed, receiver = params.testbed, params.receiver
     measured = {name: RECEIVER_NOISE[name](receiver, testbed) for name in fields}
     noise = dataclasses.replace(testbed.noise, **measured)
     return dataclasses.replace(params, testbed=dataclasses.replace(testbed, noise=noise))
+
+
+def _check_receiver_noise(fields: Collection[str], where: str) -> None:
+    """An InputError unless every name in ``fields`` is a key of :data:`RECEIVER_NOISE`."""
+    unknown = sorted(set(fields) - set(RECEIVER_NOISE))
+    if unknown:
+        raise InputError(f"{where}: noise field {unknown[0]!r} is not one of {', '.join(RECEIVER_NOISE)}")
 
 
 def unstated_noise(noise: Noise, stated: Collection[str]) -> tuple[str, ...]:
@@ -161,12 +166,7 @@ class Scenario:
             )
         if self.flights < 1:
             raise InputError(f"scenario {self.name}: flights must be at least 1, got {self.flights}")
-        unknown = sorted(set(self.noise_from_receiver) - set(RECEIVER_NOISE))
-        if unknown:
-            raise InputError(
-                f"scenario {self.name}: noise_from_receiver names {unknown[0]!r}, not one of "
-                f"{', '.join(RECEIVER_NOISE)}"
-            )
+        _check_receiver_noise(self.noise_from_receiver, f"scenario {self.name}: noise_from_receiver")
 
     @classmethod
     def paper(cls) -> Scenario:
@@ -301,13 +301,14 @@ def scenario_from_table(table: dict[str, Any], where: str, folder: Path) -> Scen
     # derived from it, and so is one the base derived.
     noise_table = table["testbed"].get("noise", {}) if "testbed" in table else {}
     stated = set(noise_table) if isinstance(noise_table, dict) else set()
-    if params.receiver != base.params.receiver:
+    own_receiver = params.receiver != base.params.receiver
+    if own_receiver:
         derived = tuple(name for name in RECEIVER_NOISE if name not in stated)
     elif "testbed" in table:
         derived = unstated_noise(params.testbed.noise, stated)
     else:
         derived = base.noise_from_receiver
-    if "testbed" in table or params.receiver != base.params.receiver:  # else the base's still hold
+    if "testbed" in table or own_receiver:  # else the base's still hold
         params = with_receiver_noise(params, derived)
     name = table.get("name", base.name)
     seed = table.get("seed", base.seed)

@@ -160,11 +160,20 @@ class Noise:
         for i, value in enumerate(self.saturation_w):
             check_number(f"noise saturation_w[{i}]", value)
 
+    @cached_property
+    def _leakage2(self) -> FloatArray | None:
+        """κ_ij² with a zero diagonal (L × L), or None without crosstalk: built once per noise."""
+        if not self.crosstalk:
+            return None
+        kappa2 = np.array(self.crosstalk, dtype=float) ** 2
+        np.fill_diagonal(kappa2, 0.0)
+        return _frozen(kappa2.tolist())
+
     def usable(self, readings_w: FloatArray) -> np.ndarray:
         """Readings that measure their LED, (..., L) bool: finite, positive and, where the
         receiver clips, below its ceiling (:attr:`saturation_w`)."""
         readings = np.asarray(readings_w, dtype=float)
-        ok = np.isfinite(readings) & (readings > 0)
+        ok = _present(readings)
         if self.saturation_w:
             ok &= readings < np.asarray(self.saturation_w)
         return ok
@@ -178,21 +187,21 @@ class Noise:
         """
         readings = np.asarray(readings_w, dtype=float)
         floor2 = np.full(readings.shape, self.floor_w**2)
-        if self.crosstalk:
-            kappa = np.array(self.crosstalk, dtype=float)
-            np.fill_diagonal(kappa, 0.0)
-            light = np.where(np.isfinite(readings) & (readings > 0), readings, 0.0)
-            floor2 = floor2 + light**2 @ (kappa**2).T
+        if self._leakage2 is not None:
+            light = np.where(_present(readings), readings, 0.0)
+            floor2 = floor2 + light**2 @ self._leakage2.T
         return np.sqrt(floor2)
 
-    def reading_log_std(self, readings_w: FloatArray) -> FloatArray:
-        """Standard deviation of log P for measured readings (..., L): log_std with each
-        reading's floor (:meth:`reading_floor_w`) relative to the reading; inf where a reading
-        is missing (NaN or ≤ 0).  A clipped reading gets one too: :meth:`usable` leaves it out."""
+    def reading_log_std(self, readings_w: FloatArray, log_std: float | None = None) -> FloatArray:
+        """Standard deviation of log P for measured readings (..., L): ``log_std`` (default this
+        noise's) with each reading's floor (:meth:`reading_floor_w`) relative to the reading; inf
+        where a reading is missing (NaN or ≤ 0).  A clipped reading gets one too: :meth:`usable`
+        leaves it out."""
         readings = np.asarray(readings_w, dtype=float)
-        valid = np.isfinite(readings) & (readings > 0)
+        valid = _present(readings)
+        spread = self.log_std if log_std is None else log_std
         relative = self.reading_floor_w(readings) / np.where(valid, readings, 1.0)
-        return np.where(valid, np.sqrt(self.log_std**2 + relative**2), np.inf)
+        return np.where(valid, np.sqrt(spread**2 + relative**2), np.inf)
 
     def expected_reading_w(self, power_w: FloatArray) -> FloatArray:
         """Mean reading (W) for channel power ``power_w``: sqrt(M² + floor²).
@@ -203,6 +212,11 @@ class Noise:
         """
         power = np.asarray(power_w, dtype=float)
         return np.sqrt(power**2 + self.floor_w**2)
+
+
+def _present(readings: FloatArray) -> np.ndarray:
+    """Readings that exist: finite and positive (NaN or ≤ 0 is no reading)."""
+    return np.isfinite(readings) & (readings > 0)
 
 
 def _frozen(rows: list) -> FloatArray:
@@ -233,16 +247,13 @@ class Testbed:
             raise InputError("testbed leds must be a tuple of Led")
         if len(self.leds) < 3:
             raise InputError(f"testbed {self.name!r} needs at least three LEDs, has {len(self.leds)}")
-        if self.noise.crosstalk and len(self.noise.crosstalk) != len(self.leds):
-            raise InputError(
-                f"testbed {self.name!r}: noise crosstalk is for {len(self.noise.crosstalk)} LEDs, "
-                f"the testbed has {len(self.leds)}"
-            )
-        if self.noise.saturation_w and len(self.noise.saturation_w) != len(self.leds):
-            raise InputError(
-                f"testbed {self.name!r}: noise saturation_w is for {len(self.noise.saturation_w)} LEDs, "
-                f"the testbed has {len(self.leds)}"
-            )
+        for name in PER_LED_NOISE:
+            entries = getattr(self.noise, name)
+            if entries and len(entries) != len(self.leds):
+                raise InputError(
+                    f"testbed {self.name!r}: noise {name} is for {len(entries)} LEDs, "
+                    f"the testbed has {len(self.leds)}"
+                )
         if not all(r > 0 for r in self.room_m):  # finite: checked by _vector
             raise InputError(f"testbed room_m must be positive, got {self.room_m}")
         for i, led in enumerate(self.leds):

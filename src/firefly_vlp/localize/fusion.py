@@ -307,9 +307,8 @@ class FusionFilter:
         elif self.x[2] < self._pad_m:
             h = np.zeros(_DIM)
             h[2] = 1.0
-            gain = self.cov[:, 2] / (self.cov[2, 2] + self.params.pad_std_m**2)
-            self.x = self.x + gain * (self._pad_m - self.x[2])
-            self.cov = self.cov - np.outer(gain, h @ self.cov)
+            s = self.cov[2, 2] + self.params.pad_std_m**2
+            self.x, self.cov = _scalar_update(self.x, self.cov, h, self._pad_m - self.x[2], s)
 
     def acceleration(self, t_s: float, acceleration_mps2: np.ndarray) -> None:
         """A world-frame, gravity-removed acceleration (3,) m/s², bias removed as it comes."""
@@ -367,9 +366,7 @@ class FusionFilter:
         elif not inside:
             self._suspect = [innovation]
             return
-        gain = cov @ self._h_baro / s
-        self.x = x + gain * innovation
-        self.cov = cov - np.outer(gain, self._h_baro @ cov)
+        self.x, self.cov = _scalar_update(x, cov, self._h_baro, innovation, s)
         self._keep_above_pad()
 
     def power(self, t_s: float, power_w: np.ndarray) -> FusionFix:
@@ -493,6 +490,15 @@ def _explains_better(
     return bool(np.isfinite(cost[0]) and (not np.isfinite(cost[1]) or cost[0] < cost[1]))
 
 
+def _scalar_update(
+    x: np.ndarray, cov: np.ndarray, h: np.ndarray, innovation: float, s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Kalman update with one scalar measurement of row ``h`` (dim,): its innovation and its
+    innovation variance s = h P hᵀ + r."""
+    gain = cov @ h / s
+    return x + gain * innovation, cov - np.outer(gain, h @ cov)
+
+
 def _height_reset(x: np.ndarray, cov: np.ndarray, z_m: float, std_m: float) -> tuple[np.ndarray, np.ndarray]:
     """The height set to the barometer's, z = reading − b (σ ``std_m`` for the reading), its
     speed zeroed.  The new height inherits the offset's uncertainty, against it: var z = σ² +
@@ -576,10 +582,9 @@ def _power_update(
         return x, cov, 0, 0, 0
     noise = testbed.noise
     n_led = testbed.n_leds
-    reading = np.where(usable, power, 1.0)
-    floor = noise.reading_floor_w(power)  # the floor and every lit LED's leakage, a clipped one's too
-    log_p = np.log(reading)
-    r_var = prm.power_log_std**2 + (floor / reading) ** 2  # at the readings: fixed over the iterations
+    log_p = np.log(np.where(usable, power, 1.0))
+    # At the readings, so fixed over the iterations; every lit LED's leakage, a clipped one's too.
+    r_var = noise.reading_log_std(power, prm.power_log_std) ** 2
     up = receiver_up_axis(attitude)  # the attitude too
     x_prior = x
     x_i = x.copy()

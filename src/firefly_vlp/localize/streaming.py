@@ -89,23 +89,38 @@ class StreamingLocalizer:
 
     def push_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
         """An accelerometer sample: (3,) m/s², world frame, gravity removed."""
-        _vector(acceleration_mps2, 3, "acceleration")
-        self._take_time(t_s, "acceleration")
+        a = _vector(acceleration_mps2, 3, "acceleration")
+        self._on_acceleration(self._take_time(t_s, "acceleration"), a)
 
     def push_attitude(self, t_s: float, attitude_rad: FloatArray) -> None:
         """An attitude sample: (3,) roll, pitch, yaw in rad (ZYX, body to world)."""
-        _vector(attitude_rad, 3, "attitude")
-        self._take_time(t_s, "attitude")
+        attitude = _vector(attitude_rad, 3, "attitude")
+        self._on_attitude(self._take_time(t_s, "attitude"), attitude)
 
     def push_barometer(self, t_s: float, altitude_m: float) -> None:
         """A barometer altitude (m, any offset)."""
-        _vector(altitude_m, 1, "barometer")
-        self._take_time(t_s, "barometer")
+        altitude = _vector(altitude_m, 1, "barometer")
+        self._on_barometer(self._take_time(t_s, "barometer"), float(altitude[0]))
 
     def push_power(self, t_s: float, power_w: FloatArray) -> EpochEstimate:
         """A received-power epoch, (L,) W (NaN: no reading): its estimate, from samples so far."""
-        power = _vector(power_w, self.testbed.n_leds, "power", allow_nan=True)[None, :]
-        t = self._take_time(t_s, "power")
+        power = _vector(power_w, self.testbed.n_leds, "power", allow_nan=True)
+        return self._on_power(self._take_time(t_s, "power"), power)
+
+    # What a method does with a checked, time-ordered sample: the base ignores the sensors and
+    # gives a memoryless method's fix, held over epochs without one.
+
+    def _on_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
+        pass
+
+    def _on_attitude(self, t_s: float, attitude_rad: FloatArray) -> None:
+        pass
+
+    def _on_barometer(self, t_s: float, altitude_m: float) -> None:
+        pass
+
+    def _on_power(self, t: float, power_w: FloatArray) -> EpochEstimate:
+        power = power_w[None, :]
         usable = self.testbed.noise.usable(power)
         position, evals = self._fix(t, power, usable)
         n_leds = int(usable.sum())
@@ -145,22 +160,16 @@ class StreamingFirefly(StreamingLocalizer):
         self._phase = 0  # epoch count modulo indirect_h_every: Indirect-H runs at phase 0
         self._ceiling_m = float(testbed.room_m[2])
 
-    def push_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
-        a = _vector(acceleration_mps2, 3, "acceleration")
-        t = self._take_time(t_s, "acceleration")
-        self._height = on_acceleration(self._height, t, float(a[2]), self.params.height)
+    def _on_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
+        self._height = on_acceleration(self._height, t_s, float(acceleration_mps2[2]), self.params.height)
 
-    def push_attitude(self, t_s: float, attitude_rad: FloatArray) -> None:
-        attitude = _vector(attitude_rad, 3, "attitude")
-        t = self._take_time(t_s, "attitude")
-        self._attitude = attitude
-        roll, pitch = float(self._attitude[0]), float(self._attitude[1])
-        self._height = on_attitude(self._height, t, roll, pitch, self.params.height)
+    def _on_attitude(self, t_s: float, attitude_rad: FloatArray) -> None:
+        self._attitude = attitude_rad
+        roll, pitch = float(attitude_rad[0]), float(attitude_rad[1])
+        self._height = on_attitude(self._height, t_s, roll, pitch, self.params.height)
 
-    def push_barometer(self, t_s: float, altitude_m: float) -> None:
-        altitude = _vector(altitude_m, 1, "barometer")
-        t = self._take_time(t_s, "barometer")
-        self._height = on_barometer(self._height, t, float(altitude[0]), self.params.height)
+    def _on_barometer(self, t_s: float, altitude_m: float) -> None:
+        self._height = on_barometer(self._height, t_s, altitude_m, self.params.height)
 
     def _fix(self, t_s: float, power_w: FloatArray, usable: np.ndarray) -> tuple[FloatArray, int]:
         p = self.params
@@ -213,23 +222,18 @@ class StreamingFusion(StreamingLocalizer):
         self.params = localizer.params
         self._filter = FusionFilter(testbed, localizer.params, takeoff_height_m)
 
-    def push_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
-        a = _vector(acceleration_mps2, 3, "acceleration")
-        self._filter.acceleration(self._take_time(t_s, "acceleration"), a)
+    def _on_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
+        self._filter.acceleration(t_s, acceleration_mps2)
 
-    def push_attitude(self, t_s: float, attitude_rad: FloatArray) -> None:
-        attitude = _vector(attitude_rad, 3, "attitude")
-        self._filter.attitude(self._take_time(t_s, "attitude"), attitude)
+    def _on_attitude(self, t_s: float, attitude_rad: FloatArray) -> None:
+        self._filter.attitude(t_s, attitude_rad)
 
-    def push_barometer(self, t_s: float, altitude_m: float) -> None:
-        altitude = _vector(altitude_m, 1, "barometer")
-        self._filter.barometer(self._take_time(t_s, "barometer"), float(altitude[0]))
+    def _on_barometer(self, t_s: float, altitude_m: float) -> None:
+        self._filter.barometer(t_s, altitude_m)
 
-    def push_power(self, t_s: float, power_w: FloatArray) -> EpochEstimate:
-        power = _vector(power_w, self.testbed.n_leds, "power", allow_nan=True)
-        t = self._take_time(t_s, "power")
-        fix = self._filter.power(t, power)
-        n_leds = int(self.testbed.noise.usable(power[None, :]).sum())
+    def _on_power(self, t: float, power_w: FloatArray) -> EpochEstimate:
+        fix = self._filter.power(t, power_w)
+        n_leds = int(self.testbed.noise.usable(power_w).sum())
         return EpochEstimate(t, fix.position_m, fix.evals, n_leds, fix.status)
 
 

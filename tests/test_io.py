@@ -223,7 +223,8 @@ def test_convert_mat_to_folder_and_folder_to_folder(
     first, second = tmp_path / "t1", tmp_path / "t1-again"
     assert main(["convert", str(flights_dir / "logcurve_t1.mat"), str(first)]) == 0
     out, err = capsys.readouterr()
-    assert out.startswith(f"wrote {first} (logcurve_t1: {len(flight_t1.power)} power epochs, 4 LEDs)")
+    assert flight_t1.power is not None
+    assert out.startswith(f"wrote {first} (logcurve_t1: {len(flight_t1.power)} power, ")
     assert err.splitlines() == ["firefly: warning: " + m for m in expected_data_warnings("t1")]
     assert_same_flight(read_flight(first), flight_t1)
 
@@ -439,8 +440,11 @@ def too_few_rows(draw: st.DrawFn) -> Callable[[Path], None]:
 
 @st.composite
 def missing_file(draw: st.DrawFn) -> Callable[[Path], None]:
-    name = draw(st.sampled_from([METADATA, "power.csv", "acceleration.csv", "attitude.csv", "barometer.csv"]))
-    return lambda folder: (folder / name).unlink()
+    # A missing stream file is a partial log (test_partial_folder_loads); without its metadata
+    # or without any stream file a folder is not a flight.
+    if draw(st.booleans()):
+        return lambda folder: (folder / METADATA).unlink()
+    return lambda folder: [(folder / f"{s}.csv").unlink() for s in STREAMS if (folder / f"{s}.csv").exists()]
 
 
 @st.composite

@@ -82,13 +82,14 @@ def fit_calibration(
             raise InputError(f"flight {log.name}: calibration needs ground truth")
         if log.testbed.n_leds != base.n_leds:
             raise InputError(f"flight {log.name}: has {log.testbed.n_leds} LEDs, not {base.n_leds}")
-        t = log.power.t_s
+        power_stream, attitude = log.require("power", "attitude", by="calibration")
+        t = power_stream.t_s
         inside = (t >= log.truth.t_s[0]) & (t <= log.truth.t_s[-1])
         pos = log.truth.interpolate(t)
         keep = inside & (pos[:, 2] > min_true_height_m)
         positions.append(pos[keep])
-        attitudes.append(log.attitude.interpolate(t)[keep])
-        powers.append(log.power.values[keep])
+        attitudes.append(attitude.interpolate(t)[keep])
+        powers.append(power_stream.values[keep])
     pos, att, power = (np.concatenate(a) for a in (positions, attitudes, powers))
     gains, orders = [], []
     usable = base.noise.usable(power)

@@ -77,7 +77,10 @@ def _check_methods(methods: Sequence[str]) -> list[str]:
 def cmd_convert(args: argparse.Namespace) -> int:
     log = load_flight(args.input)
     write_flight(log, args.output)
-    print(f"wrote {args.output} ({log.name}: {len(log.power)} power epochs, {log.testbed.n_leds} LEDs)")
+    counts = ", ".join(f"{len(s)} {name}" for name, s in log.streams.items())
+    print(
+        f"wrote {args.output} ({log.name}: {counts}; testbed {log.testbed.name}, {log.testbed.n_leds} LEDs)"
+    )
     return 0
 
 

@@ -12,8 +12,13 @@ stream          values (SI)                 meaning
 ``attitude``    (n, 3) rad                  roll, pitch, yaw (ZYX), body to world
 ``barometer``   (n, 1) m                    altitude, arbitrary offset (only changes matter)
 ``truth``       (n, 3) m, optional          ground-truth position, testbed frame
+``gyroscope``   (n, 3) rad/s, optional      body-frame angular rate
+``truth_attitude`` (n, 3) rad, optional     ground-truth roll, pitch, yaw (e.g. motion capture)
 =============== =========================== ============================================
 
+Every stream but ``power`` may be absent (None), and ``power`` too: a real log without a
+photodiode deck, or without a barometer, still loads; a method that needs a missing stream asks
+for it with :meth:`FlightLog.require` and gets a one-line :class:`InputError` naming it.
 Power readings may be NaN (no reading for that LED at that epoch); every other value must be
 finite.  ``takeoff_height_m`` is the photodiode's height on the take-off pad when it is known.
 """
@@ -34,6 +39,10 @@ class DataWarning(UserWarning):
 
 
 STREAM_WIDTHS = {"acceleration": 3, "attitude": 3, "barometer": 1, "truth": 3}
+#: The optional streams beyond the four a localizer reads, with their widths.
+EXTRA_STREAM_WIDTHS = {"gyroscope": 3, "truth_attitude": 3}
+#: Every stream a FlightLog can hold, in the order they are listed and written.
+STREAM_NAMES = ("power", "acceleration", "attitude", "barometer", "truth", *EXTRA_STREAM_WIDTHS)
 
 
 @dataclass(frozen=True)
@@ -131,34 +140,41 @@ class FlightLog:
 
     name: str
     testbed: Testbed
-    power: Stream
-    acceleration: Stream
-    attitude: Stream
-    barometer: Stream
+    power: Stream | None = None
+    acceleration: Stream | None = None
+    attitude: Stream | None = None
+    barometer: Stream | None = None
     truth: Stream | None = None
+    gyroscope: Stream | None = None
+    truth_attitude: Stream | None = None
     takeoff_height_m: float | None = None
 
     def __post_init__(self) -> None:
-        validate_stream(self.power, "power", self.testbed.n_leds, allow_nan=True)
-        for name, width in STREAM_WIDTHS.items():
+        if self.power is not None:
+            validate_stream(self.power, "power", self.testbed.n_leds, allow_nan=True)
+        for name, width in (STREAM_WIDTHS | EXTRA_STREAM_WIDTHS).items():
             stream = getattr(self, name)
             if stream is not None:
                 validate_stream(stream, name, width)
+        if all(getattr(self, name) is None for name in STREAM_NAMES):
+            raise InputError(f"flight {self.name}: holds no stream at all")
         if self.takeoff_height_m is not None and not np.isfinite(self.takeoff_height_m):
             raise InputError(f"flight {self.name}: takeoff_height_m must be finite")
 
     @property
     def streams(self) -> dict[str, Stream]:
         """The streams present, by name."""
-        out = {
-            "power": self.power,
-            "acceleration": self.acceleration,
-            "attitude": self.attitude,
-            "barometer": self.barometer,
-        }
-        if self.truth is not None:
-            out["truth"] = self.truth
-        return out
+        return {name: s for name in STREAM_NAMES if (s := getattr(self, name)) is not None}
+
+    def require(self, *names: str, by: str = "this method") -> tuple[Stream, ...]:
+        """The streams ``names``, or a one-line :class:`InputError` naming the first missing one."""
+        missing = [name for name in names if getattr(self, name) is None]
+        if missing:
+            raise InputError(
+                f"flight {self.name}: has no {missing[0]} stream, which {by} needs "
+                f"(it needs {', '.join(names)}; the flight has {', '.join(self.streams)})"
+            )
+        return tuple(getattr(self, name) for name in names)
 
     def until(self, t_end_s: float) -> FlightLog:
         """The log cut at ``t_end_s``: every stream keeps only samples at or before it."""

@@ -119,7 +119,8 @@ def plot_height(
 def plot_attitude(ax: Axes, log: FlightLog, *, tilt_gate_deg: float | None = None) -> Axes:
     """Roll and pitch (deg) over time (s), with Firefly's drift-correction gate (±3° by default)."""
     gate = HeightFilterParams().tilt_gate_deg if tilt_gate_deg is None else tilt_gate_deg
-    t, att = log.attitude.t_s, np.degrees(log.attitude.values)
+    (attitude,) = log.require("attitude", by="the attitude plot")
+    t, att = attitude.t_s, np.degrees(attitude.values)
     ax.plot(t, att[:, 0], label="roll", linewidth=0.9)
     ax.plot(t, att[:, 1], label="pitch", linewidth=0.9)
     for sign in (-1, 1):
@@ -220,7 +221,8 @@ def plot_error_cdf(
 
 def errors_with_tilt(log: FlightLog, errors: Errors) -> tuple[FloatArray, FloatArray]:
     """Tilt (deg) at each scored epoch (attitude interpolated to its time) and its error (m)."""
-    return tilt_deg(log.attitude.interpolate(errors.t_s)), errors.error_m
+    (attitude,) = log.require("attitude", by="the tilt plot")
+    return tilt_deg(attitude.interpolate(errors.t_s)), errors.error_m
 
 
 def plot_error_vs_tilt(

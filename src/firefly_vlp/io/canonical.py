@@ -9,6 +9,11 @@
       attitude.csv      t_s, roll_rad, pitch_rad, yaw_rad
       barometer.csv     t_s, altitude_m
       truth.csv         t_s, x_m, y_m, z_m                  (optional, testbed frame)
+      gyroscope.csv     t_s, gx_radps, gy_radps, gz_radps   (optional, body frame)
+      truth_attitude.csv t_s, roll_rad, pitch_rad, yaw_rad  (optional, e.g. motion capture)
+
+Every stream file is optional (a log without a photodiode deck has no ``power.csv``), but a
+folder holds at least one.
 
 Numbers are written with 17 significant digits, so a FlightLog round-trips exactly.  A folder is
 written whole or not at all: into a temporary sibling, then renamed.
@@ -27,7 +32,7 @@ from firefly_vlp.errors import InputError
 from firefly_vlp.io.atomic import staged_folder
 from firefly_vlp.io.tables import read_toml
 from firefly_vlp.io.testbed_toml import testbed_from_table, testbed_to_table
-from firefly_vlp.log import FlightLog, Stream
+from firefly_vlp.log import STREAM_NAMES, FlightLog, Stream
 
 FORMAT = "firefly-vlp flight 1"
 #: pandas 3 parses 17-digit floats exactly by default and deprecates the option that older
@@ -45,6 +50,8 @@ def stream_columns(name: str, n_leds: int) -> list[str]:
         "attitude": ["roll_rad", "pitch_rad", "yaw_rad"],
         "barometer": ["altitude_m"],
         "truth": ["x_m", "y_m", "z_m"],
+        "gyroscope": ["gx_radps", "gy_radps", "gz_radps"],
+        "truth_attitude": ["roll_rad", "pitch_rad", "yaw_rad"],
     }
     if name == "power":
         return [f"pr_tx{i + 1}_w" for i in range(n_leds)]
@@ -91,13 +98,13 @@ def read_flight(folder: str | Path) -> FlightLog:
     if "testbed" not in meta:
         raise InputError(f"{meta_path}: no [testbed] table")
     testbed = testbed_from_table(meta["testbed"], f"{meta_path}: testbed")
+    if not any((folder / f"{name}.csv").is_file() for name in STREAM_NAMES):
+        raise InputError(f"{folder}: no stream file (expects some of {', '.join(STREAM_NAMES)} as .csv)")
     streams = {}
-    for name in ("power", "acceleration", "attitude", "barometer", "truth"):
+    for name in STREAM_NAMES:
         path = folder / f"{name}.csv"
         if not path.is_file():
-            if name == "truth":
-                continue
-            raise InputError(f"{folder}: missing stream file {name}.csv")
+            continue
         streams[name] = _read_stream(path, stream_columns(name, testbed.n_leds))
     takeoff = meta.get("takeoff_height_m")
     if takeoff is not None and (isinstance(takeoff, bool) or not isinstance(takeoff, int | float)):

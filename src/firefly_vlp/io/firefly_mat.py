@@ -11,10 +11,12 @@ table      columns                            rate    meaning
 ``asl``    time, asl                          20 Hz   barometer altitude, m, arbitrary offset
 ========== ================================== ======= ==========================================
 
-Time is the Crazyflie clock in ms.  The paper's analysis maps the log to the testbed frame as
+Time is the Crazyflie clock in ms.  Each column is the Crazyflie log variable it records
+(:data:`MAT_VARIABLES`: ``Pr1`` is ``PD_ADC.Pr_1``, ``asl`` is ``baro.asl``, ...), and the
+variables reach the FlightLog through a :class:`~firefly_vlp.io.mapping.LogMapping`, by
+default the Firefly deck's: the paper's analysis maps the log to the testbed frame as
 p = (1 + x, 1 + y, 0.2 + z) and the attitude as roll' = pitch, pitch' = −roll,
-yaw' = yaw − 90° (the log's yaw starts near 90°); we apply the same mapping, so the take-off
-pad is at 0.2 m.
+yaw' = yaw − 90° (the log's yaw starts near 90°), so the take-off pad is at 0.2 m.
 """
 
 from __future__ import annotations
@@ -27,12 +29,27 @@ from pathlib import Path
 import numpy as np
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.log import FlightLog, Stream, drop_trailing_nan_rows
+from firefly_vlp.io.mapping import STANDARD_GRAVITY_MPS2, FrameMapping, LogMapping, flight_from_samples
+from firefly_vlp.log import FlightLog, drop_trailing_nan_rows
 from firefly_vlp.testbed import Testbed
 
-STANDARD_GRAVITY_MPS2 = 9.80665
-#: Offset of the log's position frame (origin at take-off) in the testbed frame (m).
-LOG_ORIGIN_M = (1.0, 1.0, 0.2)
+#: Offset of the log's position frame (origin at take-off) in the testbed frame (m): the
+#: default mapping's.
+LOG_ORIGIN_M = FrameMapping().origin_m
+#: The Crazyflie log variable behind each table's columns after ``time``.
+MAT_VARIABLES = {
+    "xyzrpy": (
+        "stateEstimate.x",
+        "stateEstimate.y",
+        "stateEstimate.z",
+        "stabilizer.roll",
+        "stabilizer.pitch",
+        "stabilizer.yaw",
+    ),
+    "pr1234": ("PD_ADC.Pr_1", "PD_ADC.Pr_2", "PD_ADC.Pr_3", "PD_ADC.Pr_4"),
+    "axayaz": ("stateEstimate.ax", "stateEstimate.ay", "stateEstimate.az"),
+    "asl": ("baro.asl",),
+}
 TABLE_COLUMNS = {
     "xyzrpy": ("time", "x", "y", "z", "roll", "pitch", "yaw"),
     "pr1234": ("time", "Pr1", "Pr2", "Pr3", "Pr4"),
@@ -102,37 +119,32 @@ def _read_tables(path: Path) -> dict[str, np.ndarray]:
     return result
 
 
-def read_firefly_mat(path: str | Path, testbed: Testbed | None = None) -> FlightLog:
-    """Read one Firefly flight log into a :class:`FlightLog` in the testbed frame, SI units."""
+def mat_samples(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The file's columns as Crazyflie log variables: name -> (t_s, values) (see MAT_VARIABLES)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file")
-    testbed = testbed or Testbed.firefly_logs()
     tables = _read_tables(path)
-
-    def stream(name: str) -> Stream:
+    samples: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for name, variables in MAT_VARIABLES.items():
         table = tables[name]
-        return drop_trailing_nan_rows(table[:, 0] / 1000.0, table[:, 1:], f"{path.name}:{name}")
+        stream = drop_trailing_nan_rows(table[:, 0] / 1000.0, table[:, 1:], f"{path.name}:{name}")
+        for j, variable in enumerate(variables):
+            samples[variable] = (stream.t_s, stream.values[:, j])
+    return samples
 
-    xyzrpy, pr, acc, asl = (stream(n) for n in ("xyzrpy", "pr1234", "axayaz", "asl"))
-    origin = np.array(LOG_ORIGIN_M)
-    truth = Stream(xyzrpy.t_s, xyzrpy.values[:, :3] + origin)
-    rpy = xyzrpy.values[:, 3:6]
-    attitude_deg = np.stack([rpy[:, 1], -rpy[:, 0], rpy[:, 2] - 90.0], axis=-1)
-    attitude = Stream(xyzrpy.t_s, np.radians(attitude_deg))
-    try:
-        return FlightLog(
-            name=path.stem,
-            testbed=testbed,
-            power=Stream(pr.t_s, pr.values * 1e-6),
-            acceleration=Stream(acc.t_s, acc.values * STANDARD_GRAVITY_MPS2),
-            attitude=attitude,
-            barometer=asl,
-            truth=truth,
-            takeoff_height_m=LOG_ORIGIN_M[2],
-        )
-    except InputError as exc:
-        raise InputError(f"{path}: {exc}") from None
+
+def read_firefly_mat(
+    path: str | Path, testbed: Testbed | None = None, mapping: LogMapping | None = None
+) -> FlightLog:
+    """Read one Firefly flight log into a :class:`FlightLog` in the testbed frame, SI units,
+    through ``mapping`` (default: the Firefly deck's, the paper's own frame)."""
+    path = Path(path)
+    mapping = mapping or LogMapping.firefly_deck()
+    samples = mat_samples(path)
+    return flight_from_samples(
+        samples, mapping, name=path.stem, where=str(path), testbed=testbed or Testbed.firefly_logs()
+    )
 
 
 __all__ = ["LOG_ORIGIN_M", "STANDARD_GRAVITY_MPS2", "read_firefly_mat"]

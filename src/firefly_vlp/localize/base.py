@@ -64,10 +64,11 @@ def hold_missing(position_m: FloatArray, fixed: np.ndarray) -> tuple[FloatArray,
 def estimates_from_fixes(log: FlightLog, position_m: FloatArray, evals: np.ndarray) -> Estimates:
     """Estimates of a memoryless localizer: per-epoch fixes (n, 3), NaN where none, held over."""
     held, status = hold_missing(position_m, np.all(np.isfinite(position_m), axis=-1))
+    (power,) = log.require("power")
     return Estimates(
-        t_s=log.power.t_s,
+        t_s=power.t_s,
         position_m=held,
         evals=evals,
-        n_leds=log.testbed.noise.usable(log.power.values).sum(-1),
+        n_leds=log.testbed.noise.usable(power.values).sum(-1),
         status=status,
     )

@@ -161,8 +161,12 @@ class Firefly:
 
     def locate(self, log: FlightLog) -> Estimates:
         testbed, p = log.testbed, self.params
-        t = log.power.t_s
-        power = log.power.values
+        # The fused height reads the IMU and barometer, and gates on the attitude (step 1).
+        power_stream, attitude_stream, *_ = log.require(
+            "power", "attitude", "acceleration", "barometer", by=self.name
+        )
+        t = power_stream.t_s
+        power = power_stream.values
         usable = testbed.noise.usable(power)
 
         # Step 1: height (Indirect-H every k-th epoch feeds the drift correction).
@@ -170,7 +174,7 @@ class Firefly:
         ih_z, ih_evals = drift_reference(testbed, power, usable, p, sweep)
         z = fuse_height(log, t, ih_z, p.height)
 
-        attitude = log.attitude.latest(t) if p.tilt_correction else None
+        attitude = attitude_stream.latest(t) if p.tilt_correction else None
         pos, fixed, evals = fixes(testbed, power, usable, z, attitude, ih_evals)
         held, status = hold_missing(pos, fixed)
         return Estimates(t_s=t, position_m=held, evals=evals, n_leds=usable.sum(-1), status=status)

@@ -410,7 +410,7 @@ class FusionFilter:
 def replay(flt: FusionFilter, log: FlightLog) -> Iterator[tuple[int, int, FusionFix | None]]:
     """Feed ``log``'s samples to ``flt`` in :func:`event_order`; after each, yield its stream
     kind, its index in that stream and, for a power epoch, the epoch's estimate."""
-    acc, att, baro, power = log.acceleration, log.attitude, log.barometer, log.power
+    acc, att, baro, power = log.require("acceleration", "attitude", "barometer", "power", by="fusion")
     for kind, i, _ in zip(*event_order(acc.t_s, att.t_s, baro.t_s, power.t_s), strict=True):
         fix = None
         if kind == ACCELERATION:
@@ -427,7 +427,7 @@ def replay(flt: FusionFilter, log: FlightLog) -> Iterator[tuple[int, int, Fusion
 def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
     """The log's samples replayed through a :class:`FusionFilter`."""
     flt = FusionFilter(log.testbed, prm, log.takeoff_height_m)
-    power = log.power
+    (power,) = log.require("power", by="fusion")
     n = len(power)
     out = np.full((n, 3), np.nan)
     out_cov = np.full((n, 3, 3), np.nan)

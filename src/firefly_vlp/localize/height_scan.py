@@ -150,7 +150,7 @@ def fuse_height(
     params = params or HeightFilterParams()
     query_t = np.asarray(query_t_s, dtype=float)
     ih = np.asarray(indirect_h_m, dtype=float)
-    acc, att, baro = log.acceleration, log.attitude, log.barometer
+    acc, att, baro = log.require("acceleration", "attitude", "barometer", by="the fused height")
     # Besides the samples and epochs, an event wherever a held input goes stale with no newer
     # sample before it (the event functions split their step there: stale_times).
     stale = [_stale_ends(s.t_s, params.max_hold_s) for s in (acc, baro)]

@@ -251,5 +251,5 @@ class IndirectH:
     name: str = "indirect-h"
 
     def locate(self, log: FlightLog) -> Estimates:
-        pos, evals = indirect_h_fix(log.testbed, log.power.values, self.params)
+        pos, evals = indirect_h_fix(log.testbed, log.require("power", by=self.name)[0].values, self.params)
         return estimates_from_fixes(log, pos, evals)

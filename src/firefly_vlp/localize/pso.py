@@ -195,5 +195,5 @@ class Pso:
 
     def locate(self, log: FlightLog) -> Estimates:
         rng = np.random.default_rng(self.params.seed)
-        pos, evals = pso_fix(log.testbed, log.power.values, self.params, rng)
+        pos, evals = pso_fix(log.testbed, log.require("power", by=self.name)[0].values, self.params, rng)
         return estimates_from_fixes(log, pos, evals)

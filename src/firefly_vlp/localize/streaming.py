@@ -267,7 +267,7 @@ def locate_per_epoch(localizer: Localizer, log: FlightLog) -> Estimates:
     Same call shape and, to rounding, the same estimates as ``localizer.locate(log)``.
     """
     stream = streaming_localizer(localizer, log.testbed, log.takeoff_height_m)
-    acc, att, baro, power = log.acceleration, log.attitude, log.barometer, log.power
+    acc, att, baro, power = log.require("acceleration", "attitude", "barometer", "power", by=localizer.name)
     n = len(power)
     position = np.full((n, 3), np.nan)
     evals = np.zeros(n, dtype=int)

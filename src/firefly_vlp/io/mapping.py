@@ -1,0 +1,451 @@
+"""The log mapping: which logged variable is which FlightLog stream, in what unit and frame.
+
+A Crazyflie log (a cfclient CSV export, a uSD-card event log, the paper's MATLAB tables, a live
+cflib session) is a set of named variables, each a time series on the Crazyflie clock:
+``{"PD_ADC.Pr_1": (t_s, values), "baro.asl": (t_s, values), ...}``.  A :class:`LogMapping`
+says which of them make each stream of a :class:`~firefly_vlp.log.FlightLog`, their units, and
+how the log's frame reaches the testbed frame.  It is loaded from TOML at the edge
+(:func:`load_mapping`); :meth:`LogMapping.firefly_deck` is the built-in default.
+
+Each stream lists one or more *sources*, tried in order: the first whose variables are all in
+the log is used (a cfclient export of the Firefly deck logs ``stateEstimate.ax/ay/az``, a uSD
+log ``acc.x/y/z``).  A stream none of whose sources is in the log is absent (a partial log).
+
+Conversions, in this order:
+
+* values × unit scale (µW → W, g → m/s², deg → rad, ...);
+* attitude: ``legacy_pitch`` negates the logged pitch (the Crazyflie's ``stabilizer.pitch`` has
+  the inverted legacy sign), giving the true ZYX attitude in the log's frame;
+* acceleration in the ``body`` frame is rotated to the log's world frame with that attitude
+  (sample-and-hold of the latest attitude sample), and gravity is removed where it is included;
+* ``[frame]``: a position (truth, world-frame acceleration) becomes ``origin_m + A·p`` with A the
+  signed axis permutation ``axes``; an attitude becomes ``attitude_axes`` (a signed permutation
+  of roll, pitch, yaw) with ``yaw_offset_deg`` added to the yaw.
+
+The paper's analysis of the Firefly logs is this default: origin (1, 1, 0.2), axes unchanged,
+roll' = pitch, pitch' = −roll, yaw' = yaw − 90° (with the legacy sign: ``-pitch, -roll, yaw``).
+
+For a live session, :meth:`LogMapping.variables` lists every variable the mapping may use and
+:meth:`LogMapping.choose` the ones to log given the names the Crazyflie's log TOC offers;
+:func:`flight_from_samples` turns the recorded ``name -> (t_s, values)`` into a FlightLog.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Collection, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from firefly_vlp.attitude import STANDARD_GRAVITY_MPS2, complementary_attitude
+from firefly_vlp.channel import rotation_matrix
+from firefly_vlp.errors import InputError
+from firefly_vlp.io.tables import build_dataclass, read_toml
+from firefly_vlp.log import FlightLog, Stream
+from firefly_vlp.testbed import FloatArray, Testbed, preset
+
+#: Unit -> scale to SI, per kind of stream ("deg" and "deg/s" are converted with np.radians).
+UNITS: dict[str, dict[str, float]] = {
+    "power": {"W": 1.0, "mW": 1e-3, "uW": 1e-6, "µW": 1e-6, "nW": 1e-9},
+    "barometer": {"m": 1.0},
+    "acceleration": {"g": STANDARD_GRAVITY_MPS2, "m/s^2": 1.0},
+    "attitude": {"deg": np.pi / 180.0, "rad": 1.0},
+    "gyroscope": {"deg/s": np.pi / 180.0, "rad/s": 1.0},
+    "truth": {"m": 1.0, "mm": 1e-3},
+}
+#: How many variables each stream takes (power: any number, one per LED).
+WIDTHS = {"barometer": 1, "acceleration": 3, "attitude": 3, "gyroscope": 3, "truth": 3}
+
+#: A raw recording: variable name -> (t_s (n,), values (n,)), on the log's clock in seconds.
+Samples = Mapping[str, tuple[FloatArray, FloatArray]]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Source:
+    """Variables (in stream column order) and the unit they are logged in."""
+
+    variables: tuple[str, ...]
+    unit: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class AccelerationSource(Source):
+    """Acceleration variables: ``frame`` "world" (the state estimate) or "body" (the IMU), and
+    whether they include gravity (an accelerometer reads +1 g up at rest)."""
+
+    frame: Literal["world", "body"] = "world"
+    gravity: bool = False
+
+
+@dataclass(frozen=True, kw_only=True)
+class AttitudeSource(Source):
+    """Roll, pitch, yaw variables; ``legacy_pitch`` when the logged pitch has the inverted sign."""
+
+    legacy_pitch: bool = True
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrameMapping:
+    """The log's frame in the testbed frame (see the module docstring).
+
+    ``axes[i]`` is the log axis (``x``, ``-y``, ...) that becomes testbed axis i;
+    ``attitude_axes[i]`` the log angle (``roll``, ``-pitch``, ...) that becomes angle i;
+    ``takeoff_height_m`` is the photodiode's height on the take-off pad, when known.
+    """
+
+    origin_m: tuple[float, float, float] = (1.0, 1.0, 0.2)
+    axes: tuple[str, str, str] = ("x", "y", "z")
+    attitude_axes: tuple[str, str, str] = ("-pitch", "-roll", "yaw")
+    yaw_offset_deg: float = -90.0
+    takeoff_height_m: float | None = 0.2
+
+    def __post_init__(self) -> None:
+        _signed_permutation(self.axes, ("x", "y", "z"), "frame.axes")
+        _signed_permutation(self.attitude_axes, ("roll", "pitch", "yaw"), "frame.attitude_axes")
+
+    def position(self, p_log: FloatArray) -> FloatArray:
+        """Log-frame positions (n, 3) in the testbed frame."""
+        return _apply_axes(p_log, self.axes, ("x", "y", "z")) + np.asarray(self.origin_m)
+
+    def vector(self, v_log: FloatArray) -> FloatArray:
+        """Log-frame vectors (n, 3) (an acceleration) in the testbed frame's axes."""
+        return _apply_axes(v_log, self.axes, ("x", "y", "z"))
+
+    def attitude_deg(self, att_deg: FloatArray) -> FloatArray:
+        """True log-frame roll, pitch, yaw (n, 3) in degrees -> testbed convention, degrees."""
+        out = _apply_axes(att_deg, self.attitude_axes, ("roll", "pitch", "yaw"))
+        out[:, 2] = out[:, 2] + self.yaw_offset_deg
+        return out
+
+    def attitude_rad(self, att_rad: FloatArray) -> FloatArray:
+        """As :meth:`attitude_deg`, in radians."""
+        out = _apply_axes(att_rad, self.attitude_axes, ("roll", "pitch", "yaw"))
+        out[:, 2] = out[:, 2] + np.radians(self.yaw_offset_deg)
+        return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class MocapMapping:
+    """Columns of a motion-capture file after its time column (in ``time_unit``).
+
+    ``layout = "markers"``: one (x, y, z) per marker, named by ``markers`` (``centre``, ``+x``,
+    ``-x``, ``+y``, ``-y``: where it sits on the body; the body's axes come from the ±x and ±y
+    pairs).  ``layout = "pose"``: x, y, z (m) and roll, pitch, yaw (deg).  ``height_reference`` is
+    the logged range sensor (downward distance, m) the clocks are aligned on when present; else
+    the truth source's z.  ``marker_event`` is the log's marker on/off event variable.
+    """
+
+    layout: Literal["markers", "pose"] = "markers"
+    markers: tuple[str, ...] = ("centre", "-x", "+x", "-y", "+y")
+    time_unit: Literal["ms", "s"] = "ms"
+    height_reference: str = "estTOF:distance"
+    marker_event: str = "activeMarkerModeChanged:mode"
+
+
+def _sources(*specs: tuple[str, ...], unit: str) -> tuple[Source, ...]:
+    return tuple(Source(variables=v, unit=unit) for v in specs)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LogMapping:
+    """Which logged variables make which stream (see the module docstring)."""
+
+    testbed: str = "firefly-logs"
+    power: tuple[Source, ...] = _sources(tuple(f"PD_ADC.Pr_{i}" for i in range(1, 5)), unit="uW")
+    barometer: tuple[Source, ...] = _sources(("baro.asl",), unit="m")
+    acceleration: tuple[AccelerationSource, ...] = (
+        AccelerationSource(variables=("stateEstimate.ax", "stateEstimate.ay", "stateEstimate.az"), unit="g"),
+        AccelerationSource(variables=("acc.x", "acc.y", "acc.z"), unit="g", frame="body", gravity=True),
+    )
+    attitude: tuple[AttitudeSource, ...] = (
+        AttitudeSource(variables=("stabilizer.roll", "stabilizer.pitch", "stabilizer.yaw"), unit="deg"),
+    )
+    #: Without an attitude source in the log: estimate it from the gyroscope and a body-frame
+    #: accelerometer (a complementary filter, as the Crazyflie's own default estimator).
+    attitude_from_imu: bool = True
+    gyroscope: tuple[Source, ...] = _sources(("gyro.x", "gyro.y", "gyro.z"), unit="deg/s")
+    truth: tuple[Source, ...] = _sources(("stateEstimate.x", "stateEstimate.y", "stateEstimate.z"), unit="m")
+    frame: FrameMapping = field(default_factory=FrameMapping)
+    mocap: MocapMapping = field(default_factory=MocapMapping)
+
+    def __post_init__(self) -> None:
+        preset(self.testbed)  # an unknown preset is refused now, by name
+        for stream in ("power", *WIDTHS):
+            for i, source in enumerate(getattr(self, stream)):
+                where = f"mapping {stream}[{i}]"
+                if source.unit not in UNITS[stream]:
+                    raise InputError(
+                        f"{where}: unit {source.unit!r} unknown (known: {', '.join(UNITS[stream])})"
+                    )
+                width = WIDTHS.get(stream)
+                if width is not None and len(source.variables) != width:
+                    raise InputError(f"{where}: needs {width} variable(s), got {len(source.variables)}")
+                if not source.variables or len(set(source.variables)) != len(source.variables):
+                    raise InputError(f"{where}: variables must be distinct and not empty")
+
+    @classmethod
+    def firefly_deck(cls) -> LogMapping:
+        """The built-in default: the Firefly photodiode deck on a Crazyflie (module docstring)."""
+        return cls()
+
+    def variables(self) -> tuple[str, ...]:
+        """Every logged variable name this mapping can use, each once, in stream order."""
+        names = [v for stream in ("power", *WIDTHS) for s in getattr(self, stream) for v in s.variables]
+        return tuple(dict.fromkeys(names))
+
+    def choose(self, available: Collection[str]) -> dict[str, Source]:
+        """Per stream, the first source whose variables are all in ``available`` (streams with
+        none are left out).  For a live session, ``available`` is the log TOC's names and the
+        chosen sources' variables are the ones to log."""
+        have = set(available)
+        chosen: dict[str, Source] = {}
+        for stream in ("power", *WIDTHS):
+            for source in getattr(self, stream):
+                if all(v in have for v in source.variables):
+                    chosen[stream] = source
+                    break
+        return chosen
+
+
+def _signed_permutation(axes: tuple[str, ...], names: tuple[str, ...], where: str) -> None:
+    bare = [a.lstrip("+-") for a in axes]
+    if sorted(bare) != sorted(names) or any(a.count("-") + a.count("+") > 1 for a in axes):
+        raise InputError(f"mapping {where}: {list(axes)} is not a signed order of {', '.join(names)}")
+
+
+def _apply_axes(values: FloatArray, axes: tuple[str, ...], names: tuple[str, ...]) -> FloatArray:
+    v = np.asarray(values, dtype=float)
+    columns = []
+    for a in axes:
+        column = v[:, names.index(a.lstrip("+-"))]
+        columns.append(-column if a.startswith("-") else column)
+    return np.stack(columns, axis=-1)
+
+
+def _to_si(values: FloatArray, stream: str, unit: str) -> FloatArray:
+    if unit in ("deg", "deg/s"):
+        return np.radians(values)
+    scale = UNITS[stream][unit]
+    return values if scale == 1.0 else values * scale
+
+
+# --- loading ---------------------------------------------------------------------------------
+
+_SOURCE_TYPES: dict[str, type[Source]] = {
+    "power": Source,
+    "barometer": Source,
+    "acceleration": AccelerationSource,
+    "attitude": AttitudeSource,
+    "gyroscope": Source,
+    "truth": Source,
+}
+
+
+def mapping_from_table(table: Any, where: str) -> LogMapping:
+    """A LogMapping from a TOML table: keys replace the default's (a stream's list of sources
+    replaces the default's whole list; ``power = []`` drops the stream)."""
+    if not isinstance(table, dict):
+        raise InputError(f"{where}: expected a table")
+    table = dict(table)
+    base = LogMapping.firefly_deck()
+    values: dict[str, Any] = {}
+    for stream, cls in _SOURCE_TYPES.items():
+        if stream not in table:
+            continue
+        raw = table.pop(stream)
+        raw = [raw] if isinstance(raw, dict) else raw
+        if not isinstance(raw, list):
+            raise InputError(f"{where}.{stream}: expected a table or a list of tables")
+        values[stream] = tuple(build_dataclass(cls, s, f"{where}.{stream}[{i}]") for i, s in enumerate(raw))
+    try:
+        rest = build_dataclass(LogMapping, table, where, base)
+        return dataclasses.replace(rest, **values)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{where}: {exc}") from None
+
+
+def load_mapping(path: str | Path | None) -> LogMapping:
+    """The mapping in the TOML file ``path`` (None: the built-in Firefly-deck default)."""
+    if path is None:
+        return LogMapping.firefly_deck()
+    path = Path(path)
+    table = read_toml(path, missing=f"{path}: no such mapping file")
+    return mapping_from_table(table, str(path))
+
+
+# --- samples -> FlightLog ----------------------------------------------------------------------
+
+
+def _stream_samples(
+    samples: Samples, source: Source, stream: str, where: str
+) -> tuple[FloatArray, FloatArray]:
+    """One source's variables as (t_s (n,), values (n, k)); they must share their time stamps."""
+    t0 = np.asarray(samples[source.variables[0]][0], dtype=float)
+    columns = []
+    for v in source.variables:
+        t, values = samples[v]
+        t = np.asarray(t, dtype=float)
+        if t.shape != t0.shape or not np.array_equal(t, t0):
+            raise InputError(
+                f"{where}: stream {stream}: variables {source.variables[0]} and {v} are logged at "
+                "different times (log a stream's variables in one log block)"
+            )
+        columns.append(np.asarray(values, dtype=float))
+    return t0, np.stack(columns, axis=-1)
+
+
+def _latest(t_s: FloatArray, stream_t: FloatArray, stream_v: FloatArray) -> FloatArray:
+    """The latest sample at or before each time (the first one before the stream starts)."""
+    k = np.maximum(np.searchsorted(stream_t, t_s, side="right") - 1, 0)
+    return stream_v[k]
+
+
+def flight_from_samples(
+    samples: Samples,
+    mapping: LogMapping,
+    *,
+    name: str,
+    where: str,
+    testbed: Testbed | None = None,
+    truth_log: tuple[FloatArray, FloatArray] | None = None,
+    truth_attitude_log: tuple[FloatArray, FloatArray] | None = None,
+) -> FlightLog:
+    """A FlightLog from raw samples (``name -> (t_s, values)``) through ``mapping``.
+
+    ``truth_log`` / ``truth_attitude_log`` (t_s, (n, 3)) replace the truth source with an
+    external one (motion capture) in the log's own frame: metres, and true ZYX radians.
+    ``where`` names the input in error messages.
+    """
+    testbed = testbed or preset(mapping.testbed)
+    chosen = mapping.choose(samples)
+    frame = mapping.frame
+    streams: dict[str, Stream] = {}
+
+    partial = [
+        (stream, [v for v in s.variables if v not in samples])
+        for stream in ("power", *WIDTHS)
+        if stream not in chosen
+        for s in getattr(mapping, stream)
+        if any(v in samples for v in s.variables)
+    ]
+    if partial:
+        stream, missing = partial[0]
+        raise InputError(
+            f"{where}: stream {stream}: variable {missing[0]} is missing (the others are logged)"
+        )
+
+    def raw(stream: str) -> tuple[FloatArray, FloatArray]:
+        source = chosen[stream]
+        t, v = _stream_samples(samples, source, stream, where)
+        return t, _to_si(v, stream, source.unit)
+
+    if "power" in chosen:
+        t, v = raw("power")
+        if v.shape[1] != testbed.n_leds:
+            raise InputError(
+                f"{where}: {v.shape[1]} power variables for testbed {testbed.name} of {testbed.n_leds} LEDs"
+            )
+        streams["power"] = Stream(t, v)
+    if "barometer" in chosen:
+        streams["barometer"] = Stream(*raw("barometer"))
+    gyro = raw("gyroscope") if "gyroscope" in chosen else None
+    if gyro is not None:
+        streams["gyroscope"] = Stream(*gyro)
+
+    # The true attitude in the log's frame (rad): logged, or estimated from the IMU.
+    attitude_log: tuple[FloatArray, FloatArray] | None = None
+    acc_source = chosen.get("acceleration")
+    if "attitude" in chosen:
+        t, v = raw("attitude")
+        source = chosen["attitude"]
+        assert isinstance(source, AttitudeSource)
+        if source.legacy_pitch:
+            v = v * np.array([1.0, -1.0, 1.0])
+        attitude_log = (t, v)
+        if source.unit == "deg":  # convert the degrees as logged, exactly as the paper did
+            _, deg = _stream_samples(samples, source, "attitude", where)
+            if source.legacy_pitch:
+                deg = deg * np.array([1.0, -1.0, 1.0])
+            streams["attitude"] = Stream(t, np.radians(frame.attitude_deg(deg)))
+        else:
+            streams["attitude"] = Stream(t, frame.attitude_rad(v))
+    elif (
+        mapping.attitude_from_imu
+        and gyro is not None
+        and isinstance(acc_source, AccelerationSource)
+        and acc_source.frame == "body"
+    ):
+        t_acc, acc = raw("acceleration")
+        attitude_log = (gyro[0], complementary_attitude(gyro[0], gyro[1], _latest(gyro[0], t_acc, acc)))
+        streams["attitude"] = Stream(attitude_log[0], frame.attitude_rad(attitude_log[1]))
+
+    if isinstance(acc_source, AccelerationSource):
+        t, a = raw("acceleration")
+        if acc_source.frame == "body":
+            if attitude_log is None:
+                raise InputError(
+                    f"{where}: stream acceleration: body-frame variables need an attitude to reach "
+                    "the world frame (log one, or the gyroscope)"
+                )
+            rot = rotation_matrix(_latest(t, *attitude_log))
+            a = np.einsum("nij,nj->ni", rot, a)
+        if acc_source.gravity:
+            a = a - np.array([0.0, 0.0, STANDARD_GRAVITY_MPS2])
+        streams["acceleration"] = Stream(t, frame.vector(a))
+
+    if truth_log is not None:
+        streams["truth"] = Stream(truth_log[0], frame.position(truth_log[1]))
+    elif "truth" in chosen:
+        t, p = raw("truth")
+        streams["truth"] = Stream(t, frame.position(p))
+    if truth_attitude_log is not None:
+        streams["truth_attitude"] = Stream(truth_attitude_log[0], frame.attitude_rad(truth_attitude_log[1]))
+
+    if not streams:
+        raise InputError(
+            f"{where}: none of the mapping's variables is in the log "
+            f"(expects some of {', '.join(mapping.variables()[:8])}, ...)"
+        )
+    try:
+        return FlightLog(name=name, testbed=testbed, takeoff_height_m=frame.takeoff_height_m, **streams)
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from None
+
+
+def default_mapping_toml() -> str:
+    """The built-in mapping as a TOML text (what the README shows)."""
+    import tomli_w
+
+    m = LogMapping.firefly_deck()
+    table: dict[str, Any] = {"testbed": m.testbed, "attitude_from_imu": m.attitude_from_imu}
+    for stream in ("power", *WIDTHS):
+        table[stream] = [
+            {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(s).items()}
+            for s in getattr(m, stream)
+        ]
+    for key in ("frame", "mocap"):
+        table[key] = {
+            k: list(v) if isinstance(v, tuple) else v
+            for k, v in dataclasses.asdict(getattr(m, key)).items()
+            if v is not None
+        }
+    return tomli_w.dumps(table)
+
+
+__all__ = [
+    "STANDARD_GRAVITY_MPS2",
+    "AccelerationSource",
+    "AttitudeSource",
+    "FrameMapping",
+    "LogMapping",
+    "MocapMapping",
+    "Samples",
+    "Source",
+    "default_mapping_toml",
+    "flight_from_samples",
+    "load_mapping",
+    "mapping_from_table",
+]

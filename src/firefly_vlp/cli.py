@@ -29,7 +29,7 @@ from firefly_vlp.evaluate import (
     evaluate,
     markdown_table,
 )
-from firefly_vlp.io import load_flight, write_estimates, write_flight
+from firefly_vlp.io import load_mapping, open_flight, write_estimates, write_flight
 from firefly_vlp.io.atomic import staged_folder, write_texts_atomic
 from firefly_vlp.localize import METHODS, get_localizer
 from firefly_vlp.localize.base import STATUS_OK
@@ -64,8 +64,25 @@ def write_campaign(result: CampaignResult, folder: Path, title: str) -> list[Pat
     return write_texts_atomic(outputs)
 
 
-def _load_all(paths: Sequence[str]) -> list[FlightLog]:
-    return [load_flight(p) for p in paths]
+def _load_all(paths: Sequence[str], args: argparse.Namespace | None = None) -> list[FlightLog]:
+    """The flights, through the command's ``--mapping`` and ``--mocap`` (printing the alignment)."""
+    mapping = load_mapping(args.mapping) if args is not None and args.mapping else None
+    mocap = getattr(args, "mocap", None)
+    if mocap is not None and len(paths) != 1:
+        raise InputError(
+            f"--mocap {mocap}: gives the truth of one flight, but {len(paths)} flights are given"
+        )
+    logs = []
+    for path in paths:
+        loaded = open_flight(path, mapping=mapping, mocap=mocap)
+        if loaded.alignment is not None and not getattr(args, "quiet", False):
+            print(loaded.alignment.describe())
+        logs.append(loaded.log)
+    return logs
+
+
+#: Output names that look like one of the inputs, not a canonical flight folder.
+INPUT_SUFFIXES = (".mat", ".csv", ".npy", ".toml", ".bin", ".log")
 
 
 def _check_methods(methods: Sequence[str]) -> list[str]:
@@ -75,7 +92,15 @@ def _check_methods(methods: Sequence[str]) -> list[str]:
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
-    log = load_flight(args.input)
+    out = Path(args.output)
+    if out.suffix.lower() in INPUT_SUFFIXES:
+        raise InputError(
+            f"{out}: looks like an input file ({out.suffix}); convert writes a canonical flight folder, "
+            "give it a folder name"
+        )
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: is a file, not a folder; not overwriting it")
+    (log,) = _load_all([args.input], args)
     write_flight(log, args.output)
     counts = ", ".join(f"{len(s)} {name}" for name, s in log.streams.items())
     print(
@@ -96,7 +121,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if not out.parent.is_dir():
         raise InputError(f"{out}: folder {out.parent} does not exist")
-    logs = _load_all(args.flights)
+    logs = _load_all(args.flights, args)
     calibration = fit_calibration(logs, fit_order=not args.gain_only)
     write_calibration(calibration, out)
     for i, (g, m) in enumerate(zip(calibration.gains, calibration.lambertian_orders, strict=True)):
@@ -113,7 +138,7 @@ def cmd_locate(args: argparse.Namespace) -> int:
     calibration = _calibration(args.calibration)
     if calibration == LEAVE_ONE_OUT:
         raise InputError("locate takes a calibration file; leave-one-flight-out is an evaluate mode")
-    log = calibrated_logs([load_flight(args.flight)], calibration)[0]
+    log = calibrated_logs(_load_all([args.flight], args), calibration)[0]
     estimates = localizer.locate(log)
     write_estimates(estimates, out)
     held = int(np.sum(estimates.status != STATUS_OK))
@@ -158,7 +183,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         seed = scenario.seed if args.seed is None else args.seed
         source = f"scenario {scenario.name}, {len(logs)} simulated flights, seed {seed}"
     else:
-        logs = _load_all(args.flights)
+        logs = _load_all(args.flights, args)
         source = ", ".join(args.flights)
     with _progress_bar(len(logs) * len(methods), args.quiet, "evaluating") as progress:
         result = evaluate(logs, methods, calibration=calibration, progress=progress)
@@ -223,7 +248,34 @@ def default_flights_dir() -> Path:
     return Path(os.environ.get("FIREFLY_FLIGHTS_DIR", "../shared/data/firefly-flights"))
 
 
+def cmd_simulate_onto(args: argparse.Namespace) -> int:
+    """``simulate --onto FLIGHT``: light synthesised onto a real flight (firefly_vlp.onto)."""
+    from firefly_vlp.onto import placement_shift_m, simulate_onto
+
+    if args.scenario is not None or args.flights is not None:
+        raise InputError("simulate --onto takes --testbed, not --scenario or --flights")
+    scenario = load_scenario(args.testbed or "firefly-logs")
+    out = Path(args.out)
+    (log,) = _load_all([args.onto], args)
+    seed = scenario.seed if args.seed is None else args.seed
+    shift = placement_shift_m(log, scenario.params)
+    onto = simulate_onto(log, scenario.params, np.random.default_rng(seed))
+    write_flight(onto, out)
+    assert onto.power is not None
+    print(
+        f"placed {log.name} over testbed {scenario.params.testbed.name} (moved by x {shift[0]:+.3f} m, "
+        f"y {shift[1]:+.3f} m: its track's centre over the LEDs' centre, heights kept); synthesised "
+        f"{len(onto.power)} power readings through scenario {scenario.name!r}'s receiver chain, seed {seed}; "
+        f"kept {', '.join(n for n in onto.streams if n not in ('power', 'truth'))}; wrote {out}"
+    )
+    return 0
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
+    if args.onto is not None:
+        return cmd_simulate_onto(args)
+    if args.testbed is not None or args.scenario is None:
+        raise InputError("simulate takes --scenario (or --onto FLIGHT with --testbed)")
     scenario = load_scenario(args.scenario)
     out = Path(args.out)
     logs = scenario.simulate(flights=args.flights, seed=args.seed)
@@ -268,6 +320,25 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+FLIGHT_FORMS = (
+    "a Firefly .mat log, a canonical flight folder, a cfclient CSV export (folder of block CSVs) "
+    "or a Crazyflie uSD-card log"
+)
+
+
+def _mapping_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--mapping",
+        metavar="MAP.toml",
+        help="for raw Crazyflie logs: which logged variable is which stream (default: the Firefly deck's)",
+    )
+    p.add_argument(
+        "--mocap",
+        metavar="FILE",
+        help="motion-capture truth (.npy or .csv) for one raw log, aligned to its clock and frame",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="firefly",
@@ -283,8 +354,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="convert a flight between .mat and the canonical folder",
         epilog="example: firefly convert logcurve_t1.mat t1-flight/",
     )
-    p.add_argument("input", help="a Firefly .mat log or a canonical flight folder")
+    p.add_argument("input", help=f"a flight: {FLIGHT_FORMS}")
     p.add_argument("output", help="the canonical flight folder to write (must not exist)")
+    _mapping_options(p)
     p.set_defaults(func=cmd_convert)
 
     p = sub.add_parser(
@@ -292,8 +364,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="localize one flight and write the estimates CSV",
         epilog="example: firefly locate logcurve_t1.mat --method firefly --out t1.csv",
     )
-    p.add_argument("flight", help="a Firefly .mat log or a canonical flight folder")
+    p.add_argument("flight", help=f"a flight: {FLIGHT_FORMS}")
     p.add_argument("--method", required=True, help=f"one of: {', '.join(METHODS)}")
+    _mapping_options(p)
     p.add_argument("--out", required=True, help="estimates CSV to write (t_s,x_m,y_m,z_m,...)")
     p.add_argument("--calibration", help="a CAL.toml from `firefly calibrate`")
     p.set_defaults(func=cmd_locate)
@@ -303,7 +376,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="score methods on flights with ground truth",
         epilog="example: firefly evaluate logcurve_t*.mat --method firefly --method indirect-h",
     )
-    p.add_argument("flights", nargs="*", help="Firefly .mat logs or canonical flight folders")
+    p.add_argument("flights", nargs="*", help=f"flights: {FLIGHT_FORMS}")
+    _mapping_options(p)
     p.add_argument(
         "--scenario",
         help="instead of flights: simulate a scenario's campaign (paper, "
@@ -366,6 +440,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="example: firefly calibrate logcurve_t1.mat logcurve_t2.mat --out cal.toml",
     )
     p.add_argument("flights", nargs="+", help="flights with ground truth")
+    _mapping_options(p)
     p.add_argument("--out", required=True, help="calibration TOML to write")
     p.add_argument("--gain-only", action="store_true", help="fit the gains only, keep the orders")
     p.set_defaults(func=cmd_calibrate)
@@ -375,7 +450,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulate flights of a scenario into canonical flight folders",
         epilog="example: firefly simulate --scenario paper --flights 8 --seed 1 --out sim/",
     )
-    p.add_argument("--scenario", required=True, help="a preset (paper, firefly-logs) or a scenario .toml")
+    p.add_argument("--scenario", help="a preset (paper, firefly-logs) or a scenario .toml")
+    p.add_argument(
+        "--onto",
+        metavar="FLIGHT",
+        help="instead of a scenario: synthesise the received powers onto this real flight's true poses "
+        "(it needs a truth; its other streams are kept) and write one canonical flight folder",
+    )
+    p.add_argument(
+        "--testbed",
+        help="with --onto: the LEDs and receiver chain, a preset (paper, firefly-logs; default "
+        "firefly-logs) or a scenario/testbed .toml",
+    )
+    _mapping_options(p)
     p.add_argument("--flights", type=int, help="how many flights (default: the scenario's)")
     p.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
     p.add_argument("--out", required=True, help="folder to write one flight folder per flight into")

@@ -17,6 +17,7 @@ receiver, so the same seed gives the same bytes.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,7 +28,7 @@ from firefly_vlp.flight import Quadrotor, SensorSuite, check_inside_room, simula
 from firefly_vlp.flight.trajectory import Trajectory
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.receiver import ChainParams, demodulated_power, sample_times_s
-from firefly_vlp.testbed import Testbed
+from firefly_vlp.testbed import FloatArray, Testbed
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -47,22 +48,36 @@ class SimulationParams:
     sensors: SensorSuite = field(default_factory=SensorSuite)
 
 
-def simulate_flight(
-    params: SimulationParams, trajectory: Trajectory, rng: np.random.Generator, *, name: str = "simulated"
-) -> FlightLog:
-    """One simulated flight along ``trajectory`` (see the module docstring)."""
-    check_inside_room(trajectory, params.testbed, step_s=0.01)
+def synthesise_power(
+    params: SimulationParams,
+    pose: Callable[[FloatArray], tuple[FloatArray, FloatArray]],
+    start_s: float,
+    duration_s: float,
+    rng: np.random.Generator,
+) -> Stream:
+    """Steps 2-3: the received-power readings of ``params``' receiver chain over
+    [start_s, start_s + duration_s], with ``pose(t_s)`` giving the true position (n, 3) m and
+    attitude (n, 3) rad at the ADC sample times.  Also light onto a real flight's poses."""
     light = params.true_testbed or params.testbed
     if light.n_leds != params.testbed.n_leds or not np.allclose(
         light.led_positions_m, params.testbed.led_positions_m
     ):
         raise InputError("true_testbed must have the testbed's LEDs, in the same places")
+    t = sample_times_s(params.receiver.sampling, duration_s, start_s=start_s)
+    position, attitude = pose(t)
+    channel = received_power(light, position, attitude)
+    epoch_t, reading = demodulated_power(params.receiver, params.testbed, t, channel, rng)
+    epoch_t = np.round(epoch_t * 1000.0) / 1000.0  # the log's millisecond clock
+    return Stream(epoch_t, reading)
+
+
+def simulate_flight(
+    params: SimulationParams, trajectory: Trajectory, rng: np.random.Generator, *, name: str = "simulated"
+) -> FlightLog:
+    """One simulated flight along ``trajectory`` (see the module docstring)."""
+    check_inside_room(trajectory, params.testbed, step_s=0.01)
     flight_rng, receiver_rng = rng.spawn(2)
     sim = simulate_sensors(trajectory, params.quadrotor, params.sensors, rng=flight_rng)
     duration = trajectory.end_s - trajectory.start_s
-    t = sample_times_s(params.receiver.sampling, duration, start_s=trajectory.start_s)
-    position, attitude = sim.pose(t)
-    channel = received_power(light, position, attitude)
-    epoch_t, reading = demodulated_power(params.receiver, params.testbed, t, channel, receiver_rng)
-    epoch_t = np.round(epoch_t * 1000.0) / 1000.0  # the log's millisecond clock
-    return sim.flight_log(name=name, testbed=params.testbed, power=Stream(epoch_t, reading))
+    power = synthesise_power(params, sim.pose, trajectory.start_s, duration, receiver_rng)
+    return sim.flight_log(name=name, testbed=params.testbed, power=power)

@@ -1,6 +1,8 @@
 """Reading and writing flights and estimates.
 
-* :func:`load_flight` — a Firefly MATLAB log (``.mat``) or a canonical flight folder;
+* :func:`load_flight` — a Firefly MATLAB log (``.mat``), a canonical flight folder, a cfclient
+  CSV export or a Crazyflie uSD-card log (through a :class:`LogMapping`, with an optional
+  motion-capture truth: :func:`read_crazyflie_log`);
 * :func:`write_flight` / :func:`read_flight` — the canonical folder (exact round trip);
 * :func:`write_estimates` / :func:`read_estimates` — the estimates CSV of DESIGN.md.
 """
@@ -10,26 +12,48 @@ from __future__ import annotations
 from pathlib import Path
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.io.canonical import read_flight, write_flight
+from firefly_vlp.io.canonical import METADATA, read_flight, write_flight
+from firefly_vlp.io.crazyflie_logs import LoadedFlight, read_crazyflie_log
 from firefly_vlp.io.estimates import read_estimates, write_estimates
 from firefly_vlp.io.firefly_mat import read_firefly_mat
+from firefly_vlp.io.mapping import LogMapping, load_mapping
 from firefly_vlp.log import FlightLog
 
 
-def load_flight(path: str | Path) -> FlightLog:
-    """A flight from either form: a ``.mat`` Firefly log or a canonical flight folder."""
+def open_flight(
+    path: str | Path, *, mapping: LogMapping | None = None, mocap: str | Path | None = None
+) -> LoadedFlight:
+    """A flight from any supported input, with the motion-capture alignment when ``mocap``."""
     path = Path(path)
-    if path.is_dir():
-        return read_flight(path)
     if not path.exists():
         raise InputError(f"{path}: no such file or folder")
-    if path.suffix.lower() == ".mat":
-        return read_firefly_mat(path)
-    raise InputError(f"{path}: not a flight (expects a Firefly .mat log or a canonical flight folder)")
+    if path.is_dir() and (path / METADATA).exists():
+        if mapping is not None or mocap is not None:
+            raise InputError(
+                f"{path}: a canonical flight folder is already mapped; --mapping and --mocap are for raw logs"
+            )
+        return LoadedFlight(read_flight(path))
+    if path.is_dir() and not any(path.glob("*.csv")):
+        raise InputError(f"{path}: not a flight folder (no {METADATA}, no cfclient .csv files)")
+    if path.suffix.lower() == ".mat" and mocap is None:
+        return LoadedFlight(read_firefly_mat(path, mapping=mapping))
+    return read_crazyflie_log(path, mapping, mocap)
+
+
+def load_flight(
+    path: str | Path, *, mapping: LogMapping | None = None, mocap: str | Path | None = None
+) -> FlightLog:
+    """A flight from any supported input (see the module docstring)."""
+    return open_flight(path, mapping=mapping, mocap=mocap).log
 
 
 __all__ = [
+    "LoadedFlight",
+    "LogMapping",
     "load_flight",
+    "load_mapping",
+    "open_flight",
+    "read_crazyflie_log",
     "read_estimates",
     "read_firefly_mat",
     "read_flight",

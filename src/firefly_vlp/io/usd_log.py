@@ -206,8 +206,7 @@ def decode_usd_log(data: bytes, where: str = "uSD log") -> UsdLog:
         at = off_arr[id_arr == event_id]
         rows = buffer[at[:, None] + np.arange(dtype.itemsize)].reshape(-1).tobytes()
         records = np.frombuffer(rows, dtype=dtype)
-        scale = 1e-3 if version == 1 else 1e-6
-        t_s = records["t"].astype(float) * scale
+        t_s = records["t"].astype(float) / (1e3 if version == 1 else 1e6)  # ms or µs, exactly rounded
         values = {v: records[f"v{i}"].astype(float) for i, v in enumerate(event.variables)}
         tables[event.name] = EventTable(event, t_s, values)
     return UsdLog(version, tables)

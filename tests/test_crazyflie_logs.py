@@ -571,3 +571,58 @@ def test_convert_refuses_an_output_named_like_an_input(
         status, _, err = run(["convert", str(folder), str(tmp_path / name)], capsys)
         assert_one_line_error(status, err, "looks like an input file")
         assert not (tmp_path / name).exists()
+
+
+def test_the_readme_s_mapping_is_the_default(tmp_path: Path) -> None:
+    readme = (REPO_ROOT / "README.md").read_text()
+    section = readme[readme.index("## Bring your own Crazyflie") :]
+    block = section[section.index("```toml\n") + 8 :]
+    path = tmp_path / "map.toml"
+    path.write_text(block[: block.index("```")])
+    assert load_mapping(path) == LogMapping.firefly_deck()
+
+
+@pytest.mark.parametrize("form", ["csv", "npy", "pose"])
+def test_mocap_files_give_the_body_s_position_and_attitude(form: str, tmp_path: Path) -> None:
+    from firefly_vlp.io.mocap import read_mocap
+
+    rng = np.random.default_rng(1)
+    n = 50
+    t_s = np.arange(n) / 100.0
+    p = rng.uniform(-1, 1, (n, 3))
+    att = rng.uniform(-0.3, 0.3, (n, 3))
+    rot = rotation_matrix(att)
+    offsets = {
+        "centre": (0, 0, 0),
+        "-x": (-0.035, 0, 0),
+        "+x": (0.035, 0, 0),
+        "-y": (0, -0.035, 0),
+        "+y": (0, 0.035, 0),
+    }
+    markers = np.concatenate([p + rot @ np.array(offsets[m]) for m in LogMapping().mocap.markers], axis=1)
+    mapping = LogMapping()
+    if form == "csv":
+        path = tmp_path / "mocap.csv"
+        header = ["t_s", *(f"m{k}_{a}" for k in range(5) for a in "xyz")]
+        rows = [",".join(header)] + [
+            ",".join(repr(float(v)) for v in (t, *row)) for t, row in zip(t_s, markers, strict=True)
+        ]
+        path.write_text("\n".join(rows) + "\n")
+    elif form == "npy":
+        path = tmp_path / "mocap.npy"
+        table = np.column_stack([t_s * 1000.0, markers])
+        table[7, 4] = np.nan  # a row where a marker was not seen: dropped
+        np.save(path, table)
+    else:
+        path = tmp_path / "pose.npy"
+        np.save(path, np.column_stack([t_s * 1000.0, p, np.degrees(att)]))
+        mapping = dataclasses.replace(mapping, mocap=dataclasses.replace(mapping.mocap, layout="pose"))
+    rec = read_mocap(path, mapping)
+    keep = np.arange(n) != 7 if form == "npy" else np.ones(n, dtype=bool)
+    assert np.allclose(rec.t_s, t_s[keep], rtol=0, atol=1e-12)
+    assert np.allclose(rec.position_m, p[keep], rtol=0, atol=1e-12)
+    assert np.allclose(rec.rotation, rot[keep], rtol=0, atol=1e-9)
+    bad = tmp_path / "bad.npy"
+    np.save(bad, np.zeros((20, 4)))
+    with pytest.raises(InputError, match="4 columns, expected 16"):
+        read_mocap(bad, LogMapping())

@@ -514,6 +514,20 @@ def test_motion_capture_truth_follows_the_range_sensor(
     imu = log.attitude.interpolate(log.truth_attitude.t_s)
     tilt_error = np.degrees(np.abs(imu[:, :2] - log.truth_attitude.values[:, :2]))
     assert np.all(np.median(tilt_error, axis=0) < 3.0)
+    # The world-frame acceleration (IMU rotated by its attitude, gravity removed) is the truth's
+    # second derivative, axis by axis, in the testbed frame (both smoothed over 0.5 s).
+    assert log.acceleration is not None
+    t = np.arange(log.truth.t_s[0] + 1, log.truth.t_s[-1] - 1, 0.05)
+    second = np.gradient(np.gradient(log.truth.interpolate(t), t, axis=0), t, axis=0)
+    kernel = np.ones(10) / 10
+
+    def smooth(x: np.ndarray) -> np.ndarray:
+        return np.stack([np.convolve(x[:, j], kernel, mode="same") for j in range(3)], axis=-1)
+
+    measured, expected = smooth(log.acceleration.interpolate(t)), smooth(second)
+    for axis in range(3):
+        assert np.corrcoef(measured[:, axis], expected[:, axis])[0, 1] > 0.9, axis
+        assert abs(np.mean(measured[:, axis] - expected[:, axis])) < 0.05, axis
 
 
 def test_mocap_alignment_recovers_a_known_clock_and_frame() -> None:

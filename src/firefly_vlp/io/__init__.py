@@ -20,6 +20,14 @@ from firefly_vlp.io.mapping import LogMapping, load_mapping
 from firefly_vlp.log import FlightLog
 
 
+def _first_cell(path: Path) -> str:
+    try:
+        with path.open(newline="") as f:
+            return f.readline().split(",", 1)[0].strip()
+    except (OSError, UnicodeDecodeError):
+        return ""
+
+
 def open_flight(
     path: str | Path, *, mapping: LogMapping | None = None, mocap: str | Path | None = None
 ) -> LoadedFlight:
@@ -35,6 +43,8 @@ def open_flight(
         return LoadedFlight(read_flight(path))
     if path.is_dir() and not any(path.glob("*.csv")):
         raise InputError(f"{path}: not a flight folder (no {METADATA}, no cfclient .csv files)")
+    if path.is_dir() and any(_first_cell(csv) == "t_s" for csv in path.glob("*.csv")):
+        raise InputError(f"{path}: not a flight folder (no {METADATA}; its CSVs are a canonical folder's)")
     if path.suffix.lower() == ".mat" and mocap is None:
         return LoadedFlight(read_firefly_mat(path, mapping=mapping))
     return read_crazyflie_log(path, mapping, mocap)

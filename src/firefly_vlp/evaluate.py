@@ -19,7 +19,7 @@ import pandas as pd
 
 from firefly_vlp.calibrate import Calibration, fit_calibration
 from firefly_vlp.errors import InputError
-from firefly_vlp.localize import Estimates, get_localizer
+from firefly_vlp.localize import Estimates, Localizer, get_localizer
 from firefly_vlp.localize.base import STATUS_OK
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray
@@ -117,26 +117,27 @@ def calibration_mode(calibration: Calibration | str | None) -> str:
 
 def evaluate(
     logs: Sequence[FlightLog],
-    methods: Sequence[str],
+    methods: Sequence[str | Localizer] | str | Localizer,
     baseline: str = "indirect-h",
     calibration: Calibration | str | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> CampaignResult:
     """Run every method on every flight, score, and build the paper's table.
 
-    ``progress``, if given, is called with a short label after each flight and method is done
+    ``methods`` are registered names or configured localizers (:func:`get_localizer` with
+    parameters), one or several; each is labelled in the tables by its ``name``, which must be
+    unique.  ``progress``, if given, is called with a short label after each flight and method is done
     (``len(logs) · len(methods)`` calls): the CLI draws a progress bar with it.
     """
     if not logs:
         raise InputError("no flights to evaluate")
-    if not methods:
-        raise InputError("no methods to evaluate")
-    localizers = [get_localizer(m) for m in methods]
+    localizers = resolve_localizers(methods)
+    names = [localizer.name for localizer in localizers]
     rows = []
     scored = calibrated_logs(logs, calibration)
-    estimates: dict[str, list[Estimates]] = {name: [] for name in methods}
+    estimates: dict[str, list[Estimates]] = {name: [] for name in names}
     for log in scored:
-        for name, localizer in zip(methods, localizers, strict=True):
+        for name, localizer in zip(names, localizers, strict=True):
             start = time.perf_counter()
             est = localizer.locate(log)
             elapsed = time.perf_counter() - start
@@ -164,6 +165,20 @@ def evaluate(
         base = float(summary.loc[summary["method"] == baseline, "mean_m"].iloc[0])
         summary[f"improvement_over_{baseline.replace('-', '_')}"] = (base - summary["mean_m"]) / base
     return CampaignResult(flights=flights, summary=summary, logs=tuple(scored), estimates=estimates)
+
+
+def resolve_localizers(methods: Sequence[str | Localizer] | str | Localizer) -> list[Localizer]:
+    """Localizers from registered names and/or configured localizers; their names unique."""
+    items = [methods] if isinstance(methods, str) or not isinstance(methods, Sequence) else list(methods)
+    if not items:
+        raise InputError("no methods to evaluate")
+    localizers = [get_localizer(m) if isinstance(m, str) else m for m in items]
+    names = [localizer.name for localizer in localizers]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        labels = ", ".join(map(repr, repeated))
+        raise InputError(f"two methods are labelled {labels}: give each its own label")
+    return localizers
 
 
 def campaign_csv_texts(result: CampaignResult) -> dict[str, str]:

@@ -22,11 +22,15 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from firefly_vlp.errors import InputError
 from firefly_vlp.testbed import FloatArray, Testbed
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 class DataWarning(UserWarning):
@@ -36,9 +40,13 @@ class DataWarning(UserWarning):
 STREAM_WIDTHS = {"acceleration": 3, "attitude": 3, "barometer": 1, "truth": 3}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Stream:
-    """One time-stamped stream: ``t_s`` (n,) strictly increasing, ``values`` (n, k)."""
+    """One time-stamped stream: ``t_s`` (n,) strictly increasing, ``values`` (n, k).
+
+    Two streams are equal when their times and values are (NaN equal to NaN); a stream is not
+    hashable.
+    """
 
     t_s: FloatArray
     values: FloatArray
@@ -53,6 +61,16 @@ class Stream:
 
     def __len__(self) -> int:
         return len(self.t_s)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Stream):
+            return NotImplemented
+        return _arrays_equal(self.t_s, other.t_s) and _arrays_equal(self.values, other.values)
+
+    def __repr__(self) -> str:
+        n, k = self.values.shape
+        span = f", t_s {self.t_s[0]:g}..{self.t_s[-1]:g}" if n else ""
+        return f"Stream({n}×{k}{span})"
 
     def until(self, t_end_s: float) -> Stream:
         """The samples with ``t_s <= t_end_s``."""
@@ -77,6 +95,10 @@ class Stream:
         """
         k = self.latest_index(t_s)
         return np.where((k >= 0)[:, None], self.values[np.maximum(k, 0)], before_first)
+
+
+def _arrays_equal(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=True))
 
 
 def validate_stream(stream: Stream, name: str, width: int, *, allow_nan: bool = False) -> None:
@@ -125,9 +147,13 @@ def drop_trailing_nan_rows(t_s: FloatArray, values: FloatArray, name: str) -> St
     return Stream(t[:n], np.asarray(values, dtype=float)[:n])
 
 
-@dataclass(frozen=True, kw_only=True)
+@dataclass(frozen=True, kw_only=True, repr=False)
 class FlightLog:
-    """A flight: its streams and the testbed it was flown in (see the module docstring)."""
+    """A flight: its streams and the testbed it was flown in (see the module docstring).
+
+    Equality compares every field by value (streams as :class:`Stream` does); ``repr`` is one
+    short line; :meth:`to_dataframe` gives every sample as one time-ordered table.
+    """
 
     name: str
     testbed: Testbed
@@ -168,3 +194,34 @@ class FlightLog:
     def with_testbed(self, testbed: Testbed) -> FlightLog:
         """The same streams in another (e.g. calibrated) testbed with the same number of LEDs."""
         return replace(self, testbed=testbed)
+
+    def __repr__(self) -> str:
+        streams = ", ".join(f"{name} {len(s)}×{s.values.shape[1]}" for name, s in self.streams.items())
+        return f"FlightLog({self.name!r}, testbed {self.testbed.name!r}, {streams})"
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """Every sample of every stream in one table, in time order: ``t_s`` then unit-bearing
+        columns (those of the canonical folder, e.g. ``pr_tx1_w``, ``az_mps2``, ``altitude_m``);
+        samples of different streams at the same time stamp share a row, NaN where a stream has
+        no sample at that time."""
+        import pandas as pd
+
+        frames = []
+        for name, s in self.streams.items():
+            columns = stream_columns(name, self.testbed.n_leds)
+            frame = pd.DataFrame(s.values, columns=columns)
+            frame.insert(0, "t_s", s.t_s)
+            frames.append(frame.set_index("t_s"))
+        return pd.concat(frames, axis=1, join="outer").sort_index().reset_index()
+
+
+def stream_columns(name: str, n_leds: int) -> list[str]:
+    """Value column names of stream ``name`` (after ``t_s``), with their units."""
+    if name == "power":
+        return [f"pr_tx{i + 1}_w" for i in range(n_leds)]
+    return {
+        "acceleration": ["ax_mps2", "ay_mps2", "az_mps2"],
+        "attitude": ["roll_rad", "pitch_rad", "yaw_rad"],
+        "barometer": ["altitude_m"],
+        "truth": ["x_m", "y_m", "z_m"],
+    }[name]

@@ -27,7 +27,7 @@ from firefly_vlp.errors import InputError
 from firefly_vlp.io.atomic import staged_folder
 from firefly_vlp.io.tables import read_toml
 from firefly_vlp.io.testbed_toml import testbed_from_table, testbed_to_table
-from firefly_vlp.log import FlightLog, Stream
+from firefly_vlp.log import FlightLog, Stream, stream_columns
 
 FORMAT = "firefly-vlp flight 1"
 #: pandas 3 parses 17-digit floats exactly by default and deprecates the option that older
@@ -38,17 +38,6 @@ ROUND_TRIP: dict[str, Any] = (
 METADATA = "flight.toml"
 
 
-def stream_columns(name: str, n_leds: int) -> list[str]:
-    """Value column names of stream ``name`` (after ``t_s``)."""
-    fixed = {
-        "acceleration": ["ax_mps2", "ay_mps2", "az_mps2"],
-        "attitude": ["roll_rad", "pitch_rad", "yaw_rad"],
-        "barometer": ["altitude_m"],
-        "truth": ["x_m", "y_m", "z_m"],
-    }
-    if name == "power":
-        return [f"pr_tx{i + 1}_w" for i in range(n_leds)]
-    return fixed[name]
 
 
 def write_flight(log: FlightLog, folder: str | Path) -> Path:

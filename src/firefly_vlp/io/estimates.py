@@ -21,17 +21,7 @@ COLUMNS = ["t_s", "x_m", "y_m", "z_m", "status", "n_leds", "evals"]
 def write_estimates(estimates: Estimates, path: str | Path) -> Path:
     """Write ``estimates`` to ``path`` whole or not at all."""
     path = Path(path)
-    table = pd.DataFrame(
-        {
-            "t_s": estimates.t_s,
-            "x_m": estimates.position_m[:, 0],
-            "y_m": estimates.position_m[:, 1],
-            "z_m": estimates.position_m[:, 2],
-            "status": estimates.status,
-            "n_leds": estimates.n_leds,
-            "evals": estimates.evals,
-        }
-    )
+    table = estimates.to_dataframe()
     return write_text_atomic(path, table.to_csv(index=False, float_format="%.17g", na_rep="nan"))
 
 

@@ -13,7 +13,9 @@ CLI, the evaluation and the benchmarks use to their default-parameter constructo
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
+from typing import Any
 
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize.base import Estimates, Localizer
@@ -40,12 +42,38 @@ METHODS: dict[str, Callable[[], Localizer]] = {
 }
 
 
-def get_localizer(name: str) -> Localizer:
-    """The localizer registered as ``name``, with its default parameters."""
+def get_localizer(name: str, *, label: str | None = None, **params: Any) -> Localizer:
+    """The localizer registered as ``name``, its parameters the defaults but for ``params``.
+
+    ``params`` name fields of the method's parameter dataclass (``FireflyParams``,
+    ``FusionParams``, …), e.g. ``get_localizer("firefly", tilt_correction=False)``.  A configured
+    localizer is labelled ``label``, or by default ``name`` with its settings
+    (``firefly(tilt_correction=False)``), so two settings of one method can be scored side by
+    side in one :func:`~firefly_vlp.evaluate.evaluate`.
+    """
     try:
-        return METHODS[name]()
-    except KeyError:
+        factory = METHODS[name]
+    except (KeyError, TypeError):
         raise InputError(f"unknown method {name!r}; known methods: {', '.join(METHODS)}") from None
+    localizer = factory()
+    if params:
+        current = getattr(localizer, "params", None)
+        known = {f.name for f in dataclasses.fields(current)} if dataclasses.is_dataclass(current) else set()
+        unknown = sorted(set(params) - known)
+        if unknown:
+            raise InputError(
+                f"method {name!r} has no parameter {', '.join(unknown)}; "
+                f"its parameters: {', '.join(sorted(known)) or 'none'}"
+            )
+        settings = ", ".join(f"{k}={v!r}" for k, v in params.items())
+        localizer = dataclasses.replace(
+            localizer,  # type: ignore[type-var]
+            params=dataclasses.replace(current, **params),  # type: ignore[type-var]
+            name=label or f"{name}({settings})",
+        )
+    elif label is not None:
+        localizer = dataclasses.replace(localizer, name=label)  # type: ignore[type-var]
+    return localizer
 
 
 __all__ = [

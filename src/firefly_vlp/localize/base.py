@@ -7,24 +7,29 @@ clock, causal (the estimate at t uses only samples with time stamps ≤ t).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray
 
+if TYPE_CHECKING:
+    import pandas as pd
+
 #: Status of an estimate: a fresh fix, the last fix held (too few usable LEDs), or none yet.
 STATUS_OK, STATUS_HELD, STATUS_NONE = "ok", "held", "none"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Estimates:
     """Time-stamped position estimates of one flight.
 
     t_s (n,); position_m (n, 3) testbed frame (NaN where status is "none"); evals (n,) model
     evaluations spent on each fix; n_leds (n,) usable LEDs; status (n,) "ok" | "held" | "none".
+    Equal when every field is (NaN equal to NaN); :meth:`to_dataframe` is the estimates file's
+    table.
     """
 
     t_s: FloatArray
@@ -35,6 +40,38 @@ class Estimates:
 
     def __len__(self) -> int:
         return len(self.t_s)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Estimates):
+            return NotImplemented
+        return all(
+            np.shape(a) == np.shape(b) and bool(np.array_equal(a, b, equal_nan=a.dtype.kind == "f"))
+            for a, b in (
+                (np.asarray(getattr(self, f.name)), np.asarray(getattr(other, f.name))) for f in fields(self)
+            )
+        )
+
+    def __repr__(self) -> str:
+        statuses, numbers = np.unique(self.status, return_counts=True)
+        counts = ", ".join(f"{s} {n}" for s, n in zip(statuses, numbers, strict=True))
+        span = f", t_s {self.t_s[0]:g}..{self.t_s[-1]:g}" if len(self) else ""
+        return f"Estimates({len(self)} epochs{span}; {counts or 'empty'})"
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """The estimates as the estimates file's table: t_s, x_m, y_m, z_m, status, n_leds, evals."""
+        import pandas as pd
+
+        return pd.DataFrame(
+            {
+                "t_s": self.t_s,
+                "x_m": self.position_m[:, 0],
+                "y_m": self.position_m[:, 1],
+                "z_m": self.position_m[:, 2],
+                "status": self.status,
+                "n_leds": self.n_leds,
+                "evals": self.evals,
+            }
+        )
 
     @property
     def evals_per_fix(self) -> float:

@@ -1,0 +1,93 @@
+"""What users of the Python API expect: configured localizers side by side, tables, equality, reprs."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from firefly_vlp.errors import InputError
+from firefly_vlp.evaluate import evaluate
+from firefly_vlp.io import read_estimates, write_estimates
+from firefly_vlp.localize import get_localizer
+from firefly_vlp.log import FlightLog, Stream
+from firefly_vlp.synthetic import SyntheticFlight, synthetic_flight
+from firefly_vlp.testbed import Testbed
+
+
+@pytest.fixture(scope="module")
+def log() -> FlightLog:
+    return synthetic_flight(Testbed.paper(), np.random.default_rng(3), SyntheticFlight(power_log_std=0.1))
+
+
+def test_get_localizer_takes_parameters_and_labels_them() -> None:
+    default = get_localizer("firefly")
+    level = get_localizer("firefly", tilt_correction=False)
+    assert default.params.tilt_correction and not level.params.tilt_correction  # type: ignore[attr-defined]
+    assert level.name == "firefly(tilt_correction=False)"
+    assert get_localizer("firefly", label="level", tilt_correction=False).name == "level"
+    assert get_localizer("pso", label="swarm").name == "swarm"
+    with pytest.raises(InputError, match=r"has no parameter bogus; its parameters: .*tilt_correction"):
+        get_localizer("firefly", bogus=1)
+    with pytest.raises(InputError, match="unknown method 'nope'"):
+        get_localizer("nope")
+
+
+def test_evaluate_scores_two_settings_of_one_method_side_by_side(log: FlightLog) -> None:
+    tilted = get_localizer("firefly")
+    level = get_localizer("firefly", label="firefly-level", tilt_correction=False)
+    result = evaluate([log], [tilted, level, "indirect-h"])
+    assert list(result.summary["method"]) == ["firefly", "firefly-level", "indirect-h"]
+    means = result.summary.set_index("method")["mean_m"]
+    assert means["firefly"] != means["firefly-level"]  # the setting took effect
+    assert result.estimates["firefly"][0] == tilted.locate(log)
+    with pytest.raises(InputError, match="two methods are labelled 'firefly'"):
+        evaluate([log], ["firefly", tilted])
+
+
+def test_evaluate_takes_one_method_name(log: FlightLog) -> None:
+    result = evaluate([log], "firefly")
+    assert list(result.summary["method"]) == ["firefly"]
+
+
+def test_equality_by_value_never_raises(log: FlightLog) -> None:
+    same = dataclasses.replace(log)
+    assert log == same and log.power == same.power
+    power = log.power.values.copy()
+    power[5, 1] = np.nan
+    changed = dataclasses.replace(log, power=Stream(log.power.t_s, power))
+    assert changed != log and changed == dataclasses.replace(changed)  # NaN equals NaN
+    assert log.power != log.barometer and log != "t1"
+    estimates = get_localizer("firefly").locate(log)
+    assert estimates == get_localizer("firefly").locate(log)
+    moved = dataclasses.replace(estimates, position_m=estimates.position_m + 1e-9)
+    assert moved != estimates
+
+
+def test_reprs_are_short(log: FlightLog) -> None:
+    text = repr(log)
+    assert len(text) < 200 and "synthetic" in text and "power" in text
+    assert repr(log.barometer).startswith(f"Stream({len(log.barometer)}×1")
+    estimates = get_localizer("firefly").locate(log)
+    assert len(repr(estimates)) < 120 and "ok" in repr(estimates)
+
+
+def test_estimates_table_is_the_estimates_file(log: FlightLog, tmp_path) -> None:
+    estimates = get_localizer("firefly").locate(log)
+    table = estimates.to_dataframe()
+    path = write_estimates(estimates, tmp_path / "e.csv")
+    assert list(table.columns) == ["t_s", "x_m", "y_m", "z_m", "status", "n_leds", "evals"]
+    assert read_estimates(path) == estimates
+    np.testing.assert_array_equal(table[["x_m", "y_m", "z_m"]].to_numpy(), estimates.position_m)
+
+
+def test_log_table_holds_every_sample_in_time_order(log: FlightLog) -> None:
+    table = log.to_dataframe()
+    assert np.all(np.diff(table["t_s"].to_numpy()) > 0)
+    for name, stream in log.streams.items():
+        first = {"power": "pr_tx1_w", "acceleration": "ax_mps2", "attitude": "roll_rad"}.get(name)
+        column = first or {"barometer": "altitude_m", "truth": "x_m"}[name]
+        rows = table[column].notna().to_numpy()
+        np.testing.assert_array_equal(table["t_s"].to_numpy()[rows], stream.t_s)
+        np.testing.assert_array_equal(table[column].to_numpy()[rows], stream.values[:, 0])

@@ -34,6 +34,7 @@ from firefly_vlp.localize import (
     IndirectHParams,
     get_localizer,
     indirect_h_fix,
+    is_causal,
     locate_per_epoch,
     streaming_localizer,
 )
@@ -93,7 +94,7 @@ def _streaming(logs: list[FlightLog], batch_rates: dict[str, float]) -> None:
     epochs = sum(len(log.power) for log in logs)
     print("\n2. streaming: fixes/s, the flights replayed sample by sample (locate_per_epoch)")
     print(f"{'method':>16} {'streaming':>12} {'batch':>12} {'batch/streaming':>16}")
-    for name in METHODS:
+    for name in (m for m in METHODS if is_causal(get_localizer(m))):  # only causal methods stream
         localizer = get_localizer(name)
         seconds = best_of(1, lambda loc=localizer: [locate_per_epoch(loc, log) for log in logs])
         rate = epochs / seconds

@@ -9,7 +9,16 @@ import pytest
 
 from conftest import gapped_flight
 from firefly_vlp.channel import parallel_distance, received_power
-from firefly_vlp.localize import METHODS, get_localizer, indirect_h_fix, linear_ls_2d, ml_2d
+from firefly_vlp.localize import (
+    METHODS,
+    Fusion,
+    FusionSmoother,
+    get_localizer,
+    indirect_h_fix,
+    is_causal,
+    linear_ls_2d,
+    ml_2d,
+)
 from firefly_vlp.localize.base import STATUS_HELD, STATUS_NONE, STATUS_OK
 from firefly_vlp.localize.fusion import STATUS_DEGRADED
 from firefly_vlp.localize.indirect_h import IndirectHParams
@@ -110,15 +119,18 @@ def test_permuting_leds_changes_nothing(method: str) -> None:
 
 
 @pytest.mark.parametrize("method", list(METHODS))
-def test_localizers_are_causal(method: str) -> None:
+def test_localizers_are_causal_unless_they_say_not(method: str) -> None:
     log = synthetic_flight(Testbed.paper(), np.random.default_rng(8))
     full = get_localizer(method).locate(log)
     for cut in (6.05, 11.3):
         part = get_localizer(method).locate(log.until(cut))
         n = len(part)
         assert n == np.sum(log.power.t_s <= cut)
-        np.testing.assert_array_equal(part.position_m, full.position_m[:n])
         np.testing.assert_array_equal(part.status, full.status[:n])
+        if is_causal(get_localizer(method)):
+            np.testing.assert_array_equal(part.position_m, full.position_m[:n])
+        else:  # what comes after the cut moves the estimates before it
+            assert np.nanmax(np.abs(part.position_m - full.position_m[:n])) > 1e-3
 
 
 @pytest.mark.parametrize("method", list(METHODS))
@@ -126,7 +138,8 @@ def test_epochs_with_fewer_than_three_leds_are_held_not_crashed(method: str) -> 
     log, gapped, t, gap = gapped_flight()
     est = get_localizer(method).locate(gapped)
     assert len(est) == len(t)
-    if method == "fusion":  # it keeps estimating through the gap, from the IMU and the barometer
+    if isinstance(get_localizer(method), Fusion | FusionSmoother):
+        # it keeps estimating through the gap, from the IMU and the barometer
         assert np.all(est.status[gap] == STATUS_DEGRADED)
         assert np.all(np.isfinite(est.position_m[gap]))
         assert np.all(est.status[t < 0.35] == STATUS_NONE)

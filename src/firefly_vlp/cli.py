@@ -31,7 +31,7 @@ from firefly_vlp.evaluate import (
 )
 from firefly_vlp.io import load_flight, write_estimates, write_flight
 from firefly_vlp.io.atomic import staged_folder, write_texts_atomic
-from firefly_vlp.localize import METHODS, get_localizer
+from firefly_vlp.localize import METHODS, get_localizer, is_causal
 from firefly_vlp.localize.base import STATUS_OK
 from firefly_vlp.log import DataWarning, FlightLog
 from firefly_vlp.scenario import load_scenario
@@ -49,6 +49,11 @@ EXAMPLES = """examples:
   firefly bounds --scenario paper --height 1.3 --out bounds/
   firefly evaluate --scenario paper --method firefly --method indirect-h --report sim-report/
 """
+
+
+NON_CAUSAL_NOTE = (
+    "(fusion-smoother is NOT causal: it smooths over the whole recorded flight, for offline analysis only)"
+)
 
 
 def write_campaign(result: CampaignResult, folder: Path, title: str) -> list[Path]:
@@ -160,7 +165,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     with _progress_bar(len(logs) * len(methods), args.quiet, "evaluating") as progress:
         result = evaluate(logs, methods, calibration=calibration, progress=progress)
     mode = calibration_mode(calibration)
-    say(f"{len(logs)} flight(s), causal localizers, {mode}\n")
+    causal = bool(result.summary["causal"].all())
+    causality = "causal localizers" if causal else "causal localizers but those marked (non-causal)"
+    say(f"{len(logs)} flight(s), {causality}, {mode}\n")
     say(markdown_table(result), end="")
     if args.out:
         written = write_campaign(result, Path(args.out), f"{len(logs)} flights, {mode}")
@@ -172,7 +179,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             "flights": source,
             "methods": ", ".join(methods),
             "calibration": mode,
-            "localizers": "causal, default parameters",
+            "localizers": (
+                "causal, default parameters"
+                if result.summary["causal"].all()
+                else "default parameters; causal but for those marked (non-causal)"
+            ),
             "scoring": f"3D error while the true height exceeds {MIN_TRUE_HEIGHT_M:g} m",
             "firefly-vlp": __version__,
         }
@@ -233,7 +244,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    methods = list(METHODS)
+    methods = [m for m in METHODS if is_causal(get_localizer(m))]  # the real-time methods
     scenario = load_scenario("paper")
     logs = scenario.simulate(flights=args.flights, seed=args.seed)
     print(
@@ -290,7 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="example: firefly locate logcurve_t1.mat --method firefly --out t1.csv",
     )
     p.add_argument("flight", help="a Firefly .mat log or a canonical flight folder")
-    p.add_argument("--method", required=True, help=f"one of: {', '.join(METHODS)}")
+    p.add_argument("--method", required=True, help=f"one of: {', '.join(METHODS)} {NON_CAUSAL_NOTE}")
     p.add_argument("--out", required=True, help="estimates CSV to write (t_s,x_m,y_m,z_m,...)")
     p.add_argument("--calibration", help="a CAL.toml from `firefly calibrate`")
     p.set_defaults(func=cmd_locate)
@@ -310,7 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--method",
         action="append",
-        help=f"repeatable; default firefly and indirect-h; known: {', '.join(METHODS)}",
+        help=f"repeatable; default firefly and indirect-h; known: {', '.join(METHODS)} {NON_CAUSAL_NOTE}",
     )
     p.add_argument("--out", help="folder for table.md, summary.csv and flights.csv")
     p.add_argument(

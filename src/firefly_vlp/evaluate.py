@@ -20,7 +20,7 @@ import pandas as pd
 from firefly_vlp.calibrate import Calibration, fit_calibration
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize import Estimates, Localizer, get_localizer
-from firefly_vlp.localize.base import STATUS_OK
+from firefly_vlp.localize.base import STATUS_OK, is_causal
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray
 
@@ -156,11 +156,13 @@ def evaluate(
                     "us_per_fix": 1e6 * elapsed / fixes,
                     "n_scored": len(errors.error_m),
                     "n_held": int(np.sum(est.status != STATUS_OK)),
+                    "causal": is_causal(localizer),
                 }
             )
     flights = pd.DataFrame(rows)
     summary = flights.groupby("method", sort=False)[FLIGHT_COLUMNS].mean().reset_index()
     summary["n_flights"] = flights.groupby("method", sort=False).size().to_numpy()
+    summary["causal"] = flights.groupby("method", sort=False)["causal"].all().to_numpy()
     if baseline in set(summary["method"]):
         base = float(summary.loc[summary["method"] == baseline, "mean_m"].iloc[0])
         summary[f"improvement_over_{baseline.replace('-', '_')}"] = (base - summary["mean_m"]) / base
@@ -189,6 +191,12 @@ def campaign_csv_texts(result: CampaignResult) -> dict[str, str]:
     }
 
 
+def method_label(row: pd.Series) -> str:
+    """A table row's method name, marked "(non-causal)" where its estimates look ahead."""
+    causal = row.get("causal", True)
+    return str(row["method"]) if causal else f"{row['method']} (non-causal)"
+
+
 def markdown_table(result: CampaignResult) -> str:
     """The summary as the paper's table, in cm, as Markdown."""
     s = result.summary
@@ -201,7 +209,7 @@ def markdown_table(result: CampaignResult) -> str:
         )
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for _, r in s.iterrows():
-        cells = [str(r["method"])]
+        cells = [method_label(r)]
         cells += [f"{100 * r[c]:.2f}" for c in ("mean_m", "median_m", "max_m", "std_m", "height_mae_m")]
         cells += [f"{r['evals_per_fix']:.0f}", f"{r['us_per_fix']:.0f}"]
         if improvement:

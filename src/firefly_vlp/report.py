@@ -43,7 +43,14 @@ import pandas as pd
 from firefly_vlp import plots
 from firefly_vlp.bounds import CrlbMap, HeightAmbiguity
 from firefly_vlp.errors import InputError
-from firefly_vlp.evaluate import CampaignResult, Errors, campaign_csv_texts, markdown_table, score
+from firefly_vlp.evaluate import (
+    CampaignResult,
+    Errors,
+    campaign_csv_texts,
+    markdown_table,
+    method_label,
+    score,
+)
 from firefly_vlp.io.atomic import staged_folder
 from firefly_vlp.localize import Estimates
 from firefly_vlp.log import FlightLog
@@ -273,7 +280,7 @@ def flights_markdown(flights: pd.DataFrame) -> str:
     header = ["flight", "method"] + [f"{v} (cm)" for v in _CM_COLUMNS.values()] + ["scored", "held"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for _, r in flights.iterrows():
-        cells = [str(r["flight"]), str(r["method"])]
+        cells = [str(r["flight"]), method_label(r)]
         cells += [f"{100 * float(r[c]):.2f}" for c in _CM_COLUMNS]
         cells += [str(int(r.get("n_scored", 0))), str(int(r.get("n_held", 0)))]
         lines.append("| " + " | ".join(cells) + " |")

@@ -8,7 +8,11 @@ CLI, the evaluation and the benchmarks use to their default-parameter constructo
 * ``indirect-h`` — Plets et al.'s height sweep (exhaustive 1 mm);
 * ``indirect-h-fast`` — the same with the coarse-to-fine fast search;
 * ``pso`` — the 3D particle-swarm baseline (Carreño et al. 2020), 200 particles × 20 iterations;
-* ``fusion`` — our causal EKF over VLP, IMU and barometer (beyond the paper).
+* ``fusion`` — our causal EKF over VLP, IMU and barometer (beyond the paper);
+* ``fusion-smoother`` — fusion's filter with a Rauch–Tung–Striebel pass back over the flight:
+  NOT causal (every estimate uses the whole flight), for analysing recorded flights only.
+
+:func:`is_causal` tells which is which; only causal methods stream.
 """
 
 from __future__ import annotations
@@ -18,13 +22,14 @@ from collections.abc import Callable
 from typing import Any
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.localize.base import Estimates, Localizer
+from firefly_vlp.localize.base import Estimates, Localizer, is_causal
 from firefly_vlp.localize.firefly import Firefly, FireflyParams
 from firefly_vlp.localize.fusion import Fusion, FusionParams
 from firefly_vlp.localize.height import HeightFilterParams
 from firefly_vlp.localize.height_scan import fuse_height
 from firefly_vlp.localize.indirect_h import IndirectH, IndirectHParams, indirect_h_fix
 from firefly_vlp.localize.pso import Pso, PsoParams, pso_fix
+from firefly_vlp.localize.smoother import FusionSmoother
 from firefly_vlp.localize.streaming import (
     EpochEstimate,
     StreamingLocalizer,
@@ -39,6 +44,7 @@ METHODS: dict[str, Callable[[], Localizer]] = {
     "indirect-h-fast": lambda: IndirectH(params=IndirectHParams(coarse_step_m=0.01), name="indirect-h-fast"),
     "pso": Pso,
     "fusion": Fusion,
+    "fusion-smoother": FusionSmoother,
 }
 
 
@@ -84,6 +90,7 @@ __all__ = [
     "FireflyParams",
     "Fusion",
     "FusionParams",
+    "FusionSmoother",
     "HeightFilterParams",
     "IndirectH",
     "IndirectHParams",
@@ -94,6 +101,7 @@ __all__ = [
     "fuse_height",
     "get_localizer",
     "indirect_h_fix",
+    "is_causal",
     "linear_ls_2d",
     "locate_per_epoch",
     "ml_2d",

@@ -89,6 +89,12 @@ class Localizer(Protocol):
     def locate(self, log: FlightLog) -> Estimates: ...
 
 
+def is_causal(localizer: Localizer) -> bool:
+    """Whether ``localizer``'s estimate at t uses only samples at or before t (every method but
+    those that say ``causal = False``, such as ``fusion-smoother``)."""
+    return bool(getattr(localizer, "causal", True))
+
+
 def hold_missing(position_m: FloatArray, fixed: np.ndarray) -> tuple[FloatArray, np.ndarray]:
     """Hold the last fix over epochs without one; returns positions and status (causal)."""
     last = np.where(fixed, np.arange(len(fixed)), -1)

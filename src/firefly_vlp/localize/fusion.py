@@ -543,12 +543,7 @@ def _predict(
     x: np.ndarray, cov: np.ndarray, a: np.ndarray, dt: float, prm: FusionParams
 ) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 10-11 over dt: vertical axis driven by the held acceleration, horizontal velocity decaying."""
-    phi = math.exp(-dt / prm.horizontal_velocity_time_s)
-    f = np.eye(_DIM)
-    f[2, 5] = dt
-    for axis in (0, 1):
-        f[axis, 3 + axis] = prm.horizontal_velocity_time_s * (1 - phi)
-        f[3 + axis, 3 + axis] = phi
+    f = transition_matrix(dt, prm)
     x = f @ x
     driven = [2, 0, 1] if prm.use_horizontal_acceleration else [2]
     x[driven] += 0.5 * a[driven] * dt * dt
@@ -562,6 +557,20 @@ def _predict(
         q[3 + axis, 3 + axis] = q_a * dt
     q[_B, _B] = prm.baro_drift_std_m_per_sqrt_s**2 * dt
     return x, f @ cov @ f.T + q
+
+
+def transition_matrix(dt: float, prm: FusionParams) -> np.ndarray:
+    """F of eq. 10-11 over ``dt`` (the acceleration enters as an input, not through F).
+
+    It depends on the step's length only, and F(dt₁)·F(dt₂) = F(dt₁ + dt₂).
+    """
+    phi = math.exp(-dt / prm.horizontal_velocity_time_s)
+    f = np.eye(_DIM)
+    f[2, 5] = dt
+    for axis in (0, 1):
+        f[axis, 3 + axis] = prm.horizontal_velocity_time_s * (1 - phi)
+        f[3 + axis, 3 + axis] = phi
+    return f
 
 
 def _power_update(
@@ -617,4 +626,13 @@ def _power_update(
     return x_i, 0.5 * (new_cov + new_cov.T), int(keep.sum()), gated, spent
 
 
-__all__ = ["STATUS_DEGRADED", "Fusion", "FusionFilter", "FusionFix", "FusionParams", "FusionResult", "replay"]
+__all__ = [
+    "STATUS_DEGRADED",
+    "Fusion",
+    "FusionFilter",
+    "FusionFix",
+    "FusionParams",
+    "FusionResult",
+    "replay",
+    "transition_matrix",
+]

@@ -40,6 +40,7 @@ from firefly_vlp.localize.base import (
     STATUS_OK,
     Estimates,
     Localizer,
+    is_causal,
 )
 from firefly_vlp.localize.firefly import Firefly, drift_reference, fixes
 from firefly_vlp.localize.fusion import Fusion, FusionFilter
@@ -247,6 +248,10 @@ def streaming_localizer(
     """
     if takeoff_height_m is not None and not math.isfinite(takeoff_height_m):
         raise InputError(f"streaming: takeoff_height_m must be finite, got {takeoff_height_m!r}")
+    if not is_causal(localizer):
+        raise InputError(
+            f"method {localizer.name!r} is not causal (its estimates use the whole flight): it cannot stream"
+        )
     if isinstance(localizer, Firefly):
         return StreamingFirefly(localizer, testbed, takeoff_height_m)
     if isinstance(localizer, IndirectH):

@@ -1,0 +1,150 @@
+"""``fusion-smoother``: fusion's filter, then a fixed-interval Rauch–Tung–Striebel pass back.
+
+**Not causal.**  The estimate at time t uses every sample of the flight, after t too: it is for
+analysing recorded flights (as the paper's offline analysis did with its zero-phase low-pass
+of the powers), never for flying.  Its name, its help and every table say so; it has no
+streaming form.
+
+The forward pass is :class:`~firefly_vlp.localize.fusion.FusionFilter` exactly (so fusion's
+gates, guards, resets and pad rule all act as they do live); at each sample that updates the
+state (barometer, power) it records the prior (after the prediction from the last such sample)
+and the posterior.  Samples that only predict (acceleration, attitude) fold into the next
+prior: fusion's transition depends on the step length only, and F(dt₁)·F(dt₂) = F(dt₁ + dt₂).
+The backward pass (Rauch, Tung & Striebel 1965; Särkkä, *Bayesian Filtering and Smoothing*,
+eq. 8.6)::
+
+    C_k   = P_k|k · F_k+1ᵀ · P_k+1|k⁻¹
+    x_k|N = x_k|k + C_k · (x_k+1|N − x_k+1|k)
+    P_k|N = P_k|k + C_k · (P_k+1|N − P_k+1|k) · C_kᵀ
+
+The filter's decisions are taken as they were made: the pass does not cross a step that
+re-initialised the horizontal state, reset the height or re-anchored the barometer (a step
+whose covariance grew: :func:`resets`), so that a jump the filter made because it judged its
+past wrong is not smoothed into that past; the pad projection and the clip to the room are
+smoothed through.  Memory: two states and covariances per updating
+sample (about 0.8 kB; 90 MB for an hour at the logs' 30 updates per second).
+
+The status and model evaluations are the forward filter's; epochs before the filter's first
+horizontal fix stay "none".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from firefly_vlp.localize.base import Estimates
+from firefly_vlp.localize.fusion import (
+    FusionFilter,
+    FusionFix,
+    FusionParams,
+    FusionResult,
+    replay,
+    transition_matrix,
+)
+from firefly_vlp.localize.height import BAROMETER, EPOCH
+from firefly_vlp.log import FlightLog
+from firefly_vlp.testbed import FloatArray
+
+
+def rts_smooth(
+    x_prior: FloatArray,
+    p_prior: FloatArray,
+    x_post: FloatArray,
+    p_post: FloatArray,
+    f: FloatArray,
+    breaks: np.ndarray | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """The Rauch–Tung–Striebel backward pass (module docstring) over n filter steps.
+
+    ``x_prior`` (n, d) and ``p_prior`` (n, d, d): step k's prediction, made with ``f[k]``
+    (n, d, d) from step k − 1's posterior (``f[0]`` is unused); ``x_post``, ``p_post``: each
+    step's posterior.  ``breaks`` (n,) marks steps the pass does not cross (step k − 1 keeps
+    its filtered estimate and the pass starts afresh there).  Returns the smoothed states
+    (n, d) and covariances (n, d, d).
+    """
+    n = len(x_post)
+    x_s = np.array(x_post, dtype=float)
+    p_s = np.array(p_post, dtype=float)
+    for k in range(n - 2, -1, -1):
+        if breaks is not None and breaks[k + 1]:
+            continue
+        # C = P_k|k Fᵀ P_k+1|k⁻¹, as a solve against the (symmetric) predicted covariance.
+        c = np.linalg.solve(p_prior[k + 1], f[k + 1] @ p_post[k]).T
+        x_s[k] = x_post[k] + c @ (x_s[k + 1] - x_prior[k + 1])
+        p = p_post[k] + c @ (p_s[k + 1] - p_prior[k + 1]) @ c.T
+        p_s[k] = 0.5 * (p + p.T)
+    return x_s, p_s
+
+
+def resets(p_prior: FloatArray, p_post: FloatArray) -> np.ndarray:
+    """(n,) the steps whose posterior covariance exceeds the prior in some direction.
+
+    A Kalman update never increases the covariance; fusion's re-initialisations, height resets
+    and barometer re-anchors do.  They are decisions, not measurements: smoothing back across
+    one would carry its jump into the epochs before it, which the filter had judged wrong.
+    """
+    growth = np.linalg.eigvalsh(p_post - p_prior)[:, -1]
+    scale = np.trace(p_prior, axis1=1, axis2=2)
+    return growth > 1e-9 * scale
+
+
+class _RecordingFilter(FusionFilter):
+    """Fusion's filter, recording each updating sample's prior and posterior."""
+
+    def _advance(self, t_s: float) -> None:
+        super()._advance(t_s)
+        self._prior = (self.x.copy(), self.cov.copy())
+
+    def record(self) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(time, prior state, prior covariance, posterior state, posterior covariance) now."""
+        return self._t, self._prior[0], self._prior[1], self.x.copy(), self.cov.copy()
+
+
+@dataclass(frozen=True, kw_only=True)
+class FusionSmoother:
+    """The fusion filter smoothed over the whole flight: NOT causal (see the module docstring)."""
+
+    params: FusionParams = field(default_factory=FusionParams)
+    name: str = "fusion-smoother"
+    #: An estimate at t uses samples after t: only for recorded flights.
+    causal: bool = False
+
+    def locate(self, log: FlightLog) -> Estimates:
+        return self.run(log).estimates
+
+    def run(self, log: FlightLog) -> FusionResult:
+        """Smoothed estimates and their (n, 3, 3) position covariances."""
+        flt = _RecordingFilter(log.testbed, self.params, log.takeoff_height_m)
+        records = []
+        epochs: list[tuple[int, int, FusionFix]] = []  # (record index, power epoch, fix)
+        for kind, i, fix in replay(flt, log):
+            if kind in (BAROMETER, EPOCH):  # the samples that update the state
+                records.append(flt.record())
+            if fix is not None:
+                epochs.append((len(records) - 1, i, fix))
+        t, x_prior, p_prior, x_post, p_post = (np.array(column) for column in zip(*records, strict=True))
+        dt = np.diff(t, prepend=t[0])
+        f = np.stack([transition_matrix(step, self.params) for step in dt])
+        x_s, p_s = rts_smooth(x_prior, p_prior, x_post, p_post, f, resets(p_prior, p_post))
+        n = len(log.power)
+        position = np.full((n, 3), np.nan)
+        cov = np.full((n, 3, 3), np.nan)
+        status = np.empty(n, dtype=object)
+        evals = np.zeros(n, dtype=int)
+        for k, i, fix in epochs:
+            status[i], evals[i] = fix.status, fix.evals
+            if np.all(np.isfinite(fix.position_m)):  # the filter has a horizontal fix
+                position[i], cov[i] = x_s[k, :3], p_s[k, :3, :3]
+        estimates = Estimates(
+            t_s=log.power.t_s,
+            position_m=position,
+            evals=evals,
+            n_leds=log.testbed.noise.usable(log.power.values).sum(-1),
+            status=status.astype(str),
+        )
+        return FusionResult(estimates=estimates, position_cov_m2=cov)
+
+
+__all__ = ["FusionSmoother", "rts_smooth"]

@@ -91,3 +91,18 @@ def test_log_table_holds_every_sample_in_time_order(log: FlightLog) -> None:
         rows = table[column].notna().to_numpy()
         np.testing.assert_array_equal(table["t_s"].to_numpy()[rows], stream.t_s)
         np.testing.assert_array_equal(table[column].to_numpy()[rows], stream.values[:, 0])
+
+
+def test_fusion_estimates_carry_their_standard_deviations(log: FlightLog, tmp_path) -> None:
+    result = get_localizer("fusion").run(log)  # type: ignore[attr-defined]
+    estimates = result.estimates
+    fixed = np.all(np.isfinite(estimates.position_m), axis=1)
+    assert estimates.std_m is not None and fixed.any()
+    np.testing.assert_allclose(
+        estimates.std_m[fixed] ** 2, np.diagonal(result.position_cov_m2[fixed], axis1=1, axis2=2)
+    )
+    assert np.all(estimates.std_m[fixed] > 0) and np.all(np.isnan(estimates.std_m[~fixed]))
+    path = write_estimates(estimates, tmp_path / "fusion.csv")
+    assert path.read_text().splitlines()[0].endswith(",evals,sx_m,sy_m,sz_m")
+    assert read_estimates(path) == estimates
+    assert get_localizer("firefly").locate(log).std_m is None  # a method without them says so

@@ -97,6 +97,7 @@ def _streamed(method: str, log: FlightLog) -> Estimates:
         evals=np.array([f.evals for f in fixes]),
         n_leds=np.array([f.n_leds for f in fixes]),
         status=np.array([f.status for f in fixes]),
+        std_m=None if fixes[0].std_m is None else np.array([f.std_m for f in fixes]),
     )
 
 
@@ -109,6 +110,9 @@ def _assert_same(estimates: Estimates, batch: Estimates) -> None:
     np.testing.assert_array_equal(estimates.status, batch.status)
     np.testing.assert_array_equal(estimates.evals, batch.evals)
     np.testing.assert_array_equal(estimates.n_leds, batch.n_leds)
+    assert (estimates.std_m is None) == (batch.std_m is None)
+    if batch.std_m is not None:
+        np.testing.assert_allclose(estimates.std_m, batch.std_m, atol=1e-12, rtol=0)
 
 
 def _check_paths(method: str, log: FlightLog) -> None:

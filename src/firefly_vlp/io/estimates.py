@@ -1,4 +1,5 @@
-"""The estimates file (DESIGN.md): ``t_s,x_m,y_m,z_m`` then ``status,n_leds,evals``.
+"""The estimates file (DESIGN.md): ``t_s,x_m,y_m,z_m`` then ``status,n_leds,evals``, then
+``sx_m,sy_m,sz_m`` (the estimate's standard deviations) for a method that gives them.
 
 One row per received-power epoch, testbed frame, time order.  Written atomically.
 """
@@ -13,7 +14,7 @@ import pandas as pd
 from firefly_vlp.errors import InputError
 from firefly_vlp.io.atomic import write_text_atomic
 from firefly_vlp.io.canonical import ROUND_TRIP
-from firefly_vlp.localize.base import Estimates
+from firefly_vlp.localize.base import STD_COLUMNS, Estimates
 
 COLUMNS = ["t_s", "x_m", "y_m", "z_m", "status", "n_leds", "evals"]
 
@@ -41,4 +42,5 @@ def read_estimates(path: str | Path) -> Estimates:
         evals=table["evals"].to_numpy(int) if "evals" in table else np.zeros(n, dtype=int),
         n_leds=table["n_leds"].to_numpy(int) if "n_leds" in table else np.zeros(n, dtype=int),
         status=table["status"].to_numpy(str) if "status" in table else np.full(n, "ok"),
+        std_m=table[list(STD_COLUMNS)].to_numpy(float) if set(STD_COLUMNS) <= set(table) else None,
     )

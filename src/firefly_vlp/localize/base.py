@@ -22,14 +22,19 @@ if TYPE_CHECKING:
 STATUS_OK, STATUS_HELD, STATUS_NONE = "ok", "held", "none"
 
 
+#: The estimates file's columns of the standard deviations, where a method gives them.
+STD_COLUMNS = ("sx_m", "sy_m", "sz_m")
+
+
 @dataclass(frozen=True, eq=False, repr=False)
 class Estimates:
     """Time-stamped position estimates of one flight.
 
     t_s (n,); position_m (n, 3) testbed frame (NaN where status is "none"); evals (n,) model
-    evaluations spent on each fix; n_leds (n,) usable LEDs; status (n,) "ok" | "held" | "none".
-    Equal when every field is (NaN equal to NaN); :meth:`to_dataframe` is the estimates file's
-    table.
+    evaluations spent on each fix; n_leds (n,) usable LEDs; status (n,) "ok" | "held" | "none";
+    std_m (n, 3) the method's own standard deviations σx, σy, σz (m) of each estimate, or None
+    for a method that has none (NaN at epochs without one).  Equal when every field is (NaN
+    equal to NaN); :meth:`to_dataframe` is the estimates file's table.
     """
 
     t_s: FloatArray
@@ -37,6 +42,7 @@ class Estimates:
     evals: np.ndarray
     n_leds: np.ndarray
     status: np.ndarray
+    std_m: FloatArray | None = None
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -58,20 +64,22 @@ class Estimates:
         return f"Estimates({len(self)} epochs{span}; {counts or 'empty'})"
 
     def to_dataframe(self) -> pd.DataFrame:
-        """The estimates as the estimates file's table: t_s, x_m, y_m, z_m, status, n_leds, evals."""
+        """The estimates as the estimates file's table: t_s, x_m, y_m, z_m, status, n_leds,
+        evals, and sx_m, sy_m, sz_m where the method gives standard deviations."""
         import pandas as pd
 
-        return pd.DataFrame(
-            {
-                "t_s": self.t_s,
-                "x_m": self.position_m[:, 0],
-                "y_m": self.position_m[:, 1],
-                "z_m": self.position_m[:, 2],
-                "status": self.status,
-                "n_leds": self.n_leds,
-                "evals": self.evals,
-            }
-        )
+        columns = {
+            "t_s": self.t_s,
+            "x_m": self.position_m[:, 0],
+            "y_m": self.position_m[:, 1],
+            "z_m": self.position_m[:, 2],
+            "status": self.status,
+            "n_leds": self.n_leds,
+            "evals": self.evals,
+        }
+        if self.std_m is not None:
+            columns |= {name: self.std_m[:, k] for k, name in enumerate(STD_COLUMNS)}
+        return pd.DataFrame(columns)
 
     @property
     def evals_per_fix(self) -> float:

@@ -447,8 +447,14 @@ def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
         evals=evals,
         n_leds=log.testbed.noise.usable(power.values).sum(-1),
         status=status.astype(str),
+        std_m=position_std_m(out_cov),
     )
     return FusionResult(estimates=estimates, position_cov_m2=out_cov)
+
+
+def position_std_m(position_cov_m2: np.ndarray) -> np.ndarray:
+    """σx, σy, σz (..., 3) from position covariances (..., 3, 3)."""
+    return np.sqrt(np.diagonal(position_cov_m2, axis1=-2, axis2=-1))
 
 
 def _fixes_at(
@@ -633,6 +639,7 @@ __all__ = [
     "FusionFix",
     "FusionParams",
     "FusionResult",
+    "position_std_m",
     "replay",
     "transition_matrix",
 ]

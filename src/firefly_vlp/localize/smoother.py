@@ -40,6 +40,7 @@ from firefly_vlp.localize.fusion import (
     FusionFix,
     FusionParams,
     FusionResult,
+    position_std_m,
     replay,
     transition_matrix,
 )
@@ -143,6 +144,7 @@ class FusionSmoother:
             evals=evals,
             n_leds=log.testbed.noise.usable(log.power.values).sum(-1),
             status=status.astype(str),
+            std_m=position_std_m(cov),
         )
         return FusionResult(estimates=estimates, position_cov_m2=cov)
 

@@ -43,7 +43,7 @@ from firefly_vlp.localize.base import (
     is_causal,
 )
 from firefly_vlp.localize.firefly import Firefly, drift_reference, fixes
-from firefly_vlp.localize.fusion import Fusion, FusionFilter
+from firefly_vlp.localize.fusion import Fusion, FusionFilter, position_std_m
 from firefly_vlp.localize.height import (
     ACCELERATION,
     ATTITUDE,
@@ -66,7 +66,8 @@ class EpochEstimate:
     """One power epoch's estimate: as one row of :class:`~firefly_vlp.localize.base.Estimates`.
 
     t_s; position_m (3,) testbed frame (NaN while status is "none"); evals model evaluations;
-    n_leds usable LEDs; status "ok" | "held" | "none", or fusion's "ok" | "degraded" | "none".
+    n_leds usable LEDs; status "ok" | "held" | "none", or fusion's "ok" | "degraded" | "none";
+    std_m (3,) the method's own σx, σy, σz (m), or None for a method without them.
     """
 
     t_s: float
@@ -74,6 +75,7 @@ class EpochEstimate:
     evals: int
     n_leds: int
     status: str
+    std_m: FloatArray | None = None
 
 
 class StreamingLocalizer:
@@ -235,7 +237,8 @@ class StreamingFusion(StreamingLocalizer):
     def _on_power(self, t: float, power_w: FloatArray) -> EpochEstimate:
         fix = self._filter.power(t, power_w)
         n_leds = int(self.testbed.noise.usable(power_w).sum())
-        return EpochEstimate(t, fix.position_m, fix.evals, n_leds, fix.status)
+        std = position_std_m(fix.position_cov_m2)
+        return EpochEstimate(t, fix.position_m, fix.evals, n_leds, fix.status, std)
 
 
 def streaming_localizer(
@@ -278,6 +281,7 @@ def locate_per_epoch(localizer: Localizer, log: FlightLog) -> Estimates:
     evals = np.zeros(n, dtype=int)
     n_leds = np.zeros(n, dtype=int)
     status = np.full(n, STATUS_NONE, dtype=object)
+    std: FloatArray | None = None
     kinds, index, _ = event_order(acc.t_s, att.t_s, baro.t_s, power.t_s)
     for kind, i in zip(kinds.tolist(), index.tolist(), strict=True):
         if kind == ACCELERATION:
@@ -289,8 +293,11 @@ def locate_per_epoch(localizer: Localizer, log: FlightLog) -> Estimates:
         else:
             fix = stream.push_power(power.t_s[i], power.values[i])
             position[i], evals[i], n_leds[i], status[i] = fix.position_m, fix.evals, fix.n_leds, fix.status
+            if fix.std_m is not None:
+                std = np.full((n, 3), np.nan) if std is None else std
+                std[i] = fix.std_m
     return Estimates(
-        t_s=power.t_s, position_m=position, evals=evals, n_leds=n_leds, status=status.astype(str)
+        t_s=power.t_s, position_m=position, evals=evals, n_leds=n_leds, status=status.astype(str), std_m=std
     )
 
 

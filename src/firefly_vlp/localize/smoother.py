@@ -8,8 +8,9 @@ streaming form.
 The forward pass is :class:`~firefly_vlp.localize.fusion.FusionFilter` exactly (so fusion's
 gates, guards, resets and pad rule all act as they do live); at each sample that updates the
 state (barometer, power) it records the prior (after the prediction from the last such sample)
-and the posterior.  Samples that only predict (acceleration, attitude) fold into the next
-prior: fusion's transition depends on the step length only, and F(dt₁)·F(dt₂) = F(dt₁ + dt₂).
+and the posterior (and likewise at a sample where the pad projection acts).  Samples that
+only predict fold into the next prior: fusion's transition depends on the step length
+only, and F(dt₁)·F(dt₂) = F(dt₁ + dt₂).
 The backward pass (Rauch, Tung & Striebel 1965; Särkkä, *Bayesian Filtering and Smoothing*,
 eq. 8.6)::
 
@@ -92,11 +93,28 @@ def resets(p_prior: FloatArray, p_post: FloatArray) -> np.ndarray:
 
 
 class _RecordingFilter(FusionFilter):
-    """Fusion's filter, recording each updating sample's prior and posterior."""
+    """Fusion's filter, recording each updating sample's prior and posterior.
+
+    The prior is the state after the prediction alone: the pad projection that follows a
+    prediction is a measurement, part of the update, and a sample at which it acts is
+    recorded even when it is an acceleration or attitude sample.
+    """
+
+    _prior: tuple[np.ndarray, np.ndarray]
+    updated = False  # whether the last sample changed the state other than by predicting
 
     def _advance(self, t_s: float) -> None:
+        self._predicting = True
         super()._advance(t_s)
-        self._prior = (self.x.copy(), self.cov.copy())
+        if self._predicting:  # the first sample: no prediction, no pad projection
+            self._prior, self._predicting = (self.x.copy(), self.cov.copy()), False
+
+    def _keep_above_pad(self) -> None:
+        if self._predicting:
+            self._prior, self._predicting = (self.x.copy(), self.cov.copy()), False
+        before = self.x.copy()
+        super()._keep_above_pad()
+        self.updated = self.updated or not np.array_equal(before, self.x)
 
     def record(self) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(time, prior state, prior covariance, posterior state, posterior covariance) now."""
@@ -121,8 +139,9 @@ class FusionSmoother:
         records = []
         epochs: list[tuple[int, int, FusionFix]] = []  # (record index, power epoch, fix)
         for kind, i, fix in replay(flt, log):
-            if kind in (BAROMETER, EPOCH):  # the samples that update the state
+            if kind in (BAROMETER, EPOCH) or flt.updated:  # the samples that update the state
                 records.append(flt.record())
+            flt.updated = False
             if fix is not None:
                 epochs.append((len(records) - 1, i, fix))
         t, x_prior, p_prior, x_post, p_post = (np.array(column) for column in zip(*records, strict=True))

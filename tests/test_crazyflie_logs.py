@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from firefly_vlp.channel import rotation_matrix
@@ -421,6 +421,26 @@ def test_random_bytes_never_raise_anything_but_input_error(data: bytes) -> None:
         warnings.simplefilter("ignore", DataWarning)
         try:
             decode_usd_log(data)
+        except InputError as exc:
+            assert "\n" not in str(exc)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    cut=st.integers(0, 2000), flips=st.lists(st.tuples(st.integers(0, 2000), st.integers(1, 255)), max_size=3)
+)
+def test_damaged_usd_files_load_or_give_input_error(cut: int, flips: list, tmp_path: Path) -> None:
+    # Through the whole reader (decode, samples, mapping, FlightLog): only InputError, or a flight.
+    data = bytearray(small_log())[: max(len(small_log()) - cut, 0)]
+    for at, bits in flips:
+        if at < len(data):
+            data[at] ^= bits
+    path = tmp_path / f"log-{cut}-{len(flips)}"
+    path.write_bytes(bytes(data))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        try:
+            load_flight(path)
         except InputError as exc:
             assert "\n" not in str(exc)
 

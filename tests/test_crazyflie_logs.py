@@ -80,6 +80,7 @@ def test_default_mapping_lists_its_variables_and_chooses_the_first_present_sourc
     assert set(chosen) == {"acceleration", "barometer"}
     assert chosen["acceleration"].variables[0] == "stateEstimate.ax"  # the first source wins
     assert m.choose(toc - {"stateEstimate.az"})["acceleration"].variables[0] == "acc.x"
+    assert m.variables(toc) == ("baro.asl", "stateEstimate.ax", "stateEstimate.ay", "stateEstimate.az")
 
 
 def test_default_mapping_round_trips_through_its_toml(tmp_path: Path) -> None:

@@ -25,9 +25,13 @@ Conversions, in this order:
 The paper's analysis of the Firefly logs is this default: origin (1, 1, 0.2), axes unchanged,
 roll' = pitch, pitch' = −roll, yaw' = yaw − 90° (with the legacy sign: ``-pitch, -roll, yaw``).
 
-For a live session, :meth:`LogMapping.variables` lists every variable the mapping may use and
-:meth:`LogMapping.choose` the ones to log given the names the Crazyflie's log TOC offers;
-:func:`flight_from_samples` turns the recorded ``name -> (t_s, values)`` into a FlightLog.
+For a live session::
+
+    mapping = load_mapping(path_or_None)            # the Firefly deck's default for None
+    mapping.variables()                             # every variable it may use
+    to_log = mapping.variables(toc_names)           # those of the sources the TOC can serve
+    ...                                             # log them; collect name -> (t_s, values)
+    log = flight_from_samples(samples, mapping, name="live", where="cflib session")
 """
 
 from __future__ import annotations
@@ -191,9 +195,14 @@ class LogMapping:
         """The built-in default: the Firefly photodiode deck on a Crazyflie (module docstring)."""
         return cls()
 
-    def variables(self) -> tuple[str, ...]:
-        """Every logged variable name this mapping can use, each once, in stream order."""
-        names = [v for stream in ("power", *WIDTHS) for s in getattr(self, stream) for v in s.variables]
+    def variables(self, available: Collection[str] | None = None) -> tuple[str, ...]:
+        """Every logged variable name this mapping can use, each once, in stream order; with
+        ``available`` (a log TOC's names), only those of the sources :meth:`choose` picks: the
+        variables a live session should log."""
+        if available is not None:
+            names = [v for s in self.choose(available).values() for v in s.variables]
+        else:
+            names = [v for stream in ("power", *WIDTHS) for s in getattr(self, stream) for v in s.variables]
         return tuple(dict.fromkeys(names))
 
     def choose(self, available: Collection[str]) -> dict[str, Source]:

@@ -7,6 +7,7 @@ import os
 import struct
 import warnings
 import zlib
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -418,10 +419,16 @@ def test_usd_reader_round_trips_any_event_table(table: tuple[int, list, list]) -
     )
 )
 def test_random_bytes_never_raise_anything_but_input_error(data: bytes) -> None:
+    only_input_errors(lambda: decode_usd_log(data))
+
+
+def only_input_errors(read: Callable[[], object]) -> None:
+    """``read()`` succeeds (a cut log's warning aside) or raises a one-line InputError; any
+    other exception fails the test."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DataWarning)
         try:
-            decode_usd_log(data)
+            read()
         except InputError as exc:
             assert "\n" not in str(exc)
 
@@ -438,12 +445,7 @@ def test_damaged_usd_files_load_or_give_input_error(cut: int, flips: list, tmp_p
             data[at] ^= bits
     path = tmp_path / f"log-{cut}-{len(flips)}"
     path.write_bytes(bytes(data))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DataWarning)
-        try:
-            load_flight(path)
-        except InputError as exc:
-            assert "\n" not in str(exc)
+    only_input_errors(lambda: load_flight(path))
 
 
 # --- uSD-card log + motion capture: the real flight ------------------------------------------

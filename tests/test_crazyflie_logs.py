@@ -663,3 +663,13 @@ def test_mocap_files_give_the_body_s_position_and_attitude(form: str, tmp_path: 
     np.save(bad, np.zeros((20, 4)))
     with pytest.raises(InputError, match="4 columns, expected 16"):
         read_mocap(bad, LogMapping())
+
+
+def test_convert_names_the_logged_variables_the_mapping_does_not_use(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = _block(tmp_path / "export", "Timestamp,baro.asl,pm.vbat,PD_ADC.Pr1\n0,1,3.7,2\n20,1.1,3.7,2\n")
+    status, out, err = run(["convert", str(folder), str(tmp_path / "out")], capsys)
+    assert status == 0, err
+    assert "not in the mapping, not converted: PD_ADC.Pr1, pm.vbat" in out  # a typo shows
+    assert read_flight(tmp_path / "out").streams.keys() == {"barometer"}

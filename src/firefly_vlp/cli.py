@@ -105,7 +105,15 @@ def cmd_convert(args: argparse.Namespace) -> int:
         )
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: is a file, not a folder; not overwriting it")
-    (log,) = _load_all([args.input], args)
+    mapping = load_mapping(args.mapping) if args.mapping else None
+    loaded = open_flight(args.input, mapping=mapping, mocap=args.mocap)
+    if loaded.alignment is not None:
+        print(loaded.alignment.describe())
+    if loaded.unused_variables:
+        names = loaded.unused_variables
+        more = f" (+{len(names) - 8} more)" if len(names) > 8 else ""
+        print(f"not in the mapping, not converted: {', '.join(names[:8])}{more}")
+    log = loaded.log
     write_flight(log, args.output)
     counts = ", ".join(f"{len(s)} {name}" for name, s in log.streams.items())
     print(

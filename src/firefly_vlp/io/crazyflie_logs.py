@@ -35,10 +35,12 @@ _VARIABLE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\.[A-Za-z0-9_.\[\]]+$")
 
 @dataclass(frozen=True)
 class LoadedFlight:
-    """A flight read from a raw log, and the motion-capture alignment when one was made."""
+    """A flight read from a raw log, the motion-capture alignment when one was made, and the
+    logged variables the mapping did not use (a typo in a mapping shows here)."""
 
     log: FlightLog
     alignment: MocapAlignment | None = None
+    unused_variables: tuple[str, ...] = ()
 
 
 def _csv_block(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -133,7 +135,9 @@ def read_crazyflie_log(
     log = flight_from_samples(
         samples, mapping, name=name, where=str(path), truth_log=truth, truth_attitude_log=truth_attitude
     )
-    return LoadedFlight(log, alignment)
+    used = set(mapping.variables(samples)) | {mapping.mocap.height_reference, mapping.mocap.marker_event}
+    unused = tuple(sorted(n for n in samples if ":" not in n and n not in used))
+    return LoadedFlight(log, alignment, unused)
 
 
 __all__ = ["LoadedFlight", "cfclient_samples", "raw_samples", "read_crazyflie_log"]

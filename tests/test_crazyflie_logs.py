@@ -673,3 +673,19 @@ def test_convert_names_the_logged_variables_the_mapping_does_not_use(
     assert status == 0, err
     assert "not in the mapping, not converted: PD_ADC.Pr1, pm.vbat" in out  # a typo shows
     assert read_flight(tmp_path / "out").streams.keys() == {"barometer"}
+
+
+def test_the_mat_reader_takes_a_mapping_s_frame(flight_t1: FlightLog, flights_dir: Path) -> None:
+    frame = dataclasses.replace(LogMapping().frame, origin_m=(0.0, 0.0, 0.0), axes=("-y", "x", "z"))
+    mapping = dataclasses.replace(LogMapping(), frame=frame)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        log = read_firefly_mat(flights_dir / "logcurve_t1.mat", mapping=mapping)
+    assert log.truth is not None and flight_t1.truth is not None
+    p_log = flight_t1.truth.values - np.array([1.0, 1.0, 0.2])  # the default's origin undone
+    assert np.allclose(
+        log.truth.values, np.stack([-p_log[:, 1], p_log[:, 0], p_log[:, 2]], axis=-1), atol=1e-12
+    )
+    assert log.acceleration is not None and flight_t1.acceleration is not None
+    a = flight_t1.acceleration.values
+    assert np.array_equal(log.acceleration.values, np.stack([-a[:, 1], a[:, 0], a[:, 2]], axis=-1))

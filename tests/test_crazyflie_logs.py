@@ -553,7 +553,8 @@ def test_motion_capture_truth_follows_the_range_sensor(
         assert abs(np.mean(measured[:, axis] - expected[:, axis])) < 0.05, axis
 
 
-def test_mocap_alignment_recovers_a_known_clock_and_frame() -> None:
+@pytest.mark.parametrize("events", [True, False], ids=["marker-events", "heights-only"])
+def test_mocap_alignment_recovers_a_known_clock_and_frame(events: bool) -> None:
     # A synthetic flight as truth; the "mocap" sees it in a turned, shifted frame on a clock
     # 2.5 s late running 800 ppm fast; the log has the truth as its estimate and a range sensor.
     flight = synthetic_flight(Testbed.paper(), np.random.default_rng(5))
@@ -572,7 +573,8 @@ def test_mocap_alignment_recovers_a_known_clock_and_frame() -> None:
     rec = MocapRecording(t_mocap, p_mocap, r_mocap)
     samples = {f"stateEstimate.{a}": (truth.t_s, truth.values[:, j]) for j, a in enumerate("xyz")}
     samples["estTOF:distance"] = (truth.t_s, truth.values[:, 2] - 0.03)
-    samples["activeMarkerModeChanged:mode"] = (np.array([t[0] + 0.4, t[-1]]), np.array([1.0, 0.0]))
+    if events:
+        samples["activeMarkerModeChanged:mode"] = (np.array([t[0] + 0.4, t[-1]]), np.array([1.0, 0.0]))
     fit = align_mocap(rec, samples, LogMapping(), "synthetic")
     assert abs(fit.drift_ppm - 800) < 20
     assert abs(fit.rotation_deg - 30.0) < 0.05
@@ -581,6 +583,12 @@ def test_mocap_alignment_recovers_a_known_clock_and_frame() -> None:
     back = np.stack([np.interp(truth.t_s[inside], fit.t_s, fit.position_m[:, j]) for j in range(3)], axis=-1)
     assert np.max(np.abs(back - truth.values[inside])) < 5e-3
     assert np.max(np.abs(fit.attitude_rad - att)) < 1e-9
+    # A recording whose heights are not this flight's (mirrored) does not fit, and says so.
+    mirrored = p_mocap.copy()
+    mirrored[:, 2] = 2 * mirrored[:, 2].mean() - mirrored[:, 2]
+    wrong = MocapRecording(rec.t_s, mirrored, r_mocap)
+    with pytest.warns(DataWarning, match="fits the log's estTOF:distance only to"):
+        align_mocap(wrong, samples, LogMapping(), "synthetic")
 
 
 def test_body_frame_acceleration_with_gravity_becomes_world_frame_without() -> None:

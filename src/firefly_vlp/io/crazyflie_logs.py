@@ -135,7 +135,9 @@ def read_crazyflie_log(
     log = flight_from_samples(
         samples, mapping, name=name, where=str(path), truth_log=truth, truth_attitude_log=truth_attitude
     )
-    used = set(mapping.variables(samples)) | {mapping.mocap.height_reference, mapping.mocap.marker_event}
+    used = set(mapping.variables(samples))
+    if mocap is not None:
+        used |= {n.split(":", 1)[-1] for n in (mapping.mocap.height_reference, mapping.mocap.marker_event)}
     unused = tuple(sorted(n for n in samples if ":" not in n and n not in used))
     return LoadedFlight(log, alignment, unused)
 

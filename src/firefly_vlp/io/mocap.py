@@ -11,9 +11,11 @@ Alignment, in the log's own frame (before the mapping's ``[frame]``):
 1. **Clock.**  t_log = t0 + (t_mocap − t_mocap,0)·(1 + drift) − offset.  A first guess from the
    log's marker on/off events (the first and last rows the mocap saw are the markers switching
    on and off: offset, and drift when both are there); then a grid over ±3 s around the guess
+   (without events: over every start that overlaps half the shorter recording, 0.05 s steps)
    and a robust least-squares fit of (offset, drift, height bias) that lines the mocap height up
    with the log's downward range sensor (``estTOF``), or its position estimate's z when it has
-   none.  Drift is fitted when the recording spans more than 10 s.
+   none.  Drift is fitted when the recording spans more than 10 s.  A height fit worse than
+   10 cm RMS is warned about (DataWarning).
 2. **Space.**  A rigid fit (Kabsch, rotation about the vertical only: both frames have z up,
    gravity, so a tilt between them would only fit the on-board estimate's drift) of the mocap
    positions onto the log's position estimate (the mapping's ``truth`` source) at the same
@@ -27,6 +29,7 @@ orthogonalised; with a pose, from the pose's angles.
 from __future__ import annotations
 
 import csv
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,12 +41,15 @@ from firefly_vlp.attitude import attitude_from_rotation
 from firefly_vlp.channel import rotation_matrix
 from firefly_vlp.errors import InputError
 from firefly_vlp.io.mapping import LogMapping
+from firefly_vlp.log import DataWarning
 from firefly_vlp.testbed import FloatArray
 
 #: Below this span (s) only the clock offset is fitted, not its drift.
 MIN_DRIFT_SPAN_S = 10.0
 #: Half-width (s) of the grid search for the clock offset around the first guess.
 SEARCH_S = 3.0
+#: A height fit worse than this (m RMS) is said to be poor (a DataWarning).
+POOR_HEIGHT_RMS_M = 0.10
 
 
 @dataclass(frozen=True)
@@ -180,28 +186,40 @@ def align_mocap(
     span = float(rec.t_s[-1] - t0)
 
     # First guess: the marker events, else the start of the log.
-    offset, drift = t0 - float(ref_t[0]), 0.0
+    offset, drift, guessed = t0 - float(ref_t[0]), 0.0, False
     event = samples.get(mapping.mocap.marker_event)
     if event is not None:
         ev_t, ev_v = (np.asarray(a, dtype=float) for a in event)
         on = ev_t[ev_v != 0]
         if len(on):
             off = ev_t[(ev_v == 0) & (ev_t > on[0])]
-            offset = t0 - float(on[0])
+            offset, guessed = t0 - float(on[0]), True
             if len(off) and span > MIN_DRIFT_SPAN_S:
                 drift = (float(off[0]) - float(on[0])) / span - 1.0
-    # Grid over the offset (the events and the mocap's first row need not coincide).
-    grid = offset + np.arange(-SEARCH_S, SEARCH_S, 0.01)
+    # Grid over the offset (the events and the mocap's first row need not coincide); without
+    # events, over every start that overlaps half the shorter recording.
+    ref_span = float(ref_t[-1] - ref_t[0])
+    needed = max(20.0, 0.5 * min(span, ref_span) * len(ref_t) / max(ref_span, 1e-9))
+    if guessed:
+        grid = offset + np.arange(-SEARCH_S, SEARCH_S, 0.01)
+    else:
+        starts = np.arange(ref_t[0] - span / 2, ref_t[-1] - min(span, ref_span) / 2, 0.05)
+        grid = t0 - starts
 
     def spread(o: float) -> float:
         r = _height_residuals(np.array([o, drift * 1e6, 0.0]), rec, ref_t, ref_z, t0)
         used = r != 0
-        if used.sum() < 20:
+        if used.sum() < needed:
             return np.inf
         d = r[used]
         return float(np.median(np.abs(d - np.median(d))))
 
-    offset = float(grid[int(np.argmin([spread(o) for o in grid]))])
+    spreads = np.array([spread(o) for o in grid])
+    if not np.isfinite(spreads).any():
+        raise InputError(
+            f"{where}: the motion capture's heights never overlap the log's {ref_name} enough to align"
+        )
+    offset = float(grid[int(np.argmin(spreads))])
     r0 = _height_residuals(np.array([offset, drift * 1e6, 0.0]), rec, ref_t, ref_z, t0)
     bias0 = -float(np.median(r0[r0 != 0])) if np.any(r0 != 0) else 0.0
     fit_drift = span > MIN_DRIFT_SPAN_S
@@ -217,6 +235,13 @@ def align_mocap(
     offset, drift = float(p[0]), float(p[1]) * 1e-6
     height_r = residuals(fit.x)
     height_rms = float(np.sqrt(np.mean(height_r[height_r != 0] ** 2)))
+    if height_rms > POOR_HEIGHT_RMS_M:
+        warnings.warn(
+            f"{where}: the motion capture's height fits the log's {ref_name} only to "
+            f"{100 * height_rms:.1f} cm RMS: check the clocks and the recording",
+            DataWarning,
+            stacklevel=2,
+        )
     t_log = _map_time(rec.t_s, t0, offset, drift)
 
     # Space: yaw + translation (Kabsch in the horizontal plane, translation in 3D).

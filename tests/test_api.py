@@ -10,7 +10,7 @@ import pytest
 from firefly_vlp.errors import InputError
 from firefly_vlp.evaluate import evaluate
 from firefly_vlp.io import read_estimates, write_estimates
-from firefly_vlp.localize import get_localizer
+from firefly_vlp.localize import FusionParams, get_localizer
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.synthetic import SyntheticFlight, synthetic_flight
 from firefly_vlp.testbed import Testbed
@@ -32,6 +32,14 @@ def test_get_localizer_takes_parameters_and_labels_them() -> None:
         get_localizer("firefly", bogus=1)
     with pytest.raises(InputError, match="unknown method 'nope'"):
         get_localizer("nope")
+    with pytest.raises(InputError, match="label 'indirect-h' is another method's name"):
+        get_localizer("firefly", label="indirect-h")
+    # The whole parameter object, typed, instead of keyword settings.
+    params = dataclasses.replace(default.params, tilt_correction=False)  # type: ignore[attr-defined]
+    assert get_localizer("firefly", params=params) == dataclasses.replace(level, name="firefly(custom)")
+    assert get_localizer("firefly", params=default.params).name == "firefly"  # the defaults: no label
+    with pytest.raises(InputError, match="takes params of type FireflyParams, got FusionParams"):
+        get_localizer("firefly", params=FusionParams())
 
 
 def test_evaluate_scores_two_settings_of_one_method_side_by_side(log: FlightLog) -> None:
@@ -46,13 +54,18 @@ def test_evaluate_scores_two_settings_of_one_method_side_by_side(log: FlightLog)
         evaluate([log], ["firefly", tilted])
 
 
-def test_evaluate_takes_one_method_name(log: FlightLog) -> None:
-    result = evaluate([log], "firefly")
-    assert list(result.summary["method"]) == ["firefly"]
+def test_evaluate_takes_one_method_name_or_any_iterable(log: FlightLog) -> None:
+    assert list(evaluate([log], "firefly").summary["method"]) == ["firefly"]
+    assert list(evaluate([log], get_localizer("pso")).summary["method"]) == ["pso"]
+    names = (m for m in ["firefly", "indirect-h"])
+    assert list(evaluate([log], names).summary["method"]) == ["firefly", "indirect-h"]
+    with pytest.raises(InputError, match="not a method: 3"):
+        evaluate([log], ["firefly", 3])  # type: ignore[list-item]
 
 
 def test_equality_by_value_never_raises(log: FlightLog) -> None:
-    same = dataclasses.replace(log)
+    same = synthetic_flight(Testbed.paper(), np.random.default_rng(3), SyntheticFlight(power_log_std=0.1))
+    assert same is not log and same.power.values is not log.power.values
     assert log == same and log.power == same.power
     power = log.power.values.copy()
     power[5, 1] = np.nan
@@ -97,12 +110,12 @@ def test_fusion_estimates_carry_their_standard_deviations(log: FlightLog, tmp_pa
     result = get_localizer("fusion").run(log)  # type: ignore[attr-defined]
     estimates = result.estimates
     fixed = np.all(np.isfinite(estimates.position_m), axis=1)
-    assert estimates.std_m is not None and fixed.any()
+    assert estimates.sigma_m is not None and fixed.any()
     np.testing.assert_allclose(
-        estimates.std_m[fixed] ** 2, np.diagonal(result.position_cov_m2[fixed], axis1=1, axis2=2)
+        estimates.sigma_m[fixed] ** 2, np.diagonal(result.position_cov_m2[fixed], axis1=1, axis2=2)
     )
-    assert np.all(estimates.std_m[fixed] > 0) and np.all(np.isnan(estimates.std_m[~fixed]))
+    assert np.all(estimates.sigma_m[fixed] > 0) and np.all(np.isnan(estimates.sigma_m[~fixed]))
     path = write_estimates(estimates, tmp_path / "fusion.csv")
     assert path.read_text().splitlines()[0].endswith(",evals,sx_m,sy_m,sz_m")
     assert read_estimates(path) == estimates
-    assert get_localizer("firefly").locate(log).std_m is None  # a method without them says so
+    assert get_localizer("firefly").locate(log).sigma_m is None  # a method without them says so

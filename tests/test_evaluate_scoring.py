@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 
 from firefly_vlp.evaluate import MIN_TRUE_HEIGHT_M, evaluate, flight_stats, markdown_table, score
-from firefly_vlp.localize import METHODS
 from firefly_vlp.localize.base import STATUS_NONE, STATUS_OK, Estimates
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.synthetic import synthetic_flight
@@ -85,7 +84,7 @@ class _Fixed:
         return self.by_flight[log.name]
 
 
-def test_campaign_is_a_macro_mean_and_improvement_is_relative(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_campaign_is_a_macro_mean_and_improvement_is_relative() -> None:
     # Flight "a": two scored epochs with errors 0.1 and 0.3; flight "b": one with error 0.6.
     # Pooled over epochs the mean would be 1.0 / 3; the macro mean is (0.2 + 0.6) / 2 = 0.4.
     good = {
@@ -97,9 +96,8 @@ def test_campaign_is_a_macro_mean_and_improvement_is_relative(monkeypatch: pytes
         "a": _estimates([1.5, 2.5], [[1.2, 1.0, 0.5], [1.0, 1.6, 0.5]]),
         "b": _estimates([1.5], [[2.2, 1.0, 0.5]]),
     }
-    monkeypatch.setitem(METHODS, "toy-good", lambda: _Fixed("toy-good", good))
-    monkeypatch.setitem(METHODS, "toy-bad", lambda: _Fixed("toy-bad", bad))
-    result = evaluate([_flight("a"), _flight("b")], ["toy-good", "toy-bad"], baseline="toy-bad")
+    toys = [_Fixed("toy-good", good), _Fixed("toy-bad", bad)]
+    result = evaluate([_flight("a"), _flight("b")], toys, baseline="toy-bad")
     row = result.summary.set_index("method")
     assert row.loc["toy-good", "mean_m"] == pytest.approx(0.4)
     assert row.loc["toy-good", "max_m"] == pytest.approx((0.3 + 0.6) / 2)

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from firefly_vlp.errors import InputError
 from firefly_vlp.evaluate import evaluate, markdown_table
 from firefly_vlp.localize import FusionParams, get_localizer, is_causal, streaming_localizer
-from firefly_vlp.localize.fusion import transition_matrix
-from firefly_vlp.localize.smoother import resets, rts_smooth
+from firefly_vlp.localize.fusion import FusionFilter, replay, transition_matrix
+from firefly_vlp.localize.smoother import rts_smooth
+from firefly_vlp.log import Stream
 from firefly_vlp.synthetic import SyntheticFlight, synthetic_flight
 from firefly_vlp.testbed import Testbed
 
@@ -80,10 +83,19 @@ def test_fusion_transition_composes_over_time() -> None:
     np.testing.assert_allclose(composed, transition_matrix(0.034, prm), atol=1e-15)
 
 
-def test_a_covariance_that_grows_is_a_reset() -> None:
-    prior = np.repeat(np.eye(3)[None], 2, 0)
-    post = np.stack([0.5 * np.eye(3), np.diag([0.5, 0.5, 2.0])])
-    np.testing.assert_array_equal(resets(prior, post), [False, True])
+def test_the_filter_counts_the_decisions_the_smoother_does_not_cross() -> None:
+    # A 2 s gap in the power stream: past max_coast_s, the next fix re-initialises the
+    # horizontal state.
+    log = synthetic_flight(Testbed.paper(), np.random.default_rng(5))
+    keep = (log.power.t_s < 10.0) | (log.power.t_s > 12.0)
+    gapped = dataclasses.replace(log, power=Stream(log.power.t_s[keep], log.power.values[keep]))
+    counts = []
+    for run in (log, gapped):
+        flt = FusionFilter(run.testbed, FusionParams(), run.takeoff_height_m)
+        for _ in replay(flt, run):
+            pass
+        counts.append(flt.resets)
+    assert counts[0] >= 1 and counts[1] == counts[0] + 1  # the first fix, then the one after the gap
 
 
 def test_smoother_is_labelled_non_causal_and_does_not_stream() -> None:

@@ -25,12 +25,14 @@ from firefly_vlp.channel import parallel_distance
 from firefly_vlp.errors import InputError
 from firefly_vlp.io import read_firefly_mat
 from firefly_vlp.localize import (
+    METHODS,
     Estimates,
     Firefly,
     IndirectHParams,
     get_localizer,
     height_scan,
     indirect_h_fix,
+    is_causal,
     linear_ls_2d,
     locate_per_epoch,
     streaming_localizer,
@@ -55,7 +57,7 @@ from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.synthetic import synthetic_flight
 from firefly_vlp.testbed import Testbed
 
-STREAMING_METHODS = ["firefly", "indirect-h", "indirect-h-fast", "pso", "fusion"]
+STREAMING_METHODS = [m for m in METHODS if is_causal(get_localizer(m))]
 #: The order the batch path takes samples in at equal time stamps.
 _ARRIVAL_RANK = {"acceleration": 0, "attitude": 1, "barometer": 2, "power": 3}
 
@@ -97,7 +99,7 @@ def _streamed(method: str, log: FlightLog) -> Estimates:
         evals=np.array([f.evals for f in fixes]),
         n_leds=np.array([f.n_leds for f in fixes]),
         status=np.array([f.status for f in fixes]),
-        std_m=None if fixes[0].std_m is None else np.array([f.std_m for f in fixes]),
+        sigma_m=None if fixes[0].sigma_m is None else np.array([f.sigma_m for f in fixes]),
     )
 
 
@@ -110,9 +112,9 @@ def _assert_same(estimates: Estimates, batch: Estimates) -> None:
     np.testing.assert_array_equal(estimates.status, batch.status)
     np.testing.assert_array_equal(estimates.evals, batch.evals)
     np.testing.assert_array_equal(estimates.n_leds, batch.n_leds)
-    assert (estimates.std_m is None) == (batch.std_m is None)
-    if batch.std_m is not None:
-        np.testing.assert_allclose(estimates.std_m, batch.std_m, atol=1e-12, rtol=0)
+    assert (estimates.sigma_m is None) == (batch.sigma_m is None)
+    if batch.sigma_m is not None:
+        np.testing.assert_allclose(estimates.sigma_m, batch.sigma_m, atol=1e-12, rtol=0)
 
 
 def _check_paths(method: str, log: FlightLog) -> None:

@@ -51,8 +51,12 @@ EXAMPLES = """examples:
 """
 
 
+_NON_CAUSAL = [m for m in METHODS if not is_causal(get_localizer(m))]
 NON_CAUSAL_NOTE = (
-    "(fusion-smoother is NOT causal: it smooths over the whole recorded flight, for offline analysis only)"
+    f"({', '.join(_NON_CAUSAL)}: NOT causal, smoothing over the whole recorded flight, for offline "
+    "analysis only)"
+    if _NON_CAUSAL
+    else ""
 )
 
 
@@ -120,6 +124,8 @@ def cmd_locate(args: argparse.Namespace) -> int:
     write_estimates(estimates, out)
     held = int(np.sum(estimates.status != STATUS_OK))
     print(f"wrote {out}: {len(estimates)} estimates by {args.method} ({held} held or without a fix)")
+    if not is_causal(localizer):
+        print(f"note: {args.method} is not causal: each estimate uses the whole flight (offline only)")
     return 0
 
 

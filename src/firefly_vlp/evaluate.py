@@ -11,7 +11,7 @@ averages each statistic over flights (a macro mean), and the improvement of A ov
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -117,7 +117,7 @@ def calibration_mode(calibration: Calibration | str | None) -> str:
 
 def evaluate(
     logs: Sequence[FlightLog],
-    methods: Sequence[str | Localizer] | str | Localizer,
+    methods: Iterable[str | Localizer] | str | Localizer,
     baseline: str = "indirect-h",
     calibration: Calibration | str | None = None,
     progress: Callable[[str], None] | None = None,
@@ -169,12 +169,20 @@ def evaluate(
     return CampaignResult(flights=flights, summary=summary, logs=tuple(scored), estimates=estimates)
 
 
-def resolve_localizers(methods: Sequence[str | Localizer] | str | Localizer) -> list[Localizer]:
+def resolve_localizers(methods: Iterable[str | Localizer] | str | Localizer) -> list[Localizer]:
     """Localizers from registered names and/or configured localizers; their names unique."""
-    items = [methods] if isinstance(methods, str) or not isinstance(methods, Sequence) else list(methods)
+    single = isinstance(methods, str) or hasattr(methods, "locate")
+    items: list[object] = [methods] if single else list(methods)  # type: ignore[arg-type]
     if not items:
         raise InputError("no methods to evaluate")
-    localizers = [get_localizer(m) if isinstance(m, str) else m for m in items]
+    localizers: list[Localizer] = []
+    for m in items:
+        if isinstance(m, str):
+            localizers.append(get_localizer(m))
+        elif isinstance(getattr(m, "name", None), str) and callable(getattr(m, "locate", None)):
+            localizers.append(m)  # type: ignore[arg-type]
+        else:
+            raise InputError(f"not a method: {m!r} (give a registered name or a localizer)")
     names = [localizer.name for localizer in localizers]
     repeated = sorted({n for n in names if names.count(n) > 1})
     if repeated:

@@ -42,5 +42,5 @@ def read_estimates(path: str | Path) -> Estimates:
         evals=table["evals"].to_numpy(int) if "evals" in table else np.zeros(n, dtype=int),
         n_leds=table["n_leds"].to_numpy(int) if "n_leds" in table else np.zeros(n, dtype=int),
         status=table["status"].to_numpy(str) if "status" in table else np.full(n, "ok"),
-        std_m=table[list(STD_COLUMNS)].to_numpy(float) if set(STD_COLUMNS) <= set(table) else None,
+        sigma_m=table[list(STD_COLUMNS)].to_numpy(float) if set(STD_COLUMNS) <= set(table) else None,
     )

@@ -48,36 +48,44 @@ METHODS: dict[str, Callable[[], Localizer]] = {
 }
 
 
-def get_localizer(name: str, *, label: str | None = None, **params: Any) -> Localizer:
-    """The localizer registered as ``name``, its parameters the defaults but for ``params``.
+def get_localizer(
+    name: str, *, label: str | None = None, params: object | None = None, **settings: Any
+) -> Localizer:
+    """The localizer registered as ``name``, its parameters the defaults but for ``settings``.
 
-    ``params`` name fields of the method's parameter dataclass (``FireflyParams``,
-    ``FusionParams``, …), e.g. ``get_localizer("firefly", tilt_correction=False)``.  A configured
-    localizer is labelled ``label``, or by default ``name`` with its settings
-    (``firefly(tilt_correction=False)``), so two settings of one method can be scored side by
-    side in one :func:`~firefly_vlp.evaluate.evaluate`.
+    ``settings`` name fields of the method's parameter dataclass (``FireflyParams``,
+    ``FusionParams``, …), e.g. ``get_localizer("firefly", tilt_correction=False)``; or give the
+    whole parameter object as ``params``.  A configured localizer is labelled ``label``, or by
+    default ``name`` with its settings (``firefly(tilt_correction=False)``), so two settings of
+    one method can be scored side by side in one :func:`~firefly_vlp.evaluate.evaluate`.  A
+    label may not be another registered method's name.
     """
     try:
         factory = METHODS[name]
     except (KeyError, TypeError):
         raise InputError(f"unknown method {name!r}; known methods: {', '.join(METHODS)}") from None
+    if label is not None and label != name and label in METHODS:
+        raise InputError(f"label {label!r} is another method's name; choose another")
     localizer = factory()
-    if params:
-        current = getattr(localizer, "params", None)
-        known = {f.name for f in dataclasses.fields(current)} if dataclasses.is_dataclass(current) else set()
-        unknown = sorted(set(params) - known)
-        if unknown:
-            raise InputError(
-                f"method {name!r} has no parameter {', '.join(unknown)}; "
-                f"its parameters: {', '.join(sorted(known)) or 'none'}"
-            )
-        settings = ", ".join(f"{k}={v!r}" for k, v in params.items())
-        localizer = dataclasses.replace(
-            localizer,  # type: ignore[type-var]
-            params=dataclasses.replace(current, **params),  # type: ignore[type-var]
-            name=label or f"{name}({settings})",
+    current = getattr(localizer, "params", None)
+    if params is not None and type(params) is not type(current):
+        expected = type(current).__name__
+        raise InputError(f"method {name!r} takes params of type {expected}, got {type(params).__name__}")
+    base = current if params is None else params
+    known = {f.name for f in dataclasses.fields(base)} if dataclasses.is_dataclass(base) else set()
+    unknown = sorted(set(settings) - known)
+    if unknown:
+        raise InputError(
+            f"method {name!r} has no parameter {', '.join(unknown)}; "
+            f"its parameters: {', '.join(sorted(known)) or 'none'}"
         )
-    elif label is not None:
+    chosen = dataclasses.replace(base, **settings) if settings else base  # type: ignore[type-var]
+    if label is None and chosen != current:
+        described = ", ".join(f"{k}={v!r}" for k, v in settings.items()) or "custom"
+        label = f"{name}({described})"
+    if chosen is not current:
+        localizer = dataclasses.replace(localizer, params=chosen)  # type: ignore[type-var]
+    if label is not None:
         localizer = dataclasses.replace(localizer, name=label)  # type: ignore[type-var]
     return localizer
 

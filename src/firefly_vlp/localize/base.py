@@ -32,7 +32,7 @@ class Estimates:
 
     t_s (n,); position_m (n, 3) testbed frame (NaN where status is "none"); evals (n,) model
     evaluations spent on each fix; n_leds (n,) usable LEDs; status (n,) "ok" | "held" | "none";
-    std_m (n, 3) the method's own standard deviations σx, σy, σz (m) of each estimate, or None
+    sigma_m (n, 3) the method's own standard deviations σx, σy, σz (m) of each estimate, or None
     for a method that has none (NaN at epochs without one).  Equal when every field is (NaN
     equal to NaN); :meth:`to_dataframe` is the estimates file's table.
     """
@@ -42,7 +42,7 @@ class Estimates:
     evals: np.ndarray
     n_leds: np.ndarray
     status: np.ndarray
-    std_m: FloatArray | None = None
+    sigma_m: FloatArray | None = None
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -77,8 +77,8 @@ class Estimates:
             "n_leds": self.n_leds,
             "evals": self.evals,
         }
-        if self.std_m is not None:
-            columns |= {name: self.std_m[:, k] for k, name in enumerate(STD_COLUMNS)}
+        if self.sigma_m is not None:
+            columns |= {name: self.sigma_m[:, k] for k, name in enumerate(STD_COLUMNS)}
         return pd.DataFrame(columns)
 
     @property

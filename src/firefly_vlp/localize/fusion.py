@@ -271,6 +271,10 @@ class FusionFilter:
         self._initialised = False  # no estimate is reported before the first horizontal fix
         self._pad_m = takeoff_height_m  # the pad's height, until the estimate has left it
         self._below_pad: list[float] = []  # innovations of the barometer samples dropped below it
+        #: How many times the filter has overruled its own state (a horizontal re-initialisation,
+        #: a height reset, a barometer re-anchor): decisions, not measurements (the smoother
+        #: does not smooth across them).
+        self.resets = 0
 
     def _advance(self, t_s: float) -> None:
         """Predict to ``t_s`` (eq. 10-11), with the acceleration held while fresh."""
@@ -290,6 +294,7 @@ class FusionFilter:
         """A step in the barometer's zero, measured by a run of its innovations: the run's first
         half measures it best, as the height they are taken against has coasted least then."""
         first = innovations[: len(innovations) // 2]
+        self.resets += 1
         self.x[_B] += float(np.median(first))
         self.cov[_B, _B] += self.params.baro_std_m**2 / len(first)
 
@@ -356,6 +361,7 @@ class FusionFilter:
                 epoch = self._last_epoch if t_s - self._last_power_t <= prm.max_coast_s else None
                 if epoch is not None and _explains_better(self.testbed, baro_height, x[2], *epoch):
                     self.x, self.cov = _height_reset(x, cov, baro_height, prm.baro_std_m)
+                    self.resets += 1
                 else:
                     self._reanchor(self._suspect)
                 self._suspect, self._cleared = [], 0
@@ -386,6 +392,7 @@ class FusionFilter:
             lost = self._off_in_a_row >= prm.lost_after_epochs or t_s - self._last_power_t > prm.max_coast_s
             if np.all(np.isfinite(fix)) and (uncertain or lost or not self._initialised):
                 self.x, self.cov = _initialise_xy(self.x, self.cov, fix, prm)
+                self.resets += 1
                 self._off_in_a_row, apart = 0, False
                 self._initialised = True
         self.x, self.cov, used, gated, spent = _power_update(
@@ -447,7 +454,7 @@ def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
         evals=evals,
         n_leds=log.testbed.noise.usable(power.values).sum(-1),
         status=status.astype(str),
-        std_m=position_std_m(out_cov),
+        sigma_m=position_std_m(out_cov),
     )
     return FusionResult(estimates=estimates, position_cov_m2=out_cov)
 

@@ -18,20 +18,24 @@ eq. 8.6)::
     x_k|N = x_k|k + C_k · (x_k+1|N − x_k+1|k)
     P_k|N = P_k|k + C_k · (P_k+1|N − P_k+1|k) · C_kᵀ
 
-The filter's decisions are taken as they were made: the pass does not cross a step that
-re-initialised the horizontal state, reset the height or re-anchored the barometer (a step
-whose covariance grew: :func:`resets`), so that a jump the filter made because it judged its
-past wrong is not smoothed into that past; the pad projection and the clip to the room are
-smoothed through.  Memory: two states and covariances per updating
-sample (about 0.8 kB; 90 MB for an hour at the logs' 30 updates per second).
+The filter's decisions are taken as they were made: the pass does not cross a step at which
+the filter re-initialised its horizontal state, reset its height or re-anchored the barometer
+(``FusionFilter.resets`` counts them), so that a jump the filter made because it judged its
+past wrong is not smoothed into that past; the pad projection is smoothed through, and the
+smoothed positions are kept inside the bounds the filter keeps its state in.  Memory: about
+2 kB per updating sample (states, covariances, transitions and the smoothed copies: some
+200 MB for an hour at the logs' 30 updates per second).
 
-The status and model evaluations are the forward filter's; epochs before the filter's first
-horizontal fix stay "none".
+The status and model evaluations are the forward filter's (so "degraded" says what the filter
+knew then, even where the smoothed σ is small); epochs before the filter's first horizontal fix
+stay "none".  The smoothed σ inherits the filter's overconfidence on the real flights (mean
+NEES 18-41 uncalibrated, against fusion's 7-19): read it as a relative measure.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -80,18 +84,6 @@ def rts_smooth(
     return x_s, p_s
 
 
-def resets(p_prior: FloatArray, p_post: FloatArray) -> np.ndarray:
-    """(n,) the steps whose posterior covariance exceeds the prior in some direction.
-
-    A Kalman update never increases the covariance; fusion's re-initialisations, height resets
-    and barometer re-anchors do.  They are decisions, not measurements: smoothing back across
-    one would carry its jump into the epochs before it, which the filter had judged wrong.
-    """
-    growth = np.linalg.eigvalsh(p_post - p_prior)[:, -1]
-    scale = np.trace(p_prior, axis1=1, axis2=2)
-    return growth > 1e-9 * scale
-
-
 class _RecordingFilter(FusionFilter):
     """Fusion's filter, recording each updating sample's prior and posterior.
 
@@ -116,9 +108,14 @@ class _RecordingFilter(FusionFilter):
         super()._keep_above_pad()
         self.updated = self.updated or not np.array_equal(before, self.x)
 
-    def record(self) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(time, prior state, prior covariance, posterior state, posterior covariance) now."""
-        return self._t, self._prior[0], self._prior[1], self.x.copy(), self.cov.copy()
+    def record(self) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+        """(time, prior state, prior covariance, posterior state, posterior covariance, resets
+        so far) now."""
+        return self._t, self._prior[0], self._prior[1], self.x.copy(), self.cov.copy(), self.resets
+
+    def clip(self, position_m: np.ndarray) -> np.ndarray:
+        """Positions (n, 3) held inside the bounds the filter keeps its own state in."""
+        return np.clip(position_m, self._lo, self._hi)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -127,8 +124,8 @@ class FusionSmoother:
 
     params: FusionParams = field(default_factory=FusionParams)
     name: str = "fusion-smoother"
-    #: An estimate at t uses samples after t: only for recorded flights.
-    causal: bool = False
+    #: An estimate at t uses samples after t: only for recorded flights (not a setting).
+    causal: ClassVar[bool] = False
 
     def locate(self, log: FlightLog) -> Estimates:
         return self.run(log).estimates
@@ -144,10 +141,14 @@ class FusionSmoother:
             flt.updated = False
             if fix is not None:
                 epochs.append((len(records) - 1, i, fix))
-        t, x_prior, p_prior, x_post, p_post = (np.array(column) for column in zip(*records, strict=True))
+        t, x_prior, p_prior, x_post, p_post, resets = (
+            np.array(column) for column in zip(*records, strict=True)
+        )
         dt = np.diff(t, prepend=t[0])
         f = np.stack([transition_matrix(step, self.params) for step in dt])
-        x_s, p_s = rts_smooth(x_prior, p_prior, x_post, p_post, f, resets(p_prior, p_post))
+        breaks = np.diff(resets, prepend=0) > 0  # the steps at which the filter overruled itself
+        x_s, p_s = rts_smooth(x_prior, p_prior, x_post, p_post, f, breaks)
+        x_s[:, :3] = flt.clip(x_s[:, :3])
         n = len(log.power)
         position = np.full((n, 3), np.nan)
         cov = np.full((n, 3, 3), np.nan)
@@ -163,7 +164,7 @@ class FusionSmoother:
             evals=evals,
             n_leds=log.testbed.noise.usable(log.power.values).sum(-1),
             status=status.astype(str),
-            std_m=position_std_m(cov),
+            sigma_m=position_std_m(cov),
         )
         return FusionResult(estimates=estimates, position_cov_m2=cov)
 

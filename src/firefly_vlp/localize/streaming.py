@@ -67,7 +67,7 @@ class EpochEstimate:
 
     t_s; position_m (3,) testbed frame (NaN while status is "none"); evals model evaluations;
     n_leds usable LEDs; status "ok" | "held" | "none", or fusion's "ok" | "degraded" | "none";
-    std_m (3,) the method's own σx, σy, σz (m), or None for a method without them.
+    sigma_m (3,) the method's own σx, σy, σz (m), or None for a method without them.
     """
 
     t_s: float
@@ -75,7 +75,7 @@ class EpochEstimate:
     evals: int
     n_leds: int
     status: str
-    std_m: FloatArray | None = None
+    sigma_m: FloatArray | None = None
 
 
 class StreamingLocalizer:
@@ -293,11 +293,11 @@ def locate_per_epoch(localizer: Localizer, log: FlightLog) -> Estimates:
         else:
             fix = stream.push_power(power.t_s[i], power.values[i])
             position[i], evals[i], n_leds[i], status[i] = fix.position_m, fix.evals, fix.n_leds, fix.status
-            if fix.std_m is not None:
+            if fix.sigma_m is not None:
                 std = np.full((n, 3), np.nan) if std is None else std
-                std[i] = fix.std_m
+                std[i] = fix.sigma_m
     return Estimates(
-        t_s=power.t_s, position_m=position, evals=evals, n_leds=n_leds, status=status.astype(str), std_m=std
+        t_s=power.t_s, position_m=position, evals=evals, n_leds=n_leds, status=status.astype(str), sigma_m=std
     )
 
 

@@ -265,6 +265,128 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_live(args: argparse.Namespace) -> int:
+    from firefly_vlp.live import EXTRA_HINT, load_testbed
+
+    try:
+        import cflib  # noqa: F401
+    except ImportError:
+        raise InputError(EXTRA_HINT) from None
+    import logging
+
+    from firefly_vlp.live.client import (
+        EXIT_NO_LINK,
+        EXIT_STATUS,
+        LinkError,
+        outcome_line,
+        recorded_flight,
+        run_live,
+    )
+    from firefly_vlp.live.variables import LogMapping
+
+    localizer = get_localizer(args.method)
+    testbed = load_testbed(args.testbed)
+    calibration = _calibration(args.calibration)
+    if calibration == LEAVE_ONE_OUT:
+        raise InputError("live takes a calibration file; leave-one-flight-out is an evaluate mode")
+    room = calibration.apply(testbed) if isinstance(calibration, Calibration) else testbed
+    mapping = LogMapping.firefly_deck(testbed.n_leds)
+    takeoff = mapping.origin_m[2] if args.takeoff_height is None else args.takeoff_height
+    record = Path(args.record) if args.record else None
+    if record is not None and record.exists() and (not record.is_dir() or any(record.iterdir())):
+        raise InputError(f"{record}: already exists and is not an empty folder; not overwriting it")
+    logging.getLogger("cflib").addHandler(logging.NullHandler())  # cflib's own chatter stays quiet
+    logging.getLogger("cflib").propagate = False
+    tty = sys.stderr.isatty()
+
+    def status(line: str) -> None:
+        sys.stderr.write("\r\033[K" + line)
+        sys.stderr.flush()
+
+    try:
+        result = run_live(
+            args.uri,
+            localizer,
+            room,
+            Path(args.out),
+            mapping=mapping,
+            takeoff_height_m=takeoff,
+            send_extpos=args.send_extpos,
+            force=args.force,
+            connect_timeout_s=args.connect_timeout,
+            link_timeout_s=args.link_timeout,
+            idle_stop_s=args.idle_stop,
+            duration_s=args.duration,
+            status=status if tty else None,
+        )
+    except LinkError as exc:
+        print(f"firefly: error: {exc}", file=sys.stderr)
+        return EXIT_NO_LINK
+    finally:
+        if tty:
+            sys.stderr.write("\r\033[K")
+    written = [args.out]
+    if record is not None:
+        try:
+            write_flight(
+                recorded_flight(result, mapping, testbed, name=record.name, takeoff_height_m=takeoff), record
+            )
+            written.append(f"record {record}")
+        except InputError as exc:
+            written.append(f"no record ({exc})")
+    code = EXIT_STATUS[result.reason]
+    line = outcome_line(result, args.uri, args.method, written)
+    print(line if code == 0 else f"firefly: {line}", file=sys.stdout if code == 0 else sys.stderr)
+    return code
+
+
+def cmd_emulate(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from firefly_vlp.io.atomic import write_text_atomic
+    from firefly_vlp.live.emulator import Emulator, logged_flight
+    from firefly_vlp.live.variables import LogMapping
+
+    if bool(args.flight) == bool(args.scenario):
+        raise InputError("emulate takes a FLIGHT, or --scenario to simulate one, not both or neither")
+    if args.scenario:
+        log = load_scenario(args.scenario).simulate(flights=1, seed=args.seed)[0]
+    else:
+        log = load_flight(args.flight)
+    extpos_out = Path(args.extpos_out) if args.extpos_out else None
+    if extpos_out is not None and extpos_out.exists():
+        raise InputError(f"{extpos_out}: already exists; not overwriting it")
+    flight = logged_flight(log, LogMapping.firefly_deck(log.testbed.n_leds))
+    emulator = Emulator(
+        flight,
+        host=args.host,
+        port=args.port,
+        speed=args.speed,
+        omit=tuple(args.omit or ()),
+        drop_at_s=args.drop_at,
+    )
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # stop on SIGTERM as on Ctrl-C
+    print(f"emulating {log.name} on {emulator.uri} at {args.speed:g}x real time; Ctrl-C to stop", flush=True)
+    try:
+        emulator.serve(threading.Event())
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emulator.stop()
+    played = "the whole flight" if emulator.finished.is_set() else "part of the flight"
+    if extpos_out is not None:
+        rows = "".join(f"{t:.17g},{x:.9g},{y:.9g},{z:.9g}\n" for t, x, y, z in emulator.extpos)
+        write_text_atomic(extpos_out, "t_s,x_m,y_m,z_m\n" + rows)
+    print(
+        f"emulator stopped: served {played} in {emulator.packets_sent} packets, "
+        f"received {len(emulator.extpos)} external positions"
+        + (f" (wrote {extpos_out})" if extpos_out is not None else ""),
+        flush=True,
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="firefly",
@@ -388,6 +510,59 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=2024, help="random seed (default 2024)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser(
+        "live",
+        help="localize a Crazyflie live over cflib (needs the crazyflie extra)",
+        epilog="example: firefly live --uri radio://0/80/2M/E7E7E7E7E7 --method fusion --out est.csv\n"
+        "exit status: 0 flight over, 2 bad input or a log variable missing, 3 no answer, "
+        "4 link lost, 130 Ctrl-C",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--uri", required=True, help="cflib URI: radio://0/80/2M/E7E7E7E7E7, udp://127.0.0.1:19850"
+    )
+    p.add_argument("--method", required=True, help="a streaming method: firefly, indirect-h, pso, fusion")
+    p.add_argument("--out", required=True, help="estimates CSV, written row by row as fixes are made")
+    p.add_argument(
+        "--testbed",
+        default="firefly-logs",
+        help="preset, flight folder or TOML with [testbed] (default firefly-logs)",
+    )
+    p.add_argument("--calibration", help="a CAL.toml from `firefly calibrate`")
+    p.add_argument("--takeoff-height", type=float, help="photodiode height on the pad, m (default 0.2)")
+    p.add_argument(
+        "--send-extpos", action="store_true", help="send each good fix back as an external position"
+    )
+    p.add_argument("--record", metavar="FOLDER", help="also write everything received as a flight folder")
+    p.add_argument("--force", action="store_true", help="replace an existing --out")
+    p.add_argument(
+        "--connect-timeout", type=float, default=5.0, help="s to wait for the Crazyflie (default 5)"
+    )
+    p.add_argument(
+        "--link-timeout", type=float, default=1.0, help="s without a packet: link lost (default 1)"
+    )
+    p.add_argument(
+        "--idle-stop", type=float, help="end when no log data arrive for this many s (the flight is over)"
+    )
+    p.add_argument("--duration", type=float, help="end after this many s of log time")
+    p.set_defaults(func=cmd_live)
+
+    p = sub.add_parser(
+        "emulate",
+        help="serve a flight as an emulated Crazyflie over cflib's UDP link",
+        epilog="example: firefly emulate logcurve_t1.mat --port 19850 --speed 4",
+    )
+    p.add_argument("flight", nargs="?", help="a Firefly .mat log or a canonical flight folder")
+    p.add_argument("--scenario", help="instead of FLIGHT: simulate one flight of a scenario")
+    p.add_argument("--seed", type=int, help="with --scenario: the random seed")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=19850, help="UDP port (default 19850; 0: any free port)")
+    p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
+    p.add_argument("--omit", action="append", metavar="VAR", help="leave a log variable out of the TOC")
+    p.add_argument("--drop-at", type=float, help="flight time (s) at which the link falls silent")
+    p.add_argument("--extpos-out", help="CSV to write the external positions received into, on exit")
+    p.set_defaults(func=cmd_emulate)
     return parser
 
 

@@ -1,0 +1,376 @@
+"""``firefly live``: a Crazyflie's log streamed through cflib into a streaming localizer.
+
+:func:`run_live` connects with Bitcraze's cflib, checks the mapping's log variables against the
+Crazyflie's log TOC (naming every one missing), starts the log blocks of
+:func:`~firefly_vlp.live.blocks.plan_blocks`, and then, for each sample in time order, pushes
+it into the method's :func:`~firefly_vlp.localize.streaming_localizer`.  Each power epoch's
+estimate is written at once (one CSV row, flushed); with ``send_extpos`` each fix of status
+"ok" goes back to the Crazyflie as an external position in its own frame.  Everything
+received is kept, for :func:`recorded_flight` (``--record``).
+
+It ends, always with every received sample taken in and written, when the log data stop for
+``idle_stop_s`` (the flight is over), after ``duration_s`` of log time, on Ctrl-C, or when the
+link is lost (no packet at all for ``link_timeout_s``, or a link error).  It raises
+:class:`LinkError` when the Crazyflie does not answer, and an
+:class:`~firefly_vlp.errors.InputError` when its TOC lacks a variable the method needs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from firefly_vlp.errors import InputError
+from firefly_vlp.io.estimates import COLUMNS
+from firefly_vlp.live.blocks import FETCH_AS, BlockPlan, Sample, SampleMerger, plan_blocks
+from firefly_vlp.live.variables import REQUIRED, STREAMS, LogMapping
+from firefly_vlp.localize import EpochEstimate, Localizer, streaming_localizer
+from firefly_vlp.localize.base import STATUS_OK
+from firefly_vlp.log import FlightLog, Stream
+from firefly_vlp.testbed import Testbed
+
+#: How a live run ended.
+IDLE, DURATION, INTERRUPTED, LINK_LOST = "flight over", "duration reached", "interrupted", "link lost"
+
+
+class LinkError(Exception):
+    """The Crazyflie could not be reached (no answer, or the link driver refused the URI)."""
+
+
+@dataclass
+class LiveResult:
+    """What a live run received and wrote."""
+
+    reason: str = IDLE
+    detail: str = ""
+    samples: dict[str, int] = field(default_factory=lambda: dict.fromkeys(STREAMS, 0))
+    estimates: int = 0
+    good_fixes: int = 0
+    extpos_sent: int = 0
+    late: int = 0
+    first_t_s: float = math.nan
+    last_t_s: float = math.nan
+    #: Per power epoch: wall time of the push into the localizer until its fix (s), and from
+    #: the packet's arrival until the fix was written (s).
+    push_to_fix_s: list[float] = field(default_factory=list)
+    arrival_to_fix_s: list[float] = field(default_factory=list)
+    #: Everything received, per stream: full-clock ms and the logged values.
+    received: dict[str, list[tuple[int, np.ndarray]]] = field(
+        default_factory=lambda: {s: [] for s in STREAMS}
+    )
+
+
+class EstimatesWriter:
+    """The estimates CSV (DESIGN.md columns) written row by row, each row flushed."""
+
+    def __init__(self, path: Path, *, force: bool = False) -> None:
+        try:
+            self._file: IO[str] = open(path, "w" if force else "x", newline="")  # noqa: SIM115
+        except FileExistsError:
+            raise InputError(f"{path}: already exists; not overwriting it (--force to replace)") from None
+        except OSError as exc:
+            raise InputError(f"{path}: cannot write there ({exc.strerror})") from None
+        self._file.write(",".join(COLUMNS) + "\n")
+        self._file.flush()
+
+    def write(self, fix: EpochEstimate) -> None:
+        x, y, z = (f"{v:.17g}" if math.isfinite(v) else "nan" for v in fix.position_m.tolist())
+        self._file.write(f"{fix.t_s:.17g},{x},{y},{z},{fix.status},{fix.n_leds},{fix.evals}\n")
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def check_toc(toc: Any, mapping: LogMapping, uri: str) -> dict[str, tuple[str, ...]]:
+    """The streams to log (name -> variables): the required ones must all be in the TOC;
+    truth is logged when the TOC has all of its variables."""
+    missing = []
+    streams = {}
+    for stream in STREAMS:
+        names = mapping.variables(stream)
+        absent = [n for n in names if toc.get_element(*n.split(".", 1)) is None]
+        if not absent:
+            streams[stream] = names
+        elif stream in REQUIRED:
+            missing += [f"{n} ({stream})" for n in absent]
+    if missing:
+        raise InputError(
+            f"{uri}: the Crazyflie's log TOC lacks {', '.join(missing)}; its firmware (the "
+            "deck's driver) must log these"
+        )
+    return streams
+
+
+def status_line(result: LiveResult, rate_hz: float, last: EpochEstimate | None) -> str:
+    """The live status line: time, epoch rate, LEDs in view and the last fix."""
+    if last is None:
+        return f"live: {sum(result.samples.values())} samples, no power epoch yet"
+    p = last.position_m
+    where = "no fix" if not np.all(np.isfinite(p)) else f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m"
+    return (
+        f"live: t {last.t_s:.2f} s, {rate_hz:.1f} epochs/s, {last.n_leds} LEDs in view, "
+        f"last fix {last.status} {where}, {result.estimates} estimates"
+    )
+
+
+def run_live(
+    uri: str,
+    localizer: Localizer,
+    testbed: Testbed,
+    out: Path,
+    *,
+    mapping: LogMapping | None = None,
+    takeoff_height_m: float | None = None,
+    send_extpos: bool = False,
+    force: bool = False,
+    connect_timeout_s: float = 5.0,
+    link_timeout_s: float = 1.0,
+    idle_stop_s: float | None = None,
+    duration_s: float | None = None,
+    status: Callable[[str], None] | None = None,
+) -> LiveResult:
+    """Run ``localizer`` live on the Crazyflie at ``uri``; estimates to ``out`` (see the module
+    docstring).  ``testbed`` is the room (calibrated if so wished); ``mapping`` defaults to the
+    Firefly deck's for its LED count."""
+    import cflib.crtp
+    from cflib.crazyflie import Crazyflie
+    from cflib.crazyflie.log import LogConfig
+
+    mapping = mapping or LogMapping.firefly_deck(testbed.n_leds)
+    if len(mapping.power) != testbed.n_leds:
+        raise InputError(
+            f"the log mapping names {len(mapping.power)} power variables, "
+            f"the testbed has {testbed.n_leds} LEDs"
+        )
+    stream = streaming_localizer(localizer, testbed, takeoff_height_m)  # refuses a non-streaming method
+    if out.exists() and not force:
+        raise InputError(f"{out}: already exists; not overwriting it (--force to replace)")
+    if not out.parent.is_dir():
+        raise InputError(f"{out}: folder {out.parent} does not exist")
+
+    inbox: queue.Queue[tuple[Any, ...]] = queue.Queue()
+    heard = {"packet": time.monotonic(), "data": time.monotonic()}
+    connected = threading.Event()
+
+    def on_packet(_pk: object) -> None:
+        heard["packet"] = time.monotonic()
+
+    cflib.crtp.init_drivers()
+    cf = Crazyflie(rw_cache=None)
+    cf.connected.add_callback(lambda _uri: connected.set())
+    cf.connection_failed.add_callback(lambda _uri, msg: inbox.put(("failed", msg)))
+    cf.connection_lost.add_callback(lambda _uri, msg: inbox.put(("lost", msg)))
+    cf.packet_received.add_callback(on_packet)
+    result = LiveResult()
+    writer: EstimatesWriter | None = None
+    try:
+        cf.open_link(uri)
+        if cf.link is None and not connected.is_set():
+            raise LinkError(
+                f"{uri}: no link driver for this URI (e.g. udp://127.0.0.1:19850, radio://0/80/2M)"
+            )
+        deadline = time.monotonic() + connect_timeout_s
+        while not connected.wait(0.05):
+            failure = _failure(inbox)
+            if failure is not None:
+                raise LinkError(f"{uri}: cannot connect ({_first_line(failure)})")
+            if time.monotonic() > deadline:
+                raise LinkError(f"{uri}: no answer within {connect_timeout_s:g} s (is the Crazyflie on?)")
+        streams = check_toc(cf.log.toc, mapping, uri)
+        plans = plan_blocks(streams, {s: mapping.period_ms(s) for s in streams})
+        writer = EstimatesWriter(out, force=force)
+        merger = SampleMerger(plans)
+        for plan in plans:
+            config = LogConfig(plan.name, plan.period_ms)
+            for name in plan.variables:
+                config.add_variable(name, FETCH_AS)
+
+            def on_data(stamp: int, data: dict[str, float], _conf: object, plan: BlockPlan = plan) -> None:
+                inbox.put(("data", plan, stamp, [data[n] for n in plan.variables], time.perf_counter()))
+
+            config.data_received_cb.add_callback(on_data)
+            config.error_cb.add_callback(
+                lambda conf, msg: inbox.put(("failed", f"log block {conf.name}: {msg}"))
+            )
+            cf.log.add_config(config)
+            config.start()
+        heard["data"] = time.monotonic()
+        last_status = 0.0
+        last_fix: EpochEstimate | None = None
+        epochs_at: list[float] = []
+
+        def take(samples: list[Sample]) -> None:
+            nonlocal last_fix
+            for sample in samples:
+                t_s = sample.t_ms / 1000.0
+                result.received[sample.stream].append((sample.t_ms, sample.values))
+                result.samples[sample.stream] += 1
+                if math.isnan(result.first_t_s):
+                    result.first_t_s = t_s
+                result.last_t_s = t_s
+                if sample.late:
+                    result.late += 1
+                    continue
+                if sample.stream == "truth":
+                    continue
+                values = mapping.to_flight(sample.stream, sample.values[None, :])[0]
+                if sample.stream == "acceleration":
+                    stream.push_acceleration(t_s, values)
+                elif sample.stream == "attitude":
+                    stream.push_attitude(t_s, values)
+                elif sample.stream == "barometer":
+                    stream.push_barometer(t_s, values)
+                else:
+                    started = time.perf_counter()
+                    fix = stream.push_power(t_s, values)
+                    done = time.perf_counter()
+                    writer.write(fix)  # type: ignore[union-attr]
+                    result.push_to_fix_s.append(done - started)
+                    result.arrival_to_fix_s.append(time.perf_counter() - sample.arrived_s)
+                    result.estimates += 1
+                    epochs_at.append(done)
+                    last_fix = fix
+                    if fix.status == STATUS_OK:
+                        result.good_fixes += 1
+                        if send_extpos:
+                            x, y, z = mapping.position_to_log_frame(fix.position_m).tolist()
+                            cf.extpos.send_extpos(x, y, z)
+                            result.extpos_sent += 1
+
+        try:
+            while True:
+                try:
+                    message = inbox.get(timeout=0.05)
+                except queue.Empty:
+                    message = None
+                now = time.monotonic()
+                if message is not None and message[0] == "data":
+                    _, plan, stamp, values, arrived = message
+                    heard["data"] = now
+                    take(merger.add(plan, stamp, values, arrived))
+                elif message is not None and message[0] in ("lost", "failed"):
+                    result.reason, result.detail = LINK_LOST, _first_line(message[1])
+                    break
+                if now - heard["packet"] > link_timeout_s:
+                    result.reason, result.detail = LINK_LOST, f"no packet for {link_timeout_s:g} s"
+                    break
+                if idle_stop_s is not None and now - heard["data"] > idle_stop_s:
+                    result.reason = IDLE
+                    break
+                if duration_s is not None and result.last_t_s - result.first_t_s >= duration_s:
+                    result.reason = DURATION
+                    break
+                if status is not None and now - last_status > 0.25:
+                    recent = [t for t in epochs_at[-50:] if t > time.perf_counter() - 2.0]
+                    status(status_line(result, len(recent) / 2.0, last_fix))
+                    last_status = now
+        except KeyboardInterrupt:
+            result.reason = INTERRUPTED
+        _drain(inbox, merger, take)
+        take(merger.flush())
+        result.late = merger.late
+        return result
+    except KeyboardInterrupt:
+        result.reason = INTERRUPTED
+        return result
+    finally:
+        if writer is not None:
+            writer.close()
+        _close(cf)
+
+
+def _drain(
+    inbox: queue.Queue[tuple[Any, ...]], merger: SampleMerger, take: Callable[[list[Sample]], None]
+) -> None:
+    """Take in the data packets already received (after the run was told to end)."""
+    while True:
+        try:
+            message = inbox.get_nowait()
+        except queue.Empty:
+            return
+        if message[0] == "data":
+            _, plan, stamp, values, arrived = message
+            take(merger.add(plan, stamp, values, arrived))
+
+
+def _failure(inbox: queue.Queue[tuple[Any, ...]]) -> str | None:
+    try:
+        message = inbox.get_nowait()
+    except queue.Empty:
+        return None
+    return str(message[1]) if message[0] in ("failed", "lost") else None
+
+
+def _first_line(text: str) -> str:
+    lines = [line.strip() for line in str(text).splitlines() if line.strip()]
+    return "; ".join(lines[:2]) if lines else "no reason given"
+
+
+def _close(cf: Any) -> None:
+    """Close the link, whatever state it is in (cflib's threads are daemons)."""
+
+    def close() -> None:
+        with contextlib.suppress(Exception):  # a link its driver tore down: nothing to close
+            cf.close_link()
+
+    # cflib's close joins its receiving threads, each waking once a second: let them go on
+    # closing in the background rather than make the user wait for them.
+    closer = threading.Thread(target=close, name="close-link", daemon=True)
+    closer.start()
+    closer.join(timeout=0.2)
+
+
+def recorded_flight(
+    result: LiveResult, mapping: LogMapping, testbed: Testbed, *, name: str, takeoff_height_m: float | None
+) -> FlightLog:
+    """Everything a live run received as a FlightLog (SI, testbed frame), for ``--record``.
+
+    A sample whose time stamp repeats its stream's last one is left out (a FlightLog's times
+    increase strictly).  An :class:`InputError` says which stream has too few samples.
+    """
+    streams: dict[str, Stream] = {}
+    for s in STREAMS:
+        rows = result.received[s]
+        if not rows:
+            continue
+        keep = [rows[0]]
+        for row in rows[1:]:
+            if row[0] > keep[-1][0]:
+                keep.append(row)
+        t_s = np.array([t for t, _ in keep], dtype=float) / 1000.0
+        logged = np.stack([v for _, v in keep])
+        streams[s] = Stream(t_s, mapping.to_flight(s, logged))
+    short = [s for s in REQUIRED if len(streams.get(s, ())) < 2]
+    if short:
+        raise InputError(f"nothing to record: stream {short[0]} has fewer than two samples")
+    return FlightLog(name=name, testbed=testbed, takeoff_height_m=takeoff_height_m, **streams)
+
+
+#: Exit status of ``firefly live`` per ending (2, bad input, comes from InputError).
+EXIT_STATUS = {IDLE: 0, DURATION: 0, LINK_LOST: 4, INTERRUPTED: 130}
+#: Exit status when the Crazyflie cannot be reached at all.
+EXIT_NO_LINK = 3
+
+
+def outcome_line(result: LiveResult, uri: str, method: str, written: list[str]) -> str:
+    """The one line a live run ends with: why it ended, what it received and wrote."""
+    counts = ", ".join(f"{s} {n}" for s, n in result.samples.items() if n)
+    span = "" if math.isnan(result.first_t_s) else f" over t_s {result.first_t_s:.3f}-{result.last_t_s:.3f}"
+    why = result.reason + (f" ({result.detail})" if result.detail else "")
+    extra = f", {result.extpos_sent} external positions sent" if result.extpos_sent else ""
+    late = f", {result.late} late samples not localized" if result.late else ""
+    return (
+        f"{why} on {uri}: {result.estimates} estimates by {method} ({result.good_fixes} ok){extra} "
+        f"from {sum(result.samples.values())} samples ({counts or 'none'}){span}{late}; "
+        f"wrote {', '.join(written)}"
+    )

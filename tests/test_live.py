@@ -1,0 +1,324 @@
+"""``firefly live`` against ``firefly emulate``: cflib is the client, the emulator a Crazyflie on
+127.0.0.1 (a free port each time), both run as the commands a user runs, faster than real time.
+
+Live on an emulated flight must give the estimates of ``locate`` on the flight as the Crazyflie
+logs it (whole ms, float32, logged units: :func:`served`) exactly, and those of the original
+flight to float32 precision; the external positions the emulator took in must be the good
+fixes; ``--record`` must replay to the same estimates; a missing log variable, a silent URI, a
+dropped link and Ctrl-C must each end with one line, their exit status and every sample kept.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from firefly_vlp.cli import main
+from firefly_vlp.io import load_flight, read_estimates, write_flight
+from firefly_vlp.live.crtp import TIMESTAMP_MODULUS
+from firefly_vlp.live.emulator import Emulator, logged_flight
+from firefly_vlp.live.variables import LogMapping
+from firefly_vlp.localize import get_localizer
+from firefly_vlp.localize.base import STATUS_OK, Estimates
+from firefly_vlp.log import FlightLog, Stream
+from firefly_vlp.scenario import load_scenario
+
+pytest.importorskip("cflib", reason="the live tests need cflib: pip install 'firefly-vlp[crazyflie]'")
+
+FIREFLY = [sys.executable, "-m", "firefly_vlp.cli"]
+#: Wall-clock bound on any one command (they take a few seconds).
+TIMEOUT_S = 90
+#: Flight time at which the tiny flight's 24-bit ms clock wraps.
+WRAP_AT_S = 7.0
+
+
+def served(log: FlightLog) -> FlightLog:
+    """``log`` as live receives it from the emulator: whole ms, float32 in logged units, back."""
+    mapping = LogMapping.firefly_deck(log.testbed.n_leds)
+    flight = logged_flight(log, mapping)
+    streams = {
+        s: Stream(flight.t_ms[s] / 1000.0, mapping.to_flight(s, flight.values[s])) for s in flight.t_ms
+    }
+    return dataclasses.replace(log, **streams)  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def tiny_flight(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """10 s of a simulated paper flight whose ms clock wraps (2^24 ms) 7 s in: no data needed."""
+    log = load_scenario("paper").simulate(flights=1, seed=1)[0].until(10.0)
+    offset_ms = TIMESTAMP_MODULUS - int(WRAP_AT_S * 1000)
+    shifted = {
+        name: Stream((np.round(s.t_s * 1000.0) + offset_ms) / 1000.0, s.values)
+        for name, s in log.streams.items()
+    }
+    folder = tmp_path_factory.mktemp("flights") / "tiny"
+    write_flight(dataclasses.replace(log, name="tiny", **shifted), folder)  # type: ignore[arg-type]
+    return folder
+
+
+class Emulated:
+    """A running ``firefly emulate`` and its URI."""
+
+    def __init__(self, flight: Path, folder: Path, *extra: str, speed: float) -> None:
+        self.extpos_csv = folder / "extpos.csv"
+        self.process = subprocess.Popen(
+            [
+                *FIREFLY,
+                "emulate",
+                str(flight),
+                "--port",
+                "0",
+                "--speed",
+                str(speed),
+                "--extpos-out",
+                str(self.extpos_csv),
+                *extra,
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        assert self.process.stdout is not None
+        first = self.process.stdout.readline()
+        assert " on udp://127.0.0.1:" in first, first + self.process.stderr.read()  # type: ignore[union-attr]
+        self.uri = first.split(" on ")[1].split()[0]
+
+    def stop(self) -> str:
+        """Stop it as a user would (Ctrl-C): its closing output."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+        out, err = self.process.communicate(timeout=TIMEOUT_S)
+        assert self.process.returncode == 0, err
+        return out
+
+    def extpos(self) -> np.ndarray:
+        return pd.read_csv(self.extpos_csv).to_numpy(float)
+
+
+@pytest.fixture
+def emulate(tmp_path: Path) -> Iterator[object]:
+    started: list[Emulated] = []
+
+    def start(flight: Path, *extra: str, speed: float = 10.0) -> Emulated:
+        emulated = Emulated(flight, tmp_path, *extra, speed=speed)
+        started.append(emulated)
+        return emulated
+
+    yield start
+    for emulated in started:
+        if emulated.process.poll() is None:
+            emulated.process.kill()
+            emulated.process.communicate()
+
+
+class InProcess:
+    """The emulator as a thread of the test (``Emulated``'s interface), to spare a start-up."""
+
+    def __init__(self, flight: Path, *, speed: float = 10.0, **options: object) -> None:
+        log = load_flight(flight)
+        self.emulator = Emulator(
+            logged_flight(log, LogMapping.firefly_deck(log.testbed.n_leds)), speed=speed, **options
+        )  # type: ignore[arg-type]
+        self.uri = self.emulator.uri
+        self.emulator.start()
+
+    def stop(self) -> str:
+        self.emulator.stop()
+        return f"{len(self.emulator.extpos)} external positions"
+
+    def extpos(self) -> np.ndarray:
+        return np.array(self.emulator.extpos, dtype=float).reshape(-1, 4)
+
+
+def live(
+    uri: str, out: Path, *extra: str, method: str = "fusion", in_process: bool = False
+) -> subprocess.CompletedProcess[str]:
+    """``firefly live``: as a command, or through ``cli.main`` in this process."""
+    argv = ["live", "--uri", uri, "--method", method, "--out", str(out), *extra]
+    if not in_process:
+        return subprocess.run([*FIREFLY, *argv], capture_output=True, text=True, timeout=TIMEOUT_S)
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        code = main(argv)
+    return subprocess.CompletedProcess(argv, code, stdout.getvalue(), stderr.getvalue())
+
+
+def one_line(text: str) -> str:
+    lines = text.strip().splitlines()
+    assert len(lines) == 1, text
+    return lines[0]
+
+
+def assert_same(a: Estimates, b: Estimates) -> None:
+    """The same estimates: fusion's batch run is its streaming replay, bit for bit; Firefly's
+    vectorised batch kernels agree with its per-epoch steps to rounding (~1e-15 m)."""
+    assert np.array_equal(a.t_s, b.t_s)
+    assert list(a.status) == list(b.status)
+    np.testing.assert_allclose(a.position_m, b.position_m, rtol=0, atol=1e-12)
+    assert np.array_equal(a.n_leds, b.n_leds)
+
+
+def prefix(e: Estimates, n: int) -> Estimates:
+    return Estimates(e.t_s[:n], e.position_m[:n], e.evals[:n], e.n_leds[:n], e.status[:n])
+
+
+def check_live_run(
+    emulate: object, flight: Path, tmp_path: Path, method: str, testbed: str, speed: float, in_process: bool
+) -> float:
+    """Emulate ``flight``, run live on it with extpos and a record; check it all; return the
+    largest difference (m) from ``locate`` on the original flight."""
+    log = load_flight(flight)
+    emulated = InProcess(flight, speed=speed) if in_process else emulate(flight, speed=speed)  # type: ignore[operator]
+    out, record = tmp_path / "est.csv", tmp_path / "rec"
+    run = live(
+        emulated.uri, out, "--testbed", testbed, "--send-extpos", "--record", str(record), "--idle-stop", "1",
+        method=method, in_process=in_process,
+    )  # fmt: skip
+    closing = emulated.stop()
+    assert run.returncode == 0, run.stderr
+    assert one_line(run.stdout).startswith("flight over on udp://127.0.0.1:")
+    assert run.stderr == ""
+    got = read_estimates(out)
+    localizer = get_localizer(method)
+    assert_same(got, localizer.locate(served(log)))
+    # Every good fix went back to the Crazyflie, in its own frame, and nothing else did.
+    good = got.position_m[got.status == STATUS_OK]
+    extpos = emulated.extpos()
+    assert len(good) > 10 and extpos.shape == (len(good), 4), closing
+    origin = np.array(LogMapping.firefly_deck().origin_m)
+    np.testing.assert_allclose(extpos[:, 1:] + origin, good, rtol=0, atol=1e-6)
+    # The record replays to the same estimates.
+    assert_same(localizer.locate(load_flight(record)), got)
+    # And against the flight as recorded: float32 inputs.
+    original = localizer.locate(log)
+    assert list(original.status) == list(got.status)
+    return float(np.nanmax(np.abs(original.position_m - got.position_m)))
+
+
+@pytest.mark.parametrize("method", ["fusion", "firefly"])
+def test_live_on_emulated_simulated_flight(
+    emulate: object, tiny_flight: Path, tmp_path: Path, method: str
+) -> None:
+    difference_m = check_live_run(
+        emulate, tiny_flight, tmp_path, method, str(tiny_flight), 10.0, in_process=True
+    )
+    assert difference_m < 1e-4
+
+
+@pytest.mark.parametrize("method", ["fusion", "firefly"])
+def test_live_on_emulated_real_flight(
+    emulate: object, flights_dir: Path, tmp_path: Path, method: str
+) -> None:
+    """Fusion through the two commands as a user runs them; Firefly in this process (faster)."""
+    flight = flights_dir / "logcurve_t2.mat"  # t2 reads without a DataWarning
+    in_process = method != "fusion"
+    difference_m = check_live_run(
+        emulate, flight, tmp_path, method, "firefly-logs", 20.0, in_process=in_process
+    )
+    assert difference_m < 1e-9  # the paper's logs hold float32 readings: live receives them as they are
+
+
+def test_missing_log_variable(emulate: object, tiny_flight: Path, tmp_path: Path) -> None:
+    emulated = InProcess(tiny_flight, omit=("PD_ADC.Pr_3", "baro.asl"))
+    out = tmp_path / "est.csv"
+    run = live(emulated.uri, out, "--testbed", str(tiny_flight), in_process=True)
+    emulated.stop()
+    assert run.returncode == 2
+    line = one_line(run.stderr)
+    assert "lacks baro.asl (barometer), PD_ADC.Pr_3 (power)" in line and line.startswith("firefly: error:")
+    assert not out.exists() and run.stdout == ""
+
+
+def test_uri_that_does_not_answer(tmp_path: Path) -> None:
+    out = tmp_path / "est.csv"
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as silent:
+        silent.bind(("127.0.0.1", 0))  # takes the packets, never answers
+        port = silent.getsockname()[1]
+        started = time.monotonic()
+        run = live(
+            f"udp://127.0.0.1:{port}", out, "--testbed", "paper", "--connect-timeout", "1", in_process=True
+        )
+        assert time.monotonic() - started < 30
+    assert run.returncode == 3
+    assert "no answer within 1 s" in one_line(run.stderr)
+    # Nothing listening at all: the link itself fails.
+    run = live(
+        f"udp://127.0.0.1:{port}", out, "--testbed", "paper", "--connect-timeout", "5", in_process=True
+    )
+    assert run.returncode == 3 and one_line(run.stderr).startswith("firefly: error: udp://127.0.0.1:")
+    assert not out.exists()
+
+
+def test_link_dropped_mid_flight(emulate: object, tiny_flight: Path, tmp_path: Path) -> None:
+    log = load_flight(tiny_flight)
+    drop_at = float(log.power.t_s[0]) + 5.0
+    emulated = InProcess(tiny_flight, drop_at_s=drop_at)
+    out, record = tmp_path / "est.csv", tmp_path / "rec"
+    run = live(
+        emulated.uri, out, "--testbed", str(tiny_flight), "--record", str(record), "--link-timeout", "0.5",
+        in_process=True,
+    )  # fmt: skip
+    emulated.stop()
+    assert run.returncode == 4, run.stderr
+    line = one_line(run.stderr)
+    assert line.startswith("firefly: link lost (no packet for 0.5 s) on udp://")
+    got = read_estimates(out)
+    assert 30 < len(got) < len(log.power) and f"{len(got)} estimates" in line
+    assert_same(got, prefix(get_localizer("fusion").locate(served(log)), len(got)))
+    assert len(load_flight(record).power) == len(got)
+
+
+def test_ctrl_c(emulate: object, tiny_flight: Path, tmp_path: Path) -> None:
+    log = load_flight(tiny_flight)
+    emulated = emulate(tiny_flight, speed=2.0)  # type: ignore[operator]
+    out = tmp_path / "est.csv"
+    process = subprocess.Popen(
+        [
+            *FIREFLY,
+            "live",
+            "--uri",
+            emulated.uri,
+            "--method",
+            "firefly",
+            "--out",
+            str(out),
+            "--testbed",
+            str(tiny_flight),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + TIMEOUT_S
+    while (not out.exists() or len(out.read_text().splitlines()) < 11) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    process.send_signal(signal.SIGINT)
+    stdout, stderr = process.communicate(timeout=TIMEOUT_S)
+    emulated.stop()
+    assert process.returncode == 130
+    line = one_line(stderr)
+    assert line.startswith("firefly: interrupted on udp://") and stdout == ""
+    got = read_estimates(out)
+    assert 10 <= len(got) < len(log.power) and f"{len(got)} estimates" in line
+    assert_same(got, prefix(get_localizer("firefly").locate(served(log)), len(got)))
+
+
+def test_emulate_needs_a_flight(tmp_path: Path) -> None:
+    run = subprocess.run(
+        [*FIREFLY, "emulate", "--port", "0"], capture_output=True, text=True, timeout=TIMEOUT_S
+    )
+    assert run.returncode == 2 and "emulate takes a FLIGHT" in one_line(run.stderr)
+    assert os.listdir(tmp_path) == []

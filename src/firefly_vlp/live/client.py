@@ -234,7 +234,7 @@ def run_live(
                     started = time.perf_counter()
                     fix = stream.push_power(t_s, values)
                     done = time.perf_counter()
-                    writer.write(fix)  # type: ignore[union-attr]
+                    writer.write(fix)
                     result.push_to_fix_s.append(done - started)
                     result.arrival_to_fix_s.append(time.perf_counter() - sample.arrived_s)
                     result.estimates += 1

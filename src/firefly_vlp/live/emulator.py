@@ -118,7 +118,7 @@ class Emulator:
             raise InputError(f"emulate: --omit {unknown[0]!r} is not one of the emulated log variables")
         self._toc = [e for e in entries if e[0] not in omit]
         self._constants = {name: value for name, _, value in OTHER_LOG_VARIABLES}
-        self._params = [list(p) for p in PARAMETERS]
+        self._params: list[tuple[str, int, float]] = list(PARAMETERS)
         self._blocks: dict[int, _Block] = {}
         self._started: set[int] = set()
         # Playback: every (time, stream) sample in time order.
@@ -306,11 +306,12 @@ class Emulator:
         if ident >= len(self._params):
             self._send(crtp.PORT_PARAM, channel, data[:2] + bytes([crtp.ENOENT]))
             return
-        param = self._params[ident]
-        code = crtp.PARAM_TYPES[param[1] & 0x3F][1]
-        if channel == crtp.CHANNEL_PARAM_WRITE and not param[1] & crtp.PARAM_READ_ONLY:
-            param[2] = struct.unpack(code, data[2 : 2 + struct.calcsize(code)])[0]
-        value = struct.pack(code, param[2])
+        name, type_byte, value_now = self._params[ident]
+        code = crtp.PARAM_TYPES[type_byte & 0x3F][1]
+        if channel == crtp.CHANNEL_PARAM_WRITE and not type_byte & crtp.PARAM_READ_ONLY:
+            value_now = struct.unpack(code, data[2 : 2 + struct.calcsize(code)])[0]
+            self._params[ident] = (name, type_byte, value_now)
+        value = struct.pack(code, value_now)
         if channel == crtp.CHANNEL_PARAM_READ:
             self._send(crtp.PORT_PARAM, channel, data[:2] + b"\0" + value)
         else:

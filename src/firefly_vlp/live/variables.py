@@ -74,11 +74,11 @@ class LogMapping:
                 raise InputError(f"log mapping: {stream} needs {width} variable(s), got {len(names)}")
         if not self.power:
             raise InputError("log mapping: power needs one variable per LED")
-        names = [n for s in STREAMS for n in self.variables(s)]
-        for name in names:
+        every = [n for s in STREAMS for n in self.variables(s)]
+        for name in every:
             if name.count(".") < 1 or not all(name.split(".", 1)):
                 raise InputError(f"log mapping: {name!r} is not a log variable name (group.name)")
-        if len(set(names)) != len(names):
+        if len(set(every)) != len(every):
             raise InputError("log mapping: a log variable is named twice")
         if sorted(self.attitude_axes) != [0, 1, 2]:
             raise InputError(f"log mapping: attitude_axes {self.attitude_axes} is not a permutation")

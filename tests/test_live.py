@@ -13,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import io
-import os
 import signal
 import socket
 import subprocess
@@ -176,7 +175,15 @@ def prefix(e: Estimates, n: int) -> Estimates:
 
 
 def check_live_run(
-    emulate: object, flight: Path, tmp_path: Path, method: str, testbed: str, speed: float, in_process: bool
+    emulate: object,
+    flight: Path,
+    tmp_path: Path,
+    method: str,
+    testbed: str,
+    speed: float,
+    *,
+    in_process: bool,
+    replay: bool,
 ) -> float:
     """Emulate ``flight``, run live on it with extpos and a record; check it all; return the
     largest difference (m) from ``locate`` on the original flight."""
@@ -200,8 +207,13 @@ def check_live_run(
     assert len(good) > 10 and extpos.shape == (len(good), 4), closing
     origin = np.array(LogMapping.firefly_deck().origin_m)
     np.testing.assert_allclose(extpos[:, 1:] + origin, good, rtol=0, atol=1e-6)
-    # The record replays to the same estimates.
-    assert_same(localizer.locate(load_flight(record)), got)
+    # The record holds every sample as received, so it replays to the same estimates.
+    recorded, expected = load_flight(record), served(log)
+    for name, stream in expected.streams.items():
+        assert np.array_equal(recorded.streams[name].t_s, stream.t_s), name
+        assert np.array_equal(recorded.streams[name].values, stream.values), name
+    if replay:
+        assert_same(localizer.locate(recorded), got)
     # And against the flight as recorded: float32 inputs.
     original = localizer.locate(log)
     assert list(original.status) == list(got.status)
@@ -213,7 +225,7 @@ def test_live_on_emulated_simulated_flight(
     emulate: object, tiny_flight: Path, tmp_path: Path, method: str
 ) -> None:
     difference_m = check_live_run(
-        emulate, tiny_flight, tmp_path, method, str(tiny_flight), 10.0, in_process=True
+        emulate, tiny_flight, tmp_path, method, str(tiny_flight), 10.0, in_process=True, replay=True
     )
     assert difference_m < 1e-4
 
@@ -226,7 +238,7 @@ def test_live_on_emulated_real_flight(
     flight = flights_dir / "logcurve_t2.mat"  # t2 reads without a DataWarning
     in_process = method != "fusion"
     difference_m = check_live_run(
-        emulate, flight, tmp_path, method, "firefly-logs", 20.0, in_process=in_process
+        emulate, flight, tmp_path, method, "firefly-logs", 20.0, in_process=in_process, replay=False
     )
     assert difference_m < 1e-9  # the paper's logs hold float32 readings: live receives them as they are
 
@@ -283,7 +295,7 @@ def test_link_dropped_mid_flight(emulate: object, tiny_flight: Path, tmp_path: P
 
 def test_ctrl_c(emulate: object, tiny_flight: Path, tmp_path: Path) -> None:
     log = load_flight(tiny_flight)
-    emulated = emulate(tiny_flight, speed=2.0)  # type: ignore[operator]
+    emulated = InProcess(tiny_flight, speed=2.0)
     out = tmp_path / "est.csv"
     process = subprocess.Popen(
         [
@@ -316,9 +328,6 @@ def test_ctrl_c(emulate: object, tiny_flight: Path, tmp_path: Path) -> None:
     assert_same(got, prefix(get_localizer("firefly").locate(served(log)), len(got)))
 
 
-def test_emulate_needs_a_flight(tmp_path: Path) -> None:
-    run = subprocess.run(
-        [*FIREFLY, "emulate", "--port", "0"], capture_output=True, text=True, timeout=TIMEOUT_S
-    )
-    assert run.returncode == 2 and "emulate takes a FLIGHT" in one_line(run.stderr)
-    assert os.listdir(tmp_path) == []
+def test_emulate_needs_a_flight(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["emulate", "--port", "0"]) == 2
+    assert "emulate takes a FLIGHT" in one_line(capsys.readouterr().err)

@@ -9,7 +9,8 @@ else a simulated paper flight).  Prints per method, over every power epoch:
 2. arrival -> fix written: from cflib handing over the power packet until its CSV row is
    written, which includes waiting for the next packet (the merge's ordering) and the queue;
 
-as median, 95th percentile and maximum in ms, with fusion's/firefly's ratio of the medians.
+as median, 95th percentile and maximum in ms, with fusion's/firefly's ratio of the medians;
+and the largest difference of live's estimates from ``locate`` on the same flight (m).
 The emulator, cflib's threads and the localizer share this process (and the machine): the
 arrival figures are an upper bound of what a dedicated ground station would see.
 """
@@ -25,10 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from _timing import real_flights  # benchmarks/ is on sys.path when a script runs
-from firefly_vlp.io import load_flight
+from firefly_vlp.io import load_flight, read_estimates
 from firefly_vlp.live.client import run_live
 from firefly_vlp.live.emulator import Emulator, logged_flight
-from firefly_vlp.live.variables import LogMapping
 from firefly_vlp.localize import get_localizer
 from firefly_vlp.log import FlightLog
 from firefly_vlp.scenario import load_scenario
@@ -46,20 +46,20 @@ def flight(path: str | None) -> FlightLog:
     return load_scenario("paper").simulate(flights=1, seed=1)[0]
 
 
-def run(log: FlightLog, method: str, speed: float) -> dict[str, np.ndarray]:
-    mapping = LogMapping.firefly_deck(log.testbed.n_leds)
-    served = logged_flight(log, mapping)
-    with tempfile.TemporaryDirectory() as folder, Emulator(served, speed=speed) as emulator:
+def run(log: FlightLog, method: str, speed: float) -> tuple[dict[str, np.ndarray], float]:
+    """Latencies (s) per power epoch, and the largest difference (m) from ``locate`` on ``log``."""
+    localizer = get_localizer(method)
+    with tempfile.TemporaryDirectory() as folder, Emulator(logged_flight(log), speed=speed) as emulator:
+        out = Path(folder) / "est.csv"
         result = run_live(
-            emulator.uri,
-            get_localizer(method),
-            log.testbed,
-            Path(folder) / "est.csv",
-            takeoff_height_m=log.takeoff_height_m,
-            idle_stop_s=1.0,
+            emulator.uri, localizer, log.testbed, out, takeoff_height_m=log.takeoff_height_m, idle_stop_s=1.0
         )
-    assert result.estimates == len(log.power), (result.estimates, len(log.power))
-    return {"push": np.array(result.push_to_fix_s), "arrival": np.array(result.arrival_to_fix_s)}
+        live = read_estimates(out)
+    assert result.estimates == len(log.require("power")[0]), result.estimates
+    batch = localizer.locate(log)
+    assert list(batch.status) == list(live.status)
+    difference = float(np.nanmax(np.abs(batch.position_m - live.position_m)))
+    return {"push": np.array(result.push_to_fix_s), "arrival": np.array(result.arrival_to_fix_s)}, difference
 
 
 def main() -> None:
@@ -75,16 +75,18 @@ def main() -> None:
     print(f"flight {log.name}: {len(log.power)} power epochs, served at {args.speed:g}x real time")
     print("(machine shared and loaded: compare the ratios, not the absolute figures)\n")
     medians = {}
-    print("| method | push->fix median | p95 | max | arrival->fix median | p95 | max |  (ms)")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "| method | push->fix median | p95 | max | arrival->fix median | p95 | max | (ms) | vs locate (m) |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
     for method in ("firefly", "fusion"):
-        figures = run(log, method, args.speed)
+        figures, difference = run(log, method, args.speed)
         row = []
         for key in ("push", "arrival"):
             ms = figures[key] * 1000.0
             row += [np.median(ms), np.percentile(ms, 95), ms.max()]
         medians[method] = row[0]
-        print(f"| {method} | " + " | ".join(f"{v:.2f}" for v in row) + " |")
+        print(f"| {method} | " + " | ".join(f"{v:.2f}" for v in row) + f" | {difference:.3g} |")
     print(f"\nfusion / firefly, median push->fix: {medians['fusion'] / medians['firefly']:.1f}x")
 
 

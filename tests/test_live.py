@@ -27,9 +27,9 @@ import pytest
 
 from firefly_vlp.cli import main
 from firefly_vlp.io import load_flight, read_estimates, write_flight
+from firefly_vlp.io.mapping import LogMapping, flight_from_samples
 from firefly_vlp.live.crtp import TIMESTAMP_MODULUS
-from firefly_vlp.live.emulator import Emulator, logged_flight
-from firefly_vlp.live.variables import LogMapping
+from firefly_vlp.live.emulator import Emulator, logged_flight, served_samples
 from firefly_vlp.localize import get_localizer
 from firefly_vlp.localize.base import STATUS_OK, Estimates
 from firefly_vlp.log import FlightLog, Stream
@@ -45,13 +45,12 @@ WRAP_AT_S = 7.0
 
 
 def served(log: FlightLog) -> FlightLog:
-    """``log`` as live receives it from the emulator: whole ms, float32 in logged units, back."""
-    mapping = LogMapping.firefly_deck(log.testbed.n_leds)
-    flight = logged_flight(log, mapping)
-    streams = {
-        s: Stream(flight.t_ms[s] / 1000.0, mapping.to_flight(s, flight.values[s])) for s in flight.t_ms
-    }
-    return dataclasses.replace(log, **streams)  # type: ignore[arg-type]
+    """``log`` as live receives it from the emulator (whole ms, float32 in logged units), read
+    back through the log mapping as a log file of those variables would be."""
+    samples = served_samples(logged_flight(log))
+    return flight_from_samples(
+        samples, LogMapping.firefly_deck(), name=log.name, where="served", testbed=log.testbed
+    )
 
 
 @pytest.fixture(scope="module")
@@ -128,9 +127,7 @@ class InProcess:
 
     def __init__(self, flight: Path, *, speed: float = 10.0, **options: object) -> None:
         log = load_flight(flight)
-        self.emulator = Emulator(
-            logged_flight(log, LogMapping.firefly_deck(log.testbed.n_leds)), speed=speed, **options
-        )  # type: ignore[arg-type]
+        self.emulator = Emulator(logged_flight(log), speed=speed, **options)  # type: ignore[arg-type]
         self.uri = self.emulator.uri
         self.emulator.start()
 
@@ -205,7 +202,7 @@ def check_live_run(
     good = got.position_m[got.status == STATUS_OK]
     extpos = emulated.extpos()
     assert len(good) > 10 and extpos.shape == (len(good), 4), closing
-    origin = np.array(LogMapping.firefly_deck().origin_m)
+    origin = np.array(LogMapping.firefly_deck().frame.origin_m)
     np.testing.assert_allclose(extpos[:, 1:] + origin, good, rtol=0, atol=1e-6)
     # The record holds every sample as received, so it replays to the same estimates.
     recorded, expected = load_flight(record), served(log)

@@ -10,11 +10,18 @@ import numpy as np
 import pytest
 
 from firefly_vlp.errors import InputError
+from firefly_vlp.io.mapping import LogMapping, flight_from_samples
 from firefly_vlp.live import crtp
 from firefly_vlp.live.blocks import BlockPlan, SampleMerger, plan_blocks
 from firefly_vlp.live.client import LiveResult, status_line
-from firefly_vlp.live.emulator import Emulator, logged_flight
-from firefly_vlp.live.variables import LogMapping
+from firefly_vlp.live.emulator import Emulator, logged_flight, served_samples
+from firefly_vlp.live.variables import (
+    live_sources,
+    missing_variables,
+    position_to_log_frame,
+    to_flight,
+    to_logged,
+)
 from firefly_vlp.localize import EpochEstimate
 from firefly_vlp.scenario import load_scenario
 
@@ -72,21 +79,42 @@ def test_merger_orders_equal_stamps_as_the_batch_path_and_joins_split_streams() 
     assert merger.late == 1
 
 
-def test_mapping_round_trips_and_refuses_nonsense() -> None:
+def test_sample_conversion_is_the_mappings_and_inverts() -> None:
+    """Live's sample-by-sample conversion equals flight_from_samples on the whole recording, and
+    the emulator's inverse brings a flight back (float32 aside)."""
     log = load_scenario("paper").simulate(flights=1, seed=3)[0]
-    mapping = LogMapping.firefly_deck(log.testbed.n_leds)
-    for name, s in log.streams.items():
-        np.testing.assert_allclose(
-            mapping.to_flight(name, mapping.to_logged(name, s.values)), s.values, atol=1e-12
+    mapping = LogMapping.firefly_deck()
+    flight = logged_flight(log, mapping)
+    whole = flight_from_samples(served_samples(flight), mapping, name="x", where="x", testbed=log.testbed)
+    sources = live_sources(mapping)
+    for stream, values in flight.values.items():
+        rows = np.concatenate([to_flight(mapping, stream, sources[stream], row[None, :]) for row in values])
+        assert np.array_equal(rows, whole.streams[stream].values), stream
+        exact = to_flight(
+            mapping,
+            stream,
+            sources[stream],
+            to_logged(mapping, stream, sources[stream], getattr(log, stream).values),
         )
+        np.testing.assert_allclose(exact, getattr(log, stream).values, rtol=0, atol=1e-12)
     roll, pitch, yaw = 0.1, 0.2, 0.3
-    logged = mapping.to_logged("attitude", np.array([[roll, pitch, yaw]]))[0]
-    # The paper's logs: roll' = pitch, pitch' = -roll, yaw' = yaw - 90 (degrees).
+    logged = to_logged(mapping, "attitude", sources["attitude"], np.array([[roll, pitch, yaw]]))[0]
+    # The paper's logs: roll' = pitch, pitch' = -roll, yaw' = yaw - 90 (degrees, pitch as logged).
     np.testing.assert_allclose(logged, np.degrees([-pitch, roll, yaw]) + np.array([0, 0, 90]))
-    with pytest.raises(InputError, match="not a log variable name"):
-        LogMapping(power=("Pr1",))
-    with pytest.raises(InputError, match="named twice"):
-        LogMapping(power=("baro.asl",))
+    np.testing.assert_allclose(position_to_log_frame(mapping, np.array([1.5, 0.5, 1.2])), [0.5, -0.5, 1.0])
+
+
+def test_missing_variables_are_named() -> None:
+    mapping = LogMapping.firefly_deck()
+    everything = set(mapping.variables())
+    assert missing_variables(mapping, everything) == []
+    assert missing_variables(mapping, everything - {"PD_ADC.Pr_2", "stabilizer.yaw"}) == [
+        "stabilizer.yaw (attitude)",
+        "PD_ADC.Pr_2 (power)",
+    ]
+    # Only the body-frame accelerometer: live needs the world-frame one.
+    world = {"stateEstimate.ax", "stateEstimate.ay", "stateEstimate.az"}
+    assert missing_variables(mapping, everything - world) == [f"{v} (acceleration)" for v in sorted(world)]
 
 
 def test_status_line_says_rate_leds_and_last_fix() -> None:
@@ -100,7 +128,7 @@ def test_status_line_says_rate_leds_and_last_fix() -> None:
 @pytest.fixture
 def raw_link():
     log = load_scenario("paper").simulate(flights=1, seed=3)[0].until(3.0)
-    emulator = Emulator(logged_flight(log, LogMapping.firefly_deck(log.testbed.n_leds)), omit=("pm.vbat",))
+    emulator = Emulator(logged_flight(log), omit=("pm.vbat",))
     emulator.start()
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.settimeout(5)

@@ -29,7 +29,7 @@ from firefly_vlp.evaluate import (
     evaluate,
     markdown_table,
 )
-from firefly_vlp.io import load_flight, write_estimates, write_flight
+from firefly_vlp.io import load_mapping, open_flight, write_estimates, write_flight
 from firefly_vlp.io.atomic import staged_folder, write_texts_atomic
 from firefly_vlp.localize import METHODS, get_localizer
 from firefly_vlp.localize.base import STATUS_OK
@@ -64,8 +64,25 @@ def write_campaign(result: CampaignResult, folder: Path, title: str) -> list[Pat
     return write_texts_atomic(outputs)
 
 
-def _load_all(paths: Sequence[str]) -> list[FlightLog]:
-    return [load_flight(p) for p in paths]
+def _load_all(paths: Sequence[str], args: argparse.Namespace | None = None) -> list[FlightLog]:
+    """The flights, through the command's ``--mapping`` and ``--mocap`` (printing the alignment)."""
+    mapping = load_mapping(args.mapping) if args is not None and args.mapping else None
+    mocap = getattr(args, "mocap", None)
+    if mocap is not None and len(paths) != 1:
+        raise InputError(
+            f"--mocap {mocap}: gives the truth of one flight, but {len(paths)} flights are given"
+        )
+    logs = []
+    for path in paths:
+        loaded = open_flight(path, mapping=mapping, mocap=mocap)
+        if loaded.alignment is not None and not getattr(args, "quiet", False):
+            print(loaded.alignment.describe())
+        logs.append(loaded.log)
+    return logs
+
+
+#: Output names that look like one of the inputs, not a canonical flight folder.
+INPUT_SUFFIXES = (".mat", ".csv", ".npy", ".toml", ".bin", ".log")
 
 
 def _check_methods(methods: Sequence[str]) -> list[str]:
@@ -75,9 +92,20 @@ def _check_methods(methods: Sequence[str]) -> list[str]:
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
-    log = load_flight(args.input)
+    out = Path(args.output)
+    if out.suffix.lower() in INPUT_SUFFIXES:
+        raise InputError(
+            f"{out}: looks like an input file ({out.suffix}); convert writes a canonical flight folder, "
+            "give it a folder name"
+        )
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: is a file, not a folder; not overwriting it")
+    (log,) = _load_all([args.input], args)
     write_flight(log, args.output)
-    print(f"wrote {args.output} ({log.name}: {len(log.power)} power epochs, {log.testbed.n_leds} LEDs)")
+    counts = ", ".join(f"{len(s)} {name}" for name, s in log.streams.items())
+    print(
+        f"wrote {args.output} ({log.name}: {counts}; testbed {log.testbed.name}, {log.testbed.n_leds} LEDs)"
+    )
     return 0
 
 
@@ -93,7 +121,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if not out.parent.is_dir():
         raise InputError(f"{out}: folder {out.parent} does not exist")
-    logs = _load_all(args.flights)
+    logs = _load_all(args.flights, args)
     calibration = fit_calibration(logs, fit_order=not args.gain_only)
     write_calibration(calibration, out)
     for i, (g, m) in enumerate(zip(calibration.gains, calibration.lambertian_orders, strict=True)):
@@ -110,7 +138,7 @@ def cmd_locate(args: argparse.Namespace) -> int:
     calibration = _calibration(args.calibration)
     if calibration == LEAVE_ONE_OUT:
         raise InputError("locate takes a calibration file; leave-one-flight-out is an evaluate mode")
-    log = calibrated_logs([load_flight(args.flight)], calibration)[0]
+    log = calibrated_logs(_load_all([args.flight], args), calibration)[0]
     estimates = localizer.locate(log)
     write_estimates(estimates, out)
     held = int(np.sum(estimates.status != STATUS_OK))
@@ -155,7 +183,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         seed = scenario.seed if args.seed is None else args.seed
         source = f"scenario {scenario.name}, {len(logs)} simulated flights, seed {seed}"
     else:
-        logs = _load_all(args.flights)
+        logs = _load_all(args.flights, args)
         source = ", ".join(args.flights)
     with _progress_bar(len(logs) * len(methods), args.quiet, "evaluating") as progress:
         result = evaluate(logs, methods, calibration=calibration, progress=progress)
@@ -220,7 +248,34 @@ def default_flights_dir() -> Path:
     return Path(os.environ.get("FIREFLY_FLIGHTS_DIR", "../shared/data/firefly-flights"))
 
 
+def cmd_simulate_onto(args: argparse.Namespace) -> int:
+    """``simulate --onto FLIGHT``: light synthesised onto a real flight (firefly_vlp.onto)."""
+    from firefly_vlp.onto import placement_shift_m, simulate_onto
+
+    if args.scenario is not None or args.flights is not None:
+        raise InputError("simulate --onto takes --testbed, not --scenario or --flights")
+    scenario = load_scenario(args.testbed or "firefly-logs")
+    out = Path(args.out)
+    (log,) = _load_all([args.onto], args)
+    seed = scenario.seed if args.seed is None else args.seed
+    shift = placement_shift_m(log, scenario.params)
+    onto = simulate_onto(log, scenario.params, np.random.default_rng(seed))
+    write_flight(onto, out)
+    assert onto.power is not None
+    print(
+        f"placed {log.name} over testbed {scenario.params.testbed.name} (moved by x {shift[0]:+.3f} m, "
+        f"y {shift[1]:+.3f} m: its track's centre over the LEDs' centre, heights kept); synthesised "
+        f"{len(onto.power)} power readings through scenario {scenario.name!r}'s receiver chain, seed {seed}; "
+        f"kept {', '.join(n for n in onto.streams if n not in ('power', 'truth'))}; wrote {out}"
+    )
+    return 0
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
+    if args.onto is not None:
+        return cmd_simulate_onto(args)
+    if args.testbed is not None or args.scenario is None:
+        raise InputError("simulate takes --scenario (or --onto FLIGHT with --testbed)")
     scenario = load_scenario(args.scenario)
     out = Path(args.out)
     logs = scenario.simulate(flights=args.flights, seed=args.seed)
@@ -282,16 +337,15 @@ def cmd_live(args: argparse.Namespace) -> int:
         recorded_flight,
         run_live,
     )
-    from firefly_vlp.live.variables import LogMapping
 
     localizer = get_localizer(args.method)
-    testbed = load_testbed(args.testbed)
+    mapping = load_mapping(args.mapping)
+    testbed = load_testbed(args.testbed or mapping.testbed)
     calibration = _calibration(args.calibration)
     if calibration == LEAVE_ONE_OUT:
         raise InputError("live takes a calibration file; leave-one-flight-out is an evaluate mode")
     room = calibration.apply(testbed) if isinstance(calibration, Calibration) else testbed
-    mapping = LogMapping.firefly_deck(testbed.n_leds)
-    takeoff = mapping.origin_m[2] if args.takeoff_height is None else args.takeoff_height
+    takeoff = mapping.frame.takeoff_height_m if args.takeoff_height is None else args.takeoff_height
     record = Path(args.record) if args.record else None
     if record is not None and record.exists() and (not record.is_dir() or any(record.iterdir())):
         raise InputError(f"{record}: already exists and is not an empty folder; not overwriting it")
@@ -329,7 +383,10 @@ def cmd_live(args: argparse.Namespace) -> int:
     if record is not None:
         try:
             write_flight(
-                recorded_flight(result, mapping, testbed, name=record.name, takeoff_height_m=takeoff), record
+                recorded_flight(
+                    result, mapping, testbed, name=record.name, where=args.uri, takeoff_height_m=takeoff
+                ),
+                record,
             )
             written.append(f"record {record}")
         except InputError as exc:
@@ -346,18 +403,17 @@ def cmd_emulate(args: argparse.Namespace) -> int:
 
     from firefly_vlp.io.atomic import write_text_atomic
     from firefly_vlp.live.emulator import Emulator, logged_flight
-    from firefly_vlp.live.variables import LogMapping
 
     if bool(args.flight) == bool(args.scenario):
         raise InputError("emulate takes a FLIGHT, or --scenario to simulate one, not both or neither")
     if args.scenario:
         log = load_scenario(args.scenario).simulate(flights=1, seed=args.seed)[0]
     else:
-        log = load_flight(args.flight)
+        (log,) = _load_all([args.flight], args)
     extpos_out = Path(args.extpos_out) if args.extpos_out else None
     if extpos_out is not None and extpos_out.exists():
         raise InputError(f"{extpos_out}: already exists; not overwriting it")
-    flight = logged_flight(log, LogMapping.firefly_deck(log.testbed.n_leds))
+    flight = logged_flight(log, load_mapping(args.mapping))
     emulator = Emulator(
         flight,
         host=args.host,
@@ -387,6 +443,25 @@ def cmd_emulate(args: argparse.Namespace) -> int:
     return 0
 
 
+FLIGHT_FORMS = (
+    "a Firefly .mat log, a canonical flight folder, a cfclient CSV export (folder of block CSVs) "
+    "or a Crazyflie uSD-card log"
+)
+
+
+def _mapping_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--mapping",
+        metavar="MAP.toml",
+        help="for raw Crazyflie logs: which logged variable is which stream (default: the Firefly deck's)",
+    )
+    p.add_argument(
+        "--mocap",
+        metavar="FILE",
+        help="motion-capture truth (.npy or .csv) for one raw log, aligned to its clock and frame",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="firefly",
@@ -402,8 +477,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="convert a flight between .mat and the canonical folder",
         epilog="example: firefly convert logcurve_t1.mat t1-flight/",
     )
-    p.add_argument("input", help="a Firefly .mat log or a canonical flight folder")
+    p.add_argument("input", help=f"a flight: {FLIGHT_FORMS}")
     p.add_argument("output", help="the canonical flight folder to write (must not exist)")
+    _mapping_options(p)
     p.set_defaults(func=cmd_convert)
 
     p = sub.add_parser(
@@ -411,8 +487,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="localize one flight and write the estimates CSV",
         epilog="example: firefly locate logcurve_t1.mat --method firefly --out t1.csv",
     )
-    p.add_argument("flight", help="a Firefly .mat log or a canonical flight folder")
+    p.add_argument("flight", help=f"a flight: {FLIGHT_FORMS}")
     p.add_argument("--method", required=True, help=f"one of: {', '.join(METHODS)}")
+    _mapping_options(p)
     p.add_argument("--out", required=True, help="estimates CSV to write (t_s,x_m,y_m,z_m,...)")
     p.add_argument("--calibration", help="a CAL.toml from `firefly calibrate`")
     p.set_defaults(func=cmd_locate)
@@ -422,7 +499,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="score methods on flights with ground truth",
         epilog="example: firefly evaluate logcurve_t*.mat --method firefly --method indirect-h",
     )
-    p.add_argument("flights", nargs="*", help="Firefly .mat logs or canonical flight folders")
+    p.add_argument("flights", nargs="*", help=f"flights: {FLIGHT_FORMS}")
+    _mapping_options(p)
     p.add_argument(
         "--scenario",
         help="instead of flights: simulate a scenario's campaign (paper, "
@@ -485,6 +563,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="example: firefly calibrate logcurve_t1.mat logcurve_t2.mat --out cal.toml",
     )
     p.add_argument("flights", nargs="+", help="flights with ground truth")
+    _mapping_options(p)
     p.add_argument("--out", required=True, help="calibration TOML to write")
     p.add_argument("--gain-only", action="store_true", help="fit the gains only, keep the orders")
     p.set_defaults(func=cmd_calibrate)
@@ -494,7 +573,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulate flights of a scenario into canonical flight folders",
         epilog="example: firefly simulate --scenario paper --flights 8 --seed 1 --out sim/",
     )
-    p.add_argument("--scenario", required=True, help="a preset (paper, firefly-logs) or a scenario .toml")
+    p.add_argument("--scenario", help="a preset (paper, firefly-logs) or a scenario .toml")
+    p.add_argument(
+        "--onto",
+        metavar="FLIGHT",
+        help="instead of a scenario: synthesise the received powers onto this real flight's true poses "
+        "(it needs a truth; its other streams are kept) and write one canonical flight folder",
+    )
+    p.add_argument(
+        "--testbed",
+        help="with --onto: the LEDs and receiver chain, a preset (paper, firefly-logs; default "
+        "firefly-logs) or a scenario/testbed .toml",
+    )
+    _mapping_options(p)
     p.add_argument("--flights", type=int, help="how many flights (default: the scenario's)")
     p.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
     p.add_argument("--out", required=True, help="folder to write one flight folder per flight into")
@@ -526,11 +617,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="estimates CSV, written row by row as fixes are made")
     p.add_argument(
         "--testbed",
-        default="firefly-logs",
-        help="preset, flight folder or TOML with [testbed] (default firefly-logs)",
+        help="preset, flight folder or TOML with [testbed] (default: the mapping's, firefly-logs)",
+    )
+    p.add_argument(
+        "--mapping",
+        metavar="MAP.toml",
+        help="which log variable is which stream (default: the Firefly deck's)",
     )
     p.add_argument("--calibration", help="a CAL.toml from `firefly calibrate`")
-    p.add_argument("--takeoff-height", type=float, help="photodiode height on the pad, m (default 0.2)")
+    p.add_argument(
+        "--takeoff-height", type=float, help="photodiode height on the pad, m (default: the mapping's, 0.2)"
+    )
     p.add_argument(
         "--send-extpos", action="store_true", help="send each good fix back as an external position"
     )
@@ -562,6 +659,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--omit", action="append", metavar="VAR", help="leave a log variable out of the TOC")
     p.add_argument("--drop-at", type=float, help="flight time (s) at which the link falls silent")
     p.add_argument("--extpos-out", help="CSV to write the external positions received into, on exit")
+    _mapping_options(p)
     p.set_defaults(func=cmd_emulate)
     return parser
 

@@ -18,6 +18,7 @@ link is lost (no packet at all for ``link_timeout_s``, or a link error).  It rai
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import queue
 import threading
@@ -31,11 +32,21 @@ import numpy as np
 
 from firefly_vlp.errors import InputError
 from firefly_vlp.io.estimates import COLUMNS
+from firefly_vlp.io.mapping import LogMapping, Source, flight_from_samples
 from firefly_vlp.live.blocks import FETCH_AS, BlockPlan, Sample, SampleMerger, plan_blocks
-from firefly_vlp.live.variables import REQUIRED, STREAMS, LogMapping
+from firefly_vlp.live.variables import (
+    PERIODS_MS,
+    REQUIRED,
+    STREAMS,
+    check_power_width,
+    live_sources,
+    missing_variables,
+    position_to_log_frame,
+    to_flight,
+)
 from firefly_vlp.localize import EpochEstimate, Localizer, streaming_localizer
 from firefly_vlp.localize.base import STATUS_OK
-from firefly_vlp.log import FlightLog, Stream
+from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import Testbed
 
 #: How a live run ended.
@@ -64,6 +75,8 @@ class LiveResult:
     push_to_fix_s: list[float] = field(default_factory=list)
     arrival_to_fix_s: list[float] = field(default_factory=list)
     #: Everything received, per stream: full-clock ms and the logged values.
+    #: The log mapping's source logged for each stream.
+    sources: dict[str, Source] = field(default_factory=dict)
     received: dict[str, list[tuple[int, np.ndarray]]] = field(
         default_factory=lambda: {s: [] for s in STREAMS}
     )
@@ -91,24 +104,18 @@ class EstimatesWriter:
         self._file.close()
 
 
-def check_toc(toc: Any, mapping: LogMapping, uri: str) -> dict[str, tuple[str, ...]]:
-    """The streams to log (name -> variables): the required ones must all be in the TOC;
-    truth is logged when the TOC has all of its variables."""
-    missing = []
-    streams = {}
-    for stream in STREAMS:
-        names = mapping.variables(stream)
-        absent = [n for n in names if toc.get_element(*n.split(".", 1)) is None]
-        if not absent:
-            streams[stream] = names
-        elif stream in REQUIRED:
-            missing += [f"{n} ({stream})" for n in absent]
+def check_toc(toc: Any, mapping: LogMapping, uri: str) -> dict[str, Source]:
+    """The sources to log per stream: every required stream must have one whose variables are
+    all in the TOC (else an InputError naming the missing ones); truth and the gyroscope are
+    logged when the TOC has them."""
+    available = {f"{group}.{name}" for group, names in toc.toc.items() for name in names}
+    missing = missing_variables(mapping, available)
     if missing:
         raise InputError(
             f"{uri}: the Crazyflie's log TOC lacks {', '.join(missing)}; its firmware (the "
             "deck's driver) must log these"
         )
-    return streams
+    return live_sources(mapping, available)
 
 
 def status_line(result: LiveResult, rate_hz: float, last: EpochEstimate | None) -> str:
@@ -141,17 +148,13 @@ def run_live(
 ) -> LiveResult:
     """Run ``localizer`` live on the Crazyflie at ``uri``; estimates to ``out`` (see the module
     docstring).  ``testbed`` is the room (calibrated if so wished); ``mapping`` defaults to the
-    Firefly deck's for its LED count."""
+    Firefly deck's."""
     import cflib.crtp
     from cflib.crazyflie import Crazyflie
     from cflib.crazyflie.log import LogConfig
 
-    mapping = mapping or LogMapping.firefly_deck(testbed.n_leds)
-    if len(mapping.power) != testbed.n_leds:
-        raise InputError(
-            f"the log mapping names {len(mapping.power)} power variables, "
-            f"the testbed has {testbed.n_leds} LEDs"
-        )
+    mapping = mapping or LogMapping.firefly_deck()
+    check_power_width(mapping.power[0], testbed.n_leds, uri)
     stream = streaming_localizer(localizer, testbed, takeoff_height_m)  # refuses a non-streaming method
     if out.exists() and not force:
         raise InputError(f"{out}: already exists; not overwriting it (--force to replace)")
@@ -186,8 +189,9 @@ def run_live(
                 raise LinkError(f"{uri}: cannot connect ({_first_line(failure)})")
             if time.monotonic() > deadline:
                 raise LinkError(f"{uri}: no answer within {connect_timeout_s:g} s (is the Crazyflie on?)")
-        streams = check_toc(cf.log.toc, mapping, uri)
-        plans = plan_blocks(streams, {s: mapping.period_ms(s) for s in streams})
+        sources = check_toc(cf.log.toc, mapping, uri)
+        result.sources = sources
+        plans = plan_blocks({s: src.variables for s, src in sources.items()}, PERIODS_MS)
         writer = EstimatesWriter(out, force=force)
         merger = SampleMerger(plans)
         for plan in plans:
@@ -221,9 +225,9 @@ def run_live(
                 if sample.late:
                     result.late += 1
                     continue
-                if sample.stream == "truth":
+                if sample.stream not in REQUIRED:
                     continue
-                values = mapping.to_flight(sample.stream, sample.values[None, :])[0]
+                values = to_flight(mapping, sample.stream, sources[sample.stream], sample.values[None, :])[0]
                 if sample.stream == "acceleration":
                     stream.push_acceleration(t_s, values)
                 elif sample.stream == "attitude":
@@ -243,7 +247,7 @@ def run_live(
                     if fix.status == STATUS_OK:
                         result.good_fixes += 1
                         if send_extpos:
-                            x, y, z = mapping.position_to_log_frame(fix.position_m).tolist()
+                            x, y, z = position_to_log_frame(mapping, fix.position_m).tolist()
                             cf.extpos.send_extpos(x, y, z)
                             result.extpos_sent += 1
 
@@ -331,16 +335,22 @@ def _close(cf: Any) -> None:
 
 
 def recorded_flight(
-    result: LiveResult, mapping: LogMapping, testbed: Testbed, *, name: str, takeoff_height_m: float | None
+    result: LiveResult,
+    mapping: LogMapping,
+    testbed: Testbed,
+    *,
+    name: str,
+    where: str,
+    takeoff_height_m: float | None,
 ) -> FlightLog:
-    """Everything a live run received as a FlightLog (SI, testbed frame), for ``--record``.
+    """Everything a live run received as a FlightLog, for ``--record``: the received variables
+    through :func:`~firefly_vlp.io.mapping.flight_from_samples`, as a log file of them would be.
 
     A sample whose time stamp repeats its stream's last one is left out (a FlightLog's times
     increase strictly).  An :class:`InputError` says which stream has too few samples.
     """
-    streams: dict[str, Stream] = {}
-    for s in STREAMS:
-        rows = result.received[s]
+    samples: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for stream, rows in result.received.items():
         if not rows:
             continue
         keep = [rows[0]]
@@ -349,11 +359,13 @@ def recorded_flight(
                 keep.append(row)
         t_s = np.array([t for t, _ in keep], dtype=float) / 1000.0
         logged = np.stack([v for _, v in keep])
-        streams[s] = Stream(t_s, mapping.to_flight(s, logged))
-    short = [s for s in REQUIRED if len(streams.get(s, ())) < 2]
+        for k, variable in enumerate(result.sources[stream].variables):
+            samples[variable] = (t_s, logged[:, k])
+    short = [s for s in REQUIRED if len(result.received[s]) < 2]
     if short:
         raise InputError(f"nothing to record: stream {short[0]} has fewer than two samples")
-    return FlightLog(name=name, testbed=testbed, takeoff_height_m=takeoff_height_m, **streams)
+    log = flight_from_samples(samples, mapping, name=name, where=where, testbed=testbed)
+    return dataclasses.replace(log, takeoff_height_m=takeoff_height_m)
 
 
 #: Exit status of ``firefly live`` per ending (2, bad input, comes from InputError).

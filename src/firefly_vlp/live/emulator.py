@@ -26,8 +26,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from firefly_vlp.errors import InputError
+from firefly_vlp.io.mapping import LogMapping
 from firefly_vlp.live import crtp
-from firefly_vlp.live.variables import STREAMS, LogMapping
+from firefly_vlp.live.variables import STREAMS, check_power_width, live_sources, to_logged
 from firefly_vlp.log import FlightLog
 
 #: Variables a Crazyflie logs besides the flight's: (name, type id, constant value).
@@ -51,10 +52,19 @@ class LoggedFlight:
     variables: dict[str, tuple[str, ...]]
 
 
-def logged_flight(log: FlightLog, mapping: LogMapping) -> LoggedFlight:
-    """``log``'s streams as the Crazyflie's log variables: whole ms, float32, logged units."""
+def logged_flight(log: FlightLog, mapping: LogMapping | None = None) -> LoggedFlight:
+    """``log``'s streams as the Crazyflie's log variables of ``mapping`` (default: the Firefly
+    deck's): whole ms, float32, logged units.  Streams the mapping has no variables for (a motion
+    capture's attitude) are not served."""
+    mapping = mapping or LogMapping.firefly_deck()
+    sources = live_sources(mapping)
     t_ms, values, variables = {}, {}, {}
     for stream, s in log.streams.items():
+        if stream not in sources:
+            continue
+        source = sources[stream]
+        if stream == "power":
+            check_power_width(source, log.testbed.n_leds, f"flight {log.name}")
         ms = np.round(s.t_s * 1000.0)
         if np.any(np.diff(ms) <= 0):
             i = int(np.flatnonzero(np.diff(ms) <= 0)[0])
@@ -64,16 +74,20 @@ def logged_flight(log: FlightLog, mapping: LogMapping) -> LoggedFlight:
             )
         if ms[0] < 0:
             raise InputError(f"flight {log.name}: stream {stream} starts before time 0")
-        names = mapping.variables(stream)
-        if len(names) != s.values.shape[1]:
-            raise InputError(
-                f"flight {log.name}: {stream} has {s.values.shape[1]} columns, the log mapping "
-                f"names {len(names)} variables"
-            )
         t_ms[stream] = ms.astype(np.int64)
-        values[stream] = mapping.to_logged(stream, s.values).astype(np.float32)
-        variables[stream] = names
+        values[stream] = to_logged(mapping, stream, source, s.values).astype(np.float32)
+        variables[stream] = source.variables
     return LoggedFlight(log.name, t_ms, values, variables)
+
+
+def served_samples(flight: LoggedFlight) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The flight as a recording of its variables, ``name -> (t_s, values)``: what a client
+    receives (for :func:`~firefly_vlp.io.mapping.flight_from_samples`)."""
+    return {
+        name: (flight.t_ms[stream] / 1000.0, flight.values[stream][:, k].astype(float))
+        for stream, names in flight.variables.items()
+        for k, name in enumerate(names)
+    }
 
 
 @dataclass

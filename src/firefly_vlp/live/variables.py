@@ -1,131 +1,135 @@
-"""Which Crazyflie log variable is which stream of a :class:`~firefly_vlp.log.FlightLog`.
+"""Log variables <-> FlightLog streams, one sample at a time, through the log mapping.
 
-The Firefly deck's defaults (:meth:`LogMapping.firefly_deck`), as in the paper's logs:
+The log mapping (:class:`~firefly_vlp.io.mapping.LogMapping`, issue 9) says which logged
+variable is which stream, in what unit and frame; :func:`~firefly_vlp.io.mapping.flight_from_samples`
+turns a whole recording into a FlightLog.  Live needs the same conversion sample by sample, as
+samples arrive (:func:`to_flight`), and the emulator needs its inverse, to log a flight as a
+Crazyflie would (:func:`to_logged`).  Both are written with the mapping's own pieces (its units,
+its frame's signed permutations) and a test holds :func:`to_flight` equal to
+``flight_from_samples`` sample for sample.
 
-============== ====================================== ======= =====================================
-stream         log variables                          unit    frame
-============== ====================================== ======= =====================================
-``power``      ``PD_ADC.Pr_1`` … ``PD_ADC.Pr_L``       µW      LED i is Tx i of the testbed
-``acceleration`` ``stateEstimate.ax/ay/az``           g       world frame, gravity removed
-``attitude``   ``stabilizer.roll/pitch/yaw``          deg     the log's axes (legacy pitch sign)
-``barometer``  ``baro.asl``                           m       any offset
-``truth``      ``stateEstimate.x/y/z`` (optional)     m       origin at take-off
-============== ====================================== ======= =====================================
-
-The log's frame reaches the testbed frame as :mod:`firefly_vlp.io.firefly_mat` reads the paper's
-logs: position + ``origin_m``; attitude (deg) ``roll' = pitch``, ``pitch' = −roll``,
-``yaw' = yaw − 90``, written here as a signed permutation plus an offset so that it runs both
-ways: the emulator turns a flight back into logged variables with :meth:`LogMapping.to_logged`,
-``live`` reads them with :meth:`LogMapping.to_flight`.
-
-TODO(issue 9): the log mapping of the readers (``io/mapping.py``, TOML) replaces this one when it
-lands; this module holds only what ``live`` and the emulator need meanwhile.
+Live takes a world-frame acceleration source (``stateEstimate.ax/ay/az``) and a logged attitude:
+the mapping's body-frame accelerometer and its attitude-from-IMU estimate need a whole log.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.io.firefly_mat import LOG_ORIGIN_M, STANDARD_GRAVITY_MPS2
+from firefly_vlp.io.mapping import (
+    STANDARD_GRAVITY_MPS2,
+    UNITS,
+    AccelerationSource,
+    AttitudeSource,
+    LogMapping,
+    Source,
+    _to_si,
+)
 from firefly_vlp.testbed import FloatArray
 
-#: The streams in the order the batch path takes samples at equal time stamps (then truth,
-#: which no localizer reads).
-STREAMS = ("acceleration", "attitude", "barometer", "power", "truth")
+#: The streams in the order the batch path takes samples at equal time stamps, then those no
+#: localizer reads (kept for the record).
+STREAMS = ("acceleration", "attitude", "barometer", "power", "truth", "gyroscope")
 #: Streams a localizer needs: a Crazyflie without them cannot be flown on.
 REQUIRED = ("acceleration", "attitude", "barometer", "power")
+#: The log period asked for each stream (10 ms steps): the rates of the paper's logs.
+PERIODS_MS = {"power": 100, "acceleration": 20, "attitude": 50, "barometer": 50, "truth": 50, "gyroscope": 20}
+_LEGACY = np.array([1.0, -1.0, 1.0])
 
 
-@dataclass(frozen=True, kw_only=True)
-class LogMapping:
-    """Log variable names per stream, their units and the log's frame (see the module docstring).
+def live_sources(mapping: LogMapping, available: set[str] | None = None) -> dict[str, Source]:
+    """Per stream, the source live logs: the mapping's choice among ``available`` names (all of
+    them when None), world-frame acceleration only.  Streams it cannot take are left out."""
+    chosen: dict[str, Source] = {}
+    for stream in STREAMS:
+        for source in getattr(mapping, stream):
+            if isinstance(source, AccelerationSource) and source.frame != "world":
+                continue
+            if available is None or all(v in available for v in source.variables):
+                chosen[stream] = source
+                break
+    return chosen
 
-    ``periods_ms``: the log period asked for each stream (10 ms steps), the deck's rates.
-    """
 
-    power: tuple[str, ...]
-    acceleration: tuple[str, ...] = ("stateEstimate.ax", "stateEstimate.ay", "stateEstimate.az")
-    attitude: tuple[str, ...] = ("stabilizer.roll", "stabilizer.pitch", "stabilizer.yaw")
-    barometer: tuple[str, ...] = ("baro.asl",)
-    truth: tuple[str, ...] = ("stateEstimate.x", "stateEstimate.y", "stateEstimate.z")
-    power_unit_w: float = 1e-6
-    acceleration_unit_mps2: float = STANDARD_GRAVITY_MPS2
-    origin_m: tuple[float, float, float] = LOG_ORIGIN_M
-    #: testbed attitude[i] = sign[i] · logged[axis[i]] + offset[i], degrees.
-    attitude_axes: tuple[int, int, int] = (1, 0, 2)
-    attitude_signs: tuple[float, float, float] = (1.0, -1.0, 1.0)
-    attitude_offset_deg: tuple[float, float, float] = (0.0, 0.0, -90.0)
-    periods_ms: tuple[tuple[str, int], ...] = (
-        ("power", 100),
-        ("acceleration", 20),
-        ("attitude", 50),
-        ("barometer", 50),
-        ("truth", 50),
-    )
+def missing_variables(mapping: LogMapping, available: set[str]) -> list[str]:
+    """``name (stream)`` for each variable of a required stream the TOC lacks (of the stream's
+    first usable source), empty when live can run."""
+    chosen = live_sources(mapping, available)
+    out = []
+    for stream in REQUIRED:
+        if stream not in chosen:
+            first = live_sources(mapping).get(stream)
+            names = first.variables if first is not None else ()
+            out += [f"{v} ({stream})" for v in names if v not in available] or [f"a {stream} source"]
+    return out
 
-    def __post_init__(self) -> None:
-        widths = {"acceleration": 3, "attitude": 3, "barometer": 1, "truth": 3}
-        for stream, width in widths.items():
-            names = self.variables(stream)
-            if len(names) != width:
-                raise InputError(f"log mapping: {stream} needs {width} variable(s), got {len(names)}")
-        if not self.power:
-            raise InputError("log mapping: power needs one variable per LED")
-        every = [n for s in STREAMS for n in self.variables(s)]
-        for name in every:
-            if name.count(".") < 1 or not all(name.split(".", 1)):
-                raise InputError(f"log mapping: {name!r} is not a log variable name (group.name)")
-        if len(set(every)) != len(every):
-            raise InputError("log mapping: a log variable is named twice")
-        if sorted(self.attitude_axes) != [0, 1, 2]:
-            raise InputError(f"log mapping: attitude_axes {self.attitude_axes} is not a permutation")
 
-    @classmethod
-    def firefly_deck(cls, n_leds: int = 4) -> LogMapping:
-        """The Firefly deck's variables for ``n_leds`` LEDs (``PD_ADC.Pr_1`` …)."""
-        return cls(power=tuple(f"PD_ADC.Pr_{i + 1}" for i in range(n_leds)))
+def to_flight(mapping: LogMapping, stream: str, source: Source, logged: FloatArray) -> FloatArray:
+    """Logged values (n, k) of ``stream`` from ``source`` -> FlightLog values (SI, testbed frame),
+    exactly as :func:`~firefly_vlp.io.mapping.flight_from_samples` converts them."""
+    v = np.asarray(logged, dtype=float)
+    frame = mapping.frame
+    if stream == "attitude":
+        assert isinstance(source, AttitudeSource)
+        if source.unit == "deg":  # the degrees as logged, as flight_from_samples does
+            deg = v * _LEGACY if source.legacy_pitch else v
+            return np.radians(frame.attitude_deg(deg))
+        rad = _to_si(v, stream, source.unit)
+        return frame.attitude_rad(rad * _LEGACY if source.legacy_pitch else rad)
+    si = _to_si(v, stream, source.unit)
+    if stream == "acceleration":
+        assert isinstance(source, AccelerationSource) and source.frame == "world"
+        if source.gravity:
+            si = si - np.array([0.0, 0.0, STANDARD_GRAVITY_MPS2])
+        return frame.vector(si)
+    if stream == "truth":
+        return frame.position(si)
+    return si
 
-    def variables(self, stream: str) -> tuple[str, ...]:
-        """The log variables of ``stream``, in column order."""
-        return tuple(getattr(self, stream))
 
-    def period_ms(self, stream: str) -> int:
-        """The log period asked for ``stream``."""
-        return dict(self.periods_ms)[stream]
+def to_logged(mapping: LogMapping, stream: str, source: Source, values: FloatArray) -> FloatArray:
+    """The inverse of :func:`to_flight`: FlightLog values (n, k) -> the logged values."""
+    v = np.asarray(values, dtype=float)
+    frame = mapping.frame
+    if stream == "attitude":
+        assert isinstance(source, AttitudeSource)
+        deg = np.degrees(v)
+        deg[:, 2] = deg[:, 2] - frame.yaw_offset_deg
+        deg = _unapply_axes(deg, frame.attitude_axes, ("roll", "pitch", "yaw"))
+        deg = deg * _LEGACY if source.legacy_pitch else deg
+        return deg if source.unit == "deg" else np.radians(deg)
+    if stream == "acceleration":
+        assert isinstance(source, AccelerationSource) and source.frame == "world"
+        v = _unapply_axes(v, frame.axes, ("x", "y", "z"))
+        if source.gravity:
+            v = v + np.array([0.0, 0.0, STANDARD_GRAVITY_MPS2])
+    elif stream == "truth":
+        v = _unapply_axes(v - np.asarray(frame.origin_m), frame.axes, ("x", "y", "z"))
+    if source.unit in ("deg", "deg/s"):
+        return np.degrees(v)
+    return v / UNITS[stream][source.unit]
 
-    def to_flight(self, stream: str, logged: FloatArray) -> FloatArray:
-        """Logged values (n, k) of ``stream`` -> the FlightLog's SI values in the testbed frame."""
-        v = np.asarray(logged, dtype=float)
-        if stream == "power":
-            return v * self.power_unit_w
-        if stream == "acceleration":
-            return v * self.acceleration_unit_mps2
-        if stream == "attitude":
-            deg = v[:, list(self.attitude_axes)] * np.array(self.attitude_signs)
-            return np.radians(deg + np.array(self.attitude_offset_deg))
-        if stream == "truth":
-            return v + np.array(self.origin_m)
-        return v
 
-    def to_logged(self, stream: str, values: FloatArray) -> FloatArray:
-        """The inverse of :meth:`to_flight`: SI values (n, k) -> the Crazyflie's logged values."""
-        v = np.asarray(values, dtype=float)
-        if stream == "power":
-            return v / self.power_unit_w
-        if stream == "acceleration":
-            return v / self.acceleration_unit_mps2
-        if stream == "attitude":
-            deg = (np.degrees(v) - np.array(self.attitude_offset_deg)) * np.array(self.attitude_signs)
-            logged = np.empty_like(deg)
-            logged[:, list(self.attitude_axes)] = deg
-            return logged
-        if stream == "truth":
-            return v - np.array(self.origin_m)
-        return v
+def position_to_log_frame(mapping: LogMapping, position_m: FloatArray) -> FloatArray:
+    """A testbed-frame position (3,) in the Crazyflie's own frame (for an external position)."""
+    p = np.asarray(position_m, dtype=float)[None, :] - np.asarray(mapping.frame.origin_m)
+    return _unapply_axes(p, mapping.frame.axes, ("x", "y", "z"))[0]
 
-    def position_to_log_frame(self, position_m: FloatArray) -> FloatArray:
-        """A testbed-frame position (3,) in the Crazyflie's own frame (for external positions)."""
-        return np.asarray(position_m, dtype=float) - np.array(self.origin_m)
+
+def _unapply_axes(values: FloatArray, axes: tuple[str, ...], names: tuple[str, ...]) -> FloatArray:
+    """The inverse of the mapping's signed permutation ``axes``."""
+    v = np.asarray(values, dtype=float)
+    out = np.empty_like(v)
+    for i, a in enumerate(axes):
+        out[:, names.index(a.lstrip("+-"))] = -v[:, i] if a.startswith("-") else v[:, i]
+    return out
+
+
+def check_power_width(source: Source, n_leds: int, where: str) -> None:
+    """One power variable per LED of the testbed."""
+    if len(source.variables) != n_leds:
+        raise InputError(
+            f"{where}: the log mapping names {len(source.variables)} power variables, the testbed "
+            f"has {n_leds} LEDs (give a --mapping with one per LED)"
+        )

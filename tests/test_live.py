@@ -164,11 +164,15 @@ def assert_same(a: Estimates, b: Estimates) -> None:
     assert np.array_equal(a.t_s, b.t_s)
     assert list(a.status) == list(b.status)
     np.testing.assert_allclose(a.position_m, b.position_m, rtol=0, atol=1e-12)
+    assert (a.std_m is None) == (b.std_m is None)
+    if a.std_m is not None:
+        np.testing.assert_allclose(a.std_m, b.std_m, rtol=0, atol=1e-12)
     assert np.array_equal(a.n_leds, b.n_leds)
 
 
 def prefix(e: Estimates, n: int) -> Estimates:
-    return Estimates(e.t_s[:n], e.position_m[:n], e.evals[:n], e.n_leds[:n], e.status[:n])
+    std = None if e.std_m is None else e.std_m[:n]
+    return Estimates(e.t_s[:n], e.position_m[:n], e.evals[:n], e.n_leds[:n], e.status[:n], std)
 
 
 def check_live_run(

@@ -45,7 +45,7 @@ from firefly_vlp.live.variables import (
     to_flight,
 )
 from firefly_vlp.localize import EpochEstimate, Localizer, streaming_localizer
-from firefly_vlp.localize.base import STATUS_OK
+from firefly_vlp.localize.base import STATUS_OK, STD_COLUMNS
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import Testbed
 
@@ -83,7 +83,11 @@ class LiveResult:
 
 
 class EstimatesWriter:
-    """The estimates CSV (DESIGN.md columns) written row by row, each row flushed."""
+    """The estimates CSV (DESIGN.md columns, and ``sx_m,sy_m,sz_m`` for a method that gives
+    standard deviations, as ``locate`` writes them) written row by row, each row flushed.
+
+    The header goes with the first row (the first fix says whether there are deviations), or
+    alone when the file is closed without any."""
 
     def __init__(self, path: Path, *, force: bool = False) -> None:
         try:
@@ -92,16 +96,37 @@ class EstimatesWriter:
             raise InputError(f"{path}: already exists; not overwriting it (--force to replace)") from None
         except OSError as exc:
             raise InputError(f"{path}: cannot write there ({exc.strerror})") from None
-        self._file.write(",".join(COLUMNS) + "\n")
-        self._file.flush()
+        self._with_std: bool | None = None
 
     def write(self, fix: EpochEstimate) -> None:
-        x, y, z = (f"{v:.17g}" if math.isfinite(v) else "nan" for v in fix.position_m.tolist())
-        self._file.write(f"{fix.t_s:.17g},{x},{y},{z},{fix.status},{fix.n_leds},{fix.evals}\n")
+        if self._with_std is None:
+            self._header(fix.std_m is not None)
+        row = [
+            f"{fix.t_s:.17g}",
+            *map(_number, fix.position_m.tolist()),
+            fix.status,
+            str(fix.n_leds),
+            str(fix.evals),
+        ]
+        if self._with_std:
+            std = fix.std_m if fix.std_m is not None else np.full(3, np.nan)
+            row += [_number(v) for v in std.tolist()]
+        self._file.write(",".join(row) + "\n")
         self._file.flush()
 
     def close(self) -> None:
+        if self._with_std is None:
+            self._header(False)
         self._file.close()
+
+    def _header(self, with_std: bool) -> None:
+        self._with_std = with_std
+        self._file.write(",".join([*COLUMNS, *(STD_COLUMNS if with_std else ())]) + "\n")
+        self._file.flush()
+
+
+def _number(value: float) -> str:
+    return f"{value:.17g}" if math.isfinite(value) else "nan"
 
 
 def check_toc(toc: Any, mapping: LogMapping, uri: str) -> dict[str, Source]:

@@ -13,10 +13,13 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import io
+import os
+import re
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -294,39 +297,64 @@ def test_link_dropped_mid_flight(emulate: object, tiny_flight: Path, tmp_path: P
     assert len(load_flight(record).power) == len(got)
 
 
-def test_ctrl_c(emulate: object, tiny_flight: Path, tmp_path: Path) -> None:
+def test_ctrl_c_with_the_status_line_on_a_terminal(tiny_flight: Path, tmp_path: Path) -> None:
+    """SIGINT to live: exit 130, one line, every estimate so far written.  Its stderr is a
+    terminal here, so the status line shows, overwritten in place, and is cleared at the end."""
     log = load_flight(tiny_flight)
     emulated = InProcess(tiny_flight, speed=2.0)
     out = tmp_path / "est.csv"
-    process = subprocess.Popen(
-        [
-            *FIREFLY,
-            "live",
-            "--uri",
-            emulated.uri,
-            "--method",
-            "firefly",
-            "--out",
-            str(out),
-            "--testbed",
-            str(tiny_flight),
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    terminal, child_side = os.openpty()
+    argv = [
+        "live",
+        "--uri",
+        emulated.uri,
+        "--method",
+        "firefly",
+        "--out",
+        str(out),
+        "--testbed",
+        str(tiny_flight),
+    ]
+    process = subprocess.Popen([*FIREFLY, *argv], stdout=subprocess.PIPE, stderr=child_side, text=True)
+    os.close(child_side)
+    shown: list[bytes] = []
+    reader = threading.Thread(target=_read_all, args=(terminal, shown), daemon=True)
+    reader.start()
     deadline = time.monotonic() + TIMEOUT_S
     while (not out.exists() or len(out.read_text().splitlines()) < 11) and time.monotonic() < deadline:
         time.sleep(0.05)
+    time.sleep(0.3)  # a status line is drawn every 0.25 s
     process.send_signal(signal.SIGINT)
-    stdout, stderr = process.communicate(timeout=TIMEOUT_S)
+    stdout, _ = process.communicate(timeout=TIMEOUT_S)
+    reader.join(timeout=10)
     emulated.stop()
-    assert process.returncode == 130
-    line = one_line(stderr)
-    assert line.startswith("firefly: interrupted on udp://") and stdout == ""
+    assert process.returncode == 130 and stdout == ""
+    screen = b"".join(shown).decode()
+    *drawn, last = screen.split("\r\x1b[K")
+    assert any(
+        re.fullmatch(
+            r"live: t [\d.]+ s, [\d.]+ epochs/s, 4 LEDs in view, last fix ok \(.+\) m, \d+ estimates", d
+        )
+        for d in drawn
+    ), drawn
+    line = one_line(last)
+    assert line.startswith("firefly: interrupted on udp://")
     got = read_estimates(out)
-    assert 10 <= len(got) < len(log.power) and f"{len(got)} estimates" in line
+    assert 10 <= len(got) < len(log.require("power")[0]) and f"{len(got)} estimates" in line
     assert_same(got, prefix(get_localizer("firefly").locate(served(log)), len(got)))
+
+
+def _read_all(fd: int, into: list[bytes]) -> None:
+    """Everything a pseudo-terminal shows, until its other side closes."""
+    while True:
+        try:
+            chunk = os.read(fd, 4096)
+        except OSError:  # EIO: the child side is closed
+            break
+        if not chunk:
+            break
+        into.append(chunk)
+    os.close(fd)
 
 
 def test_emulate_needs_a_flight(capsys: pytest.CaptureFixture[str]) -> None:

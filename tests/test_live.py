@@ -275,6 +275,9 @@ def test_uri_that_does_not_answer(tmp_path: Path) -> None:
         f"udp://127.0.0.1:{port}", out, "--testbed", "paper", "--connect-timeout", "5", in_process=True
     )
     assert run.returncode == 3 and one_line(run.stderr).startswith("firefly: error: udp://127.0.0.1:")
+    # A URI no cflib driver takes.
+    run = live("tcp-nonsense", out, "--testbed", "paper", in_process=True)
+    assert run.returncode == 3 and "cannot connect" in one_line(run.stderr)
     assert not out.exists()
 
 

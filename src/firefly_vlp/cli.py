@@ -390,7 +390,7 @@ def cmd_live(args: argparse.Namespace) -> int:
     finally:
         if tty:
             sys.stderr.write("\r\033[K")
-    written = [args.out]
+    written = [args.out] if result.wrote_estimates else []
     if record is not None:
         try:
             write_flight(
@@ -668,7 +668,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=19850, help="UDP port (default 19850; 0: any free port)")
     p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
     p.add_argument("--omit", action="append", metavar="VAR", help="leave a log variable out of the TOC")
-    p.add_argument("--drop-at", type=float, help="flight time (s) at which the link falls silent")
+    p.add_argument("--drop-at", type=float, help="flight time (the log's t_s) at which the link falls silent")
     p.add_argument("--extpos-out", help="CSV to write the external positions received into, on exit")
     _mapping_options(p)
     p.set_defaults(func=cmd_emulate)

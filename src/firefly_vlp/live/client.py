@@ -63,6 +63,8 @@ class LiveResult:
 
     reason: str = IDLE
     detail: str = ""
+    #: Whether the estimates file was opened (the link came up and the TOC had the variables).
+    wrote_estimates: bool = False
     samples: dict[str, int] = field(default_factory=lambda: dict.fromkeys(STREAMS, 0))
     estimates: int = 0
     good_fixes: int = 0
@@ -204,8 +206,10 @@ def run_live(
     try:
         cf.open_link(uri)
         if cf.link is None and not connected.is_set():
+            reason = _failure(inbox) or "no link driver for this URI"
             raise LinkError(
-                f"{uri}: no link driver for this URI (e.g. udp://127.0.0.1:19850, radio://0/80/2M)"
+                f"{uri}: cannot connect ({_first_line(reason)}; URIs look like udp://127.0.0.1:19850, "
+                "radio://0/80/2M/E7E7E7E7E7)"
             )
         deadline = time.monotonic() + connect_timeout_s
         while not connected.wait(0.05):
@@ -218,6 +222,7 @@ def run_live(
         result.sources = sources
         plans = plan_blocks({s: src.variables for s, src in sources.items()}, PERIODS_MS)
         writer = EstimatesWriter(out, force=force)
+        result.wrote_estimates = True
         merger = SampleMerger(plans)
         for plan in plans:
             config = LogConfig(plan.name, plan.period_ms)
@@ -248,7 +253,6 @@ def run_live(
                     result.first_t_s = t_s
                 result.last_t_s = t_s
                 if sample.late:
-                    result.late += 1
                     continue
                 if sample.stream not in REQUIRED:
                     continue
@@ -409,5 +413,5 @@ def outcome_line(result: LiveResult, uri: str, method: str, written: list[str]) 
     return (
         f"{why} on {uri}: {result.estimates} estimates by {method} ({result.good_fixes} ok){extra} "
         f"from {sum(result.samples.values())} samples ({counts or 'none'}){span}{late}; "
-        f"wrote {', '.join(written)}"
+        f"wrote {', '.join(written) or 'nothing'}"
     )

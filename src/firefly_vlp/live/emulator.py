@@ -10,7 +10,8 @@ asks for (the period is checked, not used).  It takes external positions (``6:0`
 them, with the flight time they arrived at.
 
 Playback begins once the client has been quiet on the log control channel for ``settle_s``
-(it has created and started all its blocks), at ``speed`` times real time.  ``drop_at_s``
+(it has created and started all its blocks), at ``speed`` times real time; a client connecting
+again (cflib resets the log on connect) gets the flight from its start.  ``drop_at_s``
 (flight time) makes the link fall silent there, as a Crazyflie flying out of radio range.
 """
 
@@ -216,6 +217,13 @@ class Emulator:
 
     # -- playback ---------------------------------------------------------------------------
 
+    def _rewind(self) -> None:
+        self._play_wall = None
+        self._next = 0
+        self._row = dict.fromkeys(self.flight.t_ms, -1)
+        self._silent = False
+        self.finished.clear()
+
     def _maybe_begin(self) -> None:
         if self._play_wall is not None or not self._started or self._last_control_wall is None:
             return
@@ -336,9 +344,10 @@ class Emulator:
         block_id = data[1] if len(data) > 1 else 0
         self._last_control_wall = time.monotonic()
         status = crtp.ENOEXEC
-        if command == crtp.LOG_RESET:
+        if command == crtp.LOG_RESET:  # a client connecting: it gets the flight from the start
             self._blocks.clear()
             self._started.clear()
+            self._rewind()
             status = 0
         elif command in (crtp.LOG_CREATE_V2, crtp.LOG_APPEND_V2):
             if command == crtp.LOG_CREATE_V2 and block_id in self._blocks:

@@ -363,3 +363,15 @@ def _read_all(fd: int, into: list[bytes]) -> None:
 def test_emulate_needs_a_flight(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["emulate", "--port", "0"]) == 2
     assert "emulate takes a FLIGHT" in one_line(capsys.readouterr().err)
+
+
+def test_live_without_cflib_names_the_extra(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    monkeypatch.setitem(sys.modules, "cflib", None)  # as if not installed
+    out = tmp_path / "est.csv"
+    assert main(["live", "--uri", "udp://127.0.0.1:1", "--method", "fusion", "--out", str(out)]) == 2
+    assert one_line(capsys.readouterr().err) == (
+        "firefly: error: firefly live needs Bitcraze's cflib: pip install 'firefly-vlp[crazyflie]'"
+    )
+    assert not out.exists()

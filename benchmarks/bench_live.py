@@ -75,10 +75,8 @@ def main() -> None:
     print(f"flight {log.name}: {len(log.power)} power epochs, served at {args.speed:g}x real time")
     print("(machine shared and loaded: compare the ratios, not the absolute figures)\n")
     medians = {}
-    print(
-        "| method | push->fix median | p95 | max | arrival->fix median | p95 | max | (ms) | vs locate (m) |"
-    )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| method | push->fix median ms | p95 | max | arrival->fix median ms | p95 | max | vs locate (m) |")
+    print("|---|---|---|---|---|---|---|---|")
     for method in ("firefly", "fusion"):
         figures, difference = run(log, method, args.speed)
         row = []

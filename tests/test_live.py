@@ -242,7 +242,7 @@ def test_live_on_emulated_real_flight(
     flight = flights_dir / "logcurve_t2.mat"  # t2 reads without a DataWarning
     in_process = method != "fusion"
     difference_m = check_live_run(
-        emulate, flight, tmp_path, method, "firefly-logs", 20.0, in_process=in_process, replay=False
+        emulate, flight, tmp_path, method, "firefly-logs", 10.0, in_process=in_process, replay=False
     )
     assert difference_m < 1e-9  # the paper's logs hold float32 readings: live receives them as they are
 

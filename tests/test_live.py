@@ -300,6 +300,18 @@ def test_link_dropped_mid_flight(emulate: object, tiny_flight: Path, tmp_path: P
     assert len(load_flight(record).power) == len(got)
 
 
+def test_duration_ends_cleanly(tiny_flight: Path, tmp_path: Path) -> None:
+    log = load_flight(tiny_flight)
+    emulated = InProcess(tiny_flight)
+    out = tmp_path / "est.csv"
+    run = live(emulated.uri, out, "--testbed", str(tiny_flight), "--duration", "3", in_process=True)
+    emulated.stop()
+    assert run.returncode == 0 and one_line(run.stdout).startswith("duration reached on udp://")
+    got = read_estimates(out)
+    assert 25 <= len(got) <= 35  # 3 s of log time at 10 Hz, the last samples taken in as they came
+    assert_same(got, prefix(get_localizer("fusion").locate(served(log)), len(got)))
+
+
 def test_ctrl_c_with_the_status_line_on_a_terminal(tiny_flight: Path, tmp_path: Path) -> None:
     """SIGINT to live: exit 130, one line, every estimate so far written.  Its stderr is a
     terminal here, so the status line shows, overwritten in place, and is cleared at the end."""

@@ -382,6 +382,7 @@ def cmd_live(args: argparse.Namespace) -> int:
             link_timeout_s=args.link_timeout,
             idle_stop_s=args.idle_stop,
             duration_s=args.duration,
+            keep_received=record is not None,
             status=status if tty else None,
         )
     except LinkError as exc:

@@ -23,6 +23,7 @@ import math
 import queue
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -76,7 +77,7 @@ class LiveResult:
     #: the packet's arrival until the fix was written (s).
     push_to_fix_s: list[float] = field(default_factory=list)
     arrival_to_fix_s: list[float] = field(default_factory=list)
-    #: Everything received, per stream: full-clock ms and the logged values.
+    #: Everything received (with ``keep_received``), per stream: full-clock ms, logged values.
     #: The log mapping's source logged for each stream.
     sources: dict[str, Source] = field(default_factory=dict)
     received: dict[str, list[tuple[int, np.ndarray]]] = field(
@@ -171,11 +172,13 @@ def run_live(
     link_timeout_s: float = 1.0,
     idle_stop_s: float | None = None,
     duration_s: float | None = None,
+    keep_received: bool = False,
     status: Callable[[str], None] | None = None,
 ) -> LiveResult:
     """Run ``localizer`` live on the Crazyflie at ``uri``; estimates to ``out`` (see the module
     docstring).  ``testbed`` is the room (calibrated if so wished); ``mapping`` defaults to the
-    Firefly deck's."""
+    Firefly deck's; ``keep_received`` keeps every sample in :attr:`LiveResult.received` (for a
+    record: memory then grows with the flight)."""
     import cflib.crtp
     from cflib.crazyflie import Crazyflie
     from cflib.crazyflie.log import LogConfig
@@ -241,13 +244,14 @@ def run_live(
         heard["data"] = time.monotonic()
         last_status = 0.0
         last_fix: EpochEstimate | None = None
-        epochs_at: list[float] = []
+        epochs_at: deque[float] = deque(maxlen=50)  # when the last epochs were answered
 
         def take(samples: list[Sample]) -> None:
             nonlocal last_fix
             for sample in samples:
                 t_s = sample.t_ms / 1000.0
-                result.received[sample.stream].append((sample.t_ms, sample.values))
+                if keep_received:
+                    result.received[sample.stream].append((sample.t_ms, sample.values))
                 result.samples[sample.stream] += 1
                 if math.isnan(result.first_t_s):
                     result.first_t_s = t_s
@@ -304,7 +308,7 @@ def run_live(
                     result.reason = DURATION
                     break
                 if status is not None and now - last_status > 0.25:
-                    recent = [t for t in epochs_at[-50:] if t > time.perf_counter() - 2.0]
+                    recent = [t for t in epochs_at if t > time.perf_counter() - 2.0]
                     status(status_line(result, len(recent) / 2.0, last_fix))
                     last_status = now
         except KeyboardInterrupt:

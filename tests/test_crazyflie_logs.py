@@ -7,11 +7,12 @@ import os
 import struct
 import warnings
 import zlib
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from firefly_vlp.channel import rotation_matrix
@@ -80,6 +81,7 @@ def test_default_mapping_lists_its_variables_and_chooses_the_first_present_sourc
     assert set(chosen) == {"acceleration", "barometer"}
     assert chosen["acceleration"].variables[0] == "stateEstimate.ax"  # the first source wins
     assert m.choose(toc - {"stateEstimate.az"})["acceleration"].variables[0] == "acc.x"
+    assert m.variables(toc) == ("baro.asl", "stateEstimate.ax", "stateEstimate.ay", "stateEstimate.az")
 
 
 def test_default_mapping_round_trips_through_its_toml(tmp_path: Path) -> None:
@@ -417,12 +419,33 @@ def test_usd_reader_round_trips_any_event_table(table: tuple[int, list, list]) -
     )
 )
 def test_random_bytes_never_raise_anything_but_input_error(data: bytes) -> None:
+    only_input_errors(lambda: decode_usd_log(data))
+
+
+def only_input_errors(read: Callable[[], object]) -> None:
+    """``read()`` succeeds (a cut log's warning aside) or raises a one-line InputError; any
+    other exception fails the test."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DataWarning)
         try:
-            decode_usd_log(data)
+            read()
         except InputError as exc:
             assert "\n" not in str(exc)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    cut=st.integers(0, 2000), flips=st.lists(st.tuples(st.integers(0, 2000), st.integers(1, 255)), max_size=3)
+)
+def test_damaged_usd_files_load_or_give_input_error(cut: int, flips: list, tmp_path: Path) -> None:
+    # Through the whole reader (decode, samples, mapping, FlightLog): only InputError, or a flight.
+    data = bytearray(small_log())[: max(len(small_log()) - cut, 0)]
+    for at, bits in flips:
+        if at < len(data):
+            data[at] ^= bits
+    path = tmp_path / f"log-{cut}-{len(flips)}"
+    path.write_bytes(bytes(data))
+    only_input_errors(lambda: load_flight(path))
 
 
 # --- uSD-card log + motion capture: the real flight ------------------------------------------
@@ -514,6 +537,20 @@ def test_motion_capture_truth_follows_the_range_sensor(
     imu = log.attitude.interpolate(log.truth_attitude.t_s)
     tilt_error = np.degrees(np.abs(imu[:, :2] - log.truth_attitude.values[:, :2]))
     assert np.all(np.median(tilt_error, axis=0) < 3.0)
+    # The world-frame acceleration (IMU rotated by its attitude, gravity removed) is the truth's
+    # second derivative, axis by axis, in the testbed frame (both smoothed over 0.5 s).
+    assert log.acceleration is not None
+    t = np.arange(log.truth.t_s[0] + 1, log.truth.t_s[-1] - 1, 0.05)
+    second = np.gradient(np.gradient(log.truth.interpolate(t), t, axis=0), t, axis=0)
+    kernel = np.ones(10) / 10
+
+    def smooth(x: np.ndarray) -> np.ndarray:
+        return np.stack([np.convolve(x[:, j], kernel, mode="same") for j in range(3)], axis=-1)
+
+    measured, expected = smooth(log.acceleration.interpolate(t)), smooth(second)
+    for axis in range(3):
+        assert np.corrcoef(measured[:, axis], expected[:, axis])[0, 1] > 0.9, axis
+        assert abs(np.mean(measured[:, axis] - expected[:, axis])) < 0.05, axis
 
 
 def test_mocap_alignment_recovers_a_known_clock_and_frame() -> None:

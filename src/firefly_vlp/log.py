@@ -241,5 +241,5 @@ def stream_columns(name: str, n_leds: int) -> list[str]:
         "barometer": ["altitude_m"],
         "truth": ["x_m", "y_m", "z_m"],
         "gyroscope": ["gx_radps", "gy_radps", "gz_radps"],
-        "truth_attitude": ["roll_rad", "pitch_rad", "yaw_rad"],
+        "truth_attitude": ["true_roll_rad", "true_pitch_rad", "true_yaw_rad"],
     }[name]

@@ -16,8 +16,16 @@ from firefly_vlp.io.canonical import METADATA, read_flight, write_flight
 from firefly_vlp.io.crazyflie_logs import LoadedFlight, read_crazyflie_log
 from firefly_vlp.io.estimates import read_estimates, write_estimates
 from firefly_vlp.io.firefly_mat import read_firefly_mat
-from firefly_vlp.io.mapping import LogMapping, load_mapping
+from firefly_vlp.io.mapping import LogMapping, flight_from_samples, load_mapping
 from firefly_vlp.log import FlightLog
+
+
+def _first_cell(path: Path) -> str:
+    try:
+        with path.open(newline="") as f:
+            return f.readline().split(",", 1)[0].strip()
+    except (OSError, UnicodeDecodeError):
+        return ""
 
 
 def open_flight(
@@ -35,6 +43,8 @@ def open_flight(
         return LoadedFlight(read_flight(path))
     if path.is_dir() and not any(path.glob("*.csv")):
         raise InputError(f"{path}: not a flight folder (no {METADATA}, no cfclient .csv files)")
+    if path.is_dir() and any(_first_cell(csv) == "t_s" for csv in path.glob("*.csv")):
+        raise InputError(f"{path}: not a flight folder (no {METADATA}; its CSVs are a canonical folder's)")
     if path.suffix.lower() == ".mat" and mocap is None:
         return LoadedFlight(read_firefly_mat(path, mapping=mapping))
     return read_crazyflie_log(path, mapping, mocap)
@@ -50,6 +60,7 @@ def load_flight(
 __all__ = [
     "LoadedFlight",
     "LogMapping",
+    "flight_from_samples",
     "load_flight",
     "load_mapping",
     "open_flight",

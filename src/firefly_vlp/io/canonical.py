@@ -10,7 +10,7 @@
       barometer.csv     t_s, altitude_m
       truth.csv         t_s, x_m, y_m, z_m                  (optional, testbed frame)
       gyroscope.csv     t_s, gx_radps, gy_radps, gz_radps   (optional, body frame)
-      truth_attitude.csv t_s, roll_rad, pitch_rad, yaw_rad  (optional, e.g. motion capture)
+      truth_attitude.csv t_s, true_roll_rad, true_pitch_rad, true_yaw_rad  (optional, e.g. mocap)
 
 Every stream file is optional (a log without a photodiode deck has no ``power.csv``), but a
 folder holds at least one.

@@ -14,6 +14,9 @@ the mapping's body-frame accelerometer and its attitude-from-IMU estimate need a
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Collection
+
 import numpy as np
 
 from firefly_vlp.errors import InputError
@@ -38,18 +41,13 @@ PERIODS_MS = {"power": 100, "acceleration": 20, "attitude": 50, "barometer": 50,
 _LEGACY = np.array([1.0, -1.0, 1.0])
 
 
-def live_sources(mapping: LogMapping, available: set[str] | None = None) -> dict[str, Source]:
-    """Per stream, the source live logs: the mapping's choice among ``available`` names (all of
-    them when None), world-frame acceleration only.  Streams it cannot take are left out."""
-    chosen: dict[str, Source] = {}
-    for stream in STREAMS:
-        for source in getattr(mapping, stream):
-            if isinstance(source, AccelerationSource) and source.frame != "world":
-                continue
-            if available is None or all(v in available for v in source.variables):
-                chosen[stream] = source
-                break
-    return chosen
+def live_sources(mapping: LogMapping, available: Collection[str] | None = None) -> dict[str, Source]:
+    """Per stream, the source live logs: the mapping's choice among ``available`` names (every
+    name the mapping knows when None), among its world-frame acceleration sources only."""
+    world = dataclasses.replace(
+        mapping, acceleration=tuple(s for s in mapping.acceleration if s.frame == "world")
+    )
+    return world.choose(world.variables() if available is None else available)
 
 
 def missing_variables(mapping: LogMapping, available: set[str]) -> list[str]:

@@ -148,7 +148,7 @@ class FusionSmoother:
         dt = np.diff(t, prepend=t[0])
         f = np.stack([transition_matrix(step, self.params) for step in dt])
         x_s, p_s = rts_smooth(x_prior, p_prior, x_post, p_post, f, resets(p_prior, p_post))
-        (power,) = log.require("power", by="fusion-smoother")
+        (power,) = log.require("power", by=self.name)
         n = len(power)
         position = np.full((n, 3), np.nan)
         cov = np.full((n, 3, 3), np.nan)

@@ -103,7 +103,7 @@ class EstimatesWriter:
 
     def write(self, fix: EpochEstimate) -> None:
         if self._with_std is None:
-            self._header(fix.std_m is not None)
+            self._header(fix.sigma_m is not None)
         row = [
             f"{fix.t_s:.17g}",
             *map(_number, fix.position_m.tolist()),
@@ -112,7 +112,7 @@ class EstimatesWriter:
             str(fix.evals),
         ]
         if self._with_std:
-            std = fix.std_m if fix.std_m is not None else np.full(3, np.nan)
+            std = fix.sigma_m if fix.sigma_m is not None else np.full(3, np.nan)
             row += [_number(v) for v in std.tolist()]
         self._file.write(",".join(row) + "\n")
         self._file.flush()

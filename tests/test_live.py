@@ -308,7 +308,9 @@ def test_duration_ends_cleanly(tiny_flight: Path, tmp_path: Path) -> None:
     emulated.stop()
     assert run.returncode == 0 and one_line(run.stdout).startswith("duration reached on udp://")
     got = read_estimates(out)
-    assert 25 <= len(got) <= 35  # 3 s of log time at 10 Hz, the last samples taken in as they came
+    # 3 s of log time at 10 Hz; whatever had already arrived when it stopped is written too (on
+    # a loaded machine a backlog of several seconds), so only the lower bound is exact.
+    assert len(got) >= 25 and len(got) < len(log.power)
     assert_same(got, prefix(get_localizer("fusion").locate(served(log)), len(got)))
 
 

@@ -78,7 +78,13 @@ class ReadingNoise:
       area.  Office light of about 500 lx is of the order of 1 W/m² at the photodiode;
     * ``shot``, ``thermal`` — switch either term off; ``shot_from_all_leds`` as the module says;
     * ``adc`` — ``None`` (no quantisation noise, the Komine-Nakagawa bound) or an
-      :class:`~firefly_vlp.receiver.adc.Adc` whose LSB adds Δ²/12 per sample.
+      :class:`~firefly_vlp.receiver.adc.Adc` whose LSB adds Δ²/12 per sample;
+    * ``model_log_std`` — empty (the default: the receiver's noise only), or the estimators'
+      own model error as a spread of log power, one per LED or one for all: a reading is then
+      off the model by a factor exp(N(0, s_i²)) besides the receiver's noise, so
+      σ_i² = σ_receiver² + (s_i·P_i)² (independent between LEDs and epochs).  The calibrated
+      spread (:attr:`firefly_vlp.calibrate.LedFit.residual_log_spread`, 0.3-0.6 on the real
+      LEDs) gives the bound that applies to real LEDs, far above the receiver's.
     """
 
     amplifier: PhotodiodeAmplifier = field(default_factory=PhotodiodeAmplifier.firefly_deck)
@@ -91,8 +97,14 @@ class ReadingNoise:
     thermal: bool = True
     shot_from_all_leds: bool = True
     adc: Adc | None = None
+    model_log_std: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
+        spreads = self.model_log_std
+        if not isinstance(spreads, tuple) or not all(
+            isinstance(v, int | float) and math.isfinite(v) and v >= 0 for v in spreads
+        ):
+            raise InputError(f"reading noise model_log_std must be a tuple of numbers >= 0, got {spreads!r}")
         for name in ("temperature_k", "sample_rate_hz"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
@@ -119,8 +131,14 @@ class ReadingNoise:
             f"{' + '.join(sources)} noise; responsivity {amp.responsivity_a_per_w:g} A/W, "
             f"R_f {amp.transimpedance_ohm:g} Ω, {self.temperature_k:g} K; B = fs/N = "
             f"{self.bandwidth_hz:g} Hz ({self.samples_per_window} samples at {self.sample_rate_hz:g} Hz); "
-            f"ambient {self.ambient_irradiance_w_per_m2:g} W/m²"
+            f"ambient {self.ambient_irradiance_w_per_m2:g} W/m²" + self._describe_model_error()
         )
+
+    def _describe_model_error(self) -> str:
+        if not self.model_log_std:
+            return "; no model error (the receiver's limit: perfectly known LEDs)"
+        spreads = ", ".join(f"{v:.2f}" for v in self.model_log_std)
+        return f"; plus model error: log-power spread {spreads} (σ = s·P per LED)"
 
     @property
     def bandwidth_hz(self) -> float:
@@ -162,7 +180,15 @@ def reading_std_w(testbed: Testbed, power_w: FloatArray, noise: ReadingNoise) ->
         variance_v2 = variance_v2 + thermal_noise_std_v(amp, bandwidth, noise.temperature_k) ** 2
     if noise.adc is not None:
         variance_v2 = variance_v2 + noise.adc.lsb_v**2 / 12.0 * 2.0 / noise.samples_per_window
-    return readout_scale(testbed, amp, noise.duty_cycle) * np.sqrt(variance_v2)  # (eq. 1)
+    sigma = readout_scale(testbed, amp, noise.duty_cycle) * np.sqrt(variance_v2)  # (eq. 1)
+    if noise.model_log_std:
+        spread = np.asarray(noise.model_log_std, dtype=float)
+        if spread.size not in (1, power.shape[-1]):
+            raise InputError(
+                f"reading noise model_log_std has {spread.size} values for {power.shape[-1]} LEDs"
+            )
+        sigma = np.sqrt(sigma**2 + (spread * power) ** 2)
+    return sigma
 
 
 def fisher_information(
@@ -390,6 +416,14 @@ def height_ambiguity(
     )
 
 
+def clipped_cells(testbed: Testbed, x_m: FloatArray, y_m: FloatArray, height_m: float) -> FloatArray:
+    """(ny, nx, L) bool: where a level receiver at ``height_m`` over the grid reads LED i at or
+    above the receiver's ceiling (:meth:`~firefly_vlp.testbed.Noise.usable`): that reading
+    gives no information (:func:`fisher_information` drops it)."""
+    power = received_power(testbed, _grid_positions(np.asarray(x_m), np.asarray(y_m), height_m))
+    return (power > 0) & ~testbed.noise.usable(power)
+
+
 def with_transmit_power(testbed: Testbed, pt_w: float) -> Testbed:
     """A copy of ``testbed`` whose every LED transmits ``pt_w`` (W)."""
     return replace(testbed, leds=tuple(replace(led, pt_w=pt_w) for led in testbed.leds))
@@ -400,6 +434,7 @@ __all__ = [
     "CrlbMap",
     "HeightAmbiguity",
     "ReadingNoise",
+    "clipped_cells",
     "crlb_m",
     "crlb_map",
     "fisher_information",

@@ -33,7 +33,7 @@ from firefly_vlp.io import load_flight, write_estimates, write_flight
 from firefly_vlp.io.atomic import staged_folder, write_texts_atomic
 from firefly_vlp.localize import METHODS, get_localizer
 from firefly_vlp.localize.base import STATUS_OK
-from firefly_vlp.log import DataWarning, FlightLog
+from firefly_vlp.log import DataWarning, FlightLog, TrailingRowsWarning
 from firefly_vlp.scenario import load_scenario
 from firefly_vlp.testbed import PRESETS, preset
 
@@ -69,9 +69,17 @@ def _load_all(paths: Sequence[str]) -> list[FlightLog]:
 
 
 def _check_methods(methods: Sequence[str]) -> list[str]:
-    for m in methods:
+    """The methods named by ``--method`` values: each a name, a comma list, or ``all`` (every
+    registered method, in the registry's order); duplicates dropped, order kept."""
+    names: list[str] = []
+    for value in methods:
+        for name in (part.strip() for part in value.split(",")):
+            if not name:
+                raise InputError(f"--method {value!r}: empty method name")
+            names += list(METHODS) if name == "all" else [name]
+    for m in names:
         get_localizer(m)  # raises a one-line InputError for an unknown name
-    return list(dict.fromkeys(methods))
+    return list(dict.fromkeys(names))
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
@@ -94,15 +102,31 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if not out.parent.is_dir():
         raise InputError(f"{out}: folder {out.parent} does not exist")
     logs = _load_all(args.flights)
-    calibration = fit_calibration(logs, fit_order=not args.gain_only)
+    calibration = fit_calibration(logs, fit_order=not args.gain_only, quality=True)
     write_calibration(calibration, out)
-    for i, (g, m) in enumerate(zip(calibration.gains, calibration.lambertian_orders, strict=True)):
-        print(f"LED {i + 1}: gain {g:.3f}, Lambertian order {m:.2f}")
-    print(f"wrote {out} (fitted on {len(logs)} flight(s))")
+    se_method = calibration.fit[0].se_method if calibration.fit else "none"
+    print(
+        f"per-LED fit on {len(logs)} flight(s), true height above 0.5 m; ± one standard error "
+        f"({se_method}); spread: 1.4826·MAD of log(reading / model)"
+    )
+    for i, (g, m, f) in enumerate(
+        zip(calibration.gains, calibration.lambertian_orders, calibration.fit, strict=True)
+    ):
+        order = f"{m:.2f}" if args.gain_only else f"{m:.2f} ± {f.order_se:.2f}"
+        print(
+            f"LED {i + 1}: gain {g:.3f} ± {g * f.gain_rel_se:.3f}, Lambertian order {order}, "
+            f"residual spread {f.residual_log_spread:.3f} (log), {f.readings} readings"
+        )
+    for f in calibration.fit:
+        if f.warning:
+            print(f"firefly: warning: {f.warning}", file=sys.stderr)
+    print(f"wrote {out} (fitted on {len(logs)} flight(s); fit quality in its [[fit]] tables)")
     return 0
 
 
 def cmd_locate(args: argparse.Namespace) -> int:
+    if "," in args.method or args.method == "all":
+        raise InputError(f"locate runs one method, got {args.method!r}; evaluate takes several")
     localizer = get_localizer(args.method)
     out = Path(args.out)
     if not out.parent.is_dir():
@@ -310,7 +334,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--method",
         action="append",
-        help=f"repeatable; default firefly and indirect-h; known: {', '.join(METHODS)}",
+        help="repeatable, or a comma list, or `all`; default firefly and indirect-h; known: "
+        f"{', '.join(METHODS)}",
     )
     p.add_argument("--out", help="folder for table.md, summary.csv and flights.csv")
     p.add_argument(
@@ -391,19 +416,51 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _say_warnings(caught: Sequence[warnings.WarningMessage], command: str) -> None:
+    """Print the data warnings of a run on stderr, each text once.
+
+    A table's trailing rows without a time stamp (the real logs end some tables with an all-NaN
+    row) lose nothing: ``convert``, which writes the file without them, says so once per file;
+    the other commands keep quiet about it.
+    """
+    seen: set[str] = set()
+    for w in caught:
+        if not issubclass(w.category, DataWarning):
+            continue
+        if issubclass(w.category, TrailingRowsWarning) and command != "convert":
+            continue
+        text = str(w.message)
+        if text not in seen:
+            seen.add(text)
+            print(f"firefly: warning: {text}", file=sys.stderr)
+
+
+def _quiet_broken_pipe() -> int:
+    """The reader of our stdout has gone (``firefly evaluate … | head -1``): stop quietly.
+
+    Further writes, and the interpreter's final flush, go to /dev/null instead of raising a
+    second BrokenPipeError; the status is that of a process ended by SIGPIPE (128 + 13).
+    """
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return 141
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
     try:
+        args = parser.parse_args(argv)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", DataWarning)
             status = int(args.func(args))
-        for w in (w for w in caught if issubclass(w.category, DataWarning)):
-            print(f"firefly: warning: {w.message}", file=sys.stderr)
+        _say_warnings(caught, args.command)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's last flush
         return status
     except InputError as exc:
         print(f"firefly: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        return _quiet_broken_pipe()
     except KeyboardInterrupt:
         print("firefly: interrupted", file=sys.stderr)
         return 130

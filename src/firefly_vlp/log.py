@@ -37,6 +37,10 @@ class DataWarning(UserWarning):
     """Something in the input was repaired (and said so), not rejected."""
 
 
+class TrailingRowsWarning(DataWarning):
+    """Rows at the end of a raw table without a time stamp were dropped (they carry nothing)."""
+
+
 STREAM_WIDTHS = {"acceleration": 3, "attitude": 3, "barometer": 1, "truth": 3}
 
 
@@ -141,7 +145,7 @@ def drop_trailing_nan_rows(t_s: FloatArray, values: FloatArray, name: str) -> St
     if n < len(t):
         warnings.warn(
             f"stream {name}: dropped {len(t) - n} trailing row(s) without a time stamp",
-            DataWarning,
+            TrailingRowsWarning,
             stacklevel=2,
         )
     return Stream(t[:n], np.asarray(values, dtype=float)[:n])

@@ -10,7 +10,9 @@
       barometer.csv     t_s, altitude_m
       truth.csv         t_s, x_m, y_m, z_m                  (optional, testbed frame)
 
-Numbers are written with 17 significant digits, so a FlightLog round-trips exactly.  A folder is
+Numbers are written as the shortest decimal that reads back to the same double (Python's
+``repr``), so a FlightLog round-trips exactly and a time of 172.118 s reads ``172.118``, not
+the 17-digit ``172.11799999999999``.  A folder is
 written whole or not at all: into a temporary sibling, then renamed.
 """
 
@@ -21,12 +23,12 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import tomli_w
 
 from firefly_vlp.errors import InputError
 from firefly_vlp.io.atomic import staged_folder
 from firefly_vlp.io.tables import read_toml
 from firefly_vlp.io.testbed_toml import testbed_from_table, testbed_to_table
+from firefly_vlp.io.toml_write import dumps as toml_dumps
 from firefly_vlp.log import FlightLog, Stream, stream_columns
 
 FORMAT = "firefly-vlp flight 1"
@@ -46,11 +48,11 @@ def write_flight(log: FlightLog, folder: str | Path) -> Path:
         meta: dict[str, Any] = {"format": FORMAT, "name": log.name, "testbed": testbed_to_table(log.testbed)}
         if log.takeoff_height_m is not None:
             meta["takeoff_height_m"] = log.takeoff_height_m
-        (tmp / METADATA).write_text(tomli_w.dumps(meta))
+        (tmp / METADATA).write_text(toml_dumps(meta))  # arrays inline
         for name, stream in log.streams.items():
             columns = ["t_s", *stream_columns(name, log.testbed.n_leds)]
             table = pd.DataFrame(np.column_stack([stream.t_s, stream.values]), columns=columns)
-            table.to_csv(tmp / f"{name}.csv", index=False, float_format="%.17g")
+            table.to_csv(tmp / f"{name}.csv", index=False)  # shortest round-trip repr
     return Path(folder)
 
 

@@ -1,6 +1,8 @@
 """The estimates file (DESIGN.md): ``t_s,x_m,y_m,z_m`` then ``status,n_leds,evals``.
 
-One row per received-power epoch, testbed frame, time order.  Written atomically.
+One row per received-power epoch, testbed frame, time order.  Written atomically.  Numbers are
+written as the shortest decimal that reads back to the same double (Python's ``repr``): exact
+round trip, and no float noise (``172.118``, not ``172.11799999999999``).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ def write_estimates(estimates: Estimates, path: str | Path) -> Path:
     """Write ``estimates`` to ``path`` whole or not at all."""
     path = Path(path)
     table = estimates.to_dataframe()
-    return write_text_atomic(path, table.to_csv(index=False, float_format="%.17g", na_rep="nan"))
+    return write_text_atomic(path, table.to_csv(index=False, na_rep="nan"))  # shortest round-trip repr
 
 
 def read_estimates(path: str | Path) -> Estimates:

@@ -205,8 +205,20 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _model_log_std(calibration_path: str | None, testbed_log_std: float) -> tuple[tuple[float, ...], str]:
+    """The estimators' model error for ``bounds``: the per-LED residual spread of a calibration
+    file's fit, or the spread the estimators assume (the testbed's ``noise.log_std``)."""
+    if calibration_path is None:
+        return (testbed_log_std,), f"the estimators' assumed log-power spread {testbed_log_std:g} (every LED)"
+    calibration = read_calibration(calibration_path)
+    if not calibration.fit:
+        raise InputError(f"{calibration_path}: no [[fit]] tables (fit quality); rerun `firefly calibrate`")
+    spreads = tuple(f.residual_log_spread for f in calibration.fit)
+    return spreads, f"the calibrated residual log-power spread of {calibration_path}"
+
+
 def cmd_bounds(args: argparse.Namespace) -> int:
-    from firefly_vlp.bounds import ReadingNoise, crlb_map, height_ambiguity
+    from firefly_vlp.bounds import ReadingNoise, clipped_cells, crlb_map, height_ambiguity
     from firefly_vlp.report import bounds_summary, check_report_folder, write_bounds_report
 
     if args.scenario is not None:
@@ -221,19 +233,30 @@ def cmd_bounds(args: argparse.Namespace) -> int:
         source = f"testbed preset {args.testbed}"
     if args.ambient is not None:
         noise = replace(noise, ambient_irradiance_w_per_m2=args.ambient)
+    spreads, spread_source = _model_log_std(args.calibration, testbed.noise.log_std)
+    model_noise = replace(noise, model_log_std=spreads)
     check_report_folder(args.out)
     crlb = crlb_map(testbed, args.height, noise, grid_step_m=args.grid_step)
+    model_crlb = crlb_map(testbed, args.height, model_noise, grid_step_m=args.grid_step)
     ambiguity = height_ambiguity(testbed, args.height, grid_step_m=args.grid_step)
+    clipped = clipped_cells(testbed, crlb.x_m, crlb.y_m, crlb.height_m)
     settings = {
         "testbed": f"{testbed.name} ({source})",
         "height": f"{crlb.height_m:g} m",
         "grid step": f"{args.grid_step:g} m",
         "receiver": "level (the photodiode facing straight down)",
-        "noise": noise.describe(),
+        "noise (receiver's limit)": noise.describe(),
+        "noise (with model error)": f"{model_noise.describe()}; from {spread_source}",
         "firefly-vlp": __version__,
     }
-    folder = write_bounds_report(crlb, ambiguity, settings, Path(args.out))
-    for key, value in bounds_summary(crlb, ambiguity).items():
+    folder = write_bounds_report(
+        crlb, ambiguity, settings, Path(args.out), clipped=clipped, model_crlb=model_crlb
+    )
+    print(f"receiver's limit, noise included: {noise.describe()}")
+    print(
+        f"with model error: log-power spread {', '.join(f'{v:.2f}' for v in spreads)}, from {spread_source}"
+    )
+    for key, value in bounds_summary(crlb, ambiguity, model_crlb).items():
         print(f"{key}: {value}")
     print(f"wrote {folder / 'index.html'}")
     return 0
@@ -255,37 +278,99 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Beside the simulated table: what the simulation leaves out.
+SIMULATED_NOTE = (
+    "Ideal LEDs: the simulated campaign flies the paper's testbed as the paper models it (Lambertian "
+    "order 14, equal gains, no loss of the on-board FFT at 240 and 480 Hz). With such LEDs Firefly "
+    "and Indirect-H come out close; the real LEDs are neither Lambertian nor equal, and on the real "
+    "flights Firefly is far ahead. To simulate the real LEDs: firefly evaluate --scenario firefly-logs."
+)
+#: Beside the real-flight table: how the paper's rows differ from ours.
+REAL_NOTE = (
+    "Shaded rows are the paper's own table on the same eight flights, scored the same way but "
+    "offline: it low-pass filters the powers at 0.1 Hz with a zero-phase filter, which looks ahead "
+    "in time. Every method here is causal. The paper gives no evaluations or timings per fix, and "
+    "its height errors only as a bound (Firefly) and an order (Indirect-H)."
+)
+#: Under both: what the columns mean.
+COLUMNS_NOTE = (
+    " evals/fix: forward-model evaluations per fix; µs/fix: wall time per fix on this machine; "
+    "improvement: (B − A) / B of the mean error, B the baseline's."
+)
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
+    from firefly_vlp.paper import with_reference_rows
+    from firefly_vlp.report import CampaignPage, check_report_folder, write_campaigns_report
+
     out = Path(args.out)
+    check_report_folder(out)  # refuse now, not after the evaluation
     methods = list(METHODS)
     scenario = load_scenario("paper")
     logs = scenario.simulate(flights=args.flights, seed=args.seed)
     print(
         f"Simulated the paper's campaign: {len(logs)} flights over the paper's testbed, through the "
         f"firmware-like receiver chain (scenario 'paper', seed {args.seed}), scored with "
-        "leave-one-flight-out calibration as the real flights are\n"
+        "leave-one-flight-out calibration as the real flights are. Ideal LEDs: see the note in "
+        "the report.\n"
     )
     with _progress_bar(len(logs) * len(methods), args.quiet, "simulated campaign") as progress:
         result = evaluate(logs, methods, calibration=LEAVE_ONE_OUT, progress=progress)
     print(markdown_table(result), end="")
-    written = write_campaign(result, out / "simulated", "simulated paper campaign, LOFO calibration")
+    settings = {
+        "calibration": "leave-one-flight-out (each flight calibrated on the others)",
+        "localizers": "causal, default parameters",
+        "scoring": f"3D error while the true height exceeds {MIN_TRUE_HEIGHT_M:g} m",
+        "firefly-vlp": __version__,
+    }
+    pages = [
+        CampaignPage(
+            name="simulated",
+            title=f"Simulated paper campaign ({len(logs)} flights, ideal LEDs)",
+            result=result,
+            settings={
+                "flights": f"scenario paper, {len(logs)} simulated flights, seed {args.seed}",
+                **settings,
+            },
+            note=SIMULATED_NOTE + COLUMNS_NOTE,
+        )
+    ]
     real_dir = default_flights_dir()
     real = sorted(real_dir.glob("logcurve_t*.mat")) if real_dir.is_dir() else []
     if real:
         print(
             f"\nReal Firefly flights found in {real_dir}: {len(real)} logs, "
-            "leave-one-flight-out calibration\n"
+            "leave-one-flight-out calibration; the paper's rows beside ours\n"
         )
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DataWarning)  # the logs' known trailing rows
-            real_logs = _load_all([str(p) for p in real])
+        real_logs = _load_all([str(p) for p in real])
         with _progress_bar(len(real_logs) * len(methods), args.quiet, "real flights") as progress:
             result = evaluate(real_logs, methods, calibration=LEAVE_ONE_OUT, progress=progress)
-        print(markdown_table(result), end="")
-        written += write_campaign(result, out / "real", f"{len(real)} real Firefly flights, LOFO calibration")
+        table = with_reference_rows(markdown_table(result), methods)
+        print(table, end="")
+        pages.append(
+            CampaignPage(
+                name="real",
+                title=f"The {len(real)} real Firefly flights",
+                result=result,
+                settings={"flights": f"{len(real)} logs in {real_dir}", **settings},
+                summary_table=table,
+                note=REAL_NOTE + COLUMNS_NOTE,
+            )
+        )
     else:
-        print(f"\nNo real Firefly flights in {real_dir} (set FIREFLY_FLIGHTS_DIR to use them)")
-    print(f"\nwrote {', '.join(str(p) for p in written)}")
+        print(
+            f"\nNo real Firefly flights in {real_dir}: skipped (set FIREFLY_FLIGHTS_DIR to the folder "
+            "holding logcurve_t1.mat … logcurve_t8.mat; see the README)"
+        )
+    folder = write_campaigns_report(
+        pages,
+        out,
+        title="firefly-vlp demo",
+        intro="Every method on the simulated paper campaign"
+        + (" and on the real Firefly flights" if real else "")
+        + ", scored as the paper scores them.",
+    )
+    print(f"\nwrote the report: {folder / 'index.html'}")
     return 0
 
 
@@ -379,6 +464,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--ambient",
         type=float,
         help="ambient irradiance at the photodiode (W/m²; default: the scenario's, or 0 for a preset)",
+    )
+    p.add_argument(
+        "--calibration",
+        metavar="CAL.toml",
+        help="a calibration from `firefly calibrate`: its per-LED residual spread is the model error "
+        "of the second bound (default: the testbed's assumed log-power spread)",
     )
     p.set_defaults(func=cmd_bounds)
 

@@ -74,6 +74,7 @@ FIXED_STATUSES = ("ok", "degraded")
 TAKEOFF_RISE_M = 0.05
 #: The attitude panel's range (deg); angles beyond it are clipped and annotated.
 ATTITUDE_LIMIT_DEG = 20.0
+_MAD_TO_STD = 1.4826
 #: Markers on a line: about this many per line, so that lines can be told apart in grey.
 _MARKS_PER_LINE = 12
 
@@ -111,6 +112,11 @@ def legend_outside(ax: Axes, **kwargs: Any) -> None:
     """The legend right of the axes, off the data (constrained layout makes room for it)."""
     if ax.get_legend_handles_labels()[0] or kwargs.get("handles"):
         ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, fontsize="small", **kwargs)
+
+
+def _legend_below(ax: Axes, handles: Sequence[Any]) -> None:
+    """A map's legend under the figure, outside the map and its colour bar."""
+    ax.figure.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize="small")
 
 
 def takeoff_time_s(log: FlightLog) -> float:
@@ -301,7 +307,9 @@ def plot_power_vs_model(ax: Axes, log: FlightLog) -> Axes:
     The model is :func:`firefly_vlp.calibrate.model_readings` (the one forward model plus the
     noise floor) in ``log.testbed``, the testbed the flight is scored in (calibrated, when a
     calibration ran).  A reading at or above the receiver's ceiling is a cross; the legend gives
-    each LED's spread of log(reading / model) while the true height exceeds 0.25 m.
+    each LED's spread of log(reading / model) while the true height exceeds 0.25 m (1.4826·MAD,
+    robust as the calibration's fit is: a reading of an LED far off its axis, where the model
+    is near zero, would otherwise dominate it).
     """
     if log.truth is None:
         raise InputError(f"flight {log.name}: no ground truth to draw the model at")
@@ -331,7 +339,9 @@ def plot_power_vs_model(ax: Axes, log: FlightLog) -> Axes:
         with np.errstate(divide="ignore", invalid="ignore"):
             r = np.log(readings[both, i] / model[both, i])
         r = r[np.isfinite(r)]
-        spread = f", spread {float(np.std(r)):.2f}" if len(r) > 2 else ""
+        spread = (
+            f", spread {_MAD_TO_STD * float(np.median(np.abs(r - np.median(r)))):.2f}" if len(r) > 2 else ""
+        )
         handles.append(
             Line2D(
                 [],
@@ -534,7 +544,7 @@ def plot_crlb_map(
         LogNorm(vmin=float(values[finite].min()), vmax=float(values[finite].max())) if finite.any() else None
     )
     mesh = ax.pcolormesh(crlb.x_m, crlb.y_m, masked, shading="nearest", norm=norm, cmap="viridis")
-    ax.figure.colorbar(mesh, ax=ax, label="RMS error bound (mm)", location="left", pad=0.12)
+    ax.figure.colorbar(mesh, ax=ax, label="RMS error bound (mm)")
     _mark_leds(ax, crlb.led_positions_m)
     handles: list[Any] = [
         Line2D([], [], marker="s", color="gold", markeredgecolor="black", linestyle="none", label="LED")
@@ -564,7 +574,7 @@ def plot_crlb_map(
     ax.set_ylabel("y (m)")
     kind = "2D, height known" if known_height else "3D"
     ax.set_title(f"CRLB ({kind}) at z = {crlb.height_m:g} m, {crlb.testbed_name}", fontsize="medium")
-    legend_outside(ax, handles=handles)
+    _legend_below(ax, handles)
     return ax
 
 
@@ -579,7 +589,7 @@ def plot_height_ambiguity(ax: Axes, ambiguity: HeightAmbiguity) -> Axes:
     ax.pcolormesh(ambiguity.x_m, ambiguity.y_m, grey, shading="nearest", cmap="Greys", vmin=-1, vmax=3)
     if ambiguity.ambiguous.any():
         mesh = ax.pcolormesh(ambiguity.x_m, ambiguity.y_m, false_h, shading="nearest", cmap="plasma")
-        ax.figure.colorbar(mesh, ax=ax, label="false height (m)", location="left", pad=0.12)
+        ax.figure.colorbar(mesh, ax=ax, label="false height (m)")
     _mark_leds(ax, ambiguity.led_positions_m)
     handles = [
         Line2D([], [], marker="s", color="gold", markeredgecolor="black", linestyle="none", label="LED"),
@@ -593,7 +603,7 @@ def plot_height_ambiguity(ax: Axes, ambiguity: HeightAmbiguity) -> Axes:
     ax.set_ylabel("y (m)")
     share = f"{100 * ambiguity.fraction:.0f} % of the floor"
     ax.set_title(f"Indirect-H false heights at z = {ambiguity.height_m:g} m ({share})", fontsize="medium")
-    legend_outside(ax, handles=handles)
+    _legend_below(ax, handles)
     return ax
 
 

@@ -141,39 +141,89 @@ def campaign_figures(
     unknown = [m for m in chosen if m not in estimates_by_method]
     if unknown:
         raise InputError(f"report: trajectory methods {', '.join(unknown)} have no estimates")
-    colors = plots.method_colors(methods)
     errors: dict[str, list[Errors]] = {
         m: [score(est, log) for log, est in zip(logs, ests, strict=True)]
         for m, ests in estimates_by_method.items()
     }
     out = []
 
-    fig = _new_figure(max(6.0, 1.0 + 0.9 * len(logs) * max(1, len(methods)) / 2), 3.6)
+    fig = _new_figure(min(11.0, max(6.4, 2.4 + 0.5 * len(logs) * max(1, len(methods)) / 2)), 3.8)
     plots.plot_mean_error_bars(fig.add_subplot(), result.flights, methods=methods)
-    out.append(ReportFigure("mean_error", "Mean 3D error per flight and method.", None, fig))
+    out.append(
+        ReportFigure(
+            "mean_error",
+            "Mean 3D error per flight and method; whiskers: ± one standard deviation of the "
+            "flight's errors (cut at zero).",
+            None,
+            fig,
+        )
+    )
 
     fig = _new_figure(6.4, 4.0)
-    plots.plot_error_cdf(fig.add_subplot(), errors, colors=colors)
+    plots.plot_error_cdf(fig.add_subplot(), errors)
     out.append(ReportFigure("error_cdf", "Error CDF per method, all flights pooled.", None, fig))
 
     fig = _new_figure(6.4, 4.0)
-    plots.plot_error_vs_tilt(fig.add_subplot(), logs, errors, colors=colors)
-    out.append(ReportFigure("error_vs_tilt", "3D error against the receiver's tilt, all flights.", None, fig))
+    plots.plot_error_vs_tilt(fig.add_subplot(), logs, errors)
+    out.append(
+        ReportFigure(
+            "error_vs_tilt",
+            "3D error against the receiver's tilt, all flights: dots per epoch, lines the medians "
+            "per degree.",
+            None,
+            fig,
+        )
+    )
 
     for k, log in enumerate(logs):
         stem = f"{k + 1:02d}-{slug(log.name)}"
         by_method = {m: ests[k] for m, ests in estimates_by_method.items()}
-        fig = _new_figure(8.0, 5.6)
+        fig = _new_figure(8.0, 5.2)
         ax_h, ax_a = fig.subplots(2, 1, sharex=True, height_ratios=[2, 1])
-        plots.plot_height(ax_h, log, by_method, colors=colors)
+        plots.plot_height(ax_h, log, by_method)
         plots.plot_attitude(ax_a, log)
-        out.append(ReportFigure(f"{stem}_height", "Height against ground truth; roll and pitch.", k, fig))
+        out.append(
+            ReportFigure(
+                f"{stem}_height",
+                "Height against ground truth (gaps: epochs without a fix); roll and pitch, "
+                "Firefly's ±3° drift-correction gate dotted.",
+                k,
+                fig,
+            )
+        )
+
+        fig = _new_figure(8.0, 4.8)
+        ax_xy, ax_z = fig.subplots(2, 1, sharex=True)
+        plots.plot_error_vs_time(ax_xy, log, by_method, component="horizontal")
+        plots.plot_error_vs_time(ax_z, log, by_method, component="vertical")
+        ax_xy.set_xlabel("")
+        out.append(
+            ReportFigure(
+                f"{stem}_error",
+                "Horizontal and vertical (estimate − truth) error against time, at the scored fixes.",
+                k,
+                fig,
+            )
+        )
+
+        if log.truth is not None:
+            fig = _new_figure(8.0, 3.8)
+            plots.plot_power_vs_model(fig.add_subplot(), log)
+            out.append(
+                ReportFigure(
+                    f"{stem}_power",
+                    "Received power per LED against the model at the true pose, in the testbed the "
+                    "flight is scored in: the evidence for its gains and Lambertian orders.",
+                    k,
+                    fig,
+                )
+            )
 
         traj = {m: by_method[m] for m in chosen}
-        fig = _new_figure(11.0, 4.8)
-        plots.plot_trajectory_3d(fig.add_subplot(1, 2, 1, projection="3d"), log, traj, colors=colors)
-        plots.plot_top_view(fig.add_subplot(1, 2, 2), log, traj, colors=colors)
-        out.append(ReportFigure(f"{stem}_trajectory", "Trajectory: 3D and top view.", k, fig))
+        fig = _new_figure(11.0, 4.6)
+        plots.plot_trajectory_3d(fig.add_subplot(1, 2, 1, projection="3d"), log, traj, legend=False)
+        plots.plot_top_view(fig.add_subplot(1, 2, 2), log, traj)
+        out.append(ReportFigure(f"{stem}_trajectory", "Trajectory of the fixes: 3D and top view.", k, fig))
     return out
 
 
@@ -286,14 +336,21 @@ def settings_markdown(settings: Mapping[str, str]) -> str:
 
 
 def markdown_table_html(markdown: str) -> str:
-    """A pipe table (as :func:`evaluate.markdown_table` writes it) as an HTML table."""
+    """A pipe table (as :func:`evaluate.markdown_table` writes it) as an HTML table, in a box
+    that scrolls sideways rather than pushing the page wider.  A row whose first cell starts
+    with ``paper:`` (:func:`firefly_vlp.paper.with_reference_rows`) is marked class "ref"."""
     rows = [line.strip().strip("|").split("|") for line in markdown.strip().splitlines() if line.strip()]
     rows = [r for r in rows if not all(set(c.strip()) <= set("-:") for c in r)]
     if not rows:
         return "<table></table>"
     head = "".join(f"<th>{html.escape(c.strip())}</th>" for c in rows[0])
-    body = "".join("<tr>" + "".join(_cell_html(c.strip()) for c in r) + "</tr>" for r in rows[1:])
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    body = "".join(
+        ('<tr class="ref">' if r[0].strip().startswith("paper:") else "<tr>")
+        + "".join(_cell_html(c.strip()) for c in r)
+        + "</tr>"
+        for r in rows[1:]
+    )
+    return f'<div class="scroll"><table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>'
 
 
 _NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?( ?%)?$|^(nan|inf|-inf)$")
@@ -315,14 +372,24 @@ def _settings_html(settings: Mapping[str, str]) -> str:
 # --- HTML -----------------------------------------------------------------------------------
 
 _CSS = """
-body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1200px; color: #222; }
+body { font-family: system-ui, sans-serif; margin: 1.5em auto; max-width: 1200px; padding: 0 1em;
+       color: #222; overflow-wrap: anywhere; }
 h1 { font-size: 1.6em; } h2 { border-bottom: 1px solid #ccc; padding-bottom: .2em; margin-top: 2em; }
-table { border-collapse: collapse; margin: 1em 0; font-size: .9em; }
-th, td { border: 1px solid #ccc; padding: .25em .6em; text-align: left; }
+table { border-collapse: collapse; margin: .5em 0; font-size: .9em; }
+th, td { border: 1px solid #ccc; padding: .25em .6em; text-align: left; overflow-wrap: normal; }
 th { background: #f3f3f3; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
+td:first-child, th { white-space: nowrap; }
+tr.ref td { background: #fbf7e9; font-style: italic; }
+.scroll { max-width: 100%; overflow-x: auto; }
+.beside { display: flex; flex-wrap: wrap; gap: 0 1.5em; align-items: flex-start; }
+.beside > .scroll { flex: 0 1 auto; }
+.note { flex: 1 1 18em; max-width: 40em; font-size: .9em; background: #f6f8fa; border-left: 3px solid #8aa;
+        padding: .4em .8em; margin: .5em 0; }
+table.settings td { white-space: normal; overflow-wrap: anywhere; }
 figure { display: inline-block; vertical-align: top; margin: 1em 1em 1em 0; max-width: 100%; }
 figure img { max-width: 100%; height: auto; border: 1px solid #eee; }
-figcaption { font-size: .9em; color: #555; } nav a { margin-right: 1em; }
+figcaption { font-size: .9em; color: #555; max-width: 60em; }
+nav { line-height: 1.8; } nav a { margin-right: 1em; white-space: nowrap; }
 """
 
 # Sets data-report="ok" on <html> once the page has loaded, every image reports complete with
@@ -349,12 +416,12 @@ _CHECK_SCRIPT = """
 _CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 'unsafe-inline'"
 
 
-def _figure_html(f: ReportFigure, uri: str) -> str:
+def _figure_html(f: ReportFigure, uri: str, *, prefix: str = "") -> str:
     caption = html.escape(f.caption)
-    links = f'<a href="figures/{f.name}.svg">SVG</a> · <a href="figures/{f.name}.png">PNG</a>'
+    links = f'<a href="{prefix}figures/{f.name}.svg">SVG</a> · <a href="{prefix}figures/{f.name}.png">PNG</a>'
     alt = html.escape(f"{f.name}: {f.caption}")
     return (
-        f'<figure id="fig-{f.name}"><img src="{uri}" alt="{alt}">'
+        f'<figure id="fig-{slug(prefix)}{f.name}"><img src="{uri}" alt="{alt}">'
         f"<figcaption>{caption} {links}</figcaption></figure>"
     )
 
@@ -372,25 +439,35 @@ def html_page(title: str, body: str) -> str:
     )
 
 
+def summary_html(table_markdown: str, note: str = "") -> str:
+    """A summary table with its note (plain text, escaped) beside it, wrapping below when narrow."""
+    aside = f'<div class="note">{html.escape(note)}</div>' if note else ""
+    return f'<div class="beside">{markdown_table_html(table_markdown)}{aside}</div>'
+
+
 def _campaign_html(
     logs: Sequence[FlightLog],
     result: CampaignResult,
     settings: Mapping[str, str],
     figures: Sequence[ReportFigure],
     uris: Mapping[str, str],
+    *,
+    title: str,
+    summary_table: str,
+    note: str,
 ) -> str:
     flight_ids = [f"flight-{k + 1:02d}-{slug(log.name)}" for k, log in enumerate(logs)]
     nav = "".join(f'<a href="#{flight_ids[k]}">{html.escape(log.name)}</a>' for k, log in enumerate(logs))
     parts = [
-        "<h1>firefly-vlp report</h1>",
+        f"<h1>{html.escape(title)}</h1>",
         f"<p>{len(logs)} flight(s), methods: {html.escape(', '.join(result.summary['method']))}."
         ' Files: <a href="table.md">table.md</a> · <a href="flights.md">flights.md</a> · '
         '<a href="summary.csv">summary.csv</a> · <a href="flights.csv">flights.csv</a></p>',
         f"<nav>{nav}</nav>",
+        "<h2>Summary</h2>",
+        summary_html(summary_table, note),
         "<h2>Settings</h2>",
         _settings_html(settings),
-        "<h2>Summary</h2>",
-        markdown_table_html(markdown_table(result)),
         "<h2>Per flight</h2>",
         markdown_table_html(flights_markdown(result.flights)),
         "<h2>All flights</h2>",
@@ -399,7 +476,31 @@ def _campaign_html(
     for k, log in enumerate(logs):
         parts.append(f'<h2 id="{flight_ids[k]}">Flight {html.escape(log.name)}</h2>')
         parts += [_figure_html(f, uris[f.name]) for f in figures if f.flight_index == k]
-    return html_page("firefly-vlp report", "\n".join(parts))
+    return html_page(title, "\n".join(parts))
+
+
+def _write_campaign(
+    tmp: Path,
+    logs: Sequence[FlightLog],
+    result: CampaignResult,
+    settings: Mapping[str, str],
+    figures: Sequence[ReportFigure],
+    *,
+    title: str,
+    summary_table: str | None,
+    note: str,
+) -> dict[str, str]:
+    """A campaign report's files under ``tmp`` (an existing, empty folder); name -> PNG URI."""
+    uris = _write_figures(tmp, figures)
+    table = summary_table if summary_table is not None else markdown_table(result)
+    heading = f"{len(logs)} flight(s)"
+    _write_text(tmp / "table.md", f"# {heading}\n\n{settings_markdown(settings)}\n{table}")
+    _write_text(tmp / "flights.md", f"# {heading}: per flight\n\n{flights_markdown(result.flights)}")
+    for name, text in campaign_csv_texts(result).items():
+        _write_text(tmp / name, text)
+    page = _campaign_html(logs, result, settings, figures, uris, title=title, summary_table=table, note=note)
+    _write_text(tmp / "index.html", page)
+    return uris
 
 
 def write_report(
@@ -410,58 +511,134 @@ def write_report(
     folder: str | Path,
     *,
     trajectory_methods: Sequence[str] | None = None,
+    title: str = "firefly-vlp report",
+    summary_table: str | None = None,
+    note: str = "",
 ) -> Path:
     """Write the campaign report (module docstring) to ``folder``, whole or not at all.
 
     ``estimates_by_method[m][k]`` are method m's estimates on ``logs[k]`` (normally
     ``result.estimates`` and ``result.logs`` of the :func:`evaluate.evaluate` run that ``result``
-    is); ``settings`` the run's settings to show (name -> text).  Returns the folder.
+    is); ``settings`` the run's settings to show (name -> text).  ``summary_table`` replaces the
+    summary's Markdown (default :func:`evaluate.markdown_table`; e.g. with the paper's rows),
+    ``note`` is plain text shown beside it.  Returns the folder.
     """
     folder = Path(folder)
     _check_inputs(logs, estimates_by_method, settings)
     check_report_folder(folder)  # refuse before the (slow) figures
     figures = campaign_figures(logs, estimates_by_method, result, trajectory_methods=trajectory_methods)
-    title = f"{len(logs)} flight(s)"
     with _staging(folder) as tmp:
-        uris = _write_figures(tmp, figures)
-        _write_text(tmp / "table.md", f"# {title}\n\n{settings_markdown(settings)}\n{markdown_table(result)}")
-        _write_text(tmp / "flights.md", f"# {title}: per flight\n\n{flights_markdown(result.flights)}")
-        for name, text in campaign_csv_texts(result).items():
-            _write_text(tmp / name, text)
-        _write_text(tmp / "index.html", _campaign_html(logs, result, settings, figures, uris))
+        _write_campaign(
+            tmp, logs, result, settings, figures, title=title, summary_table=summary_table, note=note
+        )
+    return folder
+
+
+@dataclass(frozen=True)
+class CampaignPage:
+    """One campaign of a multi-campaign report (:func:`write_campaigns_report`): its sub-folder
+    ``name``, heading, evaluation, settings, summary table (Markdown; None for the default) and
+    the note shown beside it."""
+
+    name: str
+    title: str
+    result: CampaignResult
+    settings: Mapping[str, str]
+    summary_table: str | None = None
+    note: str = ""
+
+
+def write_campaigns_report(
+    campaigns: Sequence[CampaignPage], folder: str | Path, *, title: str, intro: str = ""
+) -> Path:
+    """Several campaign reports in one folder, whole or not at all: ``NAME/`` per campaign (a
+    full report: :func:`write_report`'s files) and ``index.html``, each campaign's summary
+    table, note and all-flight figures with a link to its per-flight page."""
+    folder = Path(folder)
+    if not campaigns:
+        raise InputError("report: no campaigns")
+    for c in campaigns:
+        _check_inputs(c.result.logs, c.result.estimates, c.settings)
+    check_report_folder(folder)
+    parts = [f"<h1>{html.escape(title)}</h1>"]
+    if intro:
+        parts.append(f"<p>{html.escape(intro)}</p>")
+    parts.append(
+        "<nav>" + "".join(f'<a href="#{slug(c.name)}">{html.escape(c.title)}</a>' for c in campaigns)
+    )
+    parts[-1] += "</nav>"
+    with _staging(folder) as tmp:
+        for c in campaigns:
+            logs = list(c.result.logs)
+            figures = campaign_figures(logs, c.result.estimates, c.result)
+            sub = tmp / slug(c.name)
+            sub.mkdir()
+            uris = _write_campaign(
+                sub, logs, c.result, c.settings, figures, title=c.title, summary_table=c.summary_table,
+                note=c.note,
+            )  # fmt: skip
+            table = c.summary_table if c.summary_table is not None else markdown_table(c.result)
+            link = f"{slug(c.name)}/index.html"
+            parts += [
+                f'<h2 id="{slug(c.name)}">{html.escape(c.title)}</h2>',
+                summary_html(table, c.note),
+                f"<p>Per flight (height, error, received power, trajectory) and the settings: "
+                f'<a href="{link}">{html.escape(link)}</a></p>',
+            ]
+            parts += [
+                _figure_html(f, uris[f.name], prefix=f"{slug(c.name)}/")
+                for f in figures
+                if f.flight_index is None
+            ]
+        _write_text(tmp / "index.html", html_page(title, "\n".join(parts)))
     return folder
 
 
 # --- bounds ---------------------------------------------------------------------------------
 
 
-def bounds_figures(crlb: CrlbMap, ambiguity: HeightAmbiguity) -> list[ReportFigure]:
-    """The CRLB maps (3D and 2D with known height) and the Indirect-H ambiguity map."""
+def bounds_figures(
+    crlb: CrlbMap,
+    ambiguity: HeightAmbiguity,
+    *,
+    clipped: np.ndarray | None = None,
+    model_crlb: CrlbMap | None = None,
+) -> list[ReportFigure]:
+    """The CRLB maps (3D and 2D with known height), the same under the estimators' model error
+    when ``model_crlb`` is given, and the Indirect-H ambiguity map.  ``clipped``
+    (:func:`firefly_vlp.bounds.clipped_cells`) outlines where an LED's reading clips."""
     out = []
-    for known, name, caption in (
-        (False, "crlb_3d", "Cramér-Rao bound on the 3D position error."),
-        (True, "crlb_2d", "Cramér-Rao bound on the horizontal error with the height known."),
-    ):
-        fig = _new_figure(6.4, 5.2)
-        plots.plot_crlb_map(fig.add_subplot(), crlb, known_height=known)
-        out.append(ReportFigure(name, caption, None, fig))
-    fig = _new_figure(6.4, 5.2)
+    maps = [(crlb, "", "the receiver's noise only")]
+    if model_crlb is not None:
+        maps.append((model_crlb, "_model", "the receiver's noise and the estimators' model error"))
+    for bound, suffix, what in maps:
+        for known, name, caption in (
+            (False, "crlb_3d", "Cramér-Rao bound on the 3D position error"),
+            (True, "crlb_2d", "Cramér-Rao bound on the horizontal error with the height known"),
+        ):
+            fig = _new_figure(6.4, 5.8)
+            plots.plot_crlb_map(fig.add_subplot(), bound, known_height=known, clipped=clipped)
+            out.append(ReportFigure(name + suffix, f"{caption}, under {what}.", None, fig))
+    fig = _new_figure(6.4, 5.8)
     plots.plot_height_ambiguity(fig.add_subplot(), ambiguity)
     out.append(ReportFigure("ambiguity", "Where Indirect-H's cost has a false height minimum.", None, fig))
     return out
 
 
-def crlb_table(crlb: CrlbMap) -> pd.DataFrame:
-    """The CRLB map as rows x_m, y_m, crlb_3d_m, crlb_2d_m (inf where unbounded)."""
+def crlb_table(crlb: CrlbMap, model_crlb: CrlbMap | None = None) -> pd.DataFrame:
+    """The CRLB map as rows x_m, y_m, crlb_3d_m, crlb_2d_m (inf where unbounded), and with
+    ``model_crlb`` its columns crlb_3d_model_m, crlb_2d_model_m."""
     xx, yy = np.meshgrid(crlb.x_m, crlb.y_m)
-    return pd.DataFrame(
-        {
-            "x_m": xx.ravel(),
-            "y_m": yy.ravel(),
-            "crlb_3d_m": crlb.crlb_3d_m.ravel(),
-            "crlb_2d_m": crlb.crlb_2d_m.ravel(),
-        }
-    )
+    columns = {
+        "x_m": xx.ravel(),
+        "y_m": yy.ravel(),
+        "crlb_3d_m": crlb.crlb_3d_m.ravel(),
+        "crlb_2d_m": crlb.crlb_2d_m.ravel(),
+    }
+    if model_crlb is not None:
+        columns["crlb_3d_model_m"] = model_crlb.crlb_3d_m.ravel()
+        columns["crlb_2d_model_m"] = model_crlb.crlb_2d_m.ravel()
+    return pd.DataFrame(columns)
 
 
 def ambiguity_table(ambiguity: HeightAmbiguity) -> pd.DataFrame:
@@ -478,33 +655,48 @@ def ambiguity_table(ambiguity: HeightAmbiguity) -> pd.DataFrame:
     )
 
 
-def bounds_summary(crlb: CrlbMap, ambiguity: HeightAmbiguity) -> dict[str, str]:
-    """Headline numbers of the two maps, as text."""
+def bounds_summary(
+    crlb: CrlbMap, ambiguity: HeightAmbiguity, model_crlb: CrlbMap | None = None
+) -> dict[str, str]:
+    """Headline numbers of the maps, as text."""
     out = {}
-    for key, values in (("3D", crlb.crlb_3d_m), ("2D, height known", crlb.crlb_2d_m)):
-        finite = values[np.isfinite(values)]
-        if finite.size:
-            out[f"CRLB {key}: median / max (mm)"] = (
-                f"{1e3 * np.median(finite):.4g} / {1e3 * finite.max():.4g}"
+    maps = [(crlb, "")] + ([(model_crlb, " with model error")] if model_crlb is not None else [])
+    for bound, suffix in maps:
+        for key, values in (("3D", bound.crlb_3d_m), ("2D, height known", bound.crlb_2d_m)):
+            finite = values[np.isfinite(values)]
+            if finite.size:
+                out[f"CRLB {key}{suffix}: median / max (mm)"] = (
+                    f"{1e3 * np.median(finite):.4g} / {1e3 * finite.max():.4g}"
+                )
+            out[f"CRLB {key}{suffix}: cells without a bound"] = (
+                f"{int(np.sum(~np.isfinite(values)))} of {values.size}"
             )
-        out[f"CRLB {key}: cells without a bound"] = f"{int(np.sum(~np.isfinite(values)))} of {values.size}"
     out["Indirect-H false heights"] = f"{100 * ambiguity.fraction:.1f} % of {ambiguity.ambiguous.size} cells"
     return out
 
 
 def write_bounds_report(
-    crlb: CrlbMap, ambiguity: HeightAmbiguity, settings: Mapping[str, str], folder: str | Path
+    crlb: CrlbMap,
+    ambiguity: HeightAmbiguity,
+    settings: Mapping[str, str],
+    folder: str | Path,
+    *,
+    clipped: np.ndarray | None = None,
+    model_crlb: CrlbMap | None = None,
 ) -> Path:
-    """Write crlb.csv, ambiguity.csv, summary.md, figures/ and index.html to ``folder``, whole."""
+    """Write crlb.csv, ambiguity.csv, summary.md, figures/ and index.html to ``folder``, whole.
+
+    ``model_crlb``: the same bound under the estimators' model error (its maps and columns are
+    added); ``clipped``: where each LED's reading clips (outlined on the maps)."""
     folder = Path(folder)
     _check_settings(settings)
     check_report_folder(folder)
-    figures = bounds_figures(crlb, ambiguity)
-    summary = bounds_summary(crlb, ambiguity)
+    figures = bounds_figures(crlb, ambiguity, clipped=clipped, model_crlb=model_crlb)
+    summary = bounds_summary(crlb, ambiguity, model_crlb)
     shown = {**settings, **summary}
     with _staging(folder) as tmp:
         uris = _write_figures(tmp, figures)
-        _write_text(tmp / "crlb.csv", crlb_table(crlb).to_csv(index=False, float_format="%.6g"))
+        _write_text(tmp / "crlb.csv", crlb_table(crlb, model_crlb).to_csv(index=False, float_format="%.6g"))
         _write_text(
             tmp / "ambiguity.csv", ambiguity_table(ambiguity).to_csv(index=False, float_format="%.6g")
         )
@@ -528,6 +720,7 @@ def write_bounds_report(
 
 __all__ = [
     "REPORT_MARKER",
+    "CampaignPage",
     "ReportFigure",
     "ambiguity_table",
     "bounds_figures",
@@ -540,6 +733,8 @@ __all__ = [
     "markdown_table_html",
     "settings_markdown",
     "slug",
+    "summary_html",
     "write_bounds_report",
+    "write_campaigns_report",
     "write_report",
 ]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -24,7 +25,7 @@ from firefly_vlp.bounds import crlb_map, height_ambiguity
 from firefly_vlp.errors import InputError
 from firefly_vlp.evaluate import Errors, evaluate, score
 from firefly_vlp.localize import Estimates, get_localizer
-from firefly_vlp.log import FlightLog
+from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.synthetic import synthetic_flight
 from firefly_vlp.testbed import Testbed
 
@@ -150,10 +151,175 @@ def test_bound_maps_mark_the_leds_and_colour_the_grid() -> None:
     assert f"{100 * amb.fraction:.0f} %" in ax.get_title()
 
 
-def test_method_colours_are_stable_and_distinct() -> None:
-    colors = plots.method_colors(["a", "b", "c"])
-    assert colors == {"a": "C0", "b": "C1", "c": "C2"}
-    assert plots.method_colors(["a", "b", "c"]) == colors
+def test_each_method_has_one_style_whatever_the_figure_or_order() -> None:
+    from firefly_vlp.localize import METHODS as REGISTERED
+
+    styles = {m: plots.method_style(m) for m in REGISTERED}
+    assert len({(s["color"], s["marker"]) for s in styles.values()}) == len(styles)  # distinct
+    assert len({s["color"] for s in styles.values()}) == len(styles)
+    # The order a figure lists its methods in does not move the colours.
+    assert plots.method_colors(["fusion", "firefly"]) == {
+        "fusion": styles["fusion"]["color"],
+        "firefly": styles["firefly"]["color"],
+    }
+    assert plots.method_style("my-labelled-firefly") == plots.method_style("my-labelled-firefly")
+
+
+def _drawn_styles(ax: Any) -> dict[str, tuple[str, str]]:
+    from matplotlib.colors import to_hex
+
+    return {
+        str(line.get_label()): (to_hex(line.get_color()), str(line.get_marker()))
+        for line in ax.get_lines()
+        if not str(line.get_label()).startswith("_")
+    }
+
+
+def test_every_figure_draws_a_method_in_its_own_colour_and_marker(
+    flights: list[FlightLog], estimates: dict[str, list[Estimates]], errors: dict[str, list[Errors]]
+) -> None:
+    by_method = {m: e[0] for m, e in estimates.items()}
+    axes = [
+        plots.plot_height(_axes(), flights[0], by_method),
+        plots.plot_top_view(_axes(), flights[0], by_method),
+        plots.plot_error_cdf(_axes(), errors),
+        plots.plot_error_vs_time(_axes(), flights[0], by_method, component="horizontal"),
+    ]
+    for ax in axes:
+        drawn = _drawn_styles(ax)
+        for m in METHODS:
+            style = plots.method_style(m)
+            assert drawn[m] == (style["color"], style["marker"])
+
+
+def test_no_line_bridges_epochs_without_a_fix(
+    flights: list[FlightLog], estimates: dict[str, list[Estimates]]
+) -> None:
+    log, est = flights[0], estimates["firefly"][0]
+    status = est.status.copy()
+    status[40:60] = "held"
+    status[:5] = "none"
+    held = Estimates(
+        t_s=est.t_s, position_m=est.position_m, evals=est.evals, n_leds=est.n_leds, status=status
+    )
+    for ax in (
+        plots.plot_height(_axes(), log, {"firefly": held}),
+        plots.plot_top_view(_axes(), log, {"firefly": held}),
+    ):
+        line = next(line for line in ax.get_lines() if line.get_label() == "firefly")
+        y = np.asarray(line.get_ydata(), dtype=float)
+        assert np.all(np.isnan(y[40:60])) and np.all(np.isnan(y[:5]))
+        assert np.all(np.isfinite(y[5:40])) and np.all(np.isfinite(y[60:]))
+    # A gap in time is a gap in the line too.
+    t, v = plots.broken(np.array([0.0, 0.1, 0.2, 0.3, 2.0, 2.1]), np.arange(6.0))
+    assert np.isnan(t[4]) and np.isnan(v[4]) and len(t) == 7
+
+
+def test_time_axes_are_seconds_since_take_off(flights: list[FlightLog]) -> None:
+    log = flights[0]
+    assert log.truth is not None
+    t0 = plots.takeoff_time_s(log)
+    z = log.truth.values[:, 2]
+    first = int(np.flatnonzero(z > z[0] + plots.TAKEOFF_RISE_M)[0])
+    assert t0 == log.truth.t_s[first]
+    ax = plots.plot_attitude(_axes(), log)
+    roll = next(line for line in ax.get_lines() if line.get_label() == "roll")
+    np.testing.assert_allclose(roll.get_xdata(), log.attitude.t_s - t0)
+    assert ax.get_xlabel() == "time since take-off (s)"
+
+
+def test_a_flip_is_clipped_and_annotated(flights: list[FlightLog]) -> None:
+    log = flights[0]
+    att = log.attitude.values.copy()
+    att[-20:, 0] = np.radians(178.0)  # a landing flip, as real flight t6 ends
+    flipped = replace(log, attitude=Stream(log.attitude.t_s, att))
+    ax = plots.plot_attitude(_axes(), flipped)
+    assert ax.get_ylim() == (-plots.ATTITUDE_LIMIT_DEG, plots.ATTITUDE_LIMIT_DEG)
+    note = " ".join(t.get_text() for t in ax.texts)
+    assert "roll off scale" in note and "178°" in note
+    # A calm flight keeps its own scale and says nothing.
+    calm = plots.plot_attitude(_axes(), log)
+    assert len(calm.texts) == 0 and max(abs(v) for v in calm.get_ylim()) < plots.ATTITUDE_LIMIT_DEG
+
+
+def test_mean_error_bars_carry_the_flights_spread(flights: list[FlightLog]) -> None:
+    result = evaluate(flights, METHODS)
+    ax = plots.plot_mean_error_bars(_axes(), result.flights)
+    whiskers = [c for c in ax.collections if c.get_segments()]
+    assert len(whiskers) == len(METHODS)
+    table = result.flights.set_index(["method", "flight"])
+    for method, collection in zip(METHODS, whiskers, strict=True):
+        tops = [seg[:, 1].max() for seg in collection.get_segments()]
+        expected = [100 * (table.loc[(method, log.name), "mean_m"] + table.loc[(method, log.name), "std_m"])
+                    for log in flights]  # fmt: skip
+        np.testing.assert_allclose(tops, expected)
+
+
+def test_error_against_time_splits_horizontal_and_vertical(
+    flights: list[FlightLog], estimates: dict[str, list[Estimates]]
+) -> None:
+    log, est = flights[0], estimates["firefly"][0]
+    e = score(est, log)
+    truth = log.truth.interpolate(e.t_s) if log.truth is not None else None
+    assert truth is not None
+    keep = np.isin(est.t_s, e.t_s)
+    diff = est.position_m[keep] - truth
+    h = plots.plot_error_vs_time(_axes(), log, {"firefly": est}, component="horizontal").get_lines()[0]
+    v = plots.plot_error_vs_time(_axes(), log, {"firefly": est}, component="vertical").get_lines()[0]
+    hy, vy = (np.asarray(line.get_ydata(), dtype=float) for line in (h, v))
+    np.testing.assert_allclose(hy[np.isfinite(hy)], 100 * np.hypot(diff[:, 0], diff[:, 1]), atol=1e-9)
+    np.testing.assert_allclose(vy[np.isfinite(vy)], 100 * diff[:, 2], atol=1e-9)
+    with pytest.raises(InputError, match="component"):
+        plots.plot_error_vs_time(_axes(), log, {"firefly": est}, component="3d")
+
+
+def test_power_panel_draws_the_forward_model_at_the_true_pose(flights: list[FlightLog]) -> None:
+    from firefly_vlp.calibrate import model_readings
+
+    log = flights[0]
+    assert log.truth is not None
+    ax = plots.plot_power_vs_model(_axes(), log)
+    t = log.power.t_s
+    inside = (t >= log.truth.t_s[0]) & (t <= log.truth.t_s[-1])
+    expected = model_readings(log.testbed, log.truth.interpolate(t), log.attitude.interpolate(t))[inside]
+    models = [line for line in ax.get_lines() if str(line.get_label()).startswith("_")]
+    assert len(models) == log.testbed.n_leds
+    for i, line in enumerate(models):
+        y = np.asarray(line.get_ydata(), dtype=float)
+        np.testing.assert_allclose(y[np.isfinite(y)], 1e6 * expected[:, i])
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels[0].startswith("LED 1 (60 Hz), spread") and "model at the true pose" in labels
+
+
+def test_legends_sit_outside_the_data(
+    flights: list[FlightLog], estimates: dict[str, list[Estimates]]
+) -> None:
+    from firefly_vlp.report import _new_figure
+
+    fig = _new_figure(8.0, 4.0)
+    ax = plots.plot_height(fig.add_subplot(), flights[0], {m: e[0] for m, e in estimates.items()})
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    legend_box = ax.get_legend().get_window_extent(renderer)
+    assert legend_box.x0 >= ax.get_window_extent(renderer).x1
+    assert legend_box.x1 <= fig.bbox.x1 + 1  # and inside the figure
+
+
+def test_bound_map_legends_explain_clipped_disks_and_grey_cells() -> None:
+    from firefly_vlp.bounds import clipped_cells
+    from firefly_vlp.scenario import load_scenario
+
+    testbed = load_scenario("paper").params.testbed
+    crlb = crlb_map(testbed, 1.3, grid_step_m=0.1)
+    clipped = clipped_cells(testbed, crlb.x_m, crlb.y_m, 1.3)
+    assert clipped.any() and not clipped.all()
+    ax = plots.plot_crlb_map(_axes(), crlb, clipped=clipped)
+    text = " ".join(t.get_text() for legend in ax.figure.legends for t in legend.get_texts())
+    assert "clipped" in text and "no" in text and "information" in text
+    amb = height_ambiguity(testbed, 1.3, grid_step_m=0.2)
+    ax = plots.plot_height_ambiguity(_axes(), amb)
+    text = " ".join(t.get_text() for legend in ax.figure.legends for t in legend.get_texts())
+    assert "grey: no false height" in text
 
 
 def test_core_bounds_and_plots_import_without_matplotlib() -> None:

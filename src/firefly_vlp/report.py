@@ -147,7 +147,7 @@ def campaign_figures(
     }
     out = []
 
-    fig = _new_figure(min(11.0, max(6.4, 2.4 + 0.5 * len(logs) * max(1, len(methods)) / 2)), 3.8)
+    fig = _new_figure(min(9.0, max(6.4, 2.4 + 0.5 * len(logs) * max(1, len(methods)) / 2)), 3.8)
     plots.plot_mean_error_bars(fig.add_subplot(), result.flights, methods=methods)
     out.append(
         ReportFigure(
@@ -230,14 +230,15 @@ def campaign_figures(
 # --- writing --------------------------------------------------------------------------------
 
 
-def _render(fig: Figure) -> tuple[bytes, bytes]:
-    """PNG and SVG bytes of ``fig``, free of time stamps."""
+def _render(fig: Figure, svg: bool = True) -> tuple[bytes, bytes | None]:
+    """PNG and (unless ``svg=False``) SVG bytes of ``fig``, free of time stamps."""
     _, _, rc_context = _require_matplotlib()
-    png, svg = io.BytesIO(), io.BytesIO()
+    png, vector = io.BytesIO(), io.BytesIO()
     with rc_context({"svg.hashsalt": _SVG_SALT}):
         fig.savefig(png, format="png", dpi=PNG_DPI, metadata={"Software": None})
-        fig.savefig(svg, format="svg", metadata={"Date": None, "Creator": None})
-    return png.getvalue(), svg.getvalue()
+        if svg:
+            fig.savefig(vector, format="svg", metadata={"Date": None, "Creator": None})
+    return png.getvalue(), vector.getvalue() if svg else None
 
 
 def _refuse_target(folder: Path) -> None:
@@ -291,14 +292,18 @@ def _staging(folder: Path) -> Iterator[Path]:
         )
 
 
-def _write_figures(folder: Path, figures: Sequence[ReportFigure]) -> dict[str, str]:
-    """Write PNG and SVG of each figure under ``folder/figures``; return name -> PNG data URI."""
+def _write_figures(
+    folder: Path, figures: Sequence[ReportFigure], *, per_flight_svg: bool = True
+) -> dict[str, str]:
+    """Write PNG and SVG of each figure under ``folder/figures`` (per-flight figures PNG only
+    when ``per_flight_svg`` is False); return name -> PNG data URI."""
     (folder / "figures").mkdir()
     uris = {}
     for f in figures:
-        png, svg = _render(f.figure)
+        png, svg = _render(f.figure, svg=per_flight_svg or f.flight_index is None)
         (folder / "figures" / f"{f.name}.png").write_bytes(png)
-        (folder / "figures" / f"{f.name}.svg").write_bytes(svg)
+        if svg is not None:
+            (folder / "figures" / f"{f.name}.svg").write_bytes(svg)
         uris[f.name] = "data:image/png;base64," + base64.b64encode(png).decode("ascii")
     return uris
 
@@ -378,13 +383,11 @@ h1 { font-size: 1.6em; } h2 { border-bottom: 1px solid #ccc; padding-bottom: .2e
 table { border-collapse: collapse; margin: .5em 0; font-size: .9em; }
 th, td { border: 1px solid #ccc; padding: .25em .6em; text-align: left; overflow-wrap: normal; }
 th { background: #f3f3f3; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
-td:first-child, th { white-space: nowrap; }
+td { white-space: nowrap; } th { vertical-align: bottom; }
 tr.ref td { background: #fbf7e9; font-style: italic; }
 .scroll { max-width: 100%; overflow-x: auto; }
-.beside { display: flex; flex-wrap: wrap; gap: 0 1.5em; align-items: flex-start; }
-.beside > .scroll { flex: 0 1 auto; }
-.note { flex: 1 1 18em; max-width: 40em; font-size: .9em; background: #f6f8fa; border-left: 3px solid #8aa;
-        padding: .4em .8em; margin: .5em 0; }
+.note { max-width: 60em; font-size: .9em; background: #f6f8fa; border-left: 3px solid #8aa; padding: .4em .8em;
+        margin: .5em 0; }
 table.settings td { white-space: normal; overflow-wrap: anywhere; }
 figure { display: inline-block; vertical-align: top; margin: 1em 1em 1em 0; max-width: 100%; }
 figure img { max-width: 100%; height: auto; border: 1px solid #eee; }
@@ -393,7 +396,9 @@ nav { line-height: 1.8; } nav a { margin-right: 1em; white-space: nowrap; }
 """
 
 # Sets data-report="ok" on <html> once the page has loaded, every image reports complete with
-# a natural width, and no error event (script or resource) was seen; "broken" otherwise.
+# a natural width, and no error event (script or resource) was seen; "broken" otherwise.  Also
+# records the layout at the window's width: data-width, data-overflow (px the page is wider than
+# the window) and data-scrolled (tables wider than their box, which then scrolls sideways).
 _CHECK_SCRIPT = """
 (function () {
   var errors = [];
@@ -406,6 +411,12 @@ _CHECK_SCRIPT = """
     var root = document.documentElement;
     root.setAttribute("data-images", loaded.length + "/" + images.length);
     root.setAttribute("data-errors", String(errors.length));
+    // Layout at this width: the page's horizontal overflow (px) and the tables that scroll.
+    root.setAttribute("data-width", String(root.clientWidth));
+    root.setAttribute("data-overflow", String(Math.max(0, root.scrollWidth - root.clientWidth)));
+    var boxes = Array.prototype.slice.call(document.querySelectorAll(".scroll"));
+    root.setAttribute("data-scrolled", String(boxes.filter(function (b) {
+      return b.scrollWidth > b.clientWidth + 1; }).length));
     var ok = loaded.length === images.length && errors.length === 0;
     root.setAttribute("data-report", ok ? "ok" : "broken");
   });
@@ -416,9 +427,11 @@ _CHECK_SCRIPT = """
 _CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 'unsafe-inline'"
 
 
-def _figure_html(f: ReportFigure, uri: str, *, prefix: str = "") -> str:
+def _figure_html(f: ReportFigure, uri: str, *, prefix: str = "", svg: bool = True) -> str:
     caption = html.escape(f.caption)
-    links = f'<a href="{prefix}figures/{f.name}.svg">SVG</a> · <a href="{prefix}figures/{f.name}.png">PNG</a>'
+    links = f'<a href="{prefix}figures/{f.name}.png">PNG</a>'
+    if svg:
+        links = f'<a href="{prefix}figures/{f.name}.svg">SVG</a> · ' + links
     alt = html.escape(f"{f.name}: {f.caption}")
     return (
         f'<figure id="fig-{slug(prefix)}{f.name}"><img src="{uri}" alt="{alt}">'
@@ -440,9 +453,10 @@ def html_page(title: str, body: str) -> str:
 
 
 def summary_html(table_markdown: str, note: str = "") -> str:
-    """A summary table with its note (plain text, escaped) beside it, wrapping below when narrow."""
+    """A summary table with its note (plain text, escaped) right above it: side by side they
+    would squeeze the table at a laptop's width."""
     aside = f'<div class="note">{html.escape(note)}</div>' if note else ""
-    return f'<div class="beside">{markdown_table_html(table_markdown)}{aside}</div>'
+    return f'<div class="summary">{aside}{markdown_table_html(table_markdown)}</div>'
 
 
 def _campaign_html(
@@ -455,6 +469,7 @@ def _campaign_html(
     title: str,
     summary_table: str,
     note: str,
+    per_flight_svg: bool = True,
 ) -> str:
     flight_ids = [f"flight-{k + 1:02d}-{slug(log.name)}" for k, log in enumerate(logs)]
     nav = "".join(f'<a href="#{flight_ids[k]}">{html.escape(log.name)}</a>' for k, log in enumerate(logs))
@@ -475,7 +490,7 @@ def _campaign_html(
     parts += [_figure_html(f, uris[f.name]) for f in figures if f.flight_index is None]
     for k, log in enumerate(logs):
         parts.append(f'<h2 id="{flight_ids[k]}">Flight {html.escape(log.name)}</h2>')
-        parts += [_figure_html(f, uris[f.name]) for f in figures if f.flight_index == k]
+        parts += [_figure_html(f, uris[f.name], svg=per_flight_svg) for f in figures if f.flight_index == k]
     return html_page(title, "\n".join(parts))
 
 
@@ -489,9 +504,10 @@ def _write_campaign(
     title: str,
     summary_table: str | None,
     note: str,
+    per_flight_svg: bool = True,
 ) -> dict[str, str]:
     """A campaign report's files under ``tmp`` (an existing, empty folder); name -> PNG URI."""
-    uris = _write_figures(tmp, figures)
+    uris = _write_figures(tmp, figures, per_flight_svg=per_flight_svg)
     table = summary_table if summary_table is not None else markdown_table(result)
     heading = f"{len(logs)} flight(s)"
     _write_text(tmp / "table.md", f"# {heading}\n\n{settings_markdown(settings)}\n{table}")
@@ -549,11 +565,19 @@ class CampaignPage:
 
 
 def write_campaigns_report(
-    campaigns: Sequence[CampaignPage], folder: str | Path, *, title: str, intro: str = ""
+    campaigns: Sequence[CampaignPage],
+    folder: str | Path,
+    *,
+    title: str,
+    intro: str = "",
+    per_flight_svg: bool = False,
 ) -> Path:
     """Several campaign reports in one folder, whole or not at all: ``NAME/`` per campaign (a
     full report: :func:`write_report`'s files) and ``index.html``, each campaign's summary
-    table, note and all-flight figures with a link to its per-flight page."""
+    table, note and all-flight figures with a link to its per-flight page.
+
+    Per-flight figures are PNG only unless ``per_flight_svg`` (SVG doubles the rendering time of
+    the many per-flight figures; the all-flight figures always get both)."""
     folder = Path(folder)
     if not campaigns:
         raise InputError("report: no campaigns")
@@ -575,7 +599,7 @@ def write_campaigns_report(
             sub.mkdir()
             uris = _write_campaign(
                 sub, logs, c.result, c.settings, figures, title=c.title, summary_table=c.summary_table,
-                note=c.note,
+                note=c.note, per_flight_svg=per_flight_svg,
             )  # fmt: skip
             table = c.summary_table if c.summary_table is not None else markdown_table(c.result)
             link = f"{slug(c.name)}/index.html"

@@ -1,0 +1,7 @@
+"""``python -m firefly_vlp``: the ``firefly`` command."""
+
+import sys
+
+from firefly_vlp.cli import main
+
+sys.exit(main())

@@ -213,6 +213,9 @@ def test_no_line_bridges_epochs_without_a_fix(
     # A gap in time is a gap in the line too.
     t, v = plots.broken(np.array([0.0, 0.1, 0.2, 0.3, 2.0, 2.1]), np.arange(6.0))
     assert np.isnan(t[4]) and np.isnan(v[4]) and len(t) == 7
+    # A dropped packet or two is not an outage.
+    t, _ = plots.broken(np.array([0.0, 0.1, 0.2, 0.5, 0.6, 0.7]), np.arange(6.0))
+    assert np.all(np.isfinite(t))
 
 
 def test_time_axes_are_seconds_since_take_off(flights: list[FlightLog]) -> None:

@@ -80,10 +80,16 @@ def _chromium(tmp: Path, *args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(command, capture_output=True, text=True, timeout=90, check=False)
 
 
-def _load(page: Path, tmp: Path) -> tuple[str, list[str]]:
+def _load(page: Path, tmp: Path, *flags: str) -> tuple[str, list[str]]:
     """The DOM after loading ``page`` (5 s of virtual time) and the console lines on stderr."""
     run = _chromium(
-        tmp, "--enable-logging=stderr", "--v=0", "--virtual-time-budget=5000", "--dump-dom", page.as_uri()
+        tmp,
+        "--enable-logging=stderr",
+        "--v=0",
+        "--virtual-time-budget=5000",
+        *flags,
+        "--dump-dom",
+        page.as_uri(),
     )
     assert run.returncode == 0, run.stderr[-2000:]
     return run.stdout, [line for line in run.stderr.splitlines() if ":CONSOLE" in line]
@@ -97,7 +103,8 @@ def _html_attribute(dom: str, name: str) -> str:
 
 def test_report_holds_every_figure_table_and_setting(written: Path, campaign: Campaign) -> None:
     logs, _, result = campaign
-    names = ["mean_error", "error_cdf", "error_vs_tilt", "01-synthetic_height", "01-synthetic_trajectory"]
+    names = ["mean_error", "error_cdf", "error_vs_tilt"]
+    names += [f"01-synthetic_{kind}" for kind in ("height", "error", "power", "trajectory")]
     for name in names:
         assert (written / "figures" / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert b"<svg" in (written / "figures" / f"{name}.svg").read_bytes()[:2000]
@@ -149,17 +156,82 @@ def test_the_page_check_catches_a_broken_image(written: Path, tmp_path: Path) ->
     assert _html_attribute(dom, "data-images") == f"{n_images - 1}/{n_images}"
 
 
+@pytest.fixture(scope="module")
+def demo_written(campaign: Campaign, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A two-campaign report as ``firefly demo`` writes it: one plain, one with the paper's rows."""
+    from firefly_vlp.paper import with_reference_rows
+
+    _, _, result = campaign
+    table = with_reference_rows(markdown_table(result), ["firefly"])
+    pages = [
+        report.CampaignPage(
+            name="simulated", title="Simulated", result=result, settings=SETTINGS, note="A note."
+        ),
+        report.CampaignPage(
+            name="real",
+            title="Real",
+            result=result,
+            settings=SETTINGS,
+            summary_table=table,
+            note="Paper rows.",
+        ),
+    ]
+    folder = tmp_path_factory.mktemp("out") / "demo"
+    return report.write_campaigns_report(pages, folder, title="firefly-vlp demo", intro="Two campaigns.")
+
+
+def test_campaigns_report_links_full_reports_and_shows_the_papers_rows(demo_written: Path) -> None:
+    index = (demo_written / "index.html").read_text()
+    for name in ("simulated", "real"):
+        assert f'href="{name}/index.html"' in index
+        sub = (demo_written / name / "index.html").read_text()
+        assert sub.count("<img ") == 7
+        # The demo's per-flight figures are PNG only; the all-flight ones PNG and SVG.
+        assert not (demo_written / name / "figures" / "01-synthetic_height.svg").exists()
+        assert (demo_written / name / "figures" / "mean_error.svg").is_file()
+        assert 'href="figures/01-synthetic_height.svg"' not in sub
+    assert index.count('<tr class="ref">') == 1 and "paper: firefly" in index
+    assert index.index("Paper rows.") < index.index("paper: firefly")  # the note right above its table
+    assert index.count("<img ") == 6 and 'href="real/figures/mean_error.svg"' in index
+    assert (demo_written / report.REPORT_MARKER).is_file()
+
+
 @needs_chromium
-def test_screenshot_of_the_report_is_not_blank(written: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("width", [1400, 820])
+def test_the_demo_report_loads_whole_and_fits_a_laptop_width(
+    width: int, demo_written: Path, written: Path, bounds_written: Path, tmp_path: Path
+) -> None:
+    for page in (
+        demo_written / "index.html",
+        demo_written / "real" / "index.html",
+        written / "index.html",
+        bounds_written / "index.html",
+    ):
+        dom, console = _load(page, tmp_path, f"--window-size={width},2000")
+        n_images = page.read_text().count("<img ")
+        assert _html_attribute(dom, "data-report") == "ok", page
+        assert _html_attribute(dom, "data-images") == f"{n_images}/{n_images}"
+        assert int(_html_attribute(dom, "data-width")) <= width
+        assert _html_attribute(dom, "data-overflow") == "0", page  # no horizontal scrolling
+        assert _html_attribute(dom, "data-scrolled") == "0", page  # every table fits its box
+        assert console == []
+
+
+@needs_chromium
+@pytest.mark.parametrize("width", [1400, 820])
+def test_screenshot_of_the_report_is_not_blank(width: int, demo_written: Path, tmp_path: Path) -> None:
     shot = tmp_path / "report.png"
     run = _chromium(
-        tmp_path, f"--screenshot={shot}", "--window-size=1280,2000", (written / "index.html").as_uri()
+        tmp_path,
+        f"--screenshot={shot}",
+        f"--window-size={width},2000",
+        (demo_written / "index.html").as_uri(),
     )
     assert run.returncode == 0, run.stderr[-2000:]
     from matplotlib.image import imread
 
     pixels = imread(shot)[..., :3]
-    assert pixels.shape[:2] == (2000, 1280)
+    assert pixels.shape[:2] == (2000, width)
     assert pixels.std() > 0.05  # text, tables and figures, not one colour
     rgb = np.rint(pixels.reshape(-1, 3) * 255).astype(np.int64)
     assert len(np.unique(rgb @ np.array([65536, 256, 1]))) > 50  # distinct colours
@@ -208,11 +280,11 @@ def test_a_failure_midway_leaves_nothing(
     calls: list[object] = []
     original = report._render
 
-    def render_then_fail(fig: Figure) -> tuple[bytes, bytes]:
+    def render_then_fail(fig: Figure, svg: bool = True) -> tuple[bytes, bytes | None]:
         calls.append(fig)
         if len(calls) == 3:
             raise RuntimeError("disk full")
-        return original(fig)
+        return original(fig, svg)
 
     monkeypatch.setattr(report, "_render", render_then_fail)
     with pytest.raises(RuntimeError, match="disk full"):
@@ -265,7 +337,7 @@ def test_report_on_a_real_flight(flight_t2: FlightLog, tmp_path: Path) -> None:
         estimates = result.estimates
         folder = report.write_report(logs, estimates, result, {"flight": "t2"}, tmp_path / "t2")
     page = (folder / "index.html").read_text()
-    assert "logcurve_t2" in page and page.count("<img ") == 5
+    assert "logcurve_t2" in page and page.count("<img ") == 7
     # The height figure holds the truth and the estimate, both the flight's length.
     fig = next(f for f in report.campaign_figures(logs, estimates, result) if f.name.endswith("_height"))
     lines = {line.get_label(): line for line in fig.figure.axes[0].get_lines()}

@@ -26,7 +26,7 @@ Rules every figure keeps, so that none misleads:
 * one colour and one marker per method, the same in every figure of every report
   (:func:`method_style`: fixed for the registered methods, derived from the name otherwise);
 * no line across epochs without a fix: an estimate whose status is not ``ok`` or
-  ``degraded`` (held, or none yet) is a gap, and so is a gap in time (:func:`broken`);
+  ``degraded`` (held, or none yet) is a gap, and so is an outage in time (:func:`broken`);
 * time axes are seconds since take-off (:func:`takeoff_time_s`);
 * legends sit outside the axes, right of the data (:func:`legend_outside`);
 * an attitude that leaves ±``ATTITUDE_LIMIT_DEG`` (a landing flip) is clipped and annotated.
@@ -130,14 +130,20 @@ def takeoff_time_s(log: FlightLog) -> float:
     return float(log.power.t_s[0])
 
 
-def broken(t_s: FloatArray, *values: FloatArray, gap_factor: float = 2.5) -> tuple[FloatArray, ...]:
+#: A gap in time longer than this many median steps, and than ``MIN_GAP_S``, breaks a line.
+GAP_FACTOR = 5.0
+MIN_GAP_S = 1.0
+
+
+def broken(t_s: FloatArray, *values: FloatArray) -> tuple[FloatArray, ...]:
     """``t_s`` and ``values`` (rows along t) with a NaN row inserted wherever consecutive times
-    are more than ``gap_factor`` × the median step apart, so that no line bridges a gap."""
+    are more than ``GAP_FACTOR`` median steps and ``MIN_GAP_S`` apart, so that no line bridges
+    an outage (the real logs' radio drops single packets all the time: those are not gaps)."""
     t = np.asarray(t_s, dtype=float)
     if len(t) < 3:
         return (t, *(np.asarray(v, dtype=float) for v in values))
     dt = np.diff(t)
-    cut = np.flatnonzero(dt > gap_factor * float(np.median(dt))) + 1
+    cut = np.flatnonzero(dt > max(GAP_FACTOR * float(np.median(dt)), MIN_GAP_S)) + 1
     return tuple(np.insert(np.asarray(a, dtype=float), cut, np.nan, axis=0) for a in (t, *values))
 
 

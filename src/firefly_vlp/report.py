@@ -514,7 +514,17 @@ def _write_campaign(
     _write_text(tmp / "flights.md", f"# {heading}: per flight\n\n{flights_markdown(result.flights)}")
     for name, text in campaign_csv_texts(result).items():
         _write_text(tmp / name, text)
-    page = _campaign_html(logs, result, settings, figures, uris, title=title, summary_table=table, note=note)
+    page = _campaign_html(
+        logs,
+        result,
+        settings,
+        figures,
+        uris,
+        title=title,
+        summary_table=table,
+        note=note,
+        per_flight_svg=per_flight_svg,
+    )
     _write_text(tmp / "index.html", page)
     return uris
 

@@ -187,6 +187,18 @@ def _led_fit(
     )
 
 
+def _without(
+    per_flight: Sequence[tuple[FloatArray, FloatArray, FloatArray]], out: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Positions, attitudes and readings of every flight but flight ``out``, concatenated."""
+    kept = [f for j, f in enumerate(per_flight) if j != out]
+    return (
+        np.concatenate([f[0] for f in kept]),
+        np.concatenate([f[1] for f in kept]),
+        np.concatenate([f[2] for f in kept]),
+    )
+
+
 def fit_calibration(
     logs: Sequence[FlightLog],
     *,
@@ -203,12 +215,13 @@ def fit_calibration(
     if not logs:
         raise InputError("calibration needs at least one flight")
     base = logs[0].testbed
-    per_flight = []
+    per_flight: list[tuple[FloatArray, FloatArray, FloatArray]] = []
     for log in logs:
         if log.testbed.n_leds != base.n_leds:
             raise InputError(f"flight {log.name}: has {log.testbed.n_leds} LEDs, not {base.n_leds}")
-        per_flight.append(truth_samples(log, min_true_height_m)[1:])
-    pos, att, power = (np.concatenate([f[k] for f in per_flight]) for k in range(3))
+        _, pos_k, att_k, power_k = truth_samples(log, min_true_height_m)
+        per_flight.append((pos_k, att_k, power_k))
+    pos, att, power = _without(per_flight, -1)
     gains, orders, fits = [], [], []
     jackknife = quality and len(logs) >= JACKKNIFE_MIN_FLIGHTS
     for i, led in enumerate(base.leds):
@@ -220,18 +233,7 @@ def fit_calibration(
         if jackknife:
             n = len(logs)
             thetas = np.array(
-                [
-                    _fit_led(
-                        base,
-                        i,
-                        *(
-                            np.concatenate([f[k] for j, f in enumerate(per_flight) if j != out])
-                            for k in range(3)
-                        ),
-                        fit_order,
-                    )[0]
-                    for out in range(n)
-                ]
+                [_fit_led(base, i, *_without(per_flight, out), fit_order)[0] for out in range(n)]
             )
             se = np.sqrt((n - 1) / n * np.sum((thetas - thetas.mean(0)) ** 2, axis=0))
             method = f"jackknife over {n} flights"

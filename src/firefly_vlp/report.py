@@ -386,8 +386,8 @@ th { background: #f3f3f3; } td.num { text-align: right; font-variant-numeric: ta
 td { white-space: nowrap; } th { vertical-align: bottom; }
 tr.ref td { background: #fbf7e9; font-style: italic; }
 .scroll { max-width: 100%; overflow-x: auto; }
-.note { max-width: 60em; font-size: .9em; background: #f6f8fa; border-left: 3px solid #8aa; padding: .4em .8em;
-        margin: .5em 0; }
+.note { max-width: 60em; font-size: .9em; background: #f6f8fa; border-left: 3px solid #8aa;
+        padding: .4em .8em; margin: .5em 0; }
 table.settings td { white-space: normal; overflow-wrap: anywhere; }
 figure { display: inline-block; vertical-align: top; margin: 1em 1em 1em 0; max-width: 100%; }
 figure img { max-width: 100%; height: auto; border: 1px solid #eee; }

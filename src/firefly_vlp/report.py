@@ -159,11 +159,11 @@ def campaign_figures(
         )
     )
 
-    fig = _new_figure(6.4, 4.0)
+    fig = _new_figure(5.2, 3.6)  # two side by side at 1200 px
     plots.plot_error_cdf(fig.add_subplot(), errors)
     out.append(ReportFigure("error_cdf", "Error CDF per method, all flights pooled.", None, fig))
 
-    fig = _new_figure(6.4, 4.0)
+    fig = _new_figure(5.2, 3.6)
     plots.plot_error_vs_tilt(fig.add_subplot(), logs, errors)
     out.append(
         ReportFigure(

@@ -431,8 +431,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--report",
         metavar="DIR",
-        help="also write a report folder: a self-contained index.html, figures (PNG, SVG) and "
-        "tables (needs the plot extra: pip install 'firefly-vlp[plot]')",
+        help="also write a report folder: a self-contained index.html, figures (PNG, SVG) and tables",
     )
     p.add_argument(
         "--quiet", action="store_true", help="print nothing on success (errors still go to stderr)"
@@ -496,10 +495,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "demo",
-        help="simulate the paper campaign and run every method on it (and on the real flights when found)",
+        help="simulate the paper campaign, run every method on it (and on the real flights when "
+        "found) and write the HTML report",
         epilog="example: firefly demo --out firefly-demo",
     )
-    p.add_argument("--out", default="firefly-demo", help="output folder (default firefly-demo)")
+    p.add_argument(
+        "--out",
+        default="firefly-demo",
+        help="report folder (default firefly-demo; a previous report there is replaced)",
+    )
     p.add_argument("--flights", type=int, default=8, help="simulated flights (default 8)")
     p.add_argument("--seed", type=int, default=2024, help="random seed (default 2024)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

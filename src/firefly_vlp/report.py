@@ -8,9 +8,11 @@
     flights.md            one row per flight and method, in cm
     summary.csv           CampaignResult.summary
     flights.csv           CampaignResult.flights
-    figures/NAME.png/.svg mean_error, error_cdf, error_vs_tilt, and per flight
-                          NN-FLIGHT_height (height vs truth, roll and pitch below) and
-                          NN-FLIGHT_trajectory (3D and top view)
+    figures/NAME.png/.svg mean_error (with the flights' spread), error_cdf, error_vs_tilt,
+                          and per flight NN-FLIGHT_height (height vs truth, roll and pitch
+                          below), NN-FLIGHT_error (horizontal and vertical error against
+                          time), NN-FLIGHT_power (each LED's readings against the model at the
+                          true pose; flights with truth) and NN-FLIGHT_trajectory (3D, top view)
 
 :func:`write_bounds_report` does the same for a CRLB map and an ambiguity map
 (:mod:`firefly_vlp.bounds`).  A report is written whole or not at all: into a temporary
@@ -18,10 +20,15 @@ sibling folder, renamed into place at the end.  An existing folder is replaced o
 empty or a previous report (it holds the marker file ``.firefly-report``); anything else is
 refused, so a report never overwrites a user's files.
 
+:func:`write_campaigns_report` (``firefly demo``) puts several campaign reports in one folder,
+``NAME/`` each, under an ``index.html`` with each campaign's summary table, its note and its
+all-flight figures.  The page is meant to read at a laptop's width: tables scroll inside
+their box rather than widen the page, figures shrink to fit.
+
 Figures are drawn with :mod:`firefly_vlp.plots` on ``matplotlib.figure.Figure`` objects rendered
 by the Agg canvas: no pyplot, no global backend switch, nothing shown.  matplotlib is imported
-only when a report is made (``pip install 'firefly-vlp[plot]'``).  Output bytes depend only on
-the inputs (no time stamps; SVG ids salted with a constant).
+only when a report is made.  Output bytes depend only on the inputs (no time stamps; SVG ids
+salted with a constant).
 """
 
 from __future__ import annotations
@@ -77,7 +84,8 @@ def _require_matplotlib() -> tuple[type[Figure], Any, Callable[..., Any]]:
         from matplotlib.figure import Figure
     except ImportError:
         raise InputError(
-            "reports need matplotlib, which is not installed: pip install 'firefly-vlp[plot]'"
+            "reports need matplotlib, which is not installed: pip install matplotlib "
+            "(or pip install 'firefly-vlp[plot]')"
         ) from None
     return Figure, FigureCanvasAgg, rc_context
 

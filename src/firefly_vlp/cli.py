@@ -9,6 +9,7 @@ import argparse
 import contextlib
 import os
 import sys
+import textwrap
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
@@ -311,12 +312,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print(
         f"Simulated the paper's campaign: {len(logs)} flights over the paper's testbed, through the "
         f"firmware-like receiver chain (scenario 'paper', seed {args.seed}), scored with "
-        "leave-one-flight-out calibration as the real flights are. Ideal LEDs: see the note in "
-        "the report.\n"
+        "leave-one-flight-out calibration as the real flights are\n"
     )
     with _progress_bar(len(logs) * len(methods), args.quiet, "simulated campaign") as progress:
         result = evaluate(logs, methods, calibration=LEAVE_ONE_OUT, progress=progress)
     print(markdown_table(result), end="")
+    print(textwrap.fill(SIMULATED_NOTE, width=100))
     settings = {
         "calibration": "leave-one-flight-out (each flight calibrated on the others)",
         "localizers": "causal, default parameters",
@@ -347,6 +348,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             result = evaluate(real_logs, methods, calibration=LEAVE_ONE_OUT, progress=progress)
         table = with_reference_rows(markdown_table(result), methods)
         print(table, end="")
+        print(textwrap.fill(REAL_NOTE, width=100))
         pages.append(
             CampaignPage(
                 name="real",

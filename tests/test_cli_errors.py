@@ -307,7 +307,8 @@ def test_evaluate_real_flights_writes_summary_flights_and_table(
     flights = [str(flights_dir / f"logcurve_{f}.mat") for f in ("t1", "t2")]
     assert main(["evaluate", *flights, "--method", FAST, "--out", str(out_dir)]) == 0
     out, err = capsys.readouterr()
-    assert err.splitlines() == ["firefly: warning: " + m for m in expected_data_warnings("t1")]
+    # t1's timeless trailing row loses nothing: only `convert` says so (issue 18), not evaluate.
+    assert expected_data_warnings("t1") and err == ""
     assert out.startswith("2 flight(s)")
     assert sorted(p.name for p in out_dir.iterdir()) == ["flights.csv", "summary.csv", "table.md"]
 

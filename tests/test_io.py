@@ -40,7 +40,7 @@ from firefly_vlp.io import (
 from firefly_vlp.io.canonical import METADATA, stream_columns
 from firefly_vlp.io.firefly_mat import LOG_ORIGIN_M, STANDARD_GRAVITY_MPS2
 from firefly_vlp.localize import get_localizer
-from firefly_vlp.log import DataWarning, FlightLog, Stream
+from firefly_vlp.log import DataWarning, FlightLog, Stream, TrailingRowsWarning
 from firefly_vlp.testbed import Led, Noise, Photodiode, Testbed
 
 PROPERTY = settings(
@@ -81,8 +81,9 @@ def test_real_log_reads_in_testbed_frame_and_si_units(flights_dir: Path, flight:
         warnings.simplefilter("always")
         log = read_firefly_mat(path)
     assert [(w.category, str(w.message)) for w in caught] == [
-        (DataWarning, m) for m in expected_data_warnings(flight)
+        (TrailingRowsWarning, m) for m in expected_data_warnings(flight)
     ]
+    assert all(issubclass(w.category, DataWarning) for w in caught)
     assert log.name == f"logcurve_{flight}"
     assert log.testbed == Testbed.firefly_logs()
     assert log.testbed.n_leds == 4 and log.power.values.shape[1] == 4

@@ -582,7 +582,8 @@ def plot_crlb_map(
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     kind = "2D, height known" if known_height else "3D"
-    ax.set_title(f"CRLB ({kind}) at z = {crlb.height_m:g} m, {crlb.testbed_name}", fontsize="medium")
+    noise = "receiver + model error" if crlb.noise.model_log_std else "receiver noise"
+    ax.set_title(f"CRLB ({kind}, {noise}) at z = {crlb.height_m:g} m, {crlb.testbed_name}", fontsize="medium")
     _legend_below(ax, handles)
     return ax
 

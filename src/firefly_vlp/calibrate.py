@@ -117,11 +117,12 @@ def truth_samples(
     readings (k, L), where the truth covers the epoch and its height exceeds the gate."""
     if log.truth is None:
         raise InputError(f"flight {log.name}: calibration needs ground truth")
-    t = log.power.t_s
+    power, attitude = log.require("power", "attitude", by="calibration")
+    t = power.t_s
     inside = (t >= log.truth.t_s[0]) & (t <= log.truth.t_s[-1])
     pos = log.truth.interpolate(t)
     keep = inside & (pos[:, 2] > min_true_height_m)
-    return t[keep], pos[keep], log.attitude.interpolate(t)[keep], log.power.values[keep]
+    return t[keep], pos[keep], attitude.interpolate(t)[keep], power.values[keep]
 
 
 def _fit_led(

@@ -121,13 +121,13 @@ def _legend_below(ax: Axes, handles: Sequence[Any]) -> None:
 
 def takeoff_time_s(log: FlightLog) -> float:
     """The take-off time (s, log clock): the first truth sample ``TAKEOFF_RISE_M`` above the
-    first one; without truth (or if it never rises), the first received-power epoch."""
+    first one; without truth (or if it never rises), the first sample of the log."""
     if log.truth is not None and len(log.truth) > 0:
         z = log.truth.values[:, 2]
         above = np.flatnonzero(z > z[0] + TAKEOFF_RISE_M)
         if above.size:
             return float(log.truth.t_s[above[0]])
-    return float(log.power.t_s[0])
+    return min(float(s.t_s[0]) for s in log.streams.values() if len(s))
 
 
 #: A gap in time longer than this many median steps, and than ``MIN_GAP_S``, breaks a line.
@@ -241,8 +241,9 @@ def plot_attitude(ax: Axes, log: FlightLog, *, tilt_gate_deg: float | None = Non
     (±3° by default).  Angles beyond ±``ATTITUDE_LIMIT_DEG`` (a landing flip) are off the
     panel's scale: clipped, and the text says how far they go and from when."""
     gate = HeightFilterParams().tilt_gate_deg if tilt_gate_deg is None else tilt_gate_deg
+    (attitude,) = log.require("attitude", by="the attitude plot")
     t0 = takeoff_time_s(log)
-    t, att = broken(log.attitude.t_s - t0, np.degrees(log.attitude.values))
+    t, att = broken(attitude.t_s - t0, np.degrees(attitude.values))
     notes = []
     for k, (name, color) in enumerate((("roll", "#444444"), ("pitch", "#aa7733"))):
         ax.plot(t, att[:, k], label=name, linewidth=0.9, color=color, linestyle="-" if k == 0 else "--")
@@ -321,12 +322,13 @@ def plot_power_vs_model(ax: Axes, log: FlightLog) -> Axes:
         raise InputError(f"flight {log.name}: no ground truth to draw the model at")
     from matplotlib.lines import Line2D
 
+    power, attitude = log.require("power", "attitude", by="the power plot")
     t0 = takeoff_time_s(log)
-    t = log.power.t_s
+    t = power.t_s
     inside = (t >= log.truth.t_s[0]) & (t <= log.truth.t_s[-1])
     pos = log.truth.interpolate(t)
-    model = np.where(inside[:, None], model_readings(log.testbed, pos, log.attitude.interpolate(t)), np.nan)
-    readings = log.power.values
+    model = np.where(inside[:, None], model_readings(log.testbed, pos, attitude.interpolate(t)), np.nan)
+    readings = power.values
     usable = log.testbed.noise.usable(readings)
     scored = inside & (pos[:, 2] > MIN_TRUE_HEIGHT_M)
     handles = []
@@ -474,7 +476,8 @@ def plot_error_cdf(
 
 def errors_with_tilt(log: FlightLog, errors: Errors) -> tuple[FloatArray, FloatArray]:
     """Tilt (deg) at each scored epoch (attitude interpolated to its time) and its error (m)."""
-    return tilt_deg(log.attitude.interpolate(errors.t_s)), errors.error_m
+    (attitude,) = log.require("attitude", by="the tilt plot")
+    return tilt_deg(attitude.interpolate(errors.t_s)), errors.error_m
 
 
 def plot_error_vs_tilt(

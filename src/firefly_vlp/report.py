@@ -196,7 +196,10 @@ def campaign_figures(
         fig = _new_figure(8.0, 5.2)
         ax_h, ax_a = fig.subplots(2, 1, sharex=True, height_ratios=[2, 1])
         plots.plot_height(ax_h, log, by_method)
-        plots.plot_attitude(ax_a, log)
+        if log.attitude is not None:
+            plots.plot_attitude(ax_a, log)
+        else:
+            ax_a.text(0.5, 0.5, "no attitude stream", transform=ax_a.transAxes, ha="center")
         out.append(
             ReportFigure(
                 f"{stem}_height",
@@ -221,7 +224,7 @@ def campaign_figures(
             )
         )
 
-        if log.truth is not None:
+        if log.truth is not None and log.power is not None and log.attitude is not None:
             fig = _new_figure(8.0, 3.8)
             plots.plot_power_vs_model(fig.add_subplot(), log)
             out.append(

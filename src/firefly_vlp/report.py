@@ -409,7 +409,7 @@ tr.ref td { background: #fbf7e9; font-style: italic; }
 table.settings td { white-space: normal; overflow-wrap: anywhere; }
 figure { display: inline-block; vertical-align: top; margin: 1em 1em 1em 0; max-width: 100%; }
 figure img { max-width: 100%; height: auto; border: 1px solid #eee; }
-figcaption { font-size: .9em; color: #555; max-width: 60em; }
+figcaption { font-size: .9em; color: #555; width: 0; min-width: 100%; }
 nav { line-height: 1.8; } nav a { margin-right: 1em; white-space: nowrap; }
 """
 

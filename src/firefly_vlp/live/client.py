@@ -105,7 +105,7 @@ class EstimatesWriter:
         if self._with_std is None:
             self._header(fix.sigma_m is not None)
         row = [
-            f"{fix.t_s:.17g}",
+            _number(fix.t_s),
             *map(_number, fix.position_m.tolist()),
             fix.status,
             str(fix.n_leds),
@@ -129,7 +129,8 @@ class EstimatesWriter:
 
 
 def _number(value: float) -> str:
-    return f"{value:.17g}" if math.isfinite(value) else "nan"
+    """The shortest decimal that reads back to the same double (as io.estimates writes it)."""
+    return repr(float(value)) if math.isfinite(value) else "nan"
 
 
 def check_toc(toc: Any, mapping: LogMapping, uri: str) -> dict[str, Source]:

@@ -56,6 +56,7 @@ import numpy as np
 
 from firefly_vlp.channel import received_power, received_power_gradient
 from firefly_vlp.errors import InputError
+from firefly_vlp.layout import height_range
 from firefly_vlp.localize.indirect_h import IndirectHParams, candidate_heights, indirect_h_costs
 from firefly_vlp.receiver.adc import Adc
 from firefly_vlp.receiver.chain import ChainParams
@@ -209,12 +210,19 @@ def crlb_m(
 
 
 def _check_height(testbed: Testbed, height_m: float) -> float:
-    led_top = float(testbed.led_positions_m[:, 2].max())
-    top = testbed.room_m[2]
-    if not (isinstance(height_m, int | float) and math.isfinite(height_m) and led_top < height_m <= top):
+    """``height_m`` if it is inside the room on the LEDs' lit side (off their plane), else an
+    InputError: above floor LEDs facing up, below ceiling LEDs facing down."""
+    low, high = height_range(testbed, 0.0, "bounds")
+    side = testbed.led_side
+    number = isinstance(height_m, int | float) and math.isfinite(height_m)
+    if not (
+        number
+        and (low < height_m if side == 1 else low <= height_m)
+        and (height_m <= high if side != -1 else height_m < high)
+    ):
+        where = {1: "above the LEDs", -1: "below the LEDs", 0: "inside the room"}[side]
         raise InputError(
-            f"height_m must be above the LEDs (z {led_top:g} m) and inside the room of testbed "
-            f"{testbed.name!r} (z <= {top:g} m), got {height_m!r}"
+            f"height_m must be {where} of testbed {testbed.name!r} ({low:g} to {high:g} m), got {height_m!r}"
         )
     return float(height_m)
 
@@ -352,8 +360,9 @@ def height_ambiguity(
     positions = _grid_positions(x, y, height_m).reshape(-1, 3)
     power = received_power(testbed, positions)  # level receiver: the parallel model is exact
     usable = testbed.noise.usable(power)
-    heights, _ = candidate_heights(testbed, IndirectHParams(step_m=s.step_m))  # Indirect-H's own grid
-    low, top = float(heights[0]), testbed.room_m[2]
+    sweep = IndirectHParams(step_m=s.step_m)
+    heights, _ = candidate_heights(testbed, sweep)  # Indirect-H's own grid
+    low, top = float(heights[0]), height_range(testbed, sweep.min_height_m, "bounds")[1]
     cost, _ = indirect_h_costs(testbed, power, heights)  # (n, H)
     inner = cost[:, 1:-1]
     is_min = np.isfinite(inner) & (inner <= cost[:, :-2]) & (inner <= cost[:, 2:])

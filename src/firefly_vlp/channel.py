@@ -6,22 +6,27 @@ Lambertian emitter of order m, photodiode of area Ar (DESIGN.md, "Channel")::
 
 zero when the receiver is behind the LED (cos ψ ≤ 0) or outside its field of view (θ > Θc).
 With v = p_r − p_led, a the LED axis and b = −n the reversed photodiode normal in the world,
-cos ψ = v·a/d and cos θ = v·b/d, so eq. 1 is K·(v·a)^m·(v·b)/d^(m+3) and its gradient is::
+cos ψ = v·a/d and cos θ = v·b/d (b = R·e_z for a photodiode facing down, along body −z;
+b = −R·e_z for one facing up, along body +z: ``Photodiode.facing``), so eq. 1 is
+K·(v·a)^m·(v·b)/d^(m+3) and its gradient is::
 
     ∇_p Pr = Pr · [m·a/(v·a) + b/(v·b) − (m+3)·v/d²]                 (eq. 2)
 
 Distance inversions used by the trilateration steps of Firefly (paper §III):
 
-* parallel model (receiver level, LED facing up, cos ψ = cos θ = h/d)::
+* parallel model (receiver level and facing the LED, LED axis vertical, cos ψ = cos θ = |h|/d
+  with h the vertical distance to the LED: floor LEDs facing up under a photodiode facing
+  down, or ceiling LEDs facing down over one facing up; :mod:`~firefly_vlp.layout`)::
 
-      d = [K·h^(m+1) / Pr]^(1/(m+3))                                  (eq. 3)
+      d = [K·|h|^(m+1) / Pr]^(1/(m+3))                                (eq. 3)
 
 * tilt-corrected, with cos ψ and cos θ known from a previous estimate::
 
       d = sqrt(K·cos^m(ψ)·cos(θ) / Pr)                                (eq. 4)
 
 Attitude is roll, pitch, yaw (rad), intrinsic ZYX: R = Rz(yaw)·Ry(pitch)·Rx(roll), body to world.
-The photodiode looks along body −z.  All functions are vectorised over leading axes.
+The photodiode looks along body −z or body +z (``Photodiode.facing``); "up axis" below is body
++z in the world, R·e_z.  All functions are vectorised over leading axes.
 """
 
 from __future__ import annotations
@@ -46,7 +51,7 @@ def rotation_matrix(attitude_rad: FloatArray) -> FloatArray:
 
 
 def receiver_up_axis(attitude_rad: FloatArray | None, shape: tuple[int, ...] = ()) -> FloatArray:
-    """b = −n: the world direction opposite the photodiode's normal, (..., 3).
+    """R·e_z: the drone's body +z in the world, (..., 3); b = −n for a photodiode facing down.
 
     For a level drone this is +z.  ``None`` means level, broadcast to ``shape``.
     """
@@ -75,6 +80,8 @@ def geometry(
     v = p[..., None, :] - testbed.led_positions_m
     d = np.linalg.norm(v, axis=-1)
     b = receiver_up_axis(attitude_rad, p.shape[:-1]) if up_axis is None else up_axis
+    if testbed.photodiode.facing == "up":
+        b = -b
     cos_psi = np.einsum("...lk,lk->...l", v, testbed.led_normals) / d
     cos_theta = np.einsum("...lk,...k->...l", v, b) / d
     return v, d, cos_psi, cos_theta
@@ -120,7 +127,7 @@ def received_power_gradient(
     visible = _visible(testbed, cos_psi, cos_theta)
     m = testbed.lambertian_orders
     a = testbed.led_normals
-    b = up[..., None, :]
+    b = (-up if testbed.photodiode.facing == "up" else up)[..., None, :]  # −n, as in geometry
     pr = _lambertian(testbed, d, cos_psi, cos_theta)
     with np.errstate(invalid="ignore", divide="ignore"):
         va = (cos_psi * d)[..., None]

@@ -8,7 +8,10 @@ Presets:
 * ``firefly-logs`` — the testbed as the real logs were flown: the logs' testbed (Pt 1.35 W, π/4
   convention) as the estimators believe it, LEDs that really radiate with the gains and orders
   ``firefly calibrate`` fits on the real flights, the paper's route, and the logs' sensor
-  clocks (jitter, lost samples).
+  clocks (jitter, lost samples);
+* ``ceiling`` — a 4 × 4 × 3 m room with a 3 × 3 grid of ceiling luminaires facing down and a
+  photodiode facing up (:meth:`~firefly_vlp.testbed.Testbed.ceiling`), read at nine frequency
+  IDs by a 4 kHz receiver (:func:`ceiling_receiver`), flown over the campaign's eight flights.
 
 A scenario file is TOML; every table is optional and starts from the preset named by
 ``preset`` (default ``paper``)::
@@ -59,7 +62,7 @@ from firefly_vlp.flight.trajectory import Trajectory
 from firefly_vlp.io.tables import build_dataclass, read_toml
 from firefly_vlp.io.testbed_toml import testbed_from_table
 from firefly_vlp.log import FlightLog
-from firefly_vlp.receiver import ChainParams, dark_floor_w, saturation_reading_w
+from firefly_vlp.receiver import ChainParams, SamplingSchedule, dark_floor_w, saturation_reading_w
 from firefly_vlp.receiver import crosstalk as receiver_crosstalk
 from firefly_vlp.simulate import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Noise, Testbed
@@ -90,6 +93,19 @@ def _firmware_10hz() -> ChainParams:
     return dataclasses.replace(
         chain,
         sampling=dataclasses.replace(chain.sampling, pause_s=0.036),
+        noise=dataclasses.replace(chain.noise, electronics_std_v=DECK_ELECTRONICS_STD_V),
+    )
+
+
+def ceiling_receiver() -> ChainParams:
+    """The ceiling room's receiver: the Firefly deck's amplifier and electronics noise, sampled at
+    4 kHz in 200-sample windows (20 Hz bins, 50 ms) with 50 ms pauses (10 readings a second),
+    each LED read at its own bin: nine frequency IDs on bins from 200 Hz
+    (:func:`~firefly_vlp.receiver.frequency_plan`), clear of 100 Hz flicker."""
+    chain = ChainParams.coherent()
+    return dataclasses.replace(
+        chain,
+        sampling=SamplingSchedule(sample_rate_hz=4000.0, samples_per_window=200, pause_s=0.05),
         noise=dataclasses.replace(chain.noise, electronics_std_v=DECK_ELECTRONICS_STD_V),
     )
 
@@ -188,6 +204,15 @@ class Scenario:
         # crosstalk and ceilings.
         return cls(name="firefly-logs", params=params, trajectory="paper-route")
 
+    @classmethod
+    def ceiling(cls) -> Scenario:
+        """The ceiling room (:meth:`Testbed.ceiling`, 3 × 3 luminaires over 4 × 4 × 3 m, photodiode
+        facing up) on its receiver (:func:`ceiling_receiver`), which gives the floor, crosstalk
+        and ceilings; the campaign's eight flights, over the room's middle half, 0.2-1.8 m high."""
+        params = SimulationParams(testbed=Testbed.ceiling(), receiver=ceiling_receiver())
+        derived = tuple(RECEIVER_NOISE)
+        return cls(name="ceiling", params=with_receiver_noise(params, derived), noise_from_receiver=derived)
+
     def trajectories(self, seed: int) -> list[Trajectory]:
         """The scenario's ``flights`` trajectories (the campaign's depend on ``seed``)."""
         testbed = self.params.testbed
@@ -220,7 +245,7 @@ class Scenario:
         ]
 
 
-SCENARIOS = {"paper": Scenario.paper, "firefly-logs": Scenario.firefly_logs}
+SCENARIOS = {"paper": Scenario.paper, "firefly-logs": Scenario.firefly_logs, "ceiling": Scenario.ceiling}
 
 
 def _preset_of(table: dict[str, Any], where: str, presets: dict[str, Any], default: str) -> Any:
@@ -249,7 +274,12 @@ def scenario_from_table(table: dict[str, Any], where: str, folder: Path) -> Scen
         (
             "receiver",
             ChainParams,
-            {"firmware": _firmware_10hz, "coherent": ChainParams.coherent, "ideal": ChainParams.ideal},
+            {
+                "firmware": _firmware_10hz,
+                "coherent": ChainParams.coherent,
+                "ideal": ChainParams.ideal,
+                "ceiling": ceiling_receiver,
+            },
         ),
         ("quadrotor", Quadrotor, {"default": Quadrotor, "ideal": Quadrotor.ideal}),
         (
@@ -343,4 +373,4 @@ def load_scenario(name_or_path: str) -> Scenario:
     return scenario_from_table(table, str(path), path.parent)
 
 
-__all__ = ["SCENARIOS", "Scenario", "load_scenario", "scenario_from_table"]
+__all__ = ["SCENARIOS", "Scenario", "ceiling_receiver", "load_scenario", "scenario_from_table"]

@@ -1,7 +1,7 @@
 """The testbed: LEDs, the photodiode, the noise model, the room.
 
 Everything here is a frozen, keyword-only dataclass in SI units (m, W, rad).  Two named presets
-describe the Firefly paper's testbed:
+describe the Firefly paper's testbed, a third the usual VLP room:
 
 * :meth:`Testbed.paper` — the paper's simulation table (Pt 4.7 W, m = 14, Ar = 5.2 mm²,
   field of view 160°, four floor LEDs at 60/120/240/480 Hz);
@@ -10,7 +10,11 @@ describe the Firefly paper's testbed:
   power times π/4 is the square wave's amplitude.  We model that as a photodiode read-out gain
   of 4/π, so the forward model predicts the logged numbers themselves.
 
-Frame: origin at a floor corner, z up; LEDs face up, the photodiode faces down (body −z).
+* :meth:`Testbed.ceiling` — a 4 × 4 × 3 m room with a 3 × 3 grid of ceiling luminaires facing
+  down and a photodiode on top of the drone, facing up.
+
+Frame: origin at a floor corner, z up.  LEDs sit anywhere with their own emission axis (the
+paper's face up from the floor); the photodiode faces down (body −z, the paper) or up (body +z).
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import math
 import sys
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,6 +52,15 @@ _FIREFLY_LEDS = (
     ((1.75, 1.00, 0.0), 240.0),
     ((1.00, 0.25, 0.0), 480.0),
 )
+
+
+#: The ceiling room's luminaires: a 3 × 3 grid at the centres of a 4 × 4 m room's nine cells,
+#: on its 3 m ceiling, and their frequency IDs: :func:`firefly_vlp.receiver.frequency_plan` for
+#: nine LEDs from 200 Hz on the room's receiver (4 kHz, 200-sample windows, each LED read at its
+#: own bin; ``firefly_vlp.scenario.ceiling_receiver``): no LED reads more than 2 % of another
+#: (a test pins them).
+_CEILING_GRID_M = (2.0 / 3.0, 2.0, 10.0 / 3.0)
+_CEILING_FREQUENCIES_HZ = (200.0, 220.0, 240.0, 320.0, 340.0, 360.0, 460.0, 900.0, 1240.0)
 
 
 def _vector(where: str, value: object, length: int = 3) -> tuple[float, ...]:
@@ -88,17 +102,22 @@ class Led:
 
 @dataclass(frozen=True, kw_only=True)
 class Photodiode:
-    """The receiver: active area, half-angle field of view, read-out gain.
+    """The receiver: active area, half-angle field of view, read-out gain, which way it faces.
 
     ``fov_half_angle_rad`` is Θc: light arriving at an incidence angle above it is not seen.
     ``gain`` multiplies the optical power into the number the receiver reports.
+    ``facing`` is the photodiode's axis on the drone: ``"down"`` (body −z, the paper's deck
+    under floor LEDs) or ``"up"`` (body +z, under ceiling luminaires).
     """
 
     area_m2: float
     fov_half_angle_rad: float
     gain: float = 1.0
+    facing: Literal["down", "up"] = "down"
 
     def __post_init__(self) -> None:
+        if self.facing not in ("down", "up"):
+            raise InputError(f"photodiode facing must be 'down' or 'up', got {self.facing!r}")
         check_number("photodiode area_m2", self.area_m2)
         if check_number("photodiode fov_half_angle_rad", self.fov_half_angle_rad) > math.pi / 2:
             raise InputError(
@@ -106,6 +125,9 @@ class Photodiode:
             )
         check_number("photodiode gain", self.gain)
 
+
+#: How close to vertical an LED axis must be to count as facing up or down (|n_z| ≥ 1 − this).
+VERTICAL_TOLERANCE = 1e-9
 
 #: The :class:`Noise` fields that hold one entry per LED (they follow the LEDs they describe).
 PER_LED_NOISE = ("crosstalk", "saturation_w")
@@ -254,6 +276,12 @@ class Testbed:
                     f"testbed {self.name!r}: noise {name} is for {len(entries)} LEDs, "
                     f"the testbed has {len(self.leds)}"
                 )
+        side, facing = self.led_side, self.photodiode.facing
+        if side and (side == 1) != (facing == "down"):
+            raise InputError(
+                f"testbed {self.name!r}: every LED faces {'up' if side == 1 else 'down'} and so does "
+                f"the photodiode (facing = {facing!r}): it would see none of them"
+            )
         if not all(r > 0 for r in self.room_m):  # finite: checked by _vector
             raise InputError(f"testbed room_m must be positive, got {self.room_m}")
         for i, led in enumerate(self.leds):
@@ -279,6 +307,17 @@ class Testbed:
     def led_normals(self) -> FloatArray:
         """(L, 3) unit emission axes."""
         return _frozen([led.normal for led in self.leds])
+
+    @cached_property
+    def led_side(self) -> int:
+        """+1 if every LED faces straight up, −1 if every LED faces straight down, else 0
+        (sideways or mixed axes): which side of the LEDs a receiver sees them from."""
+        z = self.led_normals[:, 2]
+        if (z >= 1 - VERTICAL_TOLERANCE).all():
+            return 1
+        if (z <= -1 + VERTICAL_TOLERANCE).all():
+            return -1
+        return 0
 
     @cached_property
     def lambertian_orders(self) -> FloatArray:
@@ -336,6 +375,33 @@ class Testbed:
         return cls._firefly(name="firefly-logs", pt_w=1.35, pd_gain=4.0 / math.pi, noise=noise)
 
     @classmethod
+    def ceiling(cls) -> Testbed:
+        """A 4 × 4 × 3 m room lit by nine ceiling luminaires facing down, a photodiode facing up.
+
+        The luminaires: a 3 × 3 grid 4/3 m apart on the ceiling (the centres of the room's nine
+        cells), plain Lambertian downlights (m = 1, half power at 60°) of 2 W each, at the
+        frequency IDs of :data:`_CEILING_FREQUENCIES_HZ`.  The photodiode: the paper's (5.2 mm²,
+        160° field of view) on top of the drone.  The noise is the default; the ``ceiling``
+        scenario measures the floor, crosstalk and ceilings on its receiver.
+        """
+        leds = tuple(
+            Led(
+                position_m=(x, y, 3.0),
+                frequency_hz=f,
+                pt_w=2.0,
+                lambertian_order=1.0,
+                normal=(0.0, 0.0, -1.0),
+            )
+            for (y, x), f in zip(
+                ((y, x) for y in _CEILING_GRID_M for x in _CEILING_GRID_M),
+                _CEILING_FREQUENCIES_HZ,
+                strict=True,
+            )
+        )
+        pd = Photodiode(area_m2=5.2e-6, fov_half_angle_rad=math.radians(80.0), facing="up")
+        return cls(name="ceiling", leds=leds, photodiode=pd, room_m=(4.0, 4.0, 3.0))
+
+    @classmethod
     def _firefly(cls, *, name: str, pt_w: float, pd_gain: float, noise: Noise) -> Testbed:
         leds = tuple(
             Led(position_m=pos, frequency_hz=f, pt_w=pt_w, lambertian_order=14.0) for pos, f in _FIREFLY_LEDS
@@ -345,7 +411,7 @@ class Testbed:
 
 
 #: Named presets, as the CLI and flight metadata spell them.
-PRESETS = {"paper": Testbed.paper, "firefly-logs": Testbed.firefly_logs}
+PRESETS = {"paper": Testbed.paper, "firefly-logs": Testbed.firefly_logs, "ceiling": Testbed.ceiling}
 
 
 def preset(name: object) -> Testbed:

@@ -46,6 +46,7 @@ import numpy as np
 
 from firefly_vlp.channel import parallel_distance
 from firefly_vlp.errors import InputError
+from firefly_vlp.layout import parallel_side
 from firefly_vlp.localize.base import Estimates, hold_missing
 from firefly_vlp.localize.height import HeightFilterParams
 from firefly_vlp.localize.height_scan import fuse_height
@@ -161,6 +162,7 @@ class Firefly:
 
     def locate(self, log: FlightLog) -> Estimates:
         testbed, p = log.testbed, self.params
+        parallel_side(testbed, "firefly")
         t = log.power.t_s
         power = log.power.values
         usable = testbed.noise.usable(power)

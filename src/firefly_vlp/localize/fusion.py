@@ -68,6 +68,7 @@ import numpy as np
 
 from firefly_vlp.channel import geometry, received_power_gradient, receiver_up_axis
 from firefly_vlp.errors import InputError, check_number
+from firefly_vlp.layout import height_range, parallel_side
 from firefly_vlp.localize.base import STATUS_NONE, STATUS_OK, Estimates
 from firefly_vlp.localize.firefly import trilaterate_twice
 from firefly_vlp.localize.height import ACCELERATION, ATTITUDE, BAROMETER, event_order, is_fresh
@@ -248,12 +249,15 @@ class FusionFilter:
     def __init__(self, testbed: Testbed, params: FusionParams, takeoff_height_m: float | None = None) -> None:
         prm = self.params = params
         self.testbed = testbed
-        self._lo = np.array([0.0, 0.0, float(testbed.led_positions_m[:, 2].max()) + 0.01])
-        self._hi = np.asarray(testbed.room_m, dtype=float)
-        self._z0 = takeoff_height_m if takeoff_height_m is not None else 0.5 * self._hi[2]
-        z0_std = prm.initial_z_std_m if takeoff_height_m is not None else self._hi[2]
+        parallel_side(testbed, "fusion")  # its fixes and resets are Firefly's 2D solves
+        low_z, high_z = height_range(testbed, 0.01, "fusion")
+        room = np.asarray(testbed.room_m, dtype=float)
+        self._lo = np.array([0.0, 0.0, low_z])
+        self._hi = np.array([room[0], room[1], high_z])
+        self._z0 = takeoff_height_m if takeoff_height_m is not None else 0.5 * room[2]
+        z0_std = prm.initial_z_std_m if takeoff_height_m is not None else room[2]
         self.x = np.zeros(_DIM)
-        self.x[_P] = [*(0.5 * self._hi[:2]), self._z0]
+        self.x[_P] = [*(0.5 * room[:2]), self._z0]
         self.cov = np.diag([prm.initial_xy_std_m**2] * 2 + [z0_std**2] + [0.1**2] * 3 + [0.05**2])
         self._t = math.nan
         self._acc_sum, self._acc_count = np.zeros(3), 0  # the running bias, as the height filter's

@@ -1,6 +1,6 @@
 """Indirect-H (2D+H), Plets et al. 2019: sweep the height, keep the best 3D fit.
 
-For each candidate height h (1 mm over the room's height by default) the parallel-model
+For each candidate height h (1 mm over the room's height on the LEDs' lit side by default) the parallel-model
 distances d_i(h) (channel eq. 3) give horizontal ranges r_i² = d_i² − (h − z_i)², a linear 2D
 least-squares fix p(h) (trilateration eq. 5), and a cost::
 
@@ -13,8 +13,9 @@ paper's square, admit false height minima), and refining only the lowest coarse 
 land in the wrong one.  One evaluation is one candidate height (all LEDs).
 
 Stateless, so trivially causal, and vectorised over epochs and heights: every candidate lies
-above every LED, so the LEDs that enter an epoch's fix are the same at each of its heights, and
-eq. 5 reduces to one 2 × L matrix per epoch applied to r²(h) at every h (see ``_sweep_gain``).
+on the lit side of every LED (above floor LEDs, below ceiling ones), so the LEDs that enter an
+epoch's fix are the same at each of its heights, and eq. 5 reduces to one 2 × L matrix per epoch
+applied to r²(h) at every h (see ``_sweep_gain``).
 Epochs are swept a few at a time so that the work arrays stay a few MB on any flight.
 """
 
@@ -26,6 +27,7 @@ import numpy as np
 
 from firefly_vlp.channel import parallel_distance
 from firefly_vlp.errors import InputError
+from firefly_vlp.layout import height_range, parallel_side
 from firefly_vlp.localize.base import Estimates, estimates_from_fixes
 from firefly_vlp.localize.trilateration import linear_ls_gain
 from firefly_vlp.log import FlightLog
@@ -134,18 +136,17 @@ def _best(cost: FloatArray, xy: FloatArray, heights_m: FloatArray) -> tuple[Floa
 
 
 def candidate_heights(testbed: Testbed, params: IndirectHParams) -> tuple[FloatArray, FloatArray | None]:
-    """The fine grid (H,) of candidate heights (m, testbed frame) and the fast search's coarse one."""
-    led_z = float(testbed.led_positions_m[:, 2].max())
-    top = testbed.room_m[2]
-    fine = np.arange(led_z + params.min_height_m, top + params.step_m / 2, params.step_m)
-    if len(fine) == 0:
-        raise InputError(
-            f"indirect-h: no candidate height above the LEDs in testbed {testbed.name!r} "
-            f"(highest LED {led_z} m plus min_height_m {params.min_height_m} m, room {top} m high)"
-        )
+    """The fine grid (H,) of candidate heights (m, testbed frame) and the fast search's coarse one.
+
+    The candidates span the receiver's side of the LED plane (:func:`~firefly_vlp.layout.height_range`:
+    above floor LEDs facing up, below ceiling LEDs facing down), ``min_height_m`` off it.
+    """
+    parallel_side(testbed, "indirect-h")
+    low, high = height_range(testbed, params.min_height_m, "indirect-h")
+    fine = np.arange(low, high + params.step_m / 2, params.step_m)
     if params.coarse_step_m is None:
         return fine, None
-    return fine, np.arange(fine[0], top + params.step_m / 2, params.coarse_step_m)
+    return fine, np.arange(fine[0], high + params.step_m / 2, params.coarse_step_m)
 
 
 def _refinement_offsets(params: IndirectHParams) -> FloatArray:
@@ -170,19 +171,19 @@ def _fix_chunk(
     params: IndirectHParams,
     grid_m: FloatArray,
     grid_reference_m: FloatArray,
-    lowest_m: float,
+    range_m: tuple[float, float],
 ) -> tuple[FloatArray, FloatArray]:
     """Best cost (n,) and fix (n, 3) of a few epochs: the exhaustive or the fast search.
 
     ``grid_m`` is the fine grid (exhaustive) or the coarse one (fast search), with eq. 3 at the
-    reference powers on it; ``lowest_m`` the lowest candidate height.
+    reference powers on it; ``range_m`` the lowest and highest candidate heights.
     """
     cost, xy = _sweep(testbed, scale, ok, grid_m, grid_reference_m)
     if params.coarse_step_m is None:
         return _best(cost, xy, grid_m)
     best = grid_m[_lowest_local_minima(cost, params.candidates)]  # (n, K)
     local = best[:, :, None] + _refinement_offsets(params)
-    local = np.clip(local, lowest_m, testbed.room_m[2]).reshape(len(scale), -1)
+    local = np.clip(local, *range_m).reshape(len(scale), -1)
     cost, xy = _sweep(testbed, scale, ok, local, _reference_distance(testbed, local))
     return _best(cost, xy, local)
 
@@ -222,11 +223,13 @@ def indirect_h_fix(
     # Every candidate lies above every LED and d(K, h) grows with h, so a distance finite at the
     # lowest and the highest candidate is finite at all of them: the LEDs that enter are the same
     # at every height.
-    scale = _distance_scale(testbed, power_w, float(fine[-1]))
+    # The reference height farthest from the LED plane (any height gives the same scale).
+    scale = _distance_scale(testbed, power_w, float(fine[-1] if testbed.led_side == 1 else fine[0]))
     ends = _reference_distance(testbed, fine[[0, -1]])  # (2, L)
     ok = usable & np.isfinite(scale) & np.all(np.isfinite(ends), axis=0)
     scale = np.where(ok, scale, 0.0)
     grid = fine if coarse is None else coarse
+    span = (float(fine[0]), height_range(testbed, params.min_height_m, "indirect-h")[1])
     grid_reference = _reference_distance(testbed, grid)
     evaluations = sweep_evaluations(testbed, params)
 
@@ -235,9 +238,7 @@ def indirect_h_fix(
     per_chunk = max(1, _CHUNK_EVALUATIONS // evaluations)
     for lo in range(0, n, per_chunk):
         part = slice(lo, lo + per_chunk)
-        cost[part], pos[part] = _fix_chunk(
-            testbed, scale[part], ok[part], params, grid, grid_reference, float(fine[0])
-        )
+        cost[part], pos[part] = _fix_chunk(testbed, scale[part], ok[part], params, grid, grid_reference, span)
     good = np.isfinite(cost) & (usable.sum(-1) >= 3)
     pos = np.where(good[:, None], pos, np.nan)
     return pos, np.where(good, evaluations, 0)

@@ -23,8 +23,10 @@ then f is evaluated at every x and b_j, g updated (synchronous update).  Positio
 uniform in the box and velocities uniform in [−Vmax, Vmax] (as MATLAB's ``particleswarm``,
 which the paper's own analysis used); Vmax is the box's extent per axis.  The box is the room,
 [0, room_m] in x and y and, in z, from ``min_height_m`` above the highest LED (the channel is
-zero, and its geometry undefined, on the LED plane) to the ceiling.  The estimate is g after
-``iterations`` updates: ``n_particles × (iterations + 1)`` evaluations of eq. 7 per fix.
+zero, and its geometry undefined, on the LED plane) to the ceiling; below ceiling LEDs facing
+down, from the floor to ``min_height_m`` below the lowest; with LEDs on the walls, the room.
+The estimate is g after ``iterations`` updates: ``n_particles × (iterations + 1)`` evaluations
+of eq. 7 per fix.
 
 Vectorised over epochs and particles (arrays (n, P, 3)), a few epochs at a time.  Epoch k draws
 its random numbers from the k-th generator spawned from the caller's
@@ -43,6 +45,7 @@ import numpy as np
 
 from firefly_vlp.channel import received_power
 from firefly_vlp.errors import InputError
+from firefly_vlp.layout import height_range
 from firefly_vlp.localize.base import Estimates, estimates_from_fixes
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray, Testbed
@@ -86,15 +89,12 @@ class PsoParams:
 
 
 def search_box(testbed: Testbed, params: PsoParams) -> tuple[FloatArray, FloatArray]:
-    """Lower and upper corners (3,) of the box the particles fly in (m, testbed frame)."""
+    """Lower and upper corners (3,) of the box the particles fly in (m, testbed frame): the room,
+    in z on the LEDs' lit side, ``min_height_m`` off their plane
+    (:func:`~firefly_vlp.layout.height_range`)."""
     room = np.asarray(testbed.room_m, dtype=float)
-    floor_z = float(testbed.led_positions_m[:, 2].max()) + params.min_height_m
-    if not floor_z < room[2]:
-        raise InputError(
-            f"pso: no room above the LEDs in testbed {testbed.name!r}: the highest LED plus "
-            f"min_height_m is {floor_z} m, the room is {room[2]} m high"
-        )
-    return np.array([0.0, 0.0, floor_z]), room
+    low_z, high_z = height_range(testbed, params.min_height_m, "pso")
+    return np.array([0.0, 0.0, low_z]), np.array([room[0], room[1], high_z])
 
 
 def fitness(testbed: Testbed, position_m: FloatArray, target: FloatArray, usable: np.ndarray) -> FloatArray:

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from firefly_vlp.errors import InputError
+from firefly_vlp.layout import parallel_side
 from firefly_vlp.localize.base import (
     STATUS_HELD,
     STATUS_NONE,
@@ -154,6 +155,7 @@ class StreamingFirefly(StreamingLocalizer):
 
     def __init__(self, localizer: Firefly, testbed: Testbed, takeoff_height_m: float | None = None) -> None:
         super().__init__(testbed)
+        parallel_side(testbed, "firefly")
         self.params = localizer.params
         self._height = initial_state(takeoff_height_m)
         self._attitude = np.zeros(3)  # as the batch path: level until the first attitude sample

@@ -11,6 +11,7 @@ sample at the ADC rate, window by window at the reading rate.  One file per stag
     demodulate.py    amplitude spectrum, the firmware's bin search, read-out in power units
     chain.py         ChainParams and demodulated_power(): the whole chain, and why it loses
                      amplitude at 240/480 Hz (the numbers are in its docstring)
+    plan.py          frequency plans: N frequency IDs a chain separates, and which leak
 
 Use: pick sample times, evaluate the one channel model there, run the chain::
 
@@ -58,6 +59,7 @@ from firefly_vlp.receiver.noise import (
     thermal_noise_std_v,
 )
 from firefly_vlp.receiver.photodiode import PhotodiodeAmplifier, one_pole_square_wave, output_voltage_v
+from firefly_vlp.receiver.plan import FrequencyPlan, frequency_plan
 from firefly_vlp.receiver.transmitters import (
     SquareWaves,
     frequency_ids_hz,
@@ -73,6 +75,7 @@ __all__ = [
     "AmbientLight",
     "BinPicking",
     "ChainParams",
+    "FrequencyPlan",
     "PhotodiodeAmplifier",
     "ReceiverNoise",
     "SamplingSchedule",
@@ -86,6 +89,7 @@ __all__ = [
     "digitise_v",
     "discrete_square_wave_gain",
     "frequency_ids_hz",
+    "frequency_plan",
     "fundamental_fraction",
     "jitter_amplitude_factor",
     "nominal_bins",

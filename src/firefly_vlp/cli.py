@@ -204,7 +204,7 @@ def cmd_bounds(args: argparse.Namespace) -> int:
         "testbed": f"{testbed.name} ({source})",
         "height": f"{crlb.height_m:g} m",
         "grid step": f"{args.grid_step:g} m",
-        "receiver": "level (the photodiode facing straight down)",
+        "receiver": f"level (the photodiode facing straight {testbed.photodiode.facing})",
         "noise": noise.describe(),
         "firefly-vlp": __version__,
     }
@@ -388,7 +388,69 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=2024, help="random seed (default 2024)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser(
+        "sweep",
+        help="a design study: simulate and evaluate a scenario over a grid or sample of its parameters",
+        epilog="example: firefly sweep spacing.toml --out spacing/ --workers 2 (file format: "
+        "firefly_vlp.sweep.spec)",
+    )
+    p.add_argument("file", help="the sweep file (TOML)")
+    p.add_argument(
+        "--out", required=True, help="the sweep's folder: created, or resumed if it holds this sweep"
+    )
+    p.add_argument(
+        "--scheduler", help="tcp://HOST:PORT of a running Dask scheduler (default: a LocalCluster)"
+    )
+    p.add_argument("--workers", type=int, help="workers of the local cluster (default: this machine's cores)")
+    p.add_argument(
+        "--quiet", action="store_true", help="print nothing on success (errors still go to stderr)"
+    )
+    p.set_defaults(func=cmd_sweep)
     return parser
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from firefly_vlp import sweep
+
+    say = _silent if args.quiet else print
+    spec = sweep.load_sweep(args.file)  # every field and value checked before any work
+    sweep.require_sweep_extra()
+    out = Path(args.out)
+    sweep.claim_output_folder(out, spec)
+    pending = len(sweep.pending_points(spec, out))
+    with (
+        sweep.open_executor(
+            args.scheduler, args.workers, lambda text: say(text, file=sys.stderr)
+        ) as executor,
+        _sweep_progress(pending, args.quiet) as progress,
+    ):
+        run = sweep.run_sweep(spec, out, executor=executor, progress=progress)
+    written = sweep.write_results(spec, out)
+    say(
+        f"sweep {spec.name}: {run.total} point(s), {run.skipped} already stored, {run.run} run "
+        f"({run.failed} failed) in {run.wall_s:.1f} s"
+    )
+    say(f"wrote {', '.join(str(p) for p in written[:3])} and the figures")
+    return 0
+
+
+@contextlib.contextmanager
+def _sweep_progress(total: int, quiet: bool) -> Iterator[Callable[[int, int], None] | None]:
+    """A progress bar of a sweep's points (done, failed, time left), or None when quiet or not
+    on a terminal."""
+    if quiet or not sys.stderr.isatty():
+        yield None
+        return
+    from tqdm import tqdm
+
+    with tqdm(total=total, desc="sweep", unit="point", file=sys.stderr) as bar:
+
+        def step(done: int, failed: int) -> None:
+            bar.set_postfix_str(f"failed {failed}", refresh=False)
+            bar.update(done - bar.n)
+
+        yield step
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -82,8 +82,9 @@ def geometry(
     b = receiver_up_axis(attitude_rad, p.shape[:-1]) if up_axis is None else up_axis
     if testbed.photodiode.facing == "up":
         b = -b
-    cos_psi = np.einsum("...lk,lk->...l", v, testbed.led_normals) / d
-    cos_theta = np.einsum("...lk,...k->...l", v, b) / d
+    with np.errstate(invalid="ignore", divide="ignore"):  # at an LED (d = 0): NaN, not visible
+        cos_psi = np.einsum("...lk,lk->...l", v, testbed.led_normals) / d
+        cos_theta = np.einsum("...lk,...k->...l", v, b) / d
     return v, d, cos_psi, cos_theta
 
 

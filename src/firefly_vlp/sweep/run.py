@@ -206,10 +206,12 @@ def check_values(spec: SweepSpec, where: str) -> None:
 
 @dataclass(frozen=True)
 class PointTask:
-    """What a worker needs to run one point (picklable)."""
+    """What a worker needs to run one point (picklable): the sweep, the point and, built by the
+    parent (which has the frequency plans and the receiver's noise cached), its scenario."""
 
     spec: SweepSpec
     point: Point
+    scenario: Scenario | None = None
 
 
 def _cell(value: Any) -> Any:
@@ -232,7 +234,7 @@ def run_point(task: PointTask) -> dict[str, Any]:
     start = time.perf_counter()
     simulate_s = math.nan
     try:
-        scenario = point_scenario(spec, point.values, f"{spec.name}: point {point.index}")
+        scenario = task.scenario or point_scenario(spec, point.values, f"{spec.name}: point {point.index}")
         logs = scenario.simulate(seed=point.seed)
         simulate_s = time.perf_counter() - start
         result = evaluate(logs, spec.methods)
@@ -355,7 +357,16 @@ def run_sweep(
         for point in todo:
             store(point, run_point(PointTask(spec, point)))
     else:
-        futures = {executor.submit(run_point, PointTask(spec, p)): p for p in todo}
+        # Each point's scenario is built here, where the frequency plans and the receivers' noise
+        # are measured once for the whole sweep; a point whose scenario does not build fails here.
+        futures = {}
+        for point in todo:
+            try:
+                scenario = point_scenario(spec, point.values, f"{spec.name}: point {point.index}")
+            except Exception:
+                store(point, run_point(PointTask(spec, point)))  # records the same error
+                continue
+            futures[executor.submit(run_point, PointTask(spec, point, scenario))] = point
         try:
             for future in concurrent.futures.as_completed(futures):
                 point = futures[future]

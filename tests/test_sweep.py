@@ -1,0 +1,173 @@
+"""Sweeps: a bad file refused in one line before any work, the folder policy, reproducible and
+resumable points, and faults on a Dask LocalCluster (a worker killed, the sweep interrupted)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from firefly_vlp.cli import main
+from firefly_vlp.errors import InputError
+from firefly_vlp.sweep import TIMING_COLUMNS, collect, load_sweep, run_point, run_sweep, write_results
+from firefly_vlp.sweep.run import MANIFEST, POINTS_DIR, PointTask, point_scenario
+
+HOP = "t_s,x_m,y_m,z_m\n0,1.0,1.0,0.2\n1.5,1.0,1.0,0.2\n3.5,1.0,1.0,1.2\n5,1.3,1.2,1.3\n6,1.3,1.2,1.3\n"
+
+
+def _write_sweep(folder: Path, parameters: str, *, repeats: int = 1, methods: str = '["firefly"]') -> Path:
+    """A small sweep of the paper room over a 6 s hop (a point takes about a second)."""
+    (folder / "hop.csv").write_text(HOP)
+    (folder / "base.toml").write_text(
+        'preset = "paper"\n[trajectory]\nkind = "waypoints"\nfile = "hop.csv"\n'
+    )
+    path = folder / "sweep.toml"
+    path.write_text(
+        f'scenario = "base.toml"\nmethods = {methods}\nrepeats = {repeats}\nseed = 5\n\n'
+        f"[parameters]\n{parameters}"
+    )
+    return path
+
+
+@pytest.mark.parametrize(
+    ("parameters", "extra", "message"),
+    [
+        ("flights = [1]\n", 'colour = "red"\n', "unknown key 'colour'"),
+        ('"receiver.sampling.rate_hz" = [1000.0]\n', "", "receiver.sampling: unknown key 'rate_hz'"),
+        ('"leds.colour" = [1]\n', "", "unknown LED field 'colour'"),
+        ('"wings" = [1]\n', "", "unknown parameter 'wings'"),
+        ("flights = []\n", "", "empty list of values"),
+        ('flights = ["two"]\n', "", "flights: expected a int, got 'two'"),
+        ('"leds.pt_w" = ["bright"]\n', "", "pt_w"),
+        ('"layout.spacing_m" = [true]\n', "", "layout.spacing_m must be a number"),
+        ("flights = {low = 1, high = 3}\n", "", "a grid needs a list of values"),
+    ],
+)
+def test_a_bad_sweep_file_is_one_line_and_exit_2_before_any_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], parameters: str, extra: str, message: str
+) -> None:
+    path = _write_sweep(tmp_path, parameters)
+    path.write_text(extra + path.read_text())
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("firefly: error: ") and "\n" not in err, err
+    assert message in err, err
+    assert not out.exists()  # no folder, no point: nothing started
+
+
+def test_a_foreign_folder_is_refused_and_a_sweeps_own_is_resumed(tmp_path: Path) -> None:
+    spec = load_sweep(_write_sweep(tmp_path, '"leds.pt_w" = [4.7]\n'))
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep me")
+    with pytest.raises(InputError, match="not a firefly sweep's output"):
+        run_sweep(spec, foreign)
+    assert sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]
+    out = tmp_path / "out"
+    first = run_sweep(spec, out)
+    assert (first.run, first.skipped) == (1, 0) and (out / MANIFEST).is_file()
+    again = run_sweep(spec, out)
+    assert (again.run, again.skipped) == (0, 1)
+
+
+def test_a_point_alone_gives_its_row_and_a_failed_point_records_why(tmp_path: Path) -> None:
+    # A 3 × 3 grid 1.2 m apart does not fit the paper's 2 m room: that point fails, the others run.
+    spec = load_sweep(_write_sweep(tmp_path, '"layout.grid" = [2, 3]\n"layout.spacing_m" = [0.8, 1.2]\n'))
+    out = tmp_path / "out"
+    run = run_sweep(spec, out)
+    assert (run.run, run.failed) == (4, 1)
+    table = collect(spec, out)
+    failed = table[table["status"] == "failed"]
+    assert len(failed) == 1 and "outside the room" in failed["error"].iloc[0]
+    assert failed[["layout.grid", "layout.spacing_m"]].iloc[0].tolist() == [3, 1.2]
+    # Any point re-run alone gives the same row, timings aside.
+    point = spec.all_points()[0]
+    alone = pd.DataFrame(run_point(PointTask(spec, point))["rows"]).drop(columns=list(TIMING_COLUMNS))
+    stored = (
+        table[table["point_id"] == point.point_id].drop(columns=list(TIMING_COLUMNS)).reset_index(drop=True)
+    )
+    pd.testing.assert_frame_equal(alone, stored)
+    # The grid's layout is a grid: 4 LEDs 0.8 m apart, centred in the room, the plan's IDs.
+    leds = point_scenario(spec, point.values, "test").params.testbed.led_positions_m
+    assert sorted(map(tuple, leds[:, :2].round(9))) == [(0.6, 0.6), (0.6, 1.4), (1.4, 0.6), (1.4, 1.4)]
+    written = write_results(spec, out)
+    assert (out / "results.parquet") in written and (out / "figures" / "error_vs_layout.grid.svg").is_file()
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "results.parquet"), table)
+
+
+def test_random_and_latin_hypercube_samples_are_reproducible(tmp_path: Path) -> None:
+    for sampling in ("random", "lhs"):
+        path = _write_sweep(tmp_path, '"leds.pt_w" = {low = 1.0, high = 8.0, log = true}\nflights = [1, 2]\n')
+        path.write_text(f'sampling = "{sampling}"\npoints = 6\n' + path.read_text())
+        a, b = load_sweep(path).all_points(), load_sweep(path).all_points()
+        assert [p.values for p in a] == [p.values for p in b] and len(a) == 6
+        assert all(1.0 <= p.values["leds.pt_w"] <= 8.0 for p in a)
+        assert len({p.seed for p in a}) == 6
+
+
+# --- faults on a Dask LocalCluster -------------------------------------------------------------
+
+
+@pytest.fixture
+def cluster():
+    distributed = pytest.importorskip("distributed")
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        ) as local,
+        distributed.Client(local) as client,
+    ):
+        yield local, client
+
+
+def _comparable(table: pd.DataFrame) -> pd.DataFrame:
+    return table.drop(columns=list(TIMING_COLUMNS)).reset_index(drop=True)
+
+
+def test_a_worker_killed_mid_sweep_loses_no_finished_point(tmp_path: Path, cluster) -> None:
+    local, client = cluster
+    spec = load_sweep(_write_sweep(tmp_path, '"leds.pt_w" = [3.0, 4.7]\n', repeats=3))
+    out = tmp_path / "out"
+    killed: list[int] = []
+    stored_before_kill: list[str] = []
+
+    def kill_a_worker(done: int, failed: int) -> None:
+        if not killed:
+            stored_before_kill.extend(sorted(p.name for p in (out / POINTS_DIR).iterdir()))
+            nanny = next(iter(local.workers.values()))
+            pid = nanny.process.process.pid
+            killed.append(pid)
+            threading.Thread(target=os.kill, args=(pid, signal.SIGKILL)).start()
+
+    run = run_sweep(spec, out, executor=client.get_executor(), progress=kill_a_worker)
+    assert killed and run.failed == 0 and run.run == 6
+    stored = sorted(p.name for p in (out / POINTS_DIR).iterdir())
+    assert set(stored_before_kill) <= set(stored) and len(stored) == 6
+    for name in stored:
+        rows = json.loads((out / POINTS_DIR / name).read_text())["rows"]
+        assert all(row["status"] == "ok" for row in rows)
+
+
+def test_an_interrupted_sweep_resumed_gives_the_uninterrupted_table(tmp_path: Path, cluster) -> None:
+    _, client = cluster
+    spec = load_sweep(_write_sweep(tmp_path, '"leds.pt_w" = [3.0, 4.7]\n', repeats=3))
+
+    def interrupt(done: int, failed: int) -> None:
+        if done == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(spec, tmp_path / "resumed", executor=client.get_executor(), progress=interrupt)
+    assert len(list((tmp_path / "resumed" / POINTS_DIR).iterdir())) == 2
+    resumed = run_sweep(spec, tmp_path / "resumed", executor=client.get_executor())
+    assert (resumed.skipped, resumed.run) == (2, 4)
+    run_sweep(spec, tmp_path / "whole", executor=client.get_executor())
+    pd.testing.assert_frame_equal(
+        _comparable(collect(spec, tmp_path / "resumed")), _comparable(collect(spec, tmp_path / "whole"))
+    )

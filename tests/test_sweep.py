@@ -3,9 +3,11 @@ resumable points, and faults on a Dask LocalCluster (a worker killed, the sweep 
 
 from __future__ import annotations
 
+import concurrent.futures
 import json
 import os
 import signal
+import sys
 import threading
 from pathlib import Path
 
@@ -14,7 +16,15 @@ import pytest
 
 from firefly_vlp.cli import main
 from firefly_vlp.errors import InputError
-from firefly_vlp.sweep import TIMING_COLUMNS, collect, load_sweep, run_point, run_sweep, write_results
+from firefly_vlp.sweep import (
+    TIMING_COLUMNS,
+    collect,
+    load_sweep,
+    open_executor,
+    run_point,
+    run_sweep,
+    write_results,
+)
 from firefly_vlp.sweep.run import MANIFEST, POINTS_DIR, PointTask, point_scenario
 
 HOP = "t_s,x_m,y_m,z_m\n0,1.0,1.0,0.2\n1.5,1.0,1.0,0.2\n3.5,1.0,1.0,1.2\n5,1.3,1.2,1.3\n6,1.3,1.2,1.3\n"
@@ -111,6 +121,37 @@ def test_random_and_latin_hypercube_samples_are_reproducible(tmp_path: Path) -> 
         assert len({p.seed for p in a}) == 6
 
 
+def test_without_pyarrow_the_sweep_names_its_extra_and_exits_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = _write_sweep(tmp_path, '"leds.pt_w" = [4.7]\n')
+    monkeypatch.setitem(sys.modules, "pyarrow", None)  # import pyarrow raises ImportError
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "pip install 'firefly-vlp[sweep]'" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_without_dask_the_sweep_runs_in_local_processes_and_says_so(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    spec = load_sweep(_write_sweep(tmp_path, '"leds.pt_w" = [3.0, 4.7]\n'))
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    said: list[str] = []
+    with open_executor(None, 2, said.append) as executor:
+        assert isinstance(executor, concurrent.futures.ProcessPoolExecutor)
+        run = run_sweep(spec, tmp_path / "out", executor=executor)
+    assert said == [
+        "Dask is not installed: running on 2 local processes (pip install 'firefly-vlp[sweep]' for Dask)"
+    ]
+    assert (run.run, run.failed) == (2, 0)
+    with (
+        pytest.raises(InputError, match="--scheduler needs Dask"),
+        open_executor("tcp://127.0.0.1:1", None, said.append),
+    ):
+        pass
+
+
 # --- faults on a Dask LocalCluster -------------------------------------------------------------
 
 
@@ -130,6 +171,7 @@ def _comparable(table: pd.DataFrame) -> pd.DataFrame:
     return table.drop(columns=list(TIMING_COLUMNS)).reset_index(drop=True)
 
 
+@pytest.mark.slow
 def test_a_worker_killed_mid_sweep_loses_no_finished_point(tmp_path: Path, cluster) -> None:
     local, client = cluster
     spec = load_sweep(_write_sweep(tmp_path, '"leds.pt_w" = [3.0, 4.7]\n', repeats=3))
@@ -154,6 +196,7 @@ def test_a_worker_killed_mid_sweep_loses_no_finished_point(tmp_path: Path, clust
         assert all(row["status"] == "ok" for row in rows)
 
 
+@pytest.mark.slow
 def test_an_interrupted_sweep_resumed_gives_the_uninterrupted_table(tmp_path: Path, cluster) -> None:
     _, client = cluster
     spec = load_sweep(_write_sweep(tmp_path, '"leds.pt_w" = [3.0, 4.7]\n', repeats=3))
@@ -171,3 +214,12 @@ def test_an_interrupted_sweep_resumed_gives_the_uninterrupted_table(tmp_path: Pa
     pd.testing.assert_frame_equal(
         _comparable(collect(spec, tmp_path / "resumed")), _comparable(collect(spec, tmp_path / "whole"))
     )
+
+
+def test_a_parameter_of_mixed_values_is_one_json_column(tmp_path: Path) -> None:
+    from firefly_vlp.sweep.run import _cells
+
+    spec = load_sweep(_write_sweep(tmp_path, '"layout.grid" = [2, [2, 3]]\n"leds.pt_w" = [3, 4.5]\n'))
+    cells = [_cells(spec, p.values) for p in spec.all_points()]
+    assert [c["layout.grid"] for c in cells] == ["2", "2", "[2,3]", "[2,3]"]
+    assert [c["leds.pt_w"] for c in cells] == [3, 4.5, 3, 4.5]  # numbers stay numbers

@@ -24,6 +24,7 @@ import concurrent.futures
 import copy
 import functools
 import json
+import logging
 import math
 import os
 import time
@@ -214,11 +215,18 @@ class PointTask:
     scenario: Scenario | None = None
 
 
-def _cell(value: Any) -> Any:
-    """A parameter value as a table cell: numbers and strings as they are, the rest as JSON."""
-    if isinstance(value, bool | int | float | str):
-        return value
-    return canonical(value)
+def _cells(spec: SweepSpec, values: dict[str, Any]) -> dict[str, Any]:
+    """A point's parameter values as table cells: a parameter whose values are all numbers, or
+    all strings, as they are; any other (lists, tables, a mix) as JSON text, in every row."""
+    out = {}
+    for parameter in spec.parameters:
+        value = values[parameter.name]
+        kinds = {
+            str if isinstance(v, str) else float if isinstance(v, int | float) else list
+            for v in parameter.values
+        }
+        out[parameter.name] = value if len(kinds) <= 1 and list not in kinds else canonical(value)
+    return out
 
 
 def run_point(task: PointTask) -> dict[str, Any]:
@@ -229,7 +237,7 @@ def run_point(task: PointTask) -> dict[str, Any]:
         "repeat": point.repeat,
         "point_id": point.point_id,
         "seed": point.seed,
-        **{name: _cell(value) for name, value in point.values.items()},
+        **_cells(spec, point.values),
     }
     start = time.perf_counter()
     simulate_s = math.nan
@@ -359,22 +367,22 @@ def run_sweep(
     else:
         # Each point's scenario is built here, where the frequency plans and the receivers' noise
         # are measured once for the whole sweep; a point whose scenario does not build fails here.
-        futures = {}
-        for point in todo:
-            try:
-                scenario = point_scenario(spec, point.values, f"{spec.name}: point {point.index}")
-            except Exception:
-                store(point, run_point(PointTask(spec, point)))  # records the same error
-                continue
-            futures[executor.submit(run_point, PointTask(spec, point, scenario))] = point
+        futures: dict[concurrent.futures.Future[dict[str, Any]], Point] = {}
         try:
+            for point in todo:
+                try:
+                    scenario = point_scenario(spec, point.values, f"{spec.name}: point {point.index}")
+                except Exception:
+                    store(point, run_point(PointTask(spec, point)))  # records the same error
+                    continue
+                futures[executor.submit(run_point, PointTask(spec, point, scenario))] = point
             for future in concurrent.futures.as_completed(futures):
                 point = futures[future]
                 try:
                     record = future.result()
                 except Exception as exc:  # the worker, not the point, failed (e.g. killed too often)
                     identity = {"point": point.index, "repeat": point.repeat, "point_id": point.point_id}
-                    identity |= {"seed": point.seed, **{k: _cell(v) for k, v in point.values.items()}}
+                    identity |= {"seed": point.seed, **_cells(spec, point.values)}
                     record = {
                         "point_id": point.point_id,
                         "rows": _failed_rows(identity, spec.methods, repr(exc), math.nan),
@@ -439,7 +447,12 @@ def open_executor(
     n = workers or os.cpu_count() or 1
     with (
         LocalCluster(
-            n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            silence_logs=logging.ERROR,  # not the nannies' "still alive, killing" on the way out
         ) as cluster,
         Client(cluster) as client,
     ):

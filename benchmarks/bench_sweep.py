@@ -79,9 +79,8 @@ def main() -> None:
         stopped = time.perf_counter()
         one = run_sweep(spec, folder / "one")
 
-        same = _comparable(collect(spec, folder / "cluster")).equals(
-            _comparable(collect(spec, folder / "one"))
-        )
+        tables = {name: collect(spec, folder / name) for name in ("cluster", "one")}
+        same = _comparable(tables["cluster"]).equals(_comparable(tables["one"]))
         print(
             f"cluster start {started - start:.1f} s, stop {stopped - stopping:.1f} s (untimed)"
         )
@@ -90,6 +89,10 @@ def main() -> None:
                 f"{label:>22}: {run.wall_s:7.1f} s wall, {run.run / run.wall_s:6.3f} points/s, "
                 f"{run.failed} failed"
             )
+        for name, table in tables.items():
+            per_point = table.drop_duplicates("point_id")
+            compute = per_point["simulate_s"] + per_point["evaluate_s"]
+            print(f"{name:>22}: median compute per point {compute.median():.3f} s (simulate + evaluate)")
         print(f"speed-up of the cluster over one process: {one.wall_s / cluster_run.wall_s:.2f}x")
         print(f"tables identical but for timings: {same}")
 

@@ -59,9 +59,9 @@ def height_range(testbed: Testbed, margin_m: float, method: str) -> tuple[float,
     else:
         low, high = 0.0, top
     if not low < high:
-        where = "above the highest" if side == 1 else "below the lowest"
+        where = "above" if side == 1 else "below"
         raise InputError(
-            f"{method}: no room {where} LED in testbed {testbed.name!r} (LEDs at z {float(z.min()):g}"
+            f"{method}: no room {where} the LEDs in testbed {testbed.name!r} (LEDs at z {float(z.min()):g}"
             f"-{float(z.max()):g} m, margin {margin_m:g} m, room {top:g} m high)"
         )
     return low, high

@@ -99,7 +99,12 @@ def test_every_method_recovers_the_exact_position_in_every_geometry(geometry: st
             )
             assert cost[0, 0] < 1e-30 and cost[0, 0] <= cost[0, 1]
             continue
-        assert np.linalg.norm(last - position) < TOLERANCE_M[method], (method, geometry, position, last)
+        assert np.linalg.norm(last - position) < TOLERANCE_M.get(method, 1e-6), (
+            method,
+            geometry,
+            position,
+            last,
+        )
 
 
 def test_a_photodiode_facing_up_sees_ceiling_leds_and_its_gradient_is_the_derivative() -> None:

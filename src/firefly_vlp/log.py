@@ -12,8 +12,13 @@ stream          values (SI)                 meaning
 ``attitude``    (n, 3) rad                  roll, pitch, yaw (ZYX), body to world
 ``barometer``   (n, 1) m                    altitude, arbitrary offset (only changes matter)
 ``truth``       (n, 3) m, optional          ground-truth position, testbed frame
+``gyroscope``   (n, 3) rad/s, optional      body-frame angular rate
+``truth_attitude`` (n, 3) rad, optional     ground-truth roll, pitch, yaw (e.g. motion capture)
 =============== =========================== ============================================
 
+Every stream but ``power`` may be absent (None), and ``power`` too: a real log without a
+photodiode deck, or without a barometer, still loads; a method that needs a missing stream asks
+for it with :meth:`FlightLog.require` and gets a one-line :class:`InputError` naming it.
 Power readings may be NaN (no reading for that LED at that epoch); every other value must be
 finite.  ``takeoff_height_m`` is the photodiode's height on the take-off pad when it is known.
 """
@@ -22,11 +27,15 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from firefly_vlp.errors import InputError
 from firefly_vlp.testbed import FloatArray, Testbed
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 class DataWarning(UserWarning):
@@ -34,11 +43,19 @@ class DataWarning(UserWarning):
 
 
 STREAM_WIDTHS = {"acceleration": 3, "attitude": 3, "barometer": 1, "truth": 3}
+#: The optional streams beyond the four a localizer reads, with their widths.
+EXTRA_STREAM_WIDTHS = {"gyroscope": 3, "truth_attitude": 3}
+#: Every stream a FlightLog can hold, in the order they are listed and written.
+STREAM_NAMES = ("power", "acceleration", "attitude", "barometer", "truth", *EXTRA_STREAM_WIDTHS)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False, repr=False)
 class Stream:
-    """One time-stamped stream: ``t_s`` (n,) strictly increasing, ``values`` (n, k)."""
+    """One time-stamped stream: ``t_s`` (n,) strictly increasing, ``values`` (n, k).
+
+    Two streams are equal when their times and values are (NaN equal to NaN); a stream is not
+    hashable.
+    """
 
     t_s: FloatArray
     values: FloatArray
@@ -53,6 +70,16 @@ class Stream:
 
     def __len__(self) -> int:
         return len(self.t_s)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Stream):
+            return NotImplemented
+        return _arrays_equal(self.t_s, other.t_s) and _arrays_equal(self.values, other.values)
+
+    def __repr__(self) -> str:
+        n, k = self.values.shape
+        span = f", t_s {self.t_s[0]:g}..{self.t_s[-1]:g}" if n else ""
+        return f"Stream({n}×{k}{span})"
 
     def until(self, t_end_s: float) -> Stream:
         """The samples with ``t_s <= t_end_s``."""
@@ -77,6 +104,10 @@ class Stream:
         """
         k = self.latest_index(t_s)
         return np.where((k >= 0)[:, None], self.values[np.maximum(k, 0)], before_first)
+
+
+def _arrays_equal(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=True))
 
 
 def validate_stream(stream: Stream, name: str, width: int, *, allow_nan: bool = False) -> None:
@@ -125,40 +156,51 @@ def drop_trailing_nan_rows(t_s: FloatArray, values: FloatArray, name: str) -> St
     return Stream(t[:n], np.asarray(values, dtype=float)[:n])
 
 
-@dataclass(frozen=True, kw_only=True)
+@dataclass(frozen=True, kw_only=True, repr=False)
 class FlightLog:
-    """A flight: its streams and the testbed it was flown in (see the module docstring)."""
+    """A flight: its streams and the testbed it was flown in (see the module docstring).
+
+    Equality compares every field by value (streams as :class:`Stream` does); ``repr`` is one
+    short line; :meth:`to_dataframe` gives every sample as one time-ordered table.
+    """
 
     name: str
     testbed: Testbed
-    power: Stream
-    acceleration: Stream
-    attitude: Stream
-    barometer: Stream
+    power: Stream | None = None
+    acceleration: Stream | None = None
+    attitude: Stream | None = None
+    barometer: Stream | None = None
     truth: Stream | None = None
+    gyroscope: Stream | None = None
+    truth_attitude: Stream | None = None
     takeoff_height_m: float | None = None
 
     def __post_init__(self) -> None:
-        validate_stream(self.power, "power", self.testbed.n_leds, allow_nan=True)
-        for name, width in STREAM_WIDTHS.items():
+        if self.power is not None:
+            validate_stream(self.power, "power", self.testbed.n_leds, allow_nan=True)
+        for name, width in (STREAM_WIDTHS | EXTRA_STREAM_WIDTHS).items():
             stream = getattr(self, name)
             if stream is not None:
                 validate_stream(stream, name, width)
+        if all(getattr(self, name) is None for name in STREAM_NAMES):
+            raise InputError(f"flight {self.name}: holds no stream at all")
         if self.takeoff_height_m is not None and not np.isfinite(self.takeoff_height_m):
             raise InputError(f"flight {self.name}: takeoff_height_m must be finite")
 
     @property
     def streams(self) -> dict[str, Stream]:
         """The streams present, by name."""
-        out = {
-            "power": self.power,
-            "acceleration": self.acceleration,
-            "attitude": self.attitude,
-            "barometer": self.barometer,
-        }
-        if self.truth is not None:
-            out["truth"] = self.truth
-        return out
+        return {name: s for name in STREAM_NAMES if (s := getattr(self, name)) is not None}
+
+    def require(self, *names: str, by: str = "this method") -> tuple[Stream, ...]:
+        """The streams ``names``, or a one-line :class:`InputError` naming the first missing one."""
+        missing = [name for name in names if getattr(self, name) is None]
+        if missing:
+            raise InputError(
+                f"flight {self.name}: has no {missing[0]} stream, which {by} needs "
+                f"(it needs {', '.join(names)}; the flight has {', '.join(self.streams)})"
+            )
+        return tuple(getattr(self, name) for name in names)
 
     def until(self, t_end_s: float) -> FlightLog:
         """The log cut at ``t_end_s``: every stream keeps only samples at or before it."""
@@ -168,3 +210,36 @@ class FlightLog:
     def with_testbed(self, testbed: Testbed) -> FlightLog:
         """The same streams in another (e.g. calibrated) testbed with the same number of LEDs."""
         return replace(self, testbed=testbed)
+
+    def __repr__(self) -> str:
+        streams = ", ".join(f"{name} {len(s)}×{s.values.shape[1]}" for name, s in self.streams.items())
+        return f"FlightLog({self.name!r}, testbed {self.testbed.name!r}, {streams})"
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """Every sample of every stream in one table, in time order: ``t_s`` then unit-bearing
+        columns (those of the canonical folder, e.g. ``pr_tx1_w``, ``az_mps2``, ``altitude_m``);
+        samples of different streams at the same time stamp share a row, NaN where a stream has
+        no sample at that time."""
+        import pandas as pd
+
+        frames = []
+        for name, s in self.streams.items():
+            columns = stream_columns(name, self.testbed.n_leds)
+            frame = pd.DataFrame(s.values, columns=columns)
+            frame.insert(0, "t_s", s.t_s)
+            frames.append(frame.set_index("t_s"))
+        return pd.concat(frames, axis=1, join="outer").sort_index().reset_index()
+
+
+def stream_columns(name: str, n_leds: int) -> list[str]:
+    """Value column names of stream ``name`` (after ``t_s``), with their units."""
+    if name == "power":
+        return [f"pr_tx{i + 1}_w" for i in range(n_leds)]
+    return {
+        "acceleration": ["ax_mps2", "ay_mps2", "az_mps2"],
+        "attitude": ["roll_rad", "pitch_rad", "yaw_rad"],
+        "barometer": ["altitude_m"],
+        "truth": ["x_m", "y_m", "z_m"],
+        "gyroscope": ["gx_radps", "gy_radps", "gz_radps"],
+        "truth_attitude": ["true_roll_rad", "true_pitch_rad", "true_yaw_rad"],
+    }[name]

@@ -102,7 +102,7 @@ def test_a_point_alone_gives_its_row_and_a_failed_point_records_why(tmp_path: Pa
     stored = (
         table[table["point_id"] == point.point_id].drop(columns=list(TIMING_COLUMNS)).reset_index(drop=True)
     )
-    pd.testing.assert_frame_equal(alone, stored)
+    pd.testing.assert_frame_equal(alone, stored, check_dtype=False)  # the failed point's NaN: floats
     # The grid's layout is a grid: 4 LEDs 0.8 m apart, centred in the room, the plan's IDs.
     leds = point_scenario(spec, point.values, "test").params.testbed.led_positions_m
     assert sorted(map(tuple, leds[:, :2].round(9))) == [(0.6, 0.6), (0.6, 1.4), (1.4, 0.6), (1.4, 1.4)]

@@ -50,7 +50,12 @@ def collect(spec: SweepSpec, folder: str | Path) -> pd.DataFrame:
             rows.extend(record["rows"])
     if not rows:
         raise InputError(f"{folder}: no finished point of sweep {spec.name!r}")
-    return pd.DataFrame(rows)
+    table = pd.DataFrame(rows)
+    for column in table.columns:  # true/false with a failed point's gap: a nullable boolean
+        values = table[column].dropna()
+        if table[column].dtype == object and len(values) and all(isinstance(v, bool) for v in values):
+            table[column] = table[column].astype("boolean")
+    return table
 
 
 def summary_table(spec: SweepSpec, table: pd.DataFrame) -> str:

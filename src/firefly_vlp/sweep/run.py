@@ -252,7 +252,8 @@ def run_point(task: PointTask) -> dict[str, Any]:
             {
                 **identity,
                 "method": m,
-                **{k: float(summary[k].loc[m]) for k in STATISTICS},
+                # Every statistic of summary.csv (a failed point's rows have STATISTICS, NaN).
+                **{k: _plain(summary[k].loc[m]) for k in summary.columns},
                 "simulate_s": simulate_s,
                 "evaluate_s": evaluate_s,
                 "status": "ok",
@@ -263,6 +264,11 @@ def run_point(task: PointTask) -> dict[str, Any]:
     except Exception as exc:  # a failed point records why; the sweep goes on
         rows = _failed_rows(identity, spec.methods, f"{type(exc).__name__}: {exc}", simulate_s)
     return {"point_id": point.point_id, "rows": rows}
+
+
+def _plain(value: Any) -> Any:
+    """A table cell as a plain Python value (JSON has no numpy scalars)."""
+    return value.item() if hasattr(value, "item") else value
 
 
 def _failed_rows(

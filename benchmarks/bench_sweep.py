@@ -81,9 +81,7 @@ def main() -> None:
 
         tables = {name: collect(spec, folder / name) for name in ("cluster", "one")}
         same = _comparable(tables["cluster"]).equals(_comparable(tables["one"]))
-        print(
-            f"cluster start {started - start:.1f} s, stop {stopped - stopping:.1f} s (untimed)"
-        )
+        print(f"cluster start {started - start:.1f} s, stop {stopped - stopping:.1f} s (untimed)")
         for label, run in ((f"{args.workers}-worker LocalCluster", cluster_run), ("one process", one)):
             print(
                 f"{label:>22}: {run.wall_s:7.1f} s wall, {run.run / run.wall_s:6.3f} points/s, "

@@ -23,25 +23,81 @@ Quick start::
 
 from __future__ import annotations
 
-from firefly_vlp.calibrate import Calibration, fit_calibration, read_calibration, write_calibration
-from firefly_vlp.channel import (
-    parallel_distance,
-    received_power,
-    received_power_gradient,
-    rotation_matrix,
-    tilted_distance,
-)
-from firefly_vlp.errors import InputError
-from firefly_vlp.evaluate import CampaignResult, evaluate, score
-from firefly_vlp.io import load_flight, read_estimates, read_flight, write_estimates, write_flight
-from firefly_vlp.localize import METHODS, Estimates, get_localizer
-from firefly_vlp.log import DataWarning, FlightLog, Stream
-from firefly_vlp.scenario import Scenario, load_scenario
-from firefly_vlp.simulate import SimulationParams, simulate_flight
-from firefly_vlp.synthetic import SyntheticFlight, synthetic_flight
-from firefly_vlp.testbed import Led, Noise, Photodiode, Testbed
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from firefly_vlp.calibrate import Calibration, fit_calibration, read_calibration, write_calibration
+    from firefly_vlp.channel import (
+        parallel_distance,
+        received_power,
+        received_power_gradient,
+        rotation_matrix,
+        tilted_distance,
+    )
+    from firefly_vlp.errors import InputError
+    from firefly_vlp.evaluate import CampaignResult, evaluate, score
+    from firefly_vlp.io import load_flight, read_estimates, read_flight, write_estimates, write_flight
+    from firefly_vlp.localize import METHODS, Estimates, get_localizer
+    from firefly_vlp.log import DataWarning, FlightLog, Stream
+    from firefly_vlp.scenario import Scenario, load_scenario
+    from firefly_vlp.simulate import SimulationParams, simulate_flight
+    from firefly_vlp.synthetic import SyntheticFlight, synthetic_flight
+    from firefly_vlp.testbed import Led, Noise, Photodiode, Testbed
 
 __version__ = "0.1.0"
+
+#: Each public name's module: imported on first use (PEP 562), so that ``import firefly_vlp`` (and
+#: ``firefly --version``) does not pay for scipy and pandas, which only some commands need.
+_HOME = {
+    "Calibration": "firefly_vlp.calibrate",
+    "fit_calibration": "firefly_vlp.calibrate",
+    "read_calibration": "firefly_vlp.calibrate",
+    "write_calibration": "firefly_vlp.calibrate",
+    "parallel_distance": "firefly_vlp.channel",
+    "received_power": "firefly_vlp.channel",
+    "received_power_gradient": "firefly_vlp.channel",
+    "rotation_matrix": "firefly_vlp.channel",
+    "tilted_distance": "firefly_vlp.channel",
+    "InputError": "firefly_vlp.errors",
+    "CampaignResult": "firefly_vlp.evaluate",
+    "evaluate": "firefly_vlp.evaluate",
+    "score": "firefly_vlp.evaluate",
+    "load_flight": "firefly_vlp.io",
+    "read_estimates": "firefly_vlp.io",
+    "read_flight": "firefly_vlp.io",
+    "write_estimates": "firefly_vlp.io",
+    "write_flight": "firefly_vlp.io",
+    "METHODS": "firefly_vlp.localize",
+    "Estimates": "firefly_vlp.localize",
+    "get_localizer": "firefly_vlp.localize",
+    "DataWarning": "firefly_vlp.log",
+    "FlightLog": "firefly_vlp.log",
+    "Stream": "firefly_vlp.log",
+    "Scenario": "firefly_vlp.scenario",
+    "load_scenario": "firefly_vlp.scenario",
+    "SimulationParams": "firefly_vlp.simulate",
+    "simulate_flight": "firefly_vlp.simulate",
+    "SyntheticFlight": "firefly_vlp.synthetic",
+    "synthetic_flight": "firefly_vlp.synthetic",
+    "Led": "firefly_vlp.testbed",
+    "Noise": "firefly_vlp.testbed",
+    "Photodiode": "firefly_vlp.testbed",
+    "Testbed": "firefly_vlp.testbed",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _HOME:
+        raise AttributeError(f"module 'firefly_vlp' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_HOME[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_HOME])
+
 
 __all__ = [
     "METHODS",

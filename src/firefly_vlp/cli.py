@@ -13,29 +13,23 @@ import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from firefly_vlp import __version__
-from firefly_vlp.calibrate import Calibration, fit_calibration, read_calibration, write_calibration
 from firefly_vlp.errors import InputError
-from firefly_vlp.evaluate import (
-    LEAVE_ONE_OUT,
-    MIN_TRUE_HEIGHT_M,
-    CampaignResult,
-    calibrated_logs,
-    calibration_mode,
-    campaign_csv_texts,
-    evaluate,
-    markdown_table,
-)
-from firefly_vlp.io import load_flight, write_estimates, write_flight
-from firefly_vlp.io.atomic import staged_folder, write_texts_atomic
 from firefly_vlp.localize import METHODS, get_localizer
 from firefly_vlp.localize.base import STATUS_OK
 from firefly_vlp.log import DataWarning, FlightLog
-from firefly_vlp.scenario import load_scenario
 from firefly_vlp.testbed import PRESETS, preset
+
+# Imported where a command needs them (scipy, pandas and the simulator are most of the start-up
+# time, and ``firefly --version`` or ``firefly locate`` needs only some of them).
+if TYPE_CHECKING:
+    from firefly_vlp.calibrate import Calibration
+    from firefly_vlp.evaluate import CampaignResult
+
 
 EXAMPLES = """examples:
   firefly demo
@@ -53,6 +47,9 @@ EXAMPLES = """examples:
 
 def write_campaign(result: CampaignResult, folder: Path, title: str) -> list[Path]:
     """Write ``table.md``, ``summary.csv`` and ``flights.csv`` under ``folder``."""
+    from firefly_vlp.evaluate import campaign_csv_texts, markdown_table
+    from firefly_vlp.io.atomic import write_texts_atomic
+
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -65,6 +62,8 @@ def write_campaign(result: CampaignResult, folder: Path, title: str) -> list[Pat
 
 
 def _load_all(paths: Sequence[str]) -> list[FlightLog]:
+    from firefly_vlp.io import load_flight
+
     return [load_flight(p) for p in paths]
 
 
@@ -75,6 +74,8 @@ def _check_methods(methods: Sequence[str]) -> list[str]:
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
+    from firefly_vlp.io import load_flight, write_flight
+
     log = load_flight(args.input)
     write_flight(log, args.output)
     print(f"wrote {args.output} ({log.name}: {len(log.power)} power epochs, {log.testbed.n_leds} LEDs)")
@@ -82,6 +83,9 @@ def cmd_convert(args: argparse.Namespace) -> int:
 
 
 def _calibration(value: str | None) -> Calibration | str | None:
+    from firefly_vlp.calibrate import read_calibration
+    from firefly_vlp.evaluate import LEAVE_ONE_OUT
+
     if value is None:
         return None
     if value in ("loo", LEAVE_ONE_OUT):
@@ -90,6 +94,8 @@ def _calibration(value: str | None) -> Calibration | str | None:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
+    from firefly_vlp.calibrate import fit_calibration, write_calibration
+
     out = Path(args.out)
     if not out.parent.is_dir():
         raise InputError(f"{out}: folder {out.parent} does not exist")
@@ -103,6 +109,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def cmd_locate(args: argparse.Namespace) -> int:
+    from firefly_vlp.evaluate import LEAVE_ONE_OUT, calibrated_logs
+    from firefly_vlp.io import load_flight, write_estimates
+
     localizer = get_localizer(args.method)
     out = Path(args.out)
     if not out.parent.is_dir():
@@ -140,6 +149,9 @@ def _progress_bar(total: int, quiet: bool, what: str) -> Iterator[Callable[[str]
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    from firefly_vlp.evaluate import MIN_TRUE_HEIGHT_M, calibration_mode, evaluate, markdown_table
+    from firefly_vlp.scenario import load_scenario
+
     say = _silent if args.quiet else print
     methods = _check_methods(args.method or ["firefly", "indirect-h"])
     calibration = _calibration(args.calibration)
@@ -184,6 +196,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_bounds(args: argparse.Namespace) -> int:
     from firefly_vlp.bounds import ReadingNoise, crlb_map, height_ambiguity
     from firefly_vlp.report import bounds_summary, check_report_folder, write_bounds_report
+    from firefly_vlp.scenario import load_scenario
 
     if args.scenario is not None:
         # The light as it really radiates, and the noise the scenario's receiver chain adds.
@@ -221,6 +234,10 @@ def default_flights_dir() -> Path:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from firefly_vlp.io import write_flight
+    from firefly_vlp.io.atomic import staged_folder
+    from firefly_vlp.scenario import load_scenario
+
     scenario = load_scenario(args.scenario)
     out = Path(args.out)
     logs = scenario.simulate(flights=args.flights, seed=args.seed)
@@ -232,6 +249,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    from firefly_vlp.evaluate import LEAVE_ONE_OUT, evaluate, markdown_table
+    from firefly_vlp.scenario import load_scenario
+
     out = Path(args.out)
     methods = list(METHODS)
     scenario = load_scenario("paper")

@@ -20,6 +20,7 @@ pad is at 0.2 m.
 from __future__ import annotations
 
 import multiprocessing
+import types
 import warnings
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -48,9 +49,7 @@ def _parse_tables(path: Path) -> dict[str, np.ndarray] | str:
             # mat-io sets a pandas option that pandas 3 deprecates, at import: not the user's concern.
             warnings.simplefilter("ignore", DeprecationWarning)
             warnings.simplefilter("ignore", FutureWarning)
-            import matio  # mat-io: the reader for MATLAB table objects
-
-            contents = matio.load_from_mat(str(path))
+            contents = _matio().load_from_mat(str(path))
     except Exception as exc:  # mat-io raises many types for a file that is not MATLAB
         return f"not a readable MATLAB file ({type(exc).__name__}: {exc})"
     missing = [name for name in TABLE_COLUMNS if name not in contents]
@@ -72,6 +71,16 @@ def _parse_tables(path: Path) -> dict[str, np.ndarray] | str:
     return tables
 
 
+def _matio() -> types.ModuleType:
+    """mat-io, the reader for MATLAB table objects, imported on first use (it pulls in pandas)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # see _parse_tables
+        warnings.simplefilter("ignore", FutureWarning)
+        import matio
+
+    return matio
+
+
 def _parse_in_child(path: Path, conn: Connection) -> None:
     conn.send(_parse_tables(path))
     conn.close()
@@ -83,6 +92,7 @@ def _read_tables(path: Path) -> dict[str, np.ndarray]:
     if "fork" not in multiprocessing.get_all_start_methods():
         result = _parse_tables(path)
     else:
+        _matio()  # imported once, here: each forked child has it loaded already
         ctx = multiprocessing.get_context("fork")
         receive, send = ctx.Pipe(duplex=False)
         child = ctx.Process(target=_parse_in_child, args=(path, send), daemon=True)

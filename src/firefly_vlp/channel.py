@@ -26,6 +26,8 @@ The photodiode looks along body −z.  All functions are vectorised over leading
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from firefly_vlp.testbed import FloatArray, Testbed
@@ -85,10 +87,25 @@ def _visible(testbed: Testbed, cos_psi: FloatArray, cos_theta: FloatArray) -> Fl
     return (cos_psi > 0) & (cos_theta >= fov_cos) & (cos_theta > 0)
 
 
+def lambertian_w(k_w: Any, m: Any, cos_psi: Any, cos_theta: Any, d_m: Any) -> Any:
+    """Eq. 1 from the geometry, before the visibility cut: the one place it is written.
+
+    Plain arithmetic, so that it runs on numpy arrays (:func:`received_power`) and, compiled, on
+    floats inside the localizers' compiled kernels (:mod:`~firefly_vlp.localize.compiled`).
+    """
+    return k_w * abs(cos_psi) ** m * cos_theta / d_m**2
+
+
+def lambertian_gradient(pr_w: Any, m: Any, a: Any, va_m: Any, b: Any, vb_m: Any, v_m: Any, d2_m2: Any) -> Any:
+    """Eq. 2: ∇_p Pr (one component, or arrays of them) from Pr, the LED axis a, the receiver's
+    reversed normal b, v = p − p_led, v·a, v·b and d²: the one place it is written (as eq. 1)."""
+    return pr_w * (m * a / va_m + b / vb_m - (m + 3) * v_m / d2_m2)
+
+
 def _lambertian(testbed: Testbed, d: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray) -> FloatArray:
-    """Eq. 1 from the geometry, before the visibility cut (the one place it is written)."""
+    """Eq. 1 for a testbed's LEDs, (..., L)."""
     with np.errstate(invalid="ignore", divide="ignore"):
-        return testbed.power_constants_w * np.abs(cos_psi) ** testbed.lambertian_orders * cos_theta / d**2
+        return lambertian_w(testbed.power_constants_w, testbed.lambertian_orders, cos_psi, cos_theta, d)
 
 
 def received_power(
@@ -125,7 +142,7 @@ def received_power_gradient(
     with np.errstate(invalid="ignore", divide="ignore"):
         va = (cos_psi * d)[..., None]
         vb = (cos_theta * d)[..., None]
-        grad = pr[..., None] * (m[:, None] * a / va + b / vb - (m[:, None] + 3) * v / d[..., None] ** 2)
+        grad = lambertian_gradient(pr[..., None], m[:, None], a, va, b, vb, v, d[..., None] ** 2)
     pr = np.where(visible, pr, 0.0)
     grad = np.where(visible[..., None], grad, 0.0)
     return pr, grad

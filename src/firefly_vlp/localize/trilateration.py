@@ -22,7 +22,8 @@ A row stops when its proposed step moves it less than ``tolerance_m`` (0.1 µm),
 the step lowered the cost (at the optimum, rounding alone decides that), when an accepted step
 lowered the cost by less than ``cost_tolerance`` (1e-8 of itself: scipy's ``ftol``, but on
 the actual decrease alone, so a tiny step under heavy damping can end a row a little early),
-or when the damping has grown past 1e8; each iteration works only on the rows still going.
+or when the damping has grown past 1e8.  The rows are solved one after another in one compiled
+kernel (:func:`~firefly_vlp.localize.compiled.ml_rows`), a whole flight or, streaming, one epoch.
 It is a local solve: from a poor start, or with most LEDs weighted out (near the floor or
 swamped by another LED's leakage), it can settle in the wrong one of two minima.
 """
@@ -33,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from firefly_vlp.channel import received_power_gradient, receiver_up_axis
+from firefly_vlp.channel import receiver_up_axis
 from firefly_vlp.testbed import FloatArray, Testbed
 
 #: Smallest model power taken into log space (W); LEDs outside the field of view get this.
@@ -81,35 +82,6 @@ class MlSolution:
     cost: FloatArray
 
 
-def _log_model(
-    testbed: Testbed, xy: FloatArray, z: FloatArray, up_axis: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """log M (n, L) and its gradient in (x, y) (n, L, 2) at positions (xy, z), receivers' up axes (n, 3)."""
-    p = np.concatenate([xy, z[:, None]], axis=-1)
-    pr, grad = received_power_gradient(testbed, p, up_axis=up_axis)
-    visible = pr > TINY_W
-    log_m = np.log(np.maximum(pr, TINY_W))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        dlog = np.where(visible[..., None], grad[..., :2] / pr[..., None], 0.0)
-    return log_m, dlog
-
-
-def _damped_step(jac: FloatArray, r: FloatArray, lam: FloatArray) -> FloatArray:
-    """Levenberg–Marquardt steps (k, 2): −(JᵀJ + λ·diag JᵀJ)⁻¹·Jᵀr, by Cramer's rule (0 if undefined).
-
-    ``jac`` (k, L, 2) and ``r`` (k, L) are the weighted residuals' Jacobian and values, ``lam`` (k,).
-    """
-    jx, jy = jac[..., 0], jac[..., 1]
-    xx, yy, xy = (jx * jx).sum(-1), (jy * jy).sum(-1), (jx * jy).sum(-1)
-    gx, gy = (jx * r).sum(-1), (jy * r).sum(-1)
-    a = xx + lam * np.maximum(xx, 1e-12)
-    d = yy + lam * np.maximum(yy, 1e-12)
-    det = a * d - xy * xy
-    with np.errstate(invalid="ignore", divide="ignore"):
-        step = np.stack([d * gx - xy * gy, a * gy - xy * gx], axis=-1) / -det[:, None]
-    return np.nan_to_num(step)
-
-
 def ml_2d(
     testbed: Testbed,
     power_w: FloatArray,
@@ -127,51 +99,37 @@ def ml_2d(
     ``start_xy_m`` (n, 2) must be finite where a fix is wanted; rows with fewer than three usable
     LEDs or a non-finite start come back NaN.  ``attitude_rad`` (n, 3) or None (level receiver).
     """
+    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+
     n = len(z_m)
-    lo = np.zeros(2)
     hi = np.asarray(testbed.room_m[:2], dtype=float)
     z = np.asarray(z_m, dtype=float)
     ok = (usable.sum(axis=-1) >= 3) & np.all(np.isfinite(start_xy_m), axis=-1) & np.isfinite(z)
-    xy = np.clip(np.where(ok[:, None], start_xy_m, 0.5 * hi), lo, hi)
-    w = usable.astype(float)
     log_p = np.log(np.where(usable, power_w, 1.0))
     # Every lit LED's leakage counts in the floors, a clipped or left-out one's too.
-    inv_sigma_all = w / testbed.noise.reading_log_std(power_w)
+    inv_sigma = usable / testbed.noise.reading_log_std(power_w)
     # The receivers' up axes, once: the attitude does not change while the solve iterates.
     up = receiver_up_axis(None if attitude_rad is None else np.asarray(attitude_rad, dtype=float), (n,))
-
-    def cost_and_jac(xy_now: FloatArray, rows: np.ndarray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Cost (k,), weighted residuals (k, L) and their Jacobian (k, L, 2) of the given rows."""
-        log_m, dlog = _log_model(testbed, xy_now, z[rows], up[rows])
-        inv_sigma = inv_sigma_all[rows]
-        r = (log_p[rows] - log_m) * inv_sigma
-        jac = -dlog * inv_sigma[..., None]
-        return np.sum(r**2, axis=-1), r, jac
-
-    evals = np.ones(n, dtype=int)
-    cost, r, jac = cost_and_jac(xy, np.arange(n))
-    lam = np.full(n, 1e-3)
-    active = np.flatnonzero(ok)
-    # Each iteration works on the rows still converging only: their count falls fast.
-    for _ in range(max_iterations):
-        if not active.size:
-            break
-        lam_a = lam[active]
-        xy_a = xy[active]
-        trial = np.clip(xy_a + _damped_step(jac[active], r[active], lam_a), lo, hi)
-        t_cost, t_r, t_jac = cost_and_jac(trial, active)
-        evals[active] += 1
-        old_cost = cost[active]
-        better = t_cost <= old_cost
-        flat = better & (old_cost - t_cost <= cost_tolerance * old_cost)
-        moved = np.hypot(trial[:, 0] - xy_a[:, 0], trial[:, 1] - xy_a[:, 1])
-        won = active[better]
-        xy[won] = trial[better]
-        cost[won] = t_cost[better]
-        r[won] = t_r[better]
-        jac[won] = t_jac[better]
-        lam_a = np.where(better, lam_a / 3.0, lam_a * 4.0)
-        lam[active] = lam_a
-        active = active[~((moved < tolerance_m) | flat | (lam_a > 1e8))]
-    xy = np.where(ok[:, None], xy, np.nan)
-    return MlSolution(xy_m=xy, evals=np.where(ok, evals, 0), cost=np.where(ok, cost, np.nan))
+    xy, evals, cost = np.full((n, 2), np.nan), np.zeros(n, dtype=np.int64), np.full(n, np.nan)
+    compiled.ml_rows(
+        testbed.led_positions_m,
+        testbed.led_normals,
+        testbed.lambertian_orders,
+        testbed.power_constants_w,
+        float(np.cos(testbed.photodiode.fov_half_angle_rad)),  # as the channel's cut
+        TINY_W,
+        hi,
+        log_p,
+        inv_sigma,
+        ok,
+        np.ascontiguousarray(z),
+        np.ascontiguousarray(up),
+        np.ascontiguousarray(start_xy_m, dtype=float),
+        max_iterations,
+        tolerance_m,
+        cost_tolerance,
+        xy,
+        evals,
+        cost,
+    )
+    return MlSolution(xy_m=xy, evals=evals, cost=cost)

@@ -21,6 +21,7 @@ import numba
 import numpy as np
 
 from firefly_vlp import channel
+from firefly_vlp.testbed import Testbed
 
 #: IEEE arithmetic (a division by zero gives inf or NaN, as numpy's), compiled once per install.
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -31,18 +32,28 @@ _lambertian_gradient = _jit(channel.lambertian_gradient)
 _MAX_FLOAT = np.finfo(np.float64).max
 
 
+def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
+    """The testbed as the kernels take it: LED positions (L, 3), axes (L, 3), Lambertian orders
+    (L,), eq. 1's constants (L,), the field of view's cosine, the model's power floor, the
+    room's extent in x and y (2,)."""
+    return (
+        testbed.led_positions_m,
+        testbed.led_normals,
+        testbed.lambertian_orders,
+        testbed.power_constants_w,
+        float(np.cos(testbed.photodiode.fov_half_angle_rad)),  # as the channel's own cut
+        float(tiny_w),
+        np.asarray(testbed.room_m[:2], dtype=float),
+    )
+
+
 @_jit
 def _cost_and_jac(
+    model: tuple,
     x: float,
     y: float,
     z: float,
     up: np.ndarray,
-    leds: np.ndarray,
-    normals: np.ndarray,
-    orders: np.ndarray,
-    constants: np.ndarray,
-    fov_cos: float,
-    tiny_w: float,
     log_p: np.ndarray,
     inv_sigma: np.ndarray,
     r: np.ndarray,
@@ -51,8 +62,17 @@ def _cost_and_jac(
     """Weighted residuals r (L,), their Jacobian (L, 2) (written in place) and the cost at (x, y, z).
 
     r_i = (log P_i − log M_i)/σ_i with M the channel (eq. 1) and ∇ log M = ∇M / M (eq. 2); an LED
-    outside the field of view, or behind, has M = 0, taken as ``tiny_w``, and no gradient.
+    outside the field of view, or behind, has M = 0, taken as the model's floor, and no gradient.
+    ``model`` is :func:`model_arrays`' tuple.
     """
+    leds, normals, orders, constants, fov_cos, tiny_w = (
+        model[0],
+        model[1],
+        model[2],
+        model[3],
+        model[4],
+        model[5],
+    )
     cost = 0.0
     for i in range(leds.shape[0]):
         vx, vy, vz = x - leds[i, 0], y - leds[i, 1], z - leds[i, 2]
@@ -91,14 +111,63 @@ def _finite_step(value: float) -> float:
 
 
 @_jit
+def _ml_row(
+    model: tuple,
+    log_p: np.ndarray,
+    inv_sigma: np.ndarray,
+    z: float,
+    up: np.ndarray,
+    start_x: float,
+    start_y: float,
+    max_iterations: int,
+    tolerance_m: float,
+    cost_tolerance: float,
+    work: np.ndarray,
+) -> tuple[float, float, int, float]:
+    """One row's Levenberg–Marquardt solve (see :mod:`~firefly_vlp.localize.trilateration`):
+    (x, y, evaluations, cost).  ``work`` (4, L, 2) is scratch space."""
+    room_x, room_y = model[6][0], model[6][1]
+    r, jac, t_r, t_jac = work[0, :, 0], work[1], work[2, :, 0], work[3]
+    x = _clip(start_x, 0.0, room_x)
+    y = _clip(start_y, 0.0, room_y)
+    cost = _cost_and_jac(model, x, y, z, up, log_p, inv_sigma, r, jac)
+    evals = 1
+    lam = 1e-3
+    for _ in range(max_iterations):
+        # The damped step −(JᵀJ + λ·diag JᵀJ)⁻¹·Jᵀr by Cramer's rule (0 where undefined).
+        xx = yy = xy = gx = gy = 0.0
+        for i in range(r.shape[0]):
+            jx, jy = jac[i, 0], jac[i, 1]
+            xx += jx * jx
+            yy += jy * jy
+            xy += jx * jy
+            gx += jx * r[i]
+            gy += jy * r[i]
+        a = xx + lam * max(xx, 1e-12)
+        d = yy + lam * max(yy, 1e-12)
+        det = a * d - xy * xy
+        trial_x = _clip(x + _finite_step((d * gx - xy * gy) / -det), 0.0, room_x)
+        trial_y = _clip(y + _finite_step((a * gy - xy * gx) / -det), 0.0, room_y)
+        t_cost = _cost_and_jac(model, trial_x, trial_y, z, up, log_p, inv_sigma, t_r, t_jac)
+        evals += 1
+        better = t_cost <= cost
+        flat = better and (cost - t_cost <= cost_tolerance * cost)
+        moved = math.hypot(trial_x - x, trial_y - y)
+        if better:
+            x, y, cost = trial_x, trial_y, t_cost
+            r[:] = t_r
+            jac[:, :] = t_jac
+            lam = lam / 3.0
+        else:
+            lam = lam * 4.0
+        if moved < tolerance_m or flat or lam > 1e8:
+            break
+    return x, y, evals, cost
+
+
+@_jit
 def ml_rows(
-    leds: np.ndarray,
-    normals: np.ndarray,
-    orders: np.ndarray,
-    constants: np.ndarray,
-    fov_cos: float,
-    tiny_w: float,
-    room_xy: np.ndarray,
+    model: tuple,
     log_p: np.ndarray,
     inv_sigma: np.ndarray,
     ok: np.ndarray,
@@ -112,86 +181,196 @@ def ml_rows(
     evals_out: np.ndarray,
     cost_out: np.ndarray,
 ) -> None:
-    """The Levenberg–Marquardt solve of :func:`~firefly_vlp.localize.trilateration.ml_2d`, row by
-    row: (n, L) log powers and weights, (n,) heights, (n, 3) up axes, (n, 2) starts; the rows not
-    ``ok`` are left to the caller.  Writes positions (n, 2), evaluations (n,) and costs (n,)."""
-    n_leds = leds.shape[0]
-    r = np.empty(n_leds)
-    jac = np.empty((n_leds, 2))
-    t_r = np.empty(n_leds)
-    t_jac = np.empty((n_leds, 2))
-    hi_x, hi_y = room_xy[0], room_xy[1]
+    """:func:`~firefly_vlp.localize.trilateration.ml_2d`'s solve, row by row: (n, L) log powers
+    and weights, (n,) heights, (n, 3) up axes, (n, 2) starts; the rows not ``ok`` are left as
+    they are.  Writes positions (n, 2), evaluations (n,) and costs (n,)."""
+    work = np.empty((4, log_p.shape[1], 2))
     for row in range(log_p.shape[0]):
-        if not ok[row]:
-            continue
-        x = _clip(start_xy[row, 0], 0.0, hi_x)
-        y = _clip(start_xy[row, 1], 0.0, hi_y)
-        z_row, up_row, log_p_row, inv_sigma_row = z[row], up[row], log_p[row], inv_sigma[row]
-        cost = _cost_and_jac(
-            x,
-            y,
-            z_row,
-            up_row,
-            leds,
-            normals,
-            orders,
-            constants,
-            fov_cos,
-            tiny_w,
-            log_p_row,
-            inv_sigma_row,
-            r,
-            jac,
-        )
-        evals = 1
-        lam = 1e-3
-        for _ in range(max_iterations):
-            # The damped step −(JᵀJ + λ·diag JᵀJ)⁻¹·Jᵀr by Cramer's rule.
-            xx = yy = xy = gx = gy = 0.0
-            for i in range(n_leds):
-                jx, jy = jac[i, 0], jac[i, 1]
-                xx += jx * jx
-                yy += jy * jy
-                xy += jx * jy
-                gx += jx * r[i]
-                gy += jy * r[i]
-            a = xx + lam * max(xx, 1e-12)
-            d = yy + lam * max(yy, 1e-12)
-            det = a * d - xy * xy
-            step_x = _finite_step((d * gx - xy * gy) / -det)
-            step_y = _finite_step((a * gy - xy * gx) / -det)
-            trial_x = _clip(x + step_x, 0.0, hi_x)
-            trial_y = _clip(y + step_y, 0.0, hi_y)
-            t_cost = _cost_and_jac(
-                trial_x,
-                trial_y,
-                z_row,
-                up_row,
-                leds,
-                normals,
-                orders,
-                constants,
-                fov_cos,
-                tiny_w,
-                log_p_row,
-                inv_sigma_row,
-                t_r,
-                t_jac,
+        if ok[row]:
+            x, y, evals, cost = _ml_row(
+                model,
+                log_p[row],
+                inv_sigma[row],
+                z[row],
+                up[row],
+                start_xy[row, 0],
+                start_xy[row, 1],
+                max_iterations,
+                tolerance_m,
+                cost_tolerance,
+                work,
             )
-            evals += 1
-            better = t_cost <= cost
-            flat = better and (cost - t_cost <= cost_tolerance * cost)
-            moved = math.hypot(trial_x - x, trial_y - y)
-            if better:
-                x, y, cost = trial_x, trial_y, t_cost
-                r[:] = t_r
-                jac[:, :] = t_jac
-                lam = lam / 3.0
-            else:
-                lam = lam * 4.0
-            if moved < tolerance_m or flat or lam > 1e8:
-                break
-        xy_out[row, 0] = x
-        xy_out[row, 1] = y
-        evals_out[row] = evals
-        cost_out[row] = cost
+            xy_out[row, 0], xy_out[row, 1], evals_out[row], cost_out[row] = x, y, evals, cost
+
+
+@_jit
+def ls_gain_row(anchors_xy: np.ndarray, ok: np.ndarray, gain: np.ndarray) -> None:
+    """Eq. 5 as a matrix G = (AᵀA)⁻¹·Aᵀ (2, L) for one epoch (see
+    :func:`~firefly_vlp.localize.trilateration.linear_ls_gain`), written into ``gain``; NaN where
+    fewer than three LEDs are usable or the geometry is degenerate."""
+    n_leds = anchors_xy.shape[0]
+    count = mean_x = mean_y = 0.0
+    for i in range(n_leds):
+        if ok[i]:
+            count += 1.0
+            mean_x += anchors_xy[i, 0]
+            mean_y += anchors_xy[i, 1]
+    mean_x /= count
+    mean_y /= count
+    s00 = s01 = s11 = 0.0
+    for i in range(n_leds):
+        w = 1.0 if ok[i] else 0.0
+        ax, ay = -2.0 * (anchors_xy[i, 0] - mean_x) * w, -2.0 * (anchors_xy[i, 1] - mean_y) * w
+        s00 += ax * ax
+        s01 += ax * ay
+        s11 += ay * ay
+    det = s00 * s11 - s01 * s01
+    fixable = count >= 3 and abs(det) > 1e-12
+    for i in range(n_leds):
+        w = 1.0 if ok[i] else 0.0
+        ax, ay = -2.0 * (anchors_xy[i, 0] - mean_x) * w, -2.0 * (anchors_xy[i, 1] - mean_y) * w
+        gain[0, i] = (s11 / det * ax + -s01 / det * ay) if fixable else math.nan
+        gain[1, i] = (-s01 / det * ax + s00 / det * ay) if fixable else math.nan
+
+
+@_jit
+def ls_gain_rows(anchors_xy: np.ndarray, ok: np.ndarray, gain: np.ndarray) -> None:
+    """:func:`ls_gain_row` for every row of ``ok`` (n, L) into ``gain`` (n, 2, L)."""
+    for row in range(ok.shape[0]):
+        ls_gain_row(anchors_xy, ok[row], gain[row])
+
+
+@_jit
+def trilaterate_rows(
+    model: tuple,
+    r2: np.ndarray,
+    ranged: np.ndarray,
+    log_p: np.ndarray,
+    inv_sigma: np.ndarray,
+    usable_count: np.ndarray,
+    z: np.ndarray,
+    up: np.ndarray,
+    tilted: bool,
+    level_iterations: int,
+    max_iterations: int,
+    tolerance_m: float,
+    cost_tolerance: float,
+    xy_out: np.ndarray,
+    evals_out: np.ndarray,
+    cost_out: np.ndarray,
+) -> None:
+    """Firefly steps 2 and 3 (:func:`~firefly_vlp.localize.firefly.trilaterate_twice`), row by
+    row: eq. 5's start from the squared ranges ``r2`` (n, L) of the LEDs ``ranged`` (n, L) (the
+    room's centre where it fails), the level solve, then (``tilted``) the tilt-aware solve with
+    the up axes ``up`` (n, 3) from there.  Rows with fewer than three usable LEDs or no height
+    are left as they are."""
+    leds = model[0]
+    n_leds = leds.shape[0]
+    anchors_xy = np.ascontiguousarray(leds[:, :2])
+    anchor_sq = np.empty(n_leds)
+    for i in range(n_leds):
+        anchor_sq[i] = anchors_xy[i, 0] ** 2 + anchors_xy[i, 1] ** 2
+    gain = np.empty((2, n_leds))
+    work = np.empty((4, n_leds, 2))
+    level = np.array([0.0, 0.0, 1.0])
+    centre_x, centre_y = 0.5 * model[6][0], 0.5 * model[6][1]
+    for row in range(r2.shape[0]):
+        if usable_count[row] < 3 or not math.isfinite(z[row]):
+            continue
+        ls_gain_row(anchors_xy, ranged[row], gain)
+        sx = sy = 0.0
+        for i in range(n_leds):
+            rhs = (r2[row, i] - anchor_sq[i]) if ranged[row, i] else 0.0
+            sx += gain[0, i] * rhs
+            sy += gain[1, i] * rhs
+        # Where the ranges are inconsistent the linear start can fail; the room's centre will do.
+        sx = sx if math.isfinite(sx) else centre_x
+        sy = sy if math.isfinite(sy) else centre_y
+        x, y, evals, cost = _ml_row(
+            model,
+            log_p[row],
+            inv_sigma[row],
+            z[row],
+            level,
+            sx,
+            sy,
+            level_iterations,
+            tolerance_m,
+            cost_tolerance,
+            work,
+        )
+        evals += 1
+        if tilted:
+            tx, ty, t_evals, t_cost = _ml_row(
+                model,
+                log_p[row],
+                inv_sigma[row],
+                z[row],
+                up[row],
+                x,
+                y,
+                max_iterations,
+                tolerance_m,
+                cost_tolerance,
+                work,
+            )
+            x, y, cost = tx, ty, t_cost
+            evals += t_evals
+        xy_out[row, 0], xy_out[row, 1], evals_out[row], cost_out[row] = x, y, evals, cost
+
+
+@_jit
+def sweep_rows(
+    scale: np.ndarray,
+    ok: np.ndarray,
+    heights: np.ndarray,
+    reference: np.ndarray,
+    gain: np.ndarray,
+    anchors: np.ndarray,
+    cost_out: np.ndarray,
+    xy_out: np.ndarray,
+) -> None:
+    """Indirect-H's sweep (:func:`~firefly_vlp.localize.indirect_h._sweep`, eq. 3, 5, 6), row by row.
+
+    ``scale`` (n, L) eq. 3's distance per reference distance (0 for the LEDs that do not enter),
+    ``ok`` (n, L) the LEDs that enter, ``heights`` (1 or n, H) with ``reference`` (1 or n, H, L)
+    eq. 3 at the reference powers there, ``gain`` (n, 2, L) eq. 5's matrix per row, ``anchors``
+    (L, 3).  Writes costs (n, H) (inf where there is no fix) and fixes (n, H, 2).
+    """
+    n_rows, n_leds = scale.shape
+    n_heights = heights.shape[1]
+    shared = heights.shape[0] == 1
+    anchor_sq = np.empty(n_leds)
+    for i in range(n_leds):
+        anchor_sq[i] = anchors[i, 0] ** 2 + anchors[i, 1] ** 2
+    d = np.empty(n_leds)
+    q = np.empty(n_leds)
+    for row in range(n_rows):
+        h_row = 0 if shared else row
+        count = 0.0
+        for i in range(n_leds):
+            count += 1.0 if ok[row, i] else 0.0
+        denominator = max(count, 1.0)
+        for k in range(n_heights):
+            h = heights[h_row, k]
+            x = 0.0
+            y = 0.0
+            for i in range(n_leds):
+                dz = h - anchors[i, 2]
+                q[i] = dz * dz + anchor_sq[i]  # (h − z_i)² + |x_i|²
+                d[i] = scale[row, i] * reference[h_row, k, i]  # eq. 3
+                rhs = d[i] * d[i] - q[i]  # eq. 5's right-hand side, up to terms that cancel
+                x += rhs * gain[row, 0, i]
+                y += rhs * gain[row, 1, i]
+            cost = 0.0
+            for i in range(n_leds):
+                fit = x * (-2.0 * anchors[i, 0]) + y * (-2.0 * anchors[i, 1])
+                fit += x * x + y * y
+                fit += q[i]
+                fit = math.sqrt(max(fit, 0.0))  # |p(h) − x_i|, ≥ 0 but for rounding
+                e = d[i] - fit
+                cost += e * e * (1.0 if ok[row, i] else 0.0)
+            cost /= denominator  # eq. 6
+            cost_out[row, k] = cost if math.isfinite(cost) else math.inf
+            xy_out[row, k, 0] = x
+            xy_out[row, k, 1] = y

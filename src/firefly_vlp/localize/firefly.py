@@ -44,13 +44,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from firefly_vlp.channel import parallel_distance
+from firefly_vlp.channel import parallel_distance, receiver_up_axis
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize.base import Estimates, hold_missing
 from firefly_vlp.localize.height import HeightFilterParams
 from firefly_vlp.localize.height_scan import fuse_height
 from firefly_vlp.localize.indirect_h import IndirectHParams, indirect_h_fix
-from firefly_vlp.localize.trilateration import linear_ls_2d, ml_2d
+from firefly_vlp.localize.trilateration import (
+    ML_COST_TOLERANCE,
+    ML_MAX_ITERATIONS,
+    ML_TOLERANCE_M,
+    TINY_W,
+    ml_inputs,
+)
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray, Testbed
 
@@ -93,28 +99,42 @@ def trilaterate_twice(
     with a level receiver.  Step 3 (when ``attitude_rad`` (n, 3) is given): the ML solve with
     the tilt-aware model, started at step 2.  Rows without a fix are NaN.
     """
+    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+
     anchors = testbed.led_positions_m
-    z = np.asarray(z_m, dtype=float)
+    z = np.ascontiguousarray(z_m, dtype=float)
     d = parallel_distance(testbed, power_w, z)
     r2 = d**2 - (z[:, None] - anchors[:, 2]) ** 2
-    ok = usable & np.isfinite(r2) & (r2 >= 0)
-    start = linear_ls_2d(anchors[:, :2], np.where(ok, r2, 0.0), ok)
-    # Where the ranges are inconsistent the linear start can fail; the room's centre will do.
-    centre = 0.5 * np.asarray(testbed.room_m[:2])
-    start = np.where(np.isfinite(start), start, centre)  # (rows without a height: ml_2d leaves NaN)
+    ranged = usable & np.isfinite(r2) & (r2 >= 0)
+    log_p, inv_sigma = ml_inputs(testbed, power_w, usable)
+    n = len(z)
+    tilted = attitude_rad is not None
+    up = receiver_up_axis(np.asarray(attitude_rad, dtype=float)) if tilted else np.zeros((n, 3))
     # With a tilt pass to follow, the level solve is only its starting point: a few steps bring it
     # into the tilted optimum's basin (converging it fully moved the final fixes by < 0.1 mm on
     # the real flights and cost half the run time).
-    level_iterations = LEVEL_START_ITERATIONS if attitude_rad is not None else 30
-    first = ml_2d(testbed, power_w, usable, z, start, max_iterations=level_iterations)
-    evals = 1 + first.evals
-    xy, cost = first.xy_m, first.cost
-    if attitude_rad is not None:
-        second = ml_2d(testbed, power_w, usable, z, xy, attitude_rad)
-        solved = np.all(np.isfinite(second.xy_m), axis=-1)
-        xy = np.where(solved[:, None], second.xy_m, xy)
-        cost = np.where(solved, second.cost, cost)
-        evals = evals + second.evals
+    level_iterations = LEVEL_START_ITERATIONS if tilted else ML_MAX_ITERATIONS
+    xy, evals, cost = np.full((n, 2), np.nan), np.ones(n, dtype=np.int64), np.full(n, np.nan)
+    # Per row: the linear start (eq. 5) from the parallel-model ranges, the level ML solve, the
+    # tilt-aware one from there (rows without a fix stay NaN).
+    compiled.trilaterate_rows(
+        compiled.model_arrays(testbed, TINY_W),
+        np.ascontiguousarray(r2),
+        np.ascontiguousarray(ranged),
+        log_p,
+        inv_sigma,
+        np.ascontiguousarray(usable.sum(axis=-1)),
+        z,
+        np.ascontiguousarray(up),
+        tilted,
+        level_iterations,
+        ML_MAX_ITERATIONS,
+        ML_TOLERANCE_M,
+        ML_COST_TOLERANCE,
+        xy,
+        evals,
+        cost,
+    )
     return xy, evals, cost
 
 

@@ -73,28 +73,28 @@ def _sweep(
     computed here when not given), ``scale`` 0 for the LEDs that do not enter; ``ok`` (n, L):
     the LEDs that enter.
     """
+    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+
     anchors = testbed.led_positions_m
     h = np.asarray(heights_m, dtype=float)
     h = h[None, :] if h.ndim == 1 else h  # (1 or n, H)
     if reference_m is None:
         reference_m = _reference_distance(testbed, h)
-    dz = h[..., None] - anchors[:, 2]  # (1 or n, H, L)
-    q = dz * dz + np.sum(anchors[:, :2] ** 2, axis=-1)  # (h − z_i)² + |x_i|²
-    d = scale[:, None, :] * reference_m  # (n, H, L), eq. 3
-    rhs = d * d
-    rhs -= q  # r_i² − |x_i|², eq. 5's right-hand side up to terms that cancel
-    xy = np.matmul(rhs, linear_ls_gain(anchors[:, :2], ok).transpose(0, 2, 1))  # (n, H, 2), eq. 5
-    # |p(h) − x_i|² expanded, so that every (n, H, L) step is one matmul or elementwise op.
-    fit = np.matmul(xy, -2.0 * anchors[:, :2].T)
-    fit += (xy[..., 0] ** 2 + xy[..., 1] ** 2)[..., None]
-    fit += q
-    np.sqrt(np.maximum(fit, 0.0, out=fit), out=fit)  # ≥ 0 but for rounding far from the LEDs
-    d -= fit
-    d *= d
-    w = ok.astype(float)
-    with np.errstate(invalid="ignore"):
-        cost = np.matmul(d, w[:, :, None])[..., 0] / np.maximum(w.sum(-1), 1)[:, None]  # eq. 6
-    cost = np.where(np.isfinite(cost), cost, np.inf)
+    reference = np.asarray(reference_m, dtype=float)
+    reference = reference[None] if reference.ndim == 2 else reference  # (1 or n, H, L)
+    n = len(scale)
+    cost, xy = np.empty((n, h.shape[1])), np.empty((n, h.shape[1], 2))
+    gain = linear_ls_gain(anchors[:, :2], ok)  # (n, 2, L), eq. 5
+    compiled.sweep_rows(
+        np.ascontiguousarray(scale, dtype=float),
+        np.ascontiguousarray(ok),
+        np.ascontiguousarray(h),
+        np.ascontiguousarray(reference),
+        np.ascontiguousarray(gain),
+        anchors,
+        cost,
+        xy,
+    )
     return cost, xy
 
 

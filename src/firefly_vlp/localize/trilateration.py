@@ -39,6 +39,11 @@ from firefly_vlp.testbed import FloatArray, Testbed
 
 #: Smallest model power taken into log space (W); LEDs outside the field of view get this.
 TINY_W = 1e-15
+#: The ML solve's stopping rules (module docstring): a step under 0.1 µm, a relative decrease
+#: under 1e-8; at most this many iterations unless told otherwise.
+ML_TOLERANCE_M = 1e-7
+ML_COST_TOLERANCE = 1e-8
+ML_MAX_ITERATIONS = 30
 
 
 def linear_ls_gain(anchors_xy_m: FloatArray, ok: np.ndarray) -> FloatArray:
@@ -46,21 +51,16 @@ def linear_ls_gain(anchors_xy_m: FloatArray, ok: np.ndarray) -> FloatArray:
 
     p = G·(r² − |x|²) with G = (AᵀA)⁻¹·Aᵀ, from the LEDs alone: Indirect-H reuses one G for
     every candidate height of an epoch.  (The mean terms of eq. 5's right-hand side drop out:
-    Aᵀ·1 = 0 because A's rows are centred on the usable LEDs' mean.)
+    Aᵀ·1 = 0 because A's rows are centred on the usable LEDs' mean.)  Computed row by row in
+    :func:`~firefly_vlp.localize.compiled.ls_gain_row` (AᵀA inverted by its adjugate); fewer than
+    three usable LEDs, or a degenerate geometry (|det AᵀA| ≤ 1e-12), give NaN.
     """
-    w = ok.astype(float)
-    count = w.sum(axis=-1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        x_mean = (w @ anchors_xy_m) / count  # (n, 2)
-        a = -2.0 * (anchors_xy_m[None, :, :] - x_mean[:, None, :]) * w[..., None]  # (n, L, 2)
-        ata = np.einsum("nli,nlj->nij", a, a)
-        det = ata[:, 0, 0] * ata[:, 1, 1] - ata[:, 0, 1] * ata[:, 1, 0]
-        row_0 = np.stack([ata[:, 1, 1], -ata[:, 0, 1]], axis=-1)
-        row_1 = np.stack([-ata[:, 1, 0], ata[:, 0, 0]], axis=-1)
-        adjugate = np.stack([row_0, row_1], axis=-2)  # (AᵀA)⁻¹ = adjugate / det
-        gain = np.einsum("nij,nlj->nil", adjugate / det[:, None, None], a)  # a's rows carry w
-    fixable = (count[:, 0] >= 3) & (np.abs(det) > 1e-12)
-    return np.where(fixable[:, None, None], gain, np.nan)
+    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+
+    ok = np.ascontiguousarray(ok, dtype=bool)
+    gain = np.empty((len(ok), 2, ok.shape[-1]))
+    compiled.ls_gain_rows(np.ascontiguousarray(anchors_xy_m, dtype=float), ok, gain)
+    return gain
 
 
 def linear_ls_2d(anchors_m: FloatArray, r2_m2: FloatArray, usable: np.ndarray) -> FloatArray:
@@ -90,9 +90,9 @@ def ml_2d(
     start_xy_m: FloatArray,
     attitude_rad: FloatArray | None = None,
     *,
-    max_iterations: int = 30,
-    tolerance_m: float = 1e-7,
-    cost_tolerance: float = 1e-8,
+    max_iterations: int = ML_MAX_ITERATIONS,
+    tolerance_m: float = ML_TOLERANCE_M,
+    cost_tolerance: float = ML_COST_TOLERANCE,
 ) -> MlSolution:
     """Maximum-likelihood (x, y) at heights ``z_m`` (n,) from powers (n, L); see module docstring.
 
@@ -102,27 +102,18 @@ def ml_2d(
     from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
 
     n = len(z_m)
-    hi = np.asarray(testbed.room_m[:2], dtype=float)
-    z = np.asarray(z_m, dtype=float)
+    z = np.ascontiguousarray(z_m, dtype=float)
     ok = (usable.sum(axis=-1) >= 3) & np.all(np.isfinite(start_xy_m), axis=-1) & np.isfinite(z)
-    log_p = np.log(np.where(usable, power_w, 1.0))
-    # Every lit LED's leakage counts in the floors, a clipped or left-out one's too.
-    inv_sigma = usable / testbed.noise.reading_log_std(power_w)
+    log_p, inv_sigma = ml_inputs(testbed, power_w, usable)
     # The receivers' up axes, once: the attitude does not change while the solve iterates.
     up = receiver_up_axis(None if attitude_rad is None else np.asarray(attitude_rad, dtype=float), (n,))
     xy, evals, cost = np.full((n, 2), np.nan), np.zeros(n, dtype=np.int64), np.full(n, np.nan)
     compiled.ml_rows(
-        testbed.led_positions_m,
-        testbed.led_normals,
-        testbed.lambertian_orders,
-        testbed.power_constants_w,
-        float(np.cos(testbed.photodiode.fov_half_angle_rad)),  # as the channel's cut
-        TINY_W,
-        hi,
+        compiled.model_arrays(testbed, TINY_W),
         log_p,
         inv_sigma,
         ok,
-        np.ascontiguousarray(z),
+        z,
         np.ascontiguousarray(up),
         np.ascontiguousarray(start_xy_m, dtype=float),
         max_iterations,
@@ -133,3 +124,12 @@ def ml_2d(
         cost,
     )
     return MlSolution(xy_m=xy, evals=evals, cost=cost)
+
+
+def ml_inputs(testbed: Testbed, power_w: FloatArray, usable: np.ndarray) -> tuple[FloatArray, FloatArray]:
+    """The solve's log powers (n, L) (0 where not usable) and weights 1/σ (n, L) (0 where not
+    usable), at the measured powers: every lit LED's leakage counts in the floors, a clipped or
+    left-out one's too."""
+    log_p = np.log(np.where(usable, power_w, 1.0))
+    inv_sigma = usable / testbed.noise.reading_log_std(power_w)
+    return np.ascontiguousarray(log_p), np.ascontiguousarray(inv_sigma)

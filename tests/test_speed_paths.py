@@ -50,7 +50,7 @@ from firefly_vlp.localize.height import (
     on_barometer,
     on_epoch,
 )
-from firefly_vlp.localize.height_scan import _prefix_products, fuse_height
+from firefly_vlp.localize.height_scan import _run, fuse_height
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.synthetic import synthetic_flight
 from firefly_vlp.testbed import Testbed
@@ -272,13 +272,20 @@ def test_the_batch_height_filter_is_the_event_functions_stepped_one_by_one(
     assert np.nanmax(np.abs(pulled - got)) > 1e-3  # the drift correction did act
 
 
-@pytest.mark.parametrize("n", [1, 2, 3, 8, 33, 1000])
-def test_the_scan_equals_the_sequential_matrix_product(n: int) -> None:
-    maps = np.random.default_rng(n).uniform(-0.5, 0.5, (n, 4, 4))
-    sequential = [maps[0]]
+@pytest.mark.parametrize(
+    ("n", "chunk"), [(1, 1 << 16), (2, 1 << 16), (33, 1 << 16), (1000, 1 << 16), (1000, 7)]
+)
+def test_the_state_run_equals_the_sequential_matrix_product(
+    n: int, chunk: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(height_scan, "SCAN_CHUNK", chunk)
+    rng = np.random.default_rng(n)
+    maps = rng.uniform(-0.5, 0.5, (n, 4, 4))
+    start = rng.uniform(-1, 1, 4)
+    sequential = [maps[0] @ start]
     for m in maps[1:]:
         sequential.append(m @ sequential[-1])
-    np.testing.assert_allclose(_prefix_products(maps), np.array(sequential), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(_run(maps, start), np.array(sequential), rtol=1e-12, atol=1e-15)
 
 
 @pytest.mark.parametrize("coarse", [None, 0.01])

@@ -12,10 +12,10 @@ Indirect-H height h_ih), eq. 7-8 over a step dt and eq. 9 at a barometer sample 
 The inputs never depend on the state: a is the debiased (and clipped) acceleration, zero once
 stale, the gains are zero once the barometer is stale (an extra event splits the step where an
 input goes stale, as the event functions do), the gate comes from the attitude
-samples, h_ih and Δbaro from their own streams.  So every event's map is known before
-the filter runs, and the state after each event is a prefix product of 4 × 4 homogeneous
-matrices, which a log-depth scan computes vectorised over all events; chunks of
-:data:`SCAN_CHUNK` events keep its memory bounded and carry the state from one to the next.
+samples, h_ih and Δbaro from their own streams.  So every event's map, a 4 × 4 homogeneous
+matrix, is built vectorised before the filter runs, and the state after each event is the maps
+applied in order (one compiled loop; it was a log-depth prefix-product scan in numpy, 2.5 times
+slower); chunks of :data:`SCAN_CHUNK` events carry the state from one to the next.
 
 :func:`fuse_height` here is the batch path; the streaming localizers step the same filter one
 event at a time with :mod:`~firefly_vlp.localize.height`'s event functions, and the two agree
@@ -40,7 +40,7 @@ from firefly_vlp.localize.height import (
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray
 
-#: Events per scan: bounds the scan's memory (16 floats per event, a few copies) on long logs.
+#: Events per call of the compiled loop (the state is carried from one chunk to the next).
 SCAN_CHUNK = 1 << 16
 
 
@@ -104,33 +104,18 @@ def _event_maps(
     return maps
 
 
-def _prefix_products(maps: FloatArray) -> FloatArray:
-    """P_k = M_k·M_(k−1)···M_0 for every k (m, 4, 4): a work-efficient scan.
-
-    Adjacent pairs are multiplied (M_1·M_0, M_3·M_2, ...), their prefix products (the odd
-    P_k) found the same way at half the length, and each even P_k is M_k times the odd one
-    before it: about 2m matrix products in log₂ m vectorised rounds.
-    """
-    n = len(maps)
-    if n <= 1:
-        return maps.copy()
-    half = n // 2
-    odd = _prefix_products(maps[1::2] @ maps[0::2][:half])
-    products = np.empty_like(maps)
-    products[0] = maps[0]
-    products[1::2] = odd
-    products[2::2] = maps[2::2] @ odd[: (n - 1) // 2]
-    return products
-
-
 def _run(maps: FloatArray, start: FloatArray) -> FloatArray:
-    """States (m, 4) after each event's map, from ``start`` (4,) before the first, chunk by chunk."""
+    """States (m, 4) after each event's map, from ``start`` (4,) before the first: the maps applied
+    in order by one compiled loop (:func:`~firefly_vlp.localize.compiled.affine_states`), chunk by
+    chunk, each chunk carrying the state to the next."""
+    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+
     states = np.empty((len(maps), 4))
-    state = start
+    state = np.asarray(start, dtype=float)
     for lo in range(0, len(maps), SCAN_CHUNK):
-        chunk = _prefix_products(maps[lo : lo + SCAN_CHUNK]) @ state
-        states[lo : lo + SCAN_CHUNK] = chunk
-        state = chunk[-1]
+        chunk = states[lo : lo + SCAN_CHUNK]
+        compiled.affine_states(np.ascontiguousarray(maps[lo : lo + SCAN_CHUNK]), state, chunk)
+        state = chunk[-1].copy()
     return states
 
 

@@ -20,6 +20,7 @@ Epochs are swept a few at a time so that the work arrays stay a few MB on any fl
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -103,22 +104,27 @@ def _reference_distance(testbed: Testbed, heights_m: FloatArray) -> FloatArray:
     return parallel_distance(testbed, testbed.power_constants_w, heights_m)
 
 
-def _distance_scale(testbed: Testbed, power_w: FloatArray, reference_height_m: float) -> FloatArray:
+def _distance_scale(
+    testbed: Testbed, power_w: FloatArray, reference_height_m: float, reference_m: FloatArray | None = None
+) -> FloatArray:
     """Each reading's eq. 3 distance per unit reference distance, the same at every height: (n, L).
 
     Eq. 3 is a power law in the power, d ∝ Pr^(−1/(m+3)), so d(Pr, h) = s·d(K, h) with
     s = d(Pr, h0) / d(K, h0) for any h0: a sweep needs the channel's inversion once per epoch
-    and once per candidate height, not once per pair.
+    and once per candidate height, not once per pair.  ``reference_m`` (L,) is d(K, h0) when the
+    caller has it already.
     """
     h0 = np.asarray(reference_height_m, dtype=float)
+    reference = _reference_distance(testbed, h0) if reference_m is None else reference_m
     with np.errstate(invalid="ignore", divide="ignore"):
-        return parallel_distance(testbed, power_w, h0) / _reference_distance(testbed, h0)
+        return parallel_distance(testbed, power_w, h0) / reference
 
 
 def _lowest_local_minima(cost: FloatArray, k: int) -> np.ndarray:
     """Indices (n, k) of the k lowest local minima of each row (repeating the best if fewer)."""
-    padded = np.pad(cost, ((0, 0), (1, 1)), constant_values=np.inf)
-    is_min = (cost <= padded[:, :-2]) & (cost <= padded[:, 2:])
+    is_min = np.ones(cost.shape, dtype=bool)  # no lower neighbour: the ends compare to +inf
+    is_min[:, 1:] &= cost[:, 1:] <= cost[:, :-1]
+    is_min[:, :-1] &= cost[:, :-1] <= cost[:, 1:]
     ranked = np.argsort(np.where(is_min, cost, np.inf), axis=-1, kind="stable")[:, :k]
     n_min = np.minimum(is_min.sum(-1, keepdims=True), k)
     fill = np.arange(k)[None, :] < np.maximum(n_min, 1)
@@ -207,6 +213,25 @@ def indirect_h_costs(
     return cost, np.concatenate([xy, h[..., None]], axis=-1)
 
 
+@functools.lru_cache(maxsize=32)
+def _sweep_setup(
+    testbed: Testbed, params: IndirectHParams
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, np.ndarray, int]:
+    """What a sweep needs besides the powers, the same at every epoch (built once per testbed and
+    settings: a streaming epoch would otherwise spend most of its time here): the fine grid, the
+    grid swept first (fine or coarse) with eq. 3 at the reference powers on it, the reference
+    distances at the top candidate (L,), which LEDs have finite distances at both ends of the
+    fine grid (L,), and the evaluations per fix."""
+    fine, coarse = candidate_heights(testbed, params)
+    grid = fine if coarse is None else coarse
+    ends = _reference_distance(testbed, fine[[0, -1]])  # (2, L)
+    arrays = [fine, grid, _reference_distance(testbed, grid), _reference_distance(testbed, fine[-1])]
+    ends_ok = np.all(np.isfinite(ends), axis=0)
+    for a in (*arrays, ends_ok):
+        a.flags.writeable = False  # shared by every call
+    return (*arrays, ends_ok, sweep_evaluations(testbed, params))
+
+
 def indirect_h_fix(
     testbed: Testbed, power_w: FloatArray, params: IndirectHParams | None = None
 ) -> tuple[FloatArray, np.ndarray]:
@@ -218,17 +243,13 @@ def indirect_h_fix(
     params = params or IndirectHParams()
     power_w = np.atleast_2d(np.asarray(power_w, dtype=float))
     usable = testbed.noise.usable(power_w)
-    fine, coarse = candidate_heights(testbed, params)
+    fine, grid, grid_reference, top_reference, ends_ok, evaluations = _sweep_setup(testbed, params)
     # Every candidate lies above every LED and d(K, h) grows with h, so a distance finite at the
     # lowest and the highest candidate is finite at all of them: the LEDs that enter are the same
     # at every height.
-    scale = _distance_scale(testbed, power_w, float(fine[-1]))
-    ends = _reference_distance(testbed, fine[[0, -1]])  # (2, L)
-    ok = usable & np.isfinite(scale) & np.all(np.isfinite(ends), axis=0)
+    scale = _distance_scale(testbed, power_w, float(fine[-1]), top_reference)
+    ok = usable & np.isfinite(scale) & ends_ok
     scale = np.where(ok, scale, 0.0)
-    grid = fine if coarse is None else coarse
-    grid_reference = _reference_distance(testbed, grid)
-    evaluations = sweep_evaluations(testbed, params)
 
     n = len(power_w)
     cost, pos = np.full(n, np.inf), np.full((n, 3), np.nan)

@@ -82,9 +82,14 @@ def geometry(
     return v, d, cos_psi, cos_theta
 
 
-def _visible(testbed: Testbed, cos_psi: FloatArray, cos_theta: FloatArray) -> FloatArray:
-    fov_cos = np.cos(testbed.photodiode.fov_half_angle_rad)
+def visible(cos_psi: Any, cos_theta: Any, fov_cos: Any) -> Any:
+    """Eq. 1's cut: in front of the LED and inside the photodiode's field of view (arrays or, in
+    the compiled kernels, floats): the one place it is written."""
     return (cos_psi > 0) & (cos_theta >= fov_cos) & (cos_theta > 0)
+
+
+def _visible(testbed: Testbed, cos_psi: FloatArray, cos_theta: FloatArray) -> FloatArray:
+    return visible(cos_psi, cos_theta, np.cos(testbed.photodiode.fov_half_angle_rad))
 
 
 def lambertian_w(k_w: Any, m: Any, cos_psi: Any, cos_theta: Any, d_m: Any) -> Any:

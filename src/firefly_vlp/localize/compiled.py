@@ -28,6 +28,7 @@ _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 _lambertian_w = _jit(channel.lambertian_w)
 _lambertian_gradient = _jit(channel.lambertian_gradient)
+_visible = _jit(channel.visible)
 
 _MAX_FLOAT = np.finfo(np.float64).max
 
@@ -48,6 +49,23 @@ def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
 
 
 @_jit
+def _led_power(
+    model: tuple, i: int, x: float, y: float, z: float, up: np.ndarray
+) -> tuple[float, float, float, float, float, float, float]:
+    """LED i's received power at (x, y, z) for the receiver's up axis ``up`` (3,): eq. 1 with
+    its cut, and the geometry (v (3), d, cos ψ, cos θ), as :func:`~firefly_vlp.channel.received_power`
+    computes them (the same operations in the same order, so the same bits)."""
+    leds, normals, orders, constants, fov_cos = model[0], model[1], model[2], model[3], model[4]
+    vx, vy, vz = x - leds[i, 0], y - leds[i, 1], z - leds[i, 2]
+    d = math.sqrt(vx * vx + vy * vy + vz * vz)
+    cos_psi = ((vx * normals[i, 0] + vz * normals[i, 2]) + vy * normals[i, 1]) / d  # numpy's einsum order
+    cos_theta = (vx * up[0] + vy * up[1] + vz * up[2]) / d
+    seen = _visible(cos_psi, cos_theta, fov_cos)
+    pr = _lambertian_w(constants[i], orders[i], cos_psi, cos_theta, d) if seen else 0.0
+    return pr, vx, vy, vz, d, cos_psi, cos_theta
+
+
+@_jit
 def _cost_and_jac(
     model: tuple,
     x: float,
@@ -65,22 +83,10 @@ def _cost_and_jac(
     outside the field of view, or behind, has M = 0, taken as the model's floor, and no gradient.
     ``model`` is :func:`model_arrays`' tuple.
     """
-    leds, normals, orders, constants, fov_cos, tiny_w = (
-        model[0],
-        model[1],
-        model[2],
-        model[3],
-        model[4],
-        model[5],
-    )
+    normals, orders, tiny_w = model[1], model[2], model[5]
     cost = 0.0
-    for i in range(leds.shape[0]):
-        vx, vy, vz = x - leds[i, 0], y - leds[i, 1], z - leds[i, 2]
-        d = math.sqrt(vx * vx + vy * vy + vz * vz)
-        cos_psi = (vx * normals[i, 0] + vy * normals[i, 1] + vz * normals[i, 2]) / d
-        cos_theta = (vx * up[0] + vy * up[1] + vz * up[2]) / d
-        visible = cos_psi > 0 and cos_theta >= fov_cos and cos_theta > 0
-        pr = _lambertian_w(constants[i], orders[i], cos_psi, cos_theta, d) if visible else 0.0
+    for i in range(normals.shape[0]):
+        pr, vx, vy, _, d, cos_psi, cos_theta = _led_power(model, i, x, y, z, up)
         if pr > tiny_w:
             m, va, vb, d2 = orders[i], cos_psi * d, cos_theta * d, d * d
             gx = _lambertian_gradient(pr, m, normals[i, 0], va, up[0], vb, vx, d2) / pr
@@ -389,3 +395,90 @@ def affine_states(maps: np.ndarray, start: np.ndarray, states_out: np.ndarray) -
         t3 = m[3, 0] * s0 + m[3, 1] * s1 + m[3, 2] * s2 + m[3, 3] * s3
         s0, s1, s2, s3 = t0, t1, t2, t3
         states_out[k, 0], states_out[k, 1], states_out[k, 2], states_out[k, 3] = s0, s1, s2, s3
+
+
+@_jit
+def _fitness(
+    model: tuple, x: float, y: float, z: float, target: np.ndarray, usable: np.ndarray, pt: np.ndarray
+) -> float:
+    """PSO's eq. 7 at (x, y, z), level receiver: Σ over the usable LEDs of (H_i − Pr_i/Pt_i)²."""
+    level = np.array([0.0, 0.0, 1.0])
+    f = 0.0
+    for i in range(target.shape[0]):
+        diff = _led_power(model, i, x, y, z, level)[0] / pt[i] - target[i]
+        f += diff * diff if usable[i] else 0.0
+    return f
+
+
+@_jit
+def swarm_rows(
+    model: tuple,
+    target: np.ndarray,
+    usable: np.ndarray,
+    pt: np.ndarray,
+    draws: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    inertia: float,
+    cognitive: float,
+    social: float,
+    best_out: np.ndarray,
+) -> None:
+    """The particle swarm of :func:`~firefly_vlp.localize.pso._swarm` (eq. 8-9), epoch by epoch:
+    targets Pr/Pt (m, L), usable LEDs (m, L), transmit powers (L,), each epoch's uniform draws
+    (m, iterations + 1, 2, P, 3) (the start's, then each iteration's), the box.  Writes the swarm
+    bests (m, 3)."""
+    n_particles = draws.shape[3]
+    x = np.empty((n_particles, 3))
+    v = np.empty((n_particles, 3))
+    best_x = np.empty((n_particles, 3))
+    best_f = np.empty(n_particles)
+    v_max = upper - lower  # Vmax = Xmax (Eberhart & Shi 2000)
+    for e in range(target.shape[0]):
+        start = draws[e, 0]
+        for j in range(n_particles):
+            for k in range(3):
+                x[j, k] = lower[k] + (upper[k] - lower[k]) * start[0, j, k]
+                v[j, k] = v_max[k] * (2.0 * start[1, j, k] - 1.0)
+                best_x[j, k] = x[j, k]
+            best_f[j] = _fitness(model, x[j, 0], x[j, 1], x[j, 2], target[e], usable[e], pt)
+        g = np.argmin(best_f)
+        sb0, sb1, sb2 = best_x[g, 0], best_x[g, 1], best_x[g, 2]
+        for it in range(1, draws.shape[1]):
+            r = draws[e, it]
+            for j in range(n_particles):
+                for k in range(3):
+                    sb = sb0 if k == 0 else (sb1 if k == 1 else sb2)
+                    vk = (
+                        inertia * v[j, k]
+                        + cognitive * r[0, j, k] * (best_x[j, k] - x[j, k])
+                        + social * r[1, j, k] * (sb - x[j, k])
+                    )  # (eq. 8)
+                    vk = min(max(vk, -v_max[k]), v_max[k])  # (eq. 9)
+                    v[j, k] = vk
+                    x[j, k] = min(max(x[j, k] + vk, lower[k]), upper[k])
+            # Synchronous update: every particle moves before the bests change.
+            for j in range(n_particles):
+                f = _fitness(model, x[j, 0], x[j, 1], x[j, 2], target[e], usable[e], pt)
+                if f < best_f[j]:
+                    best_f[j] = f
+                    best_x[j, 0], best_x[j, 1], best_x[j, 2] = x[j, 0], x[j, 1], x[j, 2]
+            g = np.argmin(best_f)
+            sb0, sb1, sb2 = best_x[g, 0], best_x[g, 1], best_x[g, 2]
+        best_out[e, 0], best_out[e, 1], best_out[e, 2] = sb0, sb1, sb2
+
+
+@_jit
+def fitness_rows(
+    model: tuple,
+    positions: np.ndarray,
+    target: np.ndarray,
+    usable: np.ndarray,
+    pt: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """:func:`_fitness` at positions (n, P, 3) for the epochs' targets and usable LEDs (n, L) into (n, P)."""
+    for e in range(positions.shape[0]):
+        for j in range(positions.shape[1]):
+            p = positions[e, j]
+            out[e, j] = _fitness(model, p[0], p[1], p[2], target[e], usable[e], pt)

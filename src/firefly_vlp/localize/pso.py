@@ -41,7 +41,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from firefly_vlp.channel import received_power
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize.base import Estimates, estimates_from_fixes
 from firefly_vlp.log import FlightLog
@@ -98,9 +97,25 @@ def search_box(testbed: Testbed, params: PsoParams) -> tuple[FloatArray, FloatAr
 
 
 def fitness(testbed: Testbed, position_m: FloatArray, target: FloatArray, usable: np.ndarray) -> FloatArray:
-    """Eq. 7 at positions (n, P, 3) for targets Pr/Pt (n, L) over usable LEDs (n, L) -> (n, P)."""
-    gain = received_power(testbed, position_m) / testbed.transmit_powers_w  # level receiver: attitude None
-    return np.sum(np.where(usable[:, None, :], (gain - target[:, None, :]) ** 2, 0.0), axis=-1)
+    """Eq. 7 at positions (n, P, 3) for targets Pr/Pt (n, L) over usable LEDs (n, L) -> (n, P).
+
+    The swarm's own compiled fitness (:func:`~firefly_vlp.localize.compiled.swarm_rows` evaluates
+    it at every particle), a level receiver: the channel's eq. 1 and its cut.
+    """
+    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+    from firefly_vlp.localize.trilateration import TINY_W
+
+    position = np.ascontiguousarray(position_m, dtype=float)
+    out = np.empty(position.shape[:2])
+    compiled.fitness_rows(
+        compiled.model_arrays(testbed, TINY_W),
+        position,
+        np.ascontiguousarray(target, dtype=float),
+        np.ascontiguousarray(usable, dtype=bool),
+        testbed.transmit_powers_w,
+        out,
+    )
+    return out
 
 
 #: Epochs swarmed at once: keeps the (epochs, particles, LEDs, 3) arrays of the forward model
@@ -154,36 +169,29 @@ def _swarm(
     upper: FloatArray,
 ) -> FloatArray:
     """Eq. 8-9 for epochs (m, L) that each have three usable LEDs: swarm bests (m, 3)."""
+    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+    from firefly_vlp.localize.trilateration import TINY_W
+
     target = np.where(usable, power_w, 0.0) / testbed.transmit_powers_w  # Pr/Pt (m, L)
-    v_max = upper - lower  # Vmax = Xmax (Eberhart & Shi 2000)
-    shape = (params.n_particles, 3)
-
-    def draw(k: int) -> FloatArray:
-        """``k`` stacks of U(0, 1) draws per epoch, (m, k, P, 3)."""
-        return np.stack([g.random((k, *shape)) for g in epoch_rngs])
-
-    start = draw(2)
-    x = lower + (upper - lower) * start[:, 0]  # (m, P, 3)
-    v = v_max * (2.0 * start[:, 1] - 1.0)
-    f = fitness(testbed, x, target, usable)
-    best_x, best_f = x, f
-    rows = np.arange(len(epoch_rngs))
-    swarm_best = best_x[rows, np.argmin(best_f, axis=-1)]  # (m, 3)
-    for _ in range(params.iterations):
-        r = draw(2)
-        v = (
-            params.inertia * v
-            + params.cognitive * r[:, 0] * (best_x - x)
-            + params.social * r[:, 1] * (swarm_best[:, None, :] - x)
-        )  # (eq. 8)
-        v = np.clip(v, -v_max, v_max)  # (eq. 9)
-        x = np.clip(x + v, lower, upper)
-        f = fitness(testbed, x, target, usable)
-        improved = f < best_f
-        best_x = np.where(improved[..., None], x, best_x)
-        best_f = np.where(improved, f, best_f)
-        swarm_best = best_x[rows, np.argmin(best_f, axis=-1)]
-    return swarm_best
+    # Each epoch's uniform draws, the start's then each iteration's, from its own generator in
+    # the order the swarm uses them (one call draws what consecutive calls would).
+    shape = (params.iterations + 1, 2, params.n_particles, 3)
+    draws = np.stack([g.random(shape) for g in epoch_rngs])
+    best = np.empty((len(epoch_rngs), 3))
+    compiled.swarm_rows(
+        compiled.model_arrays(testbed, TINY_W),
+        np.ascontiguousarray(target),
+        np.ascontiguousarray(usable),
+        testbed.transmit_powers_w,
+        draws,
+        np.asarray(lower, dtype=float),
+        np.asarray(upper, dtype=float),
+        float(params.inertia),
+        float(params.cognitive),
+        float(params.social),
+        best,
+    )
+    return best
 
 
 @dataclass(frozen=True, kw_only=True)

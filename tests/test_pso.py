@@ -26,7 +26,7 @@ from firefly_vlp.errors import InputError
 from firefly_vlp.evaluate import flight_stats, score
 from firefly_vlp.io import read_firefly_mat
 from firefly_vlp.localize.base import STATUS_HELD, STATUS_OK
-from firefly_vlp.localize.pso import Pso, PsoParams, fitness, pso_fix, search_box
+from firefly_vlp.localize.pso import Pso, PsoParams, _uniform, fitness, pso_fix, search_box
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.synthetic import synthetic_flight
 from firefly_vlp.testbed import Testbed
@@ -203,3 +203,15 @@ def test_real_flights_match_the_papers_pso_figure() -> None:
     macro_mean = float(np.mean([s["mean_m"] for s in stats]))
     # The paper: 94.54 cm.  Measured here: 84.6 cm (median 75.7, max 174.2), about 3 s.
     assert 0.70 <= macro_mean <= 1.10, (macro_mean, elapsed)
+
+
+@pytest.mark.parametrize(
+    "bit_generator",
+    [np.random.PCG64, np.random.PCG64DXSM, np.random.Philox, np.random.SFC64, np.random.MT19937],
+)
+def test_the_swarms_draws_are_the_generators_own(bit_generator: type) -> None:
+    """The swarm's uniform draws (built from raw outputs where that is exact) equal
+    ``Generator.random``'s, and leave the generator where it would have been."""
+    ours, numpy_own = np.random.Generator(bit_generator(7)), np.random.Generator(bit_generator(7))
+    np.testing.assert_array_equal(_uniform(ours, (3, 2, 5, 3)), numpy_own.random((3, 2, 5, 3)))
+    np.testing.assert_array_equal(ours.random(4), numpy_own.random(4))

@@ -31,6 +31,8 @@ _lambertian_gradient = _jit(channel.lambertian_gradient)
 _visible = _jit(channel.visible)
 
 _MAX_FLOAT = np.finfo(np.float64).max
+#: A level receiver's up axis (a global: numba compiles it in as a constant).
+_LEVEL = np.array([0.0, 0.0, 1.0])
 
 
 def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
@@ -278,7 +280,6 @@ def trilaterate_rows(
         anchor_sq[i] = anchors_xy[i, 0] ** 2 + anchors_xy[i, 1] ** 2
     gain = np.empty((2, n_leds))
     work = np.empty((4, n_leds, 2))
-    level = np.array([0.0, 0.0, 1.0])
     centre_x, centre_y = 0.5 * model[6][0], 0.5 * model[6][1]
     for row in range(r2.shape[0]):
         if usable_count[row] < 3 or not math.isfinite(z[row]):
@@ -297,7 +298,7 @@ def trilaterate_rows(
             log_p[row],
             inv_sigma[row],
             z[row],
-            level,
+            _LEVEL,
             sx,
             sy,
             level_iterations,
@@ -402,11 +403,11 @@ def _fitness(
     model: tuple, x: float, y: float, z: float, target: np.ndarray, usable: np.ndarray, pt: np.ndarray
 ) -> float:
     """PSO's eq. 7 at (x, y, z), level receiver: Σ over the usable LEDs of (H_i − Pr_i/Pt_i)²."""
-    level = np.array([0.0, 0.0, 1.0])
     f = 0.0
     for i in range(target.shape[0]):
-        diff = _led_power(model, i, x, y, z, level)[0] / pt[i] - target[i]
-        f += diff * diff if usable[i] else 0.0
+        if usable[i]:  # (the others add 0)
+            diff = _led_power(model, i, x, y, z, _LEVEL)[0] / pt[i] - target[i]
+            f += diff * diff
     return f
 
 

@@ -176,7 +176,7 @@ def _swarm(
     # Each epoch's uniform draws, the start's then each iteration's, from its own generator in
     # the order the swarm uses them (one call draws what consecutive calls would).
     shape = (params.iterations + 1, 2, params.n_particles, 3)
-    draws = np.stack([g.random(shape) for g in epoch_rngs])
+    draws = np.stack([_uniform(g, shape) for g in epoch_rngs])
     best = np.empty((len(epoch_rngs), 3))
     compiled.swarm_rows(
         compiled.model_arrays(testbed, TINY_W),
@@ -192,6 +192,19 @@ def _swarm(
         best,
     )
     return best
+
+
+#: Bit generators whose ``Generator.random`` is (next 64 bits >> 11) · 2⁻⁵³, one output per draw.
+_DOUBLE_FROM_RAW = (np.random.PCG64, np.random.PCG64DXSM, np.random.Philox, np.random.SFC64)
+
+
+def _uniform(rng: np.random.Generator, shape: tuple[int, ...]) -> FloatArray:
+    """``rng.random(shape)``, the same numbers and the same generator state after: for the 64-bit
+    bit generators built from their raw outputs (which numpy's per-draw call makes 2-3 times slower)."""
+    if not isinstance(rng.bit_generator, _DOUBLE_FROM_RAW):
+        return rng.random(shape)
+    raw = rng.bit_generator.random_raw(math.prod(shape))
+    return ((raw >> np.uint64(11)) * (1.0 / 9007199254740992.0)).reshape(shape)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -27,6 +27,7 @@ from firefly_vlp.receiver import (
     adc_codes,
     crosstalk,
     demodulated_power,
+    demodulated_power_in_chunks,
     discrete_square_wave_gain,
     frequency_ids_hz,
     jitter_amplitude_factor,
@@ -552,3 +553,29 @@ def test_bad_inputs_raise_one_clear_input_error() -> None:
         ReceiverNoise(sample_jitter_s=-1.0)
     with pytest.raises(InputError, match="saturates"):
         PhotodiodeAmplifier(supply_v=1.3)
+
+
+@pytest.mark.parametrize("chunk_windows", [1, 7, 256])
+def test_the_chain_in_chunks_reads_the_whole_flights_bytes(chunk_windows: int) -> None:
+    """Chunk by chunk, with the powers asked for at each chunk's sample times: the same readings
+    and window times, to the bit, as one pass over the flight, and the generator left alike."""
+    testbed = Testbed.firefly_logs()
+    params = ChainParams.firmware()
+    t = sample_times_s(params.sampling, 3.0)  # 35 windows: chunks of 7 divide it, of 256 do not
+    position = np.stack([0.8 + 0.1 * t, np.full_like(t, 1.1), 1.2 + 0.05 * np.sin(t)], axis=-1)
+    power = received_power(testbed, position)
+    whole_rng, chunk_rng = np.random.default_rng(11), np.random.default_rng(11)
+    whole = demodulated_power(params, testbed, t, power, whole_rng)
+    asked = []
+
+    def power_at(t_chunk: np.ndarray) -> np.ndarray:
+        asked.append(len(t_chunk))
+        return power[np.searchsorted(t, t_chunk)]
+
+    chunked = demodulated_power_in_chunks(
+        params, testbed, t, power_at, chunk_rng, chunk_windows=chunk_windows
+    )
+    for a, b in zip(whole, chunked, strict=True):
+        assert a.tobytes() == b.tobytes()
+    assert max(asked) == min(chunk_windows, 35) * params.sampling.samples_per_window
+    assert whole_rng.random() == chunk_rng.random()

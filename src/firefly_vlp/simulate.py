@@ -6,7 +6,8 @@ For one trajectory:
    their own millisecond clocks (:func:`firefly_vlp.flight.simulate_sensors`);
 2. at every ADC sample time of the receiver's windows, take the true pose and evaluate the one
    forward model :func:`firefly_vlp.channel.received_power` per LED;
-3. run the receiver chain on those envelopes (:func:`firefly_vlp.receiver.demodulated_power`):
+3. run the receiver chain on those envelopes (:func:`firefly_vlp.receiver.demodulated_power`, a
+   chunk of windows at a time with steps 2 and 3 together, so memory is bounded by the chunk):
    square waves, ambient light, photodiode noise, ADC, FFT bin picking — one reading per window,
    time-stamped at the window's end and rounded to the log's millisecond clock;
 4. return a :class:`~firefly_vlp.log.FlightLog` like the real ones, with the take-off height.
@@ -26,7 +27,7 @@ from firefly_vlp.errors import InputError
 from firefly_vlp.flight import Quadrotor, SensorSuite, check_inside_room, simulate_sensors
 from firefly_vlp.flight.trajectory import Trajectory
 from firefly_vlp.log import FlightLog, Stream
-from firefly_vlp.receiver import ChainParams, demodulated_power, sample_times_s
+from firefly_vlp.receiver import ChainParams, demodulated_power_in_chunks, sample_times_s
 from firefly_vlp.testbed import Testbed
 
 
@@ -61,8 +62,15 @@ def simulate_flight(
     sim = simulate_sensors(trajectory, params.quadrotor, params.sensors, rng=flight_rng)
     duration = trajectory.end_s - trajectory.start_s
     t = sample_times_s(params.receiver.sampling, duration, start_s=trajectory.start_s)
-    position, attitude = sim.pose(t)
-    channel = received_power(light, position, attitude)
-    epoch_t, reading = demodulated_power(params.receiver, params.testbed, t, channel, receiver_rng)
+
+    def channel_w(t_chunk: np.ndarray) -> np.ndarray:
+        position, attitude = sim.pose(t_chunk)
+        return received_power(light, position, attitude)
+
+    # A chunk of windows at a time: memory is bounded by a chunk, not the flight (the readings
+    # are the whole-flight chain's, to the bit).
+    epoch_t, reading = demodulated_power_in_chunks(
+        params.receiver, params.testbed, t, channel_w, receiver_rng
+    )
     epoch_t = np.round(epoch_t * 1000.0) / 1000.0  # the log's millisecond clock
     return sim.flight_log(name=name, testbed=params.testbed, power=Stream(epoch_t, reading))

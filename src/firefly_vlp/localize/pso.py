@@ -204,7 +204,8 @@ def _uniform(rng: np.random.Generator, shape: tuple[int, ...]) -> FloatArray:
     if not isinstance(rng.bit_generator, _DOUBLE_FROM_RAW):
         return rng.random(shape)
     raw = rng.bit_generator.random_raw(math.prod(shape))
-    return ((raw >> np.uint64(11)) * (1.0 / 9007199254740992.0)).reshape(shape)
+    doubles = (raw >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)  # exact: < 2⁵³
+    return doubles.reshape(shape)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -39,6 +39,7 @@ from firefly_vlp.receiver.chain import (
     crosstalk,
     dark_floor_w,
     demodulated_power,
+    demodulated_power_in_chunks,
     photodiode_voltage_v,
     saturation_reading_w,
 )
@@ -83,6 +84,7 @@ __all__ = [
     "crosstalk",
     "dark_floor_w",
     "demodulated_power",
+    "demodulated_power_in_chunks",
     "digitise_v",
     "discrete_square_wave_gain",
     "frequency_ids_hz",

@@ -56,7 +56,9 @@ raw 2/N·|X_k|; only the ratios between LEDs are free of that uncertainty.)
 
 from __future__ import annotations
 
+import copy
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -161,10 +163,21 @@ def photodiode_voltage_v(
 ) -> FloatArray:
     """Eqs. 1–3: the amplifier output at the sample times (V), (n,) and (n, L) -> (n,)."""
     t, power = _check_inputs(params, testbed, sample_times_s, channel_power_w)
-    noise, amp = params.noise, params.amplifier
     # Always draw every stream, so that switching one source off leaves the others' draws alone
     # (the electronics' row comes last: adding it left the first three rows' draws as they were).
-    jitter_z, shot_z, thermal_z, electronics_z = rng.standard_normal((4, t.size))
+    return _voltage_v(params, testbed, t, power, rng.standard_normal((NOISE_ROWS, t.size)))
+
+
+#: The receiver's unit normal draws per sample: jitter, shot, thermal, electronics (in this order).
+NOISE_ROWS = 4
+
+
+def _voltage_v(
+    params: ChainParams, testbed: Testbed, t: FloatArray, power: FloatArray, draws: FloatArray
+) -> FloatArray:
+    """Eqs. 1–3 at checked sample times (n,) and powers (n, L), with the noise ``draws`` (4, n)."""
+    noise, amp = params.noise, params.amplifier
+    jitter_z, shot_z, thermal_z, electronics_z = draws
     t_sampled = t + noise.sample_jitter_s * jitter_z
     u = phase_cycles(params.waves, testbed, t_sampled)
     with np.errstate(divide="ignore"):  # an instantaneous amplifier (tau = 0) has T/tau = inf
@@ -198,6 +211,14 @@ def demodulated_power(
     (n_windows, L), what the receiver reports (W).  ``rng`` is the only source of randomness.
     """
     volts = photodiode_voltage_v(params, testbed, sample_times_s, channel_power_w, rng)
+    return _readings(params, testbed, sample_times_s, volts)
+
+
+def _readings(
+    params: ChainParams, testbed: Testbed, sample_times_s: FloatArray, volts: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Eqs. 4–6: each window's end time (n_windows,) and readings (n_windows, L) from the
+    amplifier's output at the sample times (whole windows)."""
     sampling = params.sampling
     n = sampling.samples_per_window
     windows = digitise_v(params.adc, volts).reshape(-1, n)  # (eq. 4)
@@ -210,6 +231,55 @@ def demodulated_power(
     power_w = scale * pick_bins(amplitude, bins)  # (eq. 6)
     epoch_t_s = np.asarray(sample_times_s, dtype=float).reshape(-1, n)[:, -1] + 1.0 / sampling.sample_rate_hz
     return epoch_t_s, power_w
+
+
+#: Windows the chunked chain runs at once (:func:`demodulated_power_in_chunks`): 256 windows of
+#: 64 samples hold a few MB per LED-sized array, whatever the flight's length.
+CHUNK_WINDOWS = 256
+
+
+def demodulated_power_in_chunks(
+    params: ChainParams,
+    testbed: Testbed,
+    sample_times_s: FloatArray,
+    channel_power_w: Callable[[FloatArray], FloatArray],
+    rng: np.random.Generator,
+    *,
+    chunk_windows: int = CHUNK_WINDOWS,
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`demodulated_power` with the same readings, to the bit, for the same ``rng``, run
+    ``chunk_windows`` windows at a time: ``channel_power_w`` gives the channel powers (k, L) at
+    sample times (k,) (the simulator evaluates the forward model there), so memory holds one
+    chunk of ADC samples, not the flight's.
+
+    The whole-flight chain draws its noise as one (4, n) block (:data:`NOISE_ROWS` rows, one
+    per source); here each row is read by its own copy of ``rng``, set at that row's start by a
+    pass that draws and drops the rows before it (normals take a varying number of raw draws,
+    so a generator cannot jump there), chunk by chunk.  ``rng`` ends where the block would leave it.
+    """
+    t = np.asarray(sample_times_s, dtype=float)
+    n = params.sampling.samples_per_window
+    if t.ndim != 1 or t.size % n:
+        raise InputError(
+            f"receiver sample_times_s must be flat, whole windows of {n} samples; got shape {t.shape}"
+        )
+    step = max(1, chunk_windows) * n
+    rows = []
+    for _ in range(NOISE_ROWS):
+        rows.append(copy.deepcopy(rng))
+        for lo in range(0, t.size, step):  # past this row, to the next one's start
+            rng.standard_normal(min(step, t.size - lo))
+    epoch_t, readings = [], []
+    for lo in range(0, t.size, step):
+        t_chunk = t[lo : lo + step]
+        t_chunk, power = _check_inputs(params, testbed, t_chunk, channel_power_w(t_chunk))
+        draws = np.stack([row.standard_normal(t_chunk.size) for row in rows])
+        e, r = _readings(params, testbed, t_chunk, _voltage_v(params, testbed, t_chunk, power, draws))
+        epoch_t.append(e)
+        readings.append(r)
+    if not epoch_t:
+        return np.zeros(0), np.zeros((0, testbed.n_leds))
+    return np.concatenate(epoch_t), np.concatenate(readings)
 
 
 def dark_floor_w(params: ChainParams, testbed: Testbed, *, duration_s: float = 30.0, seed: int = 0) -> float:
@@ -287,6 +357,7 @@ __all__ = [
     "crosstalk",
     "dark_floor_w",
     "demodulated_power",
+    "demodulated_power_in_chunks",
     "photodiode_voltage_v",
     "saturation_reading_w",
 ]

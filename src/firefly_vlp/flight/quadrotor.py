@@ -134,6 +134,16 @@ class GroundContact:
         return cls(liftoff_s=-math.inf, touchdown_s=math.inf, pad_height_m=-math.inf)
 
 
+#: Samples of the lift-off and touchdown search evaluated at once.
+_CONTACT_CHUNK = 1 << 14
+
+
+def _moved(trajectory: Trajectory, t_s: FloatArray, rest_m: FloatArray, tolerance_m: float) -> np.ndarray:
+    """Indices of the times ``t_s`` at which the trajectory is more than ``tolerance_m`` from ``rest_m``."""
+    p = trajectory.evaluate(t_s).position_m
+    return np.flatnonzero(np.linalg.norm(p - rest_m, axis=1) > tolerance_m)
+
+
 def ground_contact(
     trajectory: Trajectory, *, tolerance_m: float = 1e-6, step_s: float = 1e-3
 ) -> GroundContact:
@@ -147,25 +157,36 @@ def ground_contact(
     """
     n = max(int(np.ceil((trajectory.end_s - trajectory.start_s) / step_s)) + 1, 2)
     t = np.linspace(trajectory.start_s, trajectory.end_s, n)
-    k = trajectory.evaluate(t)
-    p = k.position_m
+    ends = trajectory.evaluate(t[[0, -1]])
+    first, last = ends.position_m
 
     def at_rest(i: int) -> bool:
         # Tolerances, not zeros: a polynomial's derivatives at the end of a piece carry rounding.
         return bool(
-            np.all(np.abs(k.velocity_mps[i]) <= 1e-9) and np.all(np.abs(k.acceleration_mps2[i]) <= 1e-7)
+            np.all(np.abs(ends.velocity_mps[i]) <= 1e-9) and np.all(np.abs(ends.acceleration_mps2[i]) <= 1e-7)
         )
 
-    moved_from_start = np.flatnonzero(np.linalg.norm(p - p[0], axis=1) > tolerance_m)
-    moved_from_end = np.flatnonzero(np.linalg.norm(p - p[-1], axis=1) > tolerance_m)
-    if moved_from_start.size == 0:
-        return GroundContact(liftoff_s=math.inf, touchdown_s=math.inf, pad_height_m=float(p[0, 2]))
-    liftoff = float(t[moved_from_start[0] - 1]) if at_rest(0) else -math.inf
-    touchdown = float(t[moved_from_end[-1] + 1]) if at_rest(-1) else math.inf
+    # The first sample that moved from the start and the last that moved from the end, searched
+    # a chunk of samples at a time from each end (a long flight's samples are never all held,
+    # and the search stops at lift-off and touchdown).
+    chunks = [slice(lo, lo + _CONTACT_CHUNK) for lo in range(0, n, _CONTACT_CHUNK)]
+    moved_from_start = next(
+        (c.start + hits[0] for c in chunks if (hits := _moved(trajectory, t[c], first, tolerance_m)).size),
+        None,
+    )
+    if moved_from_start is None:
+        return GroundContact(liftoff_s=math.inf, touchdown_s=math.inf, pad_height_m=float(first[2]))
+    moved_from_end = next(
+        c.start + hits[-1]
+        for c in reversed(chunks)
+        if (hits := _moved(trajectory, t[c], last, tolerance_m)).size
+    )
+    liftoff = float(t[moved_from_start - 1]) if at_rest(0) else -math.inf
+    touchdown = float(t[moved_from_end + 1]) if at_rest(-1) else math.inf
     if math.isfinite(liftoff):
-        pad = float(p[0, 2])
+        pad = float(first[2])
     elif math.isfinite(touchdown):
-        pad = float(p[-1, 2])
+        pad = float(last[2])
     else:
         pad = -math.inf
     return GroundContact(liftoff_s=liftoff, touchdown_s=touchdown, pad_height_m=pad)

@@ -579,3 +579,31 @@ def test_the_chain_in_chunks_reads_the_whole_flights_bytes(chunk_windows: int) -
         assert a.tobytes() == b.tobytes()
     assert max(asked) == min(chunk_windows, 35) * params.sampling.samples_per_window
     assert whole_rng.random() == chunk_rng.random()
+
+
+def test_the_receivers_noise_is_measured_once_per_receiver_not_per_led_layout() -> None:
+    """The chain never reads where the LEDs are: a testbed with its LEDs moved gets the same
+    floor, crosstalk and ceilings, from the measurement already made."""
+    from firefly_vlp.receiver import chain
+
+    testbed = Testbed.paper()
+    moved = replace(
+        testbed,
+        leds=tuple(replace(led, position_m=(1.9, 0.1 * k, 0.0)) for k, led in enumerate(testbed.leds)),
+    )
+    params = ChainParams.firmware()
+    first = (
+        chain.dark_floor_w(params, testbed),
+        crosstalk(params, testbed),
+        saturation_reading_w(params, testbed),
+    )
+    hits = chain._crosstalk.cache_info().hits
+    again = (chain.dark_floor_w(params, moved), crosstalk(params, moved), saturation_reading_w(params, moved))
+    assert again == first
+    assert chain._crosstalk.cache_info().hits == hits + 1
+    other = replace(
+        testbed,
+        leds=tuple(replace(led, frequency_hz=2 * led.frequency_hz) for led in testbed.leds[:3])
+        + testbed.leds[3:],
+    )
+    assert crosstalk(params, other) != first[1]  # the frequencies do enter

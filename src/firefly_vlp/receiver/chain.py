@@ -57,6 +57,7 @@ raw 2/N·|X_k|; only the ratios between LEDs are free of that uncertainty.)
 from __future__ import annotations
 
 import copy
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -77,7 +78,7 @@ from firefly_vlp.receiver.demodulate import (
 from firefly_vlp.receiver.noise import ReceiverNoise, shot_noise_std_v, thermal_noise_std_v
 from firefly_vlp.receiver.photodiode import PhotodiodeAmplifier, one_pole_square_wave, output_voltage_v
 from firefly_vlp.receiver.transmitters import SquareWaves, peak_power_w, phase_cycles
-from firefly_vlp.testbed import FloatArray, Testbed
+from firefly_vlp.testbed import FloatArray, Led, Testbed
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -288,12 +289,32 @@ def dark_floor_w(params: ChainParams, testbed: Testbed, *, duration_s: float = 3
     What :attr:`~firefly_vlp.testbed.Noise.floor_w` means (the real logs' floor is this RMS on
     the take-off pad); measured here by running the chain in the dark for ``duration_s`` with
     its own seeded generator, so a scenario's estimators can believe the floor its receiver has.
+
+    Measured once per receiver chain and LED frequencies (:func:`receiver_view`), then remembered.
     """
+    return _dark_floor_w(params, receiver_view(testbed), duration_s, seed)
+
+
+@functools.lru_cache(maxsize=64)
+def _dark_floor_w(params: ChainParams, testbed: Testbed, duration_s: float, seed: int) -> float:
+    """The measurement behind :func:`dark_floor_w`, on the receiver's view of the testbed."""
     t = sample_times_s(params.sampling, duration_s)
     _, readings = demodulated_power(
         params, testbed, t, np.zeros((t.size, testbed.n_leds)), np.random.default_rng(seed)
     )
     return float(np.sqrt(np.mean(readings**2)))
+
+
+def receiver_view(testbed: Testbed) -> Testbed:
+    """The testbed as the receiver chain sees it: its LEDs' frequencies and its photodiode (the
+    chain never reads the LEDs' places, axes, patterns or powers, nor the noise the estimators
+    believe), so that the measurements above are made once per receiver and LED frequencies,
+    not again for every layout of the same LEDs (they took 0.2-4 s for 4-64 LEDs)."""
+    leds = tuple(
+        Led(position_m=(0.0, 0.0, 0.0), frequency_hz=led.frequency_hz, pt_w=1.0, lambertian_order=1.0)
+        for led in testbed.leds
+    )
+    return Testbed(name="receiver", leds=leds, photodiode=testbed.photodiode)
 
 
 def _lone_led_readings(
@@ -321,7 +342,15 @@ def crosstalk(params: ChainParams, testbed: Testbed, *, phases: int = 64) -> tup
     Measured as :attr:`~firefly_vlp.testbed.Noise.crosstalk` defines it: each LED lit alone at a
     constant power through the noiseless chain for one window, at ``phases`` evenly spaced
     phases of its square wave (the leakage depends on the phase, and a flight meets them all).
+
+    Measured once per receiver chain and LED frequencies (:func:`receiver_view`), then remembered.
     """
+    return _crosstalk(params, receiver_view(testbed), phases)
+
+
+@functools.lru_cache(maxsize=64)
+def _crosstalk(params: ChainParams, testbed: Testbed, phases: int) -> tuple[tuple[float, ...], ...]:
+    """The measurement behind :func:`crosstalk`, on the receiver's view of the testbed."""
     n = testbed.n_leds
     table = np.zeros((n, n))
     for j in range(n):
@@ -342,7 +371,15 @@ def saturation_reading_w(params: ChainParams, testbed: Testbed, *, phases: int =
     So a reading at or above it may be clipped and one clipped alone reads at or above it; the
     price is a few unclipped readings just below the rail, also given up.  The LEDs differ by
     their bins' read-out gains.
+
+    Measured once per receiver chain and LED frequencies (:func:`receiver_view`), then remembered.
     """
+    return _saturation_reading_w(params, receiver_view(testbed), phases)
+
+
+@functools.lru_cache(maxsize=64)
+def _saturation_reading_w(params: ChainParams, testbed: Testbed, phases: int) -> tuple[float, ...]:
+    """The measurement behind :func:`saturation_reading_w`, on the receiver's view of the testbed."""
     quiet = params.noiseless()
     amp = quiet.amplifier
     drive_w = 100.0 * (min(amp.saturation_v, quiet.adc.full_scale_v) - amp.dark_offset_v) / amp.volts_per_watt

@@ -54,12 +54,17 @@ def receiver_up_axis(attitude_rad: FloatArray | None, shape: tuple[int, ...] = (
     """
     if attitude_rad is None:
         return np.broadcast_to(np.array([0.0, 0.0, 1.0]), (*shape, 3))
-    # The third column of rotation_matrix, without building the rest of it.
     att = np.asarray(attitude_rad, dtype=float)
-    cr, sr = np.cos(att[..., 0]), np.sin(att[..., 0])
-    cp, sp = np.cos(att[..., 1]), np.sin(att[..., 1])
-    cy, sy = np.cos(att[..., 2]), np.sin(att[..., 2])
-    return np.stack([cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr], axis=-1)
+    return np.stack(up_axis_components(att[..., 0], att[..., 1], att[..., 2]), axis=-1)
+
+
+def up_axis_components(roll_rad: Any, pitch_rad: Any, yaw_rad: Any) -> tuple[Any, Any, Any]:
+    """b = −n's world components from roll, pitch, yaw (arrays or, compiled, floats): the third
+    column of :func:`rotation_matrix`, without building the rest of it."""
+    cr, sr = np.cos(roll_rad), np.sin(roll_rad)
+    cp, sp = np.cos(pitch_rad), np.sin(pitch_rad)
+    cy, sy = np.cos(yaw_rad), np.sin(yaw_rad)
+    return cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr
 
 
 def geometry(
@@ -162,8 +167,21 @@ def parallel_distance(testbed: Testbed, power_w: FloatArray, height_m: FloatArra
     h = np.asarray(height_m, dtype=float)[..., None] - testbed.led_positions_m[:, 2]
     m = testbed.lambertian_orders
     with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = testbed.power_constants_w * np.abs(h) ** (m + 1) / np.asarray(power_w, dtype=float)
-        return np.where(ratio > 0, ratio, np.nan) ** (1.0 / (m + 3))
+        ratio = parallel_distance_power(testbed.power_constants_w, m, h, np.asarray(power_w, dtype=float))
+        return distance_from_power(np.where(ratio > 0, ratio, np.nan), m)
+
+
+def parallel_distance_power(k_w: Any, m: Any, h_m: Any, p_w: Any) -> Any:
+    """Eq. 3's d^(m+3) = K·|h|^(m+1)/Pr (arrays or, compiled, floats): the one place it is written.
+
+    Non-positive results have no distance (:func:`parallel_distance` makes them NaN).
+    """
+    return k_w * abs(h_m) ** (m + 1) / p_w
+
+
+def distance_from_power(d_power: Any, m: Any) -> Any:
+    """Eq. 3's d from its d^(m+3) (:func:`parallel_distance_power`)."""
+    return d_power ** (1.0 / (m + 3))
 
 
 def tilted_distance(

@@ -29,6 +29,9 @@ _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 _lambertian_w = _jit(channel.lambertian_w)
 _lambertian_gradient = _jit(channel.lambertian_gradient)
 _visible = _jit(channel.visible)
+_parallel_distance_power = _jit(channel.parallel_distance_power)
+_distance_from_power = _jit(channel.distance_from_power)
+_up_axis_components = _jit(channel.up_axis_components)
 
 _MAX_FLOAT = np.finfo(np.float64).max
 #: A level receiver's up axis (a global: numba compiles it in as a constant).
@@ -249,15 +252,21 @@ def ls_gain_rows(anchors_xy: np.ndarray, ok: np.ndarray, gain: np.ndarray) -> No
 
 
 @_jit
+def _parallel_distance(model: tuple, i: int, power_w: float, z: float) -> float:
+    """Eq. 3 for LED i (:func:`~firefly_vlp.channel.parallel_distance`): NaN where it has none."""
+    ratio = _parallel_distance_power(model[3][i], model[2][i], z - model[0][i, 2], power_w)
+    return _distance_from_power(ratio, model[2][i]) if ratio > 0 else math.nan
+
+
+@_jit
 def trilaterate_rows(
     model: tuple,
-    r2: np.ndarray,
-    ranged: np.ndarray,
+    power: np.ndarray,
+    usable: np.ndarray,
     log_p: np.ndarray,
     inv_sigma: np.ndarray,
-    usable_count: np.ndarray,
     z: np.ndarray,
-    up: np.ndarray,
+    attitude: np.ndarray,
     tilted: bool,
     level_iterations: int,
     max_iterations: int,
@@ -268,10 +277,11 @@ def trilaterate_rows(
     cost_out: np.ndarray,
 ) -> None:
     """Firefly steps 2 and 3 (:func:`~firefly_vlp.localize.firefly.trilaterate_twice`), row by
-    row: eq. 5's start from the squared ranges ``r2`` (n, L) of the LEDs ``ranged`` (n, L) (the
-    room's centre where it fails), the level solve, then (``tilted``) the tilt-aware solve with
-    the up axes ``up`` (n, 3) from there.  Rows with fewer than three usable LEDs or no height
-    are left as they are."""
+    row: the parallel-model ranges (eq. 3) at the height, eq. 5's start from them (the room's
+    centre where it fails), the level solve, then (``tilted``) the tilt-aware solve with the
+    receiver's up axis from ``attitude`` (n, 3), started there.  Powers and usable LEDs (n, L),
+    the solve's log powers and weights (n, L), heights (n,).  Rows with fewer than three usable
+    LEDs or no height are left as they are."""
     leds = model[0]
     n_leds = leds.shape[0]
     anchors_xy = np.ascontiguousarray(leds[:, :2])
@@ -280,14 +290,25 @@ def trilaterate_rows(
         anchor_sq[i] = anchors_xy[i, 0] ** 2 + anchors_xy[i, 1] ** 2
     gain = np.empty((2, n_leds))
     work = np.empty((4, n_leds, 2))
+    r2 = np.empty(n_leds)
+    ranged = np.empty(n_leds, dtype=np.bool_)
+    up = np.empty(3)
     centre_x, centre_y = 0.5 * model[6][0], 0.5 * model[6][1]
-    for row in range(r2.shape[0]):
-        if usable_count[row] < 3 or not math.isfinite(z[row]):
+    for row in range(power.shape[0]):
+        count = 0
+        for i in range(n_leds):
+            count += 1 if usable[row, i] else 0
+        if count < 3 or not math.isfinite(z[row]):
             continue
-        ls_gain_row(anchors_xy, ranged[row], gain)
+        for i in range(n_leds):
+            d = _parallel_distance(model, i, power[row, i], z[row])
+            dz = z[row] - leds[i, 2]
+            r2[i] = d * d - dz * dz
+            ranged[i] = usable[row, i] and math.isfinite(r2[i]) and r2[i] >= 0
+        ls_gain_row(anchors_xy, ranged, gain)
         sx = sy = 0.0
         for i in range(n_leds):
-            rhs = (r2[row, i] - anchor_sq[i]) if ranged[row, i] else 0.0
+            rhs = (r2[i] - anchor_sq[i]) if ranged[i] else 0.0
             sx += gain[0, i] * rhs
             sy += gain[1, i] * rhs
         # Where the ranges are inconsistent the linear start can fail; the room's centre will do.
@@ -308,12 +329,13 @@ def trilaterate_rows(
         )
         evals += 1
         if tilted:
+            up[0], up[1], up[2] = _up_axis_components(attitude[row, 0], attitude[row, 1], attitude[row, 2])
             tx, ty, t_evals, t_cost = _ml_row(
                 model,
                 log_p[row],
                 inv_sigma[row],
                 z[row],
-                up[row],
+                up,
                 x,
                 y,
                 max_iterations,

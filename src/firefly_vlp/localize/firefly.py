@@ -44,7 +44,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from firefly_vlp.channel import parallel_distance, receiver_up_axis
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize.base import Estimates, hold_missing
 from firefly_vlp.localize.height import HeightFilterParams
@@ -101,31 +100,26 @@ def trilaterate_twice(
     """
     from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
 
-    anchors = testbed.led_positions_m
     z = np.ascontiguousarray(z_m, dtype=float)
-    d = parallel_distance(testbed, power_w, z)
-    r2 = d**2 - (z[:, None] - anchors[:, 2]) ** 2
-    ranged = usable & np.isfinite(r2) & (r2 >= 0)
     log_p, inv_sigma = ml_inputs(testbed, power_w, usable)
     n = len(z)
     tilted = attitude_rad is not None
-    up = receiver_up_axis(np.asarray(attitude_rad, dtype=float)) if tilted else np.zeros((n, 3))
+    attitude = np.ascontiguousarray(attitude_rad, dtype=float) if tilted else np.zeros((n, 3))
     # With a tilt pass to follow, the level solve is only its starting point: a few steps bring it
     # into the tilted optimum's basin (converging it fully moved the final fixes by < 0.1 mm on
     # the real flights and cost half the run time).
     level_iterations = LEVEL_START_ITERATIONS if tilted else ML_MAX_ITERATIONS
     xy, evals, cost = np.full((n, 2), np.nan), np.ones(n, dtype=np.int64), np.full(n, np.nan)
-    # Per row: the linear start (eq. 5) from the parallel-model ranges, the level ML solve, the
-    # tilt-aware one from there (rows without a fix stay NaN).
+    # Per row: parallel-model ranges (channel eq. 3) at z, the linear start (eq. 5), the level ML
+    # solve, the tilt-aware one from there (rows without a fix stay NaN).
     compiled.trilaterate_rows(
         compiled.model_arrays(testbed, TINY_W),
-        np.ascontiguousarray(r2),
-        np.ascontiguousarray(ranged),
+        np.ascontiguousarray(power_w, dtype=float),
+        np.ascontiguousarray(usable, dtype=bool),
         log_p,
         inv_sigma,
-        np.ascontiguousarray(usable.sum(axis=-1)),
         z,
-        np.ascontiguousarray(up),
+        attitude,
         tilted,
         level_iterations,
         ML_MAX_ITERATIONS,

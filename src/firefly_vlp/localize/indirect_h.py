@@ -120,17 +120,6 @@ def _distance_scale(
         return parallel_distance(testbed, power_w, h0) / reference
 
 
-def _lowest_local_minima(cost: FloatArray, k: int) -> np.ndarray:
-    """Indices (n, k) of the k lowest local minima of each row (repeating the best if fewer)."""
-    is_min = np.ones(cost.shape, dtype=bool)  # no lower neighbour: the ends compare to +inf
-    is_min[:, 1:] &= cost[:, 1:] <= cost[:, :-1]
-    is_min[:, :-1] &= cost[:, :-1] <= cost[:, 1:]
-    ranked = np.argsort(np.where(is_min, cost, np.inf), axis=-1, kind="stable")[:, :k]
-    n_min = np.minimum(is_min.sum(-1, keepdims=True), k)
-    fill = np.arange(k)[None, :] < np.maximum(n_min, 1)
-    return np.where(fill, ranked, ranked[:, :1])
-
-
 def _best(cost: FloatArray, xy: FloatArray, heights_m: FloatArray) -> tuple[FloatArray, FloatArray]:
     """The lowest cost (n,) of each row and its fix (n, 3); the first one where costs tie."""
     rows = np.arange(len(cost))
@@ -183,14 +172,30 @@ def _fix_chunk(
     ``grid_m`` is the fine grid (exhaustive) or the coarse one (fast search), with eq. 3 at the
     reference powers on it; ``lowest_m`` the lowest candidate height.
     """
-    cost, xy = _sweep(testbed, scale, ok, grid_m, grid_reference_m)
     if params.coarse_step_m is None:
+        cost, xy = _sweep(testbed, scale, ok, grid_m, grid_reference_m)
         return _best(cost, xy, grid_m)
-    best = grid_m[_lowest_local_minima(cost, params.candidates)]  # (n, K)
-    local = best[:, :, None] + _refinement_offsets(params)
-    local = np.clip(local, lowest_m, testbed.room_m[2]).reshape(len(scale), -1)
-    cost, xy = _sweep(testbed, scale, ok, local, _reference_distance(testbed, local))
-    return _best(cost, xy, local)
+    # The coarse sweep, its lowest local minima and their refinement, row by row in one kernel.
+    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+    from firefly_vlp.localize.trilateration import TINY_W
+
+    n = len(scale)
+    cost, pos = np.empty(n), np.empty((n, 3))
+    compiled.fast_search_rows(
+        compiled.model_arrays(testbed, TINY_W),
+        np.ascontiguousarray(scale, dtype=float),
+        np.ascontiguousarray(ok, dtype=bool),
+        np.ascontiguousarray(linear_ls_gain(testbed.led_positions_m[:, :2], ok)),
+        grid_m,
+        grid_reference_m,
+        _refinement_offsets(params),
+        lowest_m,
+        float(testbed.room_m[2]),
+        params.candidates,
+        cost,
+        pos,
+    )
+    return cost, pos
 
 
 def indirect_h_costs(

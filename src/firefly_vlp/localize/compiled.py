@@ -34,8 +34,6 @@ _distance_from_power = _jit(channel.distance_from_power)
 _up_axis_components = _jit(channel.up_axis_components)
 
 _MAX_FLOAT = np.finfo(np.float64).max
-#: A level receiver's up axis (a global: numba compiles it in as a constant).
-_LEVEL = np.array([0.0, 0.0, 1.0])
 
 
 def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
@@ -82,7 +80,7 @@ def _cost_and_jac(
     r: np.ndarray,
     jac: np.ndarray,
 ) -> float:
-    """Weighted residuals r (L,), their Jacobian (L, 2) (written in place) and the cost at (x, y, z).
+    """Weighted residuals r (L,), their Jacobian (2, L) (written in place) and the cost at (x, y, z).
 
     r_i = (log P_i − log M_i)/σ_i with M the channel (eq. 1) and ∇ log M = ∇M / M (eq. 2); an LED
     outside the field of view, or behind, has M = 0, taken as the model's floor, and no gradient.
@@ -100,8 +98,8 @@ def _cost_and_jac(
         else:
             gx, gy, log_m = 0.0, 0.0, math.log(tiny_w)
         r[i] = (log_p[i] - log_m) * inv_sigma[i]
-        jac[i, 0] = -gx * inv_sigma[i]
-        jac[i, 1] = -gy * inv_sigma[i]
+        jac[0, i] = -gx * inv_sigma[i]
+        jac[1, i] = -gy * inv_sigma[i]
         cost += r[i] * r[i]
     return cost
 
@@ -136,9 +134,10 @@ def _ml_row(
     work: np.ndarray,
 ) -> tuple[float, float, int, float]:
     """One row's Levenberg–Marquardt solve (see :mod:`~firefly_vlp.localize.trilateration`):
-    (x, y, evaluations, cost).  ``work`` (4, L, 2) is scratch space."""
+    (x, y, evaluations, cost).  ``work`` (6, L) is scratch space."""
     room_x, room_y = model[6][0], model[6][1]
-    r, jac, t_r, t_jac = work[0, :, 0], work[1], work[2, :, 0], work[3]
+    r, t_r = work[0], work[3]
+    jac, t_jac = work[1:3], work[4:6]
     x = _clip(start_x, 0.0, room_x)
     y = _clip(start_y, 0.0, room_y)
     cost = _cost_and_jac(model, x, y, z, up, log_p, inv_sigma, r, jac)
@@ -148,7 +147,7 @@ def _ml_row(
         # The damped step −(JᵀJ + λ·diag JᵀJ)⁻¹·Jᵀr by Cramer's rule (0 where undefined).
         xx = yy = xy = gx = gy = 0.0
         for i in range(r.shape[0]):
-            jx, jy = jac[i, 0], jac[i, 1]
+            jx, jy = jac[0, i], jac[1, i]
             xx += jx * jx
             yy += jy * jy
             xy += jx * jy
@@ -166,8 +165,8 @@ def _ml_row(
         moved = math.hypot(trial_x - x, trial_y - y)
         if better:
             x, y, cost = trial_x, trial_y, t_cost
-            r[:] = t_r
-            jac[:, :] = t_jac
+            for i in range(r.shape[0]):
+                r[i], jac[0, i], jac[1, i] = t_r[i], t_jac[0, i], t_jac[1, i]
             lam = lam / 3.0
         else:
             lam = lam * 4.0
@@ -195,7 +194,7 @@ def ml_rows(
     """:func:`~firefly_vlp.localize.trilateration.ml_2d`'s solve, row by row: (n, L) log powers
     and weights, (n,) heights, (n, 3) up axes, (n, 2) starts; the rows not ``ok`` are left as
     they are.  Writes positions (n, 2), evaluations (n,) and costs (n,)."""
-    work = np.empty((4, log_p.shape[1], 2))
+    work = np.empty((6, log_p.shape[1]))
     for row in range(log_p.shape[0]):
         if ok[row]:
             x, y, evals, cost = _ml_row(
@@ -289,7 +288,8 @@ def trilaterate_rows(
     for i in range(n_leds):
         anchor_sq[i] = anchors_xy[i, 0] ** 2 + anchors_xy[i, 1] ** 2
     gain = np.empty((2, n_leds))
-    work = np.empty((4, n_leds, 2))
+    work = np.empty((6, n_leds))
+    level = np.array([0.0, 0.0, 1.0])  # (a local array: the one type of up axis the solve is compiled for)
     r2 = np.empty(n_leds)
     ranged = np.empty(n_leds, dtype=np.bool_)
     up = np.empty(3)
@@ -314,37 +314,26 @@ def trilaterate_rows(
         # Where the ranges are inconsistent the linear start can fail; the room's centre will do.
         sx = sx if math.isfinite(sx) else centre_x
         sy = sy if math.isfinite(sy) else centre_y
-        x, y, evals, cost = _ml_row(
-            model,
-            log_p[row],
-            inv_sigma[row],
-            z[row],
-            _LEVEL,
-            sx,
-            sy,
-            level_iterations,
-            tolerance_m,
-            cost_tolerance,
-            work,
-        )
-        evals += 1
+        # The level solve from the linear start, then (tilted) the tilt-aware one from there: one
+        # call site, so that the solve is compiled once.
+        x, y, evals, cost = sx, sy, 1, math.nan
         if tilted:
             up[0], up[1], up[2] = _up_axis_components(attitude[row, 0], attitude[row, 1], attitude[row, 2])
-            tx, ty, t_evals, t_cost = _ml_row(
+        for solve in range(2 if tilted else 1):
+            x, y, solve_evals, cost = _ml_row(
                 model,
                 log_p[row],
                 inv_sigma[row],
                 z[row],
-                up,
+                level if solve == 0 else up,
                 x,
                 y,
-                max_iterations,
+                level_iterations if solve == 0 else max_iterations,
                 tolerance_m,
                 cost_tolerance,
                 work,
             )
-            x, y, cost = tx, ty, t_cost
-            evals += t_evals
+            evals += solve_evals
         xy_out[row, 0], xy_out[row, 1], evals_out[row], cost_out[row] = x, y, evals, cost
 
 
@@ -529,13 +518,20 @@ def affine_states(maps: np.ndarray, start: np.ndarray, states_out: np.ndarray) -
 
 @_jit
 def _fitness(
-    model: tuple, x: float, y: float, z: float, target: np.ndarray, usable: np.ndarray, pt: np.ndarray
+    model: tuple,
+    x: float,
+    y: float,
+    z: float,
+    target: np.ndarray,
+    usable: np.ndarray,
+    pt: np.ndarray,
+    level: np.ndarray,
 ) -> float:
     """PSO's eq. 7 at (x, y, z), level receiver: Σ over the usable LEDs of (H_i − Pr_i/Pt_i)²."""
     f = 0.0
     for i in range(target.shape[0]):
         if usable[i]:  # (the others add 0)
-            diff = _led_power(model, i, x, y, z, _LEVEL)[0] / pt[i] - target[i]
+            diff = _led_power(model, i, x, y, z, level)[0] / pt[i] - target[i]
             f += diff * diff
     return f
 
@@ -564,6 +560,7 @@ def swarm_rows(
     best_x = np.empty((n_particles, 3))
     best_f = np.empty(n_particles)
     v_max = upper - lower  # Vmax = Xmax (Eberhart & Shi 2000)
+    level = np.array([0.0, 0.0, 1.0])
     for e in range(target.shape[0]):
         start = draws[e, 0]
         for j in range(n_particles):
@@ -571,7 +568,7 @@ def swarm_rows(
                 x[j, k] = lower[k] + (upper[k] - lower[k]) * start[0, j, k]
                 v[j, k] = v_max[k] * (2.0 * start[1, j, k] - 1.0)
                 best_x[j, k] = x[j, k]
-            best_f[j] = _fitness(model, x[j, 0], x[j, 1], x[j, 2], target[e], usable[e], pt)
+            best_f[j] = _fitness(model, x[j, 0], x[j, 1], x[j, 2], target[e], usable[e], pt, level)
         g = np.argmin(best_f)
         sb0, sb1, sb2 = best_x[g, 0], best_x[g, 1], best_x[g, 2]
         for it in range(1, draws.shape[1]):
@@ -589,7 +586,7 @@ def swarm_rows(
                     x[j, k] = min(max(x[j, k] + vk, lower[k]), upper[k])
             # Synchronous update: every particle moves before the bests change.
             for j in range(n_particles):
-                f = _fitness(model, x[j, 0], x[j, 1], x[j, 2], target[e], usable[e], pt)
+                f = _fitness(model, x[j, 0], x[j, 1], x[j, 2], target[e], usable[e], pt, level)
                 if f < best_f[j]:
                     best_f[j] = f
                     best_x[j, 0], best_x[j, 1], best_x[j, 2] = x[j, 0], x[j, 1], x[j, 2]
@@ -608,7 +605,8 @@ def fitness_rows(
     out: np.ndarray,
 ) -> None:
     """:func:`_fitness` at positions (n, P, 3) for the epochs' targets and usable LEDs (n, L) into (n, P)."""
+    level = np.array([0.0, 0.0, 1.0])
     for e in range(positions.shape[0]):
         for j in range(positions.shape[1]):
             p = positions[e, j]
-            out[e, j] = _fitness(model, p[0], p[1], p[2], target[e], usable[e], pt)
+            out[e, j] = _fitness(model, p[0], p[1], p[2], target[e], usable[e], pt, level)

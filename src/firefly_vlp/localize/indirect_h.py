@@ -232,8 +232,8 @@ def _sweep_setup(
     ends = _reference_distance(testbed, fine[[0, -1]])  # (2, L)
     arrays = [fine, grid, _reference_distance(testbed, grid), _reference_distance(testbed, fine[-1])]
     ends_ok = np.all(np.isfinite(ends), axis=0)
-    for a in (*arrays, ends_ok):
-        a.flags.writeable = False  # shared by every call
+    # Shared by every call and never written (left writable: the compiled kernels take one kind
+    # of array, and a read-only one would be compiled again for it).
     return (*arrays, ends_ok, sweep_evaluations(testbed, params))
 
 

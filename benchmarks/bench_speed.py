@@ -106,7 +106,7 @@ def _joined(logs):
 
 
 def localize_section() -> None:
-    from firefly_vlp.localize import METHODS, get_localizer, locate_per_epoch
+    from firefly_vlp.localize import METHODS, get_localizer, is_causal, locate_per_epoch
 
     label, logs = _flights()
     long_log = _joined(logs)
@@ -120,15 +120,18 @@ def localize_section() -> None:
         localizer = get_localizer(name)
         localizer.locate(logs[0])  # warm-up: imports, compiled kernels' caches
         estimates = localizer.locate(long_log)
-        repeats = 3 if name not in ("pso", "fusion") else 1
+        repeats = 3 if name not in ("pso", "fusion", "fusion-smoother") else 1
         batch_s = cpu_best_of(repeats, lambda loc=localizer: loc.locate(long_log))
         batch_rate = len(long_log.power) / batch_s
-        # Streaming: the slow methods over a part of the flights (the rate is per fix).
-        part = logs if name in ("firefly", "indirect-h-fast") else logs[:2]
-        stream_s = cpu_best_of(1, lambda loc=localizer, p=part: [locate_per_epoch(loc, lg) for lg in p])
-        stream_rate = sum(len(lg.power) for lg in part) / stream_s
+        stream_rate = math.nan
+        if is_causal(localizer):  # a non-causal method has no streaming form
+            # Streaming: the slow methods over a part of the flights (the rate is per fix).
+            part = logs if name in ("firefly", "indirect-h-fast") else logs[:2]
+            stream_s = cpu_best_of(1, lambda loc=localizer, p=part: [locate_per_epoch(loc, lg) for lg in p])
+            stream_rate = sum(len(lg.power) for lg in part) / stream_s
         evals = estimates.evals_per_fix
-        flops = evals * n_leds * FLOPS_PER_EVALUATION_PER_LED[name]
+        per_led = FLOPS_PER_EVALUATION_PER_LED.get(name, math.nan)
+        flops = evals * n_leds * per_led
         arith_rate = ARITHMETIC_RATE / flops
         print(
             f"{name:>16} {batch_rate:12.0f} {stream_rate:13.0f} {evals:10.0f} {flops:10.0f} "

@@ -19,7 +19,7 @@ import numpy as np
 
 from firefly_vlp import __version__
 from firefly_vlp.errors import InputError
-from firefly_vlp.localize import METHODS, get_localizer
+from firefly_vlp.localize import METHODS, get_localizer, is_causal
 from firefly_vlp.localize.base import STATUS_OK
 from firefly_vlp.log import DataWarning, FlightLog
 from firefly_vlp.testbed import PRESETS, preset
@@ -45,6 +45,15 @@ EXAMPLES = """examples:
 """
 
 
+_NON_CAUSAL = [m for m in METHODS if not is_causal(get_localizer(m))]
+NON_CAUSAL_NOTE = (
+    f"({', '.join(_NON_CAUSAL)}: NOT causal, smoothing over the whole recorded flight, for offline "
+    "analysis only)"
+    if _NON_CAUSAL
+    else ""
+)
+
+
 def write_campaign(result: CampaignResult, folder: Path, title: str) -> list[Path]:
     """Write ``table.md``, ``summary.csv`` and ``flights.csv`` under ``folder``."""
     from firefly_vlp.evaluate import campaign_csv_texts, markdown_table
@@ -61,10 +70,27 @@ def write_campaign(result: CampaignResult, folder: Path, title: str) -> list[Pat
     return write_texts_atomic(outputs)
 
 
-def _load_all(paths: Sequence[str]) -> list[FlightLog]:
-    from firefly_vlp.io import load_flight
+def _load_all(paths: Sequence[str], args: argparse.Namespace | None = None) -> list[FlightLog]:
+    """The flights, through the command's ``--mapping`` and ``--mocap`` (printing the alignment)."""
+    from firefly_vlp.io import load_mapping, open_flight
 
-    return [load_flight(p) for p in paths]
+    mapping = load_mapping(args.mapping) if args is not None and args.mapping else None
+    mocap = getattr(args, "mocap", None)
+    if mocap is not None and len(paths) != 1:
+        raise InputError(
+            f"--mocap {mocap}: gives the truth of one flight, but {len(paths)} flights are given"
+        )
+    logs = []
+    for path in paths:
+        loaded = open_flight(path, mapping=mapping, mocap=mocap)
+        if loaded.alignment is not None and not getattr(args, "quiet", False):
+            print(loaded.alignment.describe())
+        logs.append(loaded.log)
+    return logs
+
+
+#: Output names that look like one of the inputs, not a canonical flight folder.
+INPUT_SUFFIXES = (".mat", ".csv", ".npy", ".toml", ".bin", ".log")
 
 
 def _check_methods(methods: Sequence[str]) -> list[str]:
@@ -74,11 +100,22 @@ def _check_methods(methods: Sequence[str]) -> list[str]:
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
-    from firefly_vlp.io import load_flight, write_flight
+    from firefly_vlp.io import write_flight
 
-    log = load_flight(args.input)
+    out = Path(args.output)
+    if out.suffix.lower() in INPUT_SUFFIXES:
+        raise InputError(
+            f"{out}: looks like an input file ({out.suffix}); convert writes a canonical flight folder, "
+            "give it a folder name"
+        )
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: is a file, not a folder; not overwriting it")
+    (log,) = _load_all([args.input], args)
     write_flight(log, args.output)
-    print(f"wrote {args.output} ({log.name}: {len(log.power)} power epochs, {log.testbed.n_leds} LEDs)")
+    counts = ", ".join(f"{len(s)} {name}" for name, s in log.streams.items())
+    print(
+        f"wrote {args.output} ({log.name}: {counts}; testbed {log.testbed.name}, {log.testbed.n_leds} LEDs)"
+    )
     return 0
 
 
@@ -99,7 +136,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if not out.parent.is_dir():
         raise InputError(f"{out}: folder {out.parent} does not exist")
-    logs = _load_all(args.flights)
+    logs = _load_all(args.flights, args)
     calibration = fit_calibration(logs, fit_order=not args.gain_only)
     write_calibration(calibration, out)
     for i, (g, m) in enumerate(zip(calibration.gains, calibration.lambertian_orders, strict=True)):
@@ -110,7 +147,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 def cmd_locate(args: argparse.Namespace) -> int:
     from firefly_vlp.evaluate import LEAVE_ONE_OUT, calibrated_logs
-    from firefly_vlp.io import load_flight, write_estimates
+    from firefly_vlp.io import write_estimates
 
     localizer = get_localizer(args.method)
     out = Path(args.out)
@@ -119,11 +156,13 @@ def cmd_locate(args: argparse.Namespace) -> int:
     calibration = _calibration(args.calibration)
     if calibration == LEAVE_ONE_OUT:
         raise InputError("locate takes a calibration file; leave-one-flight-out is an evaluate mode")
-    log = calibrated_logs([load_flight(args.flight)], calibration)[0]
+    log = calibrated_logs(_load_all([args.flight], args), calibration)[0]
     estimates = localizer.locate(log)
     write_estimates(estimates, out)
     held = int(np.sum(estimates.status != STATUS_OK))
     print(f"wrote {out}: {len(estimates)} estimates by {args.method} ({held} held or without a fix)")
+    if not is_causal(localizer):
+        print(f"note: {args.method} is not causal: each estimate uses the whole flight (offline only)")
     return 0
 
 
@@ -167,12 +206,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         seed = scenario.seed if args.seed is None else args.seed
         source = f"scenario {scenario.name}, {len(logs)} simulated flights, seed {seed}"
     else:
-        logs = _load_all(args.flights)
+        logs = _load_all(args.flights, args)
         source = ", ".join(args.flights)
     with _progress_bar(len(logs) * len(methods), args.quiet, "evaluating") as progress:
         result = evaluate(logs, methods, calibration=calibration, progress=progress)
     mode = calibration_mode(calibration)
-    say(f"{len(logs)} flight(s), causal localizers, {mode}\n")
+    causal = bool(result.summary["causal"].all())
+    causality = "causal localizers" if causal else "causal localizers but those marked (non-causal)"
+    say(f"{len(logs)} flight(s), {causality}, {mode}\n")
     say(markdown_table(result), end="")
     if args.out:
         written = write_campaign(result, Path(args.out), f"{len(logs)} flights, {mode}")
@@ -184,7 +225,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             "flights": source,
             "methods": ", ".join(methods),
             "calibration": mode,
-            "localizers": "causal, default parameters",
+            "localizers": (
+                "causal, default parameters"
+                if result.summary["causal"].all()
+                else "default parameters; causal but for those marked (non-causal)"
+            ),
             "scoring": f"3D error while the true height exceeds {MIN_TRUE_HEIGHT_M:g} m",
             "firefly-vlp": __version__,
         }
@@ -233,11 +278,40 @@ def default_flights_dir() -> Path:
     return Path(os.environ.get("FIREFLY_FLIGHTS_DIR", "../shared/data/firefly-flights"))
 
 
+def cmd_simulate_onto(args: argparse.Namespace) -> int:
+    """``simulate --onto FLIGHT``: light synthesised onto a real flight (firefly_vlp.onto)."""
+    from firefly_vlp.io import write_flight
+    from firefly_vlp.onto import placement_shift_m, simulate_onto
+    from firefly_vlp.scenario import load_scenario
+
+    if args.scenario is not None or args.flights is not None:
+        raise InputError("simulate --onto takes --testbed, not --scenario or --flights")
+    scenario = load_scenario(args.testbed or "firefly-logs")
+    out = Path(args.out)
+    (log,) = _load_all([args.onto], args)
+    seed = scenario.seed if args.seed is None else args.seed
+    shift = placement_shift_m(log, scenario.params)
+    onto = simulate_onto(log, scenario.params, np.random.default_rng(seed))
+    write_flight(onto, out)
+    assert onto.power is not None
+    print(
+        f"placed {log.name} over testbed {scenario.params.testbed.name} (moved by x {shift[0]:+.3f} m, "
+        f"y {shift[1]:+.3f} m: its track's centre over the LEDs' centre, heights kept); synthesised "
+        f"{len(onto.power)} power readings through scenario {scenario.name!r}'s receiver chain, seed {seed}; "
+        f"kept {', '.join(n for n in onto.streams if n not in ('power', 'truth'))}; wrote {out}"
+    )
+    return 0
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from firefly_vlp.io import write_flight
     from firefly_vlp.io.atomic import staged_folder
     from firefly_vlp.scenario import load_scenario
 
+    if args.onto is not None:
+        return cmd_simulate_onto(args)
+    if args.testbed is not None or args.scenario is None:
+        raise InputError("simulate takes --scenario (or --onto FLIGHT with --testbed)")
     scenario = load_scenario(args.scenario)
     out = Path(args.out)
     logs = scenario.simulate(flights=args.flights, seed=args.seed)
@@ -253,7 +327,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from firefly_vlp.scenario import load_scenario
 
     out = Path(args.out)
-    methods = list(METHODS)
+    methods = [m for m in METHODS if is_causal(get_localizer(m))]  # the real-time methods
     scenario = load_scenario("paper")
     logs = scenario.simulate(flights=args.flights, seed=args.seed)
     print(
@@ -285,6 +359,153 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_live(args: argparse.Namespace) -> int:
+    from firefly_vlp.evaluate import LEAVE_ONE_OUT
+    from firefly_vlp.io import load_mapping, write_flight
+    from firefly_vlp.live import EXTRA_HINT, load_testbed
+
+    try:
+        import cflib  # noqa: F401
+    except ImportError:
+        raise InputError(EXTRA_HINT) from None
+    import logging
+
+    from firefly_vlp.live.client import (
+        EXIT_NO_LINK,
+        EXIT_STATUS,
+        LinkError,
+        outcome_line,
+        recorded_flight,
+        run_live,
+    )
+
+    localizer = get_localizer(args.method)
+    mapping = load_mapping(args.mapping)
+    testbed = load_testbed(args.testbed or mapping.testbed)
+    calibration = _calibration(args.calibration)
+    if calibration == LEAVE_ONE_OUT:
+        raise InputError("live takes a calibration file; leave-one-flight-out is an evaluate mode")
+    room = calibration.apply(testbed) if isinstance(calibration, Calibration) else testbed
+    takeoff = mapping.frame.takeoff_height_m if args.takeoff_height is None else args.takeoff_height
+    record = Path(args.record) if args.record else None
+    if record is not None and record.exists() and (not record.is_dir() or any(record.iterdir())):
+        raise InputError(f"{record}: already exists and is not an empty folder; not overwriting it")
+    logging.getLogger("cflib").addHandler(logging.NullHandler())  # cflib's own chatter stays quiet
+    logging.getLogger("cflib").propagate = False
+    tty = sys.stderr.isatty()
+
+    def status(line: str) -> None:
+        sys.stderr.write("\r\033[K" + line)
+        sys.stderr.flush()
+
+    try:
+        result = run_live(
+            args.uri,
+            localizer,
+            room,
+            Path(args.out),
+            mapping=mapping,
+            takeoff_height_m=takeoff,
+            send_extpos=args.send_extpos,
+            force=args.force,
+            connect_timeout_s=args.connect_timeout,
+            link_timeout_s=args.link_timeout,
+            idle_stop_s=args.idle_stop,
+            duration_s=args.duration,
+            keep_received=record is not None,
+            status=status if tty else None,
+        )
+    except LinkError as exc:
+        print(f"firefly: error: {exc}", file=sys.stderr)
+        return EXIT_NO_LINK
+    finally:
+        if tty:
+            sys.stderr.write("\r\033[K")
+    written = [args.out] if result.wrote_estimates else []
+    if record is not None:
+        try:
+            write_flight(
+                recorded_flight(
+                    result, mapping, testbed, name=record.name, where=args.uri, takeoff_height_m=takeoff
+                ),
+                record,
+            )
+            written.append(f"record {record}")
+        except InputError as exc:
+            written.append(f"no record ({exc})")
+    code = EXIT_STATUS[result.reason]
+    line = outcome_line(result, args.uri, args.method, written)
+    print(line if code == 0 else f"firefly: {line}", file=sys.stdout if code == 0 else sys.stderr)
+    return code
+
+
+def cmd_emulate(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from firefly_vlp.io import load_mapping
+    from firefly_vlp.io.atomic import write_text_atomic
+    from firefly_vlp.live.emulator import Emulator, logged_flight
+    from firefly_vlp.scenario import load_scenario
+
+    if bool(args.flight) == bool(args.scenario):
+        raise InputError("emulate takes a FLIGHT, or --scenario to simulate one, not both or neither")
+    if args.scenario:
+        log = load_scenario(args.scenario).simulate(flights=1, seed=args.seed)[0]
+    else:
+        (log,) = _load_all([args.flight], args)
+    extpos_out = Path(args.extpos_out) if args.extpos_out else None
+    if extpos_out is not None and extpos_out.exists():
+        raise InputError(f"{extpos_out}: already exists; not overwriting it")
+    flight = logged_flight(log, load_mapping(args.mapping))
+    emulator = Emulator(
+        flight,
+        host=args.host,
+        port=args.port,
+        speed=args.speed,
+        omit=tuple(args.omit or ()),
+        drop_at_s=args.drop_at,
+    )
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # stop on SIGTERM as on Ctrl-C
+    print(f"emulating {log.name} on {emulator.uri} at {args.speed:g}x real time; Ctrl-C to stop", flush=True)
+    try:
+        emulator.serve(threading.Event())
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emulator.stop()
+    played = "the whole flight" if emulator.finished.is_set() else "part of the flight"
+    if extpos_out is not None:
+        rows = "".join(f"{t:.17g},{x:.9g},{y:.9g},{z:.9g}\n" for t, x, y, z in emulator.extpos)
+        write_text_atomic(extpos_out, "t_s,x_m,y_m,z_m\n" + rows)
+    print(
+        f"emulator stopped: served {played} in {emulator.packets_sent} packets, "
+        f"received {len(emulator.extpos)} external positions"
+        + (f" (wrote {extpos_out})" if extpos_out is not None else ""),
+        flush=True,
+    )
+    return 0
+
+
+FLIGHT_FORMS = (
+    "a Firefly .mat log, a canonical flight folder, a cfclient CSV export (folder of block CSVs) "
+    "or a Crazyflie uSD-card log"
+)
+
+
+def _mapping_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--mapping",
+        metavar="MAP.toml",
+        help="for raw Crazyflie logs: which logged variable is which stream (default: the Firefly deck's)",
+    )
+    p.add_argument(
+        "--mocap",
+        metavar="FILE",
+        help="motion-capture truth (.npy or .csv) for one raw log, aligned to its clock and frame",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="firefly",
@@ -300,8 +521,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="convert a flight between .mat and the canonical folder",
         epilog="example: firefly convert logcurve_t1.mat t1-flight/",
     )
-    p.add_argument("input", help="a Firefly .mat log or a canonical flight folder")
+    p.add_argument("input", help=f"a flight: {FLIGHT_FORMS}")
     p.add_argument("output", help="the canonical flight folder to write (must not exist)")
+    _mapping_options(p)
     p.set_defaults(func=cmd_convert)
 
     p = sub.add_parser(
@@ -309,8 +531,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="localize one flight and write the estimates CSV",
         epilog="example: firefly locate logcurve_t1.mat --method firefly --out t1.csv",
     )
-    p.add_argument("flight", help="a Firefly .mat log or a canonical flight folder")
-    p.add_argument("--method", required=True, help=f"one of: {', '.join(METHODS)}")
+    p.add_argument("flight", help=f"a flight: {FLIGHT_FORMS}")
+    p.add_argument("--method", required=True, help=f"one of: {', '.join(METHODS)} {NON_CAUSAL_NOTE}")
+    _mapping_options(p)
     p.add_argument("--out", required=True, help="estimates CSV to write (t_s,x_m,y_m,z_m,...)")
     p.add_argument("--calibration", help="a CAL.toml from `firefly calibrate`")
     p.set_defaults(func=cmd_locate)
@@ -320,7 +543,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="score methods on flights with ground truth",
         epilog="example: firefly evaluate logcurve_t*.mat --method firefly --method indirect-h",
     )
-    p.add_argument("flights", nargs="*", help="Firefly .mat logs or canonical flight folders")
+    p.add_argument("flights", nargs="*", help=f"flights: {FLIGHT_FORMS}")
+    _mapping_options(p)
     p.add_argument(
         "--scenario",
         help="instead of flights: simulate a scenario's campaign (paper, "
@@ -330,7 +554,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--method",
         action="append",
-        help=f"repeatable; default firefly and indirect-h; known: {', '.join(METHODS)}",
+        help=f"repeatable; default firefly and indirect-h; known: {', '.join(METHODS)} {NON_CAUSAL_NOTE}",
     )
     p.add_argument("--out", help="folder for table.md, summary.csv and flights.csv")
     p.add_argument(
@@ -383,6 +607,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="example: firefly calibrate logcurve_t1.mat logcurve_t2.mat --out cal.toml",
     )
     p.add_argument("flights", nargs="+", help="flights with ground truth")
+    _mapping_options(p)
     p.add_argument("--out", required=True, help="calibration TOML to write")
     p.add_argument("--gain-only", action="store_true", help="fit the gains only, keep the orders")
     p.set_defaults(func=cmd_calibrate)
@@ -392,7 +617,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulate flights of a scenario into canonical flight folders",
         epilog="example: firefly simulate --scenario paper --flights 8 --seed 1 --out sim/",
     )
-    p.add_argument("--scenario", required=True, help="a preset (paper, firefly-logs) or a scenario .toml")
+    p.add_argument("--scenario", help="a preset (paper, firefly-logs) or a scenario .toml")
+    p.add_argument(
+        "--onto",
+        metavar="FLIGHT",
+        help="instead of a scenario: synthesise the received powers onto this real flight's true poses "
+        "(it needs a truth; its other streams are kept) and write one canonical flight folder",
+    )
+    p.add_argument(
+        "--testbed",
+        help="with --onto: the LEDs and receiver chain, a preset (paper, firefly-logs; default "
+        "firefly-logs) or a scenario/testbed .toml",
+    )
+    _mapping_options(p)
     p.add_argument("--flights", type=int, help="how many flights (default: the scenario's)")
     p.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
     p.add_argument("--out", required=True, help="folder to write one flight folder per flight into")
@@ -408,6 +645,66 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=2024, help="random seed (default 2024)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser(
+        "live",
+        help="localize a Crazyflie live over cflib (needs the crazyflie extra)",
+        epilog="example: firefly live --uri radio://0/80/2M/E7E7E7E7E7 --method fusion --out est.csv\n"
+        "exit status: 0 flight over, 2 bad input or a log variable missing, 3 no answer, "
+        "4 link lost, 130 Ctrl-C",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--uri", required=True, help="cflib URI: radio://0/80/2M/E7E7E7E7E7, udp://127.0.0.1:19850"
+    )
+    p.add_argument("--method", required=True, help="a streaming method: firefly, indirect-h, pso, fusion")
+    p.add_argument("--out", required=True, help="estimates CSV, written row by row as fixes are made")
+    p.add_argument(
+        "--testbed",
+        help="preset, flight folder or TOML with [testbed] (default: the mapping's, firefly-logs)",
+    )
+    p.add_argument(
+        "--mapping",
+        metavar="MAP.toml",
+        help="which log variable is which stream (default: the Firefly deck's)",
+    )
+    p.add_argument("--calibration", help="a CAL.toml from `firefly calibrate`")
+    p.add_argument(
+        "--takeoff-height", type=float, help="photodiode height on the pad, m (default: the mapping's, 0.2)"
+    )
+    p.add_argument(
+        "--send-extpos", action="store_true", help="send each good fix back as an external position"
+    )
+    p.add_argument("--record", metavar="FOLDER", help="also write everything received as a flight folder")
+    p.add_argument("--force", action="store_true", help="replace an existing --out")
+    p.add_argument(
+        "--connect-timeout", type=float, default=5.0, help="s to wait for the Crazyflie (default 5)"
+    )
+    p.add_argument(
+        "--link-timeout", type=float, default=1.0, help="s without a packet: link lost (default 1)"
+    )
+    p.add_argument(
+        "--idle-stop", type=float, help="end when no log data arrive for this many s (the flight is over)"
+    )
+    p.add_argument("--duration", type=float, help="end after this many s of log time")
+    p.set_defaults(func=cmd_live)
+
+    p = sub.add_parser(
+        "emulate",
+        help="serve a flight as an emulated Crazyflie over cflib's UDP link",
+        epilog="example: firefly emulate logcurve_t1.mat --port 19850 --speed 4",
+    )
+    p.add_argument("flight", nargs="?", help="a Firefly .mat log or a canonical flight folder")
+    p.add_argument("--scenario", help="instead of FLIGHT: simulate one flight of a scenario")
+    p.add_argument("--seed", type=int, help="with --scenario: the random seed")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=19850, help="UDP port (default 19850; 0: any free port)")
+    p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
+    p.add_argument("--omit", action="append", metavar="VAR", help="leave a log variable out of the TOC")
+    p.add_argument("--drop-at", type=float, help="flight time (the log's t_s) at which the link falls silent")
+    p.add_argument("--extpos-out", help="CSV to write the external positions received into, on exit")
+    _mapping_options(p)
+    p.set_defaults(func=cmd_emulate)
     return parser
 
 

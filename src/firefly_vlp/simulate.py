@@ -18,6 +18,7 @@ receiver, so the same seed gives the same bytes.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,7 +29,7 @@ from firefly_vlp.flight import Quadrotor, SensorSuite, check_inside_room, simula
 from firefly_vlp.flight.trajectory import Trajectory
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.receiver import ChainParams, demodulated_power_in_chunks, sample_times_s
-from firefly_vlp.testbed import Testbed
+from firefly_vlp.testbed import FloatArray, Testbed
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -48,29 +49,41 @@ class SimulationParams:
     sensors: SensorSuite = field(default_factory=SensorSuite)
 
 
-def simulate_flight(
-    params: SimulationParams, trajectory: Trajectory, rng: np.random.Generator, *, name: str = "simulated"
-) -> FlightLog:
-    """One simulated flight along ``trajectory`` (see the module docstring)."""
-    check_inside_room(trajectory, params.testbed, step_s=0.01)
+def synthesise_power(
+    params: SimulationParams,
+    pose: Callable[[FloatArray], tuple[FloatArray, FloatArray]],
+    start_s: float,
+    duration_s: float,
+    rng: np.random.Generator,
+) -> Stream:
+    """Steps 2-3: the received-power readings of ``params``' receiver chain over
+    [start_s, start_s + duration_s], with ``pose(t_s)`` giving the true position (n, 3) m and
+    attitude (n, 3) rad at the ADC sample times.  Also light onto a real flight's poses."""
     light = params.true_testbed or params.testbed
     if light.n_leds != params.testbed.n_leds or not np.allclose(
         light.led_positions_m, params.testbed.led_positions_m
     ):
         raise InputError("true_testbed must have the testbed's LEDs, in the same places")
-    flight_rng, receiver_rng = rng.spawn(2)
-    sim = simulate_sensors(trajectory, params.quadrotor, params.sensors, rng=flight_rng)
-    duration = trajectory.end_s - trajectory.start_s
-    t = sample_times_s(params.receiver.sampling, duration, start_s=trajectory.start_s)
+    t = sample_times_s(params.receiver.sampling, duration_s, start_s=start_s)
 
-    def channel_w(t_chunk: np.ndarray) -> np.ndarray:
-        position, attitude = sim.pose(t_chunk)
+    def channel_w(t_chunk: FloatArray) -> FloatArray:
+        position, attitude = pose(t_chunk)
         return received_power(light, position, attitude)
 
     # A chunk of windows at a time: memory is bounded by a chunk, not the flight (the readings
     # are the whole-flight chain's, to the bit).
-    epoch_t, reading = demodulated_power_in_chunks(
-        params.receiver, params.testbed, t, channel_w, receiver_rng
-    )
+    epoch_t, reading = demodulated_power_in_chunks(params.receiver, params.testbed, t, channel_w, rng)
     epoch_t = np.round(epoch_t * 1000.0) / 1000.0  # the log's millisecond clock
-    return sim.flight_log(name=name, testbed=params.testbed, power=Stream(epoch_t, reading))
+    return Stream(epoch_t, reading)
+
+
+def simulate_flight(
+    params: SimulationParams, trajectory: Trajectory, rng: np.random.Generator, *, name: str = "simulated"
+) -> FlightLog:
+    """One simulated flight along ``trajectory`` (see the module docstring)."""
+    check_inside_room(trajectory, params.testbed, step_s=0.01)
+    flight_rng, receiver_rng = rng.spawn(2)
+    sim = simulate_sensors(trajectory, params.quadrotor, params.sensors, rng=flight_rng)
+    duration = trajectory.end_s - trajectory.start_s
+    power = synthesise_power(params, sim.pose, trajectory.start_s, duration, receiver_rng)
+    return sim.flight_log(name=name, testbed=params.testbed, power=power)

@@ -271,6 +271,10 @@ class FusionFilter:
         self._initialised = False  # no estimate is reported before the first horizontal fix
         self._pad_m = takeoff_height_m  # the pad's height, until the estimate has left it
         self._below_pad: list[float] = []  # innovations of the barometer samples dropped below it
+        #: How many times the filter has overruled its own state (a horizontal re-initialisation,
+        #: a height reset, a barometer re-anchor): decisions, not measurements (the smoother
+        #: does not smooth across them).
+        self.resets = 0
 
     def _advance(self, t_s: float) -> None:
         """Predict to ``t_s`` (eq. 10-11), with the acceleration held while fresh."""
@@ -290,6 +294,7 @@ class FusionFilter:
         """A step in the barometer's zero, measured by a run of its innovations: the run's first
         half measures it best, as the height they are taken against has coasted least then."""
         first = innovations[: len(innovations) // 2]
+        self.resets += 1
         self.x[_B] += float(np.median(first))
         self.cov[_B, _B] += self.params.baro_std_m**2 / len(first)
 
@@ -356,6 +361,7 @@ class FusionFilter:
                 epoch = self._last_epoch if t_s - self._last_power_t <= prm.max_coast_s else None
                 if epoch is not None and _explains_better(self.testbed, baro_height, x[2], *epoch):
                     self.x, self.cov = _height_reset(x, cov, baro_height, prm.baro_std_m)
+                    self.resets += 1
                 else:
                     self._reanchor(self._suspect)
                 self._suspect, self._cleared = [], 0
@@ -386,6 +392,7 @@ class FusionFilter:
             lost = self._off_in_a_row >= prm.lost_after_epochs or t_s - self._last_power_t > prm.max_coast_s
             if np.all(np.isfinite(fix)) and (uncertain or lost or not self._initialised):
                 self.x, self.cov = _initialise_xy(self.x, self.cov, fix, prm)
+                self.resets += 1
                 self._off_in_a_row, apart = 0, False
                 self._initialised = True
         self.x, self.cov, used, gated, spent = _power_update(
@@ -410,7 +417,7 @@ class FusionFilter:
 def replay(flt: FusionFilter, log: FlightLog) -> Iterator[tuple[int, int, FusionFix | None]]:
     """Feed ``log``'s samples to ``flt`` in :func:`event_order`; after each, yield its stream
     kind, its index in that stream and, for a power epoch, the epoch's estimate."""
-    acc, att, baro, power = log.acceleration, log.attitude, log.barometer, log.power
+    acc, att, baro, power = log.require("acceleration", "attitude", "barometer", "power", by="fusion")
     for kind, i, _ in zip(*event_order(acc.t_s, att.t_s, baro.t_s, power.t_s), strict=True):
         fix = None
         if kind == ACCELERATION:
@@ -427,7 +434,7 @@ def replay(flt: FusionFilter, log: FlightLog) -> Iterator[tuple[int, int, Fusion
 def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
     """The log's samples replayed through a :class:`FusionFilter`."""
     flt = FusionFilter(log.testbed, prm, log.takeoff_height_m)
-    power = log.power
+    (power,) = log.require("power", by="fusion")
     n = len(power)
     out = np.full((n, 3), np.nan)
     out_cov = np.full((n, 3, 3), np.nan)
@@ -447,8 +454,14 @@ def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
         evals=evals,
         n_leds=log.testbed.noise.usable(power.values).sum(-1),
         status=status.astype(str),
+        sigma_m=position_std_m(out_cov),
     )
     return FusionResult(estimates=estimates, position_cov_m2=out_cov)
+
+
+def position_std_m(position_cov_m2: np.ndarray) -> np.ndarray:
+    """σx, σy, σz (..., 3) from position covariances (..., 3, 3)."""
+    return np.sqrt(np.diagonal(position_cov_m2, axis1=-2, axis2=-1))
 
 
 def _fixes_at(
@@ -543,12 +556,7 @@ def _predict(
     x: np.ndarray, cov: np.ndarray, a: np.ndarray, dt: float, prm: FusionParams
 ) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 10-11 over dt: vertical axis driven by the held acceleration, horizontal velocity decaying."""
-    phi = math.exp(-dt / prm.horizontal_velocity_time_s)
-    f = np.eye(_DIM)
-    f[2, 5] = dt
-    for axis in (0, 1):
-        f[axis, 3 + axis] = prm.horizontal_velocity_time_s * (1 - phi)
-        f[3 + axis, 3 + axis] = phi
+    f = transition_matrix(dt, prm)
     x = f @ x
     driven = [2, 0, 1] if prm.use_horizontal_acceleration else [2]
     x[driven] += 0.5 * a[driven] * dt * dt
@@ -562,6 +570,20 @@ def _predict(
         q[3 + axis, 3 + axis] = q_a * dt
     q[_B, _B] = prm.baro_drift_std_m_per_sqrt_s**2 * dt
     return x, f @ cov @ f.T + q
+
+
+def transition_matrix(dt: float, prm: FusionParams) -> np.ndarray:
+    """F of eq. 10-11 over ``dt`` (the acceleration enters as an input, not through F).
+
+    It depends on the step's length only, and F(dt₁)·F(dt₂) = F(dt₁ + dt₂).
+    """
+    phi = math.exp(-dt / prm.horizontal_velocity_time_s)
+    f = np.eye(_DIM)
+    f[2, 5] = dt
+    for axis in (0, 1):
+        f[axis, 3 + axis] = prm.horizontal_velocity_time_s * (1 - phi)
+        f[3 + axis, 3 + axis] = phi
+    return f
 
 
 def _power_update(
@@ -617,4 +639,14 @@ def _power_update(
     return x_i, 0.5 * (new_cov + new_cov.T), int(keep.sum()), gated, spent
 
 
-__all__ = ["STATUS_DEGRADED", "Fusion", "FusionFilter", "FusionFix", "FusionParams", "FusionResult", "replay"]
+__all__ = [
+    "STATUS_DEGRADED",
+    "Fusion",
+    "FusionFilter",
+    "FusionFix",
+    "FusionParams",
+    "FusionResult",
+    "position_std_m",
+    "replay",
+    "transition_matrix",
+]

@@ -360,6 +360,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_live(args: argparse.Namespace) -> int:
+    from firefly_vlp.calibrate import Calibration
     from firefly_vlp.evaluate import LEAVE_ONE_OUT
     from firefly_vlp.io import load_mapping, write_flight
     from firefly_vlp.live import EXTRA_HINT, load_testbed

@@ -553,7 +553,8 @@ def test_motion_capture_truth_follows_the_range_sensor(
         assert abs(np.mean(measured[:, axis] - expected[:, axis])) < 0.05, axis
 
 
-def test_mocap_alignment_recovers_a_known_clock_and_frame() -> None:
+@pytest.mark.parametrize("events", [True, False], ids=["marker-events", "heights-only"])
+def test_mocap_alignment_recovers_a_known_clock_and_frame(events: bool) -> None:
     # A synthetic flight as truth; the "mocap" sees it in a turned, shifted frame on a clock
     # 2.5 s late running 800 ppm fast; the log has the truth as its estimate and a range sensor.
     flight = synthetic_flight(Testbed.paper(), np.random.default_rng(5))
@@ -572,7 +573,8 @@ def test_mocap_alignment_recovers_a_known_clock_and_frame() -> None:
     rec = MocapRecording(t_mocap, p_mocap, r_mocap)
     samples = {f"stateEstimate.{a}": (truth.t_s, truth.values[:, j]) for j, a in enumerate("xyz")}
     samples["estTOF:distance"] = (truth.t_s, truth.values[:, 2] - 0.03)
-    samples["activeMarkerModeChanged:mode"] = (np.array([t[0] + 0.4, t[-1]]), np.array([1.0, 0.0]))
+    if events:
+        samples["activeMarkerModeChanged:mode"] = (np.array([t[0] + 0.4, t[-1]]), np.array([1.0, 0.0]))
     fit = align_mocap(rec, samples, LogMapping(), "synthetic")
     assert abs(fit.drift_ppm - 800) < 20
     assert abs(fit.rotation_deg - 30.0) < 0.05
@@ -581,6 +583,12 @@ def test_mocap_alignment_recovers_a_known_clock_and_frame() -> None:
     back = np.stack([np.interp(truth.t_s[inside], fit.t_s, fit.position_m[:, j]) for j in range(3)], axis=-1)
     assert np.max(np.abs(back - truth.values[inside])) < 5e-3
     assert np.max(np.abs(fit.attitude_rad - att)) < 1e-9
+    # A recording whose heights are not this flight's (mirrored) does not fit, and says so.
+    mirrored = p_mocap.copy()
+    mirrored[:, 2] = 2 * mirrored[:, 2].mean() - mirrored[:, 2]
+    wrong = MocapRecording(rec.t_s, mirrored, r_mocap)
+    with pytest.warns(DataWarning, match="fits the log's estTOF:distance only to"):
+        align_mocap(wrong, samples, LogMapping(), "synthetic")
 
 
 def test_body_frame_acceleration_with_gravity_becomes_world_frame_without() -> None:
@@ -663,3 +671,29 @@ def test_mocap_files_give_the_body_s_position_and_attitude(form: str, tmp_path: 
     np.save(bad, np.zeros((20, 4)))
     with pytest.raises(InputError, match="4 columns, expected 16"):
         read_mocap(bad, LogMapping())
+
+
+def test_convert_names_the_logged_variables_the_mapping_does_not_use(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = _block(tmp_path / "export", "Timestamp,baro.asl,pm.vbat,PD_ADC.Pr1\n0,1,3.7,2\n20,1.1,3.7,2\n")
+    status, out, err = run(["convert", str(folder), str(tmp_path / "out")], capsys)
+    assert status == 0, err
+    assert "not in the mapping, not converted: PD_ADC.Pr1, pm.vbat" in out  # a typo shows
+    assert read_flight(tmp_path / "out").streams.keys() == {"barometer"}
+
+
+def test_the_mat_reader_takes_a_mapping_s_frame(flight_t1: FlightLog, flights_dir: Path) -> None:
+    frame = dataclasses.replace(LogMapping().frame, origin_m=(0.0, 0.0, 0.0), axes=("-y", "x", "z"))
+    mapping = dataclasses.replace(LogMapping(), frame=frame)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)
+        log = read_firefly_mat(flights_dir / "logcurve_t1.mat", mapping=mapping)
+    assert log.truth is not None and flight_t1.truth is not None
+    p_log = flight_t1.truth.values - np.array([1.0, 1.0, 0.2])  # the default's origin undone
+    assert np.allclose(
+        log.truth.values, np.stack([-p_log[:, 1], p_log[:, 0], p_log[:, 2]], axis=-1), atol=1e-12
+    )
+    assert log.acceleration is not None and flight_t1.acceleration is not None
+    a = flight_t1.acceleration.values
+    assert np.array_equal(log.acceleration.values, np.stack([-a[:, 1], a[:, 0], a[:, 2]], axis=-1))

@@ -9,6 +9,7 @@ import argparse
 import contextlib
 import os
 import sys
+import textwrap
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
@@ -21,7 +22,7 @@ from firefly_vlp import __version__
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize import METHODS, get_localizer, is_causal
 from firefly_vlp.localize.base import STATUS_OK
-from firefly_vlp.log import DataWarning, FlightLog
+from firefly_vlp.log import DataWarning, FlightLog, TrailingRowsWarning
 from firefly_vlp.testbed import PRESETS, preset
 
 # Imported where a command needs them (scipy, pandas and the simulator are most of the start-up
@@ -94,13 +95,21 @@ INPUT_SUFFIXES = (".mat", ".csv", ".npy", ".toml", ".bin", ".log")
 
 
 def _check_methods(methods: Sequence[str]) -> list[str]:
-    for m in methods:
+    """The methods named by ``--method`` values: each a name, a comma list, or ``all`` (every
+    registered method, in the registry's order); duplicates dropped, order kept."""
+    names: list[str] = []
+    for value in methods:
+        for name in (part.strip() for part in value.split(",")):
+            if not name:
+                raise InputError(f"--method {value!r}: empty method name")
+            names += list(METHODS) if name == "all" else [name]
+    for m in names:
         get_localizer(m)  # raises a one-line InputError for an unknown name
-    return list(dict.fromkeys(methods))
+    return list(dict.fromkeys(names))
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
-    from firefly_vlp.io import write_flight
+    from firefly_vlp.io import load_mapping, open_flight, write_flight
 
     out = Path(args.output)
     if out.suffix.lower() in INPUT_SUFFIXES:
@@ -110,7 +119,15 @@ def cmd_convert(args: argparse.Namespace) -> int:
         )
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: is a file, not a folder; not overwriting it")
-    (log,) = _load_all([args.input], args)
+    mapping = load_mapping(args.mapping) if args.mapping else None
+    loaded = open_flight(args.input, mapping=mapping, mocap=args.mocap)
+    if loaded.alignment is not None:
+        print(loaded.alignment.describe())
+    if loaded.unused_variables:
+        names = loaded.unused_variables
+        more = f" (+{len(names) - 8} more)" if len(names) > 8 else ""
+        print(f"not in the mapping, not converted: {', '.join(names[:8])}{more}")
+    log = loaded.log
     write_flight(log, args.output)
     counts = ", ".join(f"{len(s)} {name}" for name, s in log.streams.items())
     print(
@@ -137,11 +154,25 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if not out.parent.is_dir():
         raise InputError(f"{out}: folder {out.parent} does not exist")
     logs = _load_all(args.flights, args)
-    calibration = fit_calibration(logs, fit_order=not args.gain_only)
+    calibration = fit_calibration(logs, fit_order=not args.gain_only, quality=True)
     write_calibration(calibration, out)
-    for i, (g, m) in enumerate(zip(calibration.gains, calibration.lambertian_orders, strict=True)):
-        print(f"LED {i + 1}: gain {g:.3f}, Lambertian order {m:.2f}")
-    print(f"wrote {out} (fitted on {len(logs)} flight(s))")
+    se_method = calibration.fit[0].se_method if calibration.fit else "none"
+    print(
+        f"per-LED fit on {len(logs)} flight(s), true height above 0.5 m; ± one standard error "
+        f"({se_method}); spread: 1.4826·MAD of log(reading / model)"
+    )
+    for i, (g, m, f) in enumerate(
+        zip(calibration.gains, calibration.lambertian_orders, calibration.fit, strict=True)
+    ):
+        order = f"{m:.2f}" if args.gain_only else f"{m:.2f} ± {f.order_se:.2f}"
+        print(
+            f"LED {i + 1}: gain {g:.3f} ± {g * f.gain_rel_se:.3f}, Lambertian order {order}, "
+            f"residual spread {f.residual_log_spread:.3f} (log), {f.readings} readings"
+        )
+    for f in calibration.fit:
+        if f.warning:
+            print(f"firefly: warning: {f.warning}", file=sys.stderr)
+    print(f"wrote {out} (fitted on {len(logs)} flight(s); fit quality in its [[fit]] tables)")
     return 0
 
 
@@ -149,6 +180,8 @@ def cmd_locate(args: argparse.Namespace) -> int:
     from firefly_vlp.evaluate import LEAVE_ONE_OUT, calibrated_logs
     from firefly_vlp.io import write_estimates
 
+    if "," in args.method or args.method == "all":
+        raise InputError(f"locate runs one method, got {args.method!r}; evaluate takes several")
     localizer = get_localizer(args.method)
     out = Path(args.out)
     if not out.parent.is_dir():
@@ -238,8 +271,22 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _model_log_std(calibration_path: str | None, testbed_log_std: float) -> tuple[tuple[float, ...], str]:
+    """The estimators' model error for ``bounds``: the per-LED residual spread of a calibration
+    file's fit, or the spread the estimators assume (the testbed's ``noise.log_std``)."""
+    from firefly_vlp.calibrate import read_calibration
+
+    if calibration_path is None:
+        return (testbed_log_std,), f"the estimators' assumed log-power spread {testbed_log_std:g} (every LED)"
+    calibration = read_calibration(calibration_path)
+    if not calibration.fit:
+        raise InputError(f"{calibration_path}: no [[fit]] tables (fit quality); rerun `firefly calibrate`")
+    spreads = tuple(f.residual_log_spread for f in calibration.fit)
+    return spreads, f"the calibrated residual log-power spread of {calibration_path}"
+
+
 def cmd_bounds(args: argparse.Namespace) -> int:
-    from firefly_vlp.bounds import ReadingNoise, crlb_map, height_ambiguity
+    from firefly_vlp.bounds import ReadingNoise, clipped_cells, crlb_map, height_ambiguity
     from firefly_vlp.report import bounds_summary, check_report_folder, write_bounds_report
     from firefly_vlp.scenario import load_scenario
 
@@ -255,19 +302,30 @@ def cmd_bounds(args: argparse.Namespace) -> int:
         source = f"testbed preset {args.testbed}"
     if args.ambient is not None:
         noise = replace(noise, ambient_irradiance_w_per_m2=args.ambient)
+    spreads, spread_source = _model_log_std(args.calibration, testbed.noise.log_std)
+    model_noise = replace(noise, model_log_std=spreads)
     check_report_folder(args.out)
     crlb = crlb_map(testbed, args.height, noise, grid_step_m=args.grid_step)
+    model_crlb = crlb_map(testbed, args.height, model_noise, grid_step_m=args.grid_step)
     ambiguity = height_ambiguity(testbed, args.height, grid_step_m=args.grid_step)
+    clipped = clipped_cells(testbed, crlb.x_m, crlb.y_m, crlb.height_m)
     settings = {
         "testbed": f"{testbed.name} ({source})",
         "height": f"{crlb.height_m:g} m",
         "grid step": f"{args.grid_step:g} m",
         "receiver": "level (the photodiode facing straight down)",
-        "noise": noise.describe(),
+        "noise (receiver's limit)": noise.describe(),
+        "noise (with model error)": f"{model_noise.describe()}; from {spread_source}",
         "firefly-vlp": __version__,
     }
-    folder = write_bounds_report(crlb, ambiguity, settings, Path(args.out))
-    for key, value in bounds_summary(crlb, ambiguity).items():
+    folder = write_bounds_report(
+        crlb, ambiguity, settings, Path(args.out), clipped=clipped, model_crlb=model_crlb
+    )
+    print(f"receiver's limit, noise included: {noise.describe()}")
+    print(
+        f"with model error: log-power spread {', '.join(f'{v:.2f}' for v in spreads)}, from {spread_source}"
+    )
+    for key, value in bounds_summary(crlb, ambiguity, model_crlb).items():
         print(f"{key}: {value}")
     print(f"wrote {folder / 'index.html'}")
     return 0
@@ -322,11 +380,35 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Beside the simulated table: what the simulation leaves out.
+SIMULATED_NOTE = (
+    "Ideal LEDs: the simulated campaign flies the paper's testbed as the paper models it (Lambertian "
+    "order 14, equal gains, no loss of the on-board FFT at 240 and 480 Hz). With such LEDs Firefly "
+    "and Indirect-H come out close; the real LEDs are neither Lambertian nor equal, and on the real "
+    "flights Firefly is far ahead. To simulate the real LEDs: firefly evaluate --scenario firefly-logs."
+)
+#: Beside the real-flight table: how the paper's rows differ from ours.
+REAL_NOTE = (
+    "Shaded rows are the paper's own table on the same eight flights, scored the same way but "
+    "offline: it low-pass filters the powers at 0.1 Hz with a zero-phase filter, which looks ahead "
+    "in time. Every method here is causal. The paper gives no evaluations or timings per fix, and "
+    "its height errors only as a bound (Firefly) and an order (Indirect-H)."
+)
+#: Under both: what the columns mean.
+COLUMNS_NOTE = (
+    " evals/fix: forward-model evaluations per fix; µs/fix: wall time per fix on this machine; "
+    "improvement: (B − A) / B of the mean error, B the baseline's."
+)
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
-    from firefly_vlp.evaluate import LEAVE_ONE_OUT, evaluate, markdown_table
+    from firefly_vlp.evaluate import LEAVE_ONE_OUT, MIN_TRUE_HEIGHT_M, evaluate, markdown_table
+    from firefly_vlp.paper import with_reference_rows
+    from firefly_vlp.report import CampaignPage, check_report_folder, write_campaigns_report
     from firefly_vlp.scenario import load_scenario
 
     out = Path(args.out)
+    check_report_folder(out)  # refuse now, not after the evaluation
     methods = [m for m in METHODS if is_causal(get_localizer(m))]  # the real-time methods
     scenario = load_scenario("paper")
     logs = scenario.simulate(flights=args.flights, seed=args.seed)
@@ -338,24 +420,62 @@ def cmd_demo(args: argparse.Namespace) -> int:
     with _progress_bar(len(logs) * len(methods), args.quiet, "simulated campaign") as progress:
         result = evaluate(logs, methods, calibration=LEAVE_ONE_OUT, progress=progress)
     print(markdown_table(result), end="")
-    written = write_campaign(result, out / "simulated", "simulated paper campaign, LOFO calibration")
+    print(textwrap.fill(SIMULATED_NOTE, width=100))
+    settings = {
+        "calibration": "leave-one-flight-out (each flight calibrated on the others)",
+        "localizers": "causal, default parameters",
+        "scoring": f"3D error while the true height exceeds {MIN_TRUE_HEIGHT_M:g} m",
+        "firefly-vlp": __version__,
+    }
+    pages = [
+        CampaignPage(
+            name="simulated",
+            title=f"Simulated paper campaign ({len(logs)} flights, ideal LEDs)",
+            result=result,
+            settings={
+                "flights": f"scenario paper, {len(logs)} simulated flights, seed {args.seed}",
+                **settings,
+            },
+            note=SIMULATED_NOTE + COLUMNS_NOTE,
+        )
+    ]
     real_dir = default_flights_dir()
     real = sorted(real_dir.glob("logcurve_t*.mat")) if real_dir.is_dir() else []
     if real:
         print(
             f"\nReal Firefly flights found in {real_dir}: {len(real)} logs, "
-            "leave-one-flight-out calibration\n"
+            "leave-one-flight-out calibration; the paper's rows beside ours\n"
         )
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DataWarning)  # the logs' known trailing rows
-            real_logs = _load_all([str(p) for p in real])
+        real_logs = _load_all([str(p) for p in real])
         with _progress_bar(len(real_logs) * len(methods), args.quiet, "real flights") as progress:
             result = evaluate(real_logs, methods, calibration=LEAVE_ONE_OUT, progress=progress)
-        print(markdown_table(result), end="")
-        written += write_campaign(result, out / "real", f"{len(real)} real Firefly flights, LOFO calibration")
+        table = with_reference_rows(markdown_table(result), methods)
+        print(table, end="")
+        print(textwrap.fill(REAL_NOTE, width=100))
+        pages.append(
+            CampaignPage(
+                name="real",
+                title=f"The {len(real)} real Firefly flights",
+                result=result,
+                settings={"flights": f"{len(real)} logs in {real_dir}", **settings},
+                summary_table=table,
+                note=REAL_NOTE + COLUMNS_NOTE,
+            )
+        )
     else:
-        print(f"\nNo real Firefly flights in {real_dir} (set FIREFLY_FLIGHTS_DIR to use them)")
-    print(f"\nwrote {', '.join(str(p) for p in written)}")
+        print(
+            f"\nNo real Firefly flights in {real_dir}: skipped (set FIREFLY_FLIGHTS_DIR to the folder "
+            "holding logcurve_t1.mat … logcurve_t8.mat; see the README)"
+        )
+    folder = write_campaigns_report(
+        pages,
+        out,
+        title="firefly-vlp demo",
+        intro="Every method on the simulated paper campaign"
+        + (" and on the real Firefly flights" if real else "")
+        + ", scored as the paper scores them.",
+    )
+    print(f"\nwrote the report: {folder / 'index.html'}")
     return 0
 
 
@@ -555,7 +675,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--method",
         action="append",
-        help=f"repeatable; default firefly and indirect-h; known: {', '.join(METHODS)} {NON_CAUSAL_NOTE}",
+        help="repeatable, or a comma list, or `all`; default firefly and indirect-h; known: "
+        f"{', '.join(METHODS)} {NON_CAUSAL_NOTE}",
     )
     p.add_argument("--out", help="folder for table.md, summary.csv and flights.csv")
     p.add_argument(
@@ -566,8 +687,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--report",
         metavar="DIR",
-        help="also write a report folder: a self-contained index.html, figures (PNG, SVG) and "
-        "tables (needs the plot extra: pip install 'firefly-vlp[plot]')",
+        help="also write a report folder: a self-contained index.html, figures (PNG, SVG) and tables",
     )
     p.add_argument(
         "--quiet", action="store_true", help="print nothing on success (errors still go to stderr)"
@@ -599,6 +719,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--ambient",
         type=float,
         help="ambient irradiance at the photodiode (W/m²; default: the scenario's, or 0 for a preset)",
+    )
+    p.add_argument(
+        "--calibration",
+        metavar="CAL.toml",
+        help="a calibration from `firefly calibrate`: its per-LED residual spread is the model error "
+        "of the second bound (default: the testbed's assumed log-power spread)",
     )
     p.set_defaults(func=cmd_bounds)
 
@@ -638,10 +764,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "demo",
-        help="simulate the paper campaign and run every method on it (and on the real flights when found)",
+        help="simulate the paper campaign, run every method on it (and on the real flights when "
+        "found) and write the HTML report",
         epilog="example: firefly demo --out firefly-demo",
     )
-    p.add_argument("--out", default="firefly-demo", help="output folder (default firefly-demo)")
+    p.add_argument(
+        "--out",
+        default="firefly-demo",
+        help="report folder (default firefly-demo; a previous report there is replaced)",
+    )
     p.add_argument("--flights", type=int, default=8, help="simulated flights (default 8)")
     p.add_argument("--seed", type=int, default=2024, help="random seed (default 2024)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -709,19 +840,51 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _say_warnings(caught: Sequence[warnings.WarningMessage], command: str) -> None:
+    """Print the data warnings of a run on stderr, each text once.
+
+    A table's trailing rows without a time stamp (the real logs end some tables with an all-NaN
+    row) lose nothing: ``convert``, which writes the file without them, says so once per file;
+    the other commands keep quiet about it.
+    """
+    seen: set[str] = set()
+    for w in caught:
+        if not issubclass(w.category, DataWarning):
+            continue
+        if issubclass(w.category, TrailingRowsWarning) and command != "convert":
+            continue
+        text = str(w.message)
+        if text not in seen:
+            seen.add(text)
+            print(f"firefly: warning: {text}", file=sys.stderr)
+
+
+def _quiet_broken_pipe() -> int:
+    """The reader of our stdout has gone (``firefly evaluate … | head -1``): stop quietly.
+
+    Further writes, and the interpreter's final flush, go to /dev/null instead of raising a
+    second BrokenPipeError; the status is that of a process ended by SIGPIPE (128 + 13).
+    """
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return 141
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
     try:
+        args = parser.parse_args(argv)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", DataWarning)
             status = int(args.func(args))
-        for w in (w for w in caught if issubclass(w.category, DataWarning)):
-            print(f"firefly: warning: {w.message}", file=sys.stderr)
+        _say_warnings(caught, args.command)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's last flush
         return status
     except InputError as exc:
         print(f"firefly: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        return _quiet_broken_pipe()
     except KeyboardInterrupt:
         print("firefly: interrupted", file=sys.stderr)
         return 130

@@ -426,7 +426,7 @@ def flight_from_samples(
 
 def default_mapping_toml() -> str:
     """The built-in mapping as a TOML text (what the README shows)."""
-    import tomli_w
+    from firefly_vlp.io.toml_write import dumps as toml_dumps
 
     m = LogMapping.firefly_deck()
     table: dict[str, Any] = {"testbed": m.testbed, "attitude_from_imu": m.attitude_from_imu}
@@ -441,7 +441,7 @@ def default_mapping_toml() -> str:
             for k, v in dataclasses.asdict(getattr(m, key)).items()
             if v is not None
         }
-    return tomli_w.dumps(table)
+    return toml_dumps(table)  # arrays inline
 
 
 __all__ = [

@@ -31,6 +31,8 @@ The photodiode looks along body −z or body +z (``Photodiode.facing``); "up axi
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from firefly_vlp.testbed import FloatArray, Testbed
@@ -57,12 +59,17 @@ def receiver_up_axis(attitude_rad: FloatArray | None, shape: tuple[int, ...] = (
     """
     if attitude_rad is None:
         return np.broadcast_to(np.array([0.0, 0.0, 1.0]), (*shape, 3))
-    # The third column of rotation_matrix, without building the rest of it.
     att = np.asarray(attitude_rad, dtype=float)
-    cr, sr = np.cos(att[..., 0]), np.sin(att[..., 0])
-    cp, sp = np.cos(att[..., 1]), np.sin(att[..., 1])
-    cy, sy = np.cos(att[..., 2]), np.sin(att[..., 2])
-    return np.stack([cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr], axis=-1)
+    return np.stack(up_axis_components(att[..., 0], att[..., 1], att[..., 2]), axis=-1)
+
+
+def up_axis_components(roll_rad: Any, pitch_rad: Any, yaw_rad: Any) -> tuple[Any, Any, Any]:
+    """b = −n's world components from roll, pitch, yaw (arrays or, compiled, floats): the third
+    column of :func:`rotation_matrix`, without building the rest of it."""
+    cr, sr = np.cos(roll_rad), np.sin(roll_rad)
+    cp, sp = np.cos(pitch_rad), np.sin(pitch_rad)
+    cy, sy = np.cos(yaw_rad), np.sin(yaw_rad)
+    return cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr
 
 
 def geometry(
@@ -88,15 +95,35 @@ def geometry(
     return v, d, cos_psi, cos_theta
 
 
-def _visible(testbed: Testbed, cos_psi: FloatArray, cos_theta: FloatArray) -> FloatArray:
-    fov_cos = np.cos(testbed.photodiode.fov_half_angle_rad)
+def visible(cos_psi: Any, cos_theta: Any, fov_cos: Any) -> Any:
+    """Eq. 1's cut: in front of the LED and inside the photodiode's field of view (arrays or, in
+    the compiled kernels, floats): the one place it is written."""
     return (cos_psi > 0) & (cos_theta >= fov_cos) & (cos_theta > 0)
 
 
+def _visible(testbed: Testbed, cos_psi: FloatArray, cos_theta: FloatArray) -> FloatArray:
+    return visible(cos_psi, cos_theta, np.cos(testbed.photodiode.fov_half_angle_rad))
+
+
+def lambertian_w(k_w: Any, m: Any, cos_psi: Any, cos_theta: Any, d_m: Any) -> Any:
+    """Eq. 1 from the geometry, before the visibility cut: the one place it is written.
+
+    Plain arithmetic, so that it runs on numpy arrays (:func:`received_power`) and, compiled, on
+    floats inside the localizers' compiled kernels (:mod:`~firefly_vlp.localize.compiled`).
+    """
+    return k_w * abs(cos_psi) ** m * cos_theta / d_m**2
+
+
+def lambertian_gradient(pr_w: Any, m: Any, a: Any, va_m: Any, b: Any, vb_m: Any, v_m: Any, d2_m2: Any) -> Any:
+    """Eq. 2: ∇_p Pr (one component, or arrays of them) from Pr, the LED axis a, the receiver's
+    reversed normal b, v = p − p_led, v·a, v·b and d²: the one place it is written (as eq. 1)."""
+    return pr_w * (m * a / va_m + b / vb_m - (m + 3) * v_m / d2_m2)
+
+
 def _lambertian(testbed: Testbed, d: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray) -> FloatArray:
-    """Eq. 1 from the geometry, before the visibility cut (the one place it is written)."""
+    """Eq. 1 for a testbed's LEDs, (..., L)."""
     with np.errstate(invalid="ignore", divide="ignore"):
-        return testbed.power_constants_w * np.abs(cos_psi) ** testbed.lambertian_orders * cos_theta / d**2
+        return lambertian_w(testbed.power_constants_w, testbed.lambertian_orders, cos_psi, cos_theta, d)
 
 
 def received_power(
@@ -133,7 +160,7 @@ def received_power_gradient(
     with np.errstate(invalid="ignore", divide="ignore"):
         va = (cos_psi * d)[..., None]
         vb = (cos_theta * d)[..., None]
-        grad = pr[..., None] * (m[:, None] * a / va + b / vb - (m[:, None] + 3) * v / d[..., None] ** 2)
+        grad = lambertian_gradient(pr[..., None], m[:, None], a, va, b, vb, v, d[..., None] ** 2)
     pr = np.where(visible, pr, 0.0)
     grad = np.where(visible[..., None], grad, 0.0)
     return pr, grad
@@ -148,8 +175,21 @@ def parallel_distance(testbed: Testbed, power_w: FloatArray, height_m: FloatArra
     h = np.asarray(height_m, dtype=float)[..., None] - testbed.led_positions_m[:, 2]
     m = testbed.lambertian_orders
     with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = testbed.power_constants_w * np.abs(h) ** (m + 1) / np.asarray(power_w, dtype=float)
-        return np.where(ratio > 0, ratio, np.nan) ** (1.0 / (m + 3))
+        ratio = parallel_distance_power(testbed.power_constants_w, m, h, np.asarray(power_w, dtype=float))
+        return distance_from_power(np.where(ratio > 0, ratio, np.nan), m)
+
+
+def parallel_distance_power(k_w: Any, m: Any, h_m: Any, p_w: Any) -> Any:
+    """Eq. 3's d^(m+3) = K·|h|^(m+1)/Pr (arrays or, compiled, floats): the one place it is written.
+
+    Non-positive results have no distance (:func:`parallel_distance` makes them NaN).
+    """
+    return k_w * abs(h_m) ** (m + 1) / p_w
+
+
+def distance_from_power(d_power: Any, m: Any) -> Any:
+    """Eq. 3's d from its d^(m+3) (:func:`parallel_distance_power`)."""
+    return d_power ** (1.0 / (m + 3))
 
 
 def tilted_distance(

@@ -14,29 +14,23 @@ import warnings
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from firefly_vlp import __version__
-from firefly_vlp.calibrate import Calibration, fit_calibration, read_calibration, write_calibration
 from firefly_vlp.errors import InputError
-from firefly_vlp.evaluate import (
-    LEAVE_ONE_OUT,
-    MIN_TRUE_HEIGHT_M,
-    CampaignResult,
-    calibrated_logs,
-    calibration_mode,
-    campaign_csv_texts,
-    evaluate,
-    markdown_table,
-)
-from firefly_vlp.io import load_mapping, open_flight, write_estimates, write_flight
-from firefly_vlp.io.atomic import staged_folder, write_texts_atomic
 from firefly_vlp.localize import METHODS, get_localizer, is_causal
 from firefly_vlp.localize.base import STATUS_OK
 from firefly_vlp.log import DataWarning, FlightLog, TrailingRowsWarning
-from firefly_vlp.scenario import load_scenario
 from firefly_vlp.testbed import PRESETS, preset
+
+# Imported where a command needs them (scipy, pandas and the simulator are most of the start-up
+# time, and ``firefly --version`` or ``firefly locate`` needs only some of them).
+if TYPE_CHECKING:
+    from firefly_vlp.calibrate import Calibration
+    from firefly_vlp.evaluate import CampaignResult
+
 
 EXAMPLES = """examples:
   firefly demo
@@ -63,6 +57,9 @@ NON_CAUSAL_NOTE = (
 
 def write_campaign(result: CampaignResult, folder: Path, title: str) -> list[Path]:
     """Write ``table.md``, ``summary.csv`` and ``flights.csv`` under ``folder``."""
+    from firefly_vlp.evaluate import campaign_csv_texts, markdown_table
+    from firefly_vlp.io.atomic import write_texts_atomic
+
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -76,6 +73,8 @@ def write_campaign(result: CampaignResult, folder: Path, title: str) -> list[Pat
 
 def _load_all(paths: Sequence[str], args: argparse.Namespace | None = None) -> list[FlightLog]:
     """The flights, through the command's ``--mapping`` and ``--mocap`` (printing the alignment)."""
+    from firefly_vlp.io import load_mapping, open_flight
+
     mapping = load_mapping(args.mapping) if args is not None and args.mapping else None
     mocap = getattr(args, "mocap", None)
     if mocap is not None and len(paths) != 1:
@@ -110,6 +109,8 @@ def _check_methods(methods: Sequence[str]) -> list[str]:
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
+    from firefly_vlp.io import load_mapping, open_flight, write_flight
+
     out = Path(args.output)
     if out.suffix.lower() in INPUT_SUFFIXES:
         raise InputError(
@@ -136,6 +137,9 @@ def cmd_convert(args: argparse.Namespace) -> int:
 
 
 def _calibration(value: str | None) -> Calibration | str | None:
+    from firefly_vlp.calibrate import read_calibration
+    from firefly_vlp.evaluate import LEAVE_ONE_OUT
+
     if value is None:
         return None
     if value in ("loo", LEAVE_ONE_OUT):
@@ -144,6 +148,8 @@ def _calibration(value: str | None) -> Calibration | str | None:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
+    from firefly_vlp.calibrate import fit_calibration, write_calibration
+
     out = Path(args.out)
     if not out.parent.is_dir():
         raise InputError(f"{out}: folder {out.parent} does not exist")
@@ -171,6 +177,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def cmd_locate(args: argparse.Namespace) -> int:
+    from firefly_vlp.evaluate import LEAVE_ONE_OUT, calibrated_logs
+    from firefly_vlp.io import write_estimates
+
     if "," in args.method or args.method == "all":
         raise InputError(f"locate runs one method, got {args.method!r}; evaluate takes several")
     localizer = get_localizer(args.method)
@@ -212,6 +221,9 @@ def _progress_bar(total: int, quiet: bool, what: str) -> Iterator[Callable[[str]
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    from firefly_vlp.evaluate import MIN_TRUE_HEIGHT_M, calibration_mode, evaluate, markdown_table
+    from firefly_vlp.scenario import load_scenario
+
     say = _silent if args.quiet else print
     methods = _check_methods(args.method or ["firefly", "indirect-h"])
     calibration = _calibration(args.calibration)
@@ -262,6 +274,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def _model_log_std(calibration_path: str | None, testbed_log_std: float) -> tuple[tuple[float, ...], str]:
     """The estimators' model error for ``bounds``: the per-LED residual spread of a calibration
     file's fit, or the spread the estimators assume (the testbed's ``noise.log_std``)."""
+    from firefly_vlp.calibrate import read_calibration
+
     if calibration_path is None:
         return (testbed_log_std,), f"the estimators' assumed log-power spread {testbed_log_std:g} (every LED)"
     calibration = read_calibration(calibration_path)
@@ -274,6 +288,7 @@ def _model_log_std(calibration_path: str | None, testbed_log_std: float) -> tupl
 def cmd_bounds(args: argparse.Namespace) -> int:
     from firefly_vlp.bounds import ReadingNoise, clipped_cells, crlb_map, height_ambiguity
     from firefly_vlp.report import bounds_summary, check_report_folder, write_bounds_report
+    from firefly_vlp.scenario import load_scenario
 
     if args.scenario is not None:
         # The light as it really radiates, and the noise the scenario's receiver chain adds.
@@ -323,7 +338,9 @@ def default_flights_dir() -> Path:
 
 def cmd_simulate_onto(args: argparse.Namespace) -> int:
     """``simulate --onto FLIGHT``: light synthesised onto a real flight (firefly_vlp.onto)."""
+    from firefly_vlp.io import write_flight
     from firefly_vlp.onto import placement_shift_m, simulate_onto
+    from firefly_vlp.scenario import load_scenario
 
     if args.scenario is not None or args.flights is not None:
         raise InputError("simulate --onto takes --testbed, not --scenario or --flights")
@@ -345,6 +362,10 @@ def cmd_simulate_onto(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from firefly_vlp.io import write_flight
+    from firefly_vlp.io.atomic import staged_folder
+    from firefly_vlp.scenario import load_scenario
+
     if args.onto is not None:
         return cmd_simulate_onto(args)
     if args.testbed is not None or args.scenario is None:
@@ -381,8 +402,10 @@ COLUMNS_NOTE = (
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    from firefly_vlp.evaluate import LEAVE_ONE_OUT, MIN_TRUE_HEIGHT_M, evaluate, markdown_table
     from firefly_vlp.paper import with_reference_rows
     from firefly_vlp.report import CampaignPage, check_report_folder, write_campaigns_report
+    from firefly_vlp.scenario import load_scenario
 
     out = Path(args.out)
     check_report_folder(out)  # refuse now, not after the evaluation
@@ -457,6 +480,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_live(args: argparse.Namespace) -> int:
+    from firefly_vlp.calibrate import Calibration
+    from firefly_vlp.evaluate import LEAVE_ONE_OUT
+    from firefly_vlp.io import load_mapping, write_flight
     from firefly_vlp.live import EXTRA_HINT, load_testbed
 
     try:
@@ -538,8 +564,10 @@ def cmd_emulate(args: argparse.Namespace) -> int:
     import signal
     import threading
 
+    from firefly_vlp.io import load_mapping
     from firefly_vlp.io.atomic import write_text_atomic
     from firefly_vlp.live.emulator import Emulator, logged_flight
+    from firefly_vlp.scenario import load_scenario
 
     if bool(args.flight) == bool(args.scenario):
         raise InputError("emulate takes a FLIGHT, or --scenario to simulate one, not both or neither")

@@ -21,6 +21,7 @@ Epochs are swept a few at a time so that the work arrays stay a few MB on any fl
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -75,28 +76,28 @@ def _sweep(
     computed here when not given), ``scale`` 0 for the LEDs that do not enter; ``ok`` (n, L):
     the LEDs that enter.
     """
+    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+
     anchors = testbed.led_positions_m
     h = np.asarray(heights_m, dtype=float)
     h = h[None, :] if h.ndim == 1 else h  # (1 or n, H)
     if reference_m is None:
         reference_m = _reference_distance(testbed, h)
-    dz = h[..., None] - anchors[:, 2]  # (1 or n, H, L)
-    q = dz * dz + np.sum(anchors[:, :2] ** 2, axis=-1)  # (h − z_i)² + |x_i|²
-    d = scale[:, None, :] * reference_m  # (n, H, L), eq. 3
-    rhs = d * d
-    rhs -= q  # r_i² − |x_i|², eq. 5's right-hand side up to terms that cancel
-    xy = np.matmul(rhs, linear_ls_gain(anchors[:, :2], ok).transpose(0, 2, 1))  # (n, H, 2), eq. 5
-    # |p(h) − x_i|² expanded, so that every (n, H, L) step is one matmul or elementwise op.
-    fit = np.matmul(xy, -2.0 * anchors[:, :2].T)
-    fit += (xy[..., 0] ** 2 + xy[..., 1] ** 2)[..., None]
-    fit += q
-    np.sqrt(np.maximum(fit, 0.0, out=fit), out=fit)  # ≥ 0 but for rounding far from the LEDs
-    d -= fit
-    d *= d
-    w = ok.astype(float)
-    with np.errstate(invalid="ignore"):
-        cost = np.matmul(d, w[:, :, None])[..., 0] / np.maximum(w.sum(-1), 1)[:, None]  # eq. 6
-    cost = np.where(np.isfinite(cost), cost, np.inf)
+    reference = np.asarray(reference_m, dtype=float)
+    reference = reference[None] if reference.ndim == 2 else reference  # (1 or n, H, L)
+    n = len(scale)
+    cost, xy = np.empty((n, h.shape[1])), np.empty((n, h.shape[1], 2))
+    gain = linear_ls_gain(anchors[:, :2], ok)  # (n, 2, L), eq. 5
+    compiled.sweep_rows(
+        np.ascontiguousarray(scale, dtype=float),
+        np.ascontiguousarray(ok),
+        np.ascontiguousarray(h),
+        np.ascontiguousarray(reference),
+        np.ascontiguousarray(gain),
+        anchors,
+        cost,
+        xy,
+    )
     return cost, xy
 
 
@@ -105,26 +106,20 @@ def _reference_distance(testbed: Testbed, heights_m: FloatArray) -> FloatArray:
     return parallel_distance(testbed, testbed.power_constants_w, heights_m)
 
 
-def _distance_scale(testbed: Testbed, power_w: FloatArray, reference_height_m: float) -> FloatArray:
+def _distance_scale(
+    testbed: Testbed, power_w: FloatArray, reference_height_m: float, reference_m: FloatArray | None = None
+) -> FloatArray:
     """Each reading's eq. 3 distance per unit reference distance, the same at every height: (n, L).
 
     Eq. 3 is a power law in the power, d ∝ Pr^(−1/(m+3)), so d(Pr, h) = s·d(K, h) with
     s = d(Pr, h0) / d(K, h0) for any h0: a sweep needs the channel's inversion once per epoch
-    and once per candidate height, not once per pair.
+    and once per candidate height, not once per pair.  ``reference_m`` (L,) is d(K, h0) when the
+    caller has it already.
     """
     h0 = np.asarray(reference_height_m, dtype=float)
+    reference = _reference_distance(testbed, h0) if reference_m is None else reference_m
     with np.errstate(invalid="ignore", divide="ignore"):
-        return parallel_distance(testbed, power_w, h0) / _reference_distance(testbed, h0)
-
-
-def _lowest_local_minima(cost: FloatArray, k: int) -> np.ndarray:
-    """Indices (n, k) of the k lowest local minima of each row (repeating the best if fewer)."""
-    padded = np.pad(cost, ((0, 0), (1, 1)), constant_values=np.inf)
-    is_min = (cost <= padded[:, :-2]) & (cost <= padded[:, 2:])
-    ranked = np.argsort(np.where(is_min, cost, np.inf), axis=-1, kind="stable")[:, :k]
-    n_min = np.minimum(is_min.sum(-1, keepdims=True), k)
-    fill = np.arange(k)[None, :] < np.maximum(n_min, 1)
-    return np.where(fill, ranked, ranked[:, :1])
+        return parallel_distance(testbed, power_w, h0) / reference
 
 
 def _best(cost: FloatArray, xy: FloatArray, heights_m: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -178,14 +173,30 @@ def _fix_chunk(
     ``grid_m`` is the fine grid (exhaustive) or the coarse one (fast search), with eq. 3 at the
     reference powers on it; ``range_m`` the lowest and highest candidate heights.
     """
-    cost, xy = _sweep(testbed, scale, ok, grid_m, grid_reference_m)
     if params.coarse_step_m is None:
+        cost, xy = _sweep(testbed, scale, ok, grid_m, grid_reference_m)
         return _best(cost, xy, grid_m)
-    best = grid_m[_lowest_local_minima(cost, params.candidates)]  # (n, K)
-    local = best[:, :, None] + _refinement_offsets(params)
-    local = np.clip(local, *range_m).reshape(len(scale), -1)
-    cost, xy = _sweep(testbed, scale, ok, local, _reference_distance(testbed, local))
-    return _best(cost, xy, local)
+    # The coarse sweep, its lowest local minima and their refinement, row by row in one kernel.
+    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+    from firefly_vlp.localize.trilateration import TINY_W
+
+    n = len(scale)
+    cost, pos = np.empty(n), np.empty((n, 3))
+    compiled.fast_search_rows(
+        compiled.model_arrays(testbed, TINY_W),
+        np.ascontiguousarray(scale, dtype=float),
+        np.ascontiguousarray(ok, dtype=bool),
+        np.ascontiguousarray(linear_ls_gain(testbed.led_positions_m[:, :2], ok)),
+        grid_m,
+        grid_reference_m,
+        _refinement_offsets(params),
+        range_m[0],
+        range_m[1],
+        params.candidates,
+        cost,
+        pos,
+    )
+    return cost, pos
 
 
 def indirect_h_costs(
@@ -208,6 +219,43 @@ def indirect_h_costs(
     return cost, np.concatenate([xy, h[..., None]], axis=-1)
 
 
+@dataclass(frozen=True)
+class _SweepSetup:
+    """What a sweep needs besides the powers, the same at every epoch (built once per testbed
+    and settings: a streaming epoch would otherwise spend most of its time here)."""
+
+    fine_m: FloatArray  # the fine grid of candidate heights
+    grid_m: FloatArray  # the grid swept first: fine (exhaustive) or coarse (fast search)
+    grid_reference_m: FloatArray  # eq. 3 at the reference powers on that grid
+    reference_height_m: float  # the candidate farthest from the LED plane
+    reference_m: FloatArray  # (L,) eq. 3 at the reference powers there
+    ends_ok: np.ndarray  # (L,) LEDs with finite distances at both ends of the fine grid
+    range_m: tuple[float, float]  # the lowest and highest candidate heights
+    evaluations: int  # per fix
+
+
+@functools.lru_cache(maxsize=32)
+def _sweep_setup(testbed: Testbed, params: IndirectHParams) -> _SweepSetup:
+    """The :class:`_SweepSetup` of ``testbed`` and ``params`` (cached; never written, and left
+    writable: the compiled kernels take one kind of array, and a read-only one would be
+    compiled again for it)."""
+    fine, coarse = candidate_heights(testbed, params)
+    grid = fine if coarse is None else coarse
+    # Any height gives the same scale; the one farthest from the LED plane is the best conditioned.
+    h0 = float(fine[-1] if testbed.led_side == 1 else fine[0])
+    ends = _reference_distance(testbed, fine[[0, -1]])  # (2, L)
+    return _SweepSetup(
+        fine_m=fine,
+        grid_m=grid,
+        grid_reference_m=_reference_distance(testbed, grid),
+        reference_height_m=h0,
+        reference_m=_reference_distance(testbed, np.asarray(h0)),
+        ends_ok=np.all(np.isfinite(ends), axis=0),
+        range_m=(float(fine[0]), height_range(testbed, params.min_height_m, "indirect-h")[1]),
+        evaluations=sweep_evaluations(testbed, params),
+    )
+
+
 def indirect_h_fix(
     testbed: Testbed, power_w: FloatArray, params: IndirectHParams | None = None
 ) -> tuple[FloatArray, np.ndarray]:
@@ -219,29 +267,25 @@ def indirect_h_fix(
     params = params or IndirectHParams()
     power_w = np.atleast_2d(np.asarray(power_w, dtype=float))
     usable = testbed.noise.usable(power_w)
-    fine, coarse = candidate_heights(testbed, params)
-    # Every candidate lies above every LED and d(K, h) grows with h, so a distance finite at the
-    # lowest and the highest candidate is finite at all of them: the LEDs that enter are the same
-    # at every height.
-    # The reference height farthest from the LED plane (any height gives the same scale).
-    scale = _distance_scale(testbed, power_w, float(fine[-1] if testbed.led_side == 1 else fine[0]))
-    ends = _reference_distance(testbed, fine[[0, -1]])  # (2, L)
-    ok = usable & np.isfinite(scale) & np.all(np.isfinite(ends), axis=0)
+    setup = _sweep_setup(testbed, params)
+    # Every candidate lies on the LEDs' lit side and d(K, h) grows with the distance to their
+    # plane, so a distance finite at the lowest and the highest candidate is finite at all of
+    # them: the LEDs that enter are the same at every height.
+    scale = _distance_scale(testbed, power_w, setup.reference_height_m, setup.reference_m)
+    ok = usable & np.isfinite(scale) & setup.ends_ok
     scale = np.where(ok, scale, 0.0)
-    grid = fine if coarse is None else coarse
-    span = (float(fine[0]), height_range(testbed, params.min_height_m, "indirect-h")[1])
-    grid_reference = _reference_distance(testbed, grid)
-    evaluations = sweep_evaluations(testbed, params)
 
     n = len(power_w)
     cost, pos = np.full(n, np.inf), np.full((n, 3), np.nan)
-    per_chunk = max(1, _CHUNK_EVALUATIONS // evaluations)
+    per_chunk = max(1, _CHUNK_EVALUATIONS // setup.evaluations)
     for lo in range(0, n, per_chunk):
         part = slice(lo, lo + per_chunk)
-        cost[part], pos[part] = _fix_chunk(testbed, scale[part], ok[part], params, grid, grid_reference, span)
+        cost[part], pos[part] = _fix_chunk(
+            testbed, scale[part], ok[part], params, setup.grid_m, setup.grid_reference_m, setup.range_m
+        )
     good = np.isfinite(cost) & (usable.sum(-1) >= 3)
     pos = np.where(good[:, None], pos, np.nan)
-    return pos, np.where(good, evaluations, 0)
+    return pos, np.where(good, setup.evaluations, 0)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -40,6 +40,7 @@ from firefly_vlp.receiver.chain import (
     crosstalk,
     dark_floor_w,
     demodulated_power,
+    demodulated_power_in_chunks,
     photodiode_voltage_v,
     saturation_reading_w,
 )
@@ -86,6 +87,7 @@ __all__ = [
     "crosstalk",
     "dark_floor_w",
     "demodulated_power",
+    "demodulated_power_in_chunks",
     "digitise_v",
     "discrete_square_wave_gain",
     "frequency_ids_hz",

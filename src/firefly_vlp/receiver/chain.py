@@ -56,7 +56,10 @@ raw 2/N·|X_k|; only the ratios between LEDs are free of that uncertainty.)
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -75,7 +78,7 @@ from firefly_vlp.receiver.demodulate import (
 from firefly_vlp.receiver.noise import ReceiverNoise, shot_noise_std_v, thermal_noise_std_v
 from firefly_vlp.receiver.photodiode import PhotodiodeAmplifier, one_pole_square_wave, output_voltage_v
 from firefly_vlp.receiver.transmitters import SquareWaves, peak_power_w, phase_cycles
-from firefly_vlp.testbed import FloatArray, Testbed
+from firefly_vlp.testbed import FloatArray, Led, Testbed
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -161,10 +164,21 @@ def photodiode_voltage_v(
 ) -> FloatArray:
     """Eqs. 1–3: the amplifier output at the sample times (V), (n,) and (n, L) -> (n,)."""
     t, power = _check_inputs(params, testbed, sample_times_s, channel_power_w)
-    noise, amp = params.noise, params.amplifier
     # Always draw every stream, so that switching one source off leaves the others' draws alone
     # (the electronics' row comes last: adding it left the first three rows' draws as they were).
-    jitter_z, shot_z, thermal_z, electronics_z = rng.standard_normal((4, t.size))
+    return _voltage_v(params, testbed, t, power, rng.standard_normal((NOISE_ROWS, t.size)))
+
+
+#: The receiver's unit normal draws per sample: jitter, shot, thermal, electronics (in this order).
+NOISE_ROWS = 4
+
+
+def _voltage_v(
+    params: ChainParams, testbed: Testbed, t: FloatArray, power: FloatArray, draws: FloatArray
+) -> FloatArray:
+    """Eqs. 1–3 at checked sample times (n,) and powers (n, L), with the noise ``draws`` (4, n)."""
+    noise, amp = params.noise, params.amplifier
+    jitter_z, shot_z, thermal_z, electronics_z = draws
     t_sampled = t + noise.sample_jitter_s * jitter_z
     u = phase_cycles(params.waves, testbed, t_sampled)
     with np.errstate(divide="ignore"):  # an instantaneous amplifier (tau = 0) has T/tau = inf
@@ -198,6 +212,14 @@ def demodulated_power(
     (n_windows, L), what the receiver reports (W).  ``rng`` is the only source of randomness.
     """
     volts = photodiode_voltage_v(params, testbed, sample_times_s, channel_power_w, rng)
+    return _readings(params, testbed, sample_times_s, volts)
+
+
+def _readings(
+    params: ChainParams, testbed: Testbed, sample_times_s: FloatArray, volts: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Eqs. 4–6: each window's end time (n_windows,) and readings (n_windows, L) from the
+    amplifier's output at the sample times (whole windows)."""
     sampling = params.sampling
     n = sampling.samples_per_window
     windows = digitise_v(params.adc, volts).reshape(-1, n)  # (eq. 4)
@@ -212,18 +234,87 @@ def demodulated_power(
     return epoch_t_s, power_w
 
 
+#: Windows the chunked chain runs at once (:func:`demodulated_power_in_chunks`): 256 windows of
+#: 64 samples hold a few MB per LED-sized array, whatever the flight's length.
+CHUNK_WINDOWS = 256
+
+
+def demodulated_power_in_chunks(
+    params: ChainParams,
+    testbed: Testbed,
+    sample_times_s: FloatArray,
+    channel_power_w: Callable[[FloatArray], FloatArray],
+    rng: np.random.Generator,
+    *,
+    chunk_windows: int = CHUNK_WINDOWS,
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`demodulated_power` with the same readings, to the bit, for the same ``rng``, run
+    ``chunk_windows`` windows at a time: ``channel_power_w`` gives the channel powers (k, L) at
+    sample times (k,) (the simulator evaluates the forward model there), so memory holds one
+    chunk of ADC samples, not the flight's.
+
+    The whole-flight chain draws its noise as one (4, n) block (:data:`NOISE_ROWS` rows, one
+    per source); here each row is read by its own copy of ``rng``, set at that row's start by a
+    pass that draws and drops the rows before it (normals take a varying number of raw draws,
+    so a generator cannot jump there), chunk by chunk.  ``rng`` ends where the block would leave it.
+    """
+    t = np.asarray(sample_times_s, dtype=float)
+    n = params.sampling.samples_per_window
+    if t.ndim != 1 or t.size % n:
+        raise InputError(
+            f"receiver sample_times_s must be flat, whole windows of {n} samples; got shape {t.shape}"
+        )
+    step = max(1, chunk_windows) * n
+    rows = []
+    for _ in range(NOISE_ROWS):
+        rows.append(copy.deepcopy(rng))
+        for lo in range(0, t.size, step):  # past this row, to the next one's start
+            rng.standard_normal(min(step, t.size - lo))
+    epoch_t, readings = [], []
+    for lo in range(0, t.size, step):
+        t_chunk = t[lo : lo + step]
+        t_chunk, power = _check_inputs(params, testbed, t_chunk, channel_power_w(t_chunk))
+        draws = np.stack([row.standard_normal(t_chunk.size) for row in rows])
+        e, r = _readings(params, testbed, t_chunk, _voltage_v(params, testbed, t_chunk, power, draws))
+        epoch_t.append(e)
+        readings.append(r)
+    if not epoch_t:
+        return np.zeros(0), np.zeros((0, testbed.n_leds))
+    return np.concatenate(epoch_t), np.concatenate(readings)
+
+
 def dark_floor_w(params: ChainParams, testbed: Testbed, *, duration_s: float = 30.0, seed: int = 0) -> float:
     """The chain's noise floor (W): the RMS reading with no LED light, ambient and noise only.
 
     What :attr:`~firefly_vlp.testbed.Noise.floor_w` means (the real logs' floor is this RMS on
     the take-off pad); measured here by running the chain in the dark for ``duration_s`` with
     its own seeded generator, so a scenario's estimators can believe the floor its receiver has.
+
+    Measured once per receiver chain and LED frequencies (:func:`receiver_view`), then remembered.
     """
+    return _dark_floor_w(params, receiver_view(testbed), duration_s, seed)
+
+
+@functools.lru_cache(maxsize=64)
+def _dark_floor_w(params: ChainParams, testbed: Testbed, duration_s: float, seed: int) -> float:
+    """The measurement behind :func:`dark_floor_w`, on the receiver's view of the testbed."""
     t = sample_times_s(params.sampling, duration_s)
     _, readings = demodulated_power(
         params, testbed, t, np.zeros((t.size, testbed.n_leds)), np.random.default_rng(seed)
     )
     return float(np.sqrt(np.mean(readings**2)))
+
+
+def receiver_view(testbed: Testbed) -> Testbed:
+    """The testbed as the receiver chain sees it: its LEDs' frequencies and its photodiode (the
+    chain never reads the LEDs' places, axes, patterns or powers, nor the noise the estimators
+    believe), so that the measurements above are made once per receiver and LED frequencies,
+    not again for every layout of the same LEDs (they took 0.2-4 s for 4-64 LEDs)."""
+    leds = tuple(
+        Led(position_m=(0.0, 0.0, 0.0), frequency_hz=led.frequency_hz, pt_w=1.0, lambertian_order=1.0)
+        for led in testbed.leds
+    )
+    return Testbed(name="receiver", leds=leds, photodiode=testbed.photodiode)
 
 
 def _lone_led_readings(
@@ -251,7 +342,15 @@ def crosstalk(params: ChainParams, testbed: Testbed, *, phases: int = 64) -> tup
     Measured as :attr:`~firefly_vlp.testbed.Noise.crosstalk` defines it: each LED lit alone at a
     constant power through the noiseless chain for one window, at ``phases`` evenly spaced
     phases of its square wave (the leakage depends on the phase, and a flight meets them all).
+
+    Measured once per receiver chain and LED frequencies (:func:`receiver_view`), then remembered.
     """
+    return _crosstalk(params, receiver_view(testbed), phases)
+
+
+@functools.lru_cache(maxsize=64)
+def _crosstalk(params: ChainParams, testbed: Testbed, phases: int) -> tuple[tuple[float, ...], ...]:
+    """The measurement behind :func:`crosstalk`, on the receiver's view of the testbed."""
     n = testbed.n_leds
     table = np.zeros((n, n))
     for j in range(n):
@@ -272,7 +371,15 @@ def saturation_reading_w(params: ChainParams, testbed: Testbed, *, phases: int =
     So a reading at or above it may be clipped and one clipped alone reads at or above it; the
     price is a few unclipped readings just below the rail, also given up.  The LEDs differ by
     their bins' read-out gains.
+
+    Measured once per receiver chain and LED frequencies (:func:`receiver_view`), then remembered.
     """
+    return _saturation_reading_w(params, receiver_view(testbed), phases)
+
+
+@functools.lru_cache(maxsize=64)
+def _saturation_reading_w(params: ChainParams, testbed: Testbed, phases: int) -> tuple[float, ...]:
+    """The measurement behind :func:`saturation_reading_w`, on the receiver's view of the testbed."""
     quiet = params.noiseless()
     amp = quiet.amplifier
     drive_w = 100.0 * (min(amp.saturation_v, quiet.adc.full_scale_v) - amp.dark_offset_v) / amp.volts_per_watt
@@ -287,6 +394,7 @@ __all__ = [
     "crosstalk",
     "dark_floor_w",
     "demodulated_power",
+    "demodulated_power_in_chunks",
     "photodiode_voltage_v",
     "saturation_reading_w",
 ]

@@ -40,7 +40,6 @@ a testbed with an LED outside its room, or a trajectory leaving it, likewise.
 from __future__ import annotations
 
 import dataclasses
-import functools
 from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from pathlib import Path
@@ -66,7 +65,7 @@ from firefly_vlp.log import FlightLog
 from firefly_vlp.receiver import ChainParams, SamplingSchedule, dark_floor_w, saturation_reading_w
 from firefly_vlp.receiver import crosstalk as receiver_crosstalk
 from firefly_vlp.simulate import SimulationParams, simulate_flight
-from firefly_vlp.testbed import Led, Noise, Photodiode, Testbed
+from firefly_vlp.testbed import Noise, Testbed
 
 TRAJECTORY_KINDS = ("campaign", "paper-route", "waypoints", "crazyflie")
 
@@ -133,25 +132,10 @@ def with_receiver_noise(params: SimulationParams, fields: Collection[str]) -> Si
         return params
     _check_receiver_noise(fields, "with_receiver_noise")
     testbed, receiver = params.testbed, params.receiver
-    frequencies = tuple(led.frequency_hz for led in testbed.leds)
-    measured = {name: _measured(name, receiver, testbed.photodiode, frequencies) for name in fields}
+    # Each measured once per receiver and set of frequency IDs (receiver.receiver_view).
+    measured = {name: RECEIVER_NOISE[name](receiver, testbed) for name in fields}
     noise = dataclasses.replace(testbed.noise, **measured)
     return dataclasses.replace(params, testbed=dataclasses.replace(testbed, noise=noise))
-
-
-@functools.lru_cache(maxsize=64)
-def _measured(
-    name: str, receiver: ChainParams, photodiode: Photodiode, frequencies_hz: tuple[float, ...]
-) -> Any:
-    """One receiver-measured noise field: the chain reads only the LEDs' frequency IDs and the
-    photodiode's read-out gain, not where the LEDs are, so a sweep over layouts measures each
-    receiver and set of IDs once per process."""
-    side = (0.0, 0.0, -1.0 if photodiode.facing == "up" else 1.0)
-    leds = tuple(
-        Led(position_m=(0.0, 0.0, 0.0), frequency_hz=f, pt_w=1.0, lambertian_order=1.0, normal=side)
-        for f in frequencies_hz
-    )
-    return RECEIVER_NOISE[name](receiver, Testbed(name="receiver-probe", leds=leds, photodiode=photodiode))
 
 
 def _check_receiver_noise(fields: Collection[str], where: str) -> None:

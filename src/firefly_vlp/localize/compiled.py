@@ -39,7 +39,8 @@ _MAX_FLOAT = np.finfo(np.float64).max
 def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
     """The testbed as the kernels take it: LED positions (L, 3), axes (L, 3), Lambertian orders
     (L,), eq. 1's constants (L,), the field of view's cosine, the model's power floor, the
-    room's extent in x and y (2,)."""
+    room's extent in x and y (2,), and the sign that turns the body's up axis into b = −n (+1
+    for a photodiode facing down, −1 facing up: ``Photodiode.facing``, as in the channel)."""
     return (
         testbed.led_positions_m,
         testbed.led_normals,
@@ -48,6 +49,7 @@ def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
         float(np.cos(testbed.photodiode.fov_half_angle_rad)),  # as the channel's own cut
         float(tiny_w),
         np.asarray(testbed.room_m[:2], dtype=float),
+        -1.0 if testbed.photodiode.facing == "up" else 1.0,
     )
 
 
@@ -59,10 +61,11 @@ def _led_power(
     its cut, and the geometry (v (3), d, cos ψ, cos θ), as :func:`~firefly_vlp.channel.received_power`
     computes them (the same operations in the same order, so the same bits)."""
     leds, normals, orders, constants, fov_cos = model[0], model[1], model[2], model[3], model[4]
+    b = model[7]  # b = −n = ±up (a photodiode facing down or up)
     vx, vy, vz = x - leds[i, 0], y - leds[i, 1], z - leds[i, 2]
     d = math.sqrt(vx * vx + vy * vy + vz * vz)
     cos_psi = ((vx * normals[i, 0] + vz * normals[i, 2]) + vy * normals[i, 1]) / d  # numpy's einsum order
-    cos_theta = (vx * up[0] + vy * up[1] + vz * up[2]) / d
+    cos_theta = (vx * (b * up[0]) + vy * (b * up[1]) + vz * (b * up[2])) / d
     seen = _visible(cos_psi, cos_theta, fov_cos)
     pr = _lambertian_w(constants[i], orders[i], cos_psi, cos_theta, d) if seen else 0.0
     return pr, vx, vy, vz, d, cos_psi, cos_theta
@@ -92,8 +95,9 @@ def _cost_and_jac(
         pr, vx, vy, _, d, cos_psi, cos_theta = _led_power(model, i, x, y, z, up)
         if pr > tiny_w:
             m, va, vb, d2 = orders[i], cos_psi * d, cos_theta * d, d * d
-            gx = _lambertian_gradient(pr, m, normals[i, 0], va, up[0], vb, vx, d2) / pr
-            gy = _lambertian_gradient(pr, m, normals[i, 1], va, up[1], vb, vy, d2) / pr
+            b = model[7]  # as in _led_power
+            gx = _lambertian_gradient(pr, m, normals[i, 0], va, b * up[0], vb, vx, d2) / pr
+            gy = _lambertian_gradient(pr, m, normals[i, 1], va, b * up[1], vb, vy, d2) / pr
             log_m = math.log(pr)
         else:
             gx, gy, log_m = 0.0, 0.0, math.log(tiny_w)

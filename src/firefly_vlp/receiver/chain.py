@@ -309,9 +309,17 @@ def receiver_view(testbed: Testbed) -> Testbed:
     """The testbed as the receiver chain sees it: its LEDs' frequencies and its photodiode (the
     chain never reads the LEDs' places, axes, patterns or powers, nor the noise the estimators
     believe), so that the measurements above are made once per receiver and LED frequencies,
-    not again for every layout of the same LEDs (they took 0.2-4 s for 4-64 LEDs)."""
+    not again for every layout of the same LEDs (they took 0.2-4 s for 4-64 LEDs).  Its LEDs
+    face the photodiode (down at one facing up), as a testbed's must."""
+    side = (0.0, 0.0, -1.0 if testbed.photodiode.facing == "up" else 1.0)
     leds = tuple(
-        Led(position_m=(0.0, 0.0, 0.0), frequency_hz=led.frequency_hz, pt_w=1.0, lambertian_order=1.0)
+        Led(
+            position_m=(0.0, 0.0, 0.0),
+            frequency_hz=led.frequency_hz,
+            pt_w=1.0,
+            lambertian_order=1.0,
+            normal=side,
+        )
         for led in testbed.leds
     )
     return Testbed(name="receiver", leds=leds, photodiode=testbed.photodiode)

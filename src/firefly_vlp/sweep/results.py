@@ -144,7 +144,8 @@ def write_results(spec: SweepSpec, folder: str | Path) -> list[Path]:
     for f in figures:
         png, svg = _render(f.figure)
         _write_bytes(folder / "figures" / f"{f.name}.png", png)
-        texts[folder / "figures" / f"{f.name}.svg"] = svg.decode("utf-8")
+        if svg is not None:
+            texts[folder / "figures" / f"{f.name}.svg"] = svg.decode("utf-8")
         uris[f.name] = "data:image/png;base64," + base64.b64encode(png).decode("ascii")
     parquet = folder / "results.parquet"
     fd, tmp = tempfile.mkstemp(prefix=".results.", suffix=".parquet", dir=folder)

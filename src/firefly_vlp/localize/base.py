@@ -3,6 +3,24 @@
 A localizer is a frozen dataclass of its parameters with one method,
 ``locate(log: FlightLog) -> Estimates``: one estimate per received-power epoch, on the log's
 clock, causal (the estimate at t uses only samples with time stamps ≤ t).
+
+Every estimate carries one status, the same vocabulary for every method, the CLI and the report:
+
+=============== ===================================================================================
+``ok``          a fresh fix, no fault suspected
+``degraded``    a fresh fix made while a sensor fault (a barometer spell, an implausible
+                acceleration) or weak geometry (the usable LEDs on one line seen from above,
+                too few LEDs, fusion's covariance too wide) is suspected: a position, less trusted
+``held``        no new fix at this epoch (too few readings above the noise floor, a fix outside
+                the room): the last fix, held
+``none``        no fix yet: position NaN
+=============== ===================================================================================
+
+A fix is made from at least three readings that measure their LED (``Noise.usable``) and stand
+above a tenth of the noise floor (:data:`FAINT_FRACTION`: a reading far below the floor is not
+noise either, but a dead receiver or a unit mistake), and lies in the room widened by
+:data:`ROOM_MARGIN_M`; otherwise the epoch holds the last fix (:func:`screened_fixes`).
+Availability, in the evaluation's summary, is the share of epochs with an ``ok`` estimate.
 """
 
 from __future__ import annotations
@@ -13,10 +31,23 @@ from typing import Protocol
 import numpy as np
 
 from firefly_vlp.log import FlightLog
-from firefly_vlp.testbed import FloatArray
+from firefly_vlp.testbed import FloatArray, Testbed
 
-#: Status of an estimate: a fresh fix, the last fix held (too few usable LEDs), or none yet.
-STATUS_OK, STATUS_HELD, STATUS_NONE = "ok", "held", "none"
+#: Status of an estimate (see the module docstring): a fresh fix, a fresh fix under a suspected
+#: fault or weak geometry, the last fix held, or none yet.
+STATUS_OK, STATUS_DEGRADED, STATUS_HELD, STATUS_NONE = "ok", "degraded", "held", "none"
+STATUSES = (STATUS_OK, STATUS_DEGRADED, STATUS_HELD, STATUS_NONE)
+#: A reading below this fraction of the noise floor (``Noise.floor_w``) does not count towards
+#: a fix: the bin of an LED that is not seen reads about the floor (noise), so far below it the
+#: receiver is dead or the unit wrong (1e-30 W, or µW given as W would not read so).
+FAINT_FRACTION = 0.1
+#: A fix further than this (m) outside the room (``Testbed.room_m``) is no fix.
+ROOM_MARGIN_M = 0.5
+#: Weak geometry: the usable LEDs seen from above are (nearly) on one line when the smaller
+#: spread of their horizontal positions (the square root of the smaller eigenvalue of their
+#: covariance, m) is below this fraction of the larger: the 2D solve's normal matrix is then
+#: (nearly) singular, and the fix is mirrored across the line as easily as not.
+COLLINEAR_RATIO = 0.05
 
 
 @dataclass(frozen=True)
@@ -24,7 +55,7 @@ class Estimates:
     """Time-stamped position estimates of one flight.
 
     t_s (n,); position_m (n, 3) testbed frame (NaN where status is "none"); evals (n,) model
-    evaluations spent on each fix; n_leds (n,) usable LEDs; status (n,) "ok" | "held" | "none".
+    evaluations spent on each fix; n_leds (n,) usable LEDs; status (n,) one of :data:`STATUSES`.
     """
 
     t_s: FloatArray
@@ -38,9 +69,30 @@ class Estimates:
 
     @property
     def evals_per_fix(self) -> float:
-        """Mean model evaluations per epoch that produced a fix."""
-        fixed = self.status == STATUS_OK
+        """Mean model evaluations per epoch that produced a fix (``ok`` or ``degraded``)."""
+        fixed = fresh(self.status)
         return float(self.evals[fixed].mean()) if fixed.any() else 0.0
+
+    @property
+    def availability(self) -> float:
+        """Share of the epochs with an ``ok`` estimate (0 for no epochs)."""
+        return float(np.mean(self.status == STATUS_OK)) if len(self) else 0.0
+
+
+def fresh(status: np.ndarray) -> np.ndarray:
+    """Epochs whose estimate is a fresh fix: "ok" or "degraded" (n,) bool."""
+    return (status == STATUS_OK) | (status == STATUS_DEGRADED)
+
+
+def status_counts(status: np.ndarray) -> dict[str, int]:
+    """How many estimates have each status, in :data:`STATUSES` order."""
+    return {name: int(np.sum(status == name)) for name in STATUSES}
+
+
+def status_summary(status: np.ndarray) -> str:
+    """One phrase: "ok 200, degraded 3, held 5, none 2" (the statuses with no estimate left out)."""
+    counts = status_counts(status)
+    return ", ".join(f"{name} {n}" for name, n in counts.items() if n) or "no estimates"
 
 
 class Localizer(Protocol):
@@ -52,22 +104,64 @@ class Localizer(Protocol):
     def locate(self, log: FlightLog) -> Estimates: ...
 
 
-def hold_missing(position_m: FloatArray, fixed: np.ndarray) -> tuple[FloatArray, np.ndarray]:
-    """Hold the last fix over epochs without one; returns positions and status (causal)."""
+def hold_missing(
+    position_m: FloatArray, fixed: np.ndarray, degraded: np.ndarray | None = None
+) -> tuple[FloatArray, np.ndarray]:
+    """Hold the last fix over epochs without one; returns positions and status (causal).
+
+    ``degraded`` (n,) marks the fixes made under a suspected fault or weak geometry."""
     last = np.where(fixed, np.arange(len(fixed)), -1)
     last = np.maximum.accumulate(last) if len(last) else last
     held = np.where(last[:, None] >= 0, position_m[np.maximum(last, 0)], np.nan)
-    status = np.where(fixed, STATUS_OK, np.where(last >= 0, STATUS_HELD, STATUS_NONE))
+    made = STATUS_OK if degraded is None else np.where(degraded, STATUS_DEGRADED, STATUS_OK)
+    status = np.where(fixed, made, np.where(last >= 0, STATUS_HELD, STATUS_NONE))
     return held, status
 
 
+def measured(testbed: Testbed, power_w: FloatArray) -> np.ndarray:
+    """Readings (n, L) that count towards a fix: usable and not far below the noise floor."""
+    power = np.asarray(power_w, dtype=float)
+    usable = testbed.noise.usable(power)
+    with np.errstate(invalid="ignore"):
+        return usable & (power >= FAINT_FRACTION * testbed.noise.floor_w)
+
+
+def screened_fixes(testbed: Testbed, power_w: FloatArray, position_m: FloatArray) -> FloatArray:
+    """Fixes (n, 3) with NaN where the epoch is no fix: fewer than three readings that count
+    (:func:`measured`), or a position outside the room by more than :data:`ROOM_MARGIN_M`."""
+    pos = np.asarray(position_m, dtype=float)
+    room = np.asarray(testbed.room_m, dtype=float)
+    with np.errstate(invalid="ignore"):
+        inside = np.all((pos >= -ROOM_MARGIN_M) & (pos <= room + ROOM_MARGIN_M), axis=-1)
+    good = inside & (measured(testbed, power_w).sum(-1) >= 3)
+    return np.where(good[:, None], pos, np.nan)
+
+
+def weak_geometry(testbed: Testbed, usable: np.ndarray) -> np.ndarray:
+    """Epochs (n,) whose usable LEDs (n, L) are (nearly) on one line seen from above (see
+    :data:`COLLINEAR_RATIO`): a 2D solve from them is ill-conditioned."""
+    use = np.atleast_2d(np.asarray(usable, dtype=bool))
+    xy = testbed.led_positions_m[:, :2]
+    w = use.astype(float)
+    count = np.maximum(w.sum(-1), 1.0)[:, None]
+    mean = (w @ xy) / count  # (n, 2)
+    centred = xy[None, :, :] - mean[:, None, :]  # (n, L, 2)
+    cov = np.einsum("nl,nli,nlj->nij", w, centred, centred) / count[..., None]
+    eig = np.linalg.eigvalsh(cov)  # ascending (n, 2)
+    return np.sqrt(np.maximum(eig[:, 0], 0.0)) <= COLLINEAR_RATIO * np.sqrt(np.maximum(eig[:, 1], 0.0))
+
+
 def estimates_from_fixes(log: FlightLog, position_m: FloatArray, evals: np.ndarray) -> Estimates:
-    """Estimates of a memoryless localizer: per-epoch fixes (n, 3), NaN where none, held over."""
-    held, status = hold_missing(position_m, np.all(np.isfinite(position_m), axis=-1))
+    """Estimates of a memoryless localizer: per-epoch fixes (n, 3), NaN where none, screened
+    (:func:`screened_fixes`), flagged degraded on weak geometry, held over."""
+    testbed, power = log.testbed, log.power.values
+    usable = testbed.noise.usable(power)
+    pos = screened_fixes(testbed, power, position_m)
+    held, status = hold_missing(pos, np.all(np.isfinite(pos), axis=-1), weak_geometry(testbed, usable))
     return Estimates(
         t_s=log.power.t_s,
         position_m=held,
         evals=evals,
-        n_leds=log.testbed.noise.usable(log.power.values).sum(-1),
+        n_leds=usable.sum(-1),
         status=status,
     )

@@ -46,9 +46,9 @@ import numpy as np
 
 from firefly_vlp.channel import parallel_distance
 from firefly_vlp.errors import InputError
-from firefly_vlp.localize.base import Estimates, hold_missing
+from firefly_vlp.localize.base import Estimates, hold_missing, screened_fixes, weak_geometry
 from firefly_vlp.localize.height import HeightFilterParams
-from firefly_vlp.localize.height_scan import fuse_height
+from firefly_vlp.localize.height_scan import fuse_height_and_faults
 from firefly_vlp.localize.indirect_h import IndirectHParams, indirect_h_fix
 from firefly_vlp.localize.trilateration import linear_ls_2d, ml_2d
 from firefly_vlp.log import FlightLog
@@ -168,9 +168,13 @@ class Firefly:
         # Step 1: height (Indirect-H every k-th epoch feeds the drift correction).
         sweep = np.arange(len(t)) % p.indirect_h_every == 0
         ih_z, ih_evals = drift_reference(testbed, power, usable, p, sweep)
-        z = fuse_height(log, t, ih_z, p.height)
+        z, faults = fuse_height_and_faults(log, t, ih_z, p.height)
 
         attitude = log.attitude.latest(t) if p.tilt_correction else None
-        pos, fixed, evals = fixes(testbed, power, usable, z, attitude, ih_evals)
-        held, status = hold_missing(pos, fixed)
+        pos, _, evals = fixes(testbed, power, usable, z, attitude, ih_evals)
+        # Not a fix from readings far below the floor or outside the room; degraded while a
+        # sensor fault is suspected or the LEDs are on one line (localize.base).
+        pos = screened_fixes(testbed, power, pos)
+        fixed = np.all(np.isfinite(pos), axis=-1)
+        held, status = hold_missing(pos, fixed, faults | weak_geometry(testbed, usable))
         return Estimates(t_s=t, position_m=held, evals=evals, n_leds=usable.sum(-1), status=status)

@@ -54,8 +54,20 @@ filter's height at the start, after a gap, and when fixes and filter disagree fo
 ``lost_after_epochs`` epochs.
 
 The noise levels were chosen on the real flights t1-t4 (leave-one-flight-out calibrated) and
-checked on t5-t8.  Estimates whose position covariance trace exceeds ``degraded_trace_m2``, or
-that used fewer than three LEDs, are reported as "degraded".
+checked on t5-t8.  Estimates are reported as "degraded" (:mod:`~firefly_vlp.localize.base`'s
+status vocabulary) when their position covariance trace exceeds ``degraded_trace_m2``, when
+they used fewer than three LEDs or fewer than three read above a tenth of the noise floor, when
+the usable LEDs are on one line seen from above, while a barometer suspect spell is open, and
+within ``max_hold_s`` of an implausible acceleration (beyond ``implausible_acceleration_mps2``,
+3 g: a knock or a sensor fault, not taken in at all, as in the height filter).
+
+Faults, after review (a +0.5 to +1 m barometer step or a 0.5 s burst of 50 g accelerometer
+samples had pinned the uncalibrated filter at the ceiling until landing): a suspect spell
+clears only on readings closer to the filter's height than to the spell's own level (the
+coasted covariance widens the gate, and a permanent step used to "clear" once it was wide
+enough and then pull the height up by the step), and a height held at the room's floor or
+ceiling has its speed into that bound zeroed (it had kept a climb of 2 m/s running, gating the
+barometer out).
 """
 
 from __future__ import annotations
@@ -68,14 +80,20 @@ import numpy as np
 
 from firefly_vlp.channel import geometry, received_power_gradient, receiver_up_axis
 from firefly_vlp.errors import InputError, check_number
-from firefly_vlp.localize.base import STATUS_NONE, STATUS_OK, Estimates
+from firefly_vlp.localize.base import (
+    STATUS_DEGRADED,
+    STATUS_NONE,
+    STATUS_OK,
+    Estimates,
+    measured,
+    weak_geometry,
+)
 from firefly_vlp.localize.firefly import trilaterate_twice
 from firefly_vlp.localize.height import ACCELERATION, ATTITUDE, BAROMETER, event_order, is_fresh
 from firefly_vlp.localize.trilateration import TINY_W
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import Testbed
 
-STATUS_DEGRADED = "degraded"
 # State layout: position, velocity, barometer offset.
 _P, _V, _B, _DIM = slice(0, 3), slice(3, 6), 6, 7
 _CHI2_2DOF_999 = 13.8155
@@ -114,9 +132,10 @@ class FusionParams:
     #: propeller spin-up dip on the pad, a gust) once ``baro_clear_after`` samples in a row pass
     #: the gate again.  If it lasts ``baro_reanchor_after`` samples (2 s at the logs' 20 Hz),
     #: the LEDs arbitrate: if the latest power epoch (at most ``max_coast_s`` old) is explained
-    #: better at the barometer's height than at the filter's, the filter's height ran off and
-    #: is reset to the barometer's; otherwise the barometer is taken to have jumped, and its
-    #: offset moves by the median innovation of the spell's first half.
+    #: better at the barometer's height (when it lies in the room) than at the filter's, the
+    #: filter's height ran off and is reset to the barometer's; otherwise the barometer is
+    #: taken to have jumped, and its offset moves by the median innovation of the spell's
+    #: first half.
     baro_reanchor_after: int = 40
     baro_clear_after: int = 5
     #: Longest time (s) the horizontal state is coasted on the IMU alone: after a longer gap in
@@ -140,6 +159,8 @@ class FusionParams:
     #: vertical acceleration is clipped at 1 g, and not held once older than ``max_hold_s``.
     max_acceleration_mps2: float = 9.81
     max_hold_s: float = 0.5
+    #: An acceleration sample with a driven axis beyond this (m/s², 3 g) is a fault, not taken in.
+    implausible_acceleration_mps2: float = 3 * 9.80665
     degraded_trace_m2: float = 0.25
     #: The take-off pad (when the log gives its height z₀): the drone cannot be below it.  Until
     #: the height estimate first rises ``pad_margin_m`` above it, a barometer sample that puts
@@ -170,6 +191,7 @@ class FusionParams:
             "max_coast_s",
             "max_acceleration_mps2",
             "max_hold_s",
+            "implausible_acceleration_mps2",
             "pad_std_m",
             "pad_hold_sigma",
         )
@@ -259,6 +281,7 @@ class FusionFilter:
         self._acc_sum, self._acc_count = np.zeros(3), 0  # the running bias, as the height filter's
         self._a = np.zeros(3)
         self._acc_t = math.nan
+        self._acc_fault_t = math.nan  # the latest implausible acceleration sample
         self._attitude = np.zeros(3)
         self._baro_first = math.nan
         self._h_baro = np.zeros(_DIM)
@@ -269,7 +292,7 @@ class FusionFilter:
         self._last_power_t = -math.inf
         self._off_in_a_row = 0
         self._initialised = False  # no estimate is reported before the first horizontal fix
-        self._pad_m = takeoff_height_m  # the pad's height, until the estimate has left it
+        self._pad_m: float | None = takeoff_height_m  # the pad's height, until the estimate has left it
         self._below_pad: list[float] = []  # innovations of the barometer samples dropped below it
 
     def _advance(self, t_s: float) -> None:
@@ -293,6 +316,28 @@ class FusionFilter:
         self.x[_B] += float(np.median(first))
         self.cov[_B, _B] += self.params.baro_std_m**2 / len(first)
 
+    def fault_suspected(self, t_s: float) -> bool:
+        """A barometer suspect spell open, or an implausible acceleration within ``max_hold_s``."""
+        return bool(self._suspect) or is_fresh(t_s, self._acc_fault_t, self.params.max_hold_s)
+
+    def _keep_in_room(self) -> None:
+        """Project a position outside the room (or below the LEDs) onto its bound, as the pad's
+        projection does (a measurement of spread ``pad_std_m``, moving the correlated states
+        along: a barometer that reads the drone above the ceiling has its offset moved), then
+        clip, with the speed into a bound it sits on zeroed."""
+        for axis in range(3):
+            bound = min(max(self.x[axis], self._lo[axis]), self._hi[axis])
+            if bound != self.x[axis]:
+                h = np.zeros(_DIM)
+                h[axis] = 1.0
+                s = self.cov[axis, axis] + self.params.pad_std_m**2
+                self.x, self.cov = _scalar_update(self.x, self.cov, h, bound - self.x[axis], s)
+        p = self.x[_P]
+        low, high = p <= self._lo, p >= self._hi
+        self.x[_P] = np.clip(p, self._lo, self._hi)
+        v = self.x[_V]
+        self.x[_V] = np.where(low, np.maximum(v, 0.0), np.where(high, np.minimum(v, 0.0), v))
+
     @property
     def on_pad(self) -> bool:
         """Whether the take-off pad still bounds the height (see ``FusionParams.pad_margin_m``)."""
@@ -314,6 +359,10 @@ class FusionFilter:
         """A world-frame, gravity-removed acceleration (3,) m/s², bias removed as it comes."""
         self._advance(t_s)
         a = np.asarray(acceleration_mps2, dtype=float)
+        driven = a if self.params.use_horizontal_acceleration else a[2:]
+        if np.any(np.abs(driven) > self.params.implausible_acceleration_mps2):
+            self._acc_fault_t = t_s  # a knock or a sensor fault: neither integrated nor in the bias
+            return
         if self._acc_count < self.params.acc_bias_samples:
             self._acc_sum, self._acc_count = self._acc_sum + a, self._acc_count + 1
         limit = self.params.max_acceleration_mps2
@@ -345,8 +394,11 @@ class FusionFilter:
         s = self._h_baro @ cov @ self._h_baro + prm.baro_std_m**2
         inside = innovation**2 <= prm.gate_sigma**2 * s
         if self._suspect:
+            # Back only if nearer the filter's height than the spell's own level: the gate alone
+            # widens as the filter coasts, and would let a step in the zero through in the end.
+            back = inside and abs(innovation) < abs(innovation - float(np.median(self._suspect)))
             self._suspect.append(innovation)
-            self._cleared = self._cleared + 1 if inside else 0
+            self._cleared = self._cleared + 1 if back else 0
             if len(self._suspect) >= prm.baro_reanchor_after:
                 # Two seconds of disagreement: either the barometer's zero stepped, or the
                 # filter's height ran off (a knock integrated) and gates the barometer out.
@@ -354,7 +406,13 @@ class FusionFilter:
                 # explains the powers better is the one believed.
                 baro_height = reading - x[_B]
                 epoch = self._last_epoch if t_s - self._last_power_t <= prm.max_coast_s else None
-                if epoch is not None and _explains_better(self.testbed, baro_height, x[2], *epoch):
+                # A height outside the room is no candidate, however the powers fit it.
+                in_room = self._lo[2] <= baro_height <= self._hi[2]
+                if (
+                    in_room
+                    and epoch is not None
+                    and _explains_better(self.testbed, baro_height, x[2], *epoch)
+                ):
                     self.x, self.cov = _height_reset(x, cov, baro_height, prm.baro_std_m)
                 else:
                     self._reanchor(self._suspect)
@@ -398,12 +456,18 @@ class FusionFilter:
         inconsistent = gated >= 2
         self._off_in_a_row = self._off_in_a_row + 1 if (apart or inconsistent) else 0
         self._last_power_t = t_s
-        self.x[_P] = np.clip(self.x[_P], self._lo, self._hi)
+        self._keep_in_room()
         evals = spent + spent_init
         if not self._initialised:
             return FusionFix(np.full(3, np.nan), np.full((3, 3), np.nan), STATUS_NONE, evals)
         cov_p = self.cov[_P, _P].copy()
-        degraded = used < 3 or np.trace(cov_p) > prm.degraded_trace_m2
+        degraded = (
+            used < 3
+            or np.trace(cov_p) > prm.degraded_trace_m2
+            or self.fault_suspected(t_s)
+            or int(measured(testbed, power).sum()) < 3
+            or bool(weak_geometry(testbed, usable)[0])
+        )
         return FusionFix(self.x[_P].copy(), cov_p, STATUS_DEGRADED if degraded else STATUS_OK, evals)
 
 

@@ -33,6 +33,31 @@ clipped at ``max_acceleration_mps2``, and an input is held for ``max_hold_s`` on
 the acceleration counts as zero and the barometer stops pulling (k1 = k2 = 0), a step being
 split where an input goes stale (:func:`stale_times`).  So a gap in a stream, or in all of them,
 neither integrates a stale acceleration nor pulls toward a stale barometer.
+
+Faults, beyond the paper (see :class:`HeightFilterParams`; tested on the real flights t1 and t3
+with a ±1 m barometer step and a 0.5 s 50 g burst):
+
+* A vertical acceleration beyond ``implausible_acceleration_mps2`` (3 g; a Crazyflie's thrust
+  gives at most about 1 g, the real flights stay below 0.75 g in the air) is a knock or a
+  sensor fault: it is not taken in at all (neither integrated nor counted in the bias), and the
+  epochs within ``max_hold_s`` of it are flagged (:func:`fault_suspected`).
+* The barometer is screened sample by sample (:func:`screen_barometer`): a reading further than
+  ``baro_fault_m`` from the median of the last readings taken in opens a *suspect spell* in
+  which readings are held out (the filter coasts on the acceleration: the barometer goes stale
+  after ``max_hold_s``).  ``baro_clear_after`` readings in a row back inside end it as a
+  transient (the propellers' spin-up dip on the pad, −1 to −1.8 m for 10-15 samples in every
+  real flight; a wild value); ``baro_step_after`` readings end it as a step in the barometer's
+  zero, which is then *re-anchored* (the median residual of the spell's first half is taken off
+  every later reading, so h_bar carries on from where it was) if its level held, or as motion
+  taken in as it reads if not (t3's and t7's spin-up dips run straight into the climb).  While
+  a spell is open eq. 7-8 do not pull toward the barometer (k1 = k2 = 0).  The test is against the
+  barometer's own recent readings rather than against z, so that the filter stays linear
+  between faults and its batch form (:mod:`~firefly_vlp.localize.height_scan`) a scan: over
+  the five samples' 0.25 s the drone climbs a few cm, and in the air the real flights t1-t4
+  (where the settings were chosen; t5-t8 checked) stay within 0.81 m of that median (t3's
+  fastest climb; the others within 0.35 m).  The epochs of an open spell are flagged.  The
+  screen is armed ``baro_screen_after_s`` after the LEDs first give a trusted Indirect-H
+  height, once the drone is clear of the pad.
 """
 
 from __future__ import annotations
@@ -64,6 +89,21 @@ class HeightFilterParams:
     #: filter integrates none (holding the last one through a gap integrates it as a constant),
     #: and without fresh barometer samples eq. 7-8 stop pulling toward the stale h_bar.
     max_hold_s: float = 0.5
+    #: Faults (see the module docstring): a vertical acceleration beyond this (m/s², 3 g) is
+    #: not taken in; a barometer reading this far (m) from the median of the last
+    #: ``baro_average_samples`` readings taken in opens a suspect spell, ended as a transient by
+    #: ``baro_clear_after`` readings in a row back inside it or, after ``baro_step_after``
+    #: readings (1 s at the real logs' 20 Hz), as a step in the barometer's zero (re-anchored).
+    #: Chosen on the real flights t1-t4, checked on t5-t8.
+    implausible_acceleration_mps2: float = 3 * 9.80665
+    baro_fault_m: float = 0.5
+    baro_clear_after: int = 3
+    baro_step_after: int = 20
+    #: The screen opens spells only this long (s) after the first trusted Indirect-H height
+    #: (:func:`screen_armed`): before, the spin-up dip runs into the take-off climb on t3 and
+    #: t7 (the readings rise at 2 m/s out of it), which no test of the readings alone tells
+    #: from a step.  A step on the pad is left to the drift correction (eq. 9).
+    baro_screen_after_s: float = 2.0
 
     def __post_init__(self) -> None:
         if not all(g > 0 for g in self.gains):
@@ -74,6 +114,10 @@ class HeightFilterParams:
             raise InputError("height filter sample counts must be at least 1")
         if not (self.max_acceleration_mps2 > 0 and self.max_hold_s > 0):
             raise InputError("height filter max_acceleration_mps2 and max_hold_s must be positive")
+        if not (self.implausible_acceleration_mps2 > 0 and self.baro_fault_m > 0):
+            raise InputError("height filter implausible_acceleration_mps2 and baro_fault_m must be positive")
+        if not 1 <= self.baro_clear_after < self.baro_step_after:
+            raise InputError("height filter needs 1 <= baro_clear_after < baro_step_after")
 
 
 def debiased_acceleration(acceleration_mps2: FloatArray, bias_samples: int) -> FloatArray:
@@ -116,9 +160,18 @@ class HeightFilterState(NamedTuple):
     #: Sum and count of the first ``acc_bias_samples`` vertical accelerations (the bias).
     acc_bias_sum_mps2: float
     acc_bias_count: int
-    #: Times of the latest acceleration and barometer samples (s; NaN before the first).
+    #: Times of the latest acceleration and barometer samples taken in (s; NaN before the first).
     acc_t_s: float
     baro_t_s: float
+    #: Faults: the time of the latest implausible acceleration (s; NaN if none yet), the
+    #: barometer's re-anchored zero (m, taken off every reading), and the residuals (m) of
+    #: the open suspect spell (empty if none) with its count of readings back inside in a row.
+    acc_fault_t_s: float = math.nan
+    baro_offset_m: float = 0.0
+    baro_spell_m: tuple[float, ...] = ()
+    baro_cleared: int = 0
+    #: Time of the first epoch with a trusted Indirect-H height (s; NaN before): arms the screen.
+    lit_t_s: float = math.nan
 
 
 def initial_state(takeoff_height_m: float | None = None) -> HeightFilterState:
@@ -134,6 +187,84 @@ def initial_state(takeoff_height_m: float | None = None) -> HeightFilterState:
     return HeightFilterState(nan, z, v, z, 0.0, False, nan, (), nan, 0.0, 0, nan, nan)
 
 
+def implausible_acceleration(a_mps2: float, params: HeightFilterParams) -> bool:
+    """Is a raw vertical acceleration sample (m/s²) beyond what the drone can do (a fault)?"""
+    return abs(a_mps2) > params.implausible_acceleration_mps2
+
+
+class BarometerScreen(NamedTuple):
+    """What :func:`screen_barometer` makes of one reading: whether it is taken in, the reading
+    in the re-anchored zero (m), and the screen's state after it (the window of readings taken
+    in, offset, spell, cleared)."""
+
+    accepted: bool
+    reading_m: float
+    window_m: tuple[float, ...]
+    offset_m: float
+    spell_m: tuple[float, ...]
+    cleared: int
+
+
+def screen_barometer(
+    window_m: tuple[float, ...],
+    offset_m: float,
+    spell_m: tuple[float, ...],
+    cleared: int,
+    baro_m: float,
+    params: HeightFilterParams,
+    armed: bool = True,
+) -> BarometerScreen:
+    """The barometer's fault screen for one raw reading (see the module docstring).
+
+    ``window_m``: the last readings taken in (re-anchored); ``offset_m``: the zero taken off
+    readings; ``spell_m``, ``cleared``: the open suspect spell's residuals and its readings back
+    inside in a row; ``armed``: whether the screen opens spells yet (:func:`screen_armed`).
+    The one definition both the event functions and the batch form use.
+    """
+    reading = baro_m - offset_m
+    taken = (*window_m, reading)[-params.baro_average_samples :]  # the window if taken in
+    if not window_m or not (armed or spell_m):
+        return BarometerScreen(True, reading, taken, offset_m, (), 0)
+    residual = reading - float(np.median(window_m))
+    inside = abs(residual) <= params.baro_fault_m
+    if not spell_m:
+        if inside:
+            return BarometerScreen(True, reading, taken, offset_m, (), 0)
+        return BarometerScreen(False, reading, window_m, offset_m, (residual,), 0)
+    spell = (*spell_m, residual)
+    cleared = cleared + 1 if inside else 0
+    if cleared >= params.baro_clear_after:  # a transient, over: this reading is taken in again
+        return BarometerScreen(True, reading, taken, offset_m, (), 0)
+    if len(spell) >= params.baro_step_after:
+        # A step in the zero holds its level through the spell: then the spell's first half
+        # measures it best (the window it is taken against was read just before it).  A spell
+        # whose level moved on (its halves' medians further apart than baro_fault_m: the
+        # spin-up dip running into the take-off climb) was the air or the drone, and is taken
+        # in as it reads: the window starts again from the spell's latest readings.
+        half = len(spell) // 2
+        step = float(np.median(spell[:half]))
+        if abs(float(np.median(spell[half:])) - step) > params.baro_fault_m:
+            reference = float(np.median(window_m))  # what the spell's residuals are taken against
+            window = tuple(r + reference for r in spell[-params.baro_average_samples :])
+            return BarometerScreen(True, reading, window, offset_m, (), 0)
+        window = (*window_m, reading - step)[-len(taken) :]
+        return BarometerScreen(True, reading - step, window, offset_m + step, (), 0)
+    return BarometerScreen(False, reading, window_m, offset_m, spell, cleared)
+
+
+def screen_armed(t_s: float, lit_t_s: float, params: HeightFilterParams) -> bool:
+    """Does the barometer screen open spells at ``t_s``?  Only ``baro_screen_after_s`` after the
+    first epoch with a trusted Indirect-H height (at ``lit_t_s``, NaN before: the LEDs seen
+    well, so the drone has left the pad, its spin-up dip and the take-off climb behind)."""
+    return t_s >= lit_t_s + params.baro_screen_after_s  # False while lit_t_s is NaN
+
+
+def fault_suspected(state: HeightFilterState, t_s: float, params: HeightFilterParams) -> bool:
+    """Is a sensor fault suspected at ``t_s``: a barometer spell open, or an implausible
+    acceleration within ``max_hold_s``?  (The epoch's fix is then "degraded".)"""
+    return bool(state.baro_spell_m) or is_fresh(t_s, state.acc_fault_t_s, params.max_hold_s)
+
+
 def is_fresh(now_s: float, sample_t_s: float, max_hold_s: float) -> bool:
     """Is a sample taken at ``sample_t_s`` still held from ``now_s`` on?  (False before any.)
 
@@ -144,9 +275,10 @@ def is_fresh(now_s: float, sample_t_s: float, max_hold_s: float) -> bool:
 
 
 def held_inputs(state: HeightFilterState, params: HeightFilterParams) -> tuple[float, tuple[float, float]]:
-    """The acceleration and gains eq. 7-8 use from the state's time on: zero for inputs gone stale."""
+    """The acceleration and gains eq. 7-8 use from the state's time on: zero for inputs gone
+    stale, and no pull toward the barometer while a suspect spell holds it out."""
     fresh_acc = is_fresh(state.t_s, state.acc_t_s, params.max_hold_s)
-    fresh_baro = is_fresh(state.t_s, state.baro_t_s, params.max_hold_s)
+    fresh_baro = is_fresh(state.t_s, state.baro_t_s, params.max_hold_s) and not state.baro_spell_m
     return (state.a_z_mps2 if fresh_acc else 0.0), (params.gains if fresh_baro else (0.0, 0.0))
 
 
@@ -176,8 +308,12 @@ def _advanced(state: HeightFilterState, t_s: float, params: HeightFilterParams) 
 def on_acceleration(
     state: HeightFilterState, t_s: float, a_z_mps2: float, params: HeightFilterParams
 ) -> HeightFilterState:
-    """Take in a raw vertical acceleration sample (m/s², world frame, gravity removed)."""
+    """Take in a raw vertical acceleration sample (m/s², world frame, gravity removed).
+
+    An implausible one (:func:`implausible_acceleration`) is a fault: only its time is kept."""
     z, v = _advanced(state, t_s, params)
+    if implausible_acceleration(a_z_mps2, params):
+        return state._replace(t_s=t_s, z_m=z, v_mps=v, acc_fault_t_s=t_s)
     total, count = state.acc_bias_sum_mps2, state.acc_bias_count
     if count < params.acc_bias_samples:
         total, count = total + a_z_mps2, count + 1
@@ -200,9 +336,25 @@ def on_attitude(
 def on_barometer(
     state: HeightFilterState, t_s: float, baro_m: float, params: HeightFilterParams
 ) -> HeightFilterState:
-    """Take in a barometer altitude (m, any offset): its moving average's change, and eq. 9."""
+    """Take in a barometer altitude (m, any offset): its moving average's change, and eq. 9.
+
+    Screened first (:func:`screen_barometer`): a reading held out leaves the filter coasting."""
     z, v = _advanced(state, t_s, params)
-    window = (*state.baro_window_m, baro_m)[-params.baro_average_samples :]
+    armed = screen_armed(t_s, state.lit_t_s, params)
+    screen = screen_barometer(
+        state.baro_window_m,
+        state.baro_offset_m,
+        state.baro_spell_m,
+        state.baro_cleared,
+        baro_m,
+        params,
+        armed,
+    )
+    faults = {"baro_offset_m": screen.offset_m, "baro_spell_m": screen.spell_m}
+    faults["baro_cleared"] = screen.cleared
+    if not screen.accepted:
+        return state._replace(t_s=t_s, z_m=z, v_mps=v, **faults)
+    window = screen.window_m
     average = sum(window) / len(window)
     prev = state.baro_average_m
     delta = average - prev if math.isfinite(prev) else 0.0
@@ -212,7 +364,14 @@ def on_barometer(
         if state.level and math.isfinite(state.h_ih_m):
             h_bar = h_bar * (1 - params.epsilon) + params.epsilon * state.h_ih_m  # (eq. 9)
     return state._replace(
-        t_s=t_s, z_m=z, v_mps=v, h_bar_m=h_bar, baro_window_m=window, baro_average_m=average, baro_t_s=t_s
+        t_s=t_s,
+        z_m=z,
+        v_mps=v,
+        h_bar_m=h_bar,
+        baro_window_m=window,
+        baro_average_m=average,
+        baro_t_s=t_s,
+        **faults,
     )
 
 
@@ -234,7 +393,8 @@ def on_epoch(
         h_ih = indirect_h_m
         if not math.isfinite(z):
             z, v, h_bar = h_ih, 0.0, h_ih
-    new = state._replace(t_s=t_s, z_m=z, v_mps=v, h_bar_m=h_bar, h_ih_m=h_ih)
+    lit = t_s if math.isnan(state.lit_t_s) and math.isfinite(indirect_h_m) else state.lit_t_s
+    new = state._replace(t_s=t_s, z_m=z, v_mps=v, h_bar_m=h_bar, h_ih_m=h_ih, lit_t_s=lit)
     return new, (min(max(z, 0.0), ceiling_m) if math.isfinite(z) else math.nan)
 
 

@@ -22,9 +22,17 @@ event at a time with :mod:`~firefly_vlp.localize.height`'s event functions, and 
 to rounding (tested).  The one non-linear step, the start, is handled outside the product: the
 state starts at the take-off height before the first event, or else at the first epoch with a
 finite Indirect-H height.
+
+The fault screens are not linear but do not depend on the state either
+(:func:`~firefly_vlp.localize.height.implausible_acceleration`,
+:func:`~firefly_vlp.localize.height.screen_barometer`): they run first, over the samples alone
+(the barometer's with the same per-reading function the event functions call), and a sample
+they hold out is an event that only advances the state.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -36,6 +44,9 @@ from firefly_vlp.localize.height import (
     HeightFilterParams,
     debiased_acceleration,
     event_order,
+    implausible_acceleration,
+    screen_armed,
+    screen_barometer,
 )
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray
@@ -65,15 +76,6 @@ def _stale_ends(t_s: FloatArray, max_hold_s: float) -> FloatArray:
     ends = np.asarray(t_s, dtype=float) + max_hold_s
     following = np.append(np.asarray(t_s, dtype=float)[1:], np.inf)
     return ends[following > ends]
-
-
-def _barometer_steps(baro_m: FloatArray, window: int) -> FloatArray:
-    """Δbaro per barometer sample (n,): the change of the trailing moving average (0 at first)."""
-    total = np.cumsum(baro_m)
-    lagged = np.concatenate([np.zeros(window), total[:-window]]) if len(total) > window else 0.0
-    counts = np.minimum(np.arange(1, len(baro_m) + 1), window)
-    average = (total - lagged) / counts
-    return np.diff(average, prepend=average[:1])
 
 
 def _event_maps(
@@ -134,6 +136,31 @@ def _run(maps: FloatArray, start: FloatArray) -> FloatArray:
     return states
 
 
+def screened_barometer(
+    baro_m: FloatArray, params: HeightFilterParams, armed: np.ndarray | None = None
+) -> tuple[np.ndarray, FloatArray]:
+    """The barometer's fault screen over a stream of readings (n,): which are taken in (n,) and,
+    for each, Δbaro, the change of the moving average of the readings taken in (n,; 0 at the
+    first and where held out), as :func:`~firefly_vlp.localize.height.on_barometer` takes them
+    one by one.  ``armed`` (n,): where the screen opens spells (everywhere if not given)."""
+    accepted = np.zeros(len(baro_m), dtype=bool)
+    delta = np.zeros(len(baro_m))
+    window: tuple[float, ...] = ()
+    offset, spell, cleared, average = 0.0, (), 0, math.nan
+    arms = np.ones(len(baro_m), dtype=bool) if armed is None else np.asarray(armed, dtype=bool)
+    for k, (value, arm) in enumerate(
+        zip(np.asarray(baro_m, dtype=float).tolist(), arms.tolist(), strict=True)
+    ):
+        screen = screen_barometer(window, offset, spell, cleared, value, params, arm)
+        offset, spell, cleared = screen.offset_m, screen.spell_m, screen.cleared
+        if screen.accepted:
+            window = screen.window_m
+            new = sum(window) / len(window)
+            accepted[k], delta[k] = True, new - average if math.isfinite(average) else 0.0
+            average = new
+    return accepted, delta
+
+
 def fuse_height(
     log: FlightLog,
     query_t_s: FloatArray,
@@ -147,20 +174,50 @@ def fuse_height(
     finite Indirect-H height; before it has started the output is NaN.  The same filter as the
     event functions of :mod:`~firefly_vlp.localize.height` (see the module docstring).
     """
+    return fuse_height_and_faults(log, query_t_s, indirect_h_m, params)[0]
+
+
+def fuse_height_and_faults(
+    log: FlightLog,
+    query_t_s: FloatArray,
+    indirect_h_m: FloatArray,
+    params: HeightFilterParams | None = None,
+) -> tuple[FloatArray, np.ndarray]:
+    """:func:`fuse_height`, and whether a sensor fault is suspected at each query time (n,)
+    (as :func:`~firefly_vlp.localize.height.fault_suspected` says it in the event functions)."""
     params = params or HeightFilterParams()
     query_t = np.asarray(query_t_s, dtype=float)
     ih = np.asarray(indirect_h_m, dtype=float)
-    acc, att, baro = log.acceleration, log.attitude, log.barometer
+    acc_all, att, baro_all = log.acceleration, log.attitude, log.barometer
+    # The fault screens first: a sample held out is an event that only advances the state.
+    acc_z = acc_all.values[:, 2].tolist()
+    acc_ok = ~np.array([implausible_acceleration(a, params) for a in acc_z], dtype=bool)
+    lit = np.flatnonzero(np.isfinite(ih))
+    lit_t = float(query_t[lit[0]]) if len(lit) else np.nan
+    armed = np.array([screen_armed(t_b, lit_t, params) for t_b in baro_all.t_s.tolist()], dtype=bool)
+    baro_ok, baro_delta = screened_barometer(baro_all.values[:, 0], params, armed)
+    acc_t, baro_t = acc_all.t_s[acc_ok], baro_all.t_s[baro_ok]
     # Besides the samples and epochs, an event wherever a held input goes stale with no newer
     # sample before it (the event functions split their step there: stale_times).
-    stale = [_stale_ends(s.t_s, params.max_hold_s) for s in (acc, baro)]
-    kinds, index, t = event_order(acc.t_s, att.t_s, baro.t_s, query_t, *stale)
+    stale = [_stale_ends(s, params.max_hold_s) for s in (acc_t, baro_t)]
+    kinds, index, t = event_order(acc_all.t_s, att.t_s, baro_all.t_s, query_t, *stale)
     kinds = np.minimum(kinds, STALE)  # both streams of stale times: one kind
 
     # The inputs each event's map holds: those taken in at the events before it.
     is_acc, is_att, is_baro, is_epoch = (kinds == k for k in (ACCELERATION, ATTITUDE, BAROMETER, EPOCH))
+    rejected_acc = is_acc & ~acc_ok[np.where(is_acc, index, 0)]
+    acc_fault_t = _held(rejected_acc, t[rejected_acc], np.nan)
+    spell_open = _held(is_baro, (~baro_ok[index[is_baro]]).astype(float), 0.0) > 0
+    is_acc &= acc_ok[np.where(is_acc, index, 0)]
+    is_baro &= baro_ok[np.where(is_baro, index, 0)]
+    # Indices into the samples taken in.
+    acc_index = np.cumsum(acc_ok) - 1
+    baro_index = np.cumsum(baro_ok) - 1
+    index = np.where(is_acc, acc_index[np.where(is_acc, index, 0)], index)
+    index = np.where(is_baro, baro_index[np.where(is_baro, index, 0)], index)
     limit = params.max_acceleration_mps2
-    a_z = np.clip(debiased_acceleration(acc.values[:, 2:3], params.acc_bias_samples)[:, 0], -limit, limit)
+    acc_values = acc_all.values[acc_ok, 2:3]
+    a_z = np.clip(debiased_acceleration(acc_values, params.acc_bias_samples)[:, 0], -limit, limit)
     gate = np.radians(params.tilt_gate_deg)
     level = np.all(np.abs(att.values[:, :2]) < gate, axis=-1).astype(float)
     ih_events = ih[index[is_epoch]]
@@ -179,12 +236,13 @@ def fuse_height(
     with np.errstate(invalid="ignore"):
         fresh_acc = t_before < before(_held(is_acc, t[is_acc], np.nan), np.nan) + params.max_hold_s
         fresh_baro = t_before < before(_held(is_baro, t[is_baro], np.nan), np.nan) + params.max_hold_s
+    fresh_baro &= ~before(spell_open.astype(float), 0.0).astype(bool)  # no pull while held out
     a_before = np.where(fresh_acc, a_before, 0.0)
     k1 = np.where(fresh_baro, params.gains[0], 0.0)
     k2 = np.where(fresh_baro, params.gains[1], 0.0)
     dt = np.diff(t, prepend=t[:1])
     delta = np.zeros(len(t))
-    delta[is_baro] = _barometer_steps(baro.values[index[is_baro], 0], params.baro_average_samples)
+    delta[is_baro] = baro_delta[baro_ok][index[is_baro]]
     pulled = is_baro & (before(level_held, 0.0) > 0) & np.isfinite(ih_before)
     eps = params.epsilon
     gain_h = np.where(pulled, 1 - eps, 1.0)
@@ -207,4 +265,8 @@ def fuse_height(
 
     out = np.full(len(query_t), np.nan)
     out[index[is_epoch]] = np.clip(z[is_epoch], 0.0, float(log.testbed.room_m[2]))
-    return out
+    faults = np.zeros(len(query_t), dtype=bool)
+    with np.errstate(invalid="ignore"):
+        acc_fault = t < acc_fault_t + params.max_hold_s  # as is_fresh: False before any
+    faults[index[is_epoch]] = (spell_open | acc_fault)[is_epoch]
+    return out, faults

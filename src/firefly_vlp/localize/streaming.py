@@ -35,11 +35,14 @@ import numpy as np
 
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize.base import (
+    STATUS_DEGRADED,
     STATUS_HELD,
     STATUS_NONE,
     STATUS_OK,
     Estimates,
     Localizer,
+    screened_fixes,
+    weak_geometry,
 )
 from firefly_vlp.localize.firefly import Firefly, drift_reference, fixes
 from firefly_vlp.localize.fusion import Fusion, FusionFilter
@@ -48,6 +51,7 @@ from firefly_vlp.localize.height import (
     ATTITUDE,
     BAROMETER,
     event_order,
+    fault_suspected,
     initial_state,
     on_acceleration,
     on_attitude,
@@ -65,7 +69,8 @@ class EpochEstimate:
     """One power epoch's estimate: as one row of :class:`~firefly_vlp.localize.base.Estimates`.
 
     t_s; position_m (3,) testbed frame (NaN while status is "none"); evals model evaluations;
-    n_leds usable LEDs; status "ok" | "held" | "none", or fusion's "ok" | "degraded" | "none".
+    n_leds usable LEDs; status one of :data:`~firefly_vlp.localize.base.STATUSES` (fusion's
+    never "held": it keeps estimating).
     """
 
     t_s: float
@@ -123,10 +128,12 @@ class StreamingLocalizer:
         power = power_w[None, :]
         usable = self.testbed.noise.usable(power)
         position, evals = self._fix(t, power, usable)
+        position = screened_fixes(self.testbed, power, position[None, :])[0]  # as the batch path
         n_leds = int(usable.sum())
         if np.all(np.isfinite(position)):
             self._last_fix = position
-            return EpochEstimate(t, position, evals, n_leds, STATUS_OK)
+            degraded = self._fault_suspected(t) or bool(weak_geometry(self.testbed, usable)[0])
+            return EpochEstimate(t, position, evals, n_leds, STATUS_DEGRADED if degraded else STATUS_OK)
         if self._last_fix is not None:
             return EpochEstimate(t, self._last_fix.copy(), evals, n_leds, STATUS_HELD)
         return EpochEstimate(t, np.full(3, np.nan), evals, n_leds, STATUS_NONE)
@@ -134,6 +141,10 @@ class StreamingLocalizer:
     def _fix(self, t_s: float, power_w: FloatArray, usable: np.ndarray) -> tuple[FloatArray, int]:
         """This epoch's position (3,) (NaN where none) and model evaluations; (1, L) inputs."""
         raise NotImplementedError
+
+    def _fault_suspected(self, t_s: float) -> bool:
+        """Whether a sensor fault is suspected at this epoch (its fix then "degraded")."""
+        return False
 
     def _take_time(self, t_s: float, stream: str) -> float:
         """``t_s`` as the time of the sample being taken in, if it keeps the time order."""
@@ -180,6 +191,9 @@ class StreamingFirefly(StreamingLocalizer):
         attitude = self._attitude[None, :] if p.tilt_correction else None
         pos, _, evals = fixes(self.testbed, power_w, usable, np.array([z_m]), attitude, ih_evals)
         return pos[0], int(evals[0])
+
+    def _fault_suspected(self, t_s: float) -> bool:
+        return fault_suspected(self._height, t_s, self.params.height)
 
 
 class StreamingIndirectH(StreamingLocalizer):

@@ -260,19 +260,22 @@ def test_locate_holds_the_last_fix_where_fewer_than_three_leds_are_usable(
     assert main(["locate", str(flight), "--method", method, "--out", str(out_csv)]) == 0
     out, err = capsys.readouterr()
     assert err == ""
-    n_held = (none.stop - none.start) + (held.stop - held.start)
+    table = pd.read_csv(out_csv, keep_default_na=False, na_values={c: [""] for c in ("x_m", "y_m", "z_m")})
+    fresh = {name: int(np.sum(table["status"] == name)) for name in ("ok", "degraded")}
+    counts = f"ok {fresh['ok']}" + (f", degraded {fresh['degraded']}" if fresh["degraded"] else "")
+    n_held, n_none = held.stop - held.start, none.stop - none.start
     assert out.strip() == (
-        f"wrote {out_csv}: {len(power)} estimates by {method} ({n_held} held or without a fix)"
+        f"wrote {out_csv}: {len(power)} estimates by {method} ({counts}, held {n_held}, none {n_none})"
     )
 
-    table = pd.read_csv(out_csv, keep_default_na=False, na_values={c: [""] for c in ("x_m", "y_m", "z_m")})
     assert list(table.columns[:4]) == ["t_s", "x_m", "y_m", "z_m"]
     assert np.array_equal(table["t_s"].to_numpy(), log.power.t_s)  # one row per power epoch
     status = table["status"].to_numpy(str)
     xyz = table[["x_m", "y_m", "z_m"]].to_numpy(float)
     expected = np.full(len(power), "ok", dtype=object)
     expected[none], expected[held] = "none", "held"
-    assert list(status) == list(expected)
+    # A fresh fix may be "degraded": Firefly's barometer screen holds out the spin-up dip.
+    assert list(np.where(status == "degraded", "ok", status)) == list(expected)
     assert np.all(table["n_leds"].to_numpy()[none] == 2) and np.all(table["n_leds"].to_numpy()[held] == 2)
     assert np.all(np.isnan(xyz[none]))
     assert np.all(np.isfinite(xyz[none.stop :]))

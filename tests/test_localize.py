@@ -141,7 +141,9 @@ def test_epochs_with_fewer_than_three_leds_are_held_not_crashed(method: str) -> 
     assert np.all(np.isnan(est.position_m[t < 0.35]))
     last_before = np.flatnonzero(t <= 8.0)[-1]
     np.testing.assert_array_equal(est.position_m[gap], np.repeat(est.position_m[[last_before]], gap.sum(), 0))
-    assert np.all(est.status[t >= 9.0] == STATUS_OK)
+    # Fresh fixes again; Firefly's are "degraded" where its screen holds the landing's dip out.
+    assert np.all(np.isin(est.status[t >= 9.0], [STATUS_OK, STATUS_DEGRADED]))
+    assert np.mean(est.status[t >= 9.0] == STATUS_OK) > 0.9
 
 
 def test_a_clipped_led_still_leaks_into_the_other_readings() -> None:

@@ -14,8 +14,6 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from firefly_vlp import __version__
 from firefly_vlp.calibrate import Calibration, fit_calibration, read_calibration, write_calibration
 from firefly_vlp.errors import InputError
@@ -32,7 +30,7 @@ from firefly_vlp.evaluate import (
 from firefly_vlp.io import load_flight, write_estimates, write_flight
 from firefly_vlp.io.atomic import staged_folder, write_texts_atomic
 from firefly_vlp.localize import METHODS, get_localizer
-from firefly_vlp.localize.base import STATUS_OK
+from firefly_vlp.localize.base import status_summary
 from firefly_vlp.log import DataWarning, FlightLog
 from firefly_vlp.scenario import load_scenario
 from firefly_vlp.testbed import PRESETS, preset
@@ -113,8 +111,8 @@ def cmd_locate(args: argparse.Namespace) -> int:
     log = calibrated_logs([load_flight(args.flight)], calibration)[0]
     estimates = localizer.locate(log)
     write_estimates(estimates, out)
-    held = int(np.sum(estimates.status != STATUS_OK))
-    print(f"wrote {out}: {len(estimates)} estimates by {args.method} ({held} held or without a fix)")
+    # The statuses apart (localize.base): ok, degraded (a fix under a suspected fault), held, none.
+    print(f"wrote {out}: {len(estimates)} estimates by {args.method} ({status_summary(estimates.status)})")
     return 0
 
 

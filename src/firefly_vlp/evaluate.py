@@ -5,7 +5,12 @@ to the estimate's time, counted only while the true height exceeds ``min_true_he
 (0.25 m, the paper's gate) and the truth covers that time.  A flight's statistics are the mean,
 median, max and std of those errors plus the mean absolute height error; a campaign row
 averages each statistic over flights (a macro mean), and the improvement of A over B is
-(B − A) / B.
+(B − A) / B.  Each row also gives the availability, the share of epochs with an ``ok``
+estimate (:mod:`firefly_vlp.localize.base`), and the epochs of each status.
+
+An evaluation in which a flight has nothing to score (no truth at the estimates' times, a
+truth always below the gate, or no method with a single fix) is refused with one line saying
+which flight and why, rather than a table of NaN.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ import pandas as pd
 from firefly_vlp.calibrate import Calibration, fit_calibration
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize import Estimates, get_localizer
-from firefly_vlp.localize.base import STATUS_OK
+from firefly_vlp.localize.base import STATUS_DEGRADED, STATUS_HELD, STATUS_NONE, fresh
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray
 
@@ -49,7 +54,16 @@ def score(estimates: Estimates, log: FlightLog, min_true_height_m: float = MIN_T
     return Errors(t_s=t[keep], error_m=np.linalg.norm(diff, axis=-1), height_error_m=diff[:, 2])
 
 
-FLIGHT_COLUMNS = ["mean_m", "median_m", "max_m", "std_m", "height_mae_m", "evals_per_fix", "us_per_fix"]
+FLIGHT_COLUMNS = [
+    "mean_m",
+    "median_m",
+    "max_m",
+    "std_m",
+    "height_mae_m",
+    "evals_per_fix",
+    "us_per_fix",
+    "availability",
+]
 
 
 def flight_stats(errors: Errors) -> dict[str, float]:
@@ -145,7 +159,7 @@ def evaluate(
             if progress is not None:
                 progress(f"{log.name} {name}")
             stats = flight_stats(errors)
-            fixes = max(int(np.sum(est.status == STATUS_OK)), 1)
+            fixes = max(int(np.sum(fresh(est.status))), 1)
             rows.append(
                 {
                     "method": name,
@@ -153,10 +167,14 @@ def evaluate(
                     **stats,
                     "evals_per_fix": est.evals_per_fix,
                     "us_per_fix": 1e6 * elapsed / fixes,
+                    "availability": est.availability,
                     "n_scored": len(errors.error_m),
-                    "n_held": int(np.sum(est.status != STATUS_OK)),
+                    "n_degraded": int(np.sum(est.status == STATUS_DEGRADED)),
+                    "n_held": int(np.sum(est.status == STATUS_HELD)),
+                    "n_none": int(np.sum(est.status == STATUS_NONE)),
                 }
             )
+        _check_scorable(log, rows[-len(methods) :], [estimates[name][-1] for name in methods])
     flights = pd.DataFrame(rows)
     summary = flights.groupby("method", sort=False)[FLIGHT_COLUMNS].mean().reset_index()
     summary["n_flights"] = flights.groupby("method", sort=False).size().to_numpy()
@@ -164,6 +182,27 @@ def evaluate(
         base = float(summary.loc[summary["method"] == baseline, "mean_m"].iloc[0])
         summary[f"improvement_over_{baseline.replace('-', '_')}"] = (base - summary["mean_m"]) / base
     return CampaignResult(flights=flights, summary=summary, logs=tuple(scored), estimates=estimates)
+
+
+def _check_scorable(log: FlightLog, rows: list[dict], estimates: list[Estimates]) -> None:
+    """Refuse a flight no method could be scored on, saying why (InputError)."""
+    if any(r["n_scored"] for r in rows):
+        return
+    assert log.truth is not None  # score() has checked
+    t, truth = log.power.t_s, log.truth
+    overlap = (t >= truth.t_s[0]) & (t <= truth.t_s[-1])
+    if not overlap.any():
+        why = (
+            f"its truth ({truth.t_s[0]:g}-{truth.t_s[-1]:g} s) never overlaps its power epochs "
+            f"({t[0]:g}-{t[-1]:g} s)"
+        )
+    elif not (truth.interpolate(t[overlap])[:, 2] > MIN_TRUE_HEIGHT_M).any():
+        why = f"its true height never exceeds the {MIN_TRUE_HEIGHT_M} m gate while there are power epochs"
+    elif not any(fresh(e.status).any() for e in estimates):
+        why = "no method made a single fix (no epoch with three usable readings above the noise floor)"
+    else:
+        why = "no estimate falls where the truth is above the gate"
+    raise InputError(f"flight {log.name}: nothing to score: {why}")
 
 
 def campaign_csv_texts(result: CampaignResult) -> dict[str, str]:
@@ -179,7 +218,7 @@ def markdown_table(result: CampaignResult) -> str:
     s = result.summary
     improvement = [c for c in s.columns if c.startswith("improvement_over_")]
     header = ["method", "mean (cm)", "median (cm)", "max (cm)", "std (cm)", "height MAE (cm)"]
-    header += ["evals/fix", "µs/fix"]
+    header += ["evals/fix", "µs/fix", "availability"]
     if improvement:
         header.append(
             f"improvement over {improvement[0].removeprefix('improvement_over_').replace('_', '-')}"
@@ -188,7 +227,7 @@ def markdown_table(result: CampaignResult) -> str:
     for _, r in s.iterrows():
         cells = [str(r["method"])]
         cells += [f"{100 * r[c]:.2f}" for c in ("mean_m", "median_m", "max_m", "std_m", "height_mae_m")]
-        cells += [f"{r['evals_per_fix']:.0f}", f"{r['us_per_fix']:.0f}"]
+        cells += [f"{r['evals_per_fix']:.0f}", f"{r['us_per_fix']:.0f}", f"{100 * r['availability']:.1f} %"]
         if improvement:
             cells.append(f"{round(100 * r[improvement[0]], 1) + 0.0:.1f} %")  # no "-0.0"
         lines.append("| " + " | ".join(cells) + " |")

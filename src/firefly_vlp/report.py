@@ -270,12 +270,16 @@ _CM_COLUMNS = {
 
 def flights_markdown(flights: pd.DataFrame) -> str:
     """One row per flight and method, errors in cm, as Markdown."""
-    header = ["flight", "method"] + [f"{v} (cm)" for v in _CM_COLUMNS.values()] + ["scored", "held"]
+    # The statuses apart (localize.base): degraded fixes, held fixes, epochs with none yet.
+    counts = {"n_scored": "scored", "n_degraded": "degraded", "n_held": "held", "n_none": "none"}
+    header = ["flight", "method"] + [f"{v} (cm)" for v in _CM_COLUMNS.values()] + list(counts.values())
+    header.append("availability")
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for _, r in flights.iterrows():
         cells = [str(r["flight"]), str(r["method"])]
         cells += [f"{100 * float(r[c]):.2f}" for c in _CM_COLUMNS]
-        cells += [str(int(r.get("n_scored", 0))), str(int(r.get("n_held", 0)))]
+        cells += [str(int(r.get(c, 0))) for c in counts]
+        cells.append(f"{100 * float(r.get('availability', float('nan'))):.1f} %")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -14,17 +14,18 @@ from firefly_vlp.io.canonical import read_flight, write_flight
 from firefly_vlp.io.estimates import read_estimates, write_estimates
 from firefly_vlp.io.firefly_mat import read_firefly_mat
 from firefly_vlp.log import FlightLog
+from firefly_vlp.plausibility import check_units
 
 
 def load_flight(path: str | Path) -> FlightLog:
     """A flight from either form: a ``.mat`` Firefly log or a canonical flight folder."""
     path = Path(path)
     if path.is_dir():
-        return read_flight(path)
+        return check_units(read_flight(path))
     if not path.exists():
         raise InputError(f"{path}: no such file or folder")
     if path.suffix.lower() == ".mat":
-        return read_firefly_mat(path)
+        return check_units(read_firefly_mat(path))
     raise InputError(f"{path}: not a flight (expects a Firefly .mat log or a canonical flight folder)")
 
 

@@ -18,8 +18,9 @@ Every estimate carries one status, the same vocabulary for every method, the CLI
 
 A fix is made from at least three readings that measure their LED (``Noise.usable``) and stand
 above a tenth of the noise floor (:data:`FAINT_FRACTION`: a reading far below the floor is not
-noise either, but a dead receiver or a unit mistake), and lies in the room widened by
-:data:`ROOM_MARGIN_M`; otherwise the epoch holds the last fix (:func:`screened_fixes`).
+noise either, but a dead receiver or a unit mistake), lies in the room widened by
+:data:`ROOM_MARGIN_M` and explains the readings within :data:`MAX_MODEL_MISS`; otherwise the
+epoch holds the last fix (:func:`screened_fixes`).
 Availability, in the evaluation's summary, is the share of epochs with an ``ok`` estimate.
 """
 
@@ -30,8 +31,10 @@ from typing import Protocol
 
 import numpy as np
 
+from firefly_vlp.channel import received_power
+from firefly_vlp.errors import InputError
 from firefly_vlp.log import FlightLog
-from firefly_vlp.testbed import FloatArray, Testbed
+from firefly_vlp.testbed import FloatArray, Testbed, on_one_line
 
 #: Status of an estimate (see the module docstring): a fresh fix, a fresh fix under a suspected
 #: fault or weak geometry, the last fix held, or none yet.
@@ -43,11 +46,12 @@ STATUSES = (STATUS_OK, STATUS_DEGRADED, STATUS_HELD, STATUS_NONE)
 FAINT_FRACTION = 0.1
 #: A fix further than this (m) outside the room (``Testbed.room_m``) is no fix.
 ROOM_MARGIN_M = 0.5
-#: Weak geometry: the usable LEDs seen from above are (nearly) on one line when the smaller
-#: spread of their horizontal positions (the square root of the smaller eigenvalue of their
-#: covariance, m) is below this fraction of the larger: the 2D solve's normal matrix is then
-#: (nearly) singular, and the fix is mirrored across the line as easily as not.
-COLLINEAR_RATIO = 0.05
+#: A fix at which the forward model misses the readings by more than this factor (the median
+#: over the LEDs that count; one it does not see at all is missed without bound) explains
+#: nothing: no fix (1e-30 W readings in a testbed without a noise floor put a fix at the
+#: room's centre, all LEDs read alike).  The real flights' uncalibrated residuals are within a
+#: factor of 2-3.
+MAX_MODEL_MISS = 1e3
 
 
 @dataclass(frozen=True)
@@ -128,33 +132,53 @@ def measured(testbed: Testbed, power_w: FloatArray) -> np.ndarray:
 
 def screened_fixes(testbed: Testbed, power_w: FloatArray, position_m: FloatArray) -> FloatArray:
     """Fixes (n, 3) with NaN where the epoch is no fix: fewer than three readings that count
-    (:func:`measured`), or a position outside the room by more than :data:`ROOM_MARGIN_M`."""
+    (:func:`measured`), a position outside the room by more than :data:`ROOM_MARGIN_M`, or one
+    at which the forward model (level receiver) misses the readings by :data:`MAX_MODEL_MISS`."""
     pos = np.asarray(position_m, dtype=float)
+    power = np.asarray(power_w, dtype=float)
     room = np.asarray(testbed.room_m, dtype=float)
     with np.errstate(invalid="ignore"):
         inside = np.all((pos >= -ROOM_MARGIN_M) & (pos <= room + ROOM_MARGIN_M), axis=-1)
-    good = inside & (measured(testbed, power_w).sum(-1) >= 3)
+    counted = measured(testbed, power)
+    good = inside & (counted.sum(-1) >= 3)
+    if good.any():
+        model = testbed.noise.expected_reading_w(received_power(testbed, pos[good]))
+        counts = counted[good]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # A reading where the model sees nothing (out of view) is missed without bound.
+            ratio = np.where(
+                model > 0, np.where(counts, power[good], 1.0) / np.where(model > 0, model, 1.0), 0.0
+            )
+            miss = np.where(counts, np.abs(np.log(ratio)), np.nan)
+        median = np.nanmedian(miss, axis=-1)  # ≥ 3 LEDs count in every row
+        good[good] = ~(median > np.log(MAX_MODEL_MISS))
     return np.where(good[:, None], pos, np.nan)
 
 
+def check_layout(testbed: Testbed) -> None:
+    """Refuse to localize in a testbed whose LEDs all lie on one line (or at one point) seen
+    from above: no fix could tell a position from its mirror image (InputError, one line).
+    (The testbed itself is fine for the channel: one LED, or LEDs on a line, are models too.)"""
+    if on_one_line(testbed.led_positions_m[:, :2], np.ones(testbed.n_leds, dtype=bool)):
+        raise InputError(
+            f"testbed {testbed.name!r}: its {testbed.n_leds} LEDs lie on one line (or at one point) "
+            "seen from above: no 2D fix can tell a position from its mirror image"
+        )
+
+
 def weak_geometry(testbed: Testbed, usable: np.ndarray) -> np.ndarray:
-    """Epochs (n,) whose usable LEDs (n, L) are (nearly) on one line seen from above (see
-    :data:`COLLINEAR_RATIO`): a 2D solve from them is ill-conditioned."""
+    """Epochs (n,) whose usable LEDs (n, L) are (nearly) on one line seen from above
+    (:func:`~firefly_vlp.testbed.on_one_line`): a 2D solve from them is ill-conditioned, and its
+    fix is "degraded".  (A testbed whose LEDs all lie so is refused when it is built.)"""
     use = np.atleast_2d(np.asarray(usable, dtype=bool))
-    xy = testbed.led_positions_m[:, :2]
-    w = use.astype(float)
-    count = np.maximum(w.sum(-1), 1.0)[:, None]
-    mean = (w @ xy) / count  # (n, 2)
-    centred = xy[None, :, :] - mean[:, None, :]  # (n, L, 2)
-    cov = np.einsum("nl,nli,nlj->nij", w, centred, centred) / count[..., None]
-    eig = np.linalg.eigvalsh(cov)  # ascending (n, 2)
-    return np.sqrt(np.maximum(eig[:, 0], 0.0)) <= COLLINEAR_RATIO * np.sqrt(np.maximum(eig[:, 1], 0.0))
+    return on_one_line(testbed.led_positions_m[:, :2], use)
 
 
 def estimates_from_fixes(log: FlightLog, position_m: FloatArray, evals: np.ndarray) -> Estimates:
     """Estimates of a memoryless localizer: per-epoch fixes (n, 3), NaN where none, screened
     (:func:`screened_fixes`), flagged degraded on weak geometry, held over."""
     testbed, power = log.testbed, log.power.values
+    check_layout(testbed)
     usable = testbed.noise.usable(power)
     pos = screened_fixes(testbed, power, position_m)
     held, status = hold_missing(pos, np.all(np.isfinite(pos), axis=-1), weak_geometry(testbed, usable))

@@ -46,7 +46,7 @@ import numpy as np
 
 from firefly_vlp.channel import parallel_distance
 from firefly_vlp.errors import InputError
-from firefly_vlp.localize.base import Estimates, hold_missing, screened_fixes, weak_geometry
+from firefly_vlp.localize.base import Estimates, check_layout, hold_missing, screened_fixes, weak_geometry
 from firefly_vlp.localize.height import HeightFilterParams
 from firefly_vlp.localize.height_scan import fuse_height_and_faults
 from firefly_vlp.localize.indirect_h import IndirectHParams, indirect_h_fix
@@ -161,6 +161,7 @@ class Firefly:
 
     def locate(self, log: FlightLog) -> Estimates:
         testbed, p = log.testbed, self.params
+        check_layout(testbed)
         t = log.power.t_s
         power = log.power.values
         usable = testbed.noise.usable(power)

@@ -85,6 +85,7 @@ from firefly_vlp.localize.base import (
     STATUS_NONE,
     STATUS_OK,
     Estimates,
+    check_layout,
     measured,
     weak_geometry,
 )
@@ -490,6 +491,7 @@ def replay(flt: FusionFilter, log: FlightLog) -> Iterator[tuple[int, int, Fusion
 
 def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
     """The log's samples replayed through a :class:`FusionFilter`."""
+    check_layout(log.testbed)
     flt = FusionFilter(log.testbed, prm, log.takeoff_height_m)
     power = log.power
     n = len(power)

@@ -47,8 +47,9 @@ with a ±1 m barometer step and a 0.5 s 50 g burst):
   after ``max_hold_s``).  ``baro_clear_after`` readings in a row back inside end it as a
   transient (the propellers' spin-up dip on the pad, −1 to −1.8 m for 10-15 samples in every
   real flight; a wild value); ``baro_step_after`` readings end it as a step in the barometer's
-  zero, which is then *re-anchored* (the median residual of the spell's first half is taken off
-  every later reading, so h_bar carries on from where it was) if its level held, or as motion
+  zero, which is then *re-anchored* (the step, a robust line through the spell's residuals
+  taken back to the window's middle, is taken off every later reading, so h_bar carries on
+  from where it was) if its level held, or as motion
   taken in as it reads if not (t3's and t7's spin-up dips run straight into the climb).  While
   a spell is open eq. 7-8 do not pull toward the barometer (k1 = k2 = 0).  The test is against the
   barometer's own recent readings rather than against z, so that the filter stays linear
@@ -236,14 +237,16 @@ def screen_barometer(
     if cleared >= params.baro_clear_after:  # a transient, over: this reading is taken in again
         return BarometerScreen(True, reading, taken, offset_m, (), 0)
     if len(spell) >= params.baro_step_after:
-        # A step in the zero holds its level through the spell: then the spell's first half
-        # measures it best (the window it is taken against was read just before it).  A spell
-        # whose level moved on (its halves' medians further apart than baro_fault_m: the
+        # A step in the zero holds its level through the spell, but for the drone's own motion:
+        # the residuals follow a line (Theil-Sen: robust to a wild reading), and the step is
+        # that line back at the window's middle, which they are taken against (a descent of
+        # 0.35 m/s had put a step measured by the spell's first readings 0.2 m off on t1).  A
+        # spell whose level moved on (its halves' medians further apart than baro_fault_m: the
         # spin-up dip running into the take-off climb) was the air or the drone, and is taken
         # in as it reads: the window starts again from the spell's latest readings.
         half = len(spell) // 2
-        step = float(np.median(spell[:half]))
-        if abs(float(np.median(spell[half:])) - step) > params.baro_fault_m:
+        step = _step_at(spell, -(len(window_m) + 1) / 2)
+        if abs(float(np.median(spell[half:])) - float(np.median(spell[:half]))) > params.baro_fault_m:
             reference = float(np.median(window_m))  # what the spell's residuals are taken against
             window = tuple(r + reference for r in spell[-params.baro_average_samples :])
             return BarometerScreen(True, reading, window, offset_m, (), 0)
@@ -257,6 +260,14 @@ def screen_armed(t_s: float, lit_t_s: float, params: HeightFilterParams) -> bool
     first epoch with a trusted Indirect-H height (at ``lit_t_s``, NaN before: the LEDs seen
     well, so the drone has left the pad, its spin-up dip and the take-off climb behind)."""
     return t_s >= lit_t_s + params.baro_screen_after_s  # False while lit_t_s is NaN
+
+
+def _step_at(residuals: tuple[float, ...], k: float) -> float:
+    """The Theil-Sen line through ``residuals`` (one per sample, indices 0, 1, ...) at index ``k``."""
+    r = np.asarray(residuals)
+    i, j = np.triu_indices(len(r), 1)
+    slope = float(np.median((r[j] - r[i]) / (j - i)))
+    return float(np.median(r - slope * np.arange(len(r)))) + slope * k
 
 
 def fault_suspected(state: HeightFilterState, t_s: float, params: HeightFilterParams) -> bool:

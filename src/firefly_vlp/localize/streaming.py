@@ -41,6 +41,7 @@ from firefly_vlp.localize.base import (
     STATUS_OK,
     Estimates,
     Localizer,
+    check_layout,
     screened_fixes,
     weak_geometry,
 )
@@ -261,6 +262,7 @@ def streaming_localizer(
     """
     if takeoff_height_m is not None and not math.isfinite(takeoff_height_m):
         raise InputError(f"streaming: takeoff_height_m must be finite, got {takeoff_height_m!r}")
+    check_layout(testbed)
     if isinstance(localizer, Firefly):
         return StreamingFirefly(localizer, testbed, takeoff_height_m)
     if isinstance(localizer, IndirectH):

@@ -7,7 +7,7 @@ fault of :data:`~firefly_vlp.fault_injection.FAULTS` injected 10 s after the fir
 epoch, one row: the clean flight's mean error, the fault's handling time (how long its fixes
 are "degraded"), the mean error over the 3 s after it against the clean flight's over the same
 window, and the recovery time (:func:`~firefly_vlp.fault_injection.recovery`).
-``tests/test_fault_recovery.py`` asserts the same figures.
+``tests/test_faults.py`` asserts the same figures.
 """
 
 from __future__ import annotations
@@ -23,10 +23,10 @@ FAULT_START_S = 10.0
 
 def main() -> None:
     logs = {log.name.removeprefix("logcurve_").removesuffix(".mat"): log for log in real_flights()}
-    print(
-        "| flight | calibration | method | fault | clean mean (cm) | handled (s) | 3 s after (cm) | clean, same 3 s (cm) | ratio | recovery (s) |"
-    )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    columns = ["flight", "calibration", "method", "fault", "clean mean (cm)", "handled (s)"]
+    columns += ["3 s after (cm)", "clean, same 3 s (cm)", "ratio", "recovery (s)"]
+    print("| " + " | ".join(columns) + " |")
+    print("|" + "---|" * len(columns))
     for name in ("t1", "t3"):
         others = [log for other, log in logs.items() if other != name]
         variants = {

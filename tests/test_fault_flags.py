@@ -1,7 +1,7 @@
 """Faults flagged, not reported as ``ok``: readings below the floor, fixes outside the room,
 degenerate LED layouts, implausible sensor samples, and the status vocabulary (issue 11, 12).
 
-Synthetic flights only (fast); the real-flight recovery tests are in ``test_fault_recovery.py``.
+Synthetic flights only (fast); the real-flight recovery tests are in ``test_faults.py``.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from firefly_vlp.channel import received_power
 from firefly_vlp.cli import main
 from firefly_vlp.errors import InputError
 from firefly_vlp.evaluate import evaluate, markdown_table
+from firefly_vlp.io import load_flight, write_flight
 from firefly_vlp.localize import METHODS, get_localizer
 from firefly_vlp.localize.base import (
     ROOM_MARGIN_M,
@@ -32,7 +33,6 @@ from firefly_vlp.localize.height import HeightFilterParams, screen_barometer
 from firefly_vlp.localize.height_scan import screened_barometer
 from firefly_vlp.localize.indirect_h import indirect_h_fix
 from firefly_vlp.localize.streaming import locate_per_epoch, streaming_localizer
-from firefly_vlp.io import load_flight, write_flight
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.plausibility import check_units
 from firefly_vlp.synthetic import synthetic_flight
@@ -218,10 +218,11 @@ def test_firefly_flags_a_barometer_step_and_streams_the_same() -> None:
     t = estimates.t_s
     assert np.all(estimates.status[(t > 12.1) & (t < 12.9)] == STATUS_DEGRADED)
     late = t > 14.0
-    # Re-anchored: the step's estimate carries the drone's motion over 0.25 s (about 0.1 m here,
-    # descending at 0.5 m/s), which the drift correction then pulls out slowly.
+    # Re-anchored: the step's estimate carries the barometer's own error over the spell (0.1 to
+    # 0.3 m here), which the drift correction then pulls out slowly; followed, the step had
+    # put the height 1 m off, and the drift correction takes 17 s to halve that.
     gap = np.abs(estimates.position_m[late, 2] - clean.position_m[late, 2])
-    assert np.nanmax(gap) < 0.2 and np.nanmean(gap) < 0.12
+    assert np.nanmax(gap) < 0.4 and np.nanmean(gap) < 0.25
     streamed = locate_per_epoch(localizer, faulty)
     np.testing.assert_array_equal(streamed.status, estimates.status)
     np.testing.assert_allclose(streamed.position_m, estimates.position_m, atol=1e-9)

@@ -58,7 +58,7 @@ with a ±1 m barometer step and a 0.5 s 50 g burst):
   (where the settings were chosen; t5-t8 checked) stay within 0.81 m of that median (t3's
   fastest climb; the others within 0.35 m).  The epochs of an open spell are flagged.  The
   screen is armed ``baro_screen_after_s`` after the LEDs first give a trusted Indirect-H
-  height, once the drone is clear of the pad.
+  height, once the drone is clear of the pad, at the first quiet second of the barometer.
 """
 
 from __future__ import annotations
@@ -101,9 +101,10 @@ class HeightFilterParams:
     baro_clear_after: int = 3
     baro_step_after: int = 20
     #: The screen opens spells only this long (s) after the first trusted Indirect-H height
-    #: (:func:`screen_armed`): before, the spin-up dip runs into the take-off climb on t3 and
-    #: t7 (the readings rise at 2 m/s out of it), which no test of the readings alone tells
-    #: from a step.  A step on the pad is left to the drift correction (eq. 9).
+    #: and once the barometer is quiet (:func:`arm_screen`): before, the spin-up dip runs into
+    #: the take-off climb on t3 and t7 (the readings rise at 2 m/s out of it), which no test of
+    #: the readings alone tells from a step.  A step on the pad is left to the drift correction
+    #: (eq. 9).
     baro_screen_after_s: float = 2.0
 
     def __post_init__(self) -> None:
@@ -173,6 +174,9 @@ class HeightFilterState(NamedTuple):
     baro_cleared: int = 0
     #: Time of the first epoch with a trusted Indirect-H height (s; NaN before): arms the screen.
     lit_t_s: float = math.nan
+    #: Whether the screen is armed, and the raw readings it keeps until it is (:func:`arm_screen`).
+    baro_armed: bool = False
+    baro_recent_m: tuple[float, ...] = ()
 
 
 def initial_state(takeoff_height_m: float | None = None) -> HeightFilterState:
@@ -219,7 +223,7 @@ def screen_barometer(
 
     ``window_m``: the last readings taken in (re-anchored); ``offset_m``: the zero taken off
     readings; ``spell_m``, ``cleared``: the open suspect spell's residuals and its readings back
-    inside in a row; ``armed``: whether the screen opens spells yet (:func:`screen_armed`).
+    inside in a row; ``armed``: whether the screen opens spells yet (:func:`arm_screen`).
     The one definition both the event functions and the batch form use.
     """
     reading = baro_m - offset_m
@@ -255,11 +259,26 @@ def screen_barometer(
     return BarometerScreen(False, reading, window_m, offset_m, spell, cleared)
 
 
-def screen_armed(t_s: float, lit_t_s: float, params: HeightFilterParams) -> bool:
-    """Does the barometer screen open spells at ``t_s``?  Only ``baro_screen_after_s`` after the
-    first epoch with a trusted Indirect-H height (at ``lit_t_s``, NaN before: the LEDs seen
-    well, so the drone has left the pad, its spin-up dip and the take-off climb behind)."""
-    return t_s >= lit_t_s + params.baro_screen_after_s  # False while lit_t_s is NaN
+def arm_screen(
+    recent_m: tuple[float, ...], armed: bool, baro_m: float, lit: bool, params: HeightFilterParams
+) -> tuple[tuple[float, ...], bool]:
+    """Whether the barometer screen opens spells from this raw reading on, and the readings it
+    keeps until then: (recent readings, armed).
+
+    Armed, once and for good, at the first reading ``baro_screen_after_s`` after the first
+    trusted Indirect-H height (``lit``: the LEDs seen well, the drone off the pad) at which the
+    last ``baro_step_after`` readings all lie within ``baro_fault_m`` of their median: a quiet
+    barometer, not in the middle of the spin-up dip (armed during the dip, the screen took its
+    end for a step and held the height at the dip's level).
+    """
+    if armed:
+        return (), True
+    recent = (*recent_m, baro_m)[-params.baro_step_after :]
+    if lit and len(recent) == params.baro_step_after:
+        centre = float(np.median(recent))
+        if max(abs(r - centre) for r in recent) <= params.baro_fault_m:
+            return (), True
+    return recent, False
 
 
 def _step_at(residuals: tuple[float, ...], k: float) -> float:
@@ -351,7 +370,9 @@ def on_barometer(
 
     Screened first (:func:`screen_barometer`): a reading held out leaves the filter coasting."""
     z, v = _advanced(state, t_s, params)
-    armed = screen_armed(t_s, state.lit_t_s, params)
+    lit = t_s >= state.lit_t_s + params.baro_screen_after_s  # False while lit_t_s is NaN
+    recent, armed = arm_screen(state.baro_recent_m, state.baro_armed, baro_m, lit, params)
+    state = state._replace(baro_recent_m=recent, baro_armed=armed)
     screen = screen_barometer(
         state.baro_window_m,
         state.baro_offset_m,
@@ -361,10 +382,11 @@ def on_barometer(
         params,
         armed,
     )
-    faults = {"baro_offset_m": screen.offset_m, "baro_spell_m": screen.spell_m}
-    faults["baro_cleared"] = screen.cleared
+    state = state._replace(
+        baro_offset_m=screen.offset_m, baro_spell_m=screen.spell_m, baro_cleared=screen.cleared
+    )
     if not screen.accepted:
-        return state._replace(t_s=t_s, z_m=z, v_mps=v, **faults)
+        return state._replace(t_s=t_s, z_m=z, v_mps=v)
     window = screen.window_m
     average = sum(window) / len(window)
     prev = state.baro_average_m
@@ -382,7 +404,6 @@ def on_barometer(
         baro_window_m=window,
         baro_average_m=average,
         baro_t_s=t_s,
-        **faults,
     )
 
 

@@ -42,10 +42,10 @@ from firefly_vlp.localize.height import (
     BAROMETER,
     EPOCH,
     HeightFilterParams,
+    arm_screen,
     debiased_acceleration,
     event_order,
     implausible_acceleration,
-    screen_armed,
     screen_barometer,
 )
 from firefly_vlp.log import FlightLog
@@ -146,7 +146,8 @@ def screened_barometer(
     accepted = np.zeros(len(baro_m), dtype=bool)
     delta = np.zeros(len(baro_m))
     window: tuple[float, ...] = ()
-    offset, spell, cleared, average = 0.0, (), 0, math.nan
+    spell: tuple[float, ...] = ()
+    offset, cleared, average = 0.0, 0, math.nan
     arms = np.ones(len(baro_m), dtype=bool) if armed is None else np.asarray(armed, dtype=bool)
     for k, (value, arm) in enumerate(
         zip(np.asarray(baro_m, dtype=float).tolist(), arms.tolist(), strict=True)
@@ -194,7 +195,16 @@ def fuse_height_and_faults(
     acc_ok = ~np.array([implausible_acceleration(a, params) for a in acc_z], dtype=bool)
     lit = np.flatnonzero(np.isfinite(ih))
     lit_t = float(query_t[lit[0]]) if len(lit) else np.nan
-    armed = np.array([screen_armed(t_b, lit_t, params) for t_b in baro_all.t_s.tolist()], dtype=bool)
+    armed = np.zeros(len(baro_all), dtype=bool)
+    recent: tuple[float, ...] = ()
+    for k, (t_b, value) in enumerate(zip(baro_all.t_s.tolist(), baro_all.values[:, 0].tolist(), strict=True)):
+        recent, armed[k] = arm_screen(
+            recent,
+            bool(armed[k - 1]) if k else False,
+            value,
+            t_b >= lit_t + params.baro_screen_after_s,
+            params,
+        )
     baro_ok, baro_delta = screened_barometer(baro_all.values[:, 0], params, armed)
     acc_t, baro_t = acc_all.t_s[acc_ok], baro_all.t_s[baro_ok]
     # Besides the samples and epochs, an event wherever a held input goes stale with no newer

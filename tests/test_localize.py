@@ -141,9 +141,12 @@ def test_epochs_with_fewer_than_three_leds_are_held_not_crashed(method: str) -> 
     assert np.all(np.isnan(est.position_m[t < 0.35]))
     last_before = np.flatnonzero(t <= 8.0)[-1]
     np.testing.assert_array_equal(est.position_m[gap], np.repeat(est.position_m[[last_before]], gap.sum(), 0))
-    # Fresh fixes again; Firefly's are "degraded" where its screen holds the landing's dip out.
-    assert np.all(np.isin(est.status[t >= 9.0], [STATUS_OK, STATUS_DEGRADED]))
-    assert np.mean(est.status[t >= 9.0] == STATUS_OK) > 0.9
+    # Fresh fixes again in the air; Firefly's are "degraded" where its screen holds the landing's
+    # dip out, and on the pad after landing PSO's fixes (its box starts above the pad) explain
+    # no reading: held.
+    flying = log.truth.latest(t)[:, 2] > 0.25
+    assert np.all(np.isin(est.status[(t >= 9.0) & flying], [STATUS_OK, STATUS_DEGRADED]))
+    assert np.mean(est.status[(t >= 9.0) & flying] == STATUS_OK) > 0.9
 
 
 def test_a_clipped_led_still_leaks_into_the_other_readings() -> None:

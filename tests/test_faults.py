@@ -18,7 +18,6 @@ from firefly_vlp.calibrate import fit_calibration
 from firefly_vlp.evaluate import Errors, score
 from firefly_vlp.fault_injection import FAULTS, fault_end, inject, recovery
 from firefly_vlp.io import read_firefly_mat
-from firefly_vlp.localize import fusion as fusion_module
 from firefly_vlp.localize import get_localizer
 from firefly_vlp.localize.base import STATUS_DEGRADED, STATUS_OK, Estimates
 from firefly_vlp.log import FlightLog, Stream
@@ -130,15 +129,12 @@ def test_two_second_gap_in_a_sensor_stream(flight: FlightLog, method: str, strea
     _check(method, flight, faulty, t0 + 2.0, (t0, t0 + 2.0))
 
 
-def test_a_knock_that_runs_fusions_height_off_is_caught_by_the_leds(
-    flight: FlightLog, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """+10 m/s² upward for 0.2 s: the height runs off and gates the barometer out.  After 2 s of
-    disagreement the LEDs side with the barometer, the height is reset to it (not the barometer
-    re-anchored to the runaway height), and the error comes back to the clean flight's."""
-    resets = []
-    original = fusion_module._height_reset
-    monkeypatch.setattr(fusion_module, "_height_reset", lambda *a: resets.append(1) or original(*a))
+def test_a_knock_that_runs_fusions_height_off_is_caught_by_the_leds(flight: FlightLog) -> None:
+    """+10 m/s² upward for 0.2 s (below the 3 g a sample must pass to be refused): the height
+    runs off and gates the barometer out.  The LEDs pull it back, and the barometer's suspect
+    spell ends once its readings are nearer the filter's height than the spell's own level (a
+    reset to the barometer's height, which the LEDs arbitrated before that rule, is not needed
+    any more); the error comes back to the clean flight's."""
     a = flight.acceleration
     t0 = flight.power.t_s[0] + FAULT_START_S
     values = a.values.copy()
@@ -146,7 +142,6 @@ def test_a_knock_that_runs_fusions_height_off_is_caught_by_the_leds(
     faulty = dataclasses.replace(flight, acceleration=Stream(a.t_s, values))
     localizer = get_localizer("fusion")
     e_clean, e_fault = score(localizer.locate(flight), flight), score(localizer.locate(faulty), flight)
-    assert resets  # the LEDs arbitrated for the barometer
     assert _window_mean(e_fault, t0 + 7.0, t0 + 11.0) <= 1.1 * _window_mean(e_clean, t0 + 7.0, t0 + 11.0)
 
 

@@ -146,7 +146,8 @@ def test_held_epochs_cost_nothing_and_leave_the_other_epochs_draws_alone() -> No
     est = Pso().locate(gapped)
     assert np.all(est.status[gap] == STATUS_HELD)
     assert np.all(est.evals[gap] == 0)
-    fresh = t >= 9.0
+    # In the air (on the pad after landing the swarm's best explains no reading: held).
+    fresh = (t >= 9.0) & (log.truth.latest(t)[:, 2] > 0.25)
     assert np.all(est.status[fresh] == STATUS_OK)
     assert np.all(est.evals[fresh] == 200 * 21)
     # The held epochs do not disturb the others: each epoch has its own draws.
@@ -157,7 +158,9 @@ def test_fixes_stay_in_the_box_above_the_leds() -> None:
     log = synthetic_flight(Testbed.paper(), np.random.default_rng(3))
     est = Pso(params=PsoParams(n_particles=20, iterations=5)).locate(log)
     lower, upper = search_box(log.testbed, PsoParams())
-    assert np.all((est.position_m >= lower) & (est.position_m <= upper))
+    made = np.all(np.isfinite(est.position_m), axis=-1)  # on the pad the small swarm's are not
+    assert made.mean() > 0.7
+    assert np.all((est.position_m[made] >= lower) & (est.position_m[made] <= upper))
     assert lower[2] > log.testbed.led_positions_m[:, 2].max()
 
 

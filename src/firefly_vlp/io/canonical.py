@@ -38,8 +38,6 @@ ROUND_TRIP: dict[str, Any] = (
 METADATA = "flight.toml"
 
 
-
-
 def write_flight(log: FlightLog, folder: str | Path) -> Path:
     """Write ``log`` as a canonical flight folder (refuses an existing, non-empty folder)."""
     with staged_folder(Path(folder)) as tmp:

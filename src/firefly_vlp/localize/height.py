@@ -177,6 +177,8 @@ class HeightFilterState(NamedTuple):
     #: Whether the screen is armed, and the raw readings it keeps until it is (:func:`arm_screen`).
     baro_armed: bool = False
     baro_recent_m: tuple[float, ...] = ()
+    #: Time of the latest barometer reading, taken in or not (s; NaN before the first).
+    baro_seen_t_s: float = math.nan
 
 
 def initial_state(takeoff_height_m: float | None = None) -> HeightFilterState:
@@ -218,15 +220,20 @@ def screen_barometer(
     baro_m: float,
     params: HeightFilterParams,
     armed: bool = True,
+    after_gap: bool = False,
 ) -> BarometerScreen:
     """The barometer's fault screen for one raw reading (see the module docstring).
 
     ``window_m``: the last readings taken in (re-anchored); ``offset_m``: the zero taken off
     readings; ``spell_m``, ``cleared``: the open suspect spell's residuals and its readings back
-    inside in a row; ``armed``: whether the screen opens spells yet (:func:`arm_screen`).
+    inside in a row; ``armed``: whether the screen opens spells yet (:func:`arm_screen`);
+    ``after_gap``: the previous reading is more than ``max_hold_s`` old (a gap in the stream,
+    during which the drone moved: this reading is taken in and starts the window again).
     The one definition both the event functions and the batch form use.
     """
     reading = baro_m - offset_m
+    if after_gap:
+        return BarometerScreen(True, reading, (reading,), offset_m, (), 0)
     taken = (*window_m, reading)[-params.baro_average_samples :]  # the window if taken in
     if not window_m or not (armed or spell_m):
         return BarometerScreen(True, reading, taken, offset_m, (), 0)
@@ -372,7 +379,8 @@ def on_barometer(
     z, v = _advanced(state, t_s, params)
     lit = t_s >= state.lit_t_s + params.baro_screen_after_s  # False while lit_t_s is NaN
     recent, armed = arm_screen(state.baro_recent_m, state.baro_armed, baro_m, lit, params)
-    state = state._replace(baro_recent_m=recent, baro_armed=armed)
+    after_gap = not is_fresh(t_s, state.baro_seen_t_s, params.max_hold_s)
+    state = state._replace(baro_recent_m=recent, baro_armed=armed, baro_seen_t_s=t_s)
     screen = screen_barometer(
         state.baro_window_m,
         state.baro_offset_m,
@@ -381,6 +389,7 @@ def on_barometer(
         baro_m,
         params,
         armed,
+        after_gap,
     )
     state = state._replace(
         baro_offset_m=screen.offset_m, baro_spell_m=screen.spell_m, baro_cleared=screen.cleared

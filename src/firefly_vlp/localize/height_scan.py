@@ -137,22 +137,27 @@ def _run(maps: FloatArray, start: FloatArray) -> FloatArray:
 
 
 def screened_barometer(
-    baro_m: FloatArray, params: HeightFilterParams, armed: np.ndarray | None = None
+    baro_m: FloatArray,
+    params: HeightFilterParams,
+    armed: np.ndarray | None = None,
+    after_gap: np.ndarray | None = None,
 ) -> tuple[np.ndarray, FloatArray]:
     """The barometer's fault screen over a stream of readings (n,): which are taken in (n,) and,
     for each, Δbaro, the change of the moving average of the readings taken in (n,; 0 at the
     first and where held out), as :func:`~firefly_vlp.localize.height.on_barometer` takes them
-    one by one.  ``armed`` (n,): where the screen opens spells (everywhere if not given)."""
+    one by one.  ``armed`` (n,): where the screen opens spells (everywhere if not given);
+    ``after_gap`` (n,): the readings after a gap in the stream (the first only if not given)."""
     accepted = np.zeros(len(baro_m), dtype=bool)
     delta = np.zeros(len(baro_m))
     window: tuple[float, ...] = ()
     spell: tuple[float, ...] = ()
     offset, cleared, average = 0.0, 0, math.nan
     arms = np.ones(len(baro_m), dtype=bool) if armed is None else np.asarray(armed, dtype=bool)
-    for k, (value, arm) in enumerate(
-        zip(np.asarray(baro_m, dtype=float).tolist(), arms.tolist(), strict=True)
+    gaps = np.arange(len(baro_m)) == 0 if after_gap is None else np.asarray(after_gap, dtype=bool)
+    for k, (value, arm, gap) in enumerate(
+        zip(np.asarray(baro_m, dtype=float).tolist(), arms.tolist(), gaps.tolist(), strict=True)
     ):
-        screen = screen_barometer(window, offset, spell, cleared, value, params, arm)
+        screen = screen_barometer(window, offset, spell, cleared, value, params, arm, gap)
         offset, spell, cleared = screen.offset_m, screen.spell_m, screen.cleared
         if screen.accepted:
             window = screen.window_m
@@ -205,7 +210,10 @@ def fuse_height_and_faults(
             t_b >= lit_t + params.baro_screen_after_s,
             params,
         )
-    baro_ok, baro_delta = screened_barometer(baro_all.values[:, 0], params, armed)
+    seen = baro_all.t_s
+    after_gap = np.ones(len(seen), dtype=bool)
+    after_gap[1:] = ~(seen[1:] < seen[:-1] + params.max_hold_s)  # as is_fresh
+    baro_ok, baro_delta = screened_barometer(baro_all.values[:, 0], params, armed, after_gap)
     acc_t, baro_t = acc_all.t_s[acc_ok], baro_all.t_s[baro_ok]
     # Besides the samples and epochs, an event wherever a held input goes stale with no newer
     # sample before it (the event functions split their step there: stale_times).

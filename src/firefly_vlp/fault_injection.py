@@ -29,7 +29,7 @@ G_MPS2 = 9.80665
 
 def barometer_step(log: FlightLog, t_s: float, step_m: float) -> FlightLog:
     """``log`` with every barometer reading from ``t_s`` on ``step_m`` higher."""
-    b = log.barometer
+    (b,) = log.require("barometer", by="a barometer step")
     return dataclasses.replace(
         log, barometer=Stream(b.t_s, b.values + np.where(b.t_s >= t_s, step_m, 0.0)[:, None])
     )
@@ -37,7 +37,7 @@ def barometer_step(log: FlightLog, t_s: float, step_m: float) -> FlightLog:
 
 def acceleration_burst(log: FlightLog, t_s: float, duration_s: float, g_multiple: float) -> FlightLog:
     """``log`` with ``g_multiple`` g added to the vertical acceleration in [t_s, t_s + duration_s)."""
-    a = log.acceleration
+    (a,) = log.require("acceleration", by="an acceleration burst")
     values = a.values.copy()
     values[(a.t_s >= t_s) & (a.t_s < t_s + duration_s), 2] += g_multiple * G_MPS2
     return dataclasses.replace(log, acceleration=Stream(a.t_s, values))

@@ -59,6 +59,8 @@ def check_units(log: FlightLog) -> FlightLog:
     where = f"flight {log.name}"
     for name in ("acceleration", "attitude", "barometer", "power"):
         stream = getattr(log, name)
+        if stream is None:  # a stream the log does not have
+            continue
         steps = np.diff(stream.t_s)
         if name != "power" and len(steps) and float(np.median(steps)) > MAX_SENSOR_STEP_S:
             raise InputError(
@@ -72,20 +74,20 @@ def check_units(log: FlightLog) -> FlightLog:
                 "time stamps look like milliseconds, not seconds"
             )
     baro = log.barometer
-    speed = np.abs(np.diff(baro.values[:, 0])) / np.diff(baro.t_s)
+    speed = np.abs(np.diff(baro.values[:, 0])) / np.diff(baro.t_s) if baro is not None else np.zeros(1)
     if float(np.median(speed)) > MAX_BARO_SPEED_MPS:
         raise InputError(
             f"{where}: stream barometer: moves at a median {float(np.median(speed)):g} m/s sample "
             "to sample: not metres (millimetres?)"
         )
-    acc = np.linalg.norm(log.acceleration.values, axis=-1)
+    acc = np.linalg.norm(log.acceleration.values, axis=-1) if log.acceleration is not None else np.zeros(1)
     p95 = float(np.percentile(acc, 95))
     if p95 > MAX_ACCELERATION_MPS2:
         raise InputError(
             f"{where}: stream acceleration: |a| is above {p95:g} m/s² ({p95 / G_MPS2:.0f} g) in 5 % "
             "of the samples: not m/s² (mm/s²?)"
         )
-    att = log.attitude.values
+    att = log.attitude.values if log.attitude is not None else np.zeros((1, 3))
     beyond = float(np.mean(np.abs(att) > 2 * math.pi))
     tilt95 = float(np.percentile(np.abs(att[:, :2]), 95))
     if beyond > MAX_SHARE_BEYOND_2PI or tilt95 > math.pi / 2:
@@ -94,7 +96,7 @@ def check_units(log: FlightLog) -> FlightLog:
             f"{where}: stream attitude: values up to {worst:g} (roll/pitch above {tilt95:g} in 5 % "
             "of the samples): not radians (degrees?)"
         )
-    power = log.power.values
+    power = log.power.values if log.power is not None else np.zeros((1, 1))
     readings = power[np.isfinite(power) & (power > 0)]
     brightest = float(np.max(log.testbed.power_constants_w)) / MIN_LED_DISTANCE_M**2
     limit = min(MAX_POWER_W, brightest)

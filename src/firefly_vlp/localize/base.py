@@ -67,7 +67,7 @@ class Estimates:
 
     t_s (n,); position_m (n, 3) testbed frame (NaN where status is "none"); evals (n,) model
     evaluations spent on each fix; n_leds (n,) usable LEDs; status (n,) one of :data:`STATUSES`;
-    std_m (n, 3) the method's own standard deviations σx, σy, σz (m) of each estimate, or None
+    sigma_m (n, 3) the method's own standard deviations σx, σy, σz (m) of each estimate, or None
     for a method that has none (NaN at epochs without one).  Equal when every field is (NaN
     equal to NaN); :meth:`to_dataframe` is the estimates file's table.
     """
@@ -77,7 +77,7 @@ class Estimates:
     evals: np.ndarray
     n_leds: np.ndarray
     status: np.ndarray
-    std_m: FloatArray | None = None
+    sigma_m: FloatArray | None = None
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -112,8 +112,8 @@ class Estimates:
             "n_leds": self.n_leds,
             "evals": self.evals,
         }
-        if self.std_m is not None:
-            columns |= {name: self.std_m[:, k] for k, name in enumerate(STD_COLUMNS)}
+        if self.sigma_m is not None:
+            columns |= {name: self.sigma_m[:, k] for k, name in enumerate(STD_COLUMNS)}
         return pd.DataFrame(columns)
 
     @property
@@ -228,13 +228,14 @@ def weak_geometry(testbed: Testbed, usable: np.ndarray) -> np.ndarray:
 def estimates_from_fixes(log: FlightLog, position_m: FloatArray, evals: np.ndarray) -> Estimates:
     """Estimates of a memoryless localizer: per-epoch fixes (n, 3), NaN where none, screened
     (:func:`screened_fixes`), flagged degraded on weak geometry, held over."""
-    testbed, power = log.testbed, log.power.values
+    (power_stream,) = log.require("power")
+    testbed, power = log.testbed, power_stream.values
     check_layout(testbed)
     usable = testbed.noise.usable(power)
     pos = screened_fixes(testbed, power, position_m)
     held, status = hold_missing(pos, np.all(np.isfinite(pos), axis=-1), weak_geometry(testbed, usable))
     return Estimates(
-        t_s=log.power.t_s,
+        t_s=power_stream.t_s,
         position_m=held,
         evals=evals,
         n_leds=usable.sum(-1),

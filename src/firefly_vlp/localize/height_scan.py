@@ -194,7 +194,7 @@ def fuse_height_and_faults(
     params = params or HeightFilterParams()
     query_t = np.asarray(query_t_s, dtype=float)
     ih = np.asarray(indirect_h_m, dtype=float)
-    acc_all, att, baro_all = log.acceleration, log.attitude, log.barometer
+    acc_all, att, baro_all = log.require("acceleration", "attitude", "barometer", by="the fused height")
     # The fault screens first: a sample held out is an event that only advances the state.
     acc_z = acc_all.values[:, 2].tolist()
     acc_ok = ~np.array([implausible_acceleration(a, params) for a in acc_z], dtype=bool)

@@ -17,7 +17,7 @@ import pytest
 from firefly_vlp.channel import received_power
 from firefly_vlp.cli import main
 from firefly_vlp.errors import InputError
-from firefly_vlp.evaluate import evaluate, markdown_table
+from firefly_vlp.evaluate import campaign_csv_texts, evaluate
 from firefly_vlp.io import load_flight, write_flight
 from firefly_vlp.localize import METHODS, get_localizer
 from firefly_vlp.localize.base import (
@@ -246,7 +246,7 @@ def test_the_summary_gives_availability_and_the_statuses_apart(logs_flight: Flig
     assert row["availability"] == pytest.approx(np.mean(estimates.status == STATUS_OK))
     assert row["n_held"] == np.sum(estimates.status == STATUS_HELD) >= 9
     assert result.summary["availability"].iloc[0] == row["availability"] < 1.0
-    assert f"{100 * row['availability']:.1f} %" in markdown_table(result)
+    assert "availability" in campaign_csv_texts(result)["summary.csv"].splitlines()[0]
 
 
 @pytest.mark.parametrize("case", ["all NaN", "truth elsewhere", "truth below the gate"])

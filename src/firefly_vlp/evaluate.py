@@ -249,7 +249,7 @@ def markdown_table(result: CampaignResult) -> str:
     s = result.summary
     improvement = [c for c in s.columns if c.startswith("improvement_over_")]
     header = ["method", "mean (cm)", "median (cm)", "max (cm)", "std (cm)", "height MAE (cm)"]
-    header += ["evals/fix", "µs/fix", "availability"]
+    header += ["evals/fix", "µs/fix"]
     if improvement:
         header.append(
             f"improvement over {improvement[0].removeprefix('improvement_over_').replace('_', '-')}"
@@ -258,7 +258,7 @@ def markdown_table(result: CampaignResult) -> str:
     for _, r in s.iterrows():
         cells = [method_label(r)]
         cells += [f"{100 * r[c]:.2f}" for c in ("mean_m", "median_m", "max_m", "std_m", "height_mae_m")]
-        cells += [f"{r['evals_per_fix']:.0f}", f"{r['us_per_fix']:.0f}", f"{100 * r['availability']:.1f} %"]
+        cells += [f"{r['evals_per_fix']:.0f}", f"{r['us_per_fix']:.0f}"]
         if improvement:
             cells.append(f"{round(100 * r[improvement[0]], 1) + 0.0:.1f} %")  # no "-0.0"
         lines.append("| " + " | ".join(cells) + " |")

@@ -344,15 +344,18 @@ _CM_COLUMNS = {
 def flights_markdown(flights: pd.DataFrame) -> str:
     """One row per flight and method, errors in cm, as Markdown."""
     # The statuses apart (localize.base): degraded fixes, held fixes, epochs with none yet.
-    counts = {"n_scored": "scored", "n_degraded": "degraded", "n_held": "held", "n_none": "none"}
-    header = ["flight", "method"] + [f"{v} (cm)" for v in _CM_COLUMNS.values()] + list(counts.values())
-    header.append("availability")
+    # The statuses apart (localize.base), in one column to fit a laptop's width: epochs with a
+    # degraded fix / the last fix held / no fix yet; availability is the share of ok epochs.
+    counts = ("n_degraded", "n_held", "n_none")
+    header = ["flight", "method"] + [f"{v} (cm)" for v in _CM_COLUMNS.values()]
+    header += ["scored", "degraded / held / none", "ok"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for _, r in flights.iterrows():
         cells = [str(r["flight"]), method_label(r)]
         cells += [f"{100 * float(r[c]):.2f}" for c in _CM_COLUMNS]
-        cells += [str(int(r.get(c, 0))) for c in counts]
-        cells.append(f"{100 * float(r.get('availability', float('nan'))):.1f} %")
+        cells.append(str(int(r.get("n_scored", 0))))
+        cells.append(" / ".join(str(int(r.get(c, 0))) for c in counts))
+        cells.append(f"{100 * float(r.get('availability', float('nan'))):.0f} %")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -21,7 +21,7 @@ import numpy as np
 from firefly_vlp import __version__
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize import METHODS, get_localizer, is_causal
-from firefly_vlp.localize.base import STATUS_OK
+from firefly_vlp.localize.base import status_summary
 from firefly_vlp.log import DataWarning, FlightLog, TrailingRowsWarning
 from firefly_vlp.testbed import PRESETS, preset
 
@@ -192,8 +192,8 @@ def cmd_locate(args: argparse.Namespace) -> int:
     log = calibrated_logs(_load_all([args.flight], args), calibration)[0]
     estimates = localizer.locate(log)
     write_estimates(estimates, out)
-    held = int(np.sum(estimates.status != STATUS_OK))
-    print(f"wrote {out}: {len(estimates)} estimates by {args.method} ({held} held or without a fix)")
+    # The statuses apart (localize.base): ok, degraded (a fix under a suspected fault), held, none.
+    print(f"wrote {out}: {len(estimates)} estimates by {args.method} ({status_summary(estimates.status)})")
     if not is_causal(localizer):
         print(f"note: {args.method} is not causal: each estimate uses the whole flight (offline only)")
     return 0

@@ -18,6 +18,7 @@ from firefly_vlp.io.estimates import read_estimates, write_estimates
 from firefly_vlp.io.firefly_mat import read_firefly_mat
 from firefly_vlp.io.mapping import LogMapping, flight_from_samples, load_mapping
 from firefly_vlp.log import FlightLog
+from firefly_vlp.plausibility import check_units
 
 
 def _first_cell(path: Path) -> str:
@@ -40,14 +41,20 @@ def open_flight(
             raise InputError(
                 f"{path}: a canonical flight folder is already mapped; --mapping and --mocap are for raw logs"
             )
-        return LoadedFlight(read_flight(path))
+        return _checked(LoadedFlight(read_flight(path)))
     if path.is_dir() and not any(path.glob("*.csv")):
         raise InputError(f"{path}: not a flight folder (no {METADATA}, no cfclient .csv files)")
     if path.is_dir() and any(_first_cell(csv) == "t_s" for csv in path.glob("*.csv")):
         raise InputError(f"{path}: not a flight folder (no {METADATA}; its CSVs are a canonical folder's)")
     if path.suffix.lower() == ".mat" and mocap is None:
-        return LoadedFlight(read_firefly_mat(path, mapping=mapping))
-    return read_crazyflie_log(path, mapping, mocap)
+        return _checked(LoadedFlight(read_firefly_mat(path, mapping=mapping)))
+    return _checked(read_crazyflie_log(path, mapping, mocap))
+
+
+def _checked(loaded: LoadedFlight) -> LoadedFlight:
+    """``loaded``, once its streams are plausible in their units (:mod:`firefly_vlp.plausibility`)."""
+    check_units(loaded.log)
+    return loaded
 
 
 def load_flight(

@@ -39,6 +39,7 @@ from firefly_vlp.io import (
 )
 from firefly_vlp.io.canonical import METADATA, stream_columns
 from firefly_vlp.io.firefly_mat import LOG_ORIGIN_M, STANDARD_GRAVITY_MPS2
+from firefly_vlp.io.outputs import OUTPUT_MARKER
 from firefly_vlp.localize import get_localizer
 from firefly_vlp.log import DataWarning, FlightLog, Stream
 from firefly_vlp.testbed import Led, Noise, Photodiode, Testbed
@@ -162,6 +163,7 @@ def test_canonical_round_trip_real_log(flight_t1: FlightLog, tmp_path: Path) -> 
     folder = write_flight(flight_t1, tmp_path / "t1")
     assert sorted(p.name for p in folder.iterdir()) == sorted(
         [METADATA, "power.csv", "acceleration.csv", "attitude.csv", "barometer.csv", "truth.csv"]
+        + [OUTPUT_MARKER]
     )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t1"]  # no temporary left behind
     back = read_flight(folder)

@@ -173,11 +173,16 @@ def test_report_replaces_its_previous_version_and_refuses_other_folders(
     crlb, amb = crlb_map(testbed, 1.0, grid_step_m=0.25), height_ambiguity(testbed, 1.0, grid_step_m=0.25)
     folder = tmp_path / "report"
     report.write_bounds_report(crlb, amb, {"run": "first"}, folder)
-    (folder / "stale.txt").write_text("from an older report")
     report.write_bounds_report(crlb, amb, {"run": "second"}, folder)
     assert "second" in (folder / "index.html").read_text()
-    assert not (folder / "stale.txt").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]  # no temporary left behind
+    # A file the user added to our report makes the folder theirs: kept, unless forced.
+    (folder / "notes.txt").write_text("mine")
+    with pytest.raises(InputError, match="notes.txt, which firefly-vlp did not write"):
+        report.write_bounds_report(crlb, amb, {"run": "third"}, folder)
+    assert (folder / "notes.txt").read_text() == "mine" and "second" in (folder / "index.html").read_text()
+    report.write_bounds_report(crlb, amb, {"run": "forced"}, folder, force=True)
+    assert not (folder / "notes.txt").exists() and "forced" in (folder / "index.html").read_text()
 
     logs, estimates, result = campaign
     foreign = tmp_path / "mine"

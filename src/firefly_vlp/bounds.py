@@ -50,12 +50,15 @@ the truth at that ranging precision).
 from __future__ import annotations
 
 import math
+import numbers
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from firefly_vlp.channel import received_power, received_power_gradient
 from firefly_vlp.errors import InputError
+from firefly_vlp.limits import MAX_GRID_CELLS, check_memory
 from firefly_vlp.localize.indirect_h import IndirectHParams, candidate_heights, indirect_h_costs
 from firefly_vlp.receiver.adc import Adc
 from firefly_vlp.receiver.chain import ChainParams
@@ -95,12 +98,11 @@ class ReadingNoise:
     def __post_init__(self) -> None:
         for name in ("temperature_k", "sample_rate_hz"):
             value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            if not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
                 raise InputError(f"reading noise {name} must be a positive number, got {value!r}")
-        if not (isinstance(self.samples_per_window, int) and self.samples_per_window >= 4):
-            raise InputError(
-                f"reading noise samples_per_window must be an integer >= 4, got {self.samples_per_window!r}"
-            )
+        window = self.samples_per_window
+        if isinstance(window, bool) or not isinstance(window, numbers.Integral) or window < 4:
+            raise InputError(f"reading noise samples_per_window must be an integer >= 4, got {window!r}")
         if not 0 < self.duty_cycle < 1:
             raise InputError(f"reading noise duty_cycle must be in (0, 1), got {self.duty_cycle!r}")
         ambient = self.ambient_irradiance_w_per_m2
@@ -211,7 +213,7 @@ def crlb_m(
 def _check_height(testbed: Testbed, height_m: float) -> float:
     led_top = float(testbed.led_positions_m[:, 2].max())
     top = testbed.room_m[2]
-    if not (isinstance(height_m, int | float) and math.isfinite(height_m) and led_top < height_m <= top):
+    if not (isinstance(height_m, numbers.Real) and math.isfinite(height_m) and led_top < height_m <= top):
         raise InputError(
             f"height_m must be above the LEDs (z {led_top:g} m) and inside the room of testbed "
             f"{testbed.name!r} (z <= {top:g} m), got {height_m!r}"
@@ -219,15 +221,37 @@ def _check_height(testbed: Testbed, height_m: float) -> float:
     return float(height_m)
 
 
+#: Positions evaluated at once (times the candidate heights for the ambiguity map): bounds the
+#: work arrays to tens of MB whatever the grid.
+CHUNK_ELEMENTS = 1 << 18
+#: Bytes a map keeps per cell: the maps themselves, the report's tables and their CSV text.
+_BYTES_PER_CELL = 400
+
+
 def _floor_grid(testbed: Testbed, grid_step_m: float) -> tuple[FloatArray, FloatArray]:
-    """Cell centres (x (nx,), y (ny,)) covering the room's floor at ``grid_step_m`` spacing."""
-    if not (isinstance(grid_step_m, int | float) and math.isfinite(grid_step_m) and grid_step_m > 0):
+    """Cell centres (x (nx,), y (ny,)) covering the room's floor at ``grid_step_m`` spacing;
+    at most :data:`~firefly_vlp.limits.MAX_GRID_CELLS` cells, and the memory they need checked."""
+    if not (
+        isinstance(grid_step_m, numbers.Real)
+        and not isinstance(grid_step_m, bool)
+        and math.isfinite(grid_step_m)
+        and grid_step_m > 0
+    ):
         raise InputError(f"grid_step_m must be a positive number, got {grid_step_m!r}")
     room_x, room_y, _ = testbed.room_m
-    if min(room_x, room_y) / grid_step_m > 2000:
-        raise InputError(f"grid_step_m {grid_step_m:g} m gives more than 2000 cells per side")
     nx, ny = max(round(room_x / grid_step_m), 1), max(round(room_y / grid_step_m), 1)
+    if nx * ny > MAX_GRID_CELLS:
+        raise InputError(
+            f"grid_step_m {grid_step_m:g} m gives {nx} x {ny} = {nx * ny} cells over the "
+            f"{room_x:g} x {room_y:g} m floor, more than {MAX_GRID_CELLS}; take a larger step"
+        )
+    check_memory(f"a {nx} x {ny} grid at {grid_step_m:g} m", nx * ny * _BYTES_PER_CELL)
     return (np.arange(nx) + 0.5) * room_x / nx, (np.arange(ny) + 0.5) * room_y / ny
+
+
+def _chunks(n: int, size: int) -> Iterator[slice]:
+    for start in range(0, n, max(size, 1)):
+        yield slice(start, min(start + max(size, 1), n))
 
 
 def _grid_positions(x_m: FloatArray, y_m: FloatArray, height_m: float) -> FloatArray:
@@ -264,15 +288,23 @@ def crlb_map(
     height_m = _check_height(testbed, height_m)
     noise = noise or ReadingNoise()
     x, y = _floor_grid(testbed, grid_step_m)
-    positions = _grid_positions(x, y, height_m)
-    information = fisher_information(testbed, positions, noise, attitude_rad)
+    positions = _grid_positions(x, y, height_m).reshape(-1, 3)
+    attitude = None if attitude_rad is None else np.asarray(attitude_rad, dtype=float)
+    if attitude is not None and attitude.ndim > 1:
+        attitude = np.broadcast_to(attitude, (len(y), len(x), 3)).reshape(-1, 3)
+    crlb_3d, crlb_2d = np.empty(len(positions)), np.empty(len(positions))
+    for part in _chunks(len(positions), CHUNK_ELEMENTS // (4 * testbed.n_leds)):
+        att = attitude[part] if attitude is not None and attitude.ndim > 1 else attitude
+        information = fisher_information(testbed, positions[part], noise, att)
+        crlb_3d[part] = _root_trace_inverse(information)
+        crlb_2d[part] = _root_trace_inverse(information[..., :2, :2])
     return CrlbMap(
         testbed_name=testbed.name,
         height_m=height_m,
         x_m=x,
         y_m=y,
-        crlb_3d_m=_root_trace_inverse(information),
-        crlb_2d_m=_root_trace_inverse(information[..., :2, :2]),
+        crlb_3d_m=crlb_3d.reshape(len(y), len(x)),
+        crlb_2d_m=crlb_2d.reshape(len(y), len(x)),
         led_positions_m=testbed.led_positions_m,
         noise=noise,
     )
@@ -298,7 +330,7 @@ class AmbiguitySettings:
     def __post_init__(self) -> None:
         for name in ("step_m", "min_separation_m", "factor", "residual_tolerance_m"):
             value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            if not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
                 raise InputError(f"ambiguity {name} must be a positive number, got {value!r}")
         if self.factor < 1:
             raise InputError(f"ambiguity factor must be >= 1, got {self.factor!r}")
@@ -342,17 +374,13 @@ def _refine_minima(
     return h, cost
 
 
-def height_ambiguity(
-    testbed: Testbed, height_m: float, settings: AmbiguitySettings | None = None, *, grid_step_m: float = 0.1
-) -> HeightAmbiguity:
-    """Flag the grid positions at ``height_m`` whose Indirect-H cost has a false height minimum."""
-    height_m = _check_height(testbed, height_m)
-    s = settings or AmbiguitySettings()
-    x, y = _floor_grid(testbed, grid_step_m)
-    positions = _grid_positions(x, y, height_m).reshape(-1, 3)
+def _ambiguity_chunk(
+    testbed: Testbed, positions: FloatArray, heights: FloatArray, s: AmbiguitySettings
+) -> tuple[np.ndarray, FloatArray, FloatArray, np.ndarray]:
+    """For positions (n, 3): ambiguous (n,), the false minimum's height and cost (n,), and
+    whether at least three LEDs are usable (n,)."""
     power = received_power(testbed, positions)  # level receiver: the parallel model is exact
     usable = testbed.noise.usable(power)
-    heights, _ = candidate_heights(testbed, IndirectHParams(step_m=s.step_m))  # Indirect-H's own grid
     low, top = float(heights[0]), testbed.room_m[2]
     cost, _ = indirect_h_costs(testbed, power, heights)  # (n, H)
     inner = cost[:, 1:-1]
@@ -373,7 +401,24 @@ def height_ambiguity(
             j = int(np.argmin(np.where(others, ck, np.inf)))
             false_h[k], false_c[k] = hk[j], ck[j]
             ambiguous[k] = ck[j] <= s.factor * ck[g] + s.residual_tolerance_m**2
-    enough = usable.sum(-1) >= 3
+    return ambiguous, false_h, false_c, usable.sum(-1) >= 3
+
+
+def height_ambiguity(
+    testbed: Testbed, height_m: float, settings: AmbiguitySettings | None = None, *, grid_step_m: float = 0.1
+) -> HeightAmbiguity:
+    """Flag the grid positions at ``height_m`` whose Indirect-H cost has a false height minimum."""
+    height_m = _check_height(testbed, height_m)
+    s = settings or AmbiguitySettings()
+    x, y = _floor_grid(testbed, grid_step_m)
+    positions = _grid_positions(x, y, height_m).reshape(-1, 3)
+    heights, _ = candidate_heights(testbed, IndirectHParams(step_m=s.step_m))  # Indirect-H's own grid
+    n = len(positions)
+    false_h, false_c = np.full(n, np.nan), np.full(n, np.inf)
+    ambiguous, enough = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    for part in _chunks(n, CHUNK_ELEMENTS // len(heights)):
+        found = _ambiguity_chunk(testbed, positions[part], heights, s)
+        ambiguous[part], false_h[part], false_c[part], enough[part] = found
     shape = (len(y), len(x))
     with np.errstate(invalid="ignore"):
         residual = np.sqrt(false_c)

@@ -15,8 +15,8 @@
 :func:`write_bounds_report` does the same for a CRLB map and an ambiguity map
 (:mod:`firefly_vlp.bounds`).  A report is written whole or not at all: into a temporary
 sibling folder, renamed into place at the end.  An existing folder is replaced only if it is
-empty or a previous report (it holds the marker file ``.firefly-report``); anything else is
-refused, so a report never overwrites a user's files.
+empty or our own untouched output (the policy of :mod:`firefly_vlp.io.outputs`), or with
+``force``; anything else is refused, so a report never overwrites a user's files.
 
 Figures are drawn with :mod:`firefly_vlp.plots` on ``matplotlib.figure.Figure`` objects rendered
 by the Agg canvas: no pyplot, no global backend switch, nothing shown.  matplotlib is imported
@@ -29,7 +29,6 @@ from __future__ import annotations
 import base64
 import html
 import io
-import os
 import re
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -44,15 +43,15 @@ from firefly_vlp import plots
 from firefly_vlp.bounds import CrlbMap, HeightAmbiguity
 from firefly_vlp.errors import InputError
 from firefly_vlp.evaluate import CampaignResult, Errors, campaign_csv_texts, markdown_table, score
-from firefly_vlp.io.atomic import staged_folder
+from firefly_vlp.io.outputs import LEGACY_REPORT_MARKER, check_output, staged_folder
 from firefly_vlp.localize import Estimates
 from firefly_vlp.log import FlightLog
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-#: The file that marks a folder as a report this module wrote (and may replace).
-REPORT_MARKER = ".firefly-report"
+#: The file that marks a folder as a report this module wrote (besides the output manifest).
+REPORT_MARKER = LEGACY_REPORT_MARKER
 #: PNG resolution (dots per inch) of the figures.
 PNG_DPI = 110
 _SVG_SALT = "firefly-vlp"
@@ -190,51 +189,22 @@ def _render(fig: Figure) -> tuple[bytes, bytes]:
     return png.getvalue(), svg.getvalue()
 
 
-def _refuse_target(folder: Path) -> None:
-    """Refuse a target that is a file, or a folder holding anything but a previous report."""
-    if folder.exists() and not folder.is_dir():
-        raise InputError(f"{folder}: exists and is not a folder")
-    if folder.is_dir() and any(folder.iterdir()) and not (folder / REPORT_MARKER).is_file():
-        raise InputError(f"{folder}: folder exists and is not a firefly report; not overwriting it")
-
-
-def check_report_folder(folder: str | Path) -> Path:
+def check_report_folder(folder: str | Path, *, force: bool = False) -> Path:
     """Raise :class:`InputError` now if a report cannot go to ``folder``; creates nothing.
 
-    For callers that compute for a while before writing (the CLI checks before it evaluates).
-    Also checks that matplotlib is installed.
+    The output policy of :mod:`firefly_vlp.io.outputs` (an existing folder is replaced only if
+    it is empty or our own output, or with ``force``).  For callers that compute for a while
+    before writing (the CLI checks before it evaluates).  Also checks that matplotlib is installed.
     """
-    folder = Path(folder)
     _require_matplotlib()
-    _refuse_target(folder)
-    ancestor = folder.parent
-    while not ancestor.exists() and ancestor != ancestor.parent:
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        raise InputError(f"{folder}: {ancestor} is not a folder")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise InputError(f"{folder}: folder {ancestor} is not writable")
-    return folder
-
-
-def _prepare_target(folder: Path) -> Path:
-    """The folder's parent, created if needed; refuse targets we must not replace."""
-    _refuse_target(folder)
-    parent = folder.parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{folder}: cannot create the folder {parent} ({exc.strerror or exc})") from None
-    return parent
+    return check_output(folder, "folder", force=force)
 
 
 @contextmanager
-def _staging(folder: Path) -> Iterator[Path]:
+def _staging(folder: Path, force: bool) -> Iterator[Path]:
     """A temporary sibling of ``folder`` to write into, renamed to ``folder`` on success, with the
     marker that lets the next report replace it."""
-    folder = Path(folder)
-    _prepare_target(folder)  # refuses a folder of the user's own; creates the parent
-    with staged_folder(folder, replace=True) as tmp:
+    with staged_folder(folder, force=force) as tmp:
         yield tmp
         (tmp / REPORT_MARKER).write_text(
             "written by firefly-vlp; the folder may be replaced by the next report\n"
@@ -410,6 +380,7 @@ def write_report(
     folder: str | Path,
     *,
     trajectory_methods: Sequence[str] | None = None,
+    force: bool = False,
 ) -> Path:
     """Write the campaign report (module docstring) to ``folder``, whole or not at all.
 
@@ -419,10 +390,10 @@ def write_report(
     """
     folder = Path(folder)
     _check_inputs(logs, estimates_by_method, settings)
-    check_report_folder(folder)  # refuse before the (slow) figures
+    check_report_folder(folder, force=force)  # refuse before the (slow) figures
     figures = campaign_figures(logs, estimates_by_method, result, trajectory_methods=trajectory_methods)
     title = f"{len(logs)} flight(s)"
-    with _staging(folder) as tmp:
+    with _staging(folder, force) as tmp:
         uris = _write_figures(tmp, figures)
         _write_text(tmp / "table.md", f"# {title}\n\n{settings_markdown(settings)}\n{markdown_table(result)}")
         _write_text(tmp / "flights.md", f"# {title}: per flight\n\n{flights_markdown(result.flights)}")
@@ -493,16 +464,21 @@ def bounds_summary(crlb: CrlbMap, ambiguity: HeightAmbiguity) -> dict[str, str]:
 
 
 def write_bounds_report(
-    crlb: CrlbMap, ambiguity: HeightAmbiguity, settings: Mapping[str, str], folder: str | Path
+    crlb: CrlbMap,
+    ambiguity: HeightAmbiguity,
+    settings: Mapping[str, str],
+    folder: str | Path,
+    *,
+    force: bool = False,
 ) -> Path:
     """Write crlb.csv, ambiguity.csv, summary.md, figures/ and index.html to ``folder``, whole."""
     folder = Path(folder)
     _check_settings(settings)
-    check_report_folder(folder)
+    check_report_folder(folder, force=force)
     figures = bounds_figures(crlb, ambiguity)
     summary = bounds_summary(crlb, ambiguity)
     shown = {**settings, **summary}
-    with _staging(folder) as tmp:
+    with _staging(folder, force) as tmp:
         uris = _write_figures(tmp, figures)
         _write_text(tmp / "crlb.csv", crlb_table(crlb).to_csv(index=False, float_format="%.6g"))
         _write_text(

@@ -56,12 +56,14 @@ from firefly_vlp.flight import (
     read_waypoints,
 )
 from firefly_vlp.flight.trajectory import Trajectory
+from firefly_vlp.io.outputs import safe_name
 from firefly_vlp.io.tables import build_dataclass, read_toml
 from firefly_vlp.io.testbed_toml import testbed_from_table
+from firefly_vlp.limits import MAX_FLIGHTS, check_count, check_memory, check_seed
 from firefly_vlp.log import FlightLog
 from firefly_vlp.receiver import ChainParams, dark_floor_w, saturation_reading_w
 from firefly_vlp.receiver import crosstalk as receiver_crosstalk
-from firefly_vlp.simulate import SimulationParams, simulate_flight
+from firefly_vlp.simulate import SimulationParams, simulate_flight, simulation_bytes
 from firefly_vlp.testbed import Noise, Testbed
 
 TRAJECTORY_KINDS = ("campaign", "paper-route", "waypoints", "crazyflie")
@@ -164,8 +166,10 @@ class Scenario:
             raise InputError(
                 f"scenario {self.name}: trajectory.kind {self.trajectory!r} needs trajectory.file"
             )
-        if self.flights < 1:
-            raise InputError(f"scenario {self.name}: flights must be at least 1, got {self.flights}")
+        safe_name(self.name, "scenario name")
+        flights = check_count(f"scenario {self.name}: flights", self.flights, MAX_FLIGHTS)
+        object.__setattr__(self, "flights", flights)
+        object.__setattr__(self, "seed", check_seed(f"scenario {self.name}: seed", self.seed))
         _check_receiver_noise(self.noise_from_receiver, f"scenario {self.name}: noise_from_receiver")
 
     @classmethod
@@ -201,6 +205,11 @@ class Scenario:
         else:
             assert self.trajectory_file is not None
             flights = [read_crazyflie_csv(self.trajectory_file)] * self.flights
+        durations = [trajectory.end_s - trajectory.start_s for trajectory in flights]
+        check_memory(
+            f"scenario {self.name}: {len(flights)} flight(s) of {sum(durations):.4g} s in all",
+            simulation_bytes(self.params, durations),
+        )
         for trajectory in flights[:1] if self.trajectory != "campaign" else flights:
             try:
                 check_inside_room(trajectory, testbed, step_s=0.01)
@@ -210,7 +219,7 @@ class Scenario:
 
     def simulate(self, *, flights: int | None = None, seed: int | None = None) -> list[FlightLog]:
         """Simulate the campaign: one FlightLog per flight, deterministic in ``seed``."""
-        seed = self.seed if seed is None else seed
+        seed = self.seed if seed is None else check_seed(f"scenario {self.name}: seed", seed)
         scenario = dataclasses.replace(self, flights=flights) if flights is not None else self
         trajectories = scenario.trajectories(seed)
         rngs = np.random.default_rng(seed).spawn(len(trajectories))
@@ -316,6 +325,9 @@ def scenario_from_table(table: dict[str, Any], where: str, folder: Path) -> Scen
     for key, value, kind_ in (("name", name, str), ("seed", seed, int), ("flights", flights, int)):
         if isinstance(value, bool) or not isinstance(value, kind_):
             raise InputError(f"{where}.{key}: expected a {kind_.__name__}, got {value!r}")
+    safe_name(name, f"{where}.name")
+    check_seed(f"{where}.seed", seed)
+    check_count(f"{where}.flights", flights, MAX_FLIGHTS)
     return Scenario(
         name=name,
         params=params,

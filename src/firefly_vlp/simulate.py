@@ -17,6 +17,7 @@ receiver, so the same seed gives the same bytes.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,6 +46,34 @@ class SimulationParams:
     receiver: ChainParams = field(default_factory=ChainParams.firmware)
     quadrotor: Quadrotor = field(default_factory=Quadrotor)
     sensors: SensorSuite = field(default_factory=SensorSuite)
+
+
+#: Peak bytes per ADC sample while one flight is simulated, besides 64 per LED: the pose, the
+#: channel and the receiver chain's work arrays (measured with tracemalloc on the paper's
+#: flights: 398 B per sample with 4 LEDs; this leaves a quarter more).
+_BYTES_PER_ADC_SAMPLE = 256
+
+
+def simulation_bytes(params: SimulationParams, durations_s: Sequence[float]) -> float:
+    """Memory (bytes) simulating flights of ``durations_s`` needs: the largest flight's work
+    arrays (every ADC sample's pose, channel and chain) plus every flight's log kept."""
+    durations = np.asarray(durations_s, dtype=float)
+    if durations.size == 0:
+        return 0.0
+    if not np.all(np.isfinite(durations)) or np.any(durations < 0):
+        raise InputError(f"flight durations must be finite and >= 0, got {durations_s}")
+    sampling = params.receiver.sampling
+    n_leds = params.testbed.n_leds
+    adc_per_s = sampling.samples_per_window / sampling.epoch_period_s
+    work = float(durations.max()) * adc_per_s * (_BYTES_PER_ADC_SAMPLE + 64 * n_leds)
+    sensors = params.sensors
+    row_bytes_per_s = 8 * (
+        (n_leds + 1) / sampling.epoch_period_s
+        + 4 * sensors.acceleration_clock.rate_hz
+        + 8 * sensors.state_clock.rate_hz  # attitude and truth
+        + 2 * sensors.barometer_clock.rate_hz
+    )
+    return work + float(durations.sum()) * row_bytes_per_s
 
 
 def simulate_flight(

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from firefly_vlp.errors import InputError, check_number
+from firefly_vlp.limits import MAX_ROOM_SIDE_M
 
 FloatArray = NDArray[np.float64]
 
@@ -50,7 +51,9 @@ _FIREFLY_LEDS = (
 
 
 def _vector(where: str, value: object, length: int = 3) -> tuple[float, ...]:
-    """``value`` as a tuple of ``length`` finite floats, else an InputError."""
+    """``value`` as a tuple of ``length`` finite floats (a list, tuple or 1-d array), else an InputError."""
+    if isinstance(value, np.ndarray) and value.ndim == 1:
+        value = list(value)
     if not isinstance(value, tuple | list) or len(value) != length:
         raise InputError(f"{where} must be {length} numbers, got {value!r}")
     return tuple(check_number(where, c, low=-math.inf) for c in value)
@@ -254,8 +257,10 @@ class Testbed:
                     f"testbed {self.name!r}: noise {name} is for {len(entries)} LEDs, "
                     f"the testbed has {len(self.leds)}"
                 )
-        if not all(r > 0 for r in self.room_m):  # finite: checked by _vector
-            raise InputError(f"testbed room_m must be positive, got {self.room_m}")
+        if not all(0 < r <= MAX_ROOM_SIDE_M for r in self.room_m):  # finite: checked by _vector
+            raise InputError(
+                f"testbed room_m must be positive and at most {MAX_ROOM_SIDE_M:g} m, got {self.room_m}"
+            )
         for i, led in enumerate(self.leds):
             if not all(0 <= c <= r for c, r in zip(led.position_m, self.room_m, strict=True)):
                 raise InputError(

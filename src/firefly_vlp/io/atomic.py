@@ -1,77 +1,32 @@
-"""Writing files and folders whole or not at all: to a temporary sibling, then renamed."""
+"""Writing files and folders whole or not at all: the names older writers use.
+
+The policy itself (what may be written where, temporaries, signals, permissions) is
+:mod:`firefly_vlp.io.outputs`; these are thin wrappers kept for the writers that call them.
+"""
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from firefly_vlp.errors import InputError
+from firefly_vlp.io import outputs
 
 
-def write_texts_atomic(texts: dict[Path, str]) -> list[Path]:
-    """Write several files as a set: every one to a temporary name first, then all renamed.
-
-    If any write fails, none of the targets is touched.
-    """
-    staged: list[tuple[str, Path]] = []
-    try:
-        for path, text in texts.items():
-            if path.is_dir():
-                raise InputError(f"{path}: is a folder; give a file name")
-            if not path.parent.is_dir():
-                raise InputError(f"{path}: folder {path.parent} does not exist")
-            try:
-                fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-            except OSError as exc:
-                raise InputError(f"{path}: cannot write there ({exc.strerror})") from None
-            staged.append((tmp, path))
-            with os.fdopen(fd, "w", newline="") as f:
-                f.write(text)
-    except BaseException:
-        for tmp, _ in staged:
-            Path(tmp).unlink(missing_ok=True)
-        raise
-    for tmp, path in staged:
-        os.replace(tmp, path)
-    return list(texts)
+def write_texts_atomic(texts: dict[Path, str], *, force: bool = False) -> list[Path]:
+    """Write several files as a set: every target checked first, then each written whole."""
+    for path in texts:
+        outputs.check_output(path, "file", force=force)
+    return [outputs.write_file(path, text, force=force) for path, text in texts.items()]
 
 
-def write_text_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` to ``path`` atomically; a missing or unwritable folder is an InputError."""
-    return write_texts_atomic({path: text})[0]
+def write_text_atomic(path: Path, text: str, *, force: bool = False) -> Path:
+    """Write ``text`` to ``path`` whole or not at all (see :func:`outputs.write_file`)."""
+    return outputs.write_file(path, text, force=force)
 
 
 @contextmanager
 def staged_folder(folder: Path, *, replace: bool = False) -> Iterator[Path]:
-    """A temporary sibling of ``folder`` to fill; renamed to ``folder`` when the block succeeds.
-
-    An existing non-empty ``folder`` is refused, unless ``replace`` (the caller has judged it
-    replaceable): then it is swapped out only once the new one is complete.  On failure the
-    temporary folder goes and ``folder`` is as it was.
-    """
-    if not replace and folder.exists() and (not folder.is_dir() or any(folder.iterdir())):
-        raise InputError(f"{folder}: already exists and is not an empty folder; not overwriting it")
-    parent = folder.parent
-    if not parent.is_dir():
-        raise InputError(f"{folder}: parent folder {parent} does not exist")
-    try:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.tmp-", dir=parent))
-    except OSError as exc:
-        raise InputError(f"{folder}: cannot write there ({exc.strerror or exc})") from None
-    try:
+    """:func:`outputs.staged_folder`; ``replace`` is its ``force``."""
+    with outputs.staged_folder(folder, force=replace) as tmp:
         yield tmp
-        os.chmod(tmp, 0o755)  # mkdtemp makes it private
-        if folder.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{folder.name}.old-", dir=parent))
-            os.replace(folder, old / folder.name)
-            os.replace(tmp, folder)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, folder)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise

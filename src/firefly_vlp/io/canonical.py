@@ -9,9 +9,10 @@
       attitude.csv      t_s, roll_rad, pitch_rad, yaw_rad
       barometer.csv     t_s, altitude_m
       truth.csv         t_s, x_m, y_m, z_m                  (optional, testbed frame)
+      .firefly-output   the manifest of what was written (io.outputs: marks the folder as ours)
 
 Numbers are written with 17 significant digits, so a FlightLog round-trips exactly.  A folder is
-written whole or not at all: into a temporary sibling, then renamed.
+written whole or not at all: into a temporary sibling, then renamed (:mod:`firefly_vlp.io.outputs`).
 """
 
 from __future__ import annotations
@@ -51,9 +52,10 @@ def stream_columns(name: str, n_leds: int) -> list[str]:
     return fixed[name]
 
 
-def write_flight(log: FlightLog, folder: str | Path) -> Path:
-    """Write ``log`` as a canonical flight folder (refuses an existing, non-empty folder)."""
-    with staged_folder(Path(folder)) as tmp:
+def write_flight(log: FlightLog, folder: str | Path, *, force: bool = False) -> Path:
+    """Write ``log`` as a canonical flight folder (an existing folder only if it is empty or our
+    own output, or with ``force``: the policy of :mod:`firefly_vlp.io.outputs`)."""
+    with staged_folder(Path(folder), replace=force) as tmp:
         meta: dict[str, Any] = {"format": FORMAT, "name": log.name, "testbed": testbed_to_table(log.testbed)}
         if log.takeoff_height_m is not None:
             meta["takeoff_height_m"] = log.takeoff_height_m

@@ -26,12 +26,14 @@ not modelled.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from firefly_vlp.errors import InputError
+from firefly_vlp.limits import MAX_SAMPLE_RATE_HZ, MAX_SAMPLES_PER_WINDOW
 from firefly_vlp.testbed import FloatArray
 
 
@@ -44,12 +46,23 @@ class SamplingSchedule:
     pause_s: float = 0.020
 
     def __post_init__(self) -> None:
-        if not (self.sample_rate_hz > 0 and math.isfinite(self.sample_rate_hz)):
-            raise InputError(f"sampling sample_rate_hz must be positive, got {self.sample_rate_hz}")
-        if not (isinstance(self.samples_per_window, int) and self.samples_per_window >= 4):
+        rate = self.sample_rate_hz
+        if isinstance(rate, bool) or not isinstance(rate, numbers.Real) or not (
+            0 < rate <= MAX_SAMPLE_RATE_HZ
+        ):
             raise InputError(
-                f"sampling samples_per_window must be an integer >= 4, got {self.samples_per_window}"
+                f"sampling sample_rate_hz must be positive and at most {MAX_SAMPLE_RATE_HZ:g}, got {rate}"
             )
+        object.__setattr__(self, "sample_rate_hz", float(rate))
+        window = self.samples_per_window
+        if isinstance(window, bool) or not isinstance(window, numbers.Integral) or not (
+            4 <= window <= MAX_SAMPLES_PER_WINDOW
+        ):
+            raise InputError(
+                f"sampling samples_per_window must be an integer from 4 to {MAX_SAMPLES_PER_WINDOW}, "
+                f"got {window}"
+            )
+        object.__setattr__(self, "samples_per_window", int(window))
         if not self.pause_s >= 0:
             raise InputError(f"sampling pause_s must be >= 0, got {self.pause_s}")
 

@@ -24,6 +24,7 @@ from conftest import expected_data_warnings
 from firefly_vlp.cli import main
 from firefly_vlp.io import write_flight
 from firefly_vlp.io.canonical import METADATA
+from firefly_vlp.io.outputs import OUTPUT_MARKER
 from firefly_vlp.log import FlightLog, Stream
 
 # pandas 3 deprecates read_csv(float_precision=...), which the canonical reader passes: a known
@@ -309,7 +310,8 @@ def test_evaluate_real_flights_writes_summary_flights_and_table(
     out, err = capsys.readouterr()
     assert err.splitlines() == ["firefly: warning: " + m for m in expected_data_warnings("t1")]
     assert out.startswith("2 flight(s)")
-    assert sorted(p.name for p in out_dir.iterdir()) == ["flights.csv", "summary.csv", "table.md"]
+    written = sorted(p.name for p in out_dir.iterdir())
+    assert written == sorted([OUTPUT_MARKER, "flights.csv", "summary.csv", "table.md"])
 
     summary_text = (out_dir / "summary.csv").read_text()
     assert summary_text.startswith(",".join(SUMMARY_COLUMNS))

@@ -61,7 +61,7 @@ def test_simulated_campaign_is_localized_like_a_real_one(tmp_path: Path) -> None
         str(tmp_path / "sim"),
     ]
     assert main(args) == 0
-    folders = sorted((tmp_path / "sim").iterdir())
+    folders = sorted(p for p in (tmp_path / "sim").iterdir() if p.is_dir())
     assert len(folders) == 2
     logs = [read_flight(f) for f in folders]
     result = evaluate(logs, ["firefly", "indirect-h-fast"])

@@ -98,7 +98,7 @@ class ReadingNoise:
     def __post_init__(self) -> None:
         for name in ("temperature_k", "sample_rate_hz"):
             value = getattr(self, name)
-            if not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
+            if not (isinstance(value, numbers.Real) and math.isfinite(value) and float(value) > 0):
                 raise InputError(f"reading noise {name} must be a positive number, got {value!r}")
         window = self.samples_per_window
         if isinstance(window, bool) or not isinstance(window, numbers.Integral) or window < 4:
@@ -330,7 +330,7 @@ class AmbiguitySettings:
     def __post_init__(self) -> None:
         for name in ("step_m", "min_separation_m", "factor", "residual_tolerance_m"):
             value = getattr(self, name)
-            if not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
+            if not (isinstance(value, numbers.Real) and math.isfinite(value) and float(value) > 0):
                 raise InputError(f"ambiguity {name} must be a positive number, got {value!r}")
         if self.factor < 1:
             raise InputError(f"ambiguity factor must be >= 1, got {self.factor!r}")

@@ -115,8 +115,8 @@ def fit_calibration(
     )
 
 
-def write_calibration(calibration: Calibration, path: str | Path) -> Path:
-    """Write ``calibration`` as TOML (whole or not at all)."""
+def write_calibration(calibration: Calibration, path: str | Path, *, force: bool = False) -> Path:
+    """Write ``calibration`` as TOML (whole or not at all; an existing file only with ``force``)."""
     table = {
         "format": FORMAT,
         "flights": list(calibration.flights),
@@ -125,7 +125,7 @@ def write_calibration(calibration: Calibration, path: str | Path) -> Path:
             for g, m in zip(calibration.gains, calibration.lambertian_orders, strict=True)
         ],
     }
-    return write_text_atomic(Path(path), tomli_w.dumps(table))
+    return write_text_atomic(Path(path), tomli_w.dumps(table), force=force)
 
 
 def read_calibration(path: str | Path) -> Calibration:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import signal
 import sys
 import warnings
 from collections.abc import Callable, Iterator, Sequence
@@ -30,11 +31,12 @@ from firefly_vlp.evaluate import (
     markdown_table,
 )
 from firefly_vlp.io import load_flight, write_estimates, write_flight
-from firefly_vlp.io.atomic import staged_folder, write_texts_atomic
+from firefly_vlp.io.outputs import check_distinct_outputs, check_output, safe_name, staged_folder
+from firefly_vlp.limits import MAX_FLIGHTS, check_count, check_seed
 from firefly_vlp.localize import METHODS, get_localizer
 from firefly_vlp.localize.base import STATUS_OK
 from firefly_vlp.log import DataWarning, FlightLog
-from firefly_vlp.scenario import load_scenario
+from firefly_vlp.scenario import SCENARIOS, Scenario, load_scenario
 from firefly_vlp.testbed import PRESETS, preset
 
 EXAMPLES = """examples:
@@ -51,21 +53,65 @@ EXAMPLES = """examples:
 """
 
 
-def write_campaign(result: CampaignResult, folder: Path, title: str) -> list[Path]:
-    """Write ``table.md``, ``summary.csv`` and ``flights.csv`` under ``folder``."""
+def campaign_texts(result: CampaignResult, title: str) -> dict[str, str]:
+    """``table.md``, ``summary.csv`` and ``flights.csv`` of a campaign, by file name."""
+    return {"table.md": f"# {title}\n\n" + markdown_table(result), **campaign_csv_texts(result)}
+
+
+def write_campaign(result: CampaignResult, folder: Path, title: str, *, force: bool = False) -> list[Path]:
+    """Write ``table.md``, ``summary.csv`` and ``flights.csv`` as the folder ``folder``, whole
+    (the output policy of :mod:`firefly_vlp.io.outputs`)."""
+    texts = campaign_texts(result, title)
+    with staged_folder(folder, force=force) as tmp:
+        for name, text in texts.items():
+            (tmp / name).write_text(text, encoding="utf-8")
+    return [folder / name for name in texts]
+
+
+def _same_file(a: Path, b: Path) -> bool:
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{folder}: cannot create the output folder ({exc.strerror})") from None
-    if not os.access(folder, os.W_OK):
-        raise InputError(f"{folder}: output folder is not writable")
-    outputs = {folder / "table.md": f"# {title}\n\n" + markdown_table(result)}
-    outputs |= {folder / name: text for name, text in campaign_csv_texts(result).items()}
-    return write_texts_atomic(outputs)
+        return os.path.samefile(a, b)
+    except OSError:
+        return a.resolve() == b.resolve()
 
 
 def _load_all(paths: Sequence[str]) -> list[FlightLog]:
-    return [load_flight(p) for p in paths]
+    """The flights, each file once; flights of one name get a suffix (with a warning) so that
+    tables and reports tell them apart."""
+    for i, a in enumerate(paths):
+        for b in paths[:i]:
+            if _same_file(Path(a), Path(b)):
+                raise InputError(f"{a}: given twice (as {b} too); give each flight once")
+    logs = [load_flight(p) for p in paths]
+    names = [log.name for log in logs]
+    taken = set(names)
+    seen: dict[str, int] = {}
+    out = []
+    for path, log in zip(paths, logs, strict=True):
+        if names.count(log.name) == 1:
+            out.append(log)
+            continue
+        k = seen.get(log.name, 0)
+        new = log.name
+        while new in taken:
+            k += 1
+            new = f"{log.name}-{k}"
+        seen[log.name] = k
+        taken.add(new)
+        warnings.warn(
+            f"{path}: another flight is named {log.name!r} too; this one is {new!r}",
+            DataWarning,
+            stacklevel=2,
+        )
+        out.append(replace(log, name=new))
+    return out
+
+
+def _scenario_inputs(name_or_path: str | None, scenario: Scenario | None = None) -> list[str | Path | None]:
+    """The files a scenario reads (its file, its trajectory file): never outputs."""
+    if name_or_path is None or name_or_path in SCENARIOS:
+        return []
+    return [name_or_path, None if scenario is None else scenario.trajectory_file]
 
 
 def _check_methods(methods: Sequence[str]) -> list[str]:
@@ -75,8 +121,9 @@ def _check_methods(methods: Sequence[str]) -> list[str]:
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
+    check_output(args.output, "folder", inputs=[args.input], force=args.force)
     log = load_flight(args.input)
-    write_flight(log, args.output)
+    write_flight(log, args.output, force=args.force)
     print(f"wrote {args.output} ({log.name}: {len(log.power)} power epochs, {log.testbed.n_leds} LEDs)")
     return 0
 
@@ -90,12 +137,10 @@ def _calibration(value: str | None) -> Calibration | str | None:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    out = Path(args.out)
-    if not out.parent.is_dir():
-        raise InputError(f"{out}: folder {out.parent} does not exist")
+    out = check_output(args.out, "file", inputs=args.flights, force=args.force)
     logs = _load_all(args.flights)
     calibration = fit_calibration(logs, fit_order=not args.gain_only)
-    write_calibration(calibration, out)
+    write_calibration(calibration, out, force=args.force)
     for i, (g, m) in enumerate(zip(calibration.gains, calibration.lambertian_orders, strict=True)):
         print(f"LED {i + 1}: gain {g:.3f}, Lambertian order {m:.2f}")
     print(f"wrote {out} (fitted on {len(logs)} flight(s))")
@@ -104,15 +149,13 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 def cmd_locate(args: argparse.Namespace) -> int:
     localizer = get_localizer(args.method)
-    out = Path(args.out)
-    if not out.parent.is_dir():
-        raise InputError(f"{out}: folder {out.parent} does not exist")
+    out = check_output(args.out, "file", inputs=[args.flight, args.calibration], force=args.force)
     calibration = _calibration(args.calibration)
     if calibration == LEAVE_ONE_OUT:
         raise InputError("locate takes a calibration file; leave-one-flight-out is an evaluate mode")
     log = calibrated_logs([load_flight(args.flight)], calibration)[0]
     estimates = localizer.locate(log)
-    write_estimates(estimates, out)
+    write_estimates(estimates, out, force=args.force)
     held = int(np.sum(estimates.status != STATUS_OK))
     print(f"wrote {out}: {len(estimates)} estimates by {args.method} ({held} held or without a fix)")
     return 0
@@ -142,15 +185,24 @@ def _progress_bar(total: int, quiet: bool, what: str) -> Iterator[Callable[[str]
 def cmd_evaluate(args: argparse.Namespace) -> int:
     say = _silent if args.quiet else print
     methods = _check_methods(args.method or ["firefly", "indirect-h"])
-    calibration = _calibration(args.calibration)
+    if bool(args.flights) == bool(args.scenario):
+        raise InputError("evaluate takes flights, or --scenario to simulate them, not both or neither")
+    if args.seed is not None:
+        check_seed("--seed", args.seed)
+    scenario = load_scenario(args.scenario) if args.scenario else None
+    calibration_file = None if args.calibration in (None, "loo", LEAVE_ONE_OUT) else args.calibration
+    inputs = [*args.flights, calibration_file, *_scenario_inputs(args.scenario, scenario)]
+    # Every output refused now, not after the evaluation.
+    check_distinct_outputs({"--out": args.out, "--report": args.report})
+    for folder in (args.out, args.report):
+        if folder:
+            check_output(folder, "folder", inputs=inputs, force=args.force)
     if args.report:
         from firefly_vlp.report import check_report_folder
 
-        check_report_folder(args.report)  # refuse now, not after the evaluation
-    if bool(args.flights) == bool(args.scenario):
-        raise InputError("evaluate takes flights, or --scenario to simulate them, not both or neither")
-    if args.scenario:
-        scenario = load_scenario(args.scenario)
+        check_report_folder(args.report, force=args.force)
+    calibration = _calibration(args.calibration)
+    if scenario is not None:
         logs = scenario.simulate(seed=args.seed)
         seed = scenario.seed if args.seed is None else args.seed
         source = f"scenario {scenario.name}, {len(logs)} simulated flights, seed {seed}"
@@ -163,7 +215,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     say(f"{len(logs)} flight(s), causal localizers, {mode}\n")
     say(markdown_table(result), end="")
     if args.out:
-        written = write_campaign(result, Path(args.out), f"{len(logs)} flights, {mode}")
+        written = write_campaign(result, Path(args.out), f"{len(logs)} flights, {mode}", force=args.force)
         say(f"\nwrote {', '.join(str(p) for p in written)}")
     if args.report:
         from firefly_vlp.report import write_report
@@ -176,7 +228,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             "scoring": f"3D error while the true height exceeds {MIN_TRUE_HEIGHT_M:g} m",
             "firefly-vlp": __version__,
         }
-        folder = write_report(list(result.logs), result.estimates, result, settings, Path(args.report))
+        folder = write_report(
+            list(result.logs), result.estimates, result, settings, Path(args.report), force=args.force
+        )
         say(f"\nwrote report {folder / 'index.html'}")
     return 0
 
@@ -185,6 +239,7 @@ def cmd_bounds(args: argparse.Namespace) -> int:
     from firefly_vlp.bounds import ReadingNoise, crlb_map, height_ambiguity
     from firefly_vlp.report import bounds_summary, check_report_folder, write_bounds_report
 
+    check_output(args.out, "folder", inputs=_scenario_inputs(args.scenario), force=args.force)
     if args.scenario is not None:
         # The light as it really radiates, and the noise the scenario's receiver chain adds.
         params = load_scenario(args.scenario).params
@@ -197,7 +252,7 @@ def cmd_bounds(args: argparse.Namespace) -> int:
         source = f"testbed preset {args.testbed}"
     if args.ambient is not None:
         noise = replace(noise, ambient_irradiance_w_per_m2=args.ambient)
-    check_report_folder(args.out)
+    check_report_folder(args.out, force=args.force)
     crlb = crlb_map(testbed, args.height, noise, grid_step_m=args.grid_step)
     ambiguity = height_ambiguity(testbed, args.height, grid_step_m=args.grid_step)
     settings = {
@@ -208,7 +263,7 @@ def cmd_bounds(args: argparse.Namespace) -> int:
         "noise": noise.describe(),
         "firefly-vlp": __version__,
     }
-    folder = write_bounds_report(crlb, ambiguity, settings, Path(args.out))
+    folder = write_bounds_report(crlb, ambiguity, settings, Path(args.out), force=args.force)
     for key, value in bounds_summary(crlb, ambiguity).items():
         print(f"{key}: {value}")
     print(f"wrote {folder / 'index.html'}")
@@ -222,17 +277,30 @@ def default_flights_dir() -> Path:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    out = Path(args.out)
+    out = check_output(
+        args.out, "folder", inputs=_scenario_inputs(args.scenario, scenario), force=args.force
+    )
+    if args.seed is not None:
+        check_seed("--seed", args.seed)
+    if args.flights is not None:
+        check_count("--flights", args.flights, MAX_FLIGHTS)
     logs = scenario.simulate(flights=args.flights, seed=args.seed)
-    with staged_folder(out) as tmp:
+    with staged_folder(out, force=args.force) as tmp:
         for log in logs:
-            write_flight(log, tmp / log.name)
+            write_flight(log, tmp / safe_name(log.name, f"scenario {scenario.name}: flight name"))
     print(f"wrote {len(logs)} simulated flight(s) of scenario {scenario.name!r} under {out}")
     return 0
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    out = Path(args.out)
+    real_dir = default_flights_dir()
+    real = sorted(real_dir.glob("logcurve_t*.mat")) if real_dir.is_dir() else []
+    out = check_output(args.out, "folder", inputs=real, force=args.force)
+    check_seed("--seed", args.seed)
+    check_count("--flights", args.flights, MAX_FLIGHTS)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)  # the logs' known trailing rows
+        real_logs = _load_all([str(p) for p in real])  # a broken log stops the demo before any work
     methods = list(METHODS)
     scenario = load_scenario("paper")
     logs = scenario.simulate(flights=args.flights, seed=args.seed)
@@ -244,25 +312,32 @@ def cmd_demo(args: argparse.Namespace) -> int:
     with _progress_bar(len(logs) * len(methods), args.quiet, "simulated campaign") as progress:
         result = evaluate(logs, methods, calibration=LEAVE_ONE_OUT, progress=progress)
     print(markdown_table(result), end="")
-    written = write_campaign(result, out / "simulated", "simulated paper campaign, LOFO calibration")
-    real_dir = default_flights_dir()
-    real = sorted(real_dir.glob("logcurve_t*.mat")) if real_dir.is_dir() else []
-    if real:
+    texts = {"simulated": campaign_texts(result, "simulated paper campaign, LOFO calibration")}
+    if real_logs:
         print(
             f"\nReal Firefly flights found in {real_dir}: {len(real)} logs, "
             "leave-one-flight-out calibration\n"
         )
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DataWarning)  # the logs' known trailing rows
-            real_logs = _load_all([str(p) for p in real])
         with _progress_bar(len(real_logs) * len(methods), args.quiet, "real flights") as progress:
             result = evaluate(real_logs, methods, calibration=LEAVE_ONE_OUT, progress=progress)
         print(markdown_table(result), end="")
-        written += write_campaign(result, out / "real", f"{len(real)} real Firefly flights, LOFO calibration")
+        texts["real"] = campaign_texts(result, f"{len(real)} real Firefly flights, LOFO calibration")
     else:
         print(f"\nNo real Firefly flights in {real_dir} (set FIREFLY_FLIGHTS_DIR to use them)")
+    with staged_folder(out, force=args.force) as tmp:  # the whole folder at once
+        for sub, files in texts.items():
+            (tmp / sub).mkdir()
+            for name, text in files.items():
+                (tmp / sub / name).write_text(text, encoding="utf-8")
+    written = [out / sub / name for sub, files in texts.items() for name in files]
     print(f"\nwrote {', '.join(str(p) for p in written)}")
     return 0
+
+
+FORCE_HELP = (
+    "replace an existing output that is not firefly-vlp's own (a file, a folder of yours, a "
+    "symbolic link: the link, not its target); an input is never replaced"
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -281,7 +356,8 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="example: firefly convert logcurve_t1.mat t1-flight/",
     )
     p.add_argument("input", help="a Firefly .mat log or a canonical flight folder")
-    p.add_argument("output", help="the canonical flight folder to write (must not exist)")
+    p.add_argument("output", help="the canonical flight folder to write (new, empty, or our own)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_convert)
 
     p = sub.add_parser(
@@ -293,6 +369,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", required=True, help=f"one of: {', '.join(METHODS)}")
     p.add_argument("--out", required=True, help="estimates CSV to write (t_s,x_m,y_m,z_m,...)")
     p.add_argument("--calibration", help="a CAL.toml from `firefly calibrate`")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_locate)
 
     p = sub.add_parser(
@@ -327,6 +404,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--quiet", action="store_true", help="print nothing on success (errors still go to stderr)"
     )
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser(
@@ -355,6 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         help="ambient irradiance at the photodiode (W/m²; default: the scenario's, or 0 for a preset)",
     )
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_bounds)
 
     p = sub.add_parser(
@@ -365,6 +444,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("flights", nargs="+", help="flights with ground truth")
     p.add_argument("--out", required=True, help="calibration TOML to write")
     p.add_argument("--gain-only", action="store_true", help="fit the gains only, keep the orders")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser(
@@ -376,6 +456,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--flights", type=int, help="how many flights (default: the scenario's)")
     p.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
     p.add_argument("--out", required=True, help="folder to write one flight folder per flight into")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser(
@@ -387,15 +468,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--flights", type=int, default=8, help="simulated flights (default 8)")
     p.add_argument("--seed", type=int, default=2024, help="random seed (default 2024)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_demo)
     return parser
+
+
+class _Terminated(Exception):
+    """SIGTERM, raised where the process is so that every writer cleans up as on an error."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not cut the clean-up short
+    raise _Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread: signals cannot be caught here
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        with warnings.catch_warnings(record=True) as caught:
+        with _sigterm_raises(), warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", DataWarning)
             status = int(args.func(args))
         for w in (w for w in caught if issubclass(w.category, DataWarning)):
@@ -407,6 +511,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("firefly: interrupted", file=sys.stderr)
         return 130
+    except _Terminated:
+        print("firefly: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
 
 
 if __name__ == "__main__":

@@ -117,20 +117,30 @@ def calibration_mode(calibration: Calibration | str | None) -> str:
 
 def evaluate(
     logs: Sequence[FlightLog],
-    methods: Sequence[str],
+    methods: Sequence[str] | str,
     baseline: str = "indirect-h",
     calibration: Calibration | str | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> CampaignResult:
     """Run every method on every flight, score, and build the paper's table.
 
-    ``progress``, if given, is called with a short label after each flight and method is done
-    (``len(logs) · len(methods)`` calls): the CLI draws a progress bar with it.
+    ``methods``: names of :data:`~firefly_vlp.localize.METHODS` (or one name); every flight needs
+    a name of its own.  ``progress``, if given, is called with a short label after each flight
+    and method is done (``len(logs) · len(methods)`` calls): the CLI draws a progress bar with it.
     """
+    if isinstance(methods, str):
+        methods = [methods]  # one method by name
     if not logs:
         raise InputError("no flights to evaluate")
     if not methods:
         raise InputError("no methods to evaluate")
+    names = [log.name for log in logs]
+    twice = sorted({name for name in names if names.count(name) > 1})
+    if twice:
+        raise InputError(
+            f"flights named {', '.join(map(repr, twice))} more than once: the tables could not tell "
+            "them apart; give each flight its own name"
+        )
     localizers = [get_localizer(m) for m in methods]
     rows = []
     scored = calibrated_logs(logs, calibration)

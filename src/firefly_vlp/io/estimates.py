@@ -18,8 +18,9 @@ from firefly_vlp.localize.base import Estimates
 COLUMNS = ["t_s", "x_m", "y_m", "z_m", "status", "n_leds", "evals"]
 
 
-def write_estimates(estimates: Estimates, path: str | Path) -> Path:
-    """Write ``estimates`` to ``path`` whole or not at all."""
+def write_estimates(estimates: Estimates, path: str | Path, *, force: bool = False) -> Path:
+    """Write ``estimates`` to ``path`` whole or not at all; an existing file only with ``force``
+    (the output policy of :mod:`firefly_vlp.io.outputs`)."""
     path = Path(path)
     table = pd.DataFrame(
         {
@@ -32,7 +33,8 @@ def write_estimates(estimates: Estimates, path: str | Path) -> Path:
             "evals": estimates.evals,
         }
     )
-    return write_text_atomic(path, table.to_csv(index=False, float_format="%.17g", na_rep="nan"))
+    text = table.to_csv(index=False, float_format="%.17g", na_rep="nan")
+    return write_text_atomic(path, text, force=force)
 
 
 def read_estimates(path: str | Path) -> Estimates:

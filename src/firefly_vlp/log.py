@@ -144,8 +144,12 @@ class FlightLog:
             stream = getattr(self, name)
             if stream is not None:
                 validate_stream(stream, name, width)
-        if self.takeoff_height_m is not None and not np.isfinite(self.takeoff_height_m):
-            raise InputError(f"flight {self.name}: takeoff_height_m must be finite")
+        top = self.testbed.room_m[2]
+        if self.takeoff_height_m is not None and not 0 <= self.takeoff_height_m <= top:
+            raise InputError(
+                f"flight {self.name}: takeoff_height_m must be within the room (0 to {top:g} m), "
+                f"got {self.takeoff_height_m!r}"
+            )
 
     @property
     def streams(self) -> dict[str, Stream]:

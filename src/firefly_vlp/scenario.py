@@ -318,7 +318,10 @@ def scenario_from_table(table: dict[str, Any], where: str, folder: Path) -> Scen
     else:
         derived = base.noise_from_receiver
     if "testbed" in table or own_receiver:  # else the base's still hold
-        params = with_receiver_noise(params, derived)
+        try:
+            params = with_receiver_noise(params, derived)
+        except InputError as exc:
+            raise InputError(f"{where}: {exc}") from None
     name = table.get("name", base.name)
     seed = table.get("seed", base.seed)
     flights = table.get("flights", base.flights)

@@ -23,6 +23,8 @@ def load_flight(path: str | Path) -> FlightLog:
         return read_flight(path)
     if not path.exists():
         raise InputError(f"{path}: no such file or folder")
+    if not path.is_file():
+        raise InputError(f"{path}: not a regular file nor a folder (a FIFO or a device?)")
     if path.suffix.lower() == ".mat":
         return read_firefly_mat(path)
     raise InputError(f"{path}: not a flight (expects a Firefly .mat log or a canonical flight folder)")

@@ -65,6 +65,11 @@ def _parse_tables(path: Path) -> dict[str, np.ndarray] | str:
         have = tuple(str(c) for c in getattr(table, "columns", ()))
         if have != columns:
             return f"table {name} has columns {have}, expected {columns}"
+        kinds = {str(c): getattr(dtype, "kind", "O") for c, dtype in getattr(table, "dtypes", {}).items()}
+        odd = [c for c, kind in kinds.items() if kind in "cb"]  # complex, boolean
+        if odd:
+            what = "complex" if kinds[odd[0]] == "c" else "boolean"
+            return f"table {name} column {odd[0]} is {what}, expected real numbers"
         try:
             tables[name] = table.to_numpy(dtype=float)
         except (TypeError, ValueError):
@@ -106,7 +111,7 @@ def read_firefly_mat(path: str | Path, testbed: Testbed | None = None) -> Flight
     """Read one Firefly flight log into a :class:`FlightLog` in the testbed frame, SI units."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"{path}: no such file")
+        raise InputError(f"{path}: {'not a regular file' if path.exists() else 'no such file'}")
     testbed = testbed or Testbed.firefly_logs()
     tables = _read_tables(path)
 

@@ -133,10 +133,19 @@ def _best(cost: FloatArray, xy: FloatArray, heights_m: FloatArray) -> tuple[Floa
     return cost[rows, k], np.concatenate([xy[rows, k], h[:, None]], axis=-1)
 
 
+#: The most candidate heights a sweep may have (a bound on its memory, whatever the room).
+MAX_CANDIDATE_HEIGHTS = 1_000_000
+
+
 def candidate_heights(testbed: Testbed, params: IndirectHParams) -> tuple[FloatArray, FloatArray | None]:
     """The fine grid (H,) of candidate heights (m, testbed frame) and the fast search's coarse one."""
     led_z = float(testbed.led_positions_m[:, 2].max())
     top = testbed.room_m[2]
+    if (top - led_z) / params.step_m > MAX_CANDIDATE_HEIGHTS:
+        raise InputError(
+            f"indirect-h: step_m {params.step_m:g} m gives more than {MAX_CANDIDATE_HEIGHTS} candidate "
+            f"heights up to the {top:g} m ceiling; take a larger step"
+        )
     fine = np.arange(led_z + params.min_height_m, top + params.step_m / 2, params.step_m)
     if len(fine) == 0:
         raise InputError(

@@ -149,6 +149,12 @@ def _check_inputs(
         raise InputError(
             f"receiver: LED frequencies {frequencies.tolist()} Hz must be below the Nyquist {nyquist} Hz"
         )
+    spacing = params.sampling.bin_spacing_hz
+    if np.any(frequencies < spacing):
+        raise InputError(
+            f"receiver: LED frequencies {frequencies.tolist()} Hz must be at least the FFT's bin "
+            f"spacing, sampling sample_rate_hz / samples_per_window = {spacing:g} Hz"
+        )
     return t, power
 
 

@@ -277,9 +277,7 @@ def default_flights_dir() -> Path:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    out = check_output(
-        args.out, "folder", inputs=_scenario_inputs(args.scenario, scenario), force=args.force
-    )
+    out = check_output(args.out, "folder", inputs=_scenario_inputs(args.scenario, scenario), force=args.force)
     if args.seed is not None:
         check_seed("--seed", args.seed)
     if args.flights is not None:

@@ -12,7 +12,7 @@ bound                           value                 where
 :data:`MAX_ROOM_SIDE_M`         1000 m                every side of a testbed's ``room_m``
 :data:`MAX_SAMPLE_RATE_HZ`      1 MHz                 the receiver's ``sampling.sample_rate_hz``
 :data:`MAX_SAMPLES_PER_WINDOW`  65 536                the receiver's ``sampling.samples_per_window``
-:data:`MAX_GRID_CELLS`          4 000 000             ``bounds``: cells of the floor grid (x × y)
+:data:`MAX_GRID_CELLS`          1 000 000             ``bounds``: cells of the floor grid (x × y)
 memory                          2 GiB                 ``FIREFLY_MEMORY_LIMIT_GIB`` overrides it
 =============================== ===================== ============================================
 """
@@ -28,7 +28,7 @@ MAX_FLIGHTS = 10_000
 MAX_ROOM_SIDE_M = 1000.0
 MAX_SAMPLE_RATE_HZ = 1e6
 MAX_SAMPLES_PER_WINDOW = 1 << 16
-MAX_GRID_CELLS = 4_000_000
+MAX_GRID_CELLS = 1_000_000
 #: The default memory budget of one piece of work (bytes).
 MEMORY_LIMIT_BYTES = 2 * 1024**3
 MEMORY_LIMIT_ENV = "FIREFLY_MEMORY_LIMIT_GIB"

@@ -288,7 +288,10 @@ def plot_crlb_map(ax: Axes, crlb: CrlbMap, *, known_height: bool = False) -> Axe
     norm = (
         LogNorm(vmin=float(values[finite].min()), vmax=float(values[finite].max())) if finite.any() else None
     )
-    mesh = ax.pcolormesh(crlb.x_m, crlb.y_m, masked, shading="nearest", norm=norm, cmap="viridis")
+    # Rasterized: an SVG of a fine grid would otherwise hold one path per cell.
+    mesh = ax.pcolormesh(
+        crlb.x_m, crlb.y_m, masked, shading="nearest", norm=norm, cmap="viridis", rasterized=True
+    )
     ax.figure.colorbar(mesh, ax=ax, label="RMS error bound (mm)")
     _mark_leds(ax, crlb.led_positions_m)
     ax.set_aspect("equal")
@@ -303,9 +306,13 @@ def plot_height_ambiguity(ax: Axes, ambiguity: HeightAmbiguity) -> Axes:
     """Where Indirect-H's cost has a false height: cells coloured by that height (m), others grey."""
     false_h = np.ma.masked_where(~ambiguity.ambiguous, ambiguity.false_height_m)
     grey = np.ma.masked_where(ambiguity.ambiguous, np.zeros_like(ambiguity.false_height_m))
-    ax.pcolormesh(ambiguity.x_m, ambiguity.y_m, grey, shading="nearest", cmap="Greys", vmin=-1, vmax=3)
+    ax.pcolormesh(
+        ambiguity.x_m, ambiguity.y_m, grey, shading="nearest", cmap="Greys", vmin=-1, vmax=3, rasterized=True
+    )
     if ambiguity.ambiguous.any():
-        mesh = ax.pcolormesh(ambiguity.x_m, ambiguity.y_m, false_h, shading="nearest", cmap="plasma")
+        mesh = ax.pcolormesh(
+            ambiguity.x_m, ambiguity.y_m, false_h, shading="nearest", cmap="plasma", rasterized=True
+        )
         ax.figure.colorbar(mesh, ax=ax, label="false height (m)")
     _mark_leds(ax, ambiguity.led_positions_m)
     ax.set_aspect("equal")

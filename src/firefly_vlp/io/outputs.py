@@ -315,6 +315,10 @@ def staged_folder(folder: str | os.PathLike[str], *, force: bool = False) -> Ite
             tmp = None
     except OSError as exc:
         raise InputError(f"{folder}: cannot write it ({_strerror(exc)})") from None
+    except InputError as exc:  # from a writer inside: name the output, not the temporary
+        if tmp is None or str(tmp) not in str(exc):
+            raise
+        raise InputError(str(exc).replace(str(tmp), str(target))) from None
     finally:
         if tmp is not None:
             with _signals_blocked():

@@ -161,10 +161,8 @@ def test_reading_a_mat_under_w_error_raises_nothing(flights_dir: Path, tmp_path:
 
 def test_canonical_round_trip_real_log(flight_t1: FlightLog, tmp_path: Path) -> None:
     folder = write_flight(flight_t1, tmp_path / "t1")
-    assert sorted(p.name for p in folder.iterdir()) == sorted(
-        [METADATA, "power.csv", "acceleration.csv", "attitude.csv", "barometer.csv", "truth.csv"]
-        + [OUTPUT_MARKER]
-    )
+    streams = ["power.csv", "acceleration.csv", "attitude.csv", "barometer.csv", "truth.csv"]
+    assert sorted(p.name for p in folder.iterdir()) == sorted([METADATA, *streams, OUTPUT_MARKER])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t1"]  # no temporary left behind
     back = read_flight(folder)
     assert_same_flight(back, flight_t1)

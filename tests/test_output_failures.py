@@ -13,6 +13,7 @@ import time
 import warnings
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -50,12 +51,17 @@ def one_error_line(status: int, err: str) -> str:
     return lines[0]
 
 
+def import_matio() -> Any:
+    """mat-io, imported without the pandas deprecation warnings it raises at import."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import matio
+    return matio
+
+
 def write_firefly_mat(log: FlightLog, path: Path) -> Path:
     """``log`` as a Firefly MATLAB log (the inverse of io.firefly_mat's mapping)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        warnings.simplefilter("ignore", FutureWarning)
-        import matio
+    matio = import_matio()
     assert log.truth is not None
     truth = log.truth.values - np.array(LOG_ORIGIN_M)
     att = np.degrees(log.attitude.interpolate(log.truth.t_s))

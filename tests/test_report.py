@@ -178,7 +178,7 @@ def test_report_replaces_its_previous_version_and_refuses_other_folders(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]  # no temporary left behind
     # A file the user added to our report makes the folder theirs: kept, unless forced.
     (folder / "notes.txt").write_text("mine")
-    with pytest.raises(InputError, match="notes.txt, which firefly-vlp did not write"):
+    with pytest.raises(InputError, match=r"notes\.txt, which firefly-vlp did not write"):
         report.write_bounds_report(crlb, amb, {"run": "third"}, folder)
     assert (folder / "notes.txt").read_text() == "mine" and "second" in (folder / "index.html").read_text()
     report.write_bounds_report(crlb, amb, {"run": "forced"}, folder, force=True)

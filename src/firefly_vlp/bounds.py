@@ -224,8 +224,9 @@ def _check_height(testbed: Testbed, height_m: float) -> float:
 #: Positions evaluated at once (times the candidate heights for the ambiguity map): bounds the
 #: work arrays to tens of MB whatever the grid.
 CHUNK_ELEMENTS = 1 << 18
-#: Bytes a map keeps per cell: the maps themselves, the report's tables and their CSV text.
-_BYTES_PER_CELL = 400
+#: Bytes a map needs per cell: the maps, the report's tables and their CSV text, the figures
+#: (measured: 232 MB peak resident for a 400 x 400 grid, 130 MB of it the interpreter).
+_BYTES_PER_CELL = 1024
 
 
 def _floor_grid(testbed: Testbed, grid_step_m: float) -> tuple[FloatArray, FloatArray]:

@@ -76,10 +76,12 @@ class Led:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position_m", _vector("LED position_m", self.position_m))
-        check_number("LED pt_w", self.pt_w)
-        check_number("LED frequency_hz", self.frequency_hz)
-        check_number("LED lambertian_order", self.lambertian_order, allow_low=True)
-        check_number("LED gain", self.gain)
+        # Stored as Python floats, whatever real number was given (numpy's too).
+        object.__setattr__(self, "pt_w", check_number("LED pt_w", self.pt_w))
+        object.__setattr__(self, "frequency_hz", check_number("LED frequency_hz", self.frequency_hz))
+        order = check_number("LED lambertian_order", self.lambertian_order, allow_low=True)
+        object.__setattr__(self, "lambertian_order", order)
+        object.__setattr__(self, "gain", check_number("LED gain", self.gain))
         normal = _vector("LED normal", self.normal)
         norm = math.sqrt(sum(c * c for c in normal))
         if norm == 0:
@@ -102,12 +104,14 @@ class Photodiode:
     gain: float = 1.0
 
     def __post_init__(self) -> None:
-        check_number("photodiode area_m2", self.area_m2)
-        if check_number("photodiode fov_half_angle_rad", self.fov_half_angle_rad) > math.pi / 2:
+        object.__setattr__(self, "area_m2", check_number("photodiode area_m2", self.area_m2))
+        fov = check_number("photodiode fov_half_angle_rad", self.fov_half_angle_rad)
+        if fov > math.pi / 2:
             raise InputError(
                 f"photodiode fov_half_angle_rad must be in (0, pi/2], got {self.fov_half_angle_rad}"
             )
-        check_number("photodiode gain", self.gain)
+        object.__setattr__(self, "fov_half_angle_rad", fov)
+        object.__setattr__(self, "gain", check_number("photodiode gain", self.gain))
 
 
 #: The :class:`Noise` fields that hold one entry per LED (they follow the LEDs they describe).

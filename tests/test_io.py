@@ -320,7 +320,7 @@ def flight_logs(draw: st.DrawFn) -> FlightLog:
         attitude=draw(streams(3)),
         barometer=draw(streams(1)),
         truth=draw(st.none() | streams(3)),
-        takeoff_height_m=draw(st.none() | finite),
+        takeoff_height_m=draw(st.none() | st.floats(0.0, testbed.room_m[2])),  # inside the room
     )
 
 

@@ -79,8 +79,8 @@ BIG = {
         "sample_rate_hz must be positive and at most",
     ),
     "long-flight": (
-        "[trajectory]\nkind = 'waypoints'\nfile = 'long.csv'\n",
-        ["--flights", "1"],
+        "flights = 1\n[trajectory]\nkind = 'waypoints'\nfile = 'long.csv'\n",
+        [],
         "GiB of memory, more than the limit of 2 GiB",
     ),
 }

@@ -8,21 +8,28 @@ CLI, the evaluation and the benchmarks use to their default-parameter constructo
 * ``indirect-h`` — Plets et al.'s height sweep (exhaustive 1 mm);
 * ``indirect-h-fast`` — the same with the coarse-to-fine fast search;
 * ``pso`` — the 3D particle-swarm baseline (Carreño et al. 2020), 200 particles × 20 iterations;
-* ``fusion`` — our causal EKF over VLP, IMU and barometer (beyond the paper).
+* ``fusion`` — our causal EKF over VLP, IMU and barometer (beyond the paper);
+* ``fusion-smoother`` — fusion's filter with a Rauch–Tung–Striebel pass back over the flight:
+  NOT causal (every estimate uses the whole flight), for analysing recorded flights only.
+
+:func:`is_causal` tells which is which; only causal methods stream.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
+from typing import Any
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.localize.base import Estimates, Localizer
+from firefly_vlp.localize.base import Estimates, Localizer, is_causal
 from firefly_vlp.localize.firefly import Firefly, FireflyParams
 from firefly_vlp.localize.fusion import Fusion, FusionParams
 from firefly_vlp.localize.height import HeightFilterParams
 from firefly_vlp.localize.height_scan import fuse_height
 from firefly_vlp.localize.indirect_h import IndirectH, IndirectHParams, indirect_h_fix
 from firefly_vlp.localize.pso import Pso, PsoParams, pso_fix
+from firefly_vlp.localize.smoother import FusionSmoother
 from firefly_vlp.localize.streaming import (
     EpochEstimate,
     StreamingLocalizer,
@@ -37,15 +44,42 @@ METHODS: dict[str, Callable[[], Localizer]] = {
     "indirect-h-fast": lambda: IndirectH(params=IndirectHParams(coarse_step_m=0.01), name="indirect-h-fast"),
     "pso": Pso,
     "fusion": Fusion,
+    "fusion-smoother": FusionSmoother,
 }
 
 
-def get_localizer(name: str) -> Localizer:
-    """The localizer registered as ``name``, with its default parameters."""
+def get_localizer(name: str, *, label: str | None = None, **params: Any) -> Localizer:
+    """The localizer registered as ``name``, its parameters the defaults but for ``params``.
+
+    ``params`` name fields of the method's parameter dataclass (``FireflyParams``,
+    ``FusionParams``, …), e.g. ``get_localizer("firefly", tilt_correction=False)``.  A configured
+    localizer is labelled ``label``, or by default ``name`` with its settings
+    (``firefly(tilt_correction=False)``), so two settings of one method can be scored side by
+    side in one :func:`~firefly_vlp.evaluate.evaluate`.
+    """
     try:
-        return METHODS[name]()
-    except KeyError:
+        factory = METHODS[name]
+    except (KeyError, TypeError):
         raise InputError(f"unknown method {name!r}; known methods: {', '.join(METHODS)}") from None
+    localizer = factory()
+    if params:
+        current = getattr(localizer, "params", None)
+        known = {f.name for f in dataclasses.fields(current)} if dataclasses.is_dataclass(current) else set()
+        unknown = sorted(set(params) - known)
+        if unknown:
+            raise InputError(
+                f"method {name!r} has no parameter {', '.join(unknown)}; "
+                f"its parameters: {', '.join(sorted(known)) or 'none'}"
+            )
+        settings = ", ".join(f"{k}={v!r}" for k, v in params.items())
+        localizer = dataclasses.replace(
+            localizer,  # type: ignore[type-var]
+            params=dataclasses.replace(current, **params),  # type: ignore[type-var]
+            name=label or f"{name}({settings})",
+        )
+    elif label is not None:
+        localizer = dataclasses.replace(localizer, name=label)  # type: ignore[type-var]
+    return localizer
 
 
 __all__ = [
@@ -56,6 +90,7 @@ __all__ = [
     "FireflyParams",
     "Fusion",
     "FusionParams",
+    "FusionSmoother",
     "HeightFilterParams",
     "IndirectH",
     "IndirectHParams",
@@ -66,6 +101,7 @@ __all__ = [
     "fuse_height",
     "get_localizer",
     "indirect_h_fix",
+    "is_causal",
     "linear_ls_2d",
     "locate_per_epoch",
     "ml_2d",

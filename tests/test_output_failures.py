@@ -278,8 +278,15 @@ def _wait_for_temporary(process: subprocess.Popen[str], folder: Path, prefix: st
     return False
 
 
-@pytest.mark.parametrize("command", ["simulate", "evaluate-report"])
-def test_sigterm_while_writing_leaves_no_temporary(command: str, flight: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("command", "number"),
+    [("simulate", signal.SIGTERM), ("evaluate-report", signal.SIGTERM), ("evaluate-report", signal.SIGINT)],
+)
+def test_a_signal_while_writing_leaves_no_temporary(
+    command: str, number: signal.Signals, flight: Path, tmp_path: Path
+) -> None:
+    # The signal goes as soon as the temporary folder appears: right after it is made, where a
+    # handler run in the middle of tempfile.mkdtemp had left it behind (3 runs in 15).
     scenario = tiny_scenario(tmp_path, "")
     work = tmp_path / "work"
     work.mkdir()
@@ -290,11 +297,12 @@ def test_sigterm_while_writing_leaves_no_temporary(command: str, flight: Path, t
     process = _start(argv, work)
     caught = _wait_for_temporary(process, work, ".out.tmp-", timeout_s=120)
     if caught:
-        process.send_signal(signal.SIGTERM)
+        process.send_signal(number)
     _, err = process.communicate(timeout=120)
     assert caught, f"the command ended before its temporary folder was seen: {err}"
-    assert process.returncode == 128 + signal.SIGTERM, err
-    assert err.strip().splitlines()[-1] == "firefly: terminated"
+    assert process.returncode == 128 + number, err
+    last = "firefly: terminated" if number == signal.SIGTERM else "firefly: interrupted"
+    assert err.strip().splitlines()[-1] == last
     assert os.listdir(work) == []  # neither the output nor a hidden temporary
 
 

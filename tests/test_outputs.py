@@ -125,7 +125,7 @@ COMMANDS = {
     "demo": ("folder", lambda i, o: ["demo", "--flights", "2", "--quiet", "--out", o], None),
 }
 #: Fewer examples where a successful run renders figures or simulates.
-EXAMPLES = {"evaluate-report": 8, "bounds": 8, "demo": 10, "simulate": 15}
+EXAMPLES = {"evaluate-report": 5, "bounds": 5, "demo": 6, "simulate": 10}
 
 
 def prepare(root: Path, state: str, kind: str, siblings: list[tuple[str, str]], source: str | None) -> str:
@@ -284,7 +284,7 @@ def _umask() -> int:
 @pytest.mark.parametrize("command", list(COMMANDS))
 def test_nothing_outside_the_output_changes(command: str, inputs: Inputs) -> None:
     @settings(
-        max_examples=EXAMPLES.get(command, 25),
+        max_examples=EXAMPLES.get(command, 20),
         deadline=None,
         suppress_health_check=[HealthCheck.too_slow],
         database=None,

@@ -95,8 +95,8 @@ def test_sizes_are_bounded_before_work_with_one_line(command: str, case: str, tm
         "t_s,x_m,y_m,z_m\n0,1,1,0.2\n10,1,1,1.0\n299990,1,1,1.0\n300000,1,1,0.2\n"
     )
     (tmp_path / "big.toml").write_text(text)
-    if command == "evaluate" and flags[:1] == ["--flights"]:
-        pytest.skip("evaluate --scenario takes the scenario's flight count")
+    if command == "evaluate" and case not in ("flights-toml", "long-flight"):
+        pytest.skip("the same check as simulate's (Scenario); evaluate is run on two cases")
     argv = [command, "--scenario", "big.toml", *flags]
     argv += ["--out", "out"] if command == "simulate" else ["--method", FAST]
     run = run_cli(argv, tmp_path)
@@ -160,18 +160,24 @@ def test_bounds_grid_guard_counts_both_room_sides(capsys: pytest.CaptureFixture[
 
 def test_bounds_maps_run_in_bounded_memory_and_chunks_change_nothing(monkeypatch: pytest.MonkeyPatch) -> None:
     testbed = Testbed.paper()
-    tracemalloc.start()
-    try:
-        crlb = crlb_map(testbed, 1.3, grid_step_m=0.02)  # 100 x 100 cells
-        amb = height_ambiguity(testbed, 1.3, grid_step_m=0.02)
-        _, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
-    # Unchunked, the ambiguity sweep alone held (10^4 cells x 361 heights x 4 LEDs) arrays.
-    assert peak < 64 * 2**20, f"peak {peak / 2**20:.0f} MiB"
+
+    def peak_bytes(step_m: float) -> int:
+        tracemalloc.start()
+        try:
+            crlb_map(testbed, 1.3, grid_step_m=step_m)
+            height_ambiguity(testbed, 1.3, grid_step_m=step_m)
+            return tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+
+    # 4 times the cells, about the same peak: the work arrays are a chunk's, not the grid's
+    # (unchunked, the ambiguity sweep held cells x 361 heights x (4 LEDs + 4) floats at once).
+    coarse, fine = peak_bytes(0.08), peak_bytes(0.04)  # 25 x 25 and 50 x 50 cells
+    assert fine < 1.5 * coarse and fine < 64 * 2**20, (coarse, fine)
+    crlb, amb = crlb_map(testbed, 1.3, grid_step_m=0.05), height_ambiguity(testbed, 1.3, grid_step_m=0.05)
     monkeypatch.setattr(bounds, "CHUNK_ELEMENTS", 997)  # small, odd chunks
-    small_crlb = crlb_map(testbed, 1.3, grid_step_m=0.02)
-    small_amb = height_ambiguity(testbed, 1.3, grid_step_m=0.02)
+    small_crlb = crlb_map(testbed, 1.3, grid_step_m=0.05)
+    small_amb = height_ambiguity(testbed, 1.3, grid_step_m=0.05)
     np.testing.assert_array_equal(small_crlb.crlb_3d_m, crlb.crlb_3d_m)
     np.testing.assert_array_equal(small_crlb.crlb_2d_m, crlb.crlb_2d_m)
     np.testing.assert_array_equal(small_amb.ambiguous, amb.ambiguous)

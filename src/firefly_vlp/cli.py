@@ -31,7 +31,13 @@ from firefly_vlp.evaluate import (
     markdown_table,
 )
 from firefly_vlp.io import load_flight, write_estimates, write_flight
-from firefly_vlp.io.outputs import check_distinct_outputs, check_output, safe_name, staged_folder
+from firefly_vlp.io.outputs import (
+    check_distinct_outputs,
+    check_output,
+    interrupt_safely,
+    safe_name,
+    staged_folder,
+)
 from firefly_vlp.limits import MAX_FLIGHTS, check_count, check_seed
 from firefly_vlp.localize import METHODS, get_localizer, is_causal
 from firefly_vlp.localize.base import STATUS_OK
@@ -488,27 +494,36 @@ class _Terminated(Exception):
 
 def _on_sigterm(signum: int, frame: object) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not cut the clean-up short
-    raise _Terminated
+    interrupt_safely(_Terminated())  # now, or once a rename or clean-up under way is done
+
+
+def _on_sigint(signum: int, frame: object) -> None:
+    interrupt_safely(KeyboardInterrupt())
 
 
 @contextlib.contextmanager
-def _sigterm_raises() -> Iterator[None]:
+def _signals_raise() -> Iterator[None]:
+    """SIGTERM and SIGINT raise (through io.outputs, which holds them over its renames)."""
     try:
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+        previous = {
+            signal.SIGTERM: signal.signal(signal.SIGTERM, _on_sigterm),
+            signal.SIGINT: signal.signal(signal.SIGINT, _on_sigint),
+        }
     except ValueError:  # not the main thread: signals cannot be caught here
         yield
         return
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        with _sigterm_raises(), warnings.catch_warnings(record=True) as caught:
+        with _signals_raise(), warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", DataWarning)
             status = int(args.func(args))
         for w in (w for w in caught if issubclass(w.category, DataWarning)):

@@ -69,17 +69,38 @@ def _umask() -> int:
     return mask
 
 
+_critical_depth = 0
+_pending: list[BaseException] = []
+
+
+def interrupt_safely(exc: BaseException) -> None:
+    """For a signal handler: raise ``exc`` now, or, inside a rename or a clean-up of this
+    module, as soon as it is done (``firefly``'s main routes SIGINT and SIGTERM here)."""
+    if _critical_depth:
+        _pending.append(exc)
+        return
+    raise exc
+
+
 @contextlib.contextmanager
 def _signals_blocked() -> Iterator[None]:
-    """SIGINT and SIGTERM held back (delivered on exit) while renames and clean-up run."""
-    if not hasattr(signal, "pthread_sigmask"):
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _BLOCKED)
+    """A critical section: SIGINT and SIGTERM held back until it ends.
+
+    Blocking the signals in this thread is not enough (a process-directed signal goes to any
+    thread that does not block it, a BLAS worker say, and Python then runs its handler here at
+    once): the handlers that :func:`interrupt_safely` serves wait for the section's end too.
+    """
+    global _critical_depth
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _BLOCKED) if hasattr(signal, "pthread_sigmask") else None
+    _critical_depth += 1
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        _critical_depth -= 1
+        if old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+    if not _critical_depth and _pending:
+        raise _pending.pop()
 
 
 def _strerror(exc: OSError) -> str:
@@ -347,6 +368,7 @@ __all__ = [
     "OUTPUT_MARKER",
     "check_distinct_outputs",
     "check_output",
+    "interrupt_safely",
     "is_our_output",
     "safe_name",
     "staged_folder",

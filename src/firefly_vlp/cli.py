@@ -336,7 +336,8 @@ def cmd_simulate_onto(args: argparse.Namespace) -> int:
         raise InputError("simulate --onto takes --testbed, not --scenario or --flights")
     scenario = load_scenario(args.testbed or "firefly-logs")
     inputs = [args.onto, getattr(args, "mapping", None), getattr(args, "mocap", None)]
-    out = check_output(args.out, "folder", inputs=[*inputs, *_scenario_inputs(args.testbed)], force=args.force)
+    inputs += _scenario_inputs(args.testbed)
+    out = check_output(args.out, "folder", inputs=inputs, force=args.force)
     seed = scenario.seed if args.seed is None else check_seed("--seed", args.seed)
     (log,) = _load_all([args.onto], args)
     shift = placement_shift_m(log, scenario.params)

@@ -246,7 +246,11 @@ def test_a_flight_with_powers_only_runs_the_methods_that_need_only_powers(
     from firefly_vlp.io import write_flight
 
     folder = write_flight(powers_only, tmp_path / "powers")
-    assert sorted(p.name for p in folder.iterdir()) == ["flight.toml", "power.csv", "truth.csv"]
+    from firefly_vlp.io.outputs import OUTPUT_MARKER  # the folder's manifest (io.outputs)
+
+    assert sorted(p.name for p in folder.iterdir()) == sorted(
+        [OUTPUT_MARKER, "flight.toml", "power.csv", "truth.csv"]
+    )
     status, _, err = run(
         ["locate", str(folder), "--method", "firefly", "--out", str(tmp_path / "e.csv")], capsys
     )

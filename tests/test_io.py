@@ -39,6 +39,7 @@ from firefly_vlp.io import (
 )
 from firefly_vlp.io.canonical import METADATA, stream_columns
 from firefly_vlp.io.firefly_mat import LOG_ORIGIN_M, STANDARD_GRAVITY_MPS2
+from firefly_vlp.io.outputs import OUTPUT_MARKER
 from firefly_vlp.localize import get_localizer
 from firefly_vlp.log import DataWarning, FlightLog, Stream, TrailingRowsWarning
 from firefly_vlp.testbed import Led, Noise, Photodiode, Testbed
@@ -161,9 +162,8 @@ def test_reading_a_mat_under_w_error_raises_nothing(flights_dir: Path, tmp_path:
 
 def test_canonical_round_trip_real_log(flight_t1: FlightLog, tmp_path: Path) -> None:
     folder = write_flight(flight_t1, tmp_path / "t1")
-    assert sorted(p.name for p in folder.iterdir()) == sorted(
-        [METADATA, "power.csv", "acceleration.csv", "attitude.csv", "barometer.csv", "truth.csv"]
-    )
+    streams = ["power.csv", "acceleration.csv", "attitude.csv", "barometer.csv", "truth.csv"]
+    assert sorted(p.name for p in folder.iterdir()) == sorted([METADATA, *streams, OUTPUT_MARKER])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t1"]  # no temporary left behind
     back = read_flight(folder)
     assert_same_flight(back, flight_t1)
@@ -322,7 +322,7 @@ def flight_logs(draw: st.DrawFn) -> FlightLog:
         attitude=draw(streams(3)),
         barometer=draw(streams(1)),
         truth=draw(st.none() | streams(3)),
-        takeoff_height_m=draw(st.none() | finite),
+        takeoff_height_m=draw(st.none() | st.floats(0.0, testbed.room_m[2])),  # inside the room
     )
 
 

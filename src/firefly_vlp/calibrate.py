@@ -249,8 +249,8 @@ def fit_calibration(
     )
 
 
-def write_calibration(calibration: Calibration, path: str | Path) -> Path:
-    """Write ``calibration`` as TOML (whole or not at all)."""
+def write_calibration(calibration: Calibration, path: str | Path, *, force: bool = False) -> Path:
+    """Write ``calibration`` as TOML (whole or not at all; an existing file only with ``force``)."""
     table = {
         "format": FORMAT,
         "flights": list(calibration.flights),
@@ -261,7 +261,7 @@ def write_calibration(calibration: Calibration, path: str | Path) -> Path:
     }
     if calibration.fit:
         table["fit"] = [{k: v for k, v in dataclasses.asdict(f).items() if v == v} for f in calibration.fit]
-    return write_text_atomic(Path(path), toml_dumps(table))
+    return write_text_atomic(Path(path), toml_dumps(table), force=force)
 
 
 def read_calibration(path: str | Path) -> Calibration:

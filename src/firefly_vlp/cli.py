@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import signal
 import sys
 import textwrap
 import warnings
@@ -30,6 +31,7 @@ from firefly_vlp.testbed import PRESETS, preset
 if TYPE_CHECKING:
     from firefly_vlp.calibrate import Calibration
     from firefly_vlp.evaluate import CampaignResult
+    from firefly_vlp.scenario import Scenario
 
 
 EXAMPLES = """examples:
@@ -55,26 +57,42 @@ NON_CAUSAL_NOTE = (
 )
 
 
-def write_campaign(result: CampaignResult, folder: Path, title: str) -> list[Path]:
-    """Write ``table.md``, ``summary.csv`` and ``flights.csv`` under ``folder``."""
+def campaign_texts(result: CampaignResult, title: str) -> dict[str, str]:
+    """``table.md``, ``summary.csv`` and ``flights.csv`` of a campaign, by file name."""
     from firefly_vlp.evaluate import campaign_csv_texts, markdown_table
-    from firefly_vlp.io.atomic import write_texts_atomic
 
+    return {"table.md": f"# {title}\n\n" + markdown_table(result), **campaign_csv_texts(result)}
+
+
+def write_campaign(result: CampaignResult, folder: Path, title: str, *, force: bool = False) -> list[Path]:
+    """Write ``table.md``, ``summary.csv`` and ``flights.csv`` as the folder ``folder``, whole
+    (the output policy of :mod:`firefly_vlp.io.outputs`)."""
+    from firefly_vlp.io.outputs import staged_folder
+
+    texts = campaign_texts(result, title)
+    with staged_folder(folder, force=force) as tmp:
+        for name, text in texts.items():
+            (tmp / name).write_text(text, encoding="utf-8")
+    return [folder / name for name in texts]
+
+
+def _same_file(a: Path, b: Path) -> bool:
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{folder}: cannot create the output folder ({exc.strerror})") from None
-    if not os.access(folder, os.W_OK):
-        raise InputError(f"{folder}: output folder is not writable")
-    outputs = {folder / "table.md": f"# {title}\n\n" + markdown_table(result)}
-    outputs |= {folder / name: text for name, text in campaign_csv_texts(result).items()}
-    return write_texts_atomic(outputs)
+        return os.path.samefile(a, b)
+    except OSError:
+        return a.resolve() == b.resolve()
 
 
 def _load_all(paths: Sequence[str], args: argparse.Namespace | None = None) -> list[FlightLog]:
-    """The flights, through the command's ``--mapping`` and ``--mocap`` (printing the alignment)."""
+    """The flights, through the command's ``--mapping`` and ``--mocap`` (printing the alignment);
+    each file once, and flights of one name get a suffix (with a warning) so that tables and
+    reports tell them apart."""
     from firefly_vlp.io import load_mapping, open_flight
 
+    for i, a in enumerate(paths):
+        for b in paths[:i]:
+            if _same_file(Path(a), Path(b)):
+                raise InputError(f"{a}: given twice (as {b} too); give each flight once")
     mapping = load_mapping(args.mapping) if args is not None and args.mapping else None
     mocap = getattr(args, "mocap", None)
     if mocap is not None and len(paths) != 1:
@@ -87,7 +105,40 @@ def _load_all(paths: Sequence[str], args: argparse.Namespace | None = None) -> l
         if loaded.alignment is not None and not getattr(args, "quiet", False):
             print(loaded.alignment.describe())
         logs.append(loaded.log)
-    return logs
+    return _unique_names(paths, logs)
+
+
+def _unique_names(paths: Sequence[str], logs: list[FlightLog]) -> list[FlightLog]:
+    names = [log.name for log in logs]
+    taken = set(names)
+    seen: dict[str, int] = {}
+    out = []
+    for path, log in zip(paths, logs, strict=True):
+        if names.count(log.name) == 1:
+            out.append(log)
+            continue
+        k = seen.get(log.name, 0)
+        new = log.name
+        while new in taken:
+            k += 1
+            new = f"{log.name}-{k}"
+        seen[log.name] = k
+        taken.add(new)
+        warnings.warn(
+            f"{path}: another flight is named {log.name!r} too; this one is {new!r}",
+            DataWarning,
+            stacklevel=3,
+        )
+        out.append(replace(log, name=new))
+    return out
+
+
+def _scenario_inputs(name_or_path: str | None, scenario: Scenario | None = None) -> list[str | Path | None]:
+    """The files a scenario reads (its file, its trajectory file): never outputs."""
+    from firefly_vlp.scenario import SCENARIOS
+    if name_or_path is None or name_or_path in SCENARIOS:
+        return []
+    return [name_or_path, None if scenario is None else scenario.trajectory_file]
 
 
 #: Output names that look like one of the inputs, not a canonical flight folder.
@@ -110,6 +161,7 @@ def _check_methods(methods: Sequence[str]) -> list[str]:
 
 def cmd_convert(args: argparse.Namespace) -> int:
     from firefly_vlp.io import load_mapping, open_flight, write_flight
+    from firefly_vlp.io.outputs import check_output
 
     out = Path(args.output)
     if out.suffix.lower() in INPUT_SUFFIXES:
@@ -117,8 +169,8 @@ def cmd_convert(args: argparse.Namespace) -> int:
             f"{out}: looks like an input file ({out.suffix}); convert writes a canonical flight folder, "
             "give it a folder name"
         )
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: is a file, not a folder; not overwriting it")
+    inputs = [args.input, getattr(args, "mapping", None), getattr(args, "mocap", None)]
+    check_output(args.output, "folder", inputs=inputs, force=args.force)
     mapping = load_mapping(args.mapping) if args.mapping else None
     loaded = open_flight(args.input, mapping=mapping, mocap=args.mocap)
     if loaded.alignment is not None:
@@ -128,7 +180,7 @@ def cmd_convert(args: argparse.Namespace) -> int:
         more = f" (+{len(names) - 8} more)" if len(names) > 8 else ""
         print(f"not in the mapping, not converted: {', '.join(names[:8])}{more}")
     log = loaded.log
-    write_flight(log, args.output)
+    write_flight(log, args.output, force=args.force)
     counts = ", ".join(f"{len(s)} {name}" for name, s in log.streams.items())
     print(
         f"wrote {args.output} ({log.name}: {counts}; testbed {log.testbed.name}, {log.testbed.n_leds} LEDs)"
@@ -149,13 +201,12 @@ def _calibration(value: str | None) -> Calibration | str | None:
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     from firefly_vlp.calibrate import fit_calibration, write_calibration
+    from firefly_vlp.io.outputs import check_output
 
-    out = Path(args.out)
-    if not out.parent.is_dir():
-        raise InputError(f"{out}: folder {out.parent} does not exist")
+    out = check_output(args.out, "file", inputs=args.flights, force=args.force)
     logs = _load_all(args.flights, args)
     calibration = fit_calibration(logs, fit_order=not args.gain_only, quality=True)
-    write_calibration(calibration, out)
+    write_calibration(calibration, out, force=args.force)
     se_method = calibration.fit[0].se_method if calibration.fit else "none"
     print(
         f"per-LED fit on {len(logs)} flight(s), true height above 0.5 m; ± one standard error "
@@ -179,19 +230,18 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 def cmd_locate(args: argparse.Namespace) -> int:
     from firefly_vlp.evaluate import LEAVE_ONE_OUT, calibrated_logs
     from firefly_vlp.io import write_estimates
+    from firefly_vlp.io.outputs import check_output
 
     if "," in args.method or args.method == "all":
         raise InputError(f"locate runs one method, got {args.method!r}; evaluate takes several")
     localizer = get_localizer(args.method)
-    out = Path(args.out)
-    if not out.parent.is_dir():
-        raise InputError(f"{out}: folder {out.parent} does not exist")
+    out = check_output(args.out, "file", inputs=[args.flight, args.calibration], force=args.force)
     calibration = _calibration(args.calibration)
     if calibration == LEAVE_ONE_OUT:
         raise InputError("locate takes a calibration file; leave-one-flight-out is an evaluate mode")
     log = calibrated_logs(_load_all([args.flight], args), calibration)[0]
     estimates = localizer.locate(log)
-    write_estimates(estimates, out)
+    write_estimates(estimates, out, force=args.force)
     # The statuses apart (localize.base): ok, degraded (a fix under a suspected fault), held, none.
     print(f"wrote {out}: {len(estimates)} estimates by {args.method} ({status_summary(estimates.status)})")
     if not is_causal(localizer):
@@ -221,20 +271,37 @@ def _progress_bar(total: int, quiet: bool, what: str) -> Iterator[Callable[[str]
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from firefly_vlp.evaluate import MIN_TRUE_HEIGHT_M, calibration_mode, evaluate, markdown_table
+    from firefly_vlp.evaluate import (
+        LEAVE_ONE_OUT,
+        MIN_TRUE_HEIGHT_M,
+        calibration_mode,
+        evaluate,
+        markdown_table,
+    )
+    from firefly_vlp.io.outputs import check_distinct_outputs, check_output
+    from firefly_vlp.limits import check_seed
     from firefly_vlp.scenario import load_scenario
 
     say = _silent if args.quiet else print
     methods = _check_methods(args.method or ["firefly", "indirect-h"])
-    calibration = _calibration(args.calibration)
+    if bool(args.flights) == bool(args.scenario):
+        raise InputError("evaluate takes flights, or --scenario to simulate them, not both or neither")
+    if args.seed is not None:
+        check_seed("--seed", args.seed)
+    scenario = load_scenario(args.scenario) if args.scenario else None
+    calibration_file = None if args.calibration in (None, "loo", LEAVE_ONE_OUT) else args.calibration
+    inputs = [*args.flights, calibration_file, *_scenario_inputs(args.scenario, scenario)]
+    # Every output refused now, not after the evaluation.
+    check_distinct_outputs({"--out": args.out, "--report": args.report})
+    for folder in (args.out, args.report):
+        if folder:
+            check_output(folder, "folder", inputs=inputs, force=args.force)
     if args.report:
         from firefly_vlp.report import check_report_folder
 
-        check_report_folder(args.report)  # refuse now, not after the evaluation
-    if bool(args.flights) == bool(args.scenario):
-        raise InputError("evaluate takes flights, or --scenario to simulate them, not both or neither")
-    if args.scenario:
-        scenario = load_scenario(args.scenario)
+        check_report_folder(args.report, force=args.force)
+    calibration = _calibration(args.calibration)
+    if scenario is not None:
         logs = scenario.simulate(seed=args.seed)
         seed = scenario.seed if args.seed is None else args.seed
         source = f"scenario {scenario.name}, {len(logs)} simulated flights, seed {seed}"
@@ -249,7 +316,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     say(f"{len(logs)} flight(s), {causality}, {mode}\n")
     say(markdown_table(result), end="")
     if args.out:
-        written = write_campaign(result, Path(args.out), f"{len(logs)} flights, {mode}")
+        written = write_campaign(result, Path(args.out), f"{len(logs)} flights, {mode}", force=args.force)
         say(f"\nwrote {', '.join(str(p) for p in written)}")
     if args.report:
         from firefly_vlp.report import write_report
@@ -266,7 +333,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             "scoring": f"3D error while the true height exceeds {MIN_TRUE_HEIGHT_M:g} m",
             "firefly-vlp": __version__,
         }
-        folder = write_report(list(result.logs), result.estimates, result, settings, Path(args.report))
+        folder = write_report(
+            list(result.logs), result.estimates, result, settings, Path(args.report), force=args.force
+        )
         say(f"\nwrote report {folder / 'index.html'}")
     return 0
 
@@ -287,9 +356,11 @@ def _model_log_std(calibration_path: str | None, testbed_log_std: float) -> tupl
 
 def cmd_bounds(args: argparse.Namespace) -> int:
     from firefly_vlp.bounds import ReadingNoise, clipped_cells, crlb_map, height_ambiguity
+    from firefly_vlp.io.outputs import check_output
     from firefly_vlp.report import bounds_summary, check_report_folder, write_bounds_report
     from firefly_vlp.scenario import load_scenario
 
+    check_output(args.out, "folder", inputs=_scenario_inputs(args.scenario), force=args.force)
     if args.scenario is not None:
         # The light as it really radiates, and the noise the scenario's receiver chain adds.
         params = load_scenario(args.scenario).params
@@ -304,7 +375,7 @@ def cmd_bounds(args: argparse.Namespace) -> int:
         noise = replace(noise, ambient_irradiance_w_per_m2=args.ambient)
     spreads, spread_source = _model_log_std(args.calibration, testbed.noise.log_std)
     model_noise = replace(noise, model_log_std=spreads)
-    check_report_folder(args.out)
+    check_report_folder(args.out, force=args.force)
     crlb = crlb_map(testbed, args.height, noise, grid_step_m=args.grid_step)
     model_crlb = crlb_map(testbed, args.height, model_noise, grid_step_m=args.grid_step)
     ambiguity = height_ambiguity(testbed, args.height, grid_step_m=args.grid_step)
@@ -319,7 +390,7 @@ def cmd_bounds(args: argparse.Namespace) -> int:
         "firefly-vlp": __version__,
     }
     folder = write_bounds_report(
-        crlb, ambiguity, settings, Path(args.out), clipped=clipped, model_crlb=model_crlb
+        crlb, ambiguity, settings, Path(args.out), clipped=clipped, model_crlb=model_crlb, force=args.force
     )
     print(f"receiver's limit, noise included: {noise.describe()}")
     print(
@@ -339,18 +410,22 @@ def default_flights_dir() -> Path:
 def cmd_simulate_onto(args: argparse.Namespace) -> int:
     """``simulate --onto FLIGHT``: light synthesised onto a real flight (firefly_vlp.onto)."""
     from firefly_vlp.io import write_flight
+    from firefly_vlp.io.outputs import check_output
+    from firefly_vlp.limits import check_seed
     from firefly_vlp.onto import placement_shift_m, simulate_onto
     from firefly_vlp.scenario import load_scenario
 
     if args.scenario is not None or args.flights is not None:
         raise InputError("simulate --onto takes --testbed, not --scenario or --flights")
     scenario = load_scenario(args.testbed or "firefly-logs")
-    out = Path(args.out)
+    inputs = [args.onto, getattr(args, "mapping", None), getattr(args, "mocap", None)]
+    inputs += _scenario_inputs(args.testbed)
+    out = check_output(args.out, "folder", inputs=inputs, force=args.force)
+    seed = scenario.seed if args.seed is None else check_seed("--seed", args.seed)
     (log,) = _load_all([args.onto], args)
-    seed = scenario.seed if args.seed is None else args.seed
     shift = placement_shift_m(log, scenario.params)
     onto = simulate_onto(log, scenario.params, np.random.default_rng(seed))
-    write_flight(onto, out)
+    write_flight(onto, out, force=args.force)
     assert onto.power is not None
     print(
         f"placed {log.name} over testbed {scenario.params.testbed.name} (moved by x {shift[0]:+.3f} m, "
@@ -363,7 +438,8 @@ def cmd_simulate_onto(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from firefly_vlp.io import write_flight
-    from firefly_vlp.io.atomic import staged_folder
+    from firefly_vlp.io.outputs import check_output, safe_name, staged_folder
+    from firefly_vlp.limits import MAX_FLIGHTS, check_count, check_seed
     from firefly_vlp.scenario import load_scenario
 
     if args.onto is not None:
@@ -371,11 +447,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.testbed is not None or args.scenario is None:
         raise InputError("simulate takes --scenario (or --onto FLIGHT with --testbed)")
     scenario = load_scenario(args.scenario)
-    out = Path(args.out)
+    out = check_output(args.out, "folder", inputs=_scenario_inputs(args.scenario, scenario), force=args.force)
+    if args.seed is not None:
+        check_seed("--seed", args.seed)
+    if args.flights is not None:
+        check_count("--flights", args.flights, MAX_FLIGHTS)
     logs = scenario.simulate(flights=args.flights, seed=args.seed)
-    with staged_folder(out) as tmp:
+    with staged_folder(out, force=args.force) as tmp:
         for log in logs:
-            write_flight(log, tmp / log.name)
+            write_flight(log, tmp / safe_name(log.name, f"scenario {scenario.name}: flight name"))
     print(f"wrote {len(logs)} simulated flight(s) of scenario {scenario.name!r} under {out}")
     return 0
 
@@ -403,12 +483,22 @@ COLUMNS_NOTE = (
 
 def cmd_demo(args: argparse.Namespace) -> int:
     from firefly_vlp.evaluate import LEAVE_ONE_OUT, MIN_TRUE_HEIGHT_M, evaluate, markdown_table
+    from firefly_vlp.io.outputs import check_output
+    from firefly_vlp.limits import MAX_FLIGHTS, check_count, check_seed
+
+    real_dir = default_flights_dir()
+    real = sorted(real_dir.glob("logcurve_t*.mat")) if real_dir.is_dir() else []
+    out = check_output(args.out, "folder", inputs=real, force=args.force)
+    check_seed("--seed", args.seed)
+    check_count("--flights", args.flights, MAX_FLIGHTS)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataWarning)  # the logs' known trailing rows
+        real_logs = _load_all([str(p) for p in real])  # a broken log stops the demo before any work
     from firefly_vlp.paper import with_reference_rows
     from firefly_vlp.report import CampaignPage, check_report_folder, write_campaigns_report
     from firefly_vlp.scenario import load_scenario
 
-    out = Path(args.out)
-    check_report_folder(out)  # refuse now, not after the evaluation
+    check_report_folder(out, force=args.force)  # refuse now, not after the evaluation
     methods = [m for m in METHODS if is_causal(get_localizer(m))]  # the real-time methods
     scenario = load_scenario("paper")
     logs = scenario.simulate(flights=args.flights, seed=args.seed)
@@ -439,14 +529,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
             note=SIMULATED_NOTE + COLUMNS_NOTE,
         )
     ]
-    real_dir = default_flights_dir()
-    real = sorted(real_dir.glob("logcurve_t*.mat")) if real_dir.is_dir() else []
     if real:
         print(
             f"\nReal Firefly flights found in {real_dir}: {len(real)} logs, "
             "leave-one-flight-out calibration; the paper's rows beside ours\n"
         )
-        real_logs = _load_all([str(p) for p in real])
         with _progress_bar(len(real_logs) * len(methods), args.quiet, "real flights") as progress:
             result = evaluate(real_logs, methods, calibration=LEAVE_ONE_OUT, progress=progress)
         table = with_reference_rows(markdown_table(result), methods)
@@ -474,9 +561,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
         intro="Every method on the simulated paper campaign"
         + (" and on the real Firefly flights" if real else "")
         + ", scored as the paper scores them.",
+        force=args.force,
     )
     print(f"\nwrote the report: {folder / 'index.html'}")
     return 0
+
+
+FORCE_HELP = (
+    "replace an existing output that is not firefly-vlp's own (a file, a folder of yours, a "
+    "symbolic link: the link, not its target); an input is never replaced"
+)
 
 
 def cmd_live(args: argparse.Namespace) -> int:
@@ -643,7 +737,8 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="example: firefly convert logcurve_t1.mat t1-flight/",
     )
     p.add_argument("input", help=f"a flight: {FLIGHT_FORMS}")
-    p.add_argument("output", help="the canonical flight folder to write (must not exist)")
+    p.add_argument("output", help="the canonical flight folder to write (new, empty, or our own)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     _mapping_options(p)
     p.set_defaults(func=cmd_convert)
 
@@ -657,6 +752,7 @@ def build_parser() -> argparse.ArgumentParser:
     _mapping_options(p)
     p.add_argument("--out", required=True, help="estimates CSV to write (t_s,x_m,y_m,z_m,...)")
     p.add_argument("--calibration", help="a CAL.toml from `firefly calibrate`")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_locate)
 
     p = sub.add_parser(
@@ -692,6 +788,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--quiet", action="store_true", help="print nothing on success (errors still go to stderr)"
     )
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser(
@@ -720,6 +817,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         help="ambient irradiance at the photodiode (W/m²; default: the scenario's, or 0 for a preset)",
     )
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument(
         "--calibration",
         metavar="CAL.toml",
@@ -737,6 +835,7 @@ def build_parser() -> argparse.ArgumentParser:
     _mapping_options(p)
     p.add_argument("--out", required=True, help="calibration TOML to write")
     p.add_argument("--gain-only", action="store_true", help="fit the gains only, keep the orders")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser(
@@ -760,6 +859,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--flights", type=int, help="how many flights (default: the scenario's)")
     p.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
     p.add_argument("--out", required=True, help="folder to write one flight folder per flight into")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser(
@@ -776,6 +876,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--flights", type=int, default=8, help="simulated flights (default 8)")
     p.add_argument("--seed", type=int, default=2024, help="random seed (default 2024)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser(
@@ -859,6 +960,39 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(Exception):
+    """SIGTERM, raised where the process is so that every writer cleans up as on an error."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    from firefly_vlp.io.outputs import interrupt_safely
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one must not cut the clean-up short
+    interrupt_safely(_Terminated())  # now, or once a rename or clean-up under way is done
+
+
+def _on_sigint(signum: int, frame: object) -> None:
+    from firefly_vlp.io.outputs import interrupt_safely
+    interrupt_safely(KeyboardInterrupt())
+
+
+@contextlib.contextmanager
+def _signals_raise() -> Iterator[None]:
+    """SIGTERM and SIGINT raise (through io.outputs, which holds them over its renames)."""
+    try:
+        previous = {
+            signal.SIGTERM: signal.signal(signal.SIGTERM, _on_sigterm),
+            signal.SIGINT: signal.signal(signal.SIGINT, _on_sigint),
+        }
+    except ValueError:  # not the main thread: signals cannot be caught here
+        yield
+        return
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
 def _say_warnings(caught: Sequence[warnings.WarningMessage], command: str) -> None:
     """Print the data warnings of a run on stderr, each text once.
 
@@ -936,7 +1070,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        with warnings.catch_warnings(record=True) as caught:
+        with _signals_raise(), warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", DataWarning)
             status = int(args.func(args))
         _say_warnings(caught, args.command)
@@ -950,6 +1084,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("firefly: interrupted", file=sys.stderr)
         return 130
+    except _Terminated:
+        print("firefly: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
 
 
 if __name__ == "__main__":

@@ -140,11 +140,19 @@ def evaluate(
 
     ``methods`` are registered names or configured localizers (:func:`get_localizer` with
     parameters), one or several; each is labelled in the tables by its ``name``, which must be
-    unique.  ``progress``, if given, is called with a short label after each flight and method is done
-    (``len(logs) · len(methods)`` calls): the CLI draws a progress bar with it.
+    unique; every flight needs a name of its own.  ``progress``, if given, is called with a short
+    label after each flight and method is done (``len(logs) · len(methods)`` calls): the CLI draws
+    a progress bar with it.
     """
     if not logs:
         raise InputError("no flights to evaluate")
+    flight_names = [log.name for log in logs]
+    twice = sorted({name for name in flight_names if flight_names.count(name) > 1})
+    if twice:
+        raise InputError(
+            f"flights named {', '.join(map(repr, twice))} more than once: the tables could not tell "
+            "them apart; give each flight its own name"
+        )
     localizers = resolve_localizers(methods)
     names = [localizer.name for localizer in localizers]
     rows = []

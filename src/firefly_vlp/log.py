@@ -188,8 +188,12 @@ class FlightLog:
                 validate_stream(stream, name, width)
         if all(getattr(self, name) is None for name in STREAM_NAMES):
             raise InputError(f"flight {self.name}: holds no stream at all")
-        if self.takeoff_height_m is not None and not np.isfinite(self.takeoff_height_m):
-            raise InputError(f"flight {self.name}: takeoff_height_m must be finite")
+        top = self.testbed.room_m[2]
+        if self.takeoff_height_m is not None and not 0 <= self.takeoff_height_m <= top:
+            raise InputError(
+                f"flight {self.name}: takeoff_height_m must be within the room (0 to {top:g} m), "
+                f"got {self.takeoff_height_m!r}"
+            )
 
     @property
     def streams(self) -> dict[str, Stream]:

@@ -17,8 +17,8 @@
 :func:`write_bounds_report` does the same for a CRLB map and an ambiguity map
 (:mod:`firefly_vlp.bounds`).  A report is written whole or not at all: into a temporary
 sibling folder, renamed into place at the end.  An existing folder is replaced only if it is
-empty or a previous report (it holds the marker file ``.firefly-report``); anything else is
-refused, so a report never overwrites a user's files.
+empty or our own untouched output (the policy of :mod:`firefly_vlp.io.outputs`), or with
+``force``; anything else is refused, so a report never overwrites a user's files.
 
 :func:`write_campaigns_report` (``firefly demo``) puts several campaign reports in one folder,
 ``NAME/`` each, under an ``index.html`` with each campaign's summary table, its note and its
@@ -36,7 +36,6 @@ from __future__ import annotations
 import base64
 import html
 import io
-import os
 import re
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -58,15 +57,15 @@ from firefly_vlp.evaluate import (
     method_label,
     score,
 )
-from firefly_vlp.io.atomic import staged_folder
+from firefly_vlp.io.outputs import LEGACY_REPORT_MARKER, check_output, staged_folder
 from firefly_vlp.localize import Estimates
 from firefly_vlp.log import FlightLog
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-#: The file that marks a folder as a report this module wrote (and may replace).
-REPORT_MARKER = ".firefly-report"
+#: The file that marks a folder as a report this module wrote (besides the output manifest).
+REPORT_MARKER = LEGACY_REPORT_MARKER
 #: PNG resolution (dots per inch) of the figures.
 PNG_DPI = 110
 _SVG_SALT = "firefly-vlp"
@@ -259,51 +258,22 @@ def _render(fig: Figure, svg: bool = True) -> tuple[bytes, bytes | None]:
     return png.getvalue(), vector.getvalue() if svg else None
 
 
-def _refuse_target(folder: Path) -> None:
-    """Refuse a target that is a file, or a folder holding anything but a previous report."""
-    if folder.exists() and not folder.is_dir():
-        raise InputError(f"{folder}: exists and is not a folder")
-    if folder.is_dir() and any(folder.iterdir()) and not (folder / REPORT_MARKER).is_file():
-        raise InputError(f"{folder}: folder exists and is not a firefly report; not overwriting it")
-
-
-def check_report_folder(folder: str | Path) -> Path:
+def check_report_folder(folder: str | Path, *, force: bool = False) -> Path:
     """Raise :class:`InputError` now if a report cannot go to ``folder``; creates nothing.
 
-    For callers that compute for a while before writing (the CLI checks before it evaluates).
-    Also checks that matplotlib is installed.
+    The output policy of :mod:`firefly_vlp.io.outputs` (an existing folder is replaced only if
+    it is empty or our own output, or with ``force``).  For callers that compute for a while
+    before writing (the CLI checks before it evaluates).  Also checks that matplotlib is installed.
     """
-    folder = Path(folder)
     _require_matplotlib()
-    _refuse_target(folder)
-    ancestor = folder.parent
-    while not ancestor.exists() and ancestor != ancestor.parent:
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        raise InputError(f"{folder}: {ancestor} is not a folder")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise InputError(f"{folder}: folder {ancestor} is not writable")
-    return folder
-
-
-def _prepare_target(folder: Path) -> Path:
-    """The folder's parent, created if needed; refuse targets we must not replace."""
-    _refuse_target(folder)
-    parent = folder.parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{folder}: cannot create the folder {parent} ({exc.strerror or exc})") from None
-    return parent
+    return check_output(folder, "folder", force=force)
 
 
 @contextmanager
-def _staging(folder: Path) -> Iterator[Path]:
+def _staging(folder: Path, force: bool) -> Iterator[Path]:
     """A temporary sibling of ``folder`` to write into, renamed to ``folder`` on success, with the
     marker that lets the next report replace it."""
-    folder = Path(folder)
-    _prepare_target(folder)  # refuses a folder of the user's own; creates the parent
-    with staged_folder(folder, replace=True) as tmp:
+    with staged_folder(folder, force=force) as tmp:
         yield tmp
         (tmp / REPORT_MARKER).write_text(
             "written by firefly-vlp; the folder may be replaced by the next report\n"
@@ -565,6 +535,7 @@ def write_report(
     title: str = "firefly-vlp report",
     summary_table: str | None = None,
     note: str = "",
+    force: bool = False,
 ) -> Path:
     """Write the campaign report (module docstring) to ``folder``, whole or not at all.
 
@@ -576,9 +547,9 @@ def write_report(
     """
     folder = Path(folder)
     _check_inputs(logs, estimates_by_method, settings)
-    check_report_folder(folder)  # refuse before the (slow) figures
+    check_report_folder(folder, force=force)  # refuse before the (slow) figures
     figures = campaign_figures(logs, estimates_by_method, result, trajectory_methods=trajectory_methods)
-    with _staging(folder) as tmp:
+    with _staging(folder, force) as tmp:
         _write_campaign(
             tmp, logs, result, settings, figures, title=title, summary_table=summary_table, note=note
         )
@@ -606,6 +577,7 @@ def write_campaigns_report(
     title: str,
     intro: str = "",
     per_flight_svg: bool = False,
+    force: bool = False,
 ) -> Path:
     """Several campaign reports in one folder, whole or not at all: ``NAME/`` per campaign (a
     full report: :func:`write_report`'s files) and ``index.html``, each campaign's summary
@@ -618,7 +590,7 @@ def write_campaigns_report(
         raise InputError("report: no campaigns")
     for c in campaigns:
         _check_inputs(c.result.logs, c.result.estimates, c.settings)
-    check_report_folder(folder)
+    check_report_folder(folder, force=force)
     parts = [f"<h1>{html.escape(title)}</h1>"]
     if intro:
         parts.append(f"<p>{html.escape(intro)}</p>")
@@ -626,7 +598,7 @@ def write_campaigns_report(
         "<nav>" + "".join(f'<a href="#{slug(c.name)}">{html.escape(c.title)}</a>' for c in campaigns)
     )
     parts[-1] += "</nav>"
-    with _staging(folder) as tmp:
+    with _staging(folder, force) as tmp:
         for c in campaigns:
             logs = list(c.result.logs)
             figures = campaign_figures(logs, c.result.estimates, c.result)
@@ -742,6 +714,7 @@ def write_bounds_report(
     *,
     clipped: np.ndarray | None = None,
     model_crlb: CrlbMap | None = None,
+    force: bool = False,
 ) -> Path:
     """Write crlb.csv, ambiguity.csv, summary.md, figures/ and index.html to ``folder``, whole.
 
@@ -749,11 +722,11 @@ def write_bounds_report(
     added); ``clipped``: where each LED's reading clips (outlined on the maps)."""
     folder = Path(folder)
     _check_settings(settings)
-    check_report_folder(folder)
+    check_report_folder(folder, force=force)
     figures = bounds_figures(crlb, ambiguity, clipped=clipped, model_crlb=model_crlb)
     summary = bounds_summary(crlb, ambiguity, model_crlb)
     shown = {**settings, **summary}
-    with _staging(folder) as tmp:
+    with _staging(folder, force) as tmp:
         uris = _write_figures(tmp, figures)
         _write_text(tmp / "crlb.csv", crlb_table(crlb, model_crlb).to_csv(index=False, float_format="%.6g"))
         _write_text(

@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from firefly_vlp.errors import InputError, check_number
+from firefly_vlp.limits import MAX_ROOM_SIDE_M
 
 FloatArray = NDArray[np.float64]
 
@@ -64,7 +65,9 @@ _CEILING_FREQUENCIES_HZ = (200.0, 220.0, 240.0, 320.0, 340.0, 360.0, 460.0, 900.
 
 
 def _vector(where: str, value: object, length: int = 3) -> tuple[float, ...]:
-    """``value`` as a tuple of ``length`` finite floats, else an InputError."""
+    """``value`` as a tuple of ``length`` finite floats (a list, tuple or 1-d array), else an InputError."""
+    if isinstance(value, np.ndarray) and value.ndim == 1:
+        value = list(value)
     if not isinstance(value, tuple | list) or len(value) != length:
         raise InputError(f"{where} must be {length} numbers, got {value!r}")
     return tuple(check_number(where, c, low=-math.inf) for c in value)
@@ -87,10 +90,12 @@ class Led:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position_m", _vector("LED position_m", self.position_m))
-        check_number("LED pt_w", self.pt_w)
-        check_number("LED frequency_hz", self.frequency_hz)
-        check_number("LED lambertian_order", self.lambertian_order, allow_low=True)
-        check_number("LED gain", self.gain)
+        # Stored as Python floats, whatever real number was given (numpy's too).
+        object.__setattr__(self, "pt_w", check_number("LED pt_w", self.pt_w))
+        object.__setattr__(self, "frequency_hz", check_number("LED frequency_hz", self.frequency_hz))
+        order = check_number("LED lambertian_order", self.lambertian_order, allow_low=True)
+        object.__setattr__(self, "lambertian_order", order)
+        object.__setattr__(self, "gain", check_number("LED gain", self.gain))
         normal = _vector("LED normal", self.normal)
         norm = math.sqrt(sum(c * c for c in normal))
         if norm == 0:
@@ -118,12 +123,14 @@ class Photodiode:
     def __post_init__(self) -> None:
         if self.facing not in ("down", "up"):
             raise InputError(f"photodiode facing must be 'down' or 'up', got {self.facing!r}")
-        check_number("photodiode area_m2", self.area_m2)
-        if check_number("photodiode fov_half_angle_rad", self.fov_half_angle_rad) > math.pi / 2:
+        object.__setattr__(self, "area_m2", check_number("photodiode area_m2", self.area_m2))
+        fov = check_number("photodiode fov_half_angle_rad", self.fov_half_angle_rad)
+        if fov > math.pi / 2:
             raise InputError(
                 f"photodiode fov_half_angle_rad must be in (0, pi/2], got {self.fov_half_angle_rad}"
             )
-        check_number("photodiode gain", self.gain)
+        object.__setattr__(self, "fov_half_angle_rad", fov)
+        object.__setattr__(self, "gain", check_number("photodiode gain", self.gain))
 
 
 #: How close to vertical an LED axis must be to count as facing up or down (|n_z| ≥ 1 − this).
@@ -302,8 +309,10 @@ class Testbed:
                 f"testbed {self.name!r}: every LED faces {'up' if side == 1 else 'down'} and so does "
                 f"the photodiode (facing = {facing!r}): it would see none of them"
             )
-        if not all(r > 0 for r in self.room_m):  # finite: checked by _vector
-            raise InputError(f"testbed room_m must be positive, got {self.room_m}")
+        if not all(0 < r <= MAX_ROOM_SIDE_M for r in self.room_m):  # finite: checked by _vector
+            raise InputError(
+                f"testbed room_m must be positive and at most {MAX_ROOM_SIDE_M:g} m, got {self.room_m}"
+            )
         for i, led in enumerate(self.leds):
             if not all(0 <= c <= r for c, r in zip(led.position_m, self.room_m, strict=True)):
                 raise InputError(

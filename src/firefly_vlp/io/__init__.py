@@ -36,6 +36,8 @@ def open_flight(
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such file or folder")
+    if not path.is_dir() and not path.is_file():
+        raise InputError(f"{path}: not a regular file nor a folder (a FIFO or a device?)")
     if path.is_dir() and (path / METADATA).exists():
         if mapping is not None or mocap is not None:
             raise InputError(

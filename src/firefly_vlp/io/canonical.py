@@ -9,6 +9,7 @@
       attitude.csv      t_s, roll_rad, pitch_rad, yaw_rad
       barometer.csv     t_s, altitude_m
       truth.csv         t_s, x_m, y_m, z_m                  (optional, testbed frame)
+      .firefly-output   the manifest of what was written (io.outputs: marks the folder as ours)
       gyroscope.csv     t_s, gx_radps, gy_radps, gz_radps   (optional, body frame)
       truth_attitude.csv t_s, true_roll_rad, true_pitch_rad, true_yaw_rad  (optional, e.g. mocap)
 
@@ -18,7 +19,7 @@ folder holds at least one.
 Numbers are written as the shortest decimal that reads back to the same double (Python's
 ``repr``), so a FlightLog round-trips exactly and a time of 172.118 s reads ``172.118``, not
 the 17-digit ``172.11799999999999``.  A folder is
-written whole or not at all: into a temporary sibling, then renamed.
+written whole or not at all: into a temporary sibling, then renamed (:mod:`firefly_vlp.io.outputs`).
 """
 
 from __future__ import annotations
@@ -45,9 +46,12 @@ ROUND_TRIP: dict[str, Any] = (
 METADATA = "flight.toml"
 
 
-def write_flight(log: FlightLog, folder: str | Path) -> Path:
-    """Write ``log`` as a canonical flight folder (refuses an existing, non-empty folder)."""
-    with staged_folder(Path(folder)) as tmp:
+
+
+def write_flight(log: FlightLog, folder: str | Path, *, force: bool = False) -> Path:
+    """Write ``log`` as a canonical flight folder (an existing folder only if it is empty or our
+    own output, or with ``force``: the policy of :mod:`firefly_vlp.io.outputs`)."""
+    with staged_folder(Path(folder), replace=force) as tmp:
         meta: dict[str, Any] = {"format": FORMAT, "name": log.name, "testbed": testbed_to_table(log.testbed)}
         if log.takeoff_height_m is not None:
             meta["takeoff_height_m"] = log.takeoff_height_m

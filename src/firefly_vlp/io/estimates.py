@@ -21,11 +21,13 @@ from firefly_vlp.localize.base import STD_COLUMNS, Estimates
 COLUMNS = ["t_s", "x_m", "y_m", "z_m", "status", "n_leds", "evals"]
 
 
-def write_estimates(estimates: Estimates, path: str | Path) -> Path:
-    """Write ``estimates`` to ``path`` whole or not at all."""
+def write_estimates(estimates: Estimates, path: str | Path, *, force: bool = False) -> Path:
+    """Write ``estimates`` to ``path`` whole or not at all; an existing file only with ``force``
+    (the output policy of :mod:`firefly_vlp.io.outputs`)."""
     path = Path(path)
     table = estimates.to_dataframe()
-    return write_text_atomic(path, table.to_csv(index=False, na_rep="nan"))  # shortest round-trip repr
+    text = table.to_csv(index=False, na_rep="nan")  # the shortest round-trip repr
+    return write_text_atomic(path, text, force=force)
 
 
 def read_estimates(path: str | Path) -> Estimates:

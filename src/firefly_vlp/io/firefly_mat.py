@@ -81,6 +81,11 @@ def _parse_tables(path: Path) -> dict[str, np.ndarray] | str:
         have = tuple(str(c) for c in getattr(table, "columns", ()))
         if have != columns:
             return f"table {name} has columns {have}, expected {columns}"
+        kinds = {str(c): getattr(dtype, "kind", "O") for c, dtype in getattr(table, "dtypes", {}).items()}
+        odd = [c for c, kind in kinds.items() if kind in "cb"]  # complex, boolean
+        if odd:
+            what = "complex" if kinds[odd[0]] == "c" else "boolean"
+            return f"table {name} column {odd[0]} is {what}, expected real numbers"
         try:
             tables[name] = table.to_numpy(dtype=float)
         except (TypeError, ValueError):
@@ -133,7 +138,7 @@ def mat_samples(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """The file's columns as Crazyflie log variables: name -> (t_s, values) (see MAT_VARIABLES)."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"{path}: no such file")
+        raise InputError(f"{path}: {'not a regular file' if path.exists() else 'no such file'}")
     tables = _read_tables(path)
     samples: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for name, variables in MAT_VARIABLES.items():

@@ -130,14 +130,24 @@ def _best(cost: FloatArray, xy: FloatArray, heights_m: FloatArray) -> tuple[Floa
     return cost[rows, k], np.concatenate([xy[rows, k], h[:, None]], axis=-1)
 
 
+#: The most candidate heights a sweep may have (a bound on its memory, whatever the room).
+MAX_CANDIDATE_HEIGHTS = 1_000_000
+
+
 def candidate_heights(testbed: Testbed, params: IndirectHParams) -> tuple[FloatArray, FloatArray | None]:
     """The fine grid (H,) of candidate heights (m, testbed frame) and the fast search's coarse one.
 
     The candidates span the receiver's side of the LED plane (:func:`~firefly_vlp.layout.height_range`:
-    above floor LEDs facing up, below ceiling LEDs facing down), ``min_height_m`` off it.
+    above floor LEDs facing up, below ceiling LEDs facing down), ``min_height_m`` off it; at most
+    :data:`MAX_CANDIDATE_HEIGHTS` of them.
     """
     parallel_side(testbed, "indirect-h")
     low, high = height_range(testbed, params.min_height_m, "indirect-h")
+    if (high - low) / params.step_m > MAX_CANDIDATE_HEIGHTS:
+        raise InputError(
+            f"indirect-h: step_m {params.step_m:g} m gives more than {MAX_CANDIDATE_HEIGHTS} candidate "
+            f"heights over the {high - low:g} m the receiver can be in; take a larger step"
+        )
     fine = np.arange(low, high + params.step_m / 2, params.step_m)
     if params.coarse_step_m is None:
         return fine, None

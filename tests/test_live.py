@@ -281,6 +281,9 @@ def test_uri_that_does_not_answer(tmp_path: Path) -> None:
     assert not out.exists()
 
 
+# cflib's own receiving thread may raise as the link goes (inside cflib, not ours); what this
+# test holds is what firefly live does about it.
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
 def test_link_dropped_mid_flight(emulate: object, tiny_flight: Path, tmp_path: Path) -> None:
     log = load_flight(tiny_flight)
     drop_at = float(log.power.t_s[0]) + 5.0

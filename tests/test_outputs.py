@@ -24,6 +24,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from firefly_vlp import cli
+from firefly_vlp import scenario as scenario_module
 from firefly_vlp.cli import main
 from firefly_vlp.io import write_flight
 from firefly_vlp.io.outputs import OUTPUT_MARKER, staged_folder
@@ -213,15 +214,16 @@ def inside(folder: Path) -> Iterator[None]:
 @contextlib.contextmanager
 def quick_demo(monkeypatch_env: dict[str, str], scenario: str) -> Iterator[None]:
     """``demo`` on the tiny scenario with the fast method only, no real flights."""
-    saved_load, saved_methods = cli.load_scenario, cli.METHODS
+    # The CLI imports the scenario module where a command needs it: patch it there.
+    saved_load, saved_methods = scenario_module.load_scenario, cli.METHODS
     saved_env = {k: os.environ.get(k) for k in monkeypatch_env}
-    cli.load_scenario = lambda name: load_scenario(scenario)  # type: ignore[assignment]
+    scenario_module.load_scenario = lambda name: load_scenario(scenario)  # type: ignore[assignment]
     cli.METHODS = {FAST: cli.METHODS[FAST]}  # type: ignore[assignment]
     os.environ.update(monkeypatch_env)
     try:
         yield
     finally:
-        cli.load_scenario, cli.METHODS = saved_load, saved_methods  # type: ignore[assignment]
+        scenario_module.load_scenario, cli.METHODS = saved_load, saved_methods  # type: ignore[assignment]
         for k, v in saved_env.items():
             if v is None:
                 os.environ.pop(k, None)

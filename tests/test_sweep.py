@@ -207,9 +207,11 @@ def test_an_interrupted_sweep_resumed_gives_the_uninterrupted_table(tmp_path: Pa
 
     with pytest.raises(KeyboardInterrupt):
         run_sweep(spec, tmp_path / "resumed", executor=client.get_executor(), progress=interrupt)
-    assert len(list((tmp_path / "resumed" / POINTS_DIR).iterdir())) == 2
+    # Points already running on the other worker may still be stored as the interrupt lands.
+    stored = len(list((tmp_path / "resumed" / POINTS_DIR).iterdir()))
+    assert 2 <= stored < 6
     resumed = run_sweep(spec, tmp_path / "resumed", executor=client.get_executor())
-    assert (resumed.skipped, resumed.run) == (2, 4)
+    assert (resumed.skipped, resumed.run) == (stored, 6 - stored)
     run_sweep(spec, tmp_path / "whole", executor=client.get_executor())
     pd.testing.assert_frame_equal(
         _comparable(collect(spec, tmp_path / "resumed")), _comparable(collect(spec, tmp_path / "whole"))

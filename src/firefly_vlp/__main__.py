@@ -2,6 +2,6 @@
 
 import sys
 
-from firefly_vlp.cli import main
+from firefly_vlp.launch import main
 
 sys.exit(main())

@@ -518,15 +518,25 @@ def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
                 fix.status,
                 fix.evals,
             )
+    return fusion_result(log, out, out_cov, status, evals)
+
+
+def fusion_result(
+    log: FlightLog, position_m: np.ndarray, cov_m2: np.ndarray, status: np.ndarray, evals: np.ndarray
+) -> FusionResult:
+    """The result of a fusion-filter run over ``log``'s power epochs: positions (n, 3), their
+    covariances (n, 3, 3), statuses (n,) and evaluations (n,), with σ from the covariances."""
+    power = log.power
+    assert power is not None  # the run required it
     estimates = Estimates(
         t_s=power.t_s,
-        position_m=out,
+        position_m=position_m,
         evals=evals,
         n_leds=log.testbed.noise.usable(power.values).sum(-1),
         status=status.astype(str),
-        sigma_m=position_std_m(out_cov),
+        sigma_m=position_std_m(cov_m2),
     )
-    return FusionResult(estimates=estimates, position_cov_m2=out_cov)
+    return FusionResult(estimates=estimates, position_cov_m2=cov_m2)
 
 
 def position_std_m(position_cov_m2: np.ndarray) -> np.ndarray:
@@ -716,6 +726,7 @@ __all__ = [
     "FusionFix",
     "FusionParams",
     "FusionResult",
+    "fusion_result",
     "position_std_m",
     "replay",
     "transition_matrix",

@@ -45,7 +45,7 @@ from firefly_vlp.localize.fusion import (
     FusionFix,
     FusionParams,
     FusionResult,
-    position_std_m,
+    fusion_result,
     replay,
     transition_matrix,
 )
@@ -159,15 +159,7 @@ class FusionSmoother:
             status[i], evals[i] = fix.status, fix.evals
             if np.all(np.isfinite(fix.position_m)):  # the filter has a horizontal fix
                 position[i], cov[i] = x_s[k, :3], p_s[k, :3, :3]
-        estimates = Estimates(
-            t_s=power.t_s,
-            position_m=position,
-            evals=evals,
-            n_leds=log.testbed.noise.usable(power.values).sum(-1),
-            status=status.astype(str),
-            sigma_m=position_std_m(cov),
-        )
-        return FusionResult(estimates=estimates, position_cov_m2=cov)
+        return fusion_result(log, position, cov, status, evals)
 
 
 __all__ = ["FusionSmoother", "rts_smooth"]

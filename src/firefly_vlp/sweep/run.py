@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.evaluate import evaluate
+from firefly_vlp.evaluate import FLIGHT_COLUMNS, evaluate
 from firefly_vlp.io.atomic import write_text_atomic
 from firefly_vlp.io.tables import read_toml
 from firefly_vlp.io.testbed_toml import testbed_to_table
@@ -47,17 +47,9 @@ from firefly_vlp.testbed import PRESETS, Testbed
 POINTS_DIR = "points"
 #: The marker and manifest of a sweep's output folder: the folder is the sweep's own.
 MANIFEST = ".firefly-sweep.json"
-#: The statistics a point's row takes from the evaluation's summary, in order.
-STATISTICS = (
-    "mean_m",
-    "median_m",
-    "max_m",
-    "std_m",
-    "height_mae_m",
-    "evals_per_fix",
-    "us_per_fix",
-    "n_flights",
-)
+#: The statistics a point's row takes from the evaluation's summary, in order: every one of
+#: summary.csv's (the evaluation's own list), and the number of flights.
+STATISTICS = (*FLIGHT_COLUMNS, "n_flights")
 
 
 # --- the point's scenario ----------------------------------------------------------------------

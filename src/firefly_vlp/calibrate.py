@@ -27,7 +27,7 @@ from scipy.optimize import least_squares
 
 from firefly_vlp.channel import received_power
 from firefly_vlp.errors import InputError
-from firefly_vlp.io.atomic import write_text_atomic
+from firefly_vlp.io.outputs import write_file
 from firefly_vlp.io.tables import read_toml
 from firefly_vlp.io.toml_write import dumps as toml_dumps
 from firefly_vlp.log import FlightLog
@@ -261,7 +261,7 @@ def write_calibration(calibration: Calibration, path: str | Path, *, force: bool
     }
     if calibration.fit:
         table["fit"] = [{k: v for k, v in dataclasses.asdict(f).items() if v == v} for f in calibration.fit]
-    return write_text_atomic(Path(path), toml_dumps(table), force=force)
+    return write_file(Path(path), toml_dumps(table), force=force)
 
 
 def read_calibration(path: str | Path) -> Calibration:

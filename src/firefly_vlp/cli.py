@@ -659,7 +659,7 @@ def cmd_emulate(args: argparse.Namespace) -> int:
     import threading
 
     from firefly_vlp.io import load_mapping
-    from firefly_vlp.io.atomic import write_text_atomic
+    from firefly_vlp.io.outputs import write_file
     from firefly_vlp.live.emulator import Emulator, logged_flight
     from firefly_vlp.scenario import load_scenario
 
@@ -692,7 +692,7 @@ def cmd_emulate(args: argparse.Namespace) -> int:
     played = "the whole flight" if emulator.finished.is_set() else "part of the flight"
     if extpos_out is not None:
         rows = "".join(f"{t:.17g},{x:.9g},{y:.9g},{z:.9g}\n" for t, x, y, z in emulator.extpos)
-        write_text_atomic(extpos_out, "t_s,x_m,y_m,z_m\n" + rows)
+        write_file(extpos_out, "t_s,x_m,y_m,z_m\n" + rows)
     print(
         f"emulator stopped: served {played} in {emulator.packets_sent} packets, "
         f"received {len(emulator.extpos)} external positions"

@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.io.atomic import staged_folder
+from firefly_vlp.io.outputs import staged_folder
 from firefly_vlp.io.tables import read_toml
 from firefly_vlp.io.testbed_toml import testbed_from_table, testbed_to_table
 from firefly_vlp.io.toml_write import dumps as toml_dumps
@@ -51,7 +51,7 @@ METADATA = "flight.toml"
 def write_flight(log: FlightLog, folder: str | Path, *, force: bool = False) -> Path:
     """Write ``log`` as a canonical flight folder (an existing folder only if it is empty or our
     own output, or with ``force``: the policy of :mod:`firefly_vlp.io.outputs`)."""
-    with staged_folder(Path(folder), replace=force) as tmp:
+    with staged_folder(Path(folder), force=force) as tmp:
         meta: dict[str, Any] = {"format": FORMAT, "name": log.name, "testbed": testbed_to_table(log.testbed)}
         if log.takeoff_height_m is not None:
             meta["takeoff_height_m"] = log.takeoff_height_m

@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.io.atomic import write_text_atomic
 from firefly_vlp.io.canonical import ROUND_TRIP
+from firefly_vlp.io.outputs import write_file
 from firefly_vlp.localize.base import STD_COLUMNS, Estimates
 
 COLUMNS = ["t_s", "x_m", "y_m", "z_m", "status", "n_leds", "evals"]
@@ -27,7 +27,7 @@ def write_estimates(estimates: Estimates, path: str | Path, *, force: bool = Fal
     path = Path(path)
     table = estimates.to_dataframe()
     text = table.to_csv(index=False, na_rep="nan")  # the shortest round-trip repr
-    return write_text_atomic(path, text, force=force)
+    return write_file(path, text, force=force)
 
 
 def read_estimates(path: str | Path) -> Estimates:

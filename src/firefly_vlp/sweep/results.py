@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.io.atomic import write_texts_atomic
+from firefly_vlp.io.outputs import check_output, write_file
 from firefly_vlp.report import (
     ReportFigure,
     _figure_html,
@@ -170,7 +170,10 @@ def write_results(spec: SweepSpec, folder: str | Path) -> list[Path]:
         *[_figure_html(f, uris[f.name]) for f in figures],
     ]
     texts[folder / "index.html"] = html_page(f"firefly-vlp sweep {spec.name}", "\n".join(body))
-    write_texts_atomic(texts)
+    for path in texts:  # every target checked before any is written
+        check_output(path, "file")
+    for path, text in texts.items():
+        write_file(path, text)
     return [parquet, *texts]
 
 

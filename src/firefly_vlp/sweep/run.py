@@ -36,7 +36,7 @@ from typing import Any
 
 from firefly_vlp.errors import InputError
 from firefly_vlp.evaluate import FLIGHT_COLUMNS, evaluate
-from firefly_vlp.io.atomic import write_text_atomic
+from firefly_vlp.io.outputs import write_file
 from firefly_vlp.io.tables import read_toml
 from firefly_vlp.io.testbed_toml import testbed_to_table
 from firefly_vlp.receiver import ChainParams, frequency_plan
@@ -300,7 +300,7 @@ def claim_output_folder(folder: Path, spec: SweepSpec) -> None:
         raise InputError(f"{folder}: cannot create it ({exc.strerror or exc})") from None
     if not manifest.is_file():
         text = json.dumps({"written_by": "firefly-vlp sweep", "name": spec.name}, indent=2) + "\n"
-        write_text_atomic(manifest, text)
+        write_file(manifest, text)
 
 
 def _point_path(folder: Path, point: Point) -> Path:
@@ -353,7 +353,7 @@ def run_sweep(
 
     def store(point: Point, record: dict[str, Any]) -> None:
         nonlocal done, failed
-        write_text_atomic(_point_path(folder, point), json.dumps(record, allow_nan=True) + "\n")
+        write_file(_point_path(folder, point), json.dumps(record, allow_nan=True) + "\n")
         done += 1
         failed += not _finished(record)
         if progress is not None:

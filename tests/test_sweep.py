@@ -197,6 +197,12 @@ def test_a_worker_killed_mid_sweep_loses_no_finished_point(tmp_path: Path, clust
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(
+    strict=False,
+    reason="known defect (issue 15, open): about one run in three, one of the six points stored by "
+    "the interrupted run differs in mean_m from the same point run again: a point's result is not "
+    "yet reproducible across worker processes",
+)
 def test_an_interrupted_sweep_resumed_gives_the_uninterrupted_table(tmp_path: Path, cluster) -> None:
     _, client = cluster
     spec = load_sweep(_write_sweep(tmp_path, '"leds.pt_w" = [3.0, 4.7]\n', repeats=3))

@@ -16,16 +16,21 @@ import pytest
 
 from firefly_vlp.cli import main
 from firefly_vlp.errors import InputError
+from firefly_vlp.io.outputs import OUTPUT_MARKER, staged_folder
 from firefly_vlp.sweep import (
     TIMING_COLUMNS,
+    PointTask,
     collect,
+    dask_executor,
     load_sweep,
+    local_cluster,
     open_executor,
+    point_scenario,
     run_point,
     run_sweep,
     write_results,
 )
-from firefly_vlp.sweep.run import MANIFEST, POINTS_DIR, PointTask, point_scenario
+from firefly_vlp.sweep.store import MANIFEST, POINTS_DIR
 
 HOP = "t_s,x_m,y_m,z_m\n0,1.0,1.0,0.2\n1.5,1.0,1.0,0.2\n3.5,1.0,1.0,1.2\n5,1.3,1.2,1.3\n6,1.3,1.2,1.3\n"
 
@@ -76,14 +81,78 @@ def test_a_foreign_folder_is_refused_and_a_sweeps_own_is_resumed(tmp_path: Path)
     foreign = tmp_path / "mine"
     foreign.mkdir()
     (foreign / "notes.txt").write_text("keep me")
-    with pytest.raises(InputError, match="not a firefly sweep's output"):
+    with pytest.raises(InputError, match="not overwriting it without --force"):
         run_sweep(spec, foreign)
     assert sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]
     out = tmp_path / "out"
     first = run_sweep(spec, out)
     assert (first.run, first.skipped) == (1, 0) and (out / MANIFEST).is_file()
-    again = run_sweep(spec, out)
+    assert (out / OUTPUT_MARKER).is_file()  # the output policy's own manifest
+    write_results(spec, out)
+    again = run_sweep(spec, out)  # resumed: our own folder, grown by the points and the results
     assert (again.run, again.skipped) == (0, 1)
+    write_results(spec, out)  # the results of an earlier run are ours to replace
+    # A temporary left by a process killed outright (SIGKILL) is ours too.
+    (out / POINTS_DIR / ".abc.json.tmp-12345678").write_text("{")
+    assert run_sweep(spec, out).skipped == 1
+    # A file the user adds makes the folder theirs: refused, and left as it is.
+    (out / POINTS_DIR / "mine.txt").write_text("keep me")
+    with pytest.raises(InputError, match=r"holds points/mine.txt, which firefly-vlp did not write"):
+        run_sweep(spec, out)
+    assert (out / POINTS_DIR / "mine.txt").read_text() == "keep me"
+
+
+def test_the_sweep_folder_follows_the_output_policy_from_the_command_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _write_sweep(tmp_path, '"leds.pt_w" = [4.7]\n', methods='["indirect-h-fast"]')
+    out = tmp_path / "out"
+    argv = ["sweep", str(path), "--out", str(out), "--workers", "0", "--quiet"]
+    assert main(argv) == 0
+    stored = {p.name: p.read_bytes() for p in (out / POINTS_DIR).iterdir()}
+    assert main(argv) == 0  # a finished sweep run again: resumed (nothing to run), no --force
+    assert {p.name: p.read_bytes() for p in (out / POINTS_DIR).iterdir()} == stored
+    # Another output of ours (an evaluation's folder, say) is replaced, as the policy allows.
+    ours = tmp_path / "ours"
+    with staged_folder(ours) as tmp:
+        (tmp / "summary.csv").write_text("old")
+    assert main(["sweep", str(path), "--out", str(ours), "--workers", "0", "--quiet"]) == 0
+    assert not (ours / "summary.csv").exists() and (ours / "results.csv").is_file()
+    # Never an input, nor a folder holding one, even with --force.
+    for target in (path, tmp_path / "base.toml", tmp_path):
+        capsys.readouterr()
+        assert main(["sweep", str(path), "--out", str(target), "--workers", "0", "--force"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("firefly: error: ") and "\n" not in err, err
+    assert (tmp_path / "hop.csv").read_text() == HOP
+    # A user's folder: only with --force, which replaces it by the sweep's.
+    user = tmp_path / "user"
+    user.mkdir()
+    (user / "notes.md").write_text("mine")
+    assert main(["sweep", str(path), "--out", str(user), "--workers", "0", "--quiet"]) == 2
+    assert (user / "notes.md").read_text() == "mine"
+    assert main(["sweep", str(path), "--out", str(user), "--workers", "0", "--quiet", "--force"]) == 0
+    assert not (user / "notes.md").exists() and (user / MANIFEST).is_file()
+
+
+def test_a_failed_point_is_run_again_and_its_record_replaced(tmp_path: Path) -> None:
+    spec = load_sweep(_write_sweep(tmp_path, '"leds.pt_w" = [4.7]\n'))
+    out = tmp_path / "out"
+    point = spec.all_points()[0]
+
+    class Failing(concurrent.futures.ThreadPoolExecutor):
+        def submit(self, fn, /, *args, **kwargs):  # type: ignore[override]
+            future: concurrent.futures.Future = concurrent.futures.Future()
+            future.set_exception(RuntimeError("worker lost"))
+            return future
+
+    with Failing(1) as failing:
+        assert run_sweep(spec, out, executor=failing).failed == 1
+    record = json.loads((out / POINTS_DIR / f"{point.point_id}.json").read_text())
+    assert record["rows"][0]["status"] == "failed" and record["rows"][0]["error"].startswith("RuntimeError")
+    again = run_sweep(spec, out)
+    assert (again.run, again.failed, again.skipped) == (1, 0, 0)
+    assert collect(spec, out)["status"].tolist() == ["ok"]
 
 
 def test_a_point_alone_gives_its_row_and_a_failed_point_records_why(tmp_path: Path) -> None:
@@ -158,13 +227,25 @@ def test_without_dask_the_sweep_runs_in_local_processes_and_says_so(
 @pytest.fixture
 def cluster():
     distributed = pytest.importorskip("distributed")
-    with (
-        distributed.LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
-        ) as local,
-        distributed.Client(local) as client,
-    ):
+    with local_cluster(2) as local, distributed.Client(local) as client:
         yield local, client
+
+
+@pytest.mark.slow
+def test_the_local_clusters_workers_keep_the_allocators_adaptive_thresholds(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Dask's nanny sets MALLOC_TRIM_THRESHOLD_, which turns glibc's adaptive mmap threshold off:
+    # every large temporary array is then a fresh mmap, and a point costs twice the CPU.  Not
+    # in our workers, even where this process's environment has it (an earlier nanny puts it
+    # there).
+    distributed = pytest.importorskip("distributed")
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "65536")
+    with local_cluster(1) as local, distributed.Client(local) as client:
+        seen = client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_", "unset"))
+        assert list(seen.values()) == ["unset"]
+        assert list(client.run(lambda: os.environ.get("OMP_NUM_THREADS")).values()) == ["1"]
+    assert os.environ["MALLOC_TRIM_THRESHOLD_"] == "65536"  # this process's own, as it was
 
 
 def _comparable(table: pd.DataFrame) -> pd.DataFrame:
@@ -187,7 +268,7 @@ def test_a_worker_killed_mid_sweep_loses_no_finished_point(tmp_path: Path, clust
             killed.append(pid)
             threading.Thread(target=os.kill, args=(pid, signal.SIGKILL)).start()
 
-    run = run_sweep(spec, out, executor=client.get_executor(), progress=kill_a_worker)
+    run = run_sweep(spec, out, executor=dask_executor(client), progress=kill_a_worker)
     assert killed and run.failed == 0 and run.run == 6
     stored = sorted(p.name for p in (out / POINTS_DIR).iterdir())
     assert set(stored_before_kill) <= set(stored) and len(stored) == 6
@@ -197,35 +278,36 @@ def test_a_worker_killed_mid_sweep_loses_no_finished_point(tmp_path: Path, clust
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=False,
-    reason="known defect (issue 15, open): about one run in three, one of the six points stored by "
-    "the interrupted run differs in mean_m from the same point run again: a point's result is not "
-    "yet reproducible across worker processes",
-)
 def test_an_interrupted_sweep_resumed_gives_the_uninterrupted_table(tmp_path: Path, cluster) -> None:
     _, client = cluster
     spec = load_sweep(_write_sweep(tmp_path, '"leds.pt_w" = [3.0, 4.7]\n', repeats=3))
+    # Dask's own executor, whose tasks are keyed by their arguments (pure=True): the resumed run
+    # submits the points the interrupted run is still cancelling, and must not get them back
+    # cancelled (stored as failed: mean_m NaN, about one run in three before PointTask.submission).
+    executor = client.get_executor()
 
     def interrupt(done: int, failed: int) -> None:
         if done == 2:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_sweep(spec, tmp_path / "resumed", executor=client.get_executor(), progress=interrupt)
+        run_sweep(spec, tmp_path / "resumed", executor=executor, progress=interrupt)
     # Points already running on the other worker may still be stored as the interrupt lands.
     stored = len(list((tmp_path / "resumed" / POINTS_DIR).iterdir()))
     assert 2 <= stored < 6
-    resumed = run_sweep(spec, tmp_path / "resumed", executor=client.get_executor())
-    assert (resumed.skipped, resumed.run) == (stored, 6 - stored)
-    run_sweep(spec, tmp_path / "whole", executor=client.get_executor())
+    resumed = run_sweep(spec, tmp_path / "resumed", executor=executor)
+    assert (resumed.skipped, resumed.run, resumed.failed) == (stored, 6 - stored, 0)
+    whole = run_sweep(spec, tmp_path / "whole", executor=executor)
+    assert (whole.run, whole.failed) == (6, 0)
     pd.testing.assert_frame_equal(
-        _comparable(collect(spec, tmp_path / "resumed")), _comparable(collect(spec, tmp_path / "whole"))
+        _comparable(collect(spec, tmp_path / "resumed")),
+        _comparable(collect(spec, tmp_path / "whole")),
+        check_exact=True,  # the same points, to the bit
     )
 
 
 def test_a_parameter_of_mixed_values_is_one_json_column(tmp_path: Path) -> None:
-    from firefly_vlp.sweep.run import _cells
+    from firefly_vlp.sweep.point import _cells
 
     spec = load_sweep(_write_sweep(tmp_path, '"layout.grid" = [2, [2, 3]]\n"leds.pt_w" = [3, 4.5]\n'))
     cells = [_cells(spec, p.values) for p in spec.all_points()]

@@ -947,12 +947,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("file", help="the sweep file (TOML)")
     p.add_argument(
-        "--out", required=True, help="the sweep's folder: created, or resumed if it holds this sweep"
+        "--out", required=True, help="the sweep's folder: created, or resumed if it is a sweep's"
     )
     p.add_argument(
         "--scheduler", help="tcp://HOST:PORT of a running Dask scheduler (default: a LocalCluster)"
     )
-    p.add_argument("--workers", type=int, help="workers of the local cluster (default: this machine's cores)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        help="workers of the local cluster (default: this machine's cores; 0: in this process)",
+    )
+    p.add_argument("--force", action="store_true", help=FORCE_HELP + " (a sweep's own folder is resumed)")
     p.add_argument(
         "--quiet", action="store_true", help="print nothing on success (errors still go to stderr)"
     )
@@ -1029,8 +1034,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     say = _silent if args.quiet else print
     spec = sweep.load_sweep(args.file)  # every field and value checked before any work
     sweep.require_sweep_extra()
-    out = Path(args.out)
-    sweep.claim_output_folder(out, spec)
+    inputs = [args.file, *sweep.input_files(spec)]
+    out = sweep.open_sweep_folder(args.out, spec, force=args.force, inputs=inputs)  # or resumed
     pending = len(sweep.pending_points(spec, out))
     with (
         sweep.open_executor(

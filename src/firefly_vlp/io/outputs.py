@@ -10,8 +10,10 @@ A user's files are sacred.  The rules, for every writer (the CLI's commands and 
 2. **Nothing is replaced without ``--force``** (``force=True``) but our own output: an empty
    folder, or a folder holding the marker :data:`OUTPUT_MARKER` whose manifest lists everything
    in it (a file the user added to it makes it theirs again), or a report of an older version
-   (:data:`LEGACY_REPORT_MARKER`).  An existing file, a symbolic link (``--force`` replaces the
-   link itself, never its target) and a folder of the user's are refused.  A file is never
+   (:data:`LEGACY_REPORT_MARKER`).  An output that grows as it runs (a resumable sweep's folder)
+   lists, besides what it holds, patterns of what it adds (:func:`staged_folder`'s ``grows``).
+   An existing file, a symbolic link (``--force`` replaces the link itself, never its target)
+   and a folder of the user's are refused.  A file is never
    replaced by a folder nor a folder by a file, and a FIFO or device never, even with ``--force``.
 3. **An input is never an output**: not the same path, not through a symbolic or hard link, not
    a folder holding an input, not a path inside an input folder, not the current folder or one
@@ -39,6 +41,7 @@ API for a new writer (a command that writes, e.g. a sweep)::
 from __future__ import annotations
 
 import contextlib
+import fnmatch
 import os
 import shutil
 import signal
@@ -56,6 +59,9 @@ OUTPUT_MARKER = ".firefly-output"
 #: The marker of reports written before :data:`OUTPUT_MARKER` existed (still recognised as ours).
 LEGACY_REPORT_MARKER = ".firefly-report"
 _MANIFEST_HEADER = "# written by firefly-vlp; the folder may be replaced by its next output. Contents:"
+#: A manifest line of a pattern (:func:`fnmatch.fnmatchcase`, one per path component) of the
+#: paths an output adds as it runs, not a path it holds.
+_GROWS_PREFIX = "+ "
 #: Characters a temporary sibling adds to an output's name (".NAME.tmp-" + 8 random).
 _TEMP_NAME_EXTRA = 16
 _BLOCKED = {signal.SIGINT, signal.SIGTERM}
@@ -162,8 +168,18 @@ def _foreign_entries(folder: Path) -> list[str] | None:
         return None
     if not lines or lines[0] != _MANIFEST_HEADER:
         return None
-    listed = set(lines[1:])
-    return [p for p in present if p not in listed]
+    patterns = [line[len(_GROWS_PREFIX) :] for line in lines[1:] if line.startswith(_GROWS_PREFIX)]
+    listed = {line for line in lines[1:] if not line.startswith(_GROWS_PREFIX)}
+    return [p for p in present if p not in listed and not _grown(p, patterns)]
+
+
+def _grown(path: str, patterns: Iterable[str]) -> bool:
+    """Whether ``path`` (relative, POSIX) matches one of the patterns, component by component."""
+    parts = path.split("/")
+    return any(
+        len(parts) == len(pattern_parts) and all(map(fnmatch.fnmatchcase, parts, pattern_parts))
+        for pattern_parts in (pattern.split("/") for pattern in patterns)
+    )
 
 
 def is_our_output(folder: str | Path) -> bool:
@@ -312,15 +328,25 @@ def write_file(path: str | os.PathLike[str], data: str | bytes, *, force: bool =
 
 
 @contextlib.contextmanager
-def staged_folder(folder: str | os.PathLike[str], *, force: bool = False) -> Iterator[Path]:
+def staged_folder(
+    folder: str | os.PathLike[str],
+    *,
+    force: bool = False,
+    inputs: Iterable[str | os.PathLike[str] | None] = (),
+    grows: Iterable[str] = (),
+) -> Iterator[Path]:
     """A temporary sibling of ``folder`` to fill; renamed onto ``folder`` when the block succeeds.
 
     ``folder`` is checked by :func:`check_output` (an existing folder of our own, or with
-    ``force`` any folder, is swapped out only once the new one is complete).  The new folder gets
-    the :data:`OUTPUT_MARKER` manifest.  On failure the temporary goes and ``folder`` is as it
-    was; an OSError inside the block becomes an InputError naming ``folder``.
+    ``force`` any folder, is swapped out only once the new one is complete; never an input).  The
+    new folder gets the :data:`OUTPUT_MARKER` manifest.  ``grows``: patterns (relative POSIX
+    paths, ``*`` within one component) of what the output adds to the folder once it is in
+    place, which keep it ours (a resumable sweep's points, say).  On failure the temporary goes
+    and ``folder`` is as it was; an OSError inside the block becomes an InputError naming
+    ``folder``.
     """
-    target = check_output(folder, "folder", force=force)
+    target = check_output(folder, "folder", force=force, inputs=inputs)
+    grown = [_GROWS_PREFIX + pattern for pattern in grows]
     parent = target.parent
     tmp: Path | None = None
     try:
@@ -329,7 +355,7 @@ def staged_folder(folder: str | os.PathLike[str], *, force: bool = False) -> Ite
         os.chmod(tmp, 0o777 & ~_umask())
         yield tmp
         (tmp / OUTPUT_MARKER).write_text(
-            "\n".join([_MANIFEST_HEADER, *_manifest(tmp)]) + "\n", encoding="utf-8"
+            "\n".join([_MANIFEST_HEADER, *_manifest(tmp), *grown]) + "\n", encoding="utf-8"
         )
         with _signals_blocked():
             _swap_in(tmp, target)

@@ -12,8 +12,7 @@ a per-method summary, the figures.
 from __future__ import annotations
 
 import base64
-import os
-import tempfile
+import io
 from pathlib import Path
 
 import numpy as np
@@ -32,8 +31,8 @@ from firefly_vlp.report import (
     settings_markdown,
     slug,
 )
-from firefly_vlp.sweep.run import stored_record
 from firefly_vlp.sweep.spec import SweepSpec
+from firefly_vlp.sweep.store import stored_record
 
 #: Columns that differ between two runs of the same point (wall-clock time), left out when two
 #: tables are compared for reproducibility.
@@ -132,32 +131,26 @@ def _settings(spec: SweepSpec, table: pd.DataFrame) -> dict[str, str]:
 
 def write_results(spec: SweepSpec, folder: str | Path) -> list[Path]:
     """Write ``results.parquet``, ``results.csv``, ``summary.md``, ``figures/`` and ``index.html``
-    into the sweep's folder, each whole (a temporary name, then renamed)."""
+    into the sweep's folder (:func:`~firefly_vlp.sweep.store.open_sweep_folder`'s, whose
+    manifest lists them as its own), each whole, replacing an earlier run's."""
     folder = Path(folder)
     table = collect(spec, folder)
     settings = _settings(spec, table)
     summary = summary_table(spec, table)
     figures = parameter_figures(spec, table)
-    (folder / "figures").mkdir(exist_ok=True)
-    texts: dict[Path, str] = {}
+    files: dict[Path, str | bytes] = {}
     uris = {}
     for f in figures:
         png, svg = _render(f.figure)
-        _write_bytes(folder / "figures" / f"{f.name}.png", png)
+        files[folder / "figures" / f"{f.name}.png"] = png
         if svg is not None:
-            texts[folder / "figures" / f"{f.name}.svg"] = svg.decode("utf-8")
+            files[folder / "figures" / f"{f.name}.svg"] = svg
         uris[f.name] = "data:image/png;base64," + base64.b64encode(png).decode("ascii")
-    parquet = folder / "results.parquet"
-    fd, tmp = tempfile.mkstemp(prefix=".results.", suffix=".parquet", dir=folder)
-    os.close(fd)
-    try:
-        table.to_parquet(tmp, engine="pyarrow", index=False)
-        os.replace(tmp, parquet)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    texts[folder / "results.csv"] = table.to_csv(index=False, float_format="%.6g")
-    texts[folder / "summary.md"] = f"# Sweep {spec.name}\n\n{settings_markdown(settings)}\n{summary}"
+    parquet = io.BytesIO()
+    table.to_parquet(parquet, engine="pyarrow", index=False)
+    files[folder / "results.parquet"] = parquet.getvalue()
+    files[folder / "results.csv"] = table.to_csv(index=False, float_format="%.6g")
+    files[folder / "summary.md"] = f"# Sweep {spec.name}\n\n{settings_markdown(settings)}\n{summary}"
     body = [
         f"<h1>Sweep {spec.name}</h1>",
         '<p>Files: <a href="results.parquet">results.parquet</a> · <a href="results.csv">results.csv</a> · '
@@ -169,19 +162,14 @@ def write_results(spec: SweepSpec, folder: str | Path) -> list[Path]:
         "<h2>Error against each parameter</h2>",
         *[_figure_html(f, uris[f.name]) for f in figures],
     ]
-    texts[folder / "index.html"] = html_page(f"firefly-vlp sweep {spec.name}", "\n".join(body))
-    for path in texts:  # every target checked before any is written
-        check_output(path, "file")
-    for path, text in texts.items():
-        write_file(path, text)
-    return [parquet, *texts]
-
-
-def _write_bytes(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)
+    files[folder / "index.html"] = html_page(f"firefly-vlp sweep {spec.name}", "\n".join(body))
+    (folder / "figures").mkdir(exist_ok=True)
+    for path in files:  # every target checked before any is written (a file, not a folder or link)
+        check_output(path, "file", force=True)
+    for path, data in files.items():
+        write_file(path, data, force=True)
+    tables = [folder / name for name in ("results.parquet", "results.csv", "summary.md", "index.html")]
+    return [*tables, *(p for p in files if p not in tables)]
 
 
 __all__ = ["TIMING_COLUMNS", "collect", "parameter_figures", "summary_table", "write_results"]

@@ -285,8 +285,8 @@ def spec_from_table(table: dict[str, Any], where: str, folder: Path, default_nam
 
 def load_sweep(path: str | Path) -> SweepSpec:
     """Read and check a sweep file, then build every parameter value alone on the base scenario
-    (:func:`~firefly_vlp.sweep.run.check_values`), so that nothing starts on a bad file."""
-    from firefly_vlp.sweep.run import check_values
+    (:func:`~firefly_vlp.sweep.scenarios.check_values`), so that nothing starts on a bad file."""
+    from firefly_vlp.sweep.scenarios import check_values
 
     path = Path(path)
     table = read_toml(path, missing=f"{path}: no such sweep file")

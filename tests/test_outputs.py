@@ -29,10 +29,13 @@ from firefly_vlp.cli import main
 from firefly_vlp.io import write_flight
 from firefly_vlp.io.outputs import OUTPUT_MARKER, staged_folder
 from firefly_vlp.scenario import load_scenario
+from firefly_vlp.sweep import store as sweep_store
 
 FAST = "indirect-h-fast"
 WAYPOINTS = "t_s,x_m,y_m,z_m\n0,1,1,0.2\n3,1,1,1.0\n7,1.4,1.2,1.2\n11,0.8,1.0,1.0\n14,1,1,0.2\n"
 TINY = 'name = "tiny"\nflights = 2\n[trajectory]\nkind = "waypoints"\nfile = "wp.csv"\n'
+#: A one-point sweep of the tiny scenario (run in this process: --workers 0).
+SWEEP = f'scenario = "tiny.toml"\nmethods = ["{FAST}"]\n[parameters]\nflights = [1]\n'
 
 
 @dataclass(frozen=True)
@@ -52,6 +55,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> Inputs:
     root.mkdir()
     (root / "wp.csv").write_text(WAYPOINTS)
     (root / "tiny.toml").write_text(TINY)
+    (root / "sweep.toml").write_text(SWEEP)
     for log in load_scenario(str(root / "tiny.toml")).simulate(seed=3):
         write_flight(log, root / log.name)
     return Inputs(root)
@@ -89,6 +93,7 @@ STATES = [
     "user-folder",
     "our-output",
     "our-output-plus-user-file",
+    "a-sweeps-grown-folder",
     "link-to-user-file",
     "link-to-user-folder",
     "dangling-link",
@@ -122,11 +127,17 @@ COMMANDS = {
         ),
         "tiny.toml",
     ),
+    # A sweep's folder: made new, our own output replaced, or a sweep's own resumed in place.
+    "sweep": (
+        "folder",
+        lambda i, o: ["sweep", f"{i}/sweep.toml", "--out", o, "--workers", "0", "--quiet"],
+        "sweep.toml",
+    ),
     # demo reads no file of in/ (no real flights here): in/tiny-1 is just our output to it.
     "demo": ("folder", lambda i, o: ["demo", "--flights", "2", "--quiet", "--out", o], None),
 }
 #: Fewer examples where a successful run renders figures or simulates.
-EXAMPLES = {"evaluate-report": 5, "bounds": 5, "demo": 6, "simulate": 10}
+EXAMPLES = {"evaluate-report": 5, "bounds": 5, "demo": 6, "simulate": 10, "sweep": 10}
 
 
 def prepare(root: Path, state: str, kind: str, siblings: list[tuple[str, str]], source: str | None) -> str:
@@ -169,6 +180,12 @@ def prepare(root: Path, state: str, kind: str, siblings: list[tuple[str, str]], 
             (tmp / "old.csv").write_text("from an earlier run")
         if state == "our-output-plus-user-file":
             (out / "added.txt").write_text("the user's")
+    elif state == "a-sweeps-grown-folder":  # ours, grown after it was made: what a sweep resumes
+        with staged_folder(out, grows=sweep_store.GROWS) as tmp:
+            (tmp / sweep_store.POINTS_DIR).mkdir()
+            (tmp / sweep_store.MANIFEST).write_text("{}")
+        (out / sweep_store.POINTS_DIR / "0123456789abcdef0123.json").write_text('{"rows": []}')
+        (out / "results.csv").write_text("from an earlier run")
     elif state == "link-to-user-file":
         out.symlink_to(root / "elsewhere" / "precious.txt")
     elif state == "link-to-user-folder":
@@ -192,11 +209,12 @@ def may_write(state: str, kind: str, force: bool, source: str | None) -> bool:
         # demo reads none of in/: in/tiny-1 is our output, in/ a folder of the user's
         state = {"the-input": "our-output", "holds-the-input": "user-folder"}.get(state, "link")
     is_file = state in ("file", "the-input") and (source or "").endswith((".toml", ".csv"))
-    if kind == "file" and state in ("empty-folder", "user-folder", "our-output", "our-output-plus-user-file"):
+    folders = ("empty-folder", "user-folder", "our-output", "our-output-plus-user-file")
+    if kind == "file" and state in (*folders, "a-sweeps-grown-folder"):
         return False  # a file never replaces a folder
     if kind == "folder" and (state == "file" or is_file):
         return False  # nor a folder a file
-    if state in ("absent", "empty-folder", "our-output"):
+    if state in ("absent", "empty-folder", "our-output", "a-sweeps-grown-folder"):
         return True
     return force
 
@@ -304,3 +322,9 @@ def test_every_state_once_for_a_file_and_a_folder_output(state: str, inputs: Inp
     for command in ("locate", "convert"):
         for force in (False, True):
             run_example(inputs, command, state, force, [])
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_a_sweeps_own_folder_is_resumed_in_place(force: bool, inputs: Inputs) -> None:
+    # The random examples may not draw it: a sweep's folder, grown since it was made, resumed.
+    run_example(inputs, "sweep", "a-sweeps-grown-folder", force, [("b.csv", "file")])

@@ -3,20 +3,20 @@
 Run: python benchmarks/bench_faults.py
 (needs the real flights, via FIREFLY_FLIGHTS_DIR or ../shared/data/firefly-flights).  For each
 flight, calibration (none, or leave-one-flight-out: fitted on the other seven), method and
-fault of :data:`~firefly_vlp.fault_injection.FAULTS` injected 10 s after the first power
+fault of :data:`~firefly_vlp.simulate.faults.FAULTS` injected 10 s after the first power
 epoch, one row: the clean flight's mean error, the fault's handling time (how long its fixes
 are "degraded"), the mean error over the 3 s after it against the clean flight's over the same
-window, and the recovery time (:func:`~firefly_vlp.fault_injection.recovery`).
+window, and the recovery time (:func:`~firefly_vlp.simulate.faults.recovery`).
 ``tests/test_faults.py`` asserts the same figures.
 """
 
 from __future__ import annotations
 
 from _timing import real_flights  # benchmarks/ is on sys.path when a script runs
-from firefly_vlp.calibrate import fit_calibration
-from firefly_vlp.evaluate import score
-from firefly_vlp.fault_injection import FAULTS, fault_end, inject, recovery
+from firefly_vlp.analysis.calibrate import fit_calibration
+from firefly_vlp.analysis.evaluate import score
 from firefly_vlp.localize import get_localizer
+from firefly_vlp.simulate.faults import FAULTS, fault_end, inject, recovery
 
 FAULT_START_S = 10.0
 

@@ -31,7 +31,7 @@ from firefly_vlp.live.client import run_live
 from firefly_vlp.live.emulator import Emulator, logged_flight
 from firefly_vlp.localize import get_localizer
 from firefly_vlp.log import FlightLog
-from firefly_vlp.scenario import load_scenario
+from firefly_vlp.simulate.scenario import load_scenario
 
 
 def flight(path: str | None) -> FlightLog:

@@ -9,7 +9,7 @@ else eight synthetic flights).  Prints, all measured in this one run:
 2. streaming fixes/s of the methods that stream (the flights replayed sample by sample through
    :func:`~firefly_vlp.localize.locate_per_epoch`) and the batch/streaming ratio;
 3. evaluations per fix, exhaustive and fast Indirect-H, and their ratio;
-4. the replay time of the flights through :func:`~firefly_vlp.evaluate.evaluate` (localize and
+4. the replay time of the flights through :func:`~firefly_vlp.analysis.evaluate.evaluate` (localize and
    score, what ``firefly evaluate`` runs) per method, and for firefly + indirect-h + pso;
 5. a long-flight streaming run: ``--minutes`` (default 10) of synthetic flight streamed into
    Firefly, with its throughput, then its memory under ``tracemalloc`` (first chunk vs the rest).
@@ -27,7 +27,7 @@ import tracemalloc
 import numpy as np
 
 from _timing import best_of, real_flights  # benchmarks/ is on sys.path when a script runs
-from firefly_vlp.evaluate import evaluate
+from firefly_vlp.analysis.evaluate import evaluate
 from firefly_vlp.localize import (
     METHODS,
     Firefly,
@@ -40,7 +40,7 @@ from firefly_vlp.localize import (
 )
 from firefly_vlp.localize.height import ACCELERATION, ATTITUDE, BAROMETER, event_order
 from firefly_vlp.log import FlightLog, Stream
-from firefly_vlp.synthetic import synthetic_flight
+from firefly_vlp.simulate.direct_readings import synthetic_flight
 from firefly_vlp.testbed import Testbed
 
 #: The methods the 60 s replay budget of issue 4 is about.

@@ -14,10 +14,10 @@ import time
 import numpy as np
 
 from _timing import real_flights  # benchmarks/ is on sys.path when a script runs
-from firefly_vlp.evaluate import LEAVE_ONE_OUT, CampaignResult, evaluate, score
+from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, CampaignResult, evaluate, score
 from firefly_vlp.log import FlightLog
-from firefly_vlp.plots import errors_with_tilt
-from firefly_vlp.scenario import Scenario
+from firefly_vlp.report.plots_campaign import errors_with_tilt
+from firefly_vlp.simulate.scenario import Scenario
 
 TILT_BINS_DEG = (0, 1, 2, 3, 4, 6, 10)
 

@@ -89,7 +89,7 @@ def child_run(cmd: list[str], **kwargs: object) -> tuple[float, float, subproces
 def _flights():
     sys.path.insert(0, str(Path(__file__).parent))
     from _timing import real_flights
-    from firefly_vlp.synthetic import synthetic_flight
+    from firefly_vlp.simulate.direct_readings import synthetic_flight
     from firefly_vlp.testbed import Testbed
 
     real = real_flights()
@@ -159,9 +159,9 @@ def _numba_cache_env(folder: str) -> dict[str, str]:
 
 
 def demo_section() -> None:
-    from firefly_vlp.evaluate import LEAVE_ONE_OUT, evaluate
+    from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, evaluate
     from firefly_vlp.localize import METHODS
-    from firefly_vlp.scenario import load_scenario
+    from firefly_vlp.simulate.scenario import load_scenario
 
     print("\n## firefly demo: fresh processes (CPU and wall), then its parts in this process (CPU)")
     firefly = str(Path(sys.executable).with_name("firefly"))
@@ -190,7 +190,8 @@ def jit_section() -> None:
     print("\n## compiled kernels: first run on an empty cache (compiles) and on a warm one, fresh processes")
     code = (
         "import numpy as np; from firefly_vlp.localize import METHODS, get_localizer, locate_per_epoch; "
-        "from firefly_vlp.synthetic import synthetic_flight; from firefly_vlp.testbed import Testbed; "
+        "from firefly_vlp.simulate.direct_readings import synthetic_flight; "
+        "from firefly_vlp.testbed import Testbed; "
         "log = synthetic_flight(Testbed.paper(), np.random.default_rng(0)); "
         "[get_localizer(m).locate(log) for m in METHODS]"
     )
@@ -201,7 +202,7 @@ def jit_section() -> None:
 
 
 def lofo_section() -> None:
-    from firefly_vlp.evaluate import LEAVE_ONE_OUT, evaluate
+    from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, evaluate
     from firefly_vlp.localize import METHODS
 
     label, logs = _flights()
@@ -242,8 +243,8 @@ def long_trajectory(duration_s: float, seed: int = 0):
 
 def simulator_memory_child(duration_s: float) -> None:
     """(In a fresh process.)  Simulate one ``duration_s`` flight with 16 LEDs; print MB."""
-    from firefly_vlp.scenario import Scenario
-    from firefly_vlp.simulate import simulate_flight
+    from firefly_vlp.simulate.full_chain import simulate_flight
+    from firefly_vlp.simulate.scenario import Scenario
 
     params = dataclasses.replace(Scenario.paper().params, testbed=sixteen_led_testbed())
     trajectory = long_trajectory(duration_s)
@@ -256,8 +257,8 @@ def simulator_memory_child(duration_s: float) -> None:
 
 
 def simulator_section(memory_s: float) -> None:
-    from firefly_vlp.scenario import Scenario, with_receiver_noise
-    from firefly_vlp.simulate import SimulationParams, simulate_flight
+    from firefly_vlp.simulate.full_chain import SimulationParams, simulate_flight
+    from firefly_vlp.simulate.scenario import Scenario, with_receiver_noise
 
     print("\n## simulator (CPU time)")
     scenario = Scenario.paper()

@@ -17,7 +17,7 @@ import pytest
 
 from firefly_vlp.io import read_firefly_mat
 from firefly_vlp.log import DataWarning, FlightLog, Stream
-from firefly_vlp.synthetic import synthetic_flight
+from firefly_vlp.simulate.direct_readings import synthetic_flight
 from firefly_vlp.testbed import Testbed
 
 REPO_ROOT = Path(__file__).resolve().parents[1]

@@ -7,12 +7,12 @@ import dataclasses
 import numpy as np
 import pytest
 
+from firefly_vlp.analysis.evaluate import evaluate
 from firefly_vlp.errors import InputError
-from firefly_vlp.evaluate import evaluate
 from firefly_vlp.io import read_estimates, write_estimates
 from firefly_vlp.localize import FusionParams, get_localizer
 from firefly_vlp.log import FlightLog, Stream
-from firefly_vlp.synthetic import SyntheticFlight, synthetic_flight
+from firefly_vlp.simulate.direct_readings import SyntheticFlight, synthetic_flight
 from firefly_vlp.testbed import Testbed
 
 

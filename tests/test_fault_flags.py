@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from firefly_vlp.analysis.evaluate import campaign_csv_texts, evaluate
 from firefly_vlp.channel import received_power
 from firefly_vlp.cli import main
 from firefly_vlp.errors import InputError
-from firefly_vlp.evaluate import campaign_csv_texts, evaluate
 from firefly_vlp.io import load_flight, write_flight
 from firefly_vlp.localize import METHODS, get_localizer
 from firefly_vlp.localize.base import (
@@ -35,7 +35,7 @@ from firefly_vlp.localize.indirect_h import indirect_h_fix
 from firefly_vlp.localize.streaming import locate_per_epoch, streaming_localizer
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.plausibility import check_units
-from firefly_vlp.synthetic import synthetic_flight
+from firefly_vlp.simulate.direct_readings import synthetic_flight
 from firefly_vlp.testbed import Led, Testbed
 
 MEMORYLESS = ("firefly", "indirect-h-fast", "pso")

@@ -17,20 +17,22 @@ import numpy as np
 import pandas as pd
 import pytest
 import tomli_w
+from test_output_failures import WAYPOINTS, import_matio, one_error_line, write_firefly_mat
 
-from firefly_vlp import bounds
-from firefly_vlp.bounds import crlb_map, height_ambiguity
+from firefly_vlp.analysis import ambiguity as ambiguity_module
+from firefly_vlp.analysis import crlb as crlb_module
+from firefly_vlp.analysis.ambiguity import height_ambiguity
+from firefly_vlp.analysis.crlb import crlb_map
+from firefly_vlp.analysis.evaluate import evaluate
 from firefly_vlp.cli import main
 from firefly_vlp.errors import InputError
-from firefly_vlp.evaluate import evaluate
 from firefly_vlp.io import load_flight, write_flight
 from firefly_vlp.io.canonical import METADATA
 from firefly_vlp.limits import MEMORY_LIMIT_ENV, memory_limit_bytes
 from firefly_vlp.log import FlightLog
 from firefly_vlp.receiver import SamplingSchedule
-from firefly_vlp.scenario import load_scenario
+from firefly_vlp.simulate.scenario import load_scenario
 from firefly_vlp.testbed import Led, Testbed
-from test_output_failures import WAYPOINTS, import_matio, one_error_line, write_firefly_mat
 
 FAST = "indirect-h-fast"
 
@@ -44,7 +46,7 @@ def run_cli(
         resource.setrlimit(resource.RLIMIT_AS, (3 * 2**29, 3 * 2**29))
 
     return subprocess.run(
-        [sys.executable, "-m", "firefly_vlp.cli", *argv],
+        [sys.executable, "-m", "firefly_vlp", *argv],
         cwd=cwd,
         capture_output=True,
         text=True,
@@ -135,7 +137,7 @@ def test_the_memory_estimate_covers_what_a_simulation_takes() -> None:
     # tracemalloc sees numpy's buffers: the estimate must not be below the real peak.
     scenario = load_scenario("paper")
     trajectory = scenario.trajectories(0)[0]
-    from firefly_vlp.simulate import simulate_flight, simulation_bytes
+    from firefly_vlp.simulate.full_chain import simulate_flight, simulation_bytes
 
     tracemalloc.start()
     try:
@@ -175,7 +177,8 @@ def test_bounds_maps_run_in_bounded_memory_and_chunks_change_nothing(monkeypatch
     coarse, fine = peak_bytes(0.08), peak_bytes(0.04)  # 25 x 25 and 50 x 50 cells
     assert fine < 1.5 * coarse and fine < 64 * 2**20, (coarse, fine)
     crlb, amb = crlb_map(testbed, 1.3, grid_step_m=0.05), height_ambiguity(testbed, 1.3, grid_step_m=0.05)
-    monkeypatch.setattr(bounds, "CHUNK_ELEMENTS", 997)  # small, odd chunks
+    for module in (crlb_module, ambiguity_module):
+        monkeypatch.setattr(module, "CHUNK_ELEMENTS", 997)  # small, odd chunks
     small_crlb = crlb_map(testbed, 1.3, grid_step_m=0.05)
     small_amb = height_ambiguity(testbed, 1.3, grid_step_m=0.05)
     np.testing.assert_array_equal(small_crlb.crlb_3d_m, crlb.crlb_3d_m)

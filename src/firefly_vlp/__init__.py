@@ -1,18 +1,17 @@
 """firefly-vlp: drone localization with visible light, after the Firefly paper.
 
-The signal chain is the layout::
+The package in data-flow order::
 
     testbed.py   LEDs, photodiode, noise; presets Testbed.paper() and Testbed.firefly_logs()
     channel.py   the one forward model Pr(position, attitude), its gradient, its inversions
     receiver/    square waves, photodiode, ADC, FFT readings (the simulated signal chain)
     flight/      trajectories, quadrotor attitude, IMU and barometer models
-    simulate.py  flight -> channel -> receiver -> FlightLog;  scenario.py: presets and TOML
+    simulate/    full_chain, direct_readings, onto (a real flight), scenario, faults
     log.py       FlightLog: multi-rate streams of one flight, real or simulated
-    io/          Firefly .mat logs, the canonical flight folder, the estimates file
+    io/          Firefly .mat logs, the canonical flight folder, Crazyflie logs, the estimates file
     localize/    firefly, indirect-h (+ fast), pso, fusion behind one registry, METHODS
-    calibrate.py per-LED gain and Lambertian order from flights with ground truth
-    evaluate.py  errors against ground truth and the paper's campaign table
-    bounds.py    Cramér-Rao bounds and Indirect-H's false heights;  plots.py, report.py
+    analysis/    evaluate, calibrate, crlb, ambiguity: what is made of estimates and flights
+    report/      figures, tables and the HTML report;  cli/: the ``firefly`` command
 
 Quick start::
 
@@ -27,7 +26,13 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from firefly_vlp.calibrate import Calibration, fit_calibration, read_calibration, write_calibration
+    from firefly_vlp.analysis.calibrate import (
+        Calibration,
+        fit_calibration,
+        read_calibration,
+        write_calibration,
+    )
+    from firefly_vlp.analysis.evaluate import CampaignResult, evaluate, score
     from firefly_vlp.channel import (
         parallel_distance,
         received_power,
@@ -36,13 +41,12 @@ if TYPE_CHECKING:
         tilted_distance,
     )
     from firefly_vlp.errors import InputError
-    from firefly_vlp.evaluate import CampaignResult, evaluate, score
     from firefly_vlp.io import load_flight, read_estimates, read_flight, write_estimates, write_flight
     from firefly_vlp.localize import METHODS, Estimates, get_localizer
     from firefly_vlp.log import DataWarning, FlightLog, Stream
-    from firefly_vlp.scenario import Scenario, load_scenario
-    from firefly_vlp.simulate import SimulationParams, simulate_flight
-    from firefly_vlp.synthetic import SyntheticFlight, synthetic_flight
+    from firefly_vlp.simulate.direct_readings import SyntheticFlight, synthetic_flight
+    from firefly_vlp.simulate.full_chain import SimulationParams, simulate_flight
+    from firefly_vlp.simulate.scenario import Scenario, load_scenario
     from firefly_vlp.testbed import Led, Noise, Photodiode, Testbed
 
 __version__ = "0.1.0"
@@ -50,19 +54,19 @@ __version__ = "0.1.0"
 #: Each public name's module: imported on first use (PEP 562), so that ``import firefly_vlp`` (and
 #: ``firefly --version``) does not pay for scipy and pandas, which only some commands need.
 _HOME = {
-    "Calibration": "firefly_vlp.calibrate",
-    "fit_calibration": "firefly_vlp.calibrate",
-    "read_calibration": "firefly_vlp.calibrate",
-    "write_calibration": "firefly_vlp.calibrate",
+    "Calibration": "firefly_vlp.analysis.calibrate",
+    "fit_calibration": "firefly_vlp.analysis.calibrate",
+    "read_calibration": "firefly_vlp.analysis.calibrate",
+    "write_calibration": "firefly_vlp.analysis.calibrate",
     "parallel_distance": "firefly_vlp.channel",
     "received_power": "firefly_vlp.channel",
     "received_power_gradient": "firefly_vlp.channel",
     "rotation_matrix": "firefly_vlp.channel",
     "tilted_distance": "firefly_vlp.channel",
     "InputError": "firefly_vlp.errors",
-    "CampaignResult": "firefly_vlp.evaluate",
-    "evaluate": "firefly_vlp.evaluate",
-    "score": "firefly_vlp.evaluate",
+    "CampaignResult": "firefly_vlp.analysis.evaluate",
+    "evaluate": "firefly_vlp.analysis.evaluate",
+    "score": "firefly_vlp.analysis.evaluate",
     "load_flight": "firefly_vlp.io",
     "read_estimates": "firefly_vlp.io",
     "read_flight": "firefly_vlp.io",
@@ -74,12 +78,12 @@ _HOME = {
     "DataWarning": "firefly_vlp.log",
     "FlightLog": "firefly_vlp.log",
     "Stream": "firefly_vlp.log",
-    "Scenario": "firefly_vlp.scenario",
-    "load_scenario": "firefly_vlp.scenario",
-    "SimulationParams": "firefly_vlp.simulate",
-    "simulate_flight": "firefly_vlp.simulate",
-    "SyntheticFlight": "firefly_vlp.synthetic",
-    "synthetic_flight": "firefly_vlp.synthetic",
+    "Scenario": "firefly_vlp.simulate.scenario",
+    "load_scenario": "firefly_vlp.simulate.scenario",
+    "SimulationParams": "firefly_vlp.simulate.full_chain",
+    "simulate_flight": "firefly_vlp.simulate.full_chain",
+    "SyntheticFlight": "firefly_vlp.simulate.direct_readings",
+    "synthetic_flight": "firefly_vlp.simulate.direct_readings",
     "Led": "firefly_vlp.testbed",
     "Noise": "firefly_vlp.testbed",
     "Photodiode": "firefly_vlp.testbed",

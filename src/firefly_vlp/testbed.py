@@ -58,7 +58,7 @@ _FIREFLY_LEDS = (
 #: The ceiling room's luminaires: a 3 × 3 grid at the centres of a 4 × 4 m room's nine cells,
 #: on its 3 m ceiling, and their frequency IDs: :func:`firefly_vlp.receiver.frequency_plan` for
 #: nine LEDs from 200 Hz on the room's receiver (4 kHz, 200-sample windows, each LED read at its
-#: own bin; ``firefly_vlp.scenario.ceiling_receiver``): no LED reads more than 2 % of another
+#: own bin; ``firefly_vlp.simulate.scenario.ceiling_receiver``): no LED reads more than 2 % of another
 #: (a test pins them).
 _CEILING_GRID_M = (2.0 / 3.0, 2.0, 10.0 / 3.0)
 _CEILING_FREQUENCIES_HZ = (200.0, 220.0, 240.0, 320.0, 340.0, 360.0, 460.0, 900.0, 1240.0)

@@ -9,7 +9,7 @@ The chain, one file each::
     crazyflie.py    CrazyflieTrajectory, read_crazyflie_csv (uav_trajectories' polynomial CSV)
     quadrotor.py    attitude from acceleration (exact tilt), gusts, oscillation, motors: fly()
     sensors.py      accelerometer, attitude estimate, barometer, millisecond clocks
-    simulate.py     simulate_sensors(): the four log streams and the true pose at any time
+    streams.py      simulate_sensors(): the four log streams and the true pose at any time
 
 Quick start::
 
@@ -75,7 +75,7 @@ from firefly_vlp.flight.sensors import (
     random_walk,
     sample_times,
 )
-from firefly_vlp.flight.simulate import SensorStreams, sense, simulate_sensors
+from firefly_vlp.flight.streams import SensorStreams, sense, simulate_sensors
 from firefly_vlp.flight.trajectory import (
     HermiteTrajectory,
     Kinematics,

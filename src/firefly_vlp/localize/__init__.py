@@ -57,7 +57,7 @@ def get_localizer(
     ``FusionParams``, …), e.g. ``get_localizer("firefly", tilt_correction=False)``; or give the
     whole parameter object as ``params``.  A configured localizer is labelled ``label``, or by
     default ``name`` with its settings (``firefly(tilt_correction=False)``), so two settings of
-    one method can be scored side by side in one :func:`~firefly_vlp.evaluate.evaluate`.  A
+    one method can be scored side by side in one :func:`~firefly_vlp.analysis.evaluate.evaluate`.  A
     label may not be another registered method's name.
     """
     try:

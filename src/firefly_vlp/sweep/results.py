@@ -21,17 +21,13 @@ import pandas as pd
 
 from firefly_vlp.errors import InputError
 from firefly_vlp.io.outputs import check_output, write_file
-from firefly_vlp.report import (
-    ReportFigure,
-    _figure_html,
-    _new_figure,
-    _render,
-    _settings_html,
-    html_page,
-    markdown_table_html,
-    settings_markdown,
-    slug,
-)
+from firefly_vlp.report.figures import ReportFigure, slug
+from firefly_vlp.report.figures import new_figure as _new_figure
+from firefly_vlp.report.figures import render_figure as _render
+from firefly_vlp.report.html import figure_html as _figure_html
+from firefly_vlp.report.html import html_page
+from firefly_vlp.report.html import settings_html as _settings_html
+from firefly_vlp.report.tables import markdown_table_html, settings_markdown
 from firefly_vlp.sweep.run import stored_record
 from firefly_vlp.sweep.spec import SweepSpec
 

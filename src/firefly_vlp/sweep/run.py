@@ -2,7 +2,7 @@
 
 A point is its scenario (the base scenario's table with the point's values set,
 :func:`point_table`) flown ``flights`` times with the point's own seed, every method run on
-those flights (:func:`firefly_vlp.evaluate.evaluate`), one row per method: the parameters, the
+those flights (:func:`firefly_vlp.analysis.evaluate.evaluate`), one row per method: the parameters, the
 seed, every statistic of ``summary.csv`` and the time spent.  A point that raises records its
 error in its rows (status ``failed``) and the sweep goes on.
 
@@ -34,13 +34,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from firefly_vlp.analysis.evaluate import FLIGHT_COLUMNS, evaluate
 from firefly_vlp.errors import InputError
-from firefly_vlp.evaluate import FLIGHT_COLUMNS, evaluate
 from firefly_vlp.io.outputs import write_file
 from firefly_vlp.io.tables import read_toml
 from firefly_vlp.io.testbed_toml import testbed_to_table
 from firefly_vlp.receiver import ChainParams, frequency_plan
-from firefly_vlp.scenario import SCENARIOS, Scenario, scenario_from_table
+from firefly_vlp.simulate.scenario import SCENARIOS, Scenario, scenario_from_table
 from firefly_vlp.sweep.spec import Point, SweepSpec, canonical
 from firefly_vlp.testbed import PRESETS, Testbed
 
@@ -178,7 +178,7 @@ def point_table(spec: SweepSpec, values: dict[str, Any], where: str) -> tuple[di
 
 
 def point_scenario(spec: SweepSpec, values: dict[str, Any], where: str) -> Scenario:
-    """The scenario of a point (every check of :func:`~firefly_vlp.scenario.scenario_from_table`)."""
+    """The scenario of a point (every check of :func:`~firefly_vlp.simulate.scenario.scenario_from_table`)."""
     table, source, folder = point_table(spec, values, where)
     return scenario_from_table(table, f"{where} (on {source})", folder)
 

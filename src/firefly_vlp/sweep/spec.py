@@ -19,7 +19,7 @@ line naming the file, the key and the problem (exit 2 from the CLI)::
     "receiver.noise.electronics_std_v" = [0.0, 0.0065]
     "testbed.leds" = [[{...}, {...}, {...}], ...]       # explicit layouts, as lists of LEDs
 
-Parameters are paths into the scenario file's tables (see :mod:`firefly_vlp.scenario`), plus
+Parameters are paths into the scenario file's tables (see :mod:`firefly_vlp.simulate.scenario`), plus
 two families of our own: ``layout.grid`` / ``layout.spacing_m`` / ``layout.z_m`` build a grid
 of the base testbed's first LED, with the frequency IDs of
 :func:`~firefly_vlp.receiver.frequency_plan` on the point's receiver (from the base LEDs'
@@ -43,7 +43,7 @@ import numpy as np
 from firefly_vlp.errors import InputError
 from firefly_vlp.io.tables import read_toml
 from firefly_vlp.localize import METHODS
-from firefly_vlp.scenario import SCENARIOS
+from firefly_vlp.simulate.scenario import SCENARIOS
 
 SAMPLINGS = ("grid", "random", "lhs")
 #: The parameter families of our own, besides the scenario's tables.

@@ -1,0 +1,304 @@
+"""Per-LED calibration from flights with ground truth: gain and effective Lambertian order.
+
+Real LEDs are not the datasheet's Lambertian emitters, and the on-board FFT reads the higher
+frequency IDs low (DESIGN.md; the logs' README).  For each LED i we fit, at the true positions
+and attitudes of the calibration flights, the gain g_i and (optionally) the order m_i of the one
+forward model, robustly in log space::
+
+    min over (log g_i, m_i) of  Σ_k ρ( log P_ik − log E_i(p_k, attitude_k; g_i, m_i) )       (eq. 13)
+
+where E is the expected reading (the model plus the noise floor,
+:meth:`~firefly_vlp.testbed.Noise.expected_reading_w`) and ρ the soft-L1 loss, so that the few
+readings spoiled by occlusion or a landing flip do not drive the fit.  Only epochs whose true
+height exceeds ``min_true_height_m`` (well above the pad, where every LED is in good view) count.
+
+A :class:`Calibration` applies to any testbed with the same number of LEDs and is stored as TOML.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from firefly_vlp.channel import received_power
+from firefly_vlp.errors import InputError
+from firefly_vlp.io.outputs import write_file
+from firefly_vlp.io.tables import read_toml
+from firefly_vlp.io.toml_write import dumps as toml_dumps
+from firefly_vlp.log import FlightLog
+from firefly_vlp.testbed import FloatArray, Testbed
+
+FORMAT = "firefly-vlp calibration 1"
+
+#: A gain whose standard error exceeds this fraction of it is "poorly determined".
+POOR_GAIN_REL_SE = 0.10
+#: A Lambertian order whose standard error exceeds this fraction of it is "poorly determined".
+POOR_ORDER_REL_SE = 0.25
+#: Fewer readings than this for one LED make its fit "poorly determined" whatever the errors say.
+POOR_READINGS = 50
+#: Standard errors by jackknife over flights need at least this many flights.
+JACKKNIFE_MIN_FLIGHTS = 3
+#: 1.4826 · MAD estimates the standard deviation of a normal sample, robust to outliers.
+MAD_TO_STD = 1.4826
+
+
+@dataclass(frozen=True, kw_only=True)
+class LedFit:
+    """How well one LED's gain and order are determined by the calibration flights.
+
+    * ``readings`` — the readings the fit used (usable, true height above the fit's gate);
+    * ``residual_log_spread`` — the spread of log(reading / model) at the fit, 1.4826 · MAD
+      (robust, as the fit is): the model error the estimators face with this calibration;
+    * ``gain_rel_se`` — the standard error of log(gain), i.e. of the gain relative to itself;
+    * ``order_se`` — the standard error of the Lambertian order (NaN when it was not fitted);
+    * ``se_method`` — ``"jackknife over N flights"`` (refits leaving each flight out: it counts
+      what varies from flight to flight), or ``"Gauss-Newton"`` with fewer than three flights
+      (it treats readings 0.1 s apart as independent, which they are not: optimistic);
+    * ``warning`` — why a parameter is poorly determined, or "".
+    """
+
+    readings: int
+    residual_log_spread: float
+    gain_rel_se: float
+    order_se: float
+    se_method: str
+    warning: str = ""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Calibration:
+    """Per-LED gains and Lambertian orders, the flights they were fitted on, and (when asked
+    for, :func:`fit_calibration` ``quality=True``) each LED's fit quality."""
+
+    gains: tuple[float, ...]
+    lambertian_orders: tuple[float, ...]
+    flights: tuple[str, ...] = ()
+    fit: tuple[LedFit, ...] = ()
+
+    def __post_init__(self) -> None:
+        if len(self.gains) != len(self.lambertian_orders):
+            raise InputError("calibration: gains and lambertian_orders differ in length")
+        if not all(np.isfinite(self.gains)) or min(self.gains) <= 0:
+            raise InputError(f"calibration: gains must be finite and positive, got {self.gains}")
+        if not all(np.isfinite(self.lambertian_orders)) or min(self.lambertian_orders) < 0:
+            raise InputError("calibration: lambertian_orders must be finite and >= 0")
+        if self.fit and len(self.fit) != len(self.gains):
+            raise InputError("calibration: one fit entry per LED, or none")
+
+    def apply(self, testbed: Testbed) -> Testbed:
+        """``testbed`` with these gains and orders (the LED count must match)."""
+        if len(self.gains) != testbed.n_leds:
+            raise InputError(
+                f"calibration is for {len(self.gains)} LEDs, the testbed {testbed.name!r} has "
+                f"{testbed.n_leds}"
+            )
+        leds = tuple(
+            dataclasses.replace(led, gain=g, lambertian_order=m)
+            for led, g, m in zip(testbed.leds, self.gains, self.lambertian_orders, strict=True)
+        )
+        return dataclasses.replace(testbed, leds=leds)
+
+
+def model_readings(testbed: Testbed, position_m: FloatArray, attitude_rad: FloatArray) -> FloatArray:
+    """The mean reading (W) the estimators expect at a pose, (..., 3) -> (..., L): the one
+    forward model (:func:`~firefly_vlp.channel.received_power`) plus the noise floor."""
+    return testbed.noise.expected_reading_w(received_power(testbed, position_m, attitude_rad))
+
+
+def truth_samples(
+    log: FlightLog, min_true_height_m: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The power epochs a calibration uses: times (k,), true positions and attitudes (k, 3) and
+    readings (k, L), where the truth covers the epoch and its height exceeds the gate."""
+    if log.truth is None:
+        raise InputError(f"flight {log.name}: calibration needs ground truth")
+    power, attitude = log.require("power", "attitude", by="calibration")
+    t = power.t_s
+    inside = (t >= log.truth.t_s[0]) & (t <= log.truth.t_s[-1])
+    pos = log.truth.interpolate(t)
+    keep = inside & (pos[:, 2] > min_true_height_m)
+    return t[keep], pos[keep], attitude.interpolate(t)[keep], power.values[keep]
+
+
+def _fit_led(
+    base: Testbed, i: int, pos: FloatArray, att: FloatArray, power: FloatArray, fit_order: bool
+) -> tuple[FloatArray, FloatArray, Callable[[FloatArray], FloatArray]]:
+    """Eq. 13 for LED i on the usable readings given: (θ = [log g, m], residuals, residual fn)."""
+    ok = base.noise.usable(power)[:, i]
+    if ok.sum() < 10:
+        raise InputError(f"calibration: LED {i + 1} has only {int(ok.sum())} usable readings")
+    p_i, a_i, log_p = pos[ok], att[ok], np.log(power[ok, i])
+    led = base.leds[i]
+
+    def residual(theta: FloatArray) -> FloatArray:
+        order = theta[1] if fit_order else led.lambertian_order
+        led_i = dataclasses.replace(led, gain=float(np.exp(theta[0])), lambertian_order=order)
+        trial = dataclasses.replace(base, leds=(*base.leds[:i], led_i, *base.leds[i + 1 :]))
+        model = model_readings(trial, p_i, a_i)[:, i]
+        return np.log(np.maximum(model, 1e-300)) - log_p
+
+    start = np.array([np.log(led.gain), led.lambertian_order][: 2 if fit_order else 1])
+    lower = [-np.inf, 0.0][: len(start)]
+    fit = least_squares(residual, start, loss="soft_l1", f_scale=0.3, bounds=(lower, np.inf))
+    return fit.x, fit.fun, residual
+
+
+def _gauss_newton_se(
+    theta: FloatArray, r: FloatArray, residual: Callable[[FloatArray], FloatArray]
+) -> FloatArray:
+    """Standard errors of θ from the residuals' Jacobian (forward differences) and their robust
+    spread, readings taken as independent."""
+    steps = 1e-6 * np.maximum(1.0, np.abs(theta))
+    jac = np.column_stack(
+        [(residual(theta + h * e) - r) / h for h, e in zip(steps, np.eye(len(theta)), strict=True)]
+    )
+    spread = MAD_TO_STD * float(np.median(np.abs(r - np.median(r))))
+    try:
+        cov = spread**2 * np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        return np.full(len(theta), np.inf)
+    return np.sqrt(np.maximum(np.diag(cov), 0.0))
+
+
+def _led_fit(
+    i: int, theta: FloatArray, r: FloatArray, se: FloatArray, se_method: str, fit_order: bool
+) -> LedFit:
+    gain_rel_se = float(se[0])
+    order_se = float(se[1]) if fit_order else float("nan")
+    reasons = []
+    if len(r) < POOR_READINGS:
+        reasons.append(f"only {len(r)} readings")
+    if not gain_rel_se <= POOR_GAIN_REL_SE:
+        reasons.append(f"gain ±{100 * gain_rel_se:.0f} %")
+    if fit_order and not order_se <= POOR_ORDER_REL_SE * max(float(theta[1]), 1e-9):
+        reasons.append(f"Lambertian order {theta[1]:.2f} ± {order_se:.2f}")
+    warning = f"LED {i + 1} poorly determined: {'; '.join(reasons)}" if reasons else ""
+    return LedFit(
+        readings=len(r),
+        residual_log_spread=MAD_TO_STD * float(np.median(np.abs(r - np.median(r)))),
+        gain_rel_se=gain_rel_se,
+        order_se=order_se,
+        se_method=se_method,
+        warning=warning,
+    )
+
+
+def _without(
+    per_flight: Sequence[tuple[FloatArray, FloatArray, FloatArray]], out: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Positions, attitudes and readings of every flight but flight ``out``, concatenated."""
+    kept = [f for j, f in enumerate(per_flight) if j != out]
+    return (
+        np.concatenate([f[0] for f in kept]),
+        np.concatenate([f[1] for f in kept]),
+        np.concatenate([f[2] for f in kept]),
+    )
+
+
+def fit_calibration(
+    logs: Sequence[FlightLog],
+    *,
+    fit_order: bool = True,
+    min_true_height_m: float = 0.5,
+    quality: bool = False,
+) -> Calibration:
+    """Eq. 13 on ``logs`` (which need ground truth and share one testbed layout).
+
+    ``quality=True`` also measures each LED's fit (:class:`LedFit`): the residual spread, and
+    standard errors by jackknife over the flights (refitting once per flight left out) when
+    there are at least three, else Gauss-Newton ones.
+    """
+    if not logs:
+        raise InputError("calibration needs at least one flight")
+    base = logs[0].testbed
+    per_flight: list[tuple[FloatArray, FloatArray, FloatArray]] = []
+    for log in logs:
+        if log.testbed.n_leds != base.n_leds:
+            raise InputError(f"flight {log.name}: has {log.testbed.n_leds} LEDs, not {base.n_leds}")
+        _, pos_k, att_k, power_k = truth_samples(log, min_true_height_m)
+        per_flight.append((pos_k, att_k, power_k))
+    pos, att, power = _without(per_flight, -1)
+    gains, orders, fits = [], [], []
+    jackknife = quality and len(logs) >= JACKKNIFE_MIN_FLIGHTS
+    for i, led in enumerate(base.leds):
+        theta, r, residual = _fit_led(base, i, pos, att, power, fit_order)
+        gains.append(float(np.exp(theta[0])))
+        orders.append(float(theta[1]) if fit_order else float(led.lambertian_order))
+        if not quality:
+            continue
+        if jackknife:
+            n = len(logs)
+            thetas = np.array(
+                [_fit_led(base, i, *_without(per_flight, out), fit_order)[0] for out in range(n)]
+            )
+            se = np.sqrt((n - 1) / n * np.sum((thetas - thetas.mean(0)) ** 2, axis=0))
+            method = f"jackknife over {n} flights"
+        else:
+            se, method = _gauss_newton_se(theta, r, residual), "Gauss-Newton"
+        fits.append(_led_fit(i, theta, r, se, method, fit_order))
+    return Calibration(
+        gains=tuple(gains),
+        lambertian_orders=tuple(orders),
+        flights=tuple(log.name for log in logs),
+        fit=tuple(fits),
+    )
+
+
+def write_calibration(calibration: Calibration, path: str | Path, *, force: bool = False) -> Path:
+    """Write ``calibration`` as TOML (whole or not at all; an existing file only with ``force``)."""
+    table = {
+        "format": FORMAT,
+        "flights": list(calibration.flights),
+        "led": [
+            {"gain": g, "lambertian_order": m}
+            for g, m in zip(calibration.gains, calibration.lambertian_orders, strict=True)
+        ],
+    }
+    if calibration.fit:
+        table["fit"] = [{k: v for k, v in dataclasses.asdict(f).items() if v == v} for f in calibration.fit]
+    return write_file(Path(path), toml_dumps(table), force=force)
+
+
+def read_calibration(path: str | Path) -> Calibration:
+    """Read a calibration written by :func:`write_calibration`."""
+    path = Path(path)
+    table = read_toml(path, missing=f"{path}: no such calibration file", format_name=FORMAT)
+    unknown = sorted(set(table) - {"format", "flights", "led", "fit"})
+    if unknown:
+        raise InputError(f"{path}: unknown key {unknown[0]!r}")
+    leds = table.get("led")
+    if not isinstance(leds, list) or not all(isinstance(led, dict) for led in leds):
+        raise InputError(f"{path}: needs [[led]] tables with gain and lambertian_order")
+    for k, led in enumerate(leds):
+        if set(led) != {"gain", "lambertian_order"}:
+            raise InputError(f"{path}: led {k + 1} must have exactly gain and lambertian_order")
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in led.values()):
+            raise InputError(f"{path}: led {k + 1}: gain and lambertian_order must be numbers")
+    return Calibration(
+        gains=tuple(float(led["gain"]) for led in leds),
+        lambertian_orders=tuple(float(led["lambertian_order"]) for led in leds),
+        flights=tuple(str(f) for f in table.get("flights", [])),
+        fit=_read_fit(path, table.get("fit", [])),
+    )
+
+
+def _read_fit(path: Path, entries: object) -> tuple[LedFit, ...]:
+    """The optional ``[[fit]]`` tables of a calibration file (fit quality, one per LED)."""
+    if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+        raise InputError(f"{path}: fit must be [[fit]] tables")
+    fields = {f.name: f.type for f in dataclasses.fields(LedFit)}
+    out = []
+    for k, entry in enumerate(entries):
+        unknown = sorted(set(entry) - set(fields))
+        if unknown:
+            raise InputError(f"{path}: fit {k + 1}: unknown key {unknown[0]!r}")
+        try:
+            out.append(LedFit(**{"order_se": float("nan"), "warning": "", **entry}))
+        except TypeError as exc:
+            raise InputError(f"{path}: fit {k + 1}: {exc}") from None
+    return tuple(out)

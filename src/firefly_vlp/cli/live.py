@@ -1,0 +1,142 @@
+"""The commands that talk to a Crazyflie: ``live`` (locate as the flight goes) and ``emulate`` (an
+emulated Crazyflie on loopback, replaying a flight).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from firefly_vlp.cli.common import calibration_option, load_flights
+from firefly_vlp.errors import InputError
+from firefly_vlp.localize import get_localizer
+
+
+def cmd_live(args: argparse.Namespace) -> int:
+    from firefly_vlp.analysis.calibrate import Calibration
+    from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT
+    from firefly_vlp.io import load_mapping, write_flight
+    from firefly_vlp.live import EXTRA_HINT, load_testbed
+
+    try:
+        import cflib  # noqa: F401
+    except ImportError:
+        raise InputError(EXTRA_HINT) from None
+    import logging
+
+    from firefly_vlp.live.client import (
+        EXIT_NO_LINK,
+        EXIT_STATUS,
+        LinkError,
+        outcome_line,
+        recorded_flight,
+        run_live,
+    )
+
+    localizer = get_localizer(args.method)
+    mapping = load_mapping(args.mapping)
+    testbed = load_testbed(args.testbed or mapping.testbed)
+    calibration = calibration_option(args.calibration)
+    if calibration == LEAVE_ONE_OUT:
+        raise InputError("live takes a calibration file; leave-one-flight-out is an evaluate mode")
+    room = calibration.apply(testbed) if isinstance(calibration, Calibration) else testbed
+    takeoff = mapping.frame.takeoff_height_m if args.takeoff_height is None else args.takeoff_height
+    record = Path(args.record) if args.record else None
+    if record is not None and record.exists() and (not record.is_dir() or any(record.iterdir())):
+        raise InputError(f"{record}: already exists and is not an empty folder; not overwriting it")
+    logging.getLogger("cflib").addHandler(logging.NullHandler())  # cflib's own chatter stays quiet
+    logging.getLogger("cflib").propagate = False
+    tty = sys.stderr.isatty()
+
+    def status(line: str) -> None:
+        sys.stderr.write("\r\033[K" + line)
+        sys.stderr.flush()
+
+    try:
+        result = run_live(
+            args.uri,
+            localizer,
+            room,
+            Path(args.out),
+            mapping=mapping,
+            takeoff_height_m=takeoff,
+            send_extpos=args.send_extpos,
+            force=args.force,
+            connect_timeout_s=args.connect_timeout,
+            link_timeout_s=args.link_timeout,
+            idle_stop_s=args.idle_stop,
+            duration_s=args.duration,
+            keep_received=record is not None,
+            status=status if tty else None,
+        )
+    except LinkError as exc:
+        print(f"firefly: error: {exc}", file=sys.stderr)
+        return EXIT_NO_LINK
+    finally:
+        if tty:
+            sys.stderr.write("\r\033[K")
+    written = [args.out] if result.wrote_estimates else []
+    if record is not None:
+        try:
+            write_flight(
+                recorded_flight(
+                    result, mapping, testbed, name=record.name, where=args.uri, takeoff_height_m=takeoff
+                ),
+                record,
+            )
+            written.append(f"record {record}")
+        except InputError as exc:
+            written.append(f"no record ({exc})")
+    code = EXIT_STATUS[result.reason]
+    line = outcome_line(result, args.uri, args.method, written)
+    print(line if code == 0 else f"firefly: {line}", file=sys.stdout if code == 0 else sys.stderr)
+    return code
+
+
+def cmd_emulate(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from firefly_vlp.io import load_mapping
+    from firefly_vlp.io.outputs import write_file
+    from firefly_vlp.live.emulator import Emulator, logged_flight
+    from firefly_vlp.simulate.scenario import load_scenario
+
+    if bool(args.flight) == bool(args.scenario):
+        raise InputError("emulate takes a FLIGHT, or --scenario to simulate one, not both or neither")
+    if args.scenario:
+        log = load_scenario(args.scenario).simulate(flights=1, seed=args.seed)[0]
+    else:
+        (log,) = load_flights([args.flight], args)
+    extpos_out = Path(args.extpos_out) if args.extpos_out else None
+    if extpos_out is not None and extpos_out.exists():
+        raise InputError(f"{extpos_out}: already exists; not overwriting it")
+    flight = logged_flight(log, load_mapping(args.mapping))
+    emulator = Emulator(
+        flight,
+        host=args.host,
+        port=args.port,
+        speed=args.speed,
+        omit=tuple(args.omit or ()),
+        drop_at_s=args.drop_at,
+    )
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # stop on SIGTERM as on Ctrl-C
+    print(f"emulating {log.name} on {emulator.uri} at {args.speed:g}x real time; Ctrl-C to stop", flush=True)
+    try:
+        emulator.serve(threading.Event())
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emulator.stop()
+    played = "the whole flight" if emulator.finished.is_set() else "part of the flight"
+    if extpos_out is not None:
+        rows = "".join(f"{t:.17g},{x:.9g},{y:.9g},{z:.9g}\n" for t, x, y, z in emulator.extpos)
+        write_file(extpos_out, "t_s,x_m,y_m,z_m\n" + rows)
+    print(
+        f"emulator stopped: served {played} in {emulator.packets_sent} packets, "
+        f"received {len(emulator.extpos)} external positions"
+        + (f" (wrote {extpos_out})" if extpos_out is not None else ""),
+        flush=True,
+    )
+    return 0

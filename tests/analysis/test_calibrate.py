@@ -1,0 +1,107 @@
+"""Calibration recovers the LEDs a flight was really lit by, and round-trips through TOML."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from firefly_vlp.analysis.calibrate import Calibration, fit_calibration, read_calibration, write_calibration
+from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs
+from firefly_vlp.errors import InputError
+from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.testbed import Testbed
+
+TRUE = Calibration(gains=(0.7, 1.1, 0.8, 0.5), lambertian_orders=(9.0, 12.0, 7.0, 14.0))
+
+
+def _flights(n: int) -> list:
+    nominal = Testbed.paper()
+    lit = TRUE.apply(nominal)
+    rngs = np.random.default_rng(4).spawn(n)
+    return [synthetic_flight(lit, rng, name=f"f{k}").with_testbed(nominal) for k, rng in enumerate(rngs)]
+
+
+def test_fit_recovers_the_true_gains_and_orders() -> None:
+    fitted = fit_calibration(_flights(2))
+    np.testing.assert_allclose(fitted.gains, TRUE.gains, rtol=0.03)
+    np.testing.assert_allclose(fitted.lambertian_orders, TRUE.lambertian_orders, atol=0.3)
+    gains_only = fit_calibration(_flights(1), fit_order=False)
+    np.testing.assert_array_equal(gains_only.lambertian_orders, 14.0)
+
+
+def test_leave_one_out_never_uses_the_flight_it_scores() -> None:
+    logs = _flights(3)
+    scored = calibrated_logs(logs, LEAVE_ONE_OUT)
+    for k, log in enumerate(scored):
+        others = [other for j, other in enumerate(logs) if j != k]
+        expected = fit_calibration(others).apply(logs[k].testbed)
+        assert log.testbed == expected
+
+
+def test_toml_round_trip_and_refusals(tmp_path: Path) -> None:
+    path = write_calibration(TRUE, tmp_path / "cal.toml")
+    assert read_calibration(path) == TRUE
+    (tmp_path / "bad.toml").write_text(
+        'format = "firefly-vlp calibration 1"\n[[led]]\ngain = -1\nlambertian_order = 3\n'
+    )
+    with pytest.raises(InputError, match="gains must be finite and positive"):
+        read_calibration(tmp_path / "bad.toml")
+    with pytest.raises(InputError, match="no such calibration file"):
+        read_calibration(tmp_path / "missing.toml")
+    with pytest.raises(InputError, match="is for 2 LEDs"):
+        Calibration(gains=(1.0, 1.0), lambertian_orders=(1.0, 1.0)).apply(Testbed.paper())
+
+
+# --- fit quality --------------------------------------------------------------------------------
+
+
+def test_fit_quality_measures_the_readings_spread_and_standard_errors() -> None:
+    from firefly_vlp.simulate.direct_readings import SyntheticFlight
+
+    logs = _flights(3)
+    fitted = fit_calibration(logs, quality=True)
+    assert len(fitted.fit) == 4
+    # The flights' readings scatter about the model by exp(N(0, s²)): the fit's spread is s.
+    s = SyntheticFlight().power_log_std
+    for f in fitted.fit:
+        assert f.se_method == "jackknife over 3 flights"
+        assert f.readings > 100 and f.warning == ""
+        assert abs(f.residual_log_spread - s) < 0.25 * s
+        assert 0 < f.gain_rel_se < 0.05 and 0 < f.order_se < 1.0
+    # The truth lies within a few standard errors of the fit (4 SE: 2 parameters x 4 LEDs).
+    for g, m, f, g0, m0 in zip(
+        fitted.gains, fitted.lambertian_orders, fitted.fit, TRUE.gains, TRUE.lambertian_orders, strict=True
+    ):
+        assert abs(np.log(g / g0)) < 4 * f.gain_rel_se + 0.01
+        assert abs(m - m0) < 4 * f.order_se + 0.1
+    # Without quality asked for, nothing is measured (leave-one-out fits stay as fast as before).
+    assert fit_calibration(logs).fit == ()
+
+
+def test_one_flight_gets_gauss_newton_errors_and_few_readings_a_warning() -> None:
+    one = _flights(1)
+    fitted = fit_calibration(one, quality=True)
+    assert {f.se_method for f in fitted.fit} == {"Gauss-Newton"}
+    assert all(np.isfinite(f.gain_rel_se) and np.isfinite(f.order_se) for f in fitted.fit)
+    # Few readings (only the top of the flight counts): every LED is flagged, naming the cause.
+    top = max(float(one[0].truth.values[:, 2].max()) - 0.05, 0.5) if one[0].truth is not None else 0.5
+    sparse = fit_calibration(one, quality=True, min_true_height_m=top)
+    for i, f in enumerate(sparse.fit):
+        assert f.readings < 50
+        assert f.warning.startswith(f"LED {i + 1} poorly determined") and "readings" in f.warning
+
+
+def test_fit_quality_round_trips_through_toml(tmp_path: Path) -> None:
+    fitted = fit_calibration(_flights(1), quality=True)
+    path = write_calibration(fitted, tmp_path / "cal.toml")
+    text = path.read_text()
+    assert text.count("[[fit]]") == 4 and "gain_rel_se" in text
+    assert read_calibration(path) == fitted
+    gains_only = fit_calibration(_flights(1), fit_order=False, quality=True)
+    back = read_calibration(write_calibration(gains_only, tmp_path / "gains.toml"))
+    assert all(np.isnan(f.order_se) for f in back.fit)
+    (tmp_path / "bad.toml").write_text(text.replace("se_method", "se_mood"))
+    with pytest.raises(InputError, match="unknown key 'se_mood'"):
+        read_calibration(tmp_path / "bad.toml")

@@ -1,0 +1,306 @@
+"""The output policy (io/outputs.py) under every command: nothing outside the output changes.
+
+The property test builds, for each command, random files, folders and links around its output
+(the output itself missing, a file, a folder of the user's, our own output, a link, an input, the
+current folder ...), runs the command in-process and compares a hash of the whole tree before and
+after: outside the output nothing may change, and the command succeeds exactly when the policy
+says it may write there.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import shutil
+import stat
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from firefly_vlp.cli import main
+from firefly_vlp.cli import simulate as cli_simulate
+from firefly_vlp.io import write_flight
+from firefly_vlp.io.outputs import OUTPUT_MARKER, staged_folder
+from firefly_vlp.simulate import scenario as scenario_module
+from firefly_vlp.simulate.scenario import load_scenario
+
+FAST = "indirect-h-fast"
+WAYPOINTS = "t_s,x_m,y_m,z_m\n0,1,1,0.2\n3,1,1,1.0\n7,1.4,1.2,1.2\n11,0.8,1.0,1.0\n14,1,1,0.2\n"
+TINY = 'name = "tiny"\nflights = 2\n[trajectory]\nkind = "waypoints"\nfile = "wp.csv"\n'
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """A tiny simulated campaign written once per session: two flight folders, its scenario."""
+
+    root: Path
+
+    def copy_to(self, folder: Path) -> Path:
+        shutil.copytree(self.root, folder / "in", symlinks=True)
+        return folder / "in"
+
+
+@pytest.fixture(scope="session")
+def inputs(tmp_path_factory: pytest.TempPathFactory) -> Inputs:
+    root = tmp_path_factory.mktemp("inputs") / "in"
+    root.mkdir()
+    (root / "wp.csv").write_text(WAYPOINTS)
+    (root / "tiny.toml").write_text(TINY)
+    for log in load_scenario(str(root / "tiny.toml")).simulate(seed=3):
+        write_flight(log, root / log.name)
+    return Inputs(root)
+
+
+def tree(root: Path) -> dict[str, tuple[object, ...]]:
+    """Every path under ``root``: links by target, files by bytes and mode, folders by mode."""
+    out: dict[str, tuple[object, ...]] = {}
+    for folder, dirs, files in os.walk(root):
+        for name in dirs + files:
+            path = Path(folder) / name
+            rel = path.relative_to(root).as_posix()
+            info = path.lstat()
+            if stat.S_ISLNK(info.st_mode):
+                out[rel] = ("link", os.readlink(path))
+            elif stat.S_ISREG(info.st_mode):
+                out[rel] = ("file", path.read_bytes(), stat.S_IMODE(info.st_mode))
+            elif stat.S_ISDIR(info.st_mode):
+                out[rel] = ("dir", stat.S_IMODE(info.st_mode))
+            else:
+                out[rel] = ("other", stat.S_IFMT(info.st_mode))
+    return out
+
+
+def outside(snapshot: dict[str, tuple[object, ...]], output: str) -> dict[str, tuple[object, ...]]:
+    return {k: v for k, v in snapshot.items() if k != output and not k.startswith(output + "/")}
+
+
+# What the output path is before the command runs.
+STATES = [
+    "absent",
+    "parent-missing",
+    "empty-folder",
+    "file",
+    "user-folder",
+    "our-output",
+    "our-output-plus-user-file",
+    "link-to-user-file",
+    "link-to-user-folder",
+    "dangling-link",
+    "fifo",
+    "the-input",
+    "link-to-the-input",
+    "holds-the-input",
+    "the-current-folder",
+]
+
+#: command -> (kind of output, argv builder(in folder, output), the input an output may not be)
+COMMANDS = {
+    "convert": ("folder", lambda i, o: ["convert", f"{i}/tiny-1", o], "tiny-1"),
+    "locate": ("file", lambda i, o: ["locate", f"{i}/tiny-1", "--method", FAST, "--out", o], "tiny-1"),
+    "calibrate": ("file", lambda i, o: ["calibrate", f"{i}/tiny-1", "--out", o], "tiny-1"),
+    "evaluate-out": (
+        "folder",
+        lambda i, o: ["evaluate", f"{i}/tiny-1", "--method", FAST, "--out", o],
+        "tiny-1",
+    ),
+    "evaluate-report": (
+        "folder",
+        lambda i, o: ["evaluate", f"{i}/tiny-1", "--method", FAST, "--report", o, "--quiet"],
+        "tiny-1",
+    ),
+    "simulate": ("folder", lambda i, o: ["simulate", "--scenario", f"{i}/tiny.toml", "--out", o], "wp.csv"),
+    "bounds": (
+        "folder",
+        lambda i, o: (
+            ["bounds", "--scenario", f"{i}/tiny.toml", "--height", "1.5", "--grid-step", "0.5", "--out", o]
+        ),
+        "tiny.toml",
+    ),
+    # demo reads no file of in/ (no real flights here): in/tiny-1 is just our output to it.
+    "demo": ("folder", lambda i, o: ["demo", "--flights", "2", "--quiet", "--out", o], None),
+}
+#: Fewer examples where a successful run renders figures or simulates.
+EXAMPLES = {"evaluate-report": 5, "bounds": 5, "demo": 6, "simulate": 10}
+
+
+def prepare(root: Path, state: str, kind: str, siblings: list[tuple[str, str]], source: str | None) -> str:
+    """Build the tree for one example under ``root`` (cwd: root/work); the output's path,
+    relative to ``root``."""
+    work = root / "work"
+    work.mkdir()
+    (root / "elsewhere").mkdir()
+    (root / "elsewhere" / "precious.txt").write_text("mine")
+    (root / "elsewhere" / "folder").mkdir()
+    (root / "elsewhere" / "folder" / "thesis.tex").write_text("mine too")
+    for name, what in siblings:
+        path = work / name
+        if path.exists():
+            continue
+        if what == "file":
+            path.write_text(f"sibling {name}")
+        else:
+            path.mkdir()
+            (path / "inside.txt").write_text("x")
+    if state == "parent-missing":
+        return "work/no-such-folder/out"
+    source = source or "tiny-1"
+    if state == "the-input":
+        return f"in/{source}"
+    if state == "holds-the-input":
+        return "in"
+    if state == "the-current-folder":
+        return "work"
+    out = work / "out"
+    if state == "empty-folder":
+        out.mkdir()
+    elif state == "file":
+        out.write_text("a file of the user's")
+    elif state == "user-folder":
+        out.mkdir()
+        (out / "notes.md").write_text("mine")
+    elif state in ("our-output", "our-output-plus-user-file"):
+        with staged_folder(out) as tmp:
+            (tmp / "old.csv").write_text("from an earlier run")
+        if state == "our-output-plus-user-file":
+            (out / "added.txt").write_text("the user's")
+    elif state == "link-to-user-file":
+        out.symlink_to(root / "elsewhere" / "precious.txt")
+    elif state == "link-to-user-folder":
+        out.symlink_to(root / "elsewhere" / "folder")
+    elif state == "dangling-link":
+        out.symlink_to(root / "elsewhere" / "nothing")
+    elif state == "fifo":
+        os.mkfifo(out)
+    elif state == "link-to-the-input":
+        out.symlink_to(root / "in" / source)
+    return "work/out"
+
+
+def may_write(state: str, kind: str, force: bool, source: str | None) -> bool:
+    """The policy of io/outputs.py, restated."""
+    if state in ("parent-missing", "the-current-folder", "fifo"):
+        return False
+    if state in ("the-input", "link-to-the-input", "holds-the-input"):
+        if source is not None:
+            return False  # never an input, nor a link to one, nor a folder holding one
+        # demo reads none of in/: in/tiny-1 is our output, in/ a folder of the user's
+        state = {"the-input": "our-output", "holds-the-input": "user-folder"}.get(state, "link")
+    is_file = state in ("file", "the-input") and (source or "").endswith((".toml", ".csv"))
+    if kind == "file" and state in ("empty-folder", "user-folder", "our-output", "our-output-plus-user-file"):
+        return False  # a file never replaces a folder
+    if kind == "folder" and (state == "file" or is_file):
+        return False  # nor a folder a file
+    if state in ("absent", "empty-folder", "our-output"):
+        return True
+    return force
+
+
+@contextlib.contextmanager
+def inside(folder: Path) -> Iterator[None]:
+    old = os.getcwd()
+    os.chdir(folder)
+    try:
+        yield
+    finally:
+        os.chdir(old)
+
+
+@contextlib.contextmanager
+def quick_demo(monkeypatch_env: dict[str, str], scenario: str) -> Iterator[None]:
+    """``demo`` on the tiny scenario with the fast method only, no real flights."""
+    # The CLI imports the scenario module where a command needs it: patch it there.
+    saved_load, saved_methods = scenario_module.load_scenario, cli_simulate.METHODS
+    saved_env = {k: os.environ.get(k) for k in monkeypatch_env}
+    scenario_module.load_scenario = lambda name: load_scenario(scenario)  # type: ignore[assignment]
+    cli_simulate.METHODS = {FAST: cli_simulate.METHODS[FAST]}  # type: ignore[assignment]
+    os.environ.update(monkeypatch_env)
+    try:
+        yield
+    finally:
+        scenario_module.load_scenario, cli_simulate.METHODS = saved_load, saved_methods  # type: ignore[assignment]
+        for k, v in saved_env.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+siblings = st.lists(
+    st.tuples(
+        st.sampled_from(["a", "b.csv", "notes", ".hidden", ".out.tmp-x", "out-2"]),
+        st.sampled_from(["file", "folder"]),
+    ),
+    max_size=4,
+)
+
+
+def run_example(inputs: Inputs, command: str, state: str, force: bool, around: list[tuple[str, str]]) -> None:
+    kind, argv_of, source = COMMANDS[command]
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        in_folder = inputs.copy_to(root)
+        output = prepare(root, state, kind, around, source)
+        before = tree(root)
+        argv = argv_of(str(in_folder), str(root / output)) + (["--force"] if force else [])
+        out, err = io.StringIO(), io.StringIO()
+        demo = quick_demo({"FIREFLY_FLIGHTS_DIR": str(root / "no-flights")}, str(in_folder / "tiny.toml"))
+        with (
+            inside(root / "work"),
+            contextlib.redirect_stdout(out),
+            contextlib.redirect_stderr(err),
+            demo if command == "demo" else contextlib.nullcontext(),
+        ):
+            status = main(argv)
+        after = tree(root)
+        expected = may_write(state, kind, force, source)
+        assert status in (0, 2), err.getvalue()
+        assert outside(after, output) == outside(before, output), (state, force, err.getvalue())
+        if not expected:
+            assert status == 2, (state, force, out.getvalue())
+            assert after == before
+            lines = err.getvalue().splitlines()
+            assert len(lines) == 1 and lines[0].startswith("firefly: error: "), lines
+            return
+        assert status == 0, (state, force, err.getvalue())
+        written = root / output
+        assert not written.is_symlink()
+        if kind == "file":
+            assert written.is_file() and stat.S_IMODE(written.stat().st_mode) == 0o666 & ~_umask()
+        else:
+            assert (written / OUTPUT_MARKER).is_file()
+            assert stat.S_IMODE(written.stat().st_mode) == 0o777 & ~_umask()
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+@pytest.mark.parametrize("command", list(COMMANDS))
+def test_nothing_outside_the_output_changes(command: str, inputs: Inputs) -> None:
+    @settings(
+        max_examples=EXAMPLES.get(command, 20),
+        deadline=None,
+        suppress_health_check=[HealthCheck.too_slow],
+        database=None,
+    )
+    @given(state=st.sampled_from(STATES), force=st.booleans(), around=siblings)
+    def check(state: str, force: bool, around: list[tuple[str, str]]) -> None:
+        run_example(inputs, command, state, force, around)
+
+    check()
+
+
+@pytest.mark.parametrize("state", STATES)
+def test_every_state_once_for_a_file_and_a_folder_output(state: str, inputs: Inputs) -> None:
+    # The examples above are random: each state is also run once, forced and not.
+    for command in ("locate", "convert"):
+        for force in (False, True):
+            run_example(inputs, command, state, force, [])

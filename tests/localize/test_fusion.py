@@ -1,0 +1,87 @@
+"""The fusion filter's covariance means what it says: consistency on simulated flights."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs
+from firefly_vlp.localize.fusion import Fusion, FusionFilter, FusionParams, replay
+from firefly_vlp.localize.height import BAROMETER
+from firefly_vlp.log import Stream
+from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.simulate.scenario import Scenario
+from firefly_vlp.testbed import Testbed
+
+
+@pytest.mark.slow
+def test_fusion_is_consistent_on_the_simulated_real_testbed() -> None:
+    """ANEES within a factor of 2 of the 3 position dimensions (issue 5), on the ``firefly-logs``
+    scenario calibrated leave-one-flight-out as the real flights are: its LEDs radiate as the real
+    ones do, the regime the filter's noise levels were set for."""
+    logs = calibrated_logs(Scenario.firefly_logs().simulate(), LEAVE_ONE_OUT)
+    nees = np.concatenate([Fusion().run(log).nees(log) for log in logs])
+    assert len(nees) > 1000
+    assert 1.5 <= nees.mean() <= 6.0
+    # Not a few wild epochs behind a good mean: the median is of the same size.
+    assert 1.0 <= np.median(nees) <= 6.0
+
+
+def test_nees_of_a_perfect_estimate_is_zero_and_scales_with_the_covariance() -> None:
+    log = Scenario.paper().simulate(flights=1)[0]
+    result = Fusion().run(log)
+    estimated = np.all(np.isfinite(result.estimates.position_m), axis=-1)[:, None]
+    truth = np.where(estimated, log.truth.interpolate(result.estimates.t_s), np.nan)
+    perfect = dataclasses.replace(result, estimates=dataclasses.replace(result.estimates, position_m=truth))
+    assert len(perfect.nees(log)) > 100
+    np.testing.assert_allclose(perfect.nees(log), 0.0, atol=1e-20)
+    doubled = dataclasses.replace(result, position_cov_m2=2 * result.position_cov_m2)
+    np.testing.assert_allclose(doubled.nees(log), result.nees(log) / 2)
+
+
+def test_the_spin_up_dip_does_not_pull_the_height_below_the_pad() -> None:
+    """The simulated barometer dips 2 m as the propellers spin up on the pad.  The pad bounds the
+    height until the drone has left it: the estimate stays on the pad to 2 cm before lift-off
+    (without the pad the dip pulls it 5 cm or more off in some flight), the dip does not come
+    back after lift-off through the barometer's offset (the first 2 s of the climb are no worse
+    than without the pad, and within 15 cm), and the bound lets go once the drone has climbed."""
+    on_pad_error = {True: [], False: []}
+    for seed in (1, 2, 3):
+        log = synthetic_flight(Testbed.firefly_logs(), np.random.default_rng(seed))
+        z0 = log.takeoff_height_m
+        assert z0 is not None
+        climb_error = {}
+        for with_pad in (True, False):
+            flt = FusionFilter(log.testbed, FusionParams(pad_margin_m=0.1 if with_pad else 0.0), z0)
+            heights = [flt.x[2] for kind, _, _ in replay(flt, log) if kind == BAROMETER]
+            t = log.barometer.t_s
+            error = np.abs(np.array(heights) - log.truth.interpolate(t)[:, 2])
+            lift_off = t[np.argmax(log.truth.interpolate(t)[:, 2] > z0 + 0.02)]
+            on_pad, climb = t < lift_off, (t >= lift_off) & (t < lift_off + 2.0)
+            assert on_pad.sum() > 20
+            on_pad_error[with_pad].append(error[on_pad].max())
+            climb_error[with_pad] = error[climb].max()
+            assert not flt.on_pad
+        assert climb_error[True] <= climb_error[False] and climb_error[True] < 0.15
+    assert max(on_pad_error[True]) < 0.02
+    assert max(on_pad_error[False]) > 0.05
+
+
+@pytest.mark.parametrize("step_m", [1.0, -1.0])
+def test_a_barometer_step_on_the_pad_is_a_step_not_an_outage(step_m: float) -> None:
+    """The barometer's zero steps by 1 m 2 s before lift-off.  A step down puts every sample
+    below the pad, where the dip's samples are dropped: after a suspect spell's length of them
+    the filter takes them for a step in its zero, as it does in flight, and the height stays
+    within 25 cm through the climb and the rest of the flight (a barometer left out until
+    lift-off let it run 0.6 m off)."""
+    for seed in (1, 2, 3):
+        log = synthetic_flight(Testbed.firefly_logs(), np.random.default_rng(seed))
+        b = log.barometer
+        stepped = Stream(b.t_s, b.values + np.where(b.t_s >= 1.0, step_m, 0.0)[:, None])
+        faulty = dataclasses.replace(log, barometer=stepped)
+        flt = FusionFilter(faulty.testbed, FusionParams(), faulty.takeoff_height_m)
+        heights = np.array([flt.x[2] for kind, _, _ in replay(flt, faulty) if kind == BAROMETER])
+        error = np.abs(heights - log.truth.interpolate(b.t_s)[:, 2])
+        assert error[b.t_s > 3.0].max() < 0.25

@@ -379,3 +379,17 @@ def test_fusion_integrates_a_stale_acceleration_for_exactly_max_hold() -> None:
     flt.acceleration(31.9, np.array([0.0, 0.0, 2.0]))
     flt.attitude(33.9, np.zeros(3))  # 2 s later, nothing in between
     assert flt.x[5] == pytest.approx(2.0 * prm.max_hold_s, abs=1e-9)  # v_z
+
+
+def test_the_screens_median_is_numpys_bit_for_bit() -> None:
+    """The barometer screens' short-tuple median (pure Python: numpy's per call cost them 85 % of
+    Firefly's batch time) equals ``np.median`` exactly, NaN included, for every window length."""
+    from firefly_vlp.localize.height import _median
+
+    rng = np.random.default_rng(3)
+    for n in range(1, 12):
+        for _ in range(300):
+            values = tuple(rng.normal(0.0, 10.0 ** rng.integers(-3, 4), n).tolist())
+            assert _median(values) == float(np.median(values))
+        with_nan = (*values[:-1], math.nan)
+        assert math.isnan(_median(with_nan)) and math.isnan(float(np.median(with_nan)))

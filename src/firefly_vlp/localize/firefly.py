@@ -99,7 +99,7 @@ def trilaterate_twice(
     with a level receiver.  Step 3 (when ``attitude_rad`` (n, 3) is given): the ML solve with
     the tilt-aware model, started at step 2.  Rows without a fix are NaN.
     """
-    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+    from firefly_vlp.localize.compiled import model, solve  # numba: imported on first use
 
     z = np.ascontiguousarray(z_m, dtype=float)
     log_p, inv_sigma = ml_inputs(testbed, power_w, usable)
@@ -113,8 +113,8 @@ def trilaterate_twice(
     xy, evals, cost = np.full((n, 2), np.nan), np.ones(n, dtype=np.int64), np.full(n, np.nan)
     # Per row: parallel-model ranges (channel eq. 3) at z, the linear start (eq. 5), the level ML
     # solve, the tilt-aware one from there (rows without a fix stay NaN).
-    compiled.trilaterate_rows(
-        compiled.model_arrays(testbed, TINY_W),
+    solve.trilaterate_rows(
+        model.model_arrays(testbed, TINY_W),
         np.ascontiguousarray(power_w, dtype=float),
         np.ascontiguousarray(usable, dtype=bool),
         log_p,

@@ -65,7 +65,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -194,8 +194,9 @@ def initial_state(takeoff_height_m: float | None = None) -> HeightFilterState:
     return HeightFilterState(nan, z, v, z, 0.0, False, nan, (), nan, 0.0, 0, nan, nan)
 
 
-def implausible_acceleration(a_mps2: float, params: HeightFilterParams) -> bool:
-    """Is a raw vertical acceleration sample (m/s²) beyond what the drone can do (a fault)?"""
+def implausible_acceleration(a_mps2: Any, params: HeightFilterParams) -> Any:
+    """Is a raw vertical acceleration sample (m/s²) beyond what the drone can do (a fault)?
+    (A float, or an array of samples: the batch form screens a stream at once.)"""
     return abs(a_mps2) > params.implausible_acceleration_mps2
 
 
@@ -237,7 +238,7 @@ def screen_barometer(
     taken = (*window_m, reading)[-params.baro_average_samples :]  # the window if taken in
     if not window_m or not (armed or spell_m):
         return BarometerScreen(True, reading, taken, offset_m, (), 0)
-    residual = reading - float(np.median(window_m))
+    residual = reading - _median(window_m)
     inside = abs(residual) <= params.baro_fault_m
     if not spell_m:
         if inside:
@@ -257,8 +258,8 @@ def screen_barometer(
         # in as it reads: the window starts again from the spell's latest readings.
         half = len(spell) // 2
         step = _step_at(spell, -(len(window_m) + 1) / 2)
-        if abs(float(np.median(spell[half:])) - float(np.median(spell[:half]))) > params.baro_fault_m:
-            reference = float(np.median(window_m))  # what the spell's residuals are taken against
+        if abs(_median(spell[half:]) - _median(spell[:half])) > params.baro_fault_m:
+            reference = _median(window_m)  # what the spell's residuals are taken against
             window = tuple(r + reference for r in spell[-params.baro_average_samples :])
             return BarometerScreen(True, reading, window, offset_m, (), 0)
         window = (*window_m, reading - step)[-len(taken) :]
@@ -282,10 +283,21 @@ def arm_screen(
         return (), True
     recent = (*recent_m, baro_m)[-params.baro_step_after :]
     if lit and len(recent) == params.baro_step_after:
-        centre = float(np.median(recent))
+        centre = _median(recent)
         if max(abs(r - centre) for r in recent) <= params.baro_fault_m:
             return (), True
     return recent, False
+
+
+def _median(values: tuple[float, ...]) -> float:
+    """``float(np.median(values))`` of a short tuple, bit for bit (the middle value, or the mean
+    of the two middle ones; NaN if any is), without numpy's per-call cost: the screens call it
+    for every barometer reading."""
+    if any(v != v for v in values):
+        return math.nan
+    ordered = sorted(values)
+    half = len(ordered) // 2
+    return ordered[half] if len(ordered) % 2 else (ordered[half - 1] + ordered[half]) / 2
 
 
 def _step_at(residuals: tuple[float, ...], k: float) -> float:

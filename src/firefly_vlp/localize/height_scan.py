@@ -108,15 +108,15 @@ def _event_maps(
 
 def _run(maps: FloatArray, start: FloatArray) -> FloatArray:
     """States (m, 4) after each event's map, from ``start`` (4,) before the first: the maps applied
-    in order by one compiled loop (:func:`~firefly_vlp.localize.compiled.affine_states`), chunk by
+    in order by one compiled loop (:func:`~firefly_vlp.localize.compiled.height.affine_states`), chunk by
     chunk, each chunk carrying the state to the next."""
-    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+    from firefly_vlp.localize.compiled import height  # numba: imported on first use
 
     states = np.empty((len(maps), 4))
     state = np.asarray(start, dtype=float)
     for lo in range(0, len(maps), SCAN_CHUNK):
         chunk = states[lo : lo + SCAN_CHUNK]
-        compiled.affine_states(np.ascontiguousarray(maps[lo : lo + SCAN_CHUNK]), state, chunk)
+        height.affine_states(np.ascontiguousarray(maps[lo : lo + SCAN_CHUNK]), state, chunk)
         state = chunk[-1].copy()
     return states
 
@@ -181,8 +181,7 @@ def fuse_height_and_faults(
     ih = np.asarray(indirect_h_m, dtype=float)
     acc_all, att, baro_all = log.require("acceleration", "attitude", "barometer", by="the fused height")
     # The fault screens first: a sample held out is an event that only advances the state.
-    acc_z = acc_all.values[:, 2].tolist()
-    acc_ok = ~np.array([implausible_acceleration(a, params) for a in acc_z], dtype=bool)
+    acc_ok = ~np.asarray(implausible_acceleration(acc_all.values[:, 2], params), dtype=bool)
     lit = np.flatnonzero(np.isfinite(ih))
     lit_t = float(query_t[lit[0]]) if len(lit) else np.nan
     armed = np.zeros(len(baro_all), dtype=bool)

@@ -76,7 +76,7 @@ def _sweep(
     computed here when not given), ``scale`` 0 for the LEDs that do not enter; ``ok`` (n, L):
     the LEDs that enter.
     """
-    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+    from firefly_vlp.localize.compiled import sweep  # numba: imported on first use
 
     anchors = testbed.led_positions_m
     h = np.asarray(heights_m, dtype=float)
@@ -88,7 +88,7 @@ def _sweep(
     n = len(scale)
     cost, xy = np.empty((n, h.shape[1])), np.empty((n, h.shape[1], 2))
     gain = linear_ls_gain(anchors[:, :2], ok)  # (n, 2, L), eq. 5
-    compiled.sweep_rows(
+    sweep.sweep_rows(
         np.ascontiguousarray(scale, dtype=float),
         np.ascontiguousarray(ok),
         np.ascontiguousarray(h),
@@ -187,13 +187,13 @@ def _fix_chunk(
         cost, xy = _sweep(testbed, scale, ok, grid_m, grid_reference_m)
         return _best(cost, xy, grid_m)
     # The coarse sweep, its lowest local minima and their refinement, row by row in one kernel.
-    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+    from firefly_vlp.localize.compiled import model, sweep  # numba: imported on first use
     from firefly_vlp.localize.trilateration import TINY_W
 
     n = len(scale)
     cost, pos = np.empty(n), np.empty((n, 3))
-    compiled.fast_search_rows(
-        compiled.model_arrays(testbed, TINY_W),
+    sweep.fast_search_rows(
+        model.model_arrays(testbed, TINY_W),
         np.ascontiguousarray(scale, dtype=float),
         np.ascontiguousarray(ok, dtype=bool),
         np.ascontiguousarray(linear_ls_gain(testbed.led_positions_m[:, :2], ok)),

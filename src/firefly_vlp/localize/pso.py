@@ -99,16 +99,16 @@ def search_box(testbed: Testbed, params: PsoParams) -> tuple[FloatArray, FloatAr
 def fitness(testbed: Testbed, position_m: FloatArray, target: FloatArray, usable: np.ndarray) -> FloatArray:
     """Eq. 7 at positions (n, P, 3) for targets Pr/Pt (n, L) over usable LEDs (n, L) -> (n, P).
 
-    The swarm's own compiled fitness (:func:`~firefly_vlp.localize.compiled.swarm_rows` evaluates
+    The swarm's own compiled fitness (:func:`~firefly_vlp.localize.compiled.swarm.swarm_rows` evaluates
     it at every particle), a level receiver: the channel's eq. 1 and its cut.
     """
-    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+    from firefly_vlp.localize.compiled import model, swarm  # numba: imported on first use
     from firefly_vlp.localize.trilateration import TINY_W
 
     position = np.ascontiguousarray(position_m, dtype=float)
     out = np.empty(position.shape[:2])
-    compiled.fitness_rows(
-        compiled.model_arrays(testbed, TINY_W),
+    swarm.fitness_rows(
+        model.model_arrays(testbed, TINY_W),
         position,
         np.ascontiguousarray(target, dtype=float),
         np.ascontiguousarray(usable, dtype=bool),
@@ -169,7 +169,7 @@ def _swarm(
     upper: FloatArray,
 ) -> FloatArray:
     """Eq. 8-9 for epochs (m, L) that each have three usable LEDs: swarm bests (m, 3)."""
-    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+    from firefly_vlp.localize.compiled import model, swarm  # numba: imported on first use
     from firefly_vlp.localize.trilateration import TINY_W
 
     target = np.where(usable, power_w, 0.0) / testbed.transmit_powers_w  # Pr/Pt (m, L)
@@ -178,8 +178,8 @@ def _swarm(
     shape = (params.iterations + 1, 2, params.n_particles, 3)
     draws = np.stack([_uniform(g, shape) for g in epoch_rngs])
     best = np.empty((len(epoch_rngs), 3))
-    compiled.swarm_rows(
-        compiled.model_arrays(testbed, TINY_W),
+    swarm.swarm_rows(
+        model.model_arrays(testbed, TINY_W),
         np.ascontiguousarray(target),
         np.ascontiguousarray(usable),
         testbed.transmit_powers_w,

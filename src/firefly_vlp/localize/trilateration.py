@@ -23,7 +23,7 @@ the step lowered the cost (at the optimum, rounding alone decides that), when an
 lowered the cost by less than ``cost_tolerance`` (1e-8 of itself: scipy's ``ftol``, but on
 the actual decrease alone, so a tiny step under heavy damping can end a row a little early),
 or when the damping has grown past 1e8.  The rows are solved one after another in one compiled
-kernel (:func:`~firefly_vlp.localize.compiled.ml_rows`), a whole flight or, streaming, one epoch.
+kernel (:func:`~firefly_vlp.localize.compiled.solve.ml_rows`), a whole flight or, streaming, one epoch.
 It is a local solve: from a poor start, or with most LEDs weighted out (near the floor or
 swamped by another LED's leakage), it can settle in the wrong one of two minima.
 """
@@ -52,14 +52,14 @@ def linear_ls_gain(anchors_xy_m: FloatArray, ok: np.ndarray) -> FloatArray:
     p = G·(r² − |x|²) with G = (AᵀA)⁻¹·Aᵀ, from the LEDs alone: Indirect-H reuses one G for
     every candidate height of an epoch.  (The mean terms of eq. 5's right-hand side drop out:
     Aᵀ·1 = 0 because A's rows are centred on the usable LEDs' mean.)  Computed row by row in
-    :func:`~firefly_vlp.localize.compiled.ls_gain_row` (AᵀA inverted by its adjugate); fewer than
+    :func:`~firefly_vlp.localize.compiled.solve.ls_gain_row` (AᵀA inverted by its adjugate); fewer than
     three usable LEDs, or a degenerate geometry (|det AᵀA| ≤ 1e-12), give NaN.
     """
-    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+    from firefly_vlp.localize.compiled import solve  # numba: imported on first use
 
     ok = np.ascontiguousarray(ok, dtype=bool)
     gain = np.empty((len(ok), 2, ok.shape[-1]))
-    compiled.ls_gain_rows(np.ascontiguousarray(anchors_xy_m, dtype=float), ok, gain)
+    solve.ls_gain_rows(np.ascontiguousarray(anchors_xy_m, dtype=float), ok, gain)
     return gain
 
 
@@ -99,7 +99,7 @@ def ml_2d(
     ``start_xy_m`` (n, 2) must be finite where a fix is wanted; rows with fewer than three usable
     LEDs or a non-finite start come back NaN.  ``attitude_rad`` (n, 3) or None (level receiver).
     """
-    from firefly_vlp.localize import compiled  # numba: imported on first use, not at start-up
+    from firefly_vlp.localize.compiled import model, solve  # numba: imported on first use
 
     n = len(z_m)
     z = np.ascontiguousarray(z_m, dtype=float)
@@ -108,8 +108,8 @@ def ml_2d(
     # The receivers' up axes, once: the attitude does not change while the solve iterates.
     up = receiver_up_axis(None if attitude_rad is None else np.asarray(attitude_rad, dtype=float), (n,))
     xy, evals, cost = np.full((n, 2), np.nan), np.zeros(n, dtype=np.int64), np.full(n, np.nan)
-    compiled.ml_rows(
-        compiled.model_arrays(testbed, TINY_W),
+    solve.ml_rows(
+        model.model_arrays(testbed, TINY_W),
         log_p,
         inv_sigma,
         ok,

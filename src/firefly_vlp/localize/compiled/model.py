@@ -1,0 +1,82 @@
+"""The kernels' shared parts: the compiler's settings, the channel's equations compiled, the
+testbed as the kernels take it, and one LED's received power.
+
+The forward model is the channel's own eq. 1 and eq. 2 (:func:`~firefly_vlp.channel.lambertian_w`,
+:func:`~firefly_vlp.channel.lambertian_gradient`), compiled here from the same source: no second
+copy of the equations.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from firefly_vlp import channel
+from firefly_vlp.testbed import Testbed
+
+#: IEEE arithmetic (a division by zero gives inf or NaN, as numpy's), compiled once per install.
+jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+lambertian_w = jit(channel.lambertian_w)
+lambertian_gradient = jit(channel.lambertian_gradient)
+visible = jit(channel.visible)
+parallel_distance_power = jit(channel.parallel_distance_power)
+distance_from_power = jit(channel.distance_from_power)
+up_axis_components = jit(channel.up_axis_components)
+
+
+def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
+    """The testbed as the kernels take it: LED positions (L, 3), axes (L, 3), Lambertian orders
+    (L,), eq. 1's constants (L,), the field of view's cosine, the model's power floor, the
+    room's extent in x and y (2,), and the sign that turns the body's up axis into b = −n (+1
+    for a photodiode facing down, −1 facing up: ``Photodiode.facing``, as in the channel)."""
+    return (
+        testbed.led_positions_m,
+        testbed.led_normals,
+        testbed.lambertian_orders,
+        testbed.power_constants_w,
+        float(np.cos(testbed.photodiode.fov_half_angle_rad)),  # as the channel's own cut
+        float(tiny_w),
+        np.asarray(testbed.room_m[:2], dtype=float),
+        -1.0 if testbed.photodiode.facing == "up" else 1.0,
+    )
+
+
+@jit
+def led_power(
+    model: tuple, i: int, x: float, y: float, z: float, up: np.ndarray
+) -> tuple[float, float, float, float, float, float, float]:
+    """LED i's received power at (x, y, z) for the receiver's up axis ``up`` (3,): eq. 1 with
+    its cut, and the geometry (v (3), d, cos ψ, cos θ), as :func:`~firefly_vlp.channel.received_power`
+    computes them (the same operations in the same order, so the same bits)."""
+    leds, normals, orders, constants, fov_cos = model[0], model[1], model[2], model[3], model[4]
+    b = model[7]  # b = −n = ±up (a photodiode facing down or up)
+    vx, vy, vz = x - leds[i, 0], y - leds[i, 1], z - leds[i, 2]
+    d = math.sqrt(vx * vx + vy * vy + vz * vz)
+    cos_psi = ((vx * normals[i, 0] + vz * normals[i, 2]) + vy * normals[i, 1]) / d  # numpy's einsum order
+    cos_theta = (vx * (b * up[0]) + vy * (b * up[1]) + vz * (b * up[2])) / d
+    seen = visible(cos_psi, cos_theta, fov_cos)
+    pr = lambertian_w(constants[i], orders[i], cos_psi, cos_theta, d) if seen else 0.0
+    return pr, vx, vy, vz, d, cos_psi, cos_theta
+
+
+@jit
+def parallel_distance(model: tuple, i: int, power_w: float, z: float) -> float:
+    """Eq. 3 for LED i (:func:`~firefly_vlp.channel.parallel_distance`): NaN where it has none."""
+    ratio = parallel_distance_power(model[3][i], model[2][i], z - model[0][i, 2], power_w)
+    return distance_from_power(ratio, model[2][i]) if ratio > 0 else math.nan
+
+
+@jit
+def clip(value: float, lo: float, hi: float) -> float:
+    return min(max(value, lo), hi)
+
+
+@jit
+def anchor_squares(anchors: np.ndarray) -> np.ndarray:
+    out = np.empty(anchors.shape[0])
+    for i in range(anchors.shape[0]):
+        out[i] = anchors[i, 0] ** 2 + anchors[i, 1] ** 2
+    return out

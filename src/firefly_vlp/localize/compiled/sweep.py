@@ -1,0 +1,164 @@
+"""Indirect-H's height sweeps, compiled (:mod:`~firefly_vlp.localize.indirect_h`, eq. 3, 5, 6):
+the exhaustive sweep and the fast (coarse, then fine) search, row by row."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from firefly_vlp.localize.compiled.model import anchor_squares, jit, parallel_distance
+
+
+@jit
+def _sweep_row(
+    scale: np.ndarray,
+    ok: np.ndarray,
+    heights: np.ndarray,
+    reference: np.ndarray,
+    gain: np.ndarray,
+    anchors: np.ndarray,
+    anchor_sq: np.ndarray,
+    cost_out: np.ndarray,
+    xy_out: np.ndarray,
+) -> None:
+    """One epoch's sweep: eq. 3, 5 and 6 at each height (H,), with eq. 3 at the reference powers
+    there (H, L) and eq. 5's matrix (2, L); writes costs (H,) and fixes (H, 2)."""
+    n_leds = scale.shape[0]
+    count = 0.0
+    for i in range(n_leds):
+        count += 1.0 if ok[i] else 0.0
+    denominator = max(count, 1.0)
+    d = np.empty(n_leds)
+    q = np.empty(n_leds)
+    for k in range(heights.shape[0]):
+        h = heights[k]
+        x = 0.0
+        y = 0.0
+        for i in range(n_leds):
+            dz = h - anchors[i, 2]
+            q[i] = dz * dz + anchor_sq[i]  # (h − z_i)² + |x_i|²
+            d[i] = scale[i] * reference[k, i]  # eq. 3
+            rhs = d[i] * d[i] - q[i]  # eq. 5's right-hand side, up to terms that cancel
+            x += rhs * gain[0, i]
+            y += rhs * gain[1, i]
+        cost = 0.0
+        for i in range(n_leds):
+            fit = x * (-2.0 * anchors[i, 0]) + y * (-2.0 * anchors[i, 1])
+            fit += x * x + y * y
+            fit += q[i]
+            fit = math.sqrt(max(fit, 0.0))  # |p(h) − x_i|, ≥ 0 but for rounding
+            e = d[i] - fit
+            cost += e * e * (1.0 if ok[i] else 0.0)
+        cost /= denominator  # eq. 6
+        cost_out[k] = cost if math.isfinite(cost) else math.inf
+        xy_out[k, 0] = x
+        xy_out[k, 1] = y
+
+
+@jit
+def sweep_rows(
+    scale: np.ndarray,
+    ok: np.ndarray,
+    heights: np.ndarray,
+    reference: np.ndarray,
+    gain: np.ndarray,
+    anchors: np.ndarray,
+    cost_out: np.ndarray,
+    xy_out: np.ndarray,
+) -> None:
+    """Indirect-H's sweep (:func:`~firefly_vlp.localize.indirect_h._sweep`, eq. 3, 5, 6), row by row.
+
+    ``scale`` (n, L) eq. 3's distance per reference distance (0 for the LEDs that do not enter),
+    ``ok`` (n, L) the LEDs that enter, ``heights`` (1 or n, H) with ``reference`` (1 or n, H, L)
+    eq. 3 at the reference powers there, ``gain`` (n, 2, L) eq. 5's matrix per row, ``anchors``
+    (L, 3).  Writes costs (n, H) (inf where there is no fix) and fixes (n, H, 2).
+    """
+    shared = heights.shape[0] == 1
+    anchor_sq = anchor_squares(anchors)
+    for row in range(scale.shape[0]):
+        h_row = 0 if shared else row
+        _sweep_row(
+            scale[row],
+            ok[row],
+            heights[h_row],
+            reference[h_row],
+            gain[row],
+            anchors,
+            anchor_sq,
+            cost_out[row],
+            xy_out[row],
+        )
+
+
+@jit
+def fast_search_rows(
+    model: tuple,
+    scale: np.ndarray,
+    ok: np.ndarray,
+    gain: np.ndarray,
+    grid: np.ndarray,
+    grid_reference: np.ndarray,
+    offsets: np.ndarray,
+    lowest_m: float,
+    top_m: float,
+    candidates: int,
+    cost_out: np.ndarray,
+    pos_out: np.ndarray,
+) -> None:
+    """Indirect-H's fast search (:mod:`~firefly_vlp.localize.indirect_h`), row by row: the coarse
+    sweep over ``grid`` (H,) (eq. 3 at the reference powers there, (H, L)), then the fine sweep
+    at ``offsets`` (R,) about each of the ``candidates`` lowest local minima of the coarse costs
+    (ranked by cost, the lower height first where costs tie; the best one repeated where there
+    are fewer), clipped to [``lowest_m``, ``top_m``]; the lowest fine cost (the first where they
+    tie).  ``scale``, ``ok`` (n, L) and ``gain`` (n, 2, L) as for :func:`sweep_rows`.  Writes the
+    best cost (n,) and fix (n, 3)."""
+    anchors = model[0]
+    n_leds = anchors.shape[0]
+    anchor_sq = anchor_squares(anchors)
+    n_grid, n_local = grid.shape[0], candidates * offsets.shape[0]
+    cost = np.empty(n_grid)
+    xy = np.empty((n_grid, 2))
+    key = np.empty(n_grid)
+    picked = np.empty(candidates, dtype=np.int64)
+    local = np.empty(n_local)
+    local_reference = np.empty((n_local, n_leds))
+    local_cost = np.empty(n_local)
+    local_xy = np.empty((n_local, 2))
+    for row in range(scale.shape[0]):
+        _sweep_row(scale[row], ok[row], grid, grid_reference, gain[row], anchors, anchor_sq, cost, xy)
+        n_min = 0
+        for k in range(n_grid):
+            lower_left = k == 0 or cost[k] <= cost[k - 1]
+            lower_right = k == n_grid - 1 or cost[k] <= cost[k + 1]
+            is_min = lower_left and lower_right
+            n_min += 1 if is_min else 0
+            key[k] = cost[k] if is_min else math.inf
+        # The lowest keys in order, ties to the lower index (a stable sort's first ones).
+        for j in range(max(min(n_min, candidates), 1)):
+            best = -1
+            for k in range(n_grid):
+                if key[k] == -math.inf:  # taken
+                    continue
+                if best < 0 or key[k] < key[best]:
+                    best = k
+            picked[j] = best
+            key[best] = -math.inf
+        for j in range(max(min(n_min, candidates), 1), candidates):
+            picked[j] = picked[0]
+        for j in range(candidates):
+            for r in range(offsets.shape[0]):
+                h = min(max(grid[picked[j]] + offsets[r], lowest_m), top_m)
+                local[j * offsets.shape[0] + r] = h
+                for i in range(n_leds):
+                    local_reference[j * offsets.shape[0] + r, i] = parallel_distance(model, i, model[3][i], h)
+        _sweep_row(
+            scale[row], ok[row], local, local_reference, gain[row], anchors, anchor_sq, local_cost, local_xy
+        )
+        first = np.argmin(local_cost)
+        cost_out[row] = local_cost[first]
+        pos_out[row, 0], pos_out[row, 1], pos_out[row, 2] = (
+            local_xy[first, 0],
+            local_xy[first, 1],
+            local[first],
+        )

@@ -1,5 +1,5 @@
 """One sweep point: its scenario flown ``flights`` times with the point's seed, every method run
-on those flights (:func:`firefly_vlp.evaluate.evaluate`), one row per method: the parameters,
+on those flights (:func:`firefly_vlp.analysis.evaluate.evaluate`), one row per method: the parameters,
 the seed, every statistic of ``summary.csv`` and the time spent.  A point that raises records
 its error in its rows (status ``failed``) and the sweep goes on.
 
@@ -14,8 +14,8 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from firefly_vlp.evaluate import FLIGHT_COLUMNS, evaluate
-from firefly_vlp.scenario import Scenario
+from firefly_vlp.analysis.evaluate import FLIGHT_COLUMNS, evaluate
+from firefly_vlp.simulate.scenario import Scenario
 from firefly_vlp.sweep.scenarios import point_scenario
 from firefly_vlp.sweep.spec import Point, SweepSpec, canonical
 

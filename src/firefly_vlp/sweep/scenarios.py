@@ -4,7 +4,7 @@ A parameter is a path into the scenario file's tables (``receiver.noise.electron
 ``leds.FIELD`` (that field of every LED) or ``layout.grid`` / ``layout.spacing_m`` /
 ``layout.z_m`` (a grid of the base testbed's first LED, centred in its room, at the IDs of a
 frequency plan on the point's receiver).  :func:`point_table` builds the point's table and
-:func:`point_scenario` its :class:`~firefly_vlp.scenario.Scenario`, with every check of a
+:func:`point_scenario` its :class:`~firefly_vlp.simulate.scenario.Scenario`, with every check of a
 scenario file; :func:`check_values` builds each parameter's every value alone, before any work.
 """
 
@@ -20,7 +20,7 @@ from firefly_vlp.errors import InputError
 from firefly_vlp.io.tables import read_toml
 from firefly_vlp.io.testbed_toml import testbed_to_table
 from firefly_vlp.receiver import ChainParams, frequency_plan
-from firefly_vlp.scenario import SCENARIOS, Scenario, scenario_from_table
+from firefly_vlp.simulate.scenario import SCENARIOS, Scenario, scenario_from_table
 from firefly_vlp.sweep.spec import SweepSpec
 from firefly_vlp.testbed import PRESETS, Testbed
 
@@ -148,7 +148,7 @@ def point_table(spec: SweepSpec, values: dict[str, Any], where: str) -> tuple[di
 
 
 def point_scenario(spec: SweepSpec, values: dict[str, Any], where: str) -> Scenario:
-    """The scenario of a point (every check of :func:`~firefly_vlp.scenario.scenario_from_table`)."""
+    """The scenario of a point (every check of :func:`~firefly_vlp.simulate.scenario.scenario_from_table`)."""
     table, source, folder = point_table(spec, values, where)
     return scenario_from_table(table, f"{where} (on {source})", folder)
 

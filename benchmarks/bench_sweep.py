@@ -39,6 +39,7 @@ from firefly_vlp.sweep import (
     local_cluster,
     run_sweep,
 )
+from firefly_vlp.sweep.executors import LOOPBACK_ANY_PORT
 
 HOP = """t_s,x_m,y_m,z_m
 0,2.0,2.0,0.2
@@ -74,7 +75,12 @@ def _dask_default_cluster(n_workers: int) -> Iterator[Any]:
     from distributed import LocalCluster
 
     with LocalCluster(
-        n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        n_workers=n_workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        scheduler_kwargs={"dashboard_address": LOOPBACK_ANY_PORT},
     ) as cluster:
         yield cluster
 

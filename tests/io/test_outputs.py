@@ -26,7 +26,7 @@ from hypothesis import strategies as st
 from firefly_vlp.cli import main
 from firefly_vlp.cli import simulate as cli_simulate
 from firefly_vlp.io import write_flight
-from firefly_vlp.io.outputs import OUTPUT_MARKER, staged_folder
+from firefly_vlp.io.outputs import OUTPUT_MARKER, is_our_output, staged_folder
 from firefly_vlp.simulate import scenario as scenario_module
 from firefly_vlp.simulate.scenario import load_scenario
 from firefly_vlp.sweep import store as sweep_store
@@ -328,3 +328,21 @@ def test_every_state_once_for_a_file_and_a_folder_output(state: str, inputs: Inp
 def test_a_sweeps_own_folder_is_resumed_in_place(force: bool, inputs: Inputs) -> None:
     # The random examples may not draw it: a sweep's folder, grown since it was made, resumed.
     run_example(inputs, "sweep", "a-sweeps-grown-folder", force, [("b.csv", "file")])
+
+
+def test_an_output_that_grows_stays_ours_only_where_its_patterns_say(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    with staged_folder(out, grows=["points/*.json"]) as tmp:
+        (tmp / "points").mkdir()
+    assert is_our_output(out)
+    (out / "points" / "a1.json").write_text("{}")  # what it adds as it runs: still ours
+    assert is_our_output(out)
+    for added in ("points/sub/a2.json", "points/a3.txt", "a4.json"):  # anything else: the user's
+        path = out / added
+        path.parent.mkdir(exist_ok=True)
+        path.write_text("mine")
+        assert not is_our_output(out), added
+        path.unlink()
+    assert not is_our_output(out)  # a folder points/sub is not what it adds either
+    (out / "points" / "sub").rmdir()
+    assert is_our_output(out)

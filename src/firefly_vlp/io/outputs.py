@@ -13,8 +13,8 @@ A user's files are sacred.  The rules, for every writer (the CLI's commands and 
    (:data:`LEGACY_REPORT_MARKER`).  An output that grows as it runs (a resumable sweep's folder)
    lists, besides what it holds, patterns of what it adds (:func:`staged_folder`'s ``grows``).
    An existing file, a symbolic link (``--force`` replaces the link itself, never its target)
-   and a folder of the user's are refused.  A file is never
-   replaced by a folder nor a folder by a file, and a FIFO or device never, even with ``--force``.
+   and a folder of the user's are refused.  A file is never replaced by a folder nor a folder
+   by a file, and a FIFO or device never, even with ``--force``.
 3. **An input is never an output**: not the same path, not through a symbolic or hard link, not
    a folder holding an input, not a path inside an input folder, not the current folder or one
    of its parents.  Not even with ``--force``.
@@ -59,8 +59,7 @@ OUTPUT_MARKER = ".firefly-output"
 #: The marker of reports written before :data:`OUTPUT_MARKER` existed (still recognised as ours).
 LEGACY_REPORT_MARKER = ".firefly-report"
 _MANIFEST_HEADER = "# written by firefly-vlp; the folder may be replaced by its next output. Contents:"
-#: A manifest line of a pattern (:func:`fnmatch.fnmatchcase`, one per path component) of the
-#: paths an output adds as it runs, not a path it holds.
+#: Starts a manifest line of a pattern of paths an output adds as it runs (see staged_folder).
 _GROWS_PREFIX = "+ "
 #: Characters a temporary sibling adds to an output's name (".NAME.tmp-" + 8 random).
 _TEMP_NAME_EXTRA = 16
@@ -340,10 +339,9 @@ def staged_folder(
     ``folder`` is checked by :func:`check_output` (an existing folder of our own, or with
     ``force`` any folder, is swapped out only once the new one is complete; never an input).  The
     new folder gets the :data:`OUTPUT_MARKER` manifest.  ``grows``: patterns (relative POSIX
-    paths, ``*`` within one component) of what the output adds to the folder once it is in
-    place, which keep it ours (a resumable sweep's points, say).  On failure the temporary goes
-    and ``folder`` is as it was; an OSError inside the block becomes an InputError naming
-    ``folder``.
+    paths, fnmatch within each component) of what the output adds once in place, which keep it
+    ours (a resumable sweep's points).  On failure the temporary goes and ``folder`` is as it
+    was; an OSError inside the block becomes an InputError naming ``folder``.
     """
     target = check_output(folder, "folder", force=force, inputs=inputs)
     grown = [_GROWS_PREFIX + pattern for pattern in grows]

@@ -33,6 +33,8 @@ from typing import Any
 from firefly_vlp.errors import InputError
 
 _ALLOCATOR_VARIABLE = "MALLOC_TRIM_THRESHOLD_"
+#: Where a local cluster's scheduler serves its HTTP routes (a free port on the loopback).
+LOOPBACK_ANY_PORT = "127.0.0.1:0"
 #: The Dask settings of :func:`local_cluster`: no ``MALLOC_TRIM_THRESHOLD_`` in the workers'
 #: environment (module docstring).
 LOCAL_CLUSTER_CONFIG = {f"distributed.nanny.pre-spawn-environ.{_ALLOCATOR_VARIABLE}": None}
@@ -52,7 +54,7 @@ def _without_environ(name: str) -> Iterator[None]:
 @contextmanager
 def local_cluster(n_workers: int, *, quiet: bool = True) -> Iterator[Any]:
     """A Dask ``LocalCluster`` of ``n_workers`` one-thread worker processes on 127.0.0.1 (no
-    dashboard), started for the block and stopped after it; the workers' allocator left at
+    dashboard, no fixed port), started for the block and stopped after it; the workers' allocator left at
     glibc's defaults (module docstring).  ``quiet``: not the nannies' "still alive, killing" on
     the way out."""
     import dask
@@ -66,7 +68,8 @@ def local_cluster(n_workers: int, *, quiet: bool = True) -> Iterator[Any]:
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
-            dashboard_address=None,
+            dashboard_address=None,  # no dashboard; its HTTP routes on a free loopback port, not
+            scheduler_kwargs={"dashboard_address": LOOPBACK_ANY_PORT},  # 8787 (taken: a warning)
             silence_logs=logging.ERROR if quiet else logging.WARNING,
         ) as cluster,
     ):

@@ -44,7 +44,6 @@ from firefly_vlp.localize.height import (
     ATTITUDE,
     BAROMETER,
     HeightFilterParams,
-    debiased_acceleration,
     event_order,
     initial_state,
     on_acceleration,
@@ -53,6 +52,7 @@ from firefly_vlp.localize.height import (
     on_epoch,
 )
 from firefly_vlp.localize.height_scan import _run, fuse_height
+from firefly_vlp.localize.inputs import debiased_acceleration
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.synthetic import synthetic_flight
 from firefly_vlp.testbed import Testbed

@@ -70,33 +70,30 @@ from typing import NamedTuple
 import numpy as np
 
 from firefly_vlp.errors import InputError
+from firefly_vlp.localize.inputs import InputParams, debias, implausible, is_fresh
 from firefly_vlp.testbed import FloatArray
 
 
 @dataclass(frozen=True, kw_only=True)
-class HeightFilterParams:
-    """Complementary filter and drift-correction settings (paper's defaults)."""
+class HeightFilterParams(InputParams):
+    """Complementary filter and drift-correction settings (paper's defaults).
+
+    The accelerometer's bias, clip, fault and stale-input rules and their parameters
+    (``acc_bias_samples``, ``max_acceleration_mps2``, ``max_hold_s``,
+    ``implausible_acceleration_mps2``) are :class:`~firefly_vlp.localize.inputs.InputParams`,
+    shared with fusion; without fresh barometer samples eq. 7-8 stop pulling toward the stale
+    h_bar after ``max_hold_s`` too.
+    """
 
     gains: tuple[float, float] = (1.4, 1.0)
     epsilon: float = 0.003
     tilt_gate_deg: float = 3.0
-    acc_bias_samples: int = 40
     baro_average_samples: int = 5
-    #: Robustness (not in the paper).  A debiased vertical acceleration is clipped to ± this
-    #: (m/s²): a Crazyflie's thrust gives it about 1 g upward at most, so more is a knock on the
-    #: frame or a clipped sensor, which integrated twice would throw the height off for seconds.
-    max_acceleration_mps2: float = 9.81
-    #: An input older than this (s) is no longer held: without fresh acceleration samples the
-    #: filter integrates none (holding the last one through a gap integrates it as a constant),
-    #: and without fresh barometer samples eq. 7-8 stop pulling toward the stale h_bar.
-    max_hold_s: float = 0.5
-    #: Faults (see the module docstring): a vertical acceleration beyond this (m/s², 3 g) is
-    #: not taken in; a barometer reading this far (m) from the median of the last
-    #: ``baro_average_samples`` readings taken in opens a suspect spell, ended as a transient by
-    #: ``baro_clear_after`` readings in a row back inside it or, after ``baro_step_after``
-    #: readings (1 s at the real logs' 20 Hz), as a step in the barometer's zero (re-anchored).
-    #: Chosen on the real flights t1-t4, checked on t5-t8.
-    implausible_acceleration_mps2: float = 3 * 9.80665
+    #: Faults (see the module docstring): a barometer reading this far (m) from the median of
+    #: the last ``baro_average_samples`` readings taken in opens a suspect spell, ended as a
+    #: transient by ``baro_clear_after`` readings in a row back inside it or, after
+    #: ``baro_step_after`` readings (1 s at the real logs' 20 Hz), as a step in the barometer's
+    #: zero (re-anchored).  Chosen on the real flights t1-t4, checked on t5-t8.
     baro_fault_m: float = 0.5
     baro_clear_after: int = 3
     baro_step_after: int = 20
@@ -108,32 +105,17 @@ class HeightFilterParams:
     baro_screen_after_s: float = 2.0
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if not all(g > 0 for g in self.gains):
             raise InputError(f"height filter gains must be positive, got {self.gains}")
         if not 0 <= self.epsilon < 1:
             raise InputError(f"height filter epsilon must be in [0, 1), got {self.epsilon}")
-        if self.acc_bias_samples < 1 or self.baro_average_samples < 1:
+        if self.baro_average_samples < 1:
             raise InputError("height filter sample counts must be at least 1")
-        if not (self.max_acceleration_mps2 > 0 and self.max_hold_s > 0):
-            raise InputError("height filter max_acceleration_mps2 and max_hold_s must be positive")
-        if not (self.implausible_acceleration_mps2 > 0 and self.baro_fault_m > 0):
-            raise InputError("height filter implausible_acceleration_mps2 and baro_fault_m must be positive")
+        if not self.baro_fault_m > 0:
+            raise InputError("height filter baro_fault_m must be positive")
         if not 1 <= self.baro_clear_after < self.baro_step_after:
             raise InputError("height filter needs 1 <= baro_clear_after < baro_step_after")
-
-
-def debiased_acceleration(acceleration_mps2: FloatArray, bias_samples: int) -> FloatArray:
-    """Acceleration (n, k) minus a causal bias: the running mean of the first samples.
-
-    Sample j has the mean of samples 0..min(j, bias_samples − 1) removed, so no sample is
-    corrected with a mean of samples that come after it.  (Vectorised, for whole logs; the height
-    filter keeps the same running mean sample by sample in its state, see :func:`on_acceleration`.)
-    """
-    acc = np.asarray(acceleration_mps2, dtype=float)
-    n_seen = np.minimum(np.arange(1, len(acc) + 1), bias_samples)[:, None]
-    head = np.cumsum(acc[:bias_samples], axis=0)
-    bias = head[np.minimum(np.arange(len(acc)), bias_samples - 1)] / n_seen
-    return acc - bias
 
 
 class HeightFilterState(NamedTuple):
@@ -196,7 +178,7 @@ def initial_state(takeoff_height_m: float | None = None) -> HeightFilterState:
 
 def implausible_acceleration(a_mps2: float, params: HeightFilterParams) -> bool:
     """Is a raw vertical acceleration sample (m/s²) beyond what the drone can do (a fault)?"""
-    return abs(a_mps2) > params.implausible_acceleration_mps2
+    return implausible(a_mps2, params)
 
 
 class BarometerScreen(NamedTuple):
@@ -302,15 +284,6 @@ def fault_suspected(state: HeightFilterState, t_s: float, params: HeightFilterPa
     return bool(state.baro_spell_m) or is_fresh(t_s, state.acc_fault_t_s, params.max_hold_s)
 
 
-def is_fresh(now_s: float, sample_t_s: float, max_hold_s: float) -> bool:
-    """Is a sample taken at ``sample_t_s`` still held from ``now_s`` on?  (False before any.)
-
-    Held for ``max_hold_s`` after it was taken: fresh while now < t + max_hold (written so, not
-    as now − t < max_hold, to agree exactly with :func:`stale_times`, which splits at t + max_hold).
-    """
-    return now_s < sample_t_s + max_hold_s  # False while sample_t_s is NaN
-
-
 def held_inputs(state: HeightFilterState, params: HeightFilterParams) -> tuple[float, tuple[float, float]]:
     """The acceleration and gains eq. 7-8 use from the state's time on: zero for inputs gone
     stale, and no pull toward the barometer while a suspect spell holds it out."""
@@ -351,11 +324,7 @@ def on_acceleration(
     z, v = _advanced(state, t_s, params)
     if implausible_acceleration(a_z_mps2, params):
         return state._replace(t_s=t_s, z_m=z, v_mps=v, acc_fault_t_s=t_s)
-    total, count = state.acc_bias_sum_mps2, state.acc_bias_count
-    if count < params.acc_bias_samples:
-        total, count = total + a_z_mps2, count + 1
-    limit = params.max_acceleration_mps2
-    a_z = min(max(a_z_mps2 - total / count, -limit), limit)
+    a_z, total, count = debias(state.acc_bias_sum_mps2, state.acc_bias_count, a_z_mps2, params)
     return state._replace(
         t_s=t_s, z_m=z, v_mps=v, a_z_mps2=a_z, acc_bias_sum_mps2=total, acc_bias_count=count, acc_t_s=t_s
     )

@@ -43,11 +43,11 @@ from firefly_vlp.localize.height import (
     EPOCH,
     HeightFilterParams,
     arm_screen,
-    debiased_acceleration,
     event_order,
     implausible_acceleration,
     screen_barometer,
 )
+from firefly_vlp.localize.inputs import debiased_acceleration
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray
 

@@ -1,0 +1,252 @@
+"""``FusionFilter``: fusion's streaming form, the recursive state taking one sample at a time.
+
+Every sample predicts the state to its time (:func:`~firefly_vlp.localize.fusion.models.predict`,
+the acceleration held while fresh: :mod:`~firefly_vlp.localize.inputs`), then updates it with
+its own measurement model; a power epoch reports an estimate.  The batch path
+(:meth:`~firefly_vlp.localize.fusion.Fusion.run`) is the replay of this filter over a log.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from firefly_vlp.channel import receiver_up_axis
+from firefly_vlp.layout import height_range, parallel_side
+from firefly_vlp.localize.base import (
+    STATUS_DEGRADED,
+    STATUS_NONE,
+    STATUS_OK,
+    check_layout,
+    measured,
+    weak_geometry,
+)
+from firefly_vlp.localize.fusion.guards import (
+    BarometerGuard,
+    Verdict,
+    explains_better,
+    height_reset,
+    outside_ellipse,
+    reanchor,
+)
+from firefly_vlp.localize.fusion.init import fix_xy, initial_state, initialise_xy
+from firefly_vlp.localize.fusion.models import (
+    BAROMETER_ROW,
+    B,
+    P,
+    V,
+    barometer_measurement,
+    bound_measurement,
+    power_update,
+    predict,
+    scalar_update,
+)
+from firefly_vlp.localize.fusion.params import FusionParams
+from firefly_vlp.localize.inputs import debias, implausible, is_fresh, stale_split
+from firefly_vlp.testbed import Testbed
+
+
+@dataclass(frozen=True)
+class FusionFix:
+    """The filter's answer at one power epoch: position (3,) and its covariance (3, 3), NaN
+    before the first horizontal fix; status "ok" | "degraded" | "none"; model evaluations."""
+
+    position_m: np.ndarray
+    position_cov_m2: np.ndarray
+    status: str
+    evals: int
+
+
+class FusionFilter:
+    """The fusion filter's recursive state, taking samples one at a time in time order.
+
+    The batch path (:meth:`Fusion.run`) replays a log through it; the streaming localizer
+    (:mod:`~firefly_vlp.localize.streaming`) feeds it as samples arrive.  Its memory is the
+    state, the latest inputs and the barometer's suspect spell (at most
+    ``baro_reanchor_after`` innovations), whatever the flight's length.
+    """
+
+    def __init__(self, testbed: Testbed, params: FusionParams, takeoff_height_m: float | None = None) -> None:
+        check_layout(testbed)  # LEDs all on one line: refused
+        prm = self.params = params
+        self.testbed = testbed
+        parallel_side(testbed, "fusion")  # its fixes and resets are Firefly's 2D solves
+        low_z, high_z = height_range(testbed, 0.01, "fusion")
+        room = np.asarray(testbed.room_m, dtype=float)
+        self._lo = np.array([0.0, 0.0, low_z])
+        self._hi = np.array([room[0], room[1], high_z])
+        self._z0 = takeoff_height_m if takeoff_height_m is not None else 0.5 * room[2]
+        self.x, self.cov = initial_state(room, self._z0, takeoff_height_m is not None, prm)
+        self._t = math.nan
+        self._acc_sum, self._acc_count = np.zeros(3), 0  # the running bias (inputs.debias)
+        self._a = np.zeros(3)
+        self._acc_t = math.nan
+        self._acc_fault_t = math.nan  # the latest implausible acceleration sample
+        self._attitude = np.zeros(3)
+        self._baro_first = math.nan
+        self._guard = BarometerGuard(prm)
+        self._last_epoch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._last_power_t = -math.inf
+        self._off_in_a_row = 0
+        self._initialised = False  # no estimate is reported before the first horizontal fix
+        self._pad_m: float | None = takeoff_height_m  # the pad's height, until the estimate has left it
+        #: How many times the filter has overruled its own state (a horizontal re-initialisation,
+        #: a height reset, a barometer re-anchor): decisions, not measurements (the smoother
+        #: does not smooth across them).
+        self.resets = 0
+
+    def _advance(self, t_s: float) -> None:
+        """Predict to ``t_s`` (eq. 10-11), with the acceleration held while fresh."""
+        if math.isnan(self._t):  # the first sample: nothing to predict over
+            self._t = t_s
+            return
+        # A step that crosses the time the acceleration goes stale is split there.
+        for end in stale_split(self._t, t_s, self._acc_t, self.params.max_hold_s):
+            if end > self._t:
+                held = self._a if is_fresh(self._t, self._acc_t, self.params.max_hold_s) else np.zeros(3)
+                self.x, self.cov = predict(self.x, self.cov, held, end - self._t, self.params)
+                self._t = end
+        self._keep_above_pad()
+
+    def _reanchor(self, innovations: list[float]) -> None:
+        """The barometer's zero stepped by what ``innovations`` measure (guards.reanchor)."""
+        self.x, self.cov = reanchor(self.x, self.cov, innovations, self.params)
+        self.resets += 1
+
+    def fault_suspected(self, t_s: float) -> bool:
+        """A barometer suspect spell open, or an implausible acceleration within ``max_hold_s``."""
+        return self._guard.spell_open or is_fresh(t_s, self._acc_fault_t, self.params.max_hold_s)
+
+    def _project(self, axis: int, bound: float) -> None:
+        """The state updated with the measurement "coordinate ``axis`` is ``bound``" of spread
+        ``pad_std_m``, moving the correlated states along."""
+        value, h = bound_measurement(self.x, axis)
+        s = self.cov[axis, axis] + self.params.pad_std_m**2
+        self.x, self.cov = scalar_update(self.x, self.cov, h, bound - value, s)
+
+    def _keep_in_room(self) -> None:
+        """Project a position outside the room (or below the LEDs) onto its bound, as the pad's
+        projection does (a barometer that reads the drone above the ceiling has its offset
+        moved), then clip, with the speed into a bound it sits on zeroed."""
+        for axis in range(3):
+            bound = min(max(self.x[axis], self._lo[axis]), self._hi[axis])
+            if bound != self.x[axis]:
+                self._project(axis, bound)
+        p = self.x[P]
+        low, high = p <= self._lo, p >= self._hi
+        self.x[P] = np.clip(p, self._lo, self._hi)
+        v = self.x[V]
+        self.x[V] = np.where(low, np.maximum(v, 0.0), np.where(high, np.minimum(v, 0.0), v))
+
+    @property
+    def on_pad(self) -> bool:
+        """Whether the take-off pad still bounds the height (see ``FusionParams.pad_margin_m``)."""
+        return self._pad_m is not None
+
+    def _keep_above_pad(self) -> None:
+        """Project a height below the take-off pad back onto it, until the drone has left it."""
+        if self._pad_m is None:
+            return
+        if self.x[2] > self._pad_m + self.params.pad_margin_m:
+            self._pad_m = None  # left the pad
+        elif self.x[2] < self._pad_m:
+            self._project(2, self._pad_m)
+
+    def acceleration(self, t_s: float, acceleration_mps2: np.ndarray) -> None:
+        """A world-frame, gravity-removed acceleration (3,) m/s², bias removed as it comes."""
+        self._advance(t_s)
+        a = np.asarray(acceleration_mps2, dtype=float)
+        if implausible(a if self.params.use_horizontal_acceleration else a[2:], self.params):
+            self._acc_fault_t = t_s  # a knock or a sensor fault: neither integrated nor in the bias
+            return
+        self._a, self._acc_sum, self._acc_count = debias(self._acc_sum, self._acc_count, a, self.params)
+        self._acc_t = t_s
+
+    def attitude(self, t_s: float, attitude_rad: np.ndarray) -> None:
+        """Roll, pitch, yaw (3,) rad: used by the power updates that follow."""
+        self._advance(t_s)
+        self._attitude = np.asarray(attitude_rad, dtype=float)
+
+    def barometer(self, t_s: float, altitude_m: float) -> None:
+        """A barometer altitude (m, any offset): relative to the first, from the take-off height."""
+        self._advance(t_s)
+        prm, x, cov = self.params, self.x, self.cov
+        if not math.isfinite(self._baro_first):
+            self._baro_first = float(altitude_m)
+        reading = float(altitude_m) - self._baro_first + self._z0
+        predicted, h = barometer_measurement(x)
+        innovation = reading - predicted
+        if self._pad_m is not None and reading - x[B] < self._pad_m - prm.pad_hold_sigma * prm.baro_std_m:
+            verdict, run = self._guard.below_the_pad(innovation)  # the spin-up dip, or a step
+            if verdict is Verdict.REANCHOR:
+                self._reanchor(run)
+            return
+        s = h @ cov @ h + prm.baro_std_m**2
+        verdict, run = self._guard.screen(innovation, innovation**2 <= prm.gate_sigma**2 * s)
+        if verdict is Verdict.ARBITRATE:
+            # Two seconds of disagreement: either the barometer's zero stepped, or the
+            # filter's height ran off (a knock integrated) and gates the barometer out.
+            # The LEDs arbitrate: the height at which the latest epoch's 2D solve
+            # explains the powers better is the one believed.
+            baro_height = reading - x[B]
+            epoch = self._last_epoch if t_s - self._last_power_t <= prm.max_coast_s else None
+            # A height outside the room is no candidate, however the powers fit it.
+            in_room = self._lo[2] <= baro_height <= self._hi[2]
+            if in_room and epoch is not None and explains_better(self.testbed, baro_height, x[2], *epoch):
+                self.x, self.cov = height_reset(x, cov, baro_height, prm.baro_std_m)
+                self.resets += 1
+            else:
+                self._reanchor(run)
+            return
+        if verdict is Verdict.DROP:
+            return
+        self.x, self.cov = scalar_update(x, cov, BAROMETER_ROW, innovation, s)
+        self._keep_above_pad()
+
+    def power(self, t_s: float, power_w: np.ndarray) -> FusionFix:
+        """A received-power epoch (L,) W (NaN: no reading): the update, and the estimate."""
+        self._advance(t_s)
+        prm, testbed = self.params, self.testbed
+        power = np.asarray(power_w, dtype=float)
+        usable = testbed.noise.usable(power)
+        spent_init = 0
+        # Strong: above the receiver's noise floor (the 2D solve weights leakage itself).
+        strong = usable & (power >= prm.min_snr * testbed.noise.floor_w)
+        apart = False
+        if strong.sum() >= 3:
+            fix, spent_init = fix_xy(testbed, self.x, power, usable, self._attitude)
+            uncertain = np.sqrt(np.linalg.eigvalsh(self.cov[:2, :2])[-1]) > prm.init_xy_std_m
+            apart = outside_ellipse(fix, self.x, self.cov, prm.fix_xy_std_m)
+            lost = self._off_in_a_row >= prm.lost_after_epochs or t_s - self._last_power_t > prm.max_coast_s
+            if np.all(np.isfinite(fix)) and (uncertain or lost or not self._initialised):
+                self.x, self.cov = initialise_xy(self.x, self.cov, fix, prm)
+                self.resets += 1
+                self._off_in_a_row, apart = 0, False
+                self._initialised = True
+        up = receiver_up_axis(self._attitude)
+        self.x, self.cov, used, gated, spent = power_update(testbed, self.x, self.cov, power, usable, up, prm)
+        self._keep_above_pad()
+        self._last_epoch = (power, usable, self._attitude)
+        # One LED out of the innovation gate is an outlier; two or more say the state is off
+        # (a filter that drifts away keeps gating out the LEDs that would pull it back).
+        inconsistent = gated >= 2
+        self._off_in_a_row = self._off_in_a_row + 1 if (apart or inconsistent) else 0
+        self._last_power_t = t_s
+        self._keep_in_room()
+        evals = spent + spent_init
+        if not self._initialised:
+            return FusionFix(np.full(3, np.nan), np.full((3, 3), np.nan), STATUS_NONE, evals)
+        cov_p = self.cov[P, P].copy()
+        degraded = (
+            used < 3
+            or np.trace(cov_p) > prm.degraded_trace_m2
+            or self.fault_suspected(t_s)
+            or int(measured(testbed, power).sum()) < 3
+            or bool(weak_geometry(testbed, usable)[0])
+        )
+        return FusionFix(self.x[P].copy(), cov_p, STATUS_DEGRADED if degraded else STATUS_OK, evals)
+
+
+__all__ = ["FusionFilter", "FusionFix"]

@@ -1,0 +1,139 @@
+"""The fusion filter's guards: the barometer's suspect spells, re-anchoring, the LEDs'
+arbitration, and the divergence test of the horizontal state.
+
+Barometer (see ``FusionParams.baro_reanchor_after``): a sample that fails the gate opens a
+*suspect* spell in which barometer samples are held out (their innovations kept).  The spell
+ends as a transient once ``baro_clear_after`` samples in a row pass the gate and lie nearer the
+filter's height than the spell's own level; after ``baro_reanchor_after`` samples, the LEDs
+arbitrate (:func:`explains_better`) between a height that ran off (:func:`height_reset`) and a
+step in the barometer's zero (:func:`reanchor`).  On the take-off pad, samples below it are
+dropped, unless as many in a row say the zero stepped on the pad.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+
+import numpy as np
+
+from firefly_vlp.localize.fusion.init import fixes_at
+from firefly_vlp.localize.fusion.models import B
+from firefly_vlp.localize.fusion.params import FusionParams
+from firefly_vlp.testbed import Testbed
+
+_CHI2_2DOF_999 = 13.8155
+
+
+class Verdict(Enum):
+    """What to do with one barometer sample."""
+
+    USE = "use"  # take it in
+    DROP = "drop"  # hold it out
+    REANCHOR = "reanchor"  # the run of innovations is a step in the barometer's zero
+    ARBITRATE = "arbitrate"  # a long spell: the LEDs decide between a step and a height gone off
+
+
+class BarometerGuard:
+    """The barometer's current suspect spell and its run below the take-off pad.
+
+    Its memory is at most ``baro_reanchor_after`` innovations, whatever the flight's length.
+    """
+
+    def __init__(self, prm: FusionParams) -> None:
+        self.params = prm
+        self.suspect: list[float] = []  # innovations of the current suspect spell
+        self.cleared = 0  # samples in a row back inside the gate during it
+        self.below_pad: list[float] = []  # innovations of the samples dropped below the pad
+
+    @property
+    def spell_open(self) -> bool:
+        """Is a suspect spell open (the fix then "degraded")?"""
+        return bool(self.suspect)
+
+    def below_the_pad(self, innovation: float) -> tuple[Verdict, list[float]]:
+        """A sample that puts the drone below the pad it sits on: the spin-up dip, dropped,
+        unless it lasts as long as a suspect spell: then the zero stepped on the pad."""
+        self.below_pad.append(innovation)
+        if len(self.below_pad) >= self.params.baro_reanchor_after:
+            run, self.below_pad = self.below_pad, []
+            return Verdict.REANCHOR, run
+        return Verdict.DROP, []
+
+    def screen(self, innovation: float, inside: bool) -> tuple[Verdict, list[float]]:
+        """A sample at or above the pad, ``inside`` the innovation gate or not: its verdict and,
+        for a long spell, the spell's innovations."""
+        prm = self.params
+        self.below_pad = []
+        if self.suspect:
+            # Back only if nearer the filter's height than the spell's own level: the gate alone
+            # widens as the filter coasts, and would let a step in the zero through in the end.
+            back = inside and abs(innovation) < abs(innovation - float(np.median(self.suspect)))
+            self.suspect.append(innovation)
+            self.cleared = self.cleared + 1 if back else 0
+            if len(self.suspect) >= prm.baro_reanchor_after:
+                run, self.suspect, self.cleared = self.suspect, [], 0
+                return Verdict.ARBITRATE, run
+            if self.cleared < prm.baro_clear_after:
+                return Verdict.DROP, []
+            self.suspect, self.cleared = [], 0  # a transient, over: this sample is used again
+            return Verdict.USE, []
+        if not inside:
+            self.suspect = [innovation]
+            return Verdict.DROP, []
+        return Verdict.USE, []
+
+
+def reanchor(
+    x: np.ndarray, cov: np.ndarray, innovations: list[float], prm: FusionParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """A step in the barometer's zero, measured by a run of its innovations: the run's first
+    half measures it best, as the height they are taken against has coasted least then."""
+    first = innovations[: len(innovations) // 2]
+    x, cov = x.copy(), cov.copy()
+    x[B] += float(np.median(first))
+    cov[B, B] += prm.baro_std_m**2 / len(first)
+    return x, cov
+
+
+def height_reset(x: np.ndarray, cov: np.ndarray, z_m: float, std_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The height set to the barometer's, z = reading − b (σ ``std_m`` for the reading), its
+    speed zeroed.  The new height inherits the offset's uncertainty, against it: var z = σ² +
+    P_bb and cov(z, b) = −P_bb; its other correlations are reset."""
+    x = x.copy()
+    x[2], x[5] = z_m, 0.0
+    cov = cov.copy()
+    p_bb = cov[B, B]
+    cov[[2, 5], :] = 0.0
+    cov[:, [2, 5]] = 0.0
+    cov[2, 2], cov[5, 5] = std_m**2 + p_bb, 0.3**2
+    cov[2, B] = cov[B, 2] = -p_bb
+    return x, cov
+
+
+def explains_better(
+    testbed: Testbed,
+    z_m: float,
+    other_z_m: float,
+    power: np.ndarray,
+    usable: np.ndarray,
+    attitude: np.ndarray,
+) -> bool:
+    """Does height ``z_m`` explain an epoch's powers better than ``other_z_m``?
+
+    Compares the costs of the epoch's Firefly 2D solve (tilt-aware ML) at the two heights.
+    """
+    _, _, cost = fixes_at(testbed, np.array([z_m, other_z_m]), power, usable, attitude)
+    return bool(np.isfinite(cost[0]) and (not np.isfinite(cost[1]) or cost[0] < cost[1]))
+
+
+def outside_ellipse(fix: np.ndarray, x: np.ndarray, cov: np.ndarray, fix_std_m: float) -> bool:
+    """Is ``fix`` outside the 99.9 % ellipse of the filter's horizontal position (widened by
+    the fix's own uncertainty)?  Epochs in a row of it are a sign the filter is lost."""
+    if not np.all(np.isfinite(fix)):
+        return False
+    d = fix - x[:2]
+    s = cov[:2, :2] + fix_std_m**2 * np.eye(2)
+    return float(d @ np.linalg.solve(s, d)) > _CHI2_2DOF_999
+
+
+__all__ = ["BarometerGuard", "Verdict", "explains_better", "height_reset", "outside_ellipse", "reanchor"]

@@ -1,0 +1,169 @@
+"""Fusion's models against their Jacobians (central finite differences), and the shared input rules."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from firefly_vlp.channel import geometry, receiver_up_axis
+from firefly_vlp.layout import height_range
+from firefly_vlp.localize.fusion import FusionParams, transition_matrix
+from firefly_vlp.localize.fusion.models import (
+    DIM,
+    barometer_measurement,
+    bound_measurement,
+    power_measurement,
+    predict,
+    process_noise,
+)
+from firefly_vlp.localize.height import HeightFilterParams
+from firefly_vlp.localize.inputs import InputParams, debias, debiased_acceleration
+from firefly_vlp.testbed import Testbed
+
+STEP = 1e-6  # m, m/s: central differences of a smooth model are good to ~STEP² relative
+
+
+def numeric_jacobian(f, x: np.ndarray, step: float = STEP) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """∂f/∂x by central differences, (len f(x), len x)."""
+    columns = []
+    for k in range(len(x)):
+        dx = np.zeros_like(x)
+        dx[k] = step
+        columns.append((np.asarray(f(x + dx), dtype=float) - np.asarray(f(x - dx), dtype=float)) / (2 * step))
+    return np.stack(columns, axis=-1)
+
+
+def random_state(testbed: Testbed, rng: np.random.Generator) -> np.ndarray:
+    low, high = height_range(testbed, 0.3, "test")
+    room = np.asarray(testbed.room_m)
+    x = np.zeros(DIM)
+    x[:2] = rng.uniform(0.2, room[:2] - 0.2)
+    x[2] = rng.uniform(low, high)
+    x[3:6] = rng.normal(0.0, 0.5, 3)
+    x[6] = rng.normal(0.0, 0.2)
+    return x
+
+
+def clear_of_the_edges(testbed: Testbed, x: np.ndarray, up: np.ndarray, step: float) -> bool:
+    """No LED within reach of ``step`` of its visibility edge (where the power jumps to zero)."""
+    _, d, cos_psi, cos_theta = geometry(testbed, x[:3], up_axis=up)
+    fov_cos = math.cos(testbed.photodiode.fov_half_angle_rad)
+    margin = 1e3 * step / float(np.min(d))
+    return bool(np.all((np.abs(cos_theta - fov_cos) > margin) & (np.abs(cos_psi) > margin)))
+
+
+@pytest.mark.parametrize("preset", [Testbed.paper, Testbed.firefly_logs, Testbed.ceiling])
+def test_the_power_model_jacobian_is_its_derivative(preset) -> None:  # type: ignore[no-untyped-def]
+    """∂ log E / ∂x at random states, level and tilted up to ±25°, LEDs on the floor (photodiode
+    facing down: paper, firefly-logs) and on the ceiling (facing up: ceiling), agrees with central
+    differences of log E itself; only position moves it."""
+    testbed = preset()
+    rng = np.random.default_rng(12)
+    checked = tilted = 0
+    while checked < 12:
+        x = random_state(testbed, rng)
+        attitude = np.zeros(3) if checked < 3 else rng.uniform(-1, 1, 3) * np.radians([25, 25, 180])
+        up = receiver_up_axis(attitude)
+        if not clear_of_the_edges(testbed, x, up, STEP):
+            continue
+        value, jacobian = power_measurement(testbed, x, up)
+        assert value.shape == (testbed.n_leds,) and jacobian.shape == (testbed.n_leds, DIM)
+        numeric = numeric_jacobian(lambda s, up=up: power_measurement(testbed, s, up)[0], x)
+        # Per LED: 1e-6 of its largest entry, plus the differences' own rounding (log E is
+        # about −17; an LED far below the floor has a gradient near zero, lost in that rounding).
+        scale = np.max(np.abs(jacobian), axis=1, keepdims=True)
+        rounding = 1e-14 * np.abs(value)[:, None] / STEP
+        assert np.all(np.abs(jacobian - numeric) <= 1e-6 * scale + rounding)
+        strong = value > np.log(max(10 * testbed.noise.floor_w, 1e-12))
+        assert strong.sum() >= 1 and np.all(scale[strong] > 1e3 * rounding[strong])
+        assert np.all(jacobian[:, 3:] == 0.0)
+        checked += 1
+        tilted += bool(np.any(attitude[:2]))
+    assert tilted >= 9
+
+
+def test_the_power_model_goes_through_the_one_channel() -> None:
+    """log E = log sqrt(M² + floor²) with M the channel's received power (channel.py)."""
+    from firefly_vlp.channel import received_power
+
+    testbed = Testbed.firefly_logs()
+    x = random_state(testbed, np.random.default_rng(3))
+    attitude = np.radians([8.0, -5.0, 30.0])
+    value, _ = power_measurement(testbed, x, receiver_up_axis(attitude))
+    m = received_power(testbed, x[:3], attitude)
+    np.testing.assert_allclose(value, np.log(np.sqrt(m**2 + testbed.noise.floor_w**2)), rtol=1e-12)
+
+
+@pytest.mark.parametrize("horizontal", [False, True])
+def test_the_process_model_jacobian_is_the_transition_matrix(horizontal: bool) -> None:
+    """∂f/∂x of the prediction's mean is F(dt), and ∂f/∂a the kinematic input (dt²/2, dt) on the
+    driven axes; the mean's covariance is F P Fᵀ + Q."""
+    prm = FusionParams(use_horizontal_acceleration=horizontal)
+    rng = np.random.default_rng(4)
+    for dt in (0.001, 0.01, 0.05, 0.7):
+        x = random_state(Testbed.paper(), rng)
+        a = rng.normal(0.0, 2.0, 3)
+        mean = lambda s, a=a, dt=dt: predict(s, np.zeros((DIM, DIM)), a, dt, prm)[0]  # noqa: E731
+        f = transition_matrix(dt, prm)
+        np.testing.assert_allclose(numeric_jacobian(mean, x), f, atol=1e-8)
+        by_input = numeric_jacobian(lambda u, x=x, dt=dt: predict(x, np.zeros((DIM, DIM)), u, dt, prm)[0], a)
+        expected = np.zeros((DIM, 3))
+        for axis in [0, 1, 2] if horizontal else [2]:
+            expected[axis, axis], expected[3 + axis, axis] = dt * dt / 2, dt
+        np.testing.assert_allclose(by_input, expected, atol=1e-8)
+        cov = np.diag(rng.uniform(0.01, 1.0, DIM))
+        np.testing.assert_allclose(predict(x, cov, a, dt, prm)[1], f @ cov @ f.T + process_noise(dt, prm))
+
+
+def test_the_vertical_process_noise_is_white_acceleration_integrated() -> None:
+    """Q's vertical block is ∫₀^dt Φ(s) [0, 1]ᵀ q_z² [0, 1] Φ(s)ᵀ ds (Φ = [[1, s], [0, 1]]), and
+    the offset's variance grows as σ_b²·dt."""
+    prm = FusionParams()
+    dt = 0.3
+    s = np.linspace(0.0, dt, 20001)
+    g = np.stack([s, np.ones_like(s)])  # Φ(s)·[0, 1]ᵀ
+    integrand = g[:, None, :] * g[None, :, :] * prm.vertical_acc_density**2
+    exact = np.trapezoid(integrand, s, axis=-1)
+    q = process_noise(dt, prm)
+    np.testing.assert_allclose(q[np.ix_([2, 5], [2, 5])], exact, rtol=1e-6)
+    assert q[6, 6] == pytest.approx(prm.baro_drift_std_m_per_sqrt_s**2 * dt)
+    assert np.all(np.linalg.eigvalsh(q) >= -1e-15)
+
+
+def test_the_barometer_and_bound_models_jacobians() -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        x = random_state(Testbed.ceiling(), rng)
+        value, row = barometer_measurement(x)
+        assert value == pytest.approx(x[2] + x[6])
+        np.testing.assert_allclose(numeric_jacobian(lambda s: barometer_measurement(s)[0], x), row, atol=1e-9)
+        for axis in range(3):
+            value, row = bound_measurement(x, axis)
+            assert value == x[axis]
+            np.testing.assert_allclose(
+                numeric_jacobian(lambda s, axis=axis: bound_measurement(s, axis)[0], x), row, atol=1e-9
+            )
+
+
+def test_fusion_and_the_height_filter_share_one_input_rule() -> None:
+    """Both parameter sets are the one :class:`InputParams` (same fields, same defaults), and the
+    streaming bias of :func:`debias` is the whole-stream :func:`debiased_acceleration`, clipped."""
+    shared = {"acc_bias_samples", "max_acceleration_mps2", "max_hold_s", "implausible_acceleration_mps2"}
+    for params in (FusionParams(), HeightFilterParams()):
+        assert isinstance(params, InputParams)
+        assert {name: getattr(params, name) for name in shared} == {
+            name: getattr(InputParams(), name) for name in shared
+        }
+    prm = InputParams(acc_bias_samples=5, max_acceleration_mps2=3.0)
+    acc = np.random.default_rng(8).normal(0.0, 2.0, (12, 3))
+    total, count, out = np.zeros(3), 0, []
+    for a in acc:
+        debiased, total, count = debias(total, count, a, prm)
+        out.append(debiased)
+    np.testing.assert_array_equal(np.array(out), np.clip(debiased_acceleration(acc, 5), -3.0, 3.0))
+    scalar = [0.0, 0]
+    for k, a in enumerate(acc[:, 2]):
+        value, scalar[0], scalar[1] = debias(float(scalar[0]), int(scalar[1]), float(a), prm)
+        assert value == out[k][2]

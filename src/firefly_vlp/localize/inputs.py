@@ -65,11 +65,10 @@ def stale_split(t_from_s: float, t_to_s: float, sample_t_s: float, max_hold_s: f
     return (stale, t_to_s) if t_from_s < stale < t_to_s else (t_to_s,)
 
 
-def implausible(acceleration_mps2: FloatArray | float, params: InputParams) -> bool:
-    """Is a raw acceleration sample (one axis or several, m/s²) beyond what the drone can do?"""
-    if isinstance(acceleration_mps2, float):
-        return abs(acceleration_mps2) > params.implausible_acceleration_mps2
-    return bool(np.any(np.abs(acceleration_mps2) > params.implausible_acceleration_mps2))
+def implausible(acceleration_mps2: Any, params: InputParams) -> Any:
+    """Is a raw acceleration sample (m/s²) beyond what the drone can do?  Element by element: a
+    float gives a bool, an array (samples or axes) an array of them."""
+    return abs(acceleration_mps2) > params.implausible_acceleration_mps2
 
 
 @overload

@@ -158,7 +158,7 @@ class FusionFilter:
         """A world-frame, gravity-removed acceleration (3,) m/s², bias removed as it comes."""
         self._advance(t_s)
         a = np.asarray(acceleration_mps2, dtype=float)
-        if implausible(a if self.params.use_horizontal_acceleration else a[2:], self.params):
+        if np.any(implausible(a if self.params.use_horizontal_acceleration else a[2:], self.params)):
             self._acc_fault_t = t_s  # a knock or a sensor fault: neither integrated nor in the bias
             return
         self._a, self._acc_sum, self._acc_count = debias(self._acc_sum, self._acc_count, a, self.params)

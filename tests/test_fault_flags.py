@@ -160,51 +160,59 @@ def test_an_implausible_acceleration_is_not_integrated_and_is_flagged(method: st
     np.testing.assert_allclose(streamed.position_m, estimates.position_m, atol=1e-9)
 
 
-def _screen_all(readings: np.ndarray, params: HeightFilterParams) -> tuple[np.ndarray, np.ndarray]:
-    """Accepted (n,) and the re-anchored readings (n,), reading by reading."""
+def _screen_all(
+    readings: np.ndarray, heights: np.ndarray, params: HeightFilterParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """Accepted (n,) and the re-anchored readings (n,), reading by reading, against the filter's
+    heights (n,) at each."""
     window: tuple[float, ...] = ()
-    offset, spell, cleared = 0.0, (), 0
+    zeros: tuple[float, ...] = ()
+    offset, spell, spell_readings, cleared = 0.0, (), (), 0
     accepted, out = [], []
-    for value in readings.tolist():
-        s = screen_barometer(window, offset, spell, cleared, value, params)
+    for value, z in zip(readings.tolist(), heights.tolist(), strict=True):
+        s = screen_barometer(window, zeros, offset, spell, spell_readings, cleared, value, z, params)
         accepted.append(s.accepted)
         out.append(s.reading_m)
-        window, offset, spell, cleared = s.window_m, s.offset_m, s.spell_m, s.cleared
+        window, zeros, offset, cleared = s.window_m, s.zeros_m, s.offset_m, s.cleared
+        spell, spell_readings = s.spell_m, s.spell_readings_m
     return np.array(accepted), np.array(out)
 
 
 def test_the_barometer_screen_tells_a_step_from_a_spike_and_from_a_climb() -> None:
+    """The screen compares the barometer with the filter's (accelerometer-carried) height: a
+    step in its zero, a wild reading, and a climb it does or does not share with the height."""
     params = HeightFilterParams()
     rng = np.random.default_rng(5)
     t = np.arange(400) * 0.05
     height = 1.0 + 0.3 * np.sin(t / 2)
     noise = rng.normal(0.0, 0.1, len(t))
     step = height + noise + np.where(t >= 10.0, 1.0, 0.0)
-    accepted, reading = _screen_all(step, params)
+    accepted, reading = _screen_all(step, height, params)
     at = int(np.searchsorted(t, 10.0))
+    assert accepted[:at].all()
     assert not accepted[at : at + params.baro_step_after - 1].any()  # the spell, held out
     after = at + params.baro_step_after
     assert accepted[after:].all()
-    np.testing.assert_allclose(reading[after:] - (height + noise)[after:], 0.0, atol=0.15)  # re-anchored
+    np.testing.assert_allclose(reading[after:] - (height + noise)[after:], 0.0, atol=0.1)  # re-anchored
 
     spike = height + noise
     spike[200] += 1e6
-    accepted, reading = _screen_all(spike, params)
+    accepted, reading = _screen_all(spike, height, params)
     assert not accepted[200] and accepted[201 + params.baro_clear_after :].all()
     np.testing.assert_array_equal(reading[205:], spike[205:])  # a transient: no offset
 
-    # A climb at 1 m/s is not held out; one at 2 m/s for 1.5 s is, for a while, and then taken
-    # in as it reads (its level moved on: not a step).
-    slow = np.where(t < 10.0, 0.2, np.minimum(0.2 + 1.0 * (t - 10.0), 1.7)) + noise
-    assert _screen_all(slow, params)[0].all()
-    fast = np.where(t < 10.0, 0.2, np.minimum(0.2 + 2.0 * (t - 10.0), 3.2)) + noise
-    accepted, reading = _screen_all(fast, params)
+    # A climb at 2 m/s that the height shares (the accelerometer felt it) is never held out;
+    # the same climb against a height that stays put (the barometer alone moving: the air) is,
+    # for a while, and then taken in as it reads (its level moved on: not a step).
+    fast = np.where(t < 10.0, 0.2, np.minimum(0.2 + 2.0 * (t - 10.0), 3.2))
+    assert _screen_all(fast + noise, fast, params)[0].all()
+    accepted, reading = _screen_all(fast + noise, np.full(len(t), 0.2), params)
     assert not accepted.all()
-    np.testing.assert_array_equal(reading, fast)  # never re-anchored
+    np.testing.assert_array_equal(reading, fast + noise)  # never re-anchored
     assert accepted[-50:].all()
     # The batch form's screen is this one.
-    batch_accepted, _ = screened_barometer(step, params)
-    np.testing.assert_array_equal(batch_accepted, _screen_all(step, params)[0])
+    batch_accepted, _ = screened_barometer(step, height, params)
+    np.testing.assert_array_equal(batch_accepted, _screen_all(step, height, params)[0])
 
 
 def test_firefly_flags_a_barometer_step_and_streams_the_same() -> None:

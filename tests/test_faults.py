@@ -182,11 +182,46 @@ def _clean_run(
     return _clean[(*key, method)]
 
 
+def _faulty_run(
+    t1_t3: dict[tuple[str, str], FlightLog], method: str, flight: str, calibration: str, fault: str
+) -> tuple[Estimates, float, float, Errors, FlightLog]:
+    """The fault injected 10 s in: the estimates, its time, its handling's end, and the clean
+    flight's errors and log."""
+    clean_log = t1_t3[flight, calibration]
+    t0 = float(clean_log.power.t_s[0]) + FAULT_START_S
+    _, clean_errors = _clean_run(t1_t3, (flight, calibration), method)
+    estimates = get_localizer(method).locate(inject(clean_log, fault, t0))
+    return estimates, t0, fault_end(estimates, fault, t0), clean_errors, clean_log
+
+
 @pytest.mark.parametrize("fault", FAULTS)
 @pytest.mark.parametrize("calibration", ["none", "loo"])
 @pytest.mark.parametrize("flight", ["t1", "t3"])
 @pytest.mark.parametrize("method", ["firefly", "fusion"])
 def test_a_sensor_fault_is_flagged_and_recovered(
+    t1_t3: dict[tuple[str, str], FlightLog], method: str, flight: str, calibration: str, fault: str
+) -> None:
+    """The issue's words: status degraded during the fault, and the error back within 1.5 x the
+    clean flight's within 3 s after it."""
+    estimates, t0, end, clean_errors, clean_log = _faulty_run(t1_t3, method, flight, calibration, fault)
+    t = estimates.t_s
+    # Flagged: every fix from the fault's second barometer sample (a step) or its second
+    # accelerometer sample (a burst) through its first 0.5 s is "degraded" ...
+    flagged = (t >= t0 + (0.15 if "barometer" in fault else 0.05)) & (t < t0 + 0.5)
+    assert np.all(estimates.status[flagged] == STATUS_DEGRADED)
+    assert end <= t0 + 2.6  # ... and a step is re-anchored within the 2 s of fusion's spell
+    assert np.all(estimates.status[(t >= t0 + 0.15) & (t < end - 0.05)] == STATUS_DEGRADED)
+    # Recovered: back within 1.5 x the clean flight's error (1 s sliding mean) in under 3 s,
+    # and within it from then to the end of the 3 s.
+    figures = recovery(clean_errors, score(estimates, clean_log), end)
+    assert figures.recovery_s < 3.0, figures
+
+
+@pytest.mark.parametrize("fault", FAULTS)
+@pytest.mark.parametrize("calibration", ["none", "loo"])
+@pytest.mark.parametrize("flight", ["t1", "t3"])
+@pytest.mark.parametrize("method", ["firefly", "fusion"])
+def test_the_three_seconds_after_a_fault_are_within_one_and_a_half_times_the_clean_error(
     t1_t3: dict[tuple[str, str], FlightLog],
     method: str,
     flight: str,
@@ -194,27 +229,15 @@ def test_a_sensor_fault_is_flagged_and_recovered(
     fault: str,
     request: pytest.FixtureRequest,
 ) -> None:
+    """Stricter than the issue's words: the mean error over the whole 3 s after the fault."""
     if (method, flight, calibration) == ("firefly", "t1", "loo") and "barometer" in fault:
-        # Known gap: Firefly re-anchors the step from the barometer alone, whose own error over
-        # the spell is 0.18 m here (t1 descends, the barometer drops faster than the drone);
-        # its drift correction (eq. 9, Indirect-H, height MAE 35 cm) takes 17 s to pull that
-        # out: 2.1 x the calibrated flight's 15 cm over the 3 s after (1.4 x uncalibrated).
-        request.applymarker(pytest.mark.xfail(strict=True, reason="re-anchored 0.18 m off, 2.1 x"))
-    clean_log = t1_t3[flight, calibration]
-    t0 = float(clean_log.power.t_s[0]) + FAULT_START_S
-    faulty = inject(clean_log, fault, t0)
-    _, clean_errors = _clean_run(t1_t3, (flight, calibration), method)
-    estimates = get_localizer(method).locate(faulty)
-    t = estimates.t_s
-    # Flagged: every fix from the fault's second barometer sample (a step) or its second
-    # accelerometer sample (a burst) through its first 0.5 s is "degraded" ...
-    flagged = (t >= t0 + (0.15 if "barometer" in fault else 0.05)) & (t < t0 + 0.5)
-    assert np.all(estimates.status[flagged] == STATUS_DEGRADED)
-    end = fault_end(estimates, fault, t0)
-    assert end <= t0 + 2.6  # ... and a step is re-anchored within the 2 s of fusion's spell
-    assert np.all(estimates.status[(t >= t0 + 0.15) & (t < end - 0.05)] == STATUS_DEGRADED)
-    # Recovered: the 3 s after the fault within 1.5 x the clean flight's error, and back
-    # within that (1 s sliding mean) in under 3 s.
+        # Known gap: 2.09 x.  Firefly re-anchors the step against its accelerometer-carried
+        # height, and replays the spell so re-anchored; with the exact step it would be 1.27 x.
+        # But t1's barometer itself reads 0.19 m lower than the drone moved in the 50 ms of the
+        # step (t1 starts its descent there), so every estimate from the barometer and the
+        # accelerometer puts the step 0.2 m short; Indirect-H (off by -0.35 m +- 0.22 here) is
+        # too coarse to tell, and the drift correction (eq. 9) takes 17 s to pull it out.
+        request.applymarker(pytest.mark.xfail(strict=True, reason="step 0.2 m short, 2.09 x"))
+    estimates, _, end, clean_errors, clean_log = _faulty_run(t1_t3, method, flight, calibration, fault)
     figures = recovery(clean_errors, score(estimates, clean_log), end)
     assert figures.fault_window_m <= 1.5 * figures.clean_window_m, figures
-    assert figures.recovery_s < 3.0, figures

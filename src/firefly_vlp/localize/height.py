@@ -41,24 +41,35 @@ with a ±1 m barometer step and a 0.5 s 50 g burst):
   gives at most about 1 g, the real flights stay below 0.75 g in the air) is a knock or a
   sensor fault: it is not taken in at all (neither integrated nor counted in the bias), and the
   epochs within ``max_hold_s`` of it are flagged (:func:`fault_suspected`).
-* The barometer is screened sample by sample (:func:`screen_barometer`): a reading further than
-  ``baro_fault_m`` from the median of the last readings taken in opens a *suspect spell* in
-  which readings are held out (the filter coasts on the acceleration: the barometer goes stale
-  after ``max_hold_s``).  ``baro_clear_after`` readings in a row back inside end it as a
-  transient (the propellers' spin-up dip on the pad, −1 to −1.8 m for 10-15 samples in every
-  real flight; a wild value); ``baro_step_after`` readings end it as a step in the barometer's
-  zero, which is then *re-anchored* (the step, a robust line through the spell's residuals
-  taken back to the window's middle, is taken off every later reading, so h_bar carries on
-  from where it was) if its level held, or as motion
-  taken in as it reads if not (t3's and t7's spin-up dips run straight into the climb).  While
-  a spell is open eq. 7-8 do not pull toward the barometer (k1 = k2 = 0).  The test is against the
-  barometer's own recent readings rather than against z, so that the filter stays linear
-  between faults and its batch form (:mod:`~firefly_vlp.localize.height_scan`) a scan: over
-  the five samples' 0.25 s the drone climbs a few cm, and in the air the real flights t1-t4
-  (where the settings were chosen; t5-t8 checked) stay within 0.81 m of that median (t3's
-  fastest climb; the others within 0.35 m).  The epochs of an open spell are flagged.  The
-  screen is armed ``baro_screen_after_s`` after the LEDs first give a trusted Indirect-H
-  height, once the drone is clear of the pad, at the first quiet second of the barometer.
+* The barometer is screened sample by sample (:func:`screen_barometer`) against the height the
+  filter carries on without it: each reading's *zero*, the reading less the filter's height z
+  at its time, is compared with the median zero of the last readings taken in.  Between two
+  readings z moves by the integrated acceleration (and a small pull toward the last barometer
+  level), so a drone that climbs or descends moves both alike and the zero stays put, to the
+  barometer's noise (a few cm sample to sample on the real logs); a zero further than
+  ``baro_fault_m`` from it is the barometer disagreeing with the accelerometer, and opens a
+  *suspect spell* in which readings are held out: eq. 7-8 do not pull toward the barometer
+  (k1 = k2 = 0), so z is the accelerometer's alone and the spell's residuals are the
+  barometer against the accelerometer-integrated height.  ``baro_clear_after`` readings in a
+  row back inside end it as a transient (a wild value; the propellers' spin-up dip on the pad,
+  −1 to −1.8 m for 10-15 samples in every real flight); ``baro_step_after`` readings end it as
+  a step in the barometer's zero if its level held: the step, a robust line through the
+  spell's residuals taken back to its first reading (before the coasting drifted), is taken
+  off that reading and every later one, and the spell's samples are *replayed* from the state
+  before it with the barometer so re-anchored (:func:`_replayed`; causal, the spell's own fixes
+  stay degraded), so the filter leaves the spell as if the step had been taken off from its
+  start.  A spell whose level moved on is taken in as it reads (t3's and t7's spin-up dips run
+  straight into the climb).  The light-derived height does not vote: Indirect-H is off the
+  truth by −0.2 to −0.35 m with a spread of 0.25 m on t1-t4, too coarse to refine a step.
+  The epochs of an open spell are flagged.  The screen is armed ``baro_screen_after_s`` after
+  the LEDs first give a trusted Indirect-H height, once the drone is clear of the pad, at the
+  first quiet second of the barometer (armed on the pad, it read t7's slowly deepening spin-up
+  dip as a step and put t7's mean error at 74 cm instead of 25).
+  Settings chosen on the real flights t1-t4, checked on t5-t8 (steps of ±1 m injected every
+  second of each flight, both calibrations): against the screen on the barometer's own readings
+  it had before, the height over the 3 s after the step moves from the clean flight's by a mean
+  6.0 cm instead of 9.3 (t1-t4) and 8.1 instead of 8.6 (t5-t8), at most 22 cm instead of 89
+  and 67.
 """
 
 from __future__ import annotations
@@ -172,6 +183,12 @@ class HeightFilterState(NamedTuple):
     baro_offset_m: float = 0.0
     baro_spell_m: tuple[float, ...] = ()
     baro_cleared: int = 0
+    #: The zeros (reading − z) of the readings in ``baro_window_m``, and the open spell's readings.
+    baro_zeros_m: tuple[float, ...] = ()
+    baro_spell_readings_m: tuple[float, ...] = ()
+    #: While a spell is open: the state before its first reading, then the events taken in
+    #: since, (kind, time, values...), taken in again once the spell ends as a step (re-anchored).
+    baro_replay: tuple[Any, ...] = ()
     #: Time of the first epoch with a trusted Indirect-H height (s; NaN before): arms the screen.
     lit_t_s: float = math.nan
     #: Whether the screen is armed, and the raw readings it keeps until it is (:func:`arm_screen`).
@@ -202,69 +219,83 @@ def implausible_acceleration(a_mps2: Any, params: HeightFilterParams) -> Any:
 
 class BarometerScreen(NamedTuple):
     """What :func:`screen_barometer` makes of one reading: whether it is taken in, the reading
-    in the re-anchored zero (m), and the screen's state after it (the window of readings taken
-    in, offset, spell, cleared)."""
+    in the re-anchored zero (m), and the screen's state after it: the window of readings taken
+    in and their zeros (reading − z), the offset, the open spell's residuals and readings, and
+    its count of readings back inside in a row."""
 
     accepted: bool
     reading_m: float
     window_m: tuple[float, ...]
+    zeros_m: tuple[float, ...]
     offset_m: float
     spell_m: tuple[float, ...]
+    spell_readings_m: tuple[float, ...]
     cleared: int
 
 
 def screen_barometer(
     window_m: tuple[float, ...],
+    zeros_m: tuple[float, ...],
     offset_m: float,
     spell_m: tuple[float, ...],
+    spell_readings_m: tuple[float, ...],
     cleared: int,
     baro_m: float,
+    z_m: float,
     params: HeightFilterParams,
     armed: bool = True,
     after_gap: bool = False,
 ) -> BarometerScreen:
     """The barometer's fault screen for one raw reading (see the module docstring).
 
-    ``window_m``: the last readings taken in (re-anchored); ``offset_m``: the zero taken off
-    readings; ``spell_m``, ``cleared``: the open suspect spell's residuals and its readings back
-    inside in a row; ``armed``: whether the screen opens spells yet (:func:`arm_screen`);
-    ``after_gap``: the previous reading is more than ``max_hold_s`` old (a gap in the stream,
-    during which the drone moved: this reading is taken in and starts the window again).
-    The one definition both the event functions and the batch form use.
+    ``window_m``: the last readings taken in (re-anchored); ``zeros_m``: each one's zero, the
+    reading less the filter's height at its time; ``offset_m``: the zero taken off readings;
+    ``spell_m``, ``spell_readings_m``, ``cleared``: the open suspect spell's residuals and
+    readings, and its readings back inside in a row; ``z_m``: the filter's height carried to
+    this reading (eq. 7-8: while a spell is open, on the accelerometer alone), NaN before the
+    filter has started (the reading is then taken in); ``armed``: whether the screen opens
+    spells yet (:func:`arm_screen`); ``after_gap``: the previous reading is more than
+    ``max_hold_s`` old (a gap in the stream, during which the drone moved: this reading is taken
+    in and starts the window again).  The one definition the event functions and the batch form use.
     """
+    n = params.baro_average_samples
     reading = baro_m - offset_m
+    zero = reading - z_m  # the barometer's zero against the filter's height
+    known = math.isfinite(zero)
     if after_gap:
-        return BarometerScreen(True, reading, (reading,), offset_m, (), 0)
-    taken = (*window_m, reading)[-params.baro_average_samples :]  # the window if taken in
-    if not window_m or not (armed or spell_m):
-        return BarometerScreen(True, reading, taken, offset_m, (), 0)
-    residual = reading - _median(window_m)
+        restart: tuple[float, ...] = (zero,) if known else ()
+        return BarometerScreen(True, reading, (reading,), restart, offset_m, (), (), 0)
+    taken = (*window_m, reading)[-n:]  # the window if taken in
+    taken_zeros = (*zeros_m, zero)[-n:] if known else ()
+    if not (zeros_m and known) or not (armed or spell_m):
+        return BarometerScreen(True, reading, taken, taken_zeros, offset_m, (), (), 0)
+    reference = _median(zeros_m)
+    residual = zero - reference  # the reading against the height the accelerometer carried on
     inside = abs(residual) <= params.baro_fault_m
     if not spell_m:
         if inside:
-            return BarometerScreen(True, reading, taken, offset_m, (), 0)
-        return BarometerScreen(False, reading, window_m, offset_m, (residual,), 0)
-    spell = (*spell_m, residual)
+            return BarometerScreen(True, reading, taken, taken_zeros, offset_m, (), (), 0)
+        return BarometerScreen(False, reading, window_m, zeros_m, offset_m, (residual,), (reading,), 0)
+    spell, readings = (*spell_m, residual), (*spell_readings_m, reading)
     cleared = cleared + 1 if inside else 0
     if cleared >= params.baro_clear_after:  # a transient, over: this reading is taken in again
-        return BarometerScreen(True, reading, taken, offset_m, (), 0)
+        return BarometerScreen(True, reading, taken, taken_zeros, offset_m, (), (), 0)
     if len(spell) >= params.baro_step_after:
-        # A step in the zero holds its level through the spell, but for the drone's own motion:
-        # the residuals follow a line (Theil-Sen: robust to a wild reading), and the step is
-        # that line back at the window's middle, which they are taken against (a descent of
-        # 0.35 m/s had put a step measured by the spell's first readings 0.2 m off on t1).  A
-        # spell whose level moved on (its halves' medians further apart than baro_fault_m: the
-        # spin-up dip running into the take-off climb) was the air or the drone, and is taken
-        # in as it reads: the window starts again from the spell's latest readings.
+        # A step in the zero holds its level against the accelerometer's height, but for the
+        # coasting's slow drift: the residuals follow a line (Theil-Sen: robust to a wild
+        # reading), and the step is that line at the spell's first reading, before the coasting
+        # drifted.  A spell whose level moved on (its halves' medians further apart than
+        # baro_fault_m: the spin-up dip running into the take-off climb) was the air or the
+        # drone, and is taken in as it reads: the window starts again from its latest readings.
         half = len(spell) // 2
-        step = _step_at(spell, -(len(window_m) + 1) / 2)
         if abs(_median(spell[half:]) - _median(spell[:half])) > params.baro_fault_m:
-            reference = _median(window_m)  # what the spell's residuals are taken against
-            window = tuple(r + reference for r in spell[-params.baro_average_samples :])
-            return BarometerScreen(True, reading, window, offset_m, (), 0)
+            zeros = tuple(r + reference for r in spell[-n:])
+            return BarometerScreen(True, reading, readings[-n:], zeros, offset_m, (), (), 0)
+        step = _step_at(spell, 0.0)
         window = (*window_m, reading - step)[-len(taken) :]
-        return BarometerScreen(True, reading - step, window, offset_m + step, (), 0)
-    return BarometerScreen(False, reading, window_m, offset_m, spell, cleared)
+        zeros = (*zeros_m, zero - step)[-len(taken_zeros) :]
+        return BarometerScreen(True, reading - step, window, zeros, offset_m + step, (), (), 0)
+    return BarometerScreen(False, reading, window_m, zeros_m, offset_m, spell, readings, cleared)
 
 
 def arm_screen(
@@ -354,12 +385,45 @@ def _advanced(state: HeightFilterState, t_s: float, params: HeightFilterParams) 
     return state.z_m, state.v_mps
 
 
+#: At most this many events are kept for a spell's replay (a barometer that stops mid-spell):
+#: past it the spell, if it ends as a step, is re-anchored from the coasting state instead.
+MAX_REPLAY_EVENTS = 4096
+
+
+def _recorded(state: HeightFilterState, event: tuple[Any, ...]) -> HeightFilterState:
+    """``state`` with ``event`` kept for the open spell's replay (if one is open and not full)."""
+    if not state.baro_replay:
+        return state
+    if len(state.baro_replay) > MAX_REPLAY_EVENTS:
+        return state._replace(baro_replay=())
+    return state._replace(baro_replay=(*state.baro_replay, event))
+
+
+def _replayed(replay: tuple[Any, ...], offset_m: float, params: HeightFilterParams) -> HeightFilterState:
+    """The state after a spell that ended as a step: the spell's events taken in again from the
+    state before it, the barometer re-anchored (``offset_m``) from the spell's first reading on
+    (causal: only samples already taken in; the spell's own fixes stay as they were, degraded)."""
+    start, *events = replay
+    state = start._replace(baro_offset_m=offset_m)
+    for kind, t_s, *values in events:
+        if kind == ACCELERATION:
+            state = on_acceleration(state, t_s, values[0], params)
+        elif kind == ATTITUDE:
+            state = on_attitude(state, t_s, values[0], values[1], params)
+        elif kind == BAROMETER:
+            state = on_barometer(state, t_s, values[0], params)
+        else:
+            state = on_epoch(state, t_s, values[0], params, values[1])[0]
+    return state
+
+
 def on_acceleration(
     state: HeightFilterState, t_s: float, a_z_mps2: float, params: HeightFilterParams
 ) -> HeightFilterState:
     """Take in a raw vertical acceleration sample (m/s², world frame, gravity removed).
 
     An implausible one (:func:`implausible_acceleration`) is a fault: only its time is kept."""
+    state = _recorded(state, (ACCELERATION, t_s, a_z_mps2))
     z, v = _advanced(state, t_s, params)
     if implausible_acceleration(a_z_mps2, params):
         return state._replace(t_s=t_s, z_m=z, v_mps=v, acc_fault_t_s=t_s)
@@ -377,6 +441,7 @@ def on_attitude(
     state: HeightFilterState, t_s: float, roll_rad: float, pitch_rad: float, params: HeightFilterParams
 ) -> HeightFilterState:
     """Take in an attitude sample: it opens or closes the drift correction's tilt gate."""
+    state = _recorded(state, (ATTITUDE, t_s, roll_rad, pitch_rad))
     z, v = _advanced(state, t_s, params)
     gate = math.radians(params.tilt_gate_deg)
     return state._replace(t_s=t_s, z_m=z, v_mps=v, level=abs(roll_rad) < gate and abs(pitch_rad) < gate)
@@ -387,7 +452,10 @@ def on_barometer(
 ) -> HeightFilterState:
     """Take in a barometer altitude (m, any offset): its moving average's change, and eq. 9.
 
-    Screened first (:func:`screen_barometer`): a reading held out leaves the filter coasting."""
+    Screened first (:func:`screen_barometer`): a reading held out leaves the filter coasting;
+    a spell that ends as a step is replayed (:func:`_replayed`)."""
+    before = state
+    state = _recorded(state, (BAROMETER, t_s, baro_m))
     z, v = _advanced(state, t_s, params)
     lit = t_s >= state.lit_t_s + params.baro_screen_after_s  # False while lit_t_s is NaN
     recent, armed = arm_screen(state.baro_recent_m, state.baro_armed, baro_m, lit, params)
@@ -395,18 +463,30 @@ def on_barometer(
     state = state._replace(baro_recent_m=recent, baro_armed=armed, baro_seen_t_s=t_s)
     screen = screen_barometer(
         state.baro_window_m,
+        state.baro_zeros_m,
         state.baro_offset_m,
         state.baro_spell_m,
+        state.baro_spell_readings_m,
         state.baro_cleared,
         baro_m,
+        z,
         params,
         armed,
         after_gap,
     )
+    if before.baro_spell_m and screen.offset_m != before.baro_offset_m and state.baro_replay:
+        return _replayed(state.baro_replay, screen.offset_m, params)  # a step: re-anchored
     state = state._replace(
-        baro_offset_m=screen.offset_m, baro_spell_m=screen.spell_m, baro_cleared=screen.cleared
+        baro_offset_m=screen.offset_m,
+        baro_spell_m=screen.spell_m,
+        baro_spell_readings_m=screen.spell_readings_m,
+        baro_cleared=screen.cleared,
+        baro_zeros_m=screen.zeros_m,
+        baro_replay=state.baro_replay if screen.spell_m else (),
     )
     if not screen.accepted:
+        if not before.baro_spell_m:  # a spell opens: what its replay starts from, and its first reading
+            state = state._replace(baro_replay=(before, (BAROMETER, t_s, baro_m)))
         return state._replace(t_s=t_s, z_m=z, v_mps=v)
     window = screen.window_m
     average = sum(window) / len(window)
@@ -440,6 +520,7 @@ def on_epoch(
     The height is clipped to [0, ``ceiling_m``]; it is NaN until the filter has started (at the
     take-off height, or else at the first finite Indirect-H height).
     """
+    state = _recorded(state, (EPOCH, t_s, indirect_h_m, ceiling_m))
     z, v = _advanced(state, t_s, params)
     h_bar, h_ih = state.h_bar_m, state.h_ih_m
     if math.isfinite(indirect_h_m):

@@ -45,7 +45,13 @@ from firefly_vlp.localize.height import (
     arm_screen,
     debiased_acceleration,
     event_order,
+    fault_suspected,
     implausible_acceleration,
+    initial_state,
+    on_acceleration,
+    on_attitude,
+    on_barometer,
+    on_epoch,
     screen_barometer,
 )
 from firefly_vlp.log import FlightLog
@@ -123,27 +129,36 @@ def _run(maps: FloatArray, start: FloatArray) -> FloatArray:
 
 def screened_barometer(
     baro_m: FloatArray,
+    z_m: FloatArray,
     params: HeightFilterParams,
     armed: np.ndarray | None = None,
     after_gap: np.ndarray | None = None,
 ) -> tuple[np.ndarray, FloatArray]:
-    """The barometer's fault screen over a stream of readings (n,): which are taken in (n,) and,
-    for each, Δbaro, the change of the moving average of the readings taken in (n,; 0 at the
-    first and where held out), as :func:`~firefly_vlp.localize.height.on_barometer` takes them
-    one by one.  ``armed`` (n,): where the screen opens spells (everywhere if not given);
-    ``after_gap`` (n,): the readings after a gap in the stream (the first only if not given)."""
+    """The barometer's fault screen over a stream of readings (n,) and the filter's height at
+    each (n,): which are taken in (n,) and, for each, Δbaro, the change of the moving average of
+    the readings taken in (n,; 0 at the first and where held out), as
+    :func:`~firefly_vlp.localize.height.on_barometer` takes them one by one (but for the replay
+    of a spell ended as a step, which changes the heights after it).  ``armed`` (n,): where the
+    screen opens spells (everywhere if not given); ``after_gap`` (n,): the readings after a gap
+    in the stream (the first only if not given)."""
     accepted = np.zeros(len(baro_m), dtype=bool)
     delta = np.zeros(len(baro_m))
     window: tuple[float, ...] = ()
+    zeros: tuple[float, ...] = ()
     spell: tuple[float, ...] = ()
+    spell_readings: tuple[float, ...] = ()
     offset, cleared, average = 0.0, 0, math.nan
     arms = np.ones(len(baro_m), dtype=bool) if armed is None else np.asarray(armed, dtype=bool)
     gaps = np.arange(len(baro_m)) == 0 if after_gap is None else np.asarray(after_gap, dtype=bool)
-    for k, (value, arm, gap) in enumerate(
-        zip(np.asarray(baro_m, dtype=float).tolist(), arms.tolist(), gaps.tolist(), strict=True)
+    heights = np.asarray(z_m, dtype=float).tolist()
+    for k, (value, z, arm, gap) in enumerate(
+        zip(np.asarray(baro_m, dtype=float).tolist(), heights, arms.tolist(), gaps.tolist(), strict=True)
     ):
-        screen = screen_barometer(window, offset, spell, cleared, value, params, arm, gap)
-        offset, spell, cleared = screen.offset_m, screen.spell_m, screen.cleared
+        screen = screen_barometer(
+            window, zeros, offset, spell, spell_readings, cleared, value, z, params, arm, gap
+        )
+        offset, spell, cleared, zeros = screen.offset_m, screen.spell_m, screen.cleared, screen.zeros_m
+        spell_readings = screen.spell_readings_m
         if screen.accepted:
             window = screen.window_m
             new = sum(window) / len(window)
@@ -175,9 +190,57 @@ def fuse_height_and_faults(
     params: HeightFilterParams | None = None,
 ) -> tuple[FloatArray, np.ndarray]:
     """:func:`fuse_height`, and whether a sensor fault is suspected at each query time (n,)
-    (as :func:`~firefly_vlp.localize.height.fault_suspected` says it in the event functions)."""
+    (as :func:`~firefly_vlp.localize.height.fault_suspected` says it in the event functions).
+
+    The barometer screen compares each reading with the filter's height, so it is not known
+    before the filter has run: the filter runs first with every reading taken in (one product
+    of maps), and the screen then runs over the readings with the heights it gave.  Where it
+    holds no reading out, those heights are the filter's exactly (the screen changes nothing
+    until it first holds one out); where it does, the log is replayed through the event
+    functions instead (:func:`replayed_height`)."""
     params = params or HeightFilterParams()
+    log.require("acceleration", "attitude", by="the fused height")
     query_t = np.asarray(query_t_s, dtype=float)
+    (baro,) = log.require("barometer", by="the fused height")
+    out, faults, baro_z, armed, after_gap = _scan(log, query_t, indirect_h_m, params)
+    accepted, _ = screened_barometer(baro.values[:, 0], baro_z, params, armed, after_gap)
+    if accepted.all():
+        return out, faults
+    return replayed_height(log, query_t_s, indirect_h_m, params)
+
+
+def replayed_height(
+    log: FlightLog, query_t_s: FloatArray, indirect_h_m: FloatArray, params: HeightFilterParams
+) -> tuple[FloatArray, np.ndarray]:
+    """:func:`fuse_height_and_faults` by the event functions, one sample at a time."""
+    acc, att, baro = log.require("acceleration", "attitude", "barometer", by="the fused height")
+    query_t = np.asarray(query_t_s, dtype=float)
+    ih = np.asarray(indirect_h_m, dtype=float).tolist()
+    ceiling = float(log.testbed.room_m[2])
+    state = initial_state(log.takeoff_height_m)
+    out, faults = np.full(len(query_t), np.nan), np.zeros(len(query_t), dtype=bool)
+    acc_z, baro_v = acc.values[:, 2].tolist(), baro.values[:, 0].tolist()
+    roll, pitch = att.values[:, 0].tolist(), att.values[:, 1].tolist()
+    kinds, index, times = event_order(acc.t_s, att.t_s, baro.t_s, query_t)
+    for kind, i, t in zip(kinds.tolist(), index.tolist(), times.tolist(), strict=True):
+        if kind == ACCELERATION:
+            state = on_acceleration(state, t, acc_z[i], params)
+        elif kind == ATTITUDE:
+            state = on_attitude(state, t, roll[i], pitch[i], params)
+        elif kind == BAROMETER:
+            state = on_barometer(state, t, baro_v[i], params)
+        else:
+            state, out[i] = on_epoch(state, t, ih[i], params, ceiling)
+            faults[i] = fault_suspected(state, t, params)
+    return out, faults
+
+
+def _scan(
+    log: FlightLog, query_t: FloatArray, indirect_h_m: FloatArray, params: HeightFilterParams
+) -> tuple[FloatArray, np.ndarray, FloatArray, np.ndarray, np.ndarray]:
+    """The filter with every barometer reading taken in, as one product of maps: heights and
+    faults at the query times, the height at each barometer reading, and where the screen is
+    armed and where a reading follows a gap."""
     ih = np.asarray(indirect_h_m, dtype=float)
     acc_all, att, baro_all = log.require("acceleration", "attitude", "barometer", by="the fused height")
     # The fault screens first: a sample held out is an event that only advances the state.
@@ -197,7 +260,10 @@ def fuse_height_and_faults(
     seen = baro_all.t_s
     after_gap = np.ones(len(seen), dtype=bool)
     after_gap[1:] = ~(seen[1:] < seen[:-1] + params.max_hold_s)  # as is_fresh
-    baro_ok, baro_delta = screened_barometer(baro_all.values[:, 0], params, armed, after_gap)
+    # Every reading taken in (the screen unarmed): the screen itself runs after, on the heights.
+    unarmed = np.zeros(len(baro_all), dtype=bool)
+    no_height = np.full(len(baro_all), np.nan)
+    baro_ok, baro_delta = screened_barometer(baro_all.values[:, 0], no_height, params, unarmed, after_gap)
     acc_t, baro_t = acc_all.t_s[acc_ok], baro_all.t_s[baro_ok]
     # Besides the samples and epochs, an event wherever a held input goes stale with no newer
     # sample before it (the event functions split their step there: stale_times).
@@ -271,4 +337,6 @@ def fuse_height_and_faults(
     with np.errstate(invalid="ignore"):
         acc_fault = t < acc_fault_t + params.max_hold_s  # as is_fresh: False before any
     faults[index[is_epoch]] = (spell_open | acc_fault)[is_epoch]
-    return out, faults
+    baro_z = np.full(len(baro_all), np.nan)
+    baro_z[index[is_baro]] = z[is_baro]
+    return out, faults, baro_z, armed, after_gap

@@ -55,7 +55,7 @@ def logs_flight() -> FlightLog:
     return _flight(Testbed.firefly_logs())
 
 
-@pytest.mark.parametrize("method", MEMORYLESS)
+@pytest.mark.parametrize("method", [*MEMORYLESS, "indirect-h"])
 @pytest.mark.parametrize("preset", ["paper", "firefly-logs"])
 def test_readings_far_below_the_floor_are_never_a_fix(method: str, preset: str) -> None:
     """Every reading 1e-30 W: on the real logs' testbed that is far below its noise floor (not a
@@ -236,6 +236,27 @@ def test_firefly_flags_a_barometer_step_and_streams_the_same() -> None:
     np.testing.assert_allclose(streamed.position_m, estimates.position_m, atol=1e-9)
 
 
+def test_firefly_is_not_pinned_at_the_ceiling_by_a_wild_barometer_step() -> None:
+    """+1e6 m from 12 s on (issue 11: it pinned Firefly's height at the ceiling, status "ok"):
+    flagged while the screen holds it out, then re-anchored, and the height stays the clean
+    flight's, in batch and streaming alike."""
+    log = _flight(Testbed.paper())
+    b = log.barometer
+    faulty = dataclasses.replace(
+        log, barometer=Stream(b.t_s, b.values + np.where(b.t_s >= 12.0, 1e6, 0.0)[:, None])
+    )
+    localizer = get_localizer("firefly")
+    clean, estimates = localizer.locate(log), localizer.locate(faulty)
+    t = estimates.t_s
+    assert np.all(estimates.status[(t > 12.1) & (t < 12.9)] == STATUS_DEGRADED)
+    assert np.nanmax(estimates.position_m[t > 12.0, 2]) < log.testbed.room_m[2] - 0.2
+    gap = np.abs(estimates.position_m[t > 14.0, 2] - clean.position_m[t > 14.0, 2])
+    assert np.nanmax(gap) < 0.2
+    streamed = locate_per_epoch(localizer, faulty)
+    np.testing.assert_array_equal(streamed.status, estimates.status)
+    np.testing.assert_allclose(streamed.position_m, estimates.position_m, atol=1e-9)
+
+
 def test_statuses_are_one_vocabulary(logs_flight: FlightLog) -> None:
     assert STATUSES == ("ok", "degraded", "held", "none")
     for name in METHODS:
@@ -257,12 +278,16 @@ def test_the_summary_gives_availability_and_the_statuses_apart(logs_flight: Flig
     assert "availability" in campaign_csv_texts(result)["summary.csv"].splitlines()[0]
 
 
-@pytest.mark.parametrize("case", ["all NaN", "truth elsewhere", "truth below the gate"])
+@pytest.mark.parametrize("case", ["all NaN", "all saturated", "truth elsewhere", "truth below the gate"])
 def test_an_evaluation_with_nothing_to_score_says_so(logs_flight: FlightLog, case: str) -> None:
     log = logs_flight
     assert log.truth is not None
     if case == "all NaN":
         log = _with_power(log, np.full_like(log.power.values, np.nan))
+        why = "no method made a single fix"
+    elif case == "all saturated":  # every reading at the receiver's rail
+        rail = np.asarray(log.testbed.noise.saturation_w, dtype=float)
+        log = _with_power(log, np.broadcast_to(rail, log.power.values.shape).copy())
         why = "no method made a single fix"
     elif case == "truth elsewhere":
         log = dataclasses.replace(log, truth=Stream(log.truth.t_s + 1000.0, log.truth.values))

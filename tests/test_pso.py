@@ -26,7 +26,7 @@ from firefly_vlp.errors import InputError
 from firefly_vlp.evaluate import flight_stats, score
 from firefly_vlp.io import read_firefly_mat
 from firefly_vlp.localize.base import STATUS_HELD, STATUS_OK
-from firefly_vlp.localize.pso import Pso, PsoParams, _uniform, fitness, pso_fix, search_box
+from firefly_vlp.localize.pso import Pso, PsoParams, _raw_uniform, fitness, pso_fix, search_box
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.synthetic import synthetic_flight
 from firefly_vlp.testbed import Testbed
@@ -213,8 +213,13 @@ def test_real_flights_match_the_papers_pso_figure() -> None:
     [np.random.PCG64, np.random.PCG64DXSM, np.random.Philox, np.random.SFC64, np.random.MT19937],
 )
 def test_the_swarms_draws_are_the_generators_own(bit_generator: type) -> None:
-    """The swarm's uniform draws (built from raw outputs where that is exact) equal
+    """The swarm's uniform draws (raw 64-bit outputs, made doubles in the kernel) equal
     ``Generator.random``'s, and leave the generator where it would have been."""
+    from firefly_vlp.localize.compiled.swarm import _unit
+
     ours, numpy_own = np.random.Generator(bit_generator(7)), np.random.Generator(bit_generator(7))
-    np.testing.assert_array_equal(_uniform(ours, (3, 2, 5, 3)), numpy_own.random((3, 2, 5, 3)))
+    raw = _raw_uniform(ours, (3, 2, 5, 3))
+    assert raw.dtype == np.uint64 and raw.shape == (3, 2, 5, 3)
+    doubles = np.array([_unit(value) for value in raw.ravel()]).reshape(raw.shape)
+    np.testing.assert_array_equal(doubles, numpy_own.random((3, 2, 5, 3)))
     np.testing.assert_array_equal(ours.random(4), numpy_own.random(4))

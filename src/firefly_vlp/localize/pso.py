@@ -174,9 +174,12 @@ def _swarm(
 
     target = np.where(usable, power_w, 0.0) / testbed.transmit_powers_w  # Pr/Pt (m, L)
     # Each epoch's uniform draws, the start's then each iteration's, from its own generator in
-    # the order the swarm uses them (one call draws what consecutive calls would).
+    # the order the swarm uses them (one call draws what consecutive calls would), as the raw
+    # 64-bit outputs the kernel makes them doubles from.
     shape = (params.iterations + 1, 2, params.n_particles, 3)
-    draws = np.stack([_uniform(g, shape) for g in epoch_rngs])
+    draws = np.empty((len(epoch_rngs), *shape), dtype=np.uint64)
+    for k, generator in enumerate(epoch_rngs):
+        draws[k] = _raw_uniform(generator, shape)
     best = np.empty((len(epoch_rngs), 3))
     swarm.swarm_rows(
         model.model_arrays(testbed, TINY_W),
@@ -198,14 +201,14 @@ def _swarm(
 _DOUBLE_FROM_RAW = (np.random.PCG64, np.random.PCG64DXSM, np.random.Philox, np.random.SFC64)
 
 
-def _uniform(rng: np.random.Generator, shape: tuple[int, ...]) -> FloatArray:
-    """``rng.random(shape)``, the same numbers and the same generator state after: for the 64-bit
-    bit generators built from their raw outputs (which numpy's per-draw call makes 2-3 times slower)."""
-    if not isinstance(rng.bit_generator, _DOUBLE_FROM_RAW):
-        return rng.random(shape)
-    raw = rng.bit_generator.random_raw(math.prod(shape))
-    doubles = (raw >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)  # exact: < 2⁵³
-    return doubles.reshape(shape)
+def _raw_uniform(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """64-bit integers (uint64, ``shape``) whose (value >> 11)·2⁻⁵³ are ``rng.random(shape)``,
+    leaving the generator where ``rng.random(shape)`` would: the bit generator's own raw outputs
+    where its doubles are made from them (numpy's per-draw call makes those 2-3 times slower),
+    else its doubles (53-bit multiples of 2⁻⁵³, so exactly) scaled back to such integers."""
+    if isinstance(rng.bit_generator, _DOUBLE_FROM_RAW):
+        return rng.bit_generator.random_raw(math.prod(shape)).reshape(shape)
+    return (rng.random(shape) * 9007199254740992.0).astype(np.uint64) << np.uint64(11)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -1,5 +1,12 @@
 """PSO's swarm, compiled (:mod:`~firefly_vlp.localize.pso`, eq. 7-9): the fitness and the
-swarm of each epoch."""
+swarm of each epoch.
+
+The swarm's state is kept by axis, (3, P), and eq. 7 is evaluated LED by LED over the whole
+swarm (one LED's channel at every particle, then the next LED's), so that the inner loops run
+over particles; each particle's sum still adds its LEDs in order, so the same bits as one
+particle at a time.  The uniform draws come in as the bit generator's raw 64-bit outputs and are
+made doubles here, as :meth:`numpy.random.Generator.random` makes them: (raw >> 11)·2⁻⁵³.
+"""
 
 from __future__ import annotations
 
@@ -7,25 +14,37 @@ import numpy as np
 
 from firefly_vlp.localize.compiled.model import jit, led_power
 
+#: 2⁻⁵³: a 53-bit integer to a double in [0, 1), exactly (numpy's ``random`` of a 64-bit generator).
+_TO_UNIT = 1.0 / 9007199254740992.0
+
+
+@jit
+def _unit(raw: np.uint64) -> float:
+    """numpy's ``Generator.random`` from one raw 64-bit output: (raw >> 11)·2⁻⁵³."""
+    return float(raw >> np.uint64(11)) * _TO_UNIT
+
 
 @jit
 def _fitness(
     model: tuple,
-    x: float,
-    y: float,
-    z: float,
+    position: np.ndarray,
     target: np.ndarray,
     usable: np.ndarray,
     pt: np.ndarray,
     level: np.ndarray,
-) -> float:
-    """PSO's eq. 7 at (x, y, z), level receiver: Σ over the usable LEDs of (H_i − Pr_i/Pt_i)²."""
-    f = 0.0
+    out: np.ndarray,
+) -> None:
+    """PSO's eq. 7 at positions (3, P), level receiver, into ``out`` (P,): Σ over the usable
+    LEDs, in order, of (H_i − Pr_i/Pt_i)²."""
+    n = position.shape[1]
+    for j in range(n):
+        out[j] = 0.0
     for i in range(target.shape[0]):
         if usable[i]:  # (the others add 0)
-            diff = led_power(model, i, x, y, z, level)[0] / pt[i] - target[i]
-            f += diff * diff
-    return f
+            for j in range(n):
+                diff = led_power(model, i, position[0, j], position[1, j], position[2, j], level)[0] / pt[i]
+                diff -= target[i]
+                out[j] += diff * diff
 
 
 @jit
@@ -34,7 +53,7 @@ def swarm_rows(
     target: np.ndarray,
     usable: np.ndarray,
     pt: np.ndarray,
-    draws: np.ndarray,
+    raw_draws: np.ndarray,
     lower: np.ndarray,
     upper: np.ndarray,
     inertia: float,
@@ -44,46 +63,47 @@ def swarm_rows(
 ) -> None:
     """The particle swarm of :func:`~firefly_vlp.localize.pso._swarm` (eq. 8-9), epoch by epoch:
     targets Pr/Pt (m, L), usable LEDs (m, L), transmit powers (L,), each epoch's uniform draws
-    (m, iterations + 1, 2, P, 3) (the start's, then each iteration's), the box.  Writes the swarm
-    bests (m, 3)."""
-    n_particles = draws.shape[3]
-    x = np.empty((n_particles, 3))
-    v = np.empty((n_particles, 3))
-    best_x = np.empty((n_particles, 3))
+    as raw 64-bit outputs (m, iterations + 1, 2, P, 3) (the start's, then each iteration's),
+    the box.  Writes the swarm bests (m, 3)."""
+    n_particles = raw_draws.shape[3]
+    x = np.empty((3, n_particles))
+    v = np.empty((3, n_particles))
+    best_x = np.empty((3, n_particles))
     best_f = np.empty(n_particles)
+    f = np.empty(n_particles)
     v_max = upper - lower  # Vmax = Xmax (Eberhart & Shi 2000)
     level = np.array([0.0, 0.0, 1.0])
     for e in range(target.shape[0]):
-        start = draws[e, 0]
+        start = raw_draws[e, 0]
         for j in range(n_particles):
             for k in range(3):
-                x[j, k] = lower[k] + (upper[k] - lower[k]) * start[0, j, k]
-                v[j, k] = v_max[k] * (2.0 * start[1, j, k] - 1.0)
-                best_x[j, k] = x[j, k]
-            best_f[j] = _fitness(model, x[j, 0], x[j, 1], x[j, 2], target[e], usable[e], pt, level)
+                x[k, j] = lower[k] + (upper[k] - lower[k]) * _unit(start[0, j, k])
+                v[k, j] = v_max[k] * (2.0 * _unit(start[1, j, k]) - 1.0)
+                best_x[k, j] = x[k, j]
+        _fitness(model, x, target[e], usable[e], pt, level, best_f)
         g = np.argmin(best_f)
-        sb0, sb1, sb2 = best_x[g, 0], best_x[g, 1], best_x[g, 2]
-        for it in range(1, draws.shape[1]):
-            r = draws[e, it]
+        sb0, sb1, sb2 = best_x[0, g], best_x[1, g], best_x[2, g]
+        for it in range(1, raw_draws.shape[1]):
+            r = raw_draws[e, it]
             for j in range(n_particles):
                 for k in range(3):
                     sb = sb0 if k == 0 else (sb1 if k == 1 else sb2)
                     vk = (
-                        inertia * v[j, k]
-                        + cognitive * r[0, j, k] * (best_x[j, k] - x[j, k])
-                        + social * r[1, j, k] * (sb - x[j, k])
+                        inertia * v[k, j]
+                        + cognitive * _unit(r[0, j, k]) * (best_x[k, j] - x[k, j])
+                        + social * _unit(r[1, j, k]) * (sb - x[k, j])
                     )  # (eq. 8)
                     vk = min(max(vk, -v_max[k]), v_max[k])  # (eq. 9)
-                    v[j, k] = vk
-                    x[j, k] = min(max(x[j, k] + vk, lower[k]), upper[k])
+                    v[k, j] = vk
+                    x[k, j] = min(max(x[k, j] + vk, lower[k]), upper[k])
             # Synchronous update: every particle moves before the bests change.
+            _fitness(model, x, target[e], usable[e], pt, level, f)
             for j in range(n_particles):
-                f = _fitness(model, x[j, 0], x[j, 1], x[j, 2], target[e], usable[e], pt, level)
-                if f < best_f[j]:
-                    best_f[j] = f
-                    best_x[j, 0], best_x[j, 1], best_x[j, 2] = x[j, 0], x[j, 1], x[j, 2]
+                if f[j] < best_f[j]:
+                    best_f[j] = f[j]
+                    best_x[0, j], best_x[1, j], best_x[2, j] = x[0, j], x[1, j], x[2, j]
             g = np.argmin(best_f)
-            sb0, sb1, sb2 = best_x[g, 0], best_x[g, 1], best_x[g, 2]
+            sb0, sb1, sb2 = best_x[0, g], best_x[1, g], best_x[2, g]
         best_out[e, 0], best_out[e, 1], best_out[e, 2] = sb0, sb1, sb2
 
 
@@ -99,6 +119,4 @@ def fitness_rows(
     """:func:`_fitness` at positions (n, P, 3) for the epochs' targets and usable LEDs (n, L) into (n, P)."""
     level = np.array([0.0, 0.0, 1.0])
     for e in range(positions.shape[0]):
-        for j in range(positions.shape[1]):
-            p = positions[e, j]
-            out[e, j] = _fitness(model, p[0], p[1], p[2], target[e], usable[e], pt, level)
+        _fitness(model, np.ascontiguousarray(positions[e].T), target[e], usable[e], pt, level, out[e])

@@ -247,12 +247,24 @@ def simulator_memory_child(duration_s: float) -> None:
 
     params = dataclasses.replace(Scenario.paper().params, testbed=sixteen_led_testbed())
     trajectory = long_trajectory(duration_s)
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    before = peak_rss_kib()
     start = time.process_time()
     log = simulate_flight(params, trajectory, np.random.default_rng(1))
     cpu = time.process_time() - start
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    peak = peak_rss_kib()
     print(f"{peak / 1024:.0f} {(peak - before) / 1024:.0f} {cpu:.2f} {len(log.power)}")
+
+
+def peak_rss_kib() -> int:
+    """This process's peak resident memory (KiB): /proc's VmHWM, which is this program's own.
+    (``getrusage``'s ru_maxrss is not: Linux carries it over a fork and exec, so a child started
+    by a big parent reports the parent's peak.)"""
+    status = Path("/proc/self/status")
+    if status.exists():
+        for line in status.read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 
 
 def simulator_section(memory_s: float) -> None:

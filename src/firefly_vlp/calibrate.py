@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from firefly_vlp.channel import received_power
+from firefly_vlp.channel import geometry, power_from_geometry, received_power
 from firefly_vlp.errors import InputError
 from firefly_vlp.io.outputs import write_file
 from firefly_vlp.io.tables import read_toml
@@ -132,14 +132,19 @@ def _fit_led(
     ok = base.noise.usable(power)[:, i]
     if ok.sum() < 10:
         raise InputError(f"calibration: LED {i + 1} has only {int(ok.sum())} usable readings")
-    p_i, a_i, log_p = pos[ok], att[ok], np.log(power[ok, i])
+    log_p = np.log(power[ok, i])
     led = base.leds[i]
+    # The gain and order do not move the geometry: LED i's, once (model_readings' own numbers).
+    _, d, cos_psi, cos_theta = geometry(base, pos[ok], att[ok])
+    column = slice(i, i + 1)
+    d, cos_psi, cos_theta = d[:, column], cos_psi[:, column], cos_theta[:, column]
 
     def residual(theta: FloatArray) -> FloatArray:
         order = theta[1] if fit_order else led.lambertian_order
         led_i = dataclasses.replace(led, gain=float(np.exp(theta[0])), lambertian_order=order)
         trial = dataclasses.replace(base, leds=(*base.leds[:i], led_i, *base.leds[i + 1 :]))
-        model = model_readings(trial, p_i, a_i)[:, i]
+        pr = power_from_geometry(trial, d, cos_psi, cos_theta, column)
+        model = trial.noise.expected_reading_w(pr)[:, 0]
         return np.log(np.maximum(model, 1e-300)) - log_p
 
     start = np.array([np.log(led.gain), led.lambertian_order][: 2 if fit_order else 1])

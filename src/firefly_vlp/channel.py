@@ -120,10 +120,13 @@ def lambertian_gradient(pr_w: Any, m: Any, a: Any, va_m: Any, b: Any, vb_m: Any,
     return pr_w * (m * a / va_m + b / vb_m - (m + 3) * v_m / d2_m2)
 
 
-def _lambertian(testbed: Testbed, d: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray) -> FloatArray:
-    """Eq. 1 for a testbed's LEDs, (..., L)."""
+def _lambertian(
+    testbed: Testbed, d: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray, leds: slice = slice(None)
+) -> FloatArray:
+    """Eq. 1 for a testbed's LEDs ``leds``, (..., L)."""
+    k_w, m = testbed.power_constants_w[leds], testbed.lambertian_orders[leds]
     with np.errstate(invalid="ignore", divide="ignore"):
-        return lambertian_w(testbed.power_constants_w, testbed.lambertian_orders, cos_psi, cos_theta, d)
+        return lambertian_w(k_w, m, cos_psi, cos_theta, d)
 
 
 def received_power(
@@ -134,7 +137,17 @@ def received_power(
     ``attitude_rad=None`` means a level receiver (the parallel assumption).
     """
     _, d, cos_psi, cos_theta = geometry(testbed, position_m, attitude_rad)
-    return np.where(_visible(testbed, cos_psi, cos_theta), _lambertian(testbed, d, cos_psi, cos_theta), 0.0)
+    return power_from_geometry(testbed, d, cos_psi, cos_theta)
+
+
+def power_from_geometry(
+    testbed: Testbed, d: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray, leds: slice = slice(None)
+) -> FloatArray:
+    """Eq. 1 with its cut from :func:`geometry`'s d, cos ψ, cos θ (..., L) for the LEDs ``leds``
+    of ``testbed`` (the geometry's columns for them): for a caller that varies only the LEDs'
+    gains and orders at fixed poses (the calibration's fit), the geometry computed once."""
+    seen = _visible(testbed, cos_psi, cos_theta)
+    return np.where(seen, _lambertian(testbed, d, cos_psi, cos_theta, leds), 0.0)
 
 
 def received_power_gradient(

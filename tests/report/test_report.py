@@ -202,6 +202,26 @@ def test_campaigns_report_links_full_reports_and_shows_the_papers_rows(demo_writ
     assert (demo_written / report_write.REPORT_MARKER).is_file()
 
 
+def test_a_campaign_without_its_flight_figures_names_the_command_that_draws_them(
+    campaign: Campaign, tmp_path: Path
+) -> None:
+    """``firefly demo``'s pages: the all-flight figures and the per-flight table, no per-flight
+    figure (most of the drawing time), and the command that draws them, escaped."""
+    _, _, result = campaign
+    command = "firefly evaluate a*.mat --report r/ && echo <done>"
+    page = report_write.CampaignPage(
+        name="quick", title="Quick", result=result, settings=SETTINGS, flight_figures_command=command
+    )
+    folder = report_write.write_campaigns_report([page], tmp_path / "demo", title="demo")
+    sub = (folder / "quick" / "index.html").read_text()
+    figures = sorted(p.name for p in (folder / "quick" / "figures").iterdir())
+    drawn = [f"{n}.{e}" for n in ("mean_error", "error_cdf", "error_vs_tilt") for e in ("png", "svg")]
+    assert figures == sorted(drawn)
+    assert sub.count("<img ") == 3 and "<h2>Per flight</h2>" in sub and 'id="flight-' not in sub
+    assert "firefly evaluate a*.mat --report r/ &amp;&amp; echo &lt;done&gt;" in sub
+    assert "Per flight (the table)" in (folder / "index.html").read_text()
+
+
 @needs_chromium
 @pytest.mark.parametrize("width", [1400, 820])
 def test_the_demo_report_loads_whole_and_fits_a_laptop_width(

@@ -118,11 +118,14 @@ def campaign_figures(
     result: CampaignResult,
     *,
     trajectory_methods: Sequence[str] | None = None,
+    per_flight: bool = True,
 ) -> list[ReportFigure]:
     """The report's figures, in page order (see the module docstring); nothing is written.
 
     ``estimates_by_method[m][k]`` are method m's estimates on ``logs[k]``;
-    ``trajectory_methods`` picks the methods drawn in the trajectory figures (default: all).
+    ``trajectory_methods`` picks the methods drawn in the trajectory figures (default: all);
+    ``per_flight=False`` leaves out the four figures of each flight (the all-flight ones only:
+    the per-flight ones are most of a report's drawing time).
     """
     check_inputs(logs, estimates_by_method, {})
     methods = list(estimates_by_method)
@@ -164,7 +167,7 @@ def campaign_figures(
         )
     )
 
-    for k, log in enumerate(logs):
+    for k, log in enumerate(logs if per_flight else ()):
         stem = f"{k + 1:02d}-{slug(log.name)}"
         by_method = {m: ests[k] for m, ests in estimates_by_method.items()}
         fig = new_figure(8.0, 5.2)

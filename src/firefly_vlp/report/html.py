@@ -118,15 +118,19 @@ def campaign_html(
     summary_table: str,
     note: str,
     per_flight_svg: bool = True,
+    flight_figures_command: str | None = None,
 ) -> str:
+    """A campaign's page; ``flight_figures_command``: the per-flight figures were not drawn, and
+    this command draws them (said on the page instead of the per-flight sections)."""
     flight_ids = [f"flight-{k + 1:02d}-{slug(log.name)}" for k, log in enumerate(logs)]
+    drawn = flight_figures_command is None
     nav = "".join(f'<a href="#{flight_ids[k]}">{html.escape(log.name)}</a>' for k, log in enumerate(logs))
     parts = [
         f"<h1>{html.escape(title)}</h1>",
         f"<p>{len(logs)} flight(s), methods: {html.escape(', '.join(result.summary['method']))}."
         ' Files: <a href="table.md">table.md</a> · <a href="flights.md">flights.md</a> · '
         '<a href="summary.csv">summary.csv</a> · <a href="flights.csv">flights.csv</a></p>',
-        f"<nav>{nav}</nav>",
+        *([f"<nav>{nav}</nav>"] if drawn else []),
         "<h2>Summary</h2>",
         summary_html(summary_table, note),
         "<h2>Settings</h2>",
@@ -136,7 +140,13 @@ def campaign_html(
         "<h2>All flights</h2>",
     ]
     parts += [figure_html(f, uris[f.name]) for f in figures if f.flight_index is None]
-    for k, log in enumerate(logs):
+    if not drawn:
+        command = html.escape(str(flight_figures_command))
+        parts.append(
+            "<p>Each flight's figures (height, error against time, received power against the model, "
+            f"trajectory) are left out here to keep this quick: <code>{command}</code> draws them.</p>"
+        )
+    for k, log in enumerate(logs if drawn else ()):
         parts.append(f'<h2 id="{flight_ids[k]}">Flight {html.escape(log.name)}</h2>')
         parts += [figure_html(f, uris[f.name], svg=per_flight_svg) for f in figures if f.flight_index == k]
     return html_page(title, "\n".join(parts))

@@ -130,6 +130,7 @@ def _write_campaign(
     summary_table: str | None,
     note: str,
     per_flight_svg: bool = True,
+    flight_figures_command: str | None = None,
 ) -> dict[str, str]:
     """A campaign report's files under ``tmp`` (an existing, empty folder); name -> PNG URI."""
     uris = _write_figures(tmp, figures, per_flight_svg=per_flight_svg)
@@ -149,6 +150,7 @@ def _write_campaign(
         summary_table=table,
         note=note,
         per_flight_svg=per_flight_svg,
+        flight_figures_command=flight_figures_command,
     )
     _write_text(tmp / "index.html", page)
     return uris
@@ -190,7 +192,8 @@ def write_report(
 class CampaignPage:
     """One campaign of a multi-campaign report (:func:`write_campaigns_report`): its sub-folder
     ``name``, heading, evaluation, settings, summary table (Markdown; None for the default) and
-    the note shown beside it."""
+    the note shown beside it.  ``flight_figures_command``: leave each flight's figures out (most
+    of a report's drawing time) and name this command, which draws them, instead."""
 
     name: str
     title: str
@@ -198,6 +201,7 @@ class CampaignPage:
     settings: Mapping[str, str]
     summary_table: str | None = None
     note: str = ""
+    flight_figures_command: str | None = None
 
 
 def write_campaigns_report(
@@ -231,20 +235,21 @@ def write_campaigns_report(
     with _staging(folder, force) as tmp:
         for c in campaigns:
             logs = list(c.result.logs)
-            figures = campaign_figures(logs, c.result.estimates, c.result)
+            drawn = c.flight_figures_command is None
+            figures = campaign_figures(logs, c.result.estimates, c.result, per_flight=drawn)
             sub = tmp / slug(c.name)
             sub.mkdir()
             uris = _write_campaign(
                 sub, logs, c.result, c.settings, figures, title=c.title, summary_table=c.summary_table,
-                note=c.note, per_flight_svg=per_flight_svg,
+                note=c.note, per_flight_svg=per_flight_svg, flight_figures_command=c.flight_figures_command,
             )  # fmt: skip
             table = c.summary_table if c.summary_table is not None else markdown_table(c.result)
             link = f"{slug(c.name)}/index.html"
             parts += [
                 f'<h2 id="{slug(c.name)}">{html.escape(c.title)}</h2>',
                 summary_html(table, c.note),
-                f"<p>Per flight (height, error, received power, trajectory) and the settings: "
-                f'<a href="{link}">{html.escape(link)}</a></p>',
+                f"<p>Per flight ({'height, error, received power, trajectory' if drawn else 'the table'}) "
+                f'and the settings: <a href="{link}">{html.escape(link)}</a></p>',
             ]
             parts += [
                 figure_html(f, uris[f.name], prefix=f"{slug(c.name)}/")

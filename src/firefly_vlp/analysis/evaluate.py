@@ -18,6 +18,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import pandas as pd
@@ -35,11 +36,22 @@ MIN_TRUE_HEIGHT_M = 0.25
 
 @dataclass(frozen=True)
 class Errors:
-    """Scored epochs of one flight: times (k,), 3D errors (k,) and signed height errors (k,), m."""
+    """Scored epochs of one flight: times (k,), signed errors estimate − truth (k, 3) m, and the
+    epochs' places (k,) in the estimates scored; the 3D and height errors (k,) follow."""
 
     t_s: FloatArray
-    error_m: FloatArray
-    height_error_m: FloatArray
+    error_xyz_m: FloatArray
+    index: np.ndarray
+
+    @cached_property
+    def error_m(self) -> FloatArray:
+        """3D errors (k,) m."""
+        return np.linalg.norm(self.error_xyz_m, axis=-1)
+
+    @property
+    def height_error_m(self) -> FloatArray:
+        """Signed height errors (k,) m, estimate − truth."""
+        return self.error_xyz_m[:, 2]
 
 
 def score(estimates: Estimates, log: FlightLog, min_true_height_m: float = MIN_TRUE_HEIGHT_M) -> Errors:
@@ -50,8 +62,9 @@ def score(estimates: Estimates, log: FlightLog, min_true_height_m: float = MIN_T
     truth = log.truth.interpolate(t)
     inside = (t >= log.truth.t_s[0]) & (t <= log.truth.t_s[-1])
     keep = inside & (truth[:, 2] > min_true_height_m) & np.all(np.isfinite(estimates.position_m), -1)
-    diff = estimates.position_m[keep] - truth[keep]
-    return Errors(t_s=t[keep], error_m=np.linalg.norm(diff, axis=-1), height_error_m=diff[:, 2])
+    return Errors(
+        t_s=t[keep], error_xyz_m=estimates.position_m[keep] - truth[keep], index=np.flatnonzero(keep)
+    )
 
 
 FLIGHT_COLUMNS = [

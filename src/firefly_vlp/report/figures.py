@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from firefly_vlp.analysis.ambiguity import HeightAmbiguity
+from firefly_vlp.analysis.consistency import Consistency, consistency
 from firefly_vlp.analysis.crlb import CrlbMap
 from firefly_vlp.analysis.evaluate import (
     CampaignResult,
@@ -27,6 +28,7 @@ from firefly_vlp.localize import Estimates
 from firefly_vlp.log import FlightLog
 from firefly_vlp.report.plots_bounds import plot_crlb_map, plot_height_ambiguity
 from firefly_vlp.report.plots_campaign import plot_error_cdf, plot_error_vs_tilt, plot_mean_error_bars
+from firefly_vlp.report.plots_consistency import plot_mean_nees, plot_nees_vs_time
 from firefly_vlp.report.plots_flight import (
     plot_attitude,
     plot_error_vs_time,
@@ -134,6 +136,12 @@ def campaign_figures(
         m: [score(est, log) for log, est in zip(logs, ests, strict=True)]
         for m, ests in estimates_by_method.items()
     }
+    # The methods whose estimates carry σ (on every flight): their NEES (analysis.consistency).
+    nees: dict[str, list[Consistency]] = {}
+    for m, ests in estimates_by_method.items():
+        per_flight = [consistency(est, log) for log, est in zip(logs, ests, strict=True)]
+        if all(c is not None for c in per_flight):
+            nees[m] = [c for c in per_flight if c is not None]
     out = []
 
     fig = new_figure(min(9.0, max(6.4, 2.4 + 0.5 * len(logs) * max(1, len(methods)) / 2)), 3.8)
@@ -163,6 +171,19 @@ def campaign_figures(
             fig,
         )
     )
+
+    if nees:
+        fig = new_figure(min(9.0, max(6.4, 2.4 + 0.5 * len(logs))), 3.6)
+        plot_mean_nees(fig.add_subplot(), [log.name for log in logs], nees)
+        out.append(
+            ReportFigure(
+                "consistency",
+                "Consistency of the methods that give σ: each flight's average NEES (e/σ squared, "
+                "summed over x, y, z) against 3, a consistent method's; above, overconfident.",
+                None,
+                fig,
+            )
+        )
 
     for k, log in enumerate(logs):
         stem = f"{k + 1:02d}-{slug(log.name)}"
@@ -197,6 +218,19 @@ def campaign_figures(
                 fig,
             )
         )
+
+        if nees:
+            fig = new_figure(8.0, 3.4)
+            plot_nees_vs_time(fig.add_subplot(), log, {m: per_flight[k] for m, per_flight in nees.items()})
+            out.append(
+                ReportFigure(
+                    f"{stem}_nees",
+                    "NEES over time of the methods that give σ, with each one's average: above the "
+                    "shaded 95 % band a method is overconfident, below it too cautious.",
+                    k,
+                    fig,
+                )
+            )
 
         if log.truth is not None and log.power is not None and log.attitude is not None:
             fig = new_figure(8.0, 3.8)

@@ -132,7 +132,7 @@ def plot_error_vs_time(
         if component == "vertical":
             value = 100 * e.height_error_m
         else:
-            value = 100 * np.sqrt(np.maximum(e.error_m**2 - e.height_error_m**2, 0.0))
+            value = 100 * np.linalg.norm(e.error_xyz_m[:, :2], axis=-1)
         t, v = broken(e.t_s - t0, value)
         ax.plot(t, v, **line_style(method, len(t)))
     if component == "vertical":

@@ -9,10 +9,12 @@
     summary.csv           CampaignResult.summary
     flights.csv           CampaignResult.flights
     figures/NAME.png/.svg mean_error (with the flights' spread), error_cdf, error_vs_tilt,
-                          and per flight NN-FLIGHT_height (height vs truth, roll and pitch
+                          consistency (each flight's average NEES of the methods that give
+                          σ), and per flight NN-FLIGHT_height (height vs truth, roll and pitch
                           below), NN-FLIGHT_error (horizontal and vertical error against
-                          time), NN-FLIGHT_power (each LED's readings against the model at the
-                          true pose; flights with truth) and NN-FLIGHT_trajectory (3D, top view)
+                          time), NN-FLIGHT_nees (NEES over time; methods with σ),
+                          NN-FLIGHT_power (each LED's readings against the model at the true
+                          pose; flights with truth) and NN-FLIGHT_trajectory (3D, top view)
 
 :func:`write_bounds_report` does the same for a CRLB map and an ambiguity map
 (:mod:`firefly_vlp.analysis.crlb`, :mod:`firefly_vlp.analysis.ambiguity`).  A report is written whole

@@ -216,7 +216,8 @@ def lofo_section() -> None:
 
 def sixteen_led_testbed():
     """16 LEDs on a 4 × 4 grid on the floor of the paper's room, at distinct frequencies."""
-    from firefly_vlp.testbed import Led, Testbed
+    from firefly_vlp.optics import Led
+    from firefly_vlp.testbed import Testbed
 
     paper = Testbed.paper()
     led = paper.leds[0]

@@ -17,7 +17,8 @@ from firefly_vlp.channel import (
     rotation_matrix,
     tilted_distance,
 )
-from firefly_vlp.testbed import Led, Testbed
+from firefly_vlp.optics import Led
+from firefly_vlp.testbed import Testbed
 
 
 def _single_led_testbed(m: float) -> Testbed:

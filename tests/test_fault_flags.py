@@ -34,9 +34,10 @@ from firefly_vlp.localize.height_scan import screened_barometer
 from firefly_vlp.localize.indirect_h import indirect_h_fix
 from firefly_vlp.localize.streaming import locate_per_epoch, streaming_localizer
 from firefly_vlp.log import FlightLog, Stream
+from firefly_vlp.optics import Led
 from firefly_vlp.plausibility import check_units
 from firefly_vlp.simulate.direct_readings import synthetic_flight
-from firefly_vlp.testbed import Led, Testbed
+from firefly_vlp.testbed import Testbed
 
 MEMORYLESS = ("firefly", "indirect-h-fast", "pso")
 

@@ -44,10 +44,11 @@ if TYPE_CHECKING:
     from firefly_vlp.io import load_flight, read_estimates, read_flight, write_estimates, write_flight
     from firefly_vlp.localize import METHODS, Estimates, get_localizer
     from firefly_vlp.log import DataWarning, FlightLog, Stream
+    from firefly_vlp.optics import Led, Photodiode
     from firefly_vlp.simulate.direct_readings import SyntheticFlight, synthetic_flight
     from firefly_vlp.simulate.full_chain import SimulationParams, simulate_flight
     from firefly_vlp.simulate.scenario import Scenario, load_scenario
-    from firefly_vlp.testbed import Led, Noise, Photodiode, Testbed
+    from firefly_vlp.testbed import Noise, Testbed
 
 __version__ = "0.1.0"
 
@@ -84,9 +85,9 @@ _HOME = {
     "simulate_flight": "firefly_vlp.simulate.full_chain",
     "SyntheticFlight": "firefly_vlp.simulate.direct_readings",
     "synthetic_flight": "firefly_vlp.simulate.direct_readings",
-    "Led": "firefly_vlp.testbed",
+    "Led": "firefly_vlp.optics",
     "Noise": "firefly_vlp.testbed",
-    "Photodiode": "firefly_vlp.testbed",
+    "Photodiode": "firefly_vlp.optics",
     "Testbed": "firefly_vlp.testbed",
 }
 

@@ -15,21 +15,23 @@ describe the Firefly paper's testbed, a third the usual VLP room:
 
 Frame: origin at a floor corner, z up.  LEDs sit anywhere with their own emission axis (the
 paper's face up from the floor); the photodiode faces down (body −z, the paper) or up (body +z).
+
+The parts, :class:`~firefly_vlp.optics.Led` and :class:`~firefly_vlp.optics.Photodiode`, are
+:mod:`firefly_vlp.optics`.
 """
 
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from firefly_vlp.errors import InputError, check_number
 from firefly_vlp.limits import MAX_ROOM_SIDE_M
+from firefly_vlp.optics import Led, Photodiode, number_vector
 
 FloatArray = NDArray[np.float64]
 
@@ -54,84 +56,14 @@ _FIREFLY_LEDS = (
     ((1.00, 0.25, 0.0), 480.0),
 )
 
-
 #: The ceiling room's luminaires: a 3 × 3 grid at the centres of a 4 × 4 m room's nine cells,
 #: on its 3 m ceiling, and their frequency IDs: :func:`firefly_vlp.receiver.frequency_plan` for
 #: nine LEDs from 200 Hz on the room's receiver (4 kHz, 200-sample windows, each LED read at its
 #: own bin; ``firefly_vlp.simulate.scenario.ceiling_receiver``): no LED reads more than 2 % of another
 #: (a test pins them).
 _CEILING_GRID_M = (2.0 / 3.0, 2.0, 10.0 / 3.0)
+
 _CEILING_FREQUENCIES_HZ = (200.0, 220.0, 240.0, 320.0, 340.0, 360.0, 460.0, 900.0, 1240.0)
-
-
-def _vector(where: str, value: object, length: int = 3) -> tuple[float, ...]:
-    """``value`` as a tuple of ``length`` finite floats (a list, tuple or 1-d array), else an InputError."""
-    if isinstance(value, np.ndarray) and value.ndim == 1:
-        value = list(value)
-    if not isinstance(value, tuple | list) or len(value) != length:
-        raise InputError(f"{where} must be {length} numbers, got {value!r}")
-    return tuple(check_number(where, c, low=-math.inf) for c in value)
-
-
-@dataclass(frozen=True, kw_only=True)
-class Led:
-    """One transmitter.
-
-    ``gain`` is a dimensionless per-LED factor on the received power (1 for an ideal LED);
-    calibration estimates it.  ``normal`` is the unit emission axis (default straight up).
-    """
-
-    position_m: tuple[float, float, float]
-    frequency_hz: float
-    pt_w: float
-    lambertian_order: float
-    gain: float = 1.0
-    normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "position_m", _vector("LED position_m", self.position_m))
-        # Stored as Python floats, whatever real number was given (numpy's too).
-        object.__setattr__(self, "pt_w", check_number("LED pt_w", self.pt_w))
-        object.__setattr__(self, "frequency_hz", check_number("LED frequency_hz", self.frequency_hz))
-        order = check_number("LED lambertian_order", self.lambertian_order, allow_low=True)
-        object.__setattr__(self, "lambertian_order", order)
-        object.__setattr__(self, "gain", check_number("LED gain", self.gain))
-        normal = _vector("LED normal", self.normal)
-        norm = math.sqrt(sum(c * c for c in normal))
-        if norm == 0:
-            raise InputError(f"LED normal must be a non-zero vector, got {self.normal}")
-        if abs(norm - 1.0) > 4 * sys.float_info.epsilon:  # leave unit vectors bit-exact
-            normal = tuple(c / norm for c in normal)
-        object.__setattr__(self, "normal", normal)
-
-
-@dataclass(frozen=True, kw_only=True)
-class Photodiode:
-    """The receiver: active area, half-angle field of view, read-out gain, which way it faces.
-
-    ``fov_half_angle_rad`` is Θc: light arriving at an incidence angle above it is not seen.
-    ``gain`` multiplies the optical power into the number the receiver reports.
-    ``facing`` is the photodiode's axis on the drone: ``"down"`` (body −z, the paper's deck
-    under floor LEDs) or ``"up"`` (body +z, under ceiling luminaires).
-    """
-
-    area_m2: float
-    fov_half_angle_rad: float
-    gain: float = 1.0
-    facing: Literal["down", "up"] = "down"
-
-    def __post_init__(self) -> None:
-        if self.facing not in ("down", "up"):
-            raise InputError(f"photodiode facing must be 'down' or 'up', got {self.facing!r}")
-        object.__setattr__(self, "area_m2", check_number("photodiode area_m2", self.area_m2))
-        fov = check_number("photodiode fov_half_angle_rad", self.fov_half_angle_rad)
-        if fov > math.pi / 2:
-            raise InputError(
-                f"photodiode fov_half_angle_rad must be in (0, pi/2], got {self.fov_half_angle_rad}"
-            )
-        object.__setattr__(self, "fov_half_angle_rad", fov)
-        object.__setattr__(self, "gain", check_number("photodiode gain", self.gain))
-
 
 #: How close to vertical an LED axis must be to count as facing up or down (|n_z| ≥ 1 − this).
 VERTICAL_TOLERANCE = 1e-9
@@ -288,7 +220,7 @@ class Testbed:
     room_m: tuple[float, float, float] = (2.0, 2.0, 2.0)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "room_m", _vector("testbed room_m", self.room_m))
+        object.__setattr__(self, "room_m", number_vector("testbed room_m", self.room_m))
         for what, value in (("photodiode", self.photodiode), ("noise", self.noise)):
             if not isinstance(value, Photodiode if what == "photodiode" else Noise):
                 raise InputError(f"testbed {what} has the wrong type: {type(value).__name__}")
@@ -309,7 +241,7 @@ class Testbed:
                 f"testbed {self.name!r}: every LED faces {'up' if side == 1 else 'down'} and so does "
                 f"the photodiode (facing = {facing!r}): it would see none of them"
             )
-        if not all(0 < r <= MAX_ROOM_SIDE_M for r in self.room_m):  # finite: checked by _vector
+        if not all(0 < r <= MAX_ROOM_SIDE_M for r in self.room_m):  # finite: checked by number_vector
             raise InputError(
                 f"testbed room_m must be positive and at most {MAX_ROOM_SIDE_M:g} m, got {self.room_m}"
             )

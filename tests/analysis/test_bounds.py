@@ -22,9 +22,10 @@ from firefly_vlp.analysis.floor_grid import with_transmit_power
 from firefly_vlp.channel import received_power, received_power_gradient
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize.indirect_h import indirect_h_costs
+from firefly_vlp.optics import Led
 from firefly_vlp.receiver import ChainParams, demodulated_power, sample_times_s
 from firefly_vlp.receiver.noise import BOLTZMANN_J_PER_K
-from firefly_vlp.testbed import Led, Testbed
+from firefly_vlp.testbed import Testbed
 
 PAPER = Testbed.paper()
 #: Thermal noise only: σ does not depend on the powers, the textbook additive-Gaussian case.

@@ -22,13 +22,8 @@ from firefly_vlp.errors import InputError
 from firefly_vlp.io import load_flight, load_mapping, read_firefly_mat, read_flight
 from firefly_vlp.io.crazyflie_logs import cfclient_samples
 from firefly_vlp.io.firefly_mat import MAT_VARIABLES, _read_tables
-from firefly_vlp.io.mapping import (
-    STANDARD_GRAVITY_MPS2,
-    LogMapping,
-    default_mapping_toml,
-    flight_from_samples,
-    mapping_from_table,
-)
+from firefly_vlp.io.mapped_flight import flight_from_samples
+from firefly_vlp.io.mapping import STANDARD_GRAVITY_MPS2, LogMapping, default_mapping_toml, mapping_from_table
 from firefly_vlp.io.mocap import MocapRecording, align_mocap
 from firefly_vlp.io.usd_log import decode_usd_log, encode_usd_log
 from firefly_vlp.localize import METHODS, get_localizer

@@ -42,7 +42,8 @@ from firefly_vlp.io.firefly_mat import LOG_ORIGIN_M, STANDARD_GRAVITY_MPS2
 from firefly_vlp.io.outputs import OUTPUT_MARKER
 from firefly_vlp.localize import get_localizer
 from firefly_vlp.log import DataWarning, FlightLog, Stream, TrailingRowsWarning
-from firefly_vlp.testbed import Led, Noise, Photodiode, Testbed
+from firefly_vlp.optics import Led, Photodiode
+from firefly_vlp.testbed import Noise, Testbed
 
 PROPERTY = settings(
     max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]

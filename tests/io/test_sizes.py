@@ -30,9 +30,10 @@ from firefly_vlp.io import load_flight, write_flight
 from firefly_vlp.io.canonical import METADATA
 from firefly_vlp.limits import MEMORY_LIMIT_ENV, memory_limit_bytes
 from firefly_vlp.log import FlightLog
+from firefly_vlp.optics import Led
 from firefly_vlp.receiver import SamplingSchedule
 from firefly_vlp.simulate.scenario import load_scenario
-from firefly_vlp.testbed import Led, Testbed
+from firefly_vlp.testbed import Testbed
 
 FAST = "indirect-h-fast"
 

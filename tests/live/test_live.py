@@ -30,7 +30,8 @@ import pytest
 
 from firefly_vlp.cli import main
 from firefly_vlp.io import load_flight, read_estimates, write_flight
-from firefly_vlp.io.mapping import LogMapping, flight_from_samples
+from firefly_vlp.io.mapped_flight import flight_from_samples
+from firefly_vlp.io.mapping import LogMapping
 from firefly_vlp.live.crtp import TIMESTAMP_MODULUS
 from firefly_vlp.live.emulator import Emulator, logged_flight, served_samples
 from firefly_vlp.localize import get_localizer

@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.io.mapping import LogMapping, flight_from_samples
+from firefly_vlp.io.mapped_flight import flight_from_samples
+from firefly_vlp.io.mapping import LogMapping
 from firefly_vlp.live import crtp
 from firefly_vlp.live.blocks import BlockPlan, SampleMerger, plan_blocks
-from firefly_vlp.live.client import LiveResult, status_line
 from firefly_vlp.live.emulator import Emulator, logged_flight, served_samples
+from firefly_vlp.live.outcome import LiveResult, status_line
 from firefly_vlp.live.variables import (
     live_sources,
     missing_variables,

@@ -16,9 +16,10 @@ from firefly_vlp.layout import height_range, parallel_side
 from firefly_vlp.localize import METHODS, get_localizer
 from firefly_vlp.localize.pso import Pso, PsoParams, fitness, search_box
 from firefly_vlp.log import FlightLog, Stream
+from firefly_vlp.optics import Led, Photodiode
 from firefly_vlp.receiver import crosstalk, frequency_plan
 from firefly_vlp.simulate.scenario import ceiling_receiver
-from firefly_vlp.testbed import Led, Noise, Photodiode, Testbed
+from firefly_vlp.testbed import Noise, Testbed
 
 
 def _grid_room(n_side: int, *, ceiling: bool, room_m: float = 4.0, height_m: float = 3.0) -> Testbed:

@@ -25,14 +25,8 @@ def cmd_live(args: argparse.Namespace) -> int:
         raise InputError(EXTRA_HINT) from None
     import logging
 
-    from firefly_vlp.live.client import (
-        EXIT_NO_LINK,
-        EXIT_STATUS,
-        LinkError,
-        outcome_line,
-        recorded_flight,
-        run_live,
-    )
+    from firefly_vlp.live.client import recorded_flight, run_live
+    from firefly_vlp.live.outcome import EXIT_NO_LINK, EXIT_STATUS, LinkError, outcome_line
 
     localizer = get_localizer(args.method)
     mapping = load_mapping(args.mapping)

@@ -16,7 +16,8 @@ from firefly_vlp.io.canonical import METADATA, read_flight, write_flight
 from firefly_vlp.io.crazyflie_logs import LoadedFlight, read_crazyflie_log
 from firefly_vlp.io.estimates import read_estimates, write_estimates
 from firefly_vlp.io.firefly_mat import read_firefly_mat
-from firefly_vlp.io.mapping import LogMapping, flight_from_samples, load_mapping
+from firefly_vlp.io.mapped_flight import flight_from_samples
+from firefly_vlp.io.mapping import LogMapping, load_mapping
 from firefly_vlp.log import FlightLog
 from firefly_vlp.plausibility import check_units
 

@@ -24,7 +24,8 @@ import numpy as np
 
 from firefly_vlp.errors import InputError
 from firefly_vlp.flight.trajectory import parse_numbers, read_csv_lines
-from firefly_vlp.io.mapping import LogMapping, Samples, flight_from_samples
+from firefly_vlp.io.mapped_flight import flight_from_samples
+from firefly_vlp.io.mapping import LogMapping, Samples
 from firefly_vlp.io.mocap import MocapAlignment, align_mocap, read_mocap
 from firefly_vlp.io.usd_log import MAGIC, read_usd_log, usd_samples
 from firefly_vlp.log import FlightLog

@@ -30,7 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.io.mapping import STANDARD_GRAVITY_MPS2, FrameMapping, LogMapping, flight_from_samples
+from firefly_vlp.io.mapped_flight import flight_from_samples
+from firefly_vlp.io.mapping import STANDARD_GRAVITY_MPS2, FrameMapping, LogMapping
 from firefly_vlp.log import FlightLog, drop_trailing_nan_rows
 from firefly_vlp.testbed import Testbed
 

@@ -11,7 +11,8 @@ from typing import Any
 
 from firefly_vlp.errors import InputError
 from firefly_vlp.io.tables import build_dataclass, build_dataclass_field
-from firefly_vlp.testbed import PER_LED_NOISE, Led, Noise, Photodiode, Testbed, preset
+from firefly_vlp.optics import Led, Photodiode
+from firefly_vlp.testbed import PER_LED_NOISE, Noise, Testbed, preset
 
 
 def testbed_to_table(testbed: Testbed) -> dict[str, Any]:

@@ -15,7 +15,7 @@ is kept and a :class:`~firefly_vlp.log.DataWarning` names what was dropped.  A C
 complete file, an unknown event id in the middle, a bad header: :class:`InputError`.
 
 Each event type keeps its own time stamps (its own rate).  :func:`usd_samples` gives the
-variables as ``name -> (t_s, values)`` for :func:`~firefly_vlp.io.mapping.flight_from_samples`:
+variables as ``name -> (t_s, values)`` for :func:`~firefly_vlp.io.mapped_flight.flight_from_samples`:
 each under ``event:variable`` and, unqualified, under ``variable`` from the event type that
 logged it most often (``acc.x`` is in both ``fixedFrequency`` at 100 Hz and ``estAcceleration``
 at 1 kHz: the 1 kHz one).

@@ -11,7 +11,7 @@ received is kept, for :func:`recorded_flight` (``--record``).
 It ends, always with every received sample taken in and written, when the log data stop for
 ``idle_stop_s`` (the flight is over), after ``duration_s`` of log time, on Ctrl-C, or when the
 link is lost (no packet at all for ``link_timeout_s``, or a link error).  It raises
-:class:`LinkError` when the Crazyflie does not answer, and an
+:class:`~firefly_vlp.live.outcome.LinkError` when the Crazyflie does not answer, and an
 :class:`~firefly_vlp.errors.InputError` when its TOC lacks a variable the method needs.
 """
 
@@ -25,20 +25,28 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.io.estimates import COLUMNS
-from firefly_vlp.io.mapping import LogMapping, Source, flight_from_samples
+from firefly_vlp.io.mapped_flight import flight_from_samples
+from firefly_vlp.io.mapping import LogMapping, Source
 from firefly_vlp.live.blocks import FETCH_AS, BlockPlan, Sample, SampleMerger, plan_blocks
+from firefly_vlp.live.estimates_writer import EstimatesWriter
+from firefly_vlp.live.outcome import (
+    DURATION,
+    IDLE,
+    INTERRUPTED,
+    LINK_LOST,
+    LinkError,
+    LiveResult,
+    status_line,
+)
 from firefly_vlp.live.variables import (
     PERIODS_MS,
     REQUIRED,
-    STREAMS,
     check_power_width,
     live_sources,
     missing_variables,
@@ -46,91 +54,9 @@ from firefly_vlp.live.variables import (
     to_flight,
 )
 from firefly_vlp.localize import EpochEstimate, Localizer, streaming_localizer
-from firefly_vlp.localize.base import STATUS_OK, STD_COLUMNS
+from firefly_vlp.localize.base import STATUS_OK
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import Testbed
-
-#: How a live run ended.
-IDLE, DURATION, INTERRUPTED, LINK_LOST = "flight over", "duration reached", "interrupted", "link lost"
-
-
-class LinkError(Exception):
-    """The Crazyflie could not be reached (no answer, or the link driver refused the URI)."""
-
-
-@dataclass
-class LiveResult:
-    """What a live run received and wrote."""
-
-    reason: str = IDLE
-    detail: str = ""
-    #: Whether the estimates file was opened (the link came up and the TOC had the variables).
-    wrote_estimates: bool = False
-    samples: dict[str, int] = field(default_factory=lambda: dict.fromkeys(STREAMS, 0))
-    estimates: int = 0
-    good_fixes: int = 0
-    extpos_sent: int = 0
-    late: int = 0
-    first_t_s: float = math.nan
-    last_t_s: float = math.nan
-    #: Per power epoch: wall time of the push into the localizer until its fix (s), and from
-    #: the packet's arrival until the fix was written (s).
-    push_to_fix_s: list[float] = field(default_factory=list)
-    arrival_to_fix_s: list[float] = field(default_factory=list)
-    #: Everything received (with ``keep_received``), per stream: full-clock ms, logged values.
-    #: The log mapping's source logged for each stream.
-    sources: dict[str, Source] = field(default_factory=dict)
-    received: dict[str, list[tuple[int, np.ndarray]]] = field(
-        default_factory=lambda: {s: [] for s in STREAMS}
-    )
-
-
-class EstimatesWriter:
-    """The estimates CSV (DESIGN.md columns, and ``sx_m,sy_m,sz_m`` for a method that gives
-    standard deviations, as ``locate`` writes them) written row by row, each row flushed.
-
-    The header goes with the first row (the first fix says whether there are deviations), or
-    alone when the file is closed without any."""
-
-    def __init__(self, path: Path, *, force: bool = False) -> None:
-        try:
-            self._file: IO[str] = open(path, "w" if force else "x", newline="")  # noqa: SIM115
-        except FileExistsError:
-            raise InputError(f"{path}: already exists; not overwriting it (--force to replace)") from None
-        except OSError as exc:
-            raise InputError(f"{path}: cannot write there ({exc.strerror})") from None
-        self._with_std: bool | None = None
-
-    def write(self, fix: EpochEstimate) -> None:
-        if self._with_std is None:
-            self._header(fix.sigma_m is not None)
-        row = [
-            _number(fix.t_s),
-            *map(_number, fix.position_m.tolist()),
-            fix.status,
-            str(fix.n_leds),
-            str(fix.evals),
-        ]
-        if self._with_std:
-            std = fix.sigma_m if fix.sigma_m is not None else np.full(3, np.nan)
-            row += [_number(v) for v in std.tolist()]
-        self._file.write(",".join(row) + "\n")
-        self._file.flush()
-
-    def close(self) -> None:
-        if self._with_std is None:
-            self._header(False)
-        self._file.close()
-
-    def _header(self, with_std: bool) -> None:
-        self._with_std = with_std
-        self._file.write(",".join([*COLUMNS, *(STD_COLUMNS if with_std else ())]) + "\n")
-        self._file.flush()
-
-
-def _number(value: float) -> str:
-    """The shortest decimal that reads back to the same double (as io.estimates writes it)."""
-    return repr(float(value)) if math.isfinite(value) else "nan"
 
 
 def check_toc(toc: Any, mapping: LogMapping, uri: str) -> dict[str, Source]:
@@ -145,18 +71,6 @@ def check_toc(toc: Any, mapping: LogMapping, uri: str) -> dict[str, Source]:
             "deck's driver) must log these"
         )
     return live_sources(mapping, available)
-
-
-def status_line(result: LiveResult, rate_hz: float, last: EpochEstimate | None) -> str:
-    """The live status line: time, epoch rate, LEDs in view and the last fix."""
-    if last is None:
-        return f"live: {sum(result.samples.values())} samples, no power epoch yet"
-    p = last.position_m
-    where = "no fix" if not np.all(np.isfinite(p)) else f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m"
-    return (
-        f"live: t {last.t_s:.2f} s, {rate_hz:.1f} epochs/s, {last.n_leds} LEDs in view, "
-        f"last fix {last.status} {where}, {result.estimates} estimates"
-    )
 
 
 def run_live(
@@ -378,7 +292,7 @@ def recorded_flight(
     takeoff_height_m: float | None,
 ) -> FlightLog:
     """Everything a live run received as a FlightLog, for ``--record``: the received variables
-    through :func:`~firefly_vlp.io.mapping.flight_from_samples`, as a log file of them would be.
+    through :func:`~firefly_vlp.io.mapped_flight.flight_from_samples`, as a log file of them would be.
 
     A sample whose time stamp repeats its stream's last one is left out (a FlightLog's times
     increase strictly).  An :class:`InputError` says which stream has too few samples.
@@ -400,23 +314,3 @@ def recorded_flight(
         raise InputError(f"nothing to record: stream {short[0]} has fewer than two samples")
     log = flight_from_samples(samples, mapping, name=name, where=where, testbed=testbed)
     return dataclasses.replace(log, takeoff_height_m=takeoff_height_m)
-
-
-#: Exit status of ``firefly live`` per ending (2, bad input, comes from InputError).
-EXIT_STATUS = {IDLE: 0, DURATION: 0, LINK_LOST: 4, INTERRUPTED: 130}
-#: Exit status when the Crazyflie cannot be reached at all.
-EXIT_NO_LINK = 3
-
-
-def outcome_line(result: LiveResult, uri: str, method: str, written: list[str]) -> str:
-    """The one line a live run ends with: why it ended, what it received and wrote."""
-    counts = ", ".join(f"{s} {n}" for s, n in result.samples.items() if n)
-    span = "" if math.isnan(result.first_t_s) else f" over t_s {result.first_t_s:.3f}-{result.last_t_s:.3f}"
-    why = result.reason + (f" ({result.detail})" if result.detail else "")
-    extra = f", {result.extpos_sent} external positions sent" if result.extpos_sent else ""
-    late = f", {result.late} late samples not localized" if result.late else ""
-    return (
-        f"{why} on {uri}: {result.estimates} estimates by {method} ({result.good_fixes} ok){extra} "
-        f"from {sum(result.samples.values())} samples ({counts or 'none'}){span}{late}; "
-        f"wrote {', '.join(written) or 'nothing'}"
-    )

@@ -83,7 +83,7 @@ def logged_flight(log: FlightLog, mapping: LogMapping | None = None) -> LoggedFl
 
 def served_samples(flight: LoggedFlight) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """The flight as a recording of its variables, ``name -> (t_s, values)``: what a client
-    receives (for :func:`~firefly_vlp.io.mapping.flight_from_samples`)."""
+    receives (for :func:`~firefly_vlp.io.mapped_flight.flight_from_samples`)."""
     return {
         name: (flight.t_ms[stream] / 1000.0, flight.values[stream][:, k].astype(float))
         for stream, names in flight.variables.items()

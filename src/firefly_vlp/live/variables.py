@@ -1,7 +1,7 @@
 """Log variables <-> FlightLog streams, one sample at a time, through the log mapping.
 
 The log mapping (:class:`~firefly_vlp.io.mapping.LogMapping`, issue 9) says which logged
-variable is which stream, in what unit and frame; :func:`~firefly_vlp.io.mapping.flight_from_samples`
+variable is which stream, in what unit and frame; :func:`~firefly_vlp.io.mapped_flight.flight_from_samples`
 turns a whole recording into a FlightLog.  Live needs the same conversion sample by sample, as
 samples arrive (:func:`to_flight`), and the emulator needs its inverse, to log a flight as a
 Crazyflie would (:func:`to_logged`).  Both are written with the mapping's own pieces (its units,
@@ -20,6 +20,7 @@ from collections.abc import Collection
 import numpy as np
 
 from firefly_vlp.errors import InputError
+from firefly_vlp.io.mapped_flight import _to_si
 from firefly_vlp.io.mapping import (
     STANDARD_GRAVITY_MPS2,
     UNITS,
@@ -27,7 +28,6 @@ from firefly_vlp.io.mapping import (
     AttitudeSource,
     LogMapping,
     Source,
-    _to_si,
 )
 from firefly_vlp.testbed import FloatArray
 
@@ -65,7 +65,7 @@ def missing_variables(mapping: LogMapping, available: set[str]) -> list[str]:
 
 def to_flight(mapping: LogMapping, stream: str, source: Source, logged: FloatArray) -> FloatArray:
     """Logged values (n, k) of ``stream`` from ``source`` -> FlightLog values (SI, testbed frame),
-    exactly as :func:`~firefly_vlp.io.mapping.flight_from_samples` converts them."""
+    exactly as :func:`~firefly_vlp.io.mapped_flight.flight_from_samples` converts them."""
     v = np.asarray(logged, dtype=float)
     frame = mapping.frame
     if stream == "attitude":

@@ -65,6 +65,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from firefly_vlp.errors import InputError
+from firefly_vlp.optics import Led
 from firefly_vlp.receiver.adc import Adc, SamplingSchedule, digitise_v, sample_times_s
 from firefly_vlp.receiver.ambient import AmbientLight, ambient_power_w
 from firefly_vlp.receiver.demodulate import (
@@ -78,7 +79,7 @@ from firefly_vlp.receiver.demodulate import (
 from firefly_vlp.receiver.noise import ReceiverNoise, shot_noise_std_v, thermal_noise_std_v
 from firefly_vlp.receiver.photodiode import PhotodiodeAmplifier, one_pole_square_wave, output_voltage_v
 from firefly_vlp.receiver.transmitters import SquareWaves, peak_power_w, phase_cycles
-from firefly_vlp.testbed import FloatArray, Led, Testbed
+from firefly_vlp.testbed import FloatArray, Testbed
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -30,9 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from firefly_vlp.errors import InputError
+from firefly_vlp.optics import Led, Photodiode
 from firefly_vlp.receiver.chain import ChainParams, crosstalk
 from firefly_vlp.receiver.demodulate import nominal_bins, search_bins
-from firefly_vlp.testbed import FloatArray, Led, Photodiode, Testbed
+from firefly_vlp.testbed import FloatArray, Testbed
 
 
 @dataclass(frozen=True, kw_only=True)

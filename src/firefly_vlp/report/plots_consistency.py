@@ -26,7 +26,14 @@ import numpy as np
 from firefly_vlp.analysis.consistency import POSITION_DOF, Consistency, nees_band
 from firefly_vlp.errors import InputError
 from firefly_vlp.log import FlightLog
-from firefly_vlp.report.plots_style import broken, legend_outside, line_style, method_style, takeoff_time_s
+from firefly_vlp.report.plots_style import (
+    broken,
+    finish_time_axes,
+    legend_outside,
+    line_style,
+    method_style,
+    takeoff_time_s,
+)
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -53,11 +60,7 @@ def plot_nees_vs_time(ax: Axes, log: FlightLog, consistency_by_method: Mapping[s
         t, nees = broken(c.t_s - t0, c.nees)
         ax.plot(t, nees, **(line_style(method, len(t)) | {"label": f"{method} (average {c.mean:.3g})"}))
     _consistent_reference(ax, band=True)
-    ax.set_xlabel("time since take-off (s)")
-    ax.set_ylabel("NEES (position)")
-    legend_outside(ax)
-    ax.grid(alpha=0.3)
-    return ax
+    return finish_time_axes(ax, "NEES (position)")
 
 
 def plot_mean_nees(

@@ -38,6 +38,7 @@ from firefly_vlp.report.plots_style import (
     MAD_TO_STD,
     TRUTH_STYLE,
     broken,
+    finish_time_axes,
     fixed_positions,
     legend_outside,
     line_style,
@@ -101,11 +102,7 @@ def plot_attitude(ax: Axes, log: FlightLog, *, tilt_gate_deg: float | None = Non
             0.01, 0.04, "; ".join(notes), transform=ax.transAxes, fontsize="small", color="#aa0000",
             bbox={"facecolor": "white", "edgecolor": "#aa0000", "alpha": 0.9, "pad": 2},
         )  # fmt: skip
-    ax.set_xlabel("time since take-off (s)")
-    ax.set_ylabel("angle (deg)")
-    legend_outside(ax)
-    ax.grid(alpha=0.3)
-    return ax
+    return finish_time_axes(ax, "angle (deg)")
 
 
 def plot_error_vs_time(
@@ -137,14 +134,9 @@ def plot_error_vs_time(
         ax.plot(t, v, **line_style(method, len(t)))
     if component == "vertical":
         ax.axhline(0.0, color="black", linewidth=0.6)
-        ax.set_ylabel("height error (cm)")
-    else:
-        ax.set_ylim(bottom=0)
-        ax.set_ylabel("horizontal error (cm)")
-    ax.set_xlabel("time since take-off (s)")
-    legend_outside(ax)
-    ax.grid(alpha=0.3)
-    return ax
+        return finish_time_axes(ax, "height error (cm)")
+    ax.set_ylim(bottom=0)
+    return finish_time_axes(ax, "horizontal error (cm)")
 
 
 def plot_power_vs_model(ax: Axes, log: FlightLog) -> Axes:

@@ -102,6 +102,16 @@ def legend_outside(ax: Axes, **kwargs: Any) -> None:
         ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, fontsize="small", **kwargs)
 
 
+def finish_time_axes(ax: Axes, ylabel: str) -> Axes:
+    """A figure against time's last touches: time since take-off on x, ``ylabel`` on y, the
+    legend outside, a light grid."""
+    ax.set_xlabel("time since take-off (s)")
+    ax.set_ylabel(ylabel)
+    legend_outside(ax)
+    ax.grid(alpha=0.3)
+    return ax
+
+
 def legend_below(ax: Axes, handles: Sequence[Any]) -> None:
     """A map's legend under the figure, outside the map and its colour bar."""
     ax.figure.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize="small")

@@ -26,8 +26,9 @@ finite.  ``takeoff_height_m`` is the photodiode's height on the take-off pad whe
 from __future__ import annotations
 
 import warnings
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -51,6 +52,23 @@ STREAM_WIDTHS = {"acceleration": 3, "attitude": 3, "barometer": 1, "truth": 3}
 EXTRA_STREAM_WIDTHS = {"gyroscope": 3, "truth_attitude": 3}
 #: Every stream a FlightLog can hold, in the order they are listed and written.
 STREAM_NAMES = ("power", "acceleration", "attitude", "barometer", "truth", *EXTRA_STREAM_WIDTHS)
+#: The order in which :meth:`FlightLog.events` gives samples of different streams that share a
+#: time stamp: the sensors first, then the power epoch (its estimate uses every sample at or
+#: before it: causal, ≤ t), then the truth (never an input to a localizer).
+EVENT_ORDER = ("acceleration", "attitude", "barometer", "gyroscope", "power", "truth", "truth_attitude")
+
+
+class Event(NamedTuple):
+    """One sample of a log's event stream (:meth:`FlightLog.events`)."""
+
+    #: Its time stamp (s, log clock).
+    t_s: float
+    #: The stream it belongs to (one of :data:`STREAM_NAMES`).
+    stream: str
+    #: Its row in that stream.
+    index: int
+    #: Its values (k,): that stream's row (a view; do not write to it).
+    values: FloatArray
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -209,6 +227,37 @@ class FlightLog:
                 f"(it needs {', '.join(names)}; the flight has {', '.join(self.streams)})"
             )
         return tuple(getattr(self, name) for name in names)
+
+    def event_table(
+        self, names: Iterable[str] | None = None, *, by: str = "this method"
+    ) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, FloatArray]:
+        """The samples of the streams ``names`` (default: every stream present) merged into
+        one time order, as arrays: (the streams in :data:`EVENT_ORDER`, each event's stream as
+        an index into them (m,), its row in that stream (m,), its time (m,)).
+
+        Ordered by time stamp and, at equal time stamps, by :data:`EVENT_ORDER` (a stream's own
+        time stamps are strictly increasing).  A stream named but absent is a one-line
+        :class:`InputError` naming it and ``by`` (see :meth:`require`).
+        """
+        wanted = set(self.streams if names is None else names)
+        unknown = wanted - set(EVENT_ORDER)
+        if unknown:
+            raise ValueError(f"unknown stream(s) {', '.join(sorted(unknown))}; streams: {', '.join(EVENT_ORDER)}")
+        ordered = tuple(name for name in EVENT_ORDER if name in wanted)
+        streams = self.require(*ordered, by=by)
+        times = np.concatenate([s.t_s for s in streams]) if streams else np.zeros(0)
+        kinds = np.concatenate([np.full(len(s), k) for k, s in enumerate(streams)]) if streams else np.zeros(0, int)
+        index = np.concatenate([np.arange(len(s)) for s in streams]) if streams else np.zeros(0, int)
+        order = np.lexsort((kinds, times))
+        return ordered, kinds[order], index[order], times[order]
+
+    def events(self, names: Iterable[str] | None = None, *, by: str = "this method") -> Iterator[Event]:
+        """The log's samples as one time-ordered event stream (see :meth:`event_table` for the
+        order and ``names``): what a drone's localizer takes in, one sample after another."""
+        ordered, kinds, index, times = self.event_table(names, by=by)
+        values = [getattr(self, name).values for name in ordered]
+        for kind, i, t in zip(kinds.tolist(), index.tolist(), times.tolist(), strict=True):
+            yield Event(t, ordered[kind], i, values[kind][i])
 
     def until(self, t_end_s: float) -> FlightLog:
         """The log cut at ``t_end_s``: every stream keeps only samples at or before it."""

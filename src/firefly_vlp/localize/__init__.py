@@ -12,7 +12,9 @@ CLI, the evaluation and the benchmarks use to their default-parameter constructo
 * ``fusion-smoother`` — fusion's filter with a Rauch–Tung–Striebel pass back over the flight:
   NOT causal (every estimate uses the whole flight), for analysing recorded flights only.
 
-:func:`is_causal` tells which is which; only causal methods stream.
+:func:`is_causal` tells which is which; only causal methods stream.  Each localizer says how
+it streams (its ``streaming`` method, see :mod:`~firefly_vlp.localize.streaming`), so adding a
+method is writing its module and one line here.
 """
 
 from __future__ import annotations
@@ -26,7 +28,6 @@ from firefly_vlp.localize.base import Estimates, Localizer, is_causal
 from firefly_vlp.localize.firefly import Firefly, FireflyParams
 from firefly_vlp.localize.fusion import Fusion, FusionParams
 from firefly_vlp.localize.height import HeightFilterParams
-from firefly_vlp.localize.height_scan import fuse_height
 from firefly_vlp.localize.indirect_h import IndirectH, IndirectHParams, indirect_h_fix
 from firefly_vlp.localize.pso import Pso, PsoParams, pso_fix
 from firefly_vlp.localize.smoother import FusionSmoother
@@ -34,6 +35,7 @@ from firefly_vlp.localize.streaming import (
     EpochEstimate,
     StreamingLocalizer,
     locate_per_epoch,
+    replay,
     streaming_localizer,
 )
 from firefly_vlp.localize.trilateration import linear_ls_2d, ml_2d
@@ -106,7 +108,6 @@ __all__ = [
     "Pso",
     "PsoParams",
     "StreamingLocalizer",
-    "fuse_height",
     "get_localizer",
     "indirect_h_fix",
     "is_causal",
@@ -114,5 +115,6 @@ __all__ = [
     "locate_per_epoch",
     "ml_2d",
     "pso_fix",
+    "replay",
     "streaming_localizer",
 ]

@@ -160,16 +160,22 @@ def is_causal(localizer: Localizer) -> bool:
 
 
 def hold_missing(
-    position_m: FloatArray, fixed: np.ndarray, degraded: np.ndarray | None = None
+    position_m: FloatArray,
+    fixed: np.ndarray,
+    degraded: np.ndarray | None = None,
+    before_m: FloatArray | None = None,
 ) -> tuple[FloatArray, np.ndarray]:
     """Hold the last fix over epochs without one; returns positions and status (causal).
 
-    ``degraded`` (n,) marks the fixes made under a suspected fault or weak geometry."""
+    ``degraded`` (n,) marks the fixes made under a suspected fault or weak geometry;
+    ``before_m`` (3,) is the last fix before these epochs, if any (held until the first)."""
     last = np.where(fixed, np.arange(len(fixed)), -1)
     last = np.maximum.accumulate(last) if len(last) else last
-    held = np.where(last[:, None] >= 0, position_m[np.maximum(last, 0)], np.nan)
+    initial = np.full(3, np.nan) if before_m is None else np.asarray(before_m, dtype=float)
+    held = np.where(last[:, None] >= 0, position_m[np.maximum(last, 0)], initial)
     made = STATUS_OK if degraded is None else np.where(degraded, STATUS_DEGRADED, STATUS_OK)
-    status = np.where(fixed, made, np.where(last >= 0, STATUS_HELD, STATUS_NONE))
+    none = STATUS_NONE if before_m is None else STATUS_HELD
+    status = np.where(fixed, made, np.where(last >= 0, STATUS_HELD, none))
     return held, status
 
 
@@ -229,15 +235,26 @@ def estimates_from_fixes(log: FlightLog, position_m: FloatArray, evals: np.ndarr
     """Estimates of a memoryless localizer: per-epoch fixes (n, 3), NaN where none, screened
     (:func:`screened_fixes`), flagged degraded on weak geometry, held over."""
     (power_stream,) = log.require("power")
-    testbed, power = log.testbed, power_stream.values
-    check_layout(testbed)
-    usable = testbed.noise.usable(power)
-    pos = screened_fixes(testbed, power, position_m)
-    held, status = hold_missing(pos, np.all(np.isfinite(pos), axis=-1), weak_geometry(testbed, usable))
-    return Estimates(
-        t_s=power_stream.t_s,
-        position_m=held,
-        evals=evals,
-        n_leds=usable.sum(-1),
-        status=status,
-    )
+    check_layout(log.testbed)
+    return screened_estimates(log.testbed, power_stream.t_s, power_stream.values, position_m, evals)
+
+
+def screened_estimates(
+    testbed: Testbed,
+    t_s: FloatArray,
+    power_w: FloatArray,
+    position_m: FloatArray,
+    evals: np.ndarray,
+    degraded: np.ndarray | None = None,
+    before_m: FloatArray | None = None,
+) -> Estimates:
+    """Estimates of epochs (n,) from their fixes (n, 3), NaN where none: screened
+    (:func:`screened_fixes`), flagged degraded on weak geometry or where ``degraded`` (n,),
+    held over epochs without one (from ``before_m``, the last fix before them, if any)."""
+    usable = testbed.noise.usable(power_w)
+    pos = screened_fixes(testbed, power_w, position_m)
+    flagged = weak_geometry(testbed, usable)
+    if degraded is not None:
+        flagged = flagged | degraded
+    held, status = hold_missing(pos, np.all(np.isfinite(pos), axis=-1), flagged, before_m)
+    return Estimates(t_s=t_s, position_m=held, evals=evals, n_leds=usable.sum(-1), status=status)

@@ -40,16 +40,26 @@ Deviations from the published method, and why:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from firefly_vlp.errors import InputError
 from firefly_vlp.layout import parallel_side
-from firefly_vlp.localize.base import Estimates, check_layout, hold_missing, screened_fixes, weak_geometry
-from firefly_vlp.localize.height import HeightFilterParams
-from firefly_vlp.localize.height_scan import fuse_height_and_faults
+from firefly_vlp.localize.base import Estimates, check_layout
+from firefly_vlp.localize.height import (
+    HeightFilterParams,
+    fault_suspected,
+    initial_state,
+    on_acceleration,
+    on_attitude,
+    on_barometer,
+    on_epoch,
+)
 from firefly_vlp.localize.indirect_h import IndirectHParams, indirect_h_fix
+from firefly_vlp.localize.streaming import StreamingLocalizer, replay
 from firefly_vlp.localize.trilateration import (
     ML_COST_TOLERANCE,
     ML_MAX_ITERATIONS,
@@ -169,33 +179,78 @@ def fixes(
 
 @dataclass(frozen=True, kw_only=True)
 class Firefly:
-    """The Firefly localizer (see the module docstring)."""
+    """The Firefly localizer (see the module docstring).
+
+    Its recursive definition is :class:`FireflyStream` (the height filter stepped sample by
+    sample); the batch path is that definition replayed over the log
+    (:func:`~firefly_vlp.localize.streaming.replay`), the fixes made for all epochs at once.
+    """
 
     params: FireflyParams = field(default_factory=FireflyParams)
     name: str = "firefly"
 
     def locate(self, log: FlightLog) -> Estimates:
-        testbed, p = log.testbed, self.params
+        return replay(log, self.streaming(log.testbed, log.takeoff_height_m))
+
+    def streaming(self, testbed: Testbed, takeoff_height_m: float | None = None) -> FireflyStream:
+        """Firefly one sample at a time (see :class:`FireflyStream`)."""
+        return FireflyStream(self, testbed, takeoff_height_m)
+
+
+class FireflyStream(StreamingLocalizer):
+    """Firefly's recursive definition: the height filter's state, the latest attitude, the
+    epoch count (Indirect-H runs at every ``indirect_h_every``-th epoch, from the first).
+
+    Prepared per epoch from its readings alone: step 1's Indirect-H height.  Stepped at the
+    epoch: the fused height (the height filter's event functions,
+    :mod:`~firefly_vlp.localize.height`), the attitude then, whether a fault is suspected.
+    Fixed from those: steps 2 and 3 (:func:`fixes`).
+    """
+
+    reads = ("acceleration", "attitude", "barometer", "power")
+
+    def __init__(self, localizer: Firefly, testbed: Testbed, takeoff_height_m: float | None = None) -> None:
+        super().__init__(testbed, localizer.name)
         parallel_side(testbed, "firefly")
         check_layout(testbed)
-        # The fused height reads the IMU and barometer, and gates on the attitude (step 1).
-        power_stream, attitude_stream, *_ = log.require(
-            "power", "attitude", "acceleration", "barometer", by=self.name
-        )
-        t = power_stream.t_s
-        power = power_stream.values
-        usable = testbed.noise.usable(power)
+        self.params = localizer.params
+        self._height = initial_state(takeoff_height_m)
+        self._attitude = np.zeros(3)  # level until the first attitude sample
+        self._epochs = 0  # epochs prepared so far: Indirect-H runs at those ≡ 0 mod indirect_h_every
+        self._ceiling_m = float(testbed.room_m[2])
 
-        # Step 1: height (Indirect-H every k-th epoch feeds the drift correction).
-        sweep = np.arange(len(t)) % p.indirect_h_every == 0
-        ih_z, ih_evals = drift_reference(testbed, power, usable, p, sweep)
-        z, faults = fuse_height_and_faults(log, t, ih_z, p.height)
+    def _on_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
+        self._height = on_acceleration(self._height, t_s, float(acceleration_mps2[2]), self.params.height)
 
-        attitude = attitude_stream.latest(t) if p.tilt_correction else None
-        pos, _, evals = fixes(testbed, power, usable, z, attitude, ih_evals)
+    def _on_attitude(self, t_s: float, attitude_rad: FloatArray) -> None:
+        self._attitude = attitude_rad
+        roll, pitch = float(attitude_rad[0]), float(attitude_rad[1])
+        self._height = on_attitude(self._height, t_s, roll, pitch, self.params.height)
+
+    def _on_barometer(self, t_s: float, altitude_m: FloatArray) -> None:
+        self._height = on_barometer(self._height, t_s, float(altitude_m[0]), self.params.height)
+
+    def _prepare(self, power_w: FloatArray) -> Sequence[Any]:
+        p = self.params
+        usable = self.testbed.noise.usable(power_w)
+        sweep = (self._epochs + np.arange(len(power_w))) % p.indirect_h_every == 0
+        self._epochs += len(power_w)
+        ih_z, ih_evals = drift_reference(self.testbed, power_w, usable, p, sweep)
+        return list(zip(ih_z.tolist(), ih_evals.tolist(), strict=True))
+
+    def _step(self, t_s: float, power_w: FloatArray, prepared: Any) -> Any:
+        ih_z, ih_evals = prepared
+        p = self.params
+        self._height, z_m = on_epoch(self._height, t_s, ih_z, p.height, self._ceiling_m)
+        return z_m, self._attitude, fault_suspected(self._height, t_s, p.height), ih_evals
+
+    def _estimates(self, t_s: FloatArray, power_w: FloatArray, steps: Sequence[Any]) -> Estimates:
+        z, attitude, faults, ih_evals = (list(column) for column in zip(*steps, strict=True)) if steps else ([],) * 4
+        usable = self.testbed.noise.usable(power_w)
+        tilt = np.array(attitude, dtype=float).reshape(-1, 3) if self.params.tilt_correction else None
+        z_m = np.array(z, dtype=float)
+        pos, _, evals = fixes(self.testbed, power_w, usable, z_m, tilt, np.array(ih_evals, dtype=int))
         # Not a fix from readings far below the floor or outside the room; degraded while a
         # sensor fault is suspected or the LEDs are on one line (localize.base).
-        pos = screened_fixes(testbed, power, pos)
-        fixed = np.all(np.isfinite(pos), axis=-1)
-        held, status = hold_missing(pos, fixed, faults | weak_geometry(testbed, usable))
-        return Estimates(t_s=t, position_m=held, evals=evals, n_leds=usable.sum(-1), status=status)
+        return self.held(t_s, power_w, pos, evals, np.array(faults, dtype=bool))
+

@@ -237,7 +237,7 @@ def screen_barometer(
     taken = (*window_m, reading)[-params.baro_average_samples :]  # the window if taken in
     if not window_m or not (armed or spell_m):
         return BarometerScreen(True, reading, taken, offset_m, (), 0)
-    residual = reading - float(np.median(window_m))
+    residual = reading - median(window_m)
     inside = abs(residual) <= params.baro_fault_m
     if not spell_m:
         if inside:
@@ -258,7 +258,7 @@ def screen_barometer(
         half = len(spell) // 2
         step = _step_at(spell, -(len(window_m) + 1) / 2)
         if abs(float(np.median(spell[half:])) - float(np.median(spell[:half]))) > params.baro_fault_m:
-            reference = float(np.median(window_m))  # what the spell's residuals are taken against
+            reference = median(window_m)  # what the spell's residuals are taken against
             window = tuple(r + reference for r in spell[-params.baro_average_samples :])
             return BarometerScreen(True, reading, window, offset_m, (), 0)
         window = (*window_m, reading - step)[-len(taken) :]
@@ -282,10 +282,18 @@ def arm_screen(
         return (), True
     recent = (*recent_m, baro_m)[-params.baro_step_after :]
     if lit and len(recent) == params.baro_step_after:
-        centre = float(np.median(recent))
+        centre = median(recent)
         if max(abs(r - centre) for r in recent) <= params.baro_fault_m:
             return (), True
     return recent, False
+
+
+def median(values: tuple[float, ...]) -> float:
+    """The median of a few plain floats, as ``np.median`` gives it (the mean of the two middle
+    ones for an even count), at a fraction of its cost per call: the screen takes one per reading."""
+    ordered = sorted(values)
+    half = len(ordered) // 2
+    return ordered[half] if len(ordered) % 2 else (ordered[half - 1] + ordered[half]) / 2
 
 
 def _step_at(residuals: tuple[float, ...], k: float) -> float:
@@ -311,14 +319,6 @@ def is_fresh(now_s: float, sample_t_s: float, max_hold_s: float) -> bool:
     return now_s < sample_t_s + max_hold_s  # False while sample_t_s is NaN
 
 
-def held_inputs(state: HeightFilterState, params: HeightFilterParams) -> tuple[float, tuple[float, float]]:
-    """The acceleration and gains eq. 7-8 use from the state's time on: zero for inputs gone
-    stale, and no pull toward the barometer while a suspect spell holds it out."""
-    fresh_acc = is_fresh(state.t_s, state.acc_t_s, params.max_hold_s)
-    fresh_baro = is_fresh(state.t_s, state.baro_t_s, params.max_hold_s) and not state.baro_spell_m
-    return (state.a_z_mps2 if fresh_acc else 0.0), (params.gains if fresh_baro else (0.0, 0.0))
-
-
 def stale_times(state: HeightFilterState, t_s: float, params: HeightFilterParams) -> list[float]:
     """The times in (state's time, ``t_s``) at which a held input goes stale, in order.
 
@@ -330,16 +330,27 @@ def stale_times(state: HeightFilterState, t_s: float, params: HeightFilterParams
 
 
 def _advanced(state: HeightFilterState, t_s: float, params: HeightFilterParams) -> tuple[float, float]:
-    """Height and vertical speed carried from the state's time to ``t_s``, inputs held (eq. 7-8)."""
-    if not (math.isfinite(state.z_m) and math.isfinite(state.t_s)):
-        return state.z_m, state.v_mps
-    for end in (*stale_times(state, t_s, params), t_s):
-        a, (k1, k2) = held_inputs(state, params)
-        z, v, dt = state.z_m, state.v_mps, end - state.t_s
-        e = state.h_bar_m - z
+    """Height and vertical speed carried from the state's time to ``t_s`` (eq. 7-8), with the
+    inputs held: the acceleration and gains, zero for inputs gone stale (:func:`is_fresh`), and no
+    pull toward the barometer while a suspect spell holds it out; the step split where one goes
+    stale (:func:`stale_times`)."""
+    z, v, t = state.z_m, state.v_mps, state.t_s
+    if not (math.isfinite(z) and math.isfinite(t)):
+        return z, v
+    hold = params.max_hold_s
+    acc_until, baro_until = state.acc_t_s + hold, state.baro_t_s + hold
+    ends: tuple[float, ...] = (t_s,)
+    if t < acc_until < t_s or t < baro_until < t_s:  # NaN compares False
+        ends = (*stale_times(state, t_s, params), t_s)
+    h_bar, a_held, spell = state.h_bar_m, state.a_z_mps2, bool(state.baro_spell_m)
+    for end in ends:
+        a = a_held if t < acc_until else 0.0  # is_fresh, written out: once per sample
+        k1, k2 = params.gains if t < baro_until and not spell else (0.0, 0.0)
+        dt = end - t
+        e = h_bar - z
         z, v = z + v * dt + k1 * e * dt + (k2 * e + a) * dt * dt / 2, v + (k2 * e + a) * dt  # (eq. 7, 8)
-        state = state._replace(t_s=end, z_m=z, v_mps=v)
-    return state.z_m, state.v_mps
+        t = end
+    return z, v
 
 
 def on_acceleration(
@@ -380,7 +391,6 @@ def on_barometer(
     lit = t_s >= state.lit_t_s + params.baro_screen_after_s  # False while lit_t_s is NaN
     recent, armed = arm_screen(state.baro_recent_m, state.baro_armed, baro_m, lit, params)
     after_gap = not is_fresh(t_s, state.baro_seen_t_s, params.max_hold_s)
-    state = state._replace(baro_recent_m=recent, baro_armed=armed, baro_seen_t_s=t_s)
     screen = screen_barometer(
         state.baro_window_m,
         state.baro_offset_m,
@@ -391,11 +401,18 @@ def on_barometer(
         armed,
         after_gap,
     )
-    state = state._replace(
-        baro_offset_m=screen.offset_m, baro_spell_m=screen.spell_m, baro_cleared=screen.cleared
-    )
     if not screen.accepted:
-        return state._replace(t_s=t_s, z_m=z, v_mps=v)
+        return state._replace(
+            t_s=t_s,
+            z_m=z,
+            v_mps=v,
+            baro_recent_m=recent,
+            baro_armed=armed,
+            baro_seen_t_s=t_s,
+            baro_offset_m=screen.offset_m,
+            baro_spell_m=screen.spell_m,
+            baro_cleared=screen.cleared,
+        )
     window = screen.window_m
     average = sum(window) / len(window)
     prev = state.baro_average_m
@@ -413,6 +430,12 @@ def on_barometer(
         baro_window_m=window,
         baro_average_m=average,
         baro_t_s=t_s,
+        baro_recent_m=recent,
+        baro_armed=armed,
+        baro_seen_t_s=t_s,
+        baro_offset_m=screen.offset_m,
+        baro_spell_m=screen.spell_m,
+        baro_cleared=screen.cleared,
     )
 
 

@@ -30,6 +30,7 @@ from firefly_vlp.channel import parallel_distance
 from firefly_vlp.errors import InputError
 from firefly_vlp.layout import height_range, parallel_side
 from firefly_vlp.localize.base import Estimates, estimates_from_fixes
+from firefly_vlp.localize.streaming import EpochwiseStreaming
 from firefly_vlp.localize.trilateration import linear_ls_gain
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray, Testbed
@@ -308,3 +309,7 @@ class IndirectH:
     def locate(self, log: FlightLog) -> Estimates:
         pos, evals = indirect_h_fix(log.testbed, log.require("power", by=self.name)[0].values, self.params)
         return estimates_from_fixes(log, pos, evals)
+
+    def streaming(self, testbed: Testbed, takeoff_height_m: float | None = None) -> EpochwiseStreaming:
+        """Memoryless: each epoch's fix by :func:`indirect_h_fix` on its readings alone."""
+        return EpochwiseStreaming(testbed, self.name, lambda power: indirect_h_fix(testbed, power, self.params))

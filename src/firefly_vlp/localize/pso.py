@@ -46,6 +46,7 @@ import numpy as np
 from firefly_vlp.errors import InputError
 from firefly_vlp.layout import height_range
 from firefly_vlp.localize.base import Estimates, estimates_from_fixes
+from firefly_vlp.localize.streaming import EpochwiseStreaming
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray, Testbed
 
@@ -219,3 +220,11 @@ class Pso:
         rng = np.random.default_rng(self.params.seed)
         pos, evals = pso_fix(log.testbed, log.require("power", by=self.name)[0].values, self.params, rng)
         return estimates_from_fixes(log, pos, evals)
+
+    def streaming(self, testbed: Testbed, takeoff_height_m: float | None = None) -> EpochwiseStreaming:
+        """Memoryless: epoch k swarms with the k-th generator spawned from the seed (as the
+        batch path does; the generator keeps a count of its children, not the children)."""
+        rng = np.random.default_rng(self.params.seed)
+        return EpochwiseStreaming(
+            testbed, self.name, lambda power: pso_epochs(testbed, power, self.params, rng.spawn(len(power)))
+        )

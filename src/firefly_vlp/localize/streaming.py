@@ -1,6 +1,5 @@
-"""Streaming localization: samples pushed as they arrive, one estimate back per power epoch.
+"""Streaming localization, and the one replay loop that turns a log into estimates through it.
 
-The batch path, ``localizer.locate(log)``, sees a whole log and is vectorised over its epochs.
 On board, samples arrive one at a time; a :class:`StreamingLocalizer` takes them in as they
 come and answers each received-power epoch at once::
 
@@ -10,59 +9,51 @@ come and answers each received-power epoch at once::
     stream.push_barometer(t_s, altitude_m)
     fix = stream.push_power(t_s, power_w)    # (L,) W -> EpochEstimate
 
-It holds only the recursive state, explicitly: the height filter's
-:class:`~firefly_vlp.localize.height.HeightFilterState` (its barometer window bounded), the latest
-attitude, the epoch count modulo Indirect-H's period, PSO's seed sequence, and the last fix
-(held over epochs without one).  Memory therefore does not grow with the flight's length.  Each
-epoch runs the same kernels as the batch path (on one epoch) and the height filter's same event
-functions, so the estimates are the batch's, to rounding.
+Each method defines its streaming form in its own module, beside its batch form, and says how
+to stream with a method ``streaming(testbed, takeoff_height_m) -> StreamingLocalizer``
+(:func:`streaming_localizer` asks it; a non-causal method refuses there, with one line).  The
+form holds only the method's recursive state, explicitly, so memory does not grow with the
+flight, and splits an epoch into three parts:
 
-Samples must be pushed in time order (a sample older than the last one taken in is refused).
-At equal time stamps the batch path takes acceleration, attitude, barometer, then power;
-pushing in that order gives its estimates exactly.  :func:`locate_per_epoch` is the per-epoch
-path over a whole log: it replays the log's samples in that order through a streaming localizer.
+* ``_prepare(power (n, L))``: what the epochs need that depends on their readings alone,
+  vectorised (Firefly: its Indirect-H drift reference), one item per epoch;
+* ``_step(t, power (L,), prepared)``: the recursion at the epoch, after every sensor sample
+  at or before it (``_on_acceleration``, ``_on_attitude``, ``_on_barometer``); returns what
+  the fix needs from the state (Firefly: the fused height, the attitude, a fault flag);
+* ``_estimates(t (n,), power (n, L), steps)``: the fixes from those, vectorised, screened and
+  held (:meth:`StreamingLocalizer.held` carries the last fix from call to call).
 
-``firefly``, ``indirect-h`` (either search), ``pso`` and ``fusion`` stream (fusion's batch
-path is itself a replay of its recursive filter, so its streamed estimates are the batch's).
+:func:`replay` is the one loop that turns a log's event stream (:meth:`FlightLog.events`, with
+its documented order at equal time stamps) and a streaming localizer into estimates.  Batch
+(``per_epoch=False``) it prepares every epoch at once, steps the recursion event by event and
+makes every fix at once; per epoch it pushes each sample as a drone would, one epoch prepared,
+stepped and fixed at a time.  Both run the same three parts on the same kernels (one row or
+many), so their estimates are the same; the batch path of a recursive method (Firefly,
+fusion) is this replay, and a memoryless one (Indirect-H, PSO) keeps its vectorised kernel,
+tested equal.  :func:`locate_per_epoch` is the per-epoch replay.
+
+Samples must be pushed in time order (a sample older than the last one taken in is refused),
+and at equal time stamps in :data:`~firefly_vlp.log.EVENT_ORDER` (sensors, then power) to get
+the batch path's estimates exactly.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.layout import parallel_side
 from firefly_vlp.localize.base import (
-    STATUS_DEGRADED,
-    STATUS_HELD,
     STATUS_NONE,
-    STATUS_OK,
     Estimates,
     Localizer,
     check_layout,
-    is_causal,
-    screened_fixes,
-    weak_geometry,
+    screened_estimates,
 )
-from firefly_vlp.localize.firefly import Firefly, drift_reference, fixes
-from firefly_vlp.localize.fusion import Fusion, FusionFilter, position_std_m
-from firefly_vlp.localize.height import (
-    ACCELERATION,
-    ATTITUDE,
-    BAROMETER,
-    event_order,
-    fault_suspected,
-    initial_state,
-    on_acceleration,
-    on_attitude,
-    on_barometer,
-    on_epoch,
-)
-from firefly_vlp.localize.indirect_h import IndirectH, indirect_h_fix
-from firefly_vlp.localize.pso import Pso, pso_epochs
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray, Testbed
 
@@ -88,37 +79,56 @@ class EpochEstimate:
 class StreamingLocalizer:
     """Push samples in time order; :meth:`push_power` returns that epoch's estimate.
 
-    The base class keeps the time order and the last fix; the subclasses hold their method's
-    own state.  Sensor samples a method does not use are checked and otherwise ignored.
+    The base class keeps the time order and the last fix and runs the three parts (module
+    docstring); a method's form overrides them.  Sensor samples a method does not use are
+    checked and otherwise ignored.
     """
 
-    def __init__(self, testbed: Testbed) -> None:
+    #: The streams the method reads (the replay takes these in, in the log's event order).
+    reads: tuple[str, ...] = ("power",)
+
+    def __init__(self, testbed: Testbed, name: str) -> None:
         self.testbed = testbed
+        self.name = name
         self._t_s = -math.inf
         self._last_fix: FloatArray | None = None
+        self._sensors: dict[str, Callable[[float, FloatArray], None]] = {
+            "acceleration": self._on_acceleration,
+            "attitude": self._on_attitude,
+            "barometer": self._on_barometer,
+        }
 
     def push_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
         """An accelerometer sample: (3,) m/s², world frame, gravity removed."""
-        a = _vector(acceleration_mps2, 3, "acceleration")
-        self._on_acceleration(self._take_time(t_s, "acceleration"), a)
+        self.take("acceleration", t_s, _vector(acceleration_mps2, 3, "acceleration"))
 
     def push_attitude(self, t_s: float, attitude_rad: FloatArray) -> None:
         """An attitude sample: (3,) roll, pitch, yaw in rad (ZYX, body to world)."""
-        attitude = _vector(attitude_rad, 3, "attitude")
-        self._on_attitude(self._take_time(t_s, "attitude"), attitude)
+        self.take("attitude", t_s, _vector(attitude_rad, 3, "attitude"))
 
-    def push_barometer(self, t_s: float, altitude_m: float) -> None:
+    def push_barometer(self, t_s: float, altitude_m: float | FloatArray) -> None:
         """A barometer altitude (m, any offset)."""
-        altitude = _vector(altitude_m, 1, "barometer")
-        self._on_barometer(self._take_time(t_s, "barometer"), float(altitude[0]))
+        self.take("barometer", t_s, _vector(altitude_m, 1, "barometer"))
 
     def push_power(self, t_s: float, power_w: FloatArray) -> EpochEstimate:
         """A received-power epoch, (L,) W (NaN: no reading): its estimate, from samples so far."""
-        power = _vector(power_w, self.testbed.n_leds, "power", allow_nan=True)
-        return self._on_power(self._take_time(t_s, "power"), power)
+        fix = self.take("power", t_s, _vector(power_w, self.testbed.n_leds, "power", allow_nan=True))
+        assert fix is not None
+        return fix
 
-    # What a method does with a checked, time-ordered sample: the base ignores the sensors and
-    # gives a memoryless method's fix, held over epochs without one.
+    def take(self, stream: str, t_s: float, values: FloatArray) -> EpochEstimate | None:
+        """A sample of ``stream`` whose values are already checked (a log's, or a push's):
+        taken in, in time order; a power epoch's estimate, None for a sensor sample."""
+        t = self._take_time(t_s, stream)
+        if stream == "power":
+            power = values[None, :]
+            step = self._step(t, values, self._prepare(power)[0])
+            return _row(self._estimates(np.array([t]), power, [step]))
+        if stream in self._sensors:
+            self._sensors[stream](t, values)
+        return None
+
+    # A method's parts (module docstring): the base ignores the sensors and has no recursion.
 
     def _on_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
         pass
@@ -126,30 +136,36 @@ class StreamingLocalizer:
     def _on_attitude(self, t_s: float, attitude_rad: FloatArray) -> None:
         pass
 
-    def _on_barometer(self, t_s: float, altitude_m: float) -> None:
+    def _on_barometer(self, t_s: float, altitude_m: FloatArray) -> None:
         pass
 
-    def _on_power(self, t: float, power_w: FloatArray) -> EpochEstimate:
-        power = power_w[None, :]
-        usable = self.testbed.noise.usable(power)
-        position, evals = self._fix(t, power, usable)
-        position = screened_fixes(self.testbed, power, position[None, :])[0]  # as the batch path
-        n_leds = int(usable.sum())
-        if np.all(np.isfinite(position)):
-            self._last_fix = position
-            degraded = self._fault_suspected(t) or bool(weak_geometry(self.testbed, usable)[0])
-            return EpochEstimate(t, position, evals, n_leds, STATUS_DEGRADED if degraded else STATUS_OK)
-        if self._last_fix is not None:
-            return EpochEstimate(t, self._last_fix.copy(), evals, n_leds, STATUS_HELD)
-        return EpochEstimate(t, np.full(3, np.nan), evals, n_leds, STATUS_NONE)
+    def _prepare(self, power_w: FloatArray) -> Sequence[Any]:
+        """Per epoch (n, L), in order, what depends on its readings alone (vectorised)."""
+        return [None] * len(power_w)
 
-    def _fix(self, t_s: float, power_w: FloatArray, usable: np.ndarray) -> tuple[FloatArray, int]:
-        """This epoch's position (3,) (NaN where none) and model evaluations; (1, L) inputs."""
+    def _step(self, t_s: float, power_w: FloatArray, prepared: Any) -> Any:
+        """The recursion at an epoch (L,): what its fix needs from the state."""
+        return None
+
+    def _estimates(self, t_s: FloatArray, power_w: FloatArray, steps: Sequence[Any]) -> Estimates:
+        """The epochs' (n,) estimates from their readings (n, L) and steps (vectorised)."""
         raise NotImplementedError
 
-    def _fault_suspected(self, t_s: float) -> bool:
-        """Whether a sensor fault is suspected at this epoch (its fix then "degraded")."""
-        return False
+    def held(
+        self,
+        t_s: FloatArray,
+        power_w: FloatArray,
+        position_m: FloatArray,
+        evals: np.ndarray,
+        degraded: np.ndarray | None = None,
+    ) -> Estimates:
+        """Estimates from the epochs' fixes (n, 3), NaN where none: screened, flagged degraded
+        on weak geometry or ``degraded`` (n,), held over epochs without one, from the last fix
+        of the epochs before (:func:`~firefly_vlp.localize.base.screened_estimates`)."""
+        estimates = screened_estimates(self.testbed, t_s, power_w, position_m, evals, degraded, self._last_fix)
+        if len(estimates) and estimates.status[-1] != STATUS_NONE:
+            self._last_fix = estimates.position_m[-1].copy()
+        return estimates
 
     def _take_time(self, t_s: float, stream: str) -> float:
         """``t_s`` as the time of the sample being taken in, if it keeps the time order."""
@@ -165,157 +181,111 @@ class StreamingLocalizer:
         return t
 
 
-class StreamingFirefly(StreamingLocalizer):
-    """Firefly, one epoch at a time: the height filter's state, the latest attitude, k-th epochs."""
+class EpochwiseStreaming(StreamingLocalizer):
+    """The streaming form of a memoryless method: each epoch's fix from its readings alone by
+    ``fix(power (n, L)) -> (positions (n, 3), evaluations (n,))``, the method's vectorised
+    kernel (on one row when streaming), screened and held."""
 
-    def __init__(self, localizer: Firefly, testbed: Testbed, takeoff_height_m: float | None = None) -> None:
-        super().__init__(testbed)
-        parallel_side(testbed, "firefly")
-        self.params = localizer.params
-        self._height = initial_state(takeoff_height_m)
-        self._attitude = np.zeros(3)  # as the batch path: level until the first attitude sample
-        self._phase = 0  # epoch count modulo indirect_h_every: Indirect-H runs at phase 0
-        self._ceiling_m = float(testbed.room_m[2])
+    def __init__(
+        self, testbed: Testbed, name: str, fix: Callable[[FloatArray], tuple[FloatArray, np.ndarray]]
+    ) -> None:
+        super().__init__(testbed, name)
+        self._fix = fix
 
-    def _on_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
-        self._height = on_acceleration(self._height, t_s, float(acceleration_mps2[2]), self.params.height)
-
-    def _on_attitude(self, t_s: float, attitude_rad: FloatArray) -> None:
-        self._attitude = attitude_rad
-        roll, pitch = float(attitude_rad[0]), float(attitude_rad[1])
-        self._height = on_attitude(self._height, t_s, roll, pitch, self.params.height)
-
-    def _on_barometer(self, t_s: float, altitude_m: float) -> None:
-        self._height = on_barometer(self._height, t_s, altitude_m, self.params.height)
-
-    def _fix(self, t_s: float, power_w: FloatArray, usable: np.ndarray) -> tuple[FloatArray, int]:
-        p = self.params
-        sweep = np.array([self._phase == 0])
-        self._phase = (self._phase + 1) % p.indirect_h_every
-        ih_z, ih_evals = drift_reference(self.testbed, power_w, usable, p, sweep)
-        self._height, z_m = on_epoch(self._height, t_s, float(ih_z[0]), p.height, self._ceiling_m)
-        attitude = self._attitude[None, :] if p.tilt_correction else None
-        pos, _, evals = fixes(self.testbed, power_w, usable, np.array([z_m]), attitude, ih_evals)
-        return pos[0], int(evals[0])
-
-    def _fault_suspected(self, t_s: float) -> bool:
-        return fault_suspected(self._height, t_s, self.params.height)
-
-
-class StreamingIndirectH(StreamingLocalizer):
-    """Indirect-H, one epoch at a time (stateless but for the held fix)."""
-
-    def __init__(self, localizer: IndirectH, testbed: Testbed) -> None:
-        super().__init__(testbed)
-        self.params = localizer.params
-
-    def _fix(self, t_s: float, power_w: FloatArray, usable: np.ndarray) -> tuple[FloatArray, int]:
-        pos, evals = indirect_h_fix(self.testbed, power_w, self.params)
-        return pos[0], int(evals[0])
-
-
-class StreamingPso(StreamingLocalizer):
-    """The 3D PSO, one epoch at a time: epoch k swarms with the k-th generator of the seed."""
-
-    def __init__(self, localizer: Pso, testbed: Testbed) -> None:
-        super().__init__(testbed)
-        self.params = localizer.params
-        # Spawning one child per epoch from the seed gives the batch path's k-th child at epoch k;
-        # the generator keeps a count of children, not the children.
-        self._rng = np.random.default_rng(localizer.params.seed)
-
-    def _fix(self, t_s: float, power_w: FloatArray, usable: np.ndarray) -> tuple[FloatArray, int]:
-        pos, evals = pso_epochs(self.testbed, power_w, self.params, self._rng.spawn(1))
-        return pos[0], int(evals[0])
-
-
-class StreamingFusion(StreamingLocalizer):
-    """The fusion filter as samples arrive: the same :class:`~firefly_vlp.localize.fusion.FusionFilter`
-    the batch path replays a log through, so the estimates are the batch's exactly.
-
-    Its status is the filter's own: "none" before the first horizontal fix, then "ok" or
-    "degraded" (it keeps estimating through epochs without enough LEDs; nothing is "held").
-    """
-
-    def __init__(self, localizer: Fusion, testbed: Testbed, takeoff_height_m: float | None = None) -> None:
-        super().__init__(testbed)
-        self.params = localizer.params
-        self._filter = FusionFilter(testbed, localizer.params, takeoff_height_m)
-
-    def _on_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
-        self._filter.acceleration(t_s, acceleration_mps2)
-
-    def _on_attitude(self, t_s: float, attitude_rad: FloatArray) -> None:
-        self._filter.attitude(t_s, attitude_rad)
-
-    def _on_barometer(self, t_s: float, altitude_m: float) -> None:
-        self._filter.barometer(t_s, altitude_m)
-
-    def _on_power(self, t: float, power_w: FloatArray) -> EpochEstimate:
-        fix = self._filter.power(t, power_w)
-        n_leds = int(self.testbed.noise.usable(power_w).sum())
-        std = position_std_m(fix.position_cov_m2)
-        return EpochEstimate(t, fix.position_m, fix.evals, n_leds, fix.status, std)
+    def _estimates(self, t_s: FloatArray, power_w: FloatArray, steps: Sequence[Any]) -> Estimates:
+        position, evals = self._fix(power_w)
+        return self.held(t_s, power_w, position, evals)
 
 
 def streaming_localizer(
     localizer: Localizer, testbed: Testbed, takeoff_height_m: float | None = None
 ) -> StreamingLocalizer:
-    """The streaming form of ``localizer`` (with its parameters) for flights in ``testbed``.
+    """The streaming form of ``localizer`` (with its parameters) for flights in ``testbed``:
+    what its own ``streaming`` method builds (a localizer without one does not stream).
 
     ``takeoff_height_m`` is the photodiode's height on the pad when known (Firefly's height
     filter starts there; see :func:`~firefly_vlp.localize.height.initial_state`).
     """
     if takeoff_height_m is not None and not math.isfinite(takeoff_height_m):
         raise InputError(f"streaming: takeoff_height_m must be finite, got {takeoff_height_m!r}")
-    if not is_causal(localizer):
+    build = getattr(localizer, "streaming", None)
+    if build is None:
         raise InputError(
-            f"method {localizer.name!r} is not causal (its estimates use the whole flight): it cannot stream"
+            f"method {localizer.name!r} has no streaming path (it has no streaming method; "
+            "see firefly_vlp.localize.streaming)"
         )
     check_layout(testbed)
-    if isinstance(localizer, Firefly):
-        return StreamingFirefly(localizer, testbed, takeoff_height_m)
-    if isinstance(localizer, IndirectH):
-        return StreamingIndirectH(localizer, testbed)
-    if isinstance(localizer, Pso):
-        return StreamingPso(localizer, testbed)
-    if isinstance(localizer, Fusion):
-        return StreamingFusion(localizer, testbed, takeoff_height_m)
-    raise InputError(
-        f"method {localizer.name!r} has no streaming path; "
-        "streaming methods: firefly, indirect-h, pso, fusion"
-    )
+    stream: StreamingLocalizer = build(testbed, takeoff_height_m)
+    return stream
+
+
+def replay(log: FlightLog, stream: StreamingLocalizer, *, per_epoch: bool = False) -> Estimates:
+    """The one replay loop: ``log``'s event stream (the streams ``stream`` reads, in
+    :meth:`~firefly_vlp.log.FlightLog.events` order) through ``stream``, into estimates.
+
+    Batch (default): every epoch prepared at once, the recursion stepped event by event, every
+    fix made at once.  ``per_epoch``: each sample pushed as a drone would, each epoch's estimate
+    made as it arrives.  The same parts on the same kernels, so the same estimates.
+    """
+    power = log.require("power", by=stream.name)[0]
+    if per_epoch:
+        fixes: list[EpochEstimate] = []
+        for event in log.events(stream.reads, by=stream.name):
+            fix = stream.take(event.stream, event.t_s, event.values)
+            if fix is not None:
+                fixes.append(fix)
+        return _joined(fixes)
+    # The same events, as the log's arrays (a log's streams are checked and each in time order,
+    # so the merged order is too: the times need no second check, only the first against the
+    # samples the stream has taken in before).
+    names, kinds, index, times = log.event_table(stream.reads, by=stream.name)
+    if len(times):
+        stream._take_time(float(times[0]), names[int(kinds[0])])
+        stream._t_s = float(times[-1])
+    prepared = stream._prepare(power.values)
+    steps: list[Any] = [None] * len(power)
+    power_kind = names.index("power")
+    takes = [stream._sensors.get(name) for name in names]
+    values = [log.require(name)[0].values for name in names]
+    for kind, i, t in zip(kinds.tolist(), index.tolist(), times.tolist(), strict=True):
+        if kind == power_kind:
+            steps[i] = stream._step(t, values[kind][i], prepared[i])
+        elif (take := takes[kind]) is not None:
+            take(t, values[kind][i])
+    return stream._estimates(power.t_s, power.values, steps)
 
 
 def locate_per_epoch(localizer: Localizer, log: FlightLog) -> Estimates:
-    """The per-epoch path: ``log``'s samples replayed in time order through a streaming localizer.
+    """The per-epoch path: ``log``'s samples pushed one by one through the streaming form
+    (:func:`replay` with ``per_epoch``).  Same call shape and the same estimates as
+    ``localizer.locate(log)``."""
+    return replay(log, streaming_localizer(localizer, log.testbed, log.takeoff_height_m), per_epoch=True)
 
-    Same call shape and, to rounding, the same estimates as ``localizer.locate(log)``.
-    """
-    stream = streaming_localizer(localizer, log.testbed, log.takeoff_height_m)
-    acc, att, baro, power = log.require("acceleration", "attitude", "barometer", "power", by=localizer.name)
-    n = len(power)
-    position = np.full((n, 3), np.nan)
-    evals = np.zeros(n, dtype=int)
-    n_leds = np.zeros(n, dtype=int)
-    status = np.full(n, STATUS_NONE, dtype=object)
-    std: FloatArray | None = None
-    kinds, index, _ = event_order(acc.t_s, att.t_s, baro.t_s, power.t_s)
-    for kind, i in zip(kinds.tolist(), index.tolist(), strict=True):
-        if kind == ACCELERATION:
-            stream.push_acceleration(acc.t_s[i], acc.values[i])
-        elif kind == ATTITUDE:
-            stream.push_attitude(att.t_s[i], att.values[i])
-        elif kind == BAROMETER:
-            stream.push_barometer(baro.t_s[i], baro.values[i])
-        else:
-            fix = stream.push_power(power.t_s[i], power.values[i])
-            position[i], evals[i], n_leds[i], status[i] = fix.position_m, fix.evals, fix.n_leds, fix.status
-            if fix.sigma_m is not None:
-                std = np.full((n, 3), np.nan) if std is None else std
-                std[i] = fix.sigma_m
+
+def _row(estimates: Estimates) -> EpochEstimate:
+    """The one epoch of ``estimates`` as an :class:`EpochEstimate`."""
+    sigma = None if estimates.sigma_m is None else estimates.sigma_m[0]
+    return EpochEstimate(
+        float(estimates.t_s[0]),
+        estimates.position_m[0],
+        int(estimates.evals[0]),
+        int(estimates.n_leds[0]),
+        str(estimates.status[0]),
+        sigma,
+    )
+
+
+def _joined(fixes: Sequence[EpochEstimate]) -> Estimates:
+    """Epoch estimates in order as one :class:`Estimates`."""
+    n = len(fixes)
+    sigmas = [f.sigma_m for f in fixes]
     return Estimates(
-        t_s=power.t_s, position_m=position, evals=evals, n_leds=n_leds, status=status.astype(str), sigma_m=std
+        t_s=np.array([f.t_s for f in fixes], dtype=float),
+        position_m=np.array([f.position_m for f in fixes], dtype=float).reshape(n, 3),
+        evals=np.array([f.evals for f in fixes], dtype=int),
+        n_leds=np.array([f.n_leds for f in fixes], dtype=int),
+        status=np.array([f.status for f in fixes], dtype=str) if n else np.zeros(0, dtype=str),
+        sigma_m=None if not n or sigmas[0] is None else np.array(sigmas, dtype=float),
     )
 
 

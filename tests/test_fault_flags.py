@@ -30,7 +30,6 @@ from firefly_vlp.localize.base import (
     status_summary,
 )
 from firefly_vlp.localize.height import HeightFilterParams, screen_barometer
-from firefly_vlp.localize.height_scan import screened_barometer
 from firefly_vlp.localize.indirect_h import indirect_h_fix
 from firefly_vlp.localize.streaming import locate_per_epoch, streaming_localizer
 from firefly_vlp.log import FlightLog, Stream
@@ -202,9 +201,6 @@ def test_the_barometer_screen_tells_a_step_from_a_spike_and_from_a_climb() -> No
     assert not accepted.all()
     np.testing.assert_array_equal(reading, fast)  # never re-anchored
     assert accepted[-50:].all()
-    # The batch form's screen is this one.
-    batch_accepted, _ = screened_barometer(step, params)
-    np.testing.assert_array_equal(batch_accepted, _screen_all(step, params)[0])
 
 
 def test_firefly_flags_a_barometer_step_and_streams_the_same() -> None:

@@ -12,25 +12,20 @@ from __future__ import annotations
 import dataclasses
 import heapq
 import math
-import os
 import tracemalloc
-import warnings
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from firefly_vlp.channel import parallel_distance
 from firefly_vlp.errors import InputError
-from firefly_vlp.io import read_firefly_mat
 from firefly_vlp.localize import (
     METHODS,
     Estimates,
     Firefly,
     IndirectHParams,
     get_localizer,
-    height_scan,
     indirect_h_fix,
     is_causal,
     linear_ls_2d,
@@ -40,19 +35,14 @@ from firefly_vlp.localize import (
 from firefly_vlp.localize.base import STATUS_OK
 from firefly_vlp.localize.fusion import STATUS_DEGRADED, FusionFilter, FusionParams
 from firefly_vlp.localize.height import (
-    ACCELERATION,
-    ATTITUDE,
-    BAROMETER,
     HeightFilterParams,
     debiased_acceleration,
-    event_order,
     initial_state,
     on_acceleration,
     on_attitude,
     on_barometer,
     on_epoch,
 )
-from firefly_vlp.localize.height_scan import _run, fuse_height
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.synthetic import synthetic_flight
 from firefly_vlp.testbed import Testbed
@@ -196,19 +186,18 @@ def test_the_height_filters_running_bias_is_the_vectorised_one() -> None:
 
 
 def _height_step_by_step(log: FlightLog, ih_m: np.ndarray, params: HeightFilterParams) -> np.ndarray:
-    """The height filter's event functions stepped one sample at a time (the streaming form)."""
-    acc, att, baro, t = log.acceleration, log.attitude, log.barometer, log.power.t_s
+    """The height filter's event functions stepped one sample at a time over the log's events."""
     state = initial_state(log.takeoff_height_m)
-    out = np.full(len(t), np.nan)
-    for kind, i, _ in zip(*event_order(acc.t_s, att.t_s, baro.t_s, t), strict=True):
-        if kind == ACCELERATION:
-            state = on_acceleration(state, acc.t_s[i], float(acc.values[i, 2]), params)
-        elif kind == ATTITUDE:
-            state = on_attitude(state, att.t_s[i], float(att.values[i, 0]), float(att.values[i, 1]), params)
-        elif kind == BAROMETER:
-            state = on_barometer(state, baro.t_s[i], float(baro.values[i, 0]), params)
+    out = np.full(len(log.power), np.nan)
+    for t, name, i, values in log.events(("acceleration", "attitude", "barometer", "power")):
+        if name == "acceleration":
+            state = on_acceleration(state, t, float(values[2]), params)
+        elif name == "attitude":
+            state = on_attitude(state, t, float(values[0]), float(values[1]), params)
+        elif name == "barometer":
+            state = on_barometer(state, t, float(values[0]), params)
         else:
-            state, out[i] = on_epoch(state, t[i], float(ih_m[i]), params, log.testbed.room_m[2])
+            state, out[i] = on_epoch(state, t, float(ih_m[i]), params, log.testbed.room_m[2])
     return out
 
 
@@ -231,70 +220,13 @@ def _faulty(log: FlightLog) -> FlightLog:
     )
 
 
-def _real_flight() -> FlightLog:
-    folder = Path(
-        os.environ.get("FIREFLY_FLIGHTS_DIR", Path(__file__).parents[1] / "../shared/data/firefly-flights")
-    )
-    path = folder / "logcurve_t3.mat"
-    if not path.is_file():
-        pytest.skip(f"the real Firefly log {path} is not there")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return read_firefly_mat(path)
-
-
-@pytest.mark.parametrize(
-    "case",
-    ["synthetic", "no take-off height", "faults", "faults, no take-off height", "real", "real, chunks of 7"],
-)
-def test_the_batch_height_filter_is_the_event_functions_stepped_one_by_one(
-    case: str, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """The linear-scan batch filter against the streaming event functions, drift pull active:
-    with gaps in the sensor streams (inputs going stale), a knock and a drop-out of every
-    stream; on a real log (tied time stamps), also scanned in chunks of 7 events."""
-    log = (
-        _real_flight()
-        if case.startswith("real")
-        else synthetic_flight(Testbed.paper(), np.random.default_rng(6))
-    )
-    if "chunks" in case:
-        monkeypatch.setattr(height_scan, "SCAN_CHUNK", 7)
-    if "faults" in case:
-        log = _faulty(log)
-    if "no take-off" in case:
-        log = dataclasses.replace(log, takeoff_height_m=None)
-    rng = np.random.default_rng(7)
-    t = log.power.t_s
-    # Indirect-H heights at some epochs only (NaN elsewhere), none at the first ones; a strong
-    # pull and a wide gate, so that eq. 9 acts at many barometer samples.
-    truth = log.truth.latest(t)[:, 2]
-    ih = np.where(rng.random(len(t)) < 0.3, truth + rng.normal(0, 0.1, len(t)), np.nan)
-    ih[:5] = np.nan
-    params = HeightFilterParams(epsilon=0.05, tilt_gate_deg=10.0)
-    expected = _height_step_by_step(log, ih, params)
-    got = fuse_height(log, t, ih, params)
-    np.testing.assert_array_equal(np.isnan(got), np.isnan(expected))
-    np.testing.assert_allclose(got, expected, atol=1e-10, rtol=0)
-    assert np.isnan(got[:5]).all() == ("no take-off" in case)  # without one it waits for Indirect-H
-    pulled = fuse_height(log, t, ih, dataclasses.replace(params, epsilon=0.0))
-    assert np.nanmax(np.abs(pulled - got)) > 1e-3  # the drift correction did act
-
-
-@pytest.mark.parametrize(
-    ("n", "chunk"), [(1, 1 << 16), (2, 1 << 16), (33, 1 << 16), (1000, 1 << 16), (1000, 7)]
-)
-def test_the_state_run_equals_the_sequential_matrix_product(
-    n: int, chunk: int, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    monkeypatch.setattr(height_scan, "SCAN_CHUNK", chunk)
-    rng = np.random.default_rng(n)
-    maps = rng.uniform(-0.5, 0.5, (n, 4, 4))
-    start = rng.uniform(-1, 1, 4)
-    sequential = [maps[0] @ start]
-    for m in maps[1:]:
-        sequential.append(m @ sequential[-1])
-    np.testing.assert_allclose(_run(maps, start), np.array(sequential), rtol=1e-12, atol=1e-15)
+@pytest.mark.parametrize("method", STREAMING_METHODS)
+def test_batch_per_epoch_and_streaming_agree_through_gaps_a_knock_and_a_drop_out(method: str) -> None:
+    """Inputs going stale, an implausible acceleration and every stream silent for 2 s."""
+    log = _faulty(synthetic_flight(Testbed.paper(), np.random.default_rng(6)))
+    batch = get_localizer(method).locate(log)
+    _assert_same(locate_per_epoch(get_localizer(method), log), batch)
+    _assert_same(_streamed(method, log), batch)
 
 
 @pytest.mark.parametrize("coarse", [None, 0.01])
@@ -350,7 +282,7 @@ def test_streaming_refuses_samples_out_of_time_order_and_bad_shapes() -> None:
 def test_a_stale_acceleration_is_integrated_for_exactly_max_hold(t_a: float, hold_s: float) -> None:
     """One upward 2 m/s² sample at t_a, then nothing: v gains 2·hold, z 2·hold²/2 and then
     coasts.  The barometer (two samples at the start) is long stale, so nothing else moves it.
-    Both forms, against the exact answer (the first two t_a are where (t_a + hold) − t_a < hold
+    Against the exact answer (the first two t_a are where (t_a + hold) − t_a < hold
     in floating point, which a freshness test written as now − t < hold gets wrong)."""
     log = synthetic_flight(Testbed.paper(), np.random.default_rng(6))
     acc_t = np.append(np.arange(0.0, t_a - 0.01, 0.02), t_a)
@@ -368,7 +300,6 @@ def test_a_stale_acceleration_is_integrated_for_exactly_max_hold(t_a: float, hol
     query = np.array([t_a - 0.1, t_a + hold_s, t_a + 1.0])
     expected = 0.2 + np.array([0.0, 2.0 * hold_s**2 / 2, 2.0 * hold_s**2 / 2 + 2.0 * hold_s * (1.0 - hold_s)])
     log = dataclasses.replace(log, power=Stream(query, np.ones((3, 4))))
-    np.testing.assert_allclose(fuse_height(log, query, np.full(3, np.nan), params), expected, atol=1e-9)
     np.testing.assert_allclose(_height_step_by_step(log, np.full(3, np.nan), params), expected, atol=1e-9)
 
 

@@ -66,7 +66,7 @@ class Event(NamedTuple):
     #: The stream it belongs to (one of :data:`STREAM_NAMES`).
     stream: str
     #: Its row in that stream.
-    index: int
+    row: int
     #: Its values (k,): that stream's row (a view; do not write to it).
     values: FloatArray
 
@@ -242,12 +242,13 @@ class FlightLog:
         wanted = set(self.streams if names is None else names)
         unknown = wanted - set(EVENT_ORDER)
         if unknown:
-            raise ValueError(f"unknown stream(s) {', '.join(sorted(unknown))}; streams: {', '.join(EVENT_ORDER)}")
+            known = ", ".join(EVENT_ORDER)
+            raise ValueError(f"unknown stream(s) {', '.join(sorted(unknown))}; streams: {known}")
         ordered = tuple(name for name in EVENT_ORDER if name in wanted)
         streams = self.require(*ordered, by=by)
-        times = np.concatenate([s.t_s for s in streams]) if streams else np.zeros(0)
-        kinds = np.concatenate([np.full(len(s), k) for k, s in enumerate(streams)]) if streams else np.zeros(0, int)
-        index = np.concatenate([np.arange(len(s)) for s in streams]) if streams else np.zeros(0, int)
+        times = np.concatenate([np.zeros(0), *(s.t_s for s in streams)])
+        kinds = np.concatenate([np.zeros(0, int), *(np.full(len(s), k) for k, s in enumerate(streams))])
+        index = np.concatenate([np.zeros(0, int), *(np.arange(len(s)) for s in streams)])
         order = np.lexsort((kinds, times))
         return ordered, kinds[order], index[order], times[order]
 

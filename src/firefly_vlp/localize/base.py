@@ -207,9 +207,21 @@ def screened_fixes(testbed: Testbed, power_w: FloatArray, position_m: FloatArray
                 model > 0, np.where(counts, power[good], 1.0) / np.where(model > 0, model, 1.0), 0.0
             )
             miss = np.where(counts, np.abs(np.log(ratio)), np.nan)
-        median = np.nanmedian(miss, axis=-1)  # ≥ 3 LEDs count in every row
+        median = _row_median(miss)  # ≥ 3 LEDs count in every row
         good[good] = ~(median > np.log(MAX_MODEL_MISS))
     return np.where(good[:, None], pos, np.nan)
+
+
+def _row_median(values: FloatArray) -> FloatArray:
+    """Each row's median over its non-NaN values (n, k) -> (n,), as ``np.nanmedian(values, -1)``
+    gives it (the mean of the two middle ones for an even count) but without its per-call cost,
+    which on one row (a streamed epoch) was most of the epoch's."""
+    ordered = np.sort(values, axis=-1)  # NaN last
+    count = np.sum(~np.isnan(ordered), axis=-1)
+    rows = np.arange(len(ordered))
+    low = ordered[rows, np.maximum((count - 1) // 2, 0)]
+    high = ordered[rows, np.maximum(count // 2, 0) - (count == 0)]
+    return np.where(count > 0, (low + high) / 2, np.nan)
 
 
 def check_layout(testbed: Testbed) -> None:

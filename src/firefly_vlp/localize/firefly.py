@@ -245,7 +245,7 @@ class FireflyStream(StreamingLocalizer):
         return z_m, self._attitude, fault_suspected(self._height, t_s, p.height), ih_evals
 
     def _estimates(self, t_s: FloatArray, power_w: FloatArray, steps: Sequence[Any]) -> Estimates:
-        z, attitude, faults, ih_evals = (list(column) for column in zip(*steps, strict=True)) if steps else ([],) * 4
+        z, attitude, faults, ih_evals = zip(*steps, strict=True) if steps else ((),) * 4
         usable = self.testbed.noise.usable(power_w)
         tilt = np.array(attitude, dtype=float).reshape(-1, 3) if self.params.tilt_correction else None
         z_m = np.array(z, dtype=float)
@@ -253,4 +253,3 @@ class FireflyStream(StreamingLocalizer):
         # Not a fix from readings far below the floor or outside the room; degraded while a
         # sensor fault is suspected or the LEDs are on one line (localize.base).
         return self.held(t_s, power_w, pos, evals, np.array(faults, dtype=bool))
-

@@ -312,4 +312,5 @@ class IndirectH:
 
     def streaming(self, testbed: Testbed, takeoff_height_m: float | None = None) -> EpochwiseStreaming:
         """Memoryless: each epoch's fix by :func:`indirect_h_fix` on its readings alone."""
-        return EpochwiseStreaming(testbed, self.name, lambda power: indirect_h_fix(testbed, power, self.params))
+        params = self.params
+        return EpochwiseStreaming(testbed, self.name, lambda power: indirect_h_fix(testbed, power, params))

@@ -162,7 +162,8 @@ class StreamingLocalizer:
         """Estimates from the epochs' fixes (n, 3), NaN where none: screened, flagged degraded
         on weak geometry or ``degraded`` (n,), held over epochs without one, from the last fix
         of the epochs before (:func:`~firefly_vlp.localize.base.screened_estimates`)."""
-        estimates = screened_estimates(self.testbed, t_s, power_w, position_m, evals, degraded, self._last_fix)
+        last = self._last_fix
+        estimates = screened_estimates(self.testbed, t_s, power_w, position_m, evals, degraded, last)
         if len(estimates) and estimates.status[-1] != STATUS_NONE:
             self._last_fix = estimates.position_m[-1].copy()
         return estimates

@@ -38,7 +38,6 @@ from firefly_vlp.localize import (
     locate_per_epoch,
     streaming_localizer,
 )
-from firefly_vlp.localize.height import ACCELERATION, ATTITUDE, BAROMETER, event_order
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.synthetic import synthetic_flight
 from firefly_vlp.testbed import Testbed
@@ -128,21 +127,16 @@ def _long_flight(minutes: float) -> None:
     chunk = synthetic_flight(Testbed.paper(), np.random.default_rng(0))
     span = _span_s(chunk) + 0.1
     repeats = max(1, round(60 * minutes / span))
-    acc, att, baro, power = chunk.acceleration, chunk.attitude, chunk.barometer, chunk.power
-    kinds, index, _ = event_order(acc.t_s, att.t_s, baro.t_s, power.t_s)
-    order = list(zip(kinds.tolist(), index.tolist(), strict=True))
+    power = chunk.power
+    order = list(chunk.events(("acceleration", "attitude", "barometer", "power")))  # one repeat's samples
 
     def run(stream, k: int) -> None:
         shift = k * span
-        for kind, i in order:
-            if kind == ACCELERATION:
-                stream.push_acceleration(acc.t_s[i] + shift, acc.values[i])
-            elif kind == ATTITUDE:
-                stream.push_attitude(att.t_s[i] + shift, att.values[i])
-            elif kind == BAROMETER:
-                stream.push_barometer(baro.t_s[i] + shift, baro.values[i])
+        for t, name, _, values in order:
+            if name == "power":
+                stream.push_power(t + shift, values)
             else:
-                stream.push_power(power.t_s[i] + shift, power.values[i])
+                getattr(stream, f"push_{name}")(t + shift, values)
 
     print(
         f"\n5. long flight, streamed into firefly: {repeats} × the {span:.0f} s synthetic loop "

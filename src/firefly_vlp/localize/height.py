@@ -22,11 +22,11 @@ The filter is event-driven and its recursive state is explicit: a :class:`Height
 one pure function per kind of event, each stepping eq. 7-8 from the state's time to the event's
 with the latest inputs held and then taking the event in: :func:`on_acceleration`,
 :func:`on_attitude`, :func:`on_barometer` and :func:`on_epoch` (a power epoch: takes the
-Indirect-H height in and reports z).  The streaming localizers
-(:mod:`~firefly_vlp.localize.streaming`) call these functions as samples arrive, in
-:func:`event_order`.  The batch path, :func:`~firefly_vlp.localize.height_scan.fuse_height`,
-runs the same filter over a whole log as one product of linear maps.  A sample at the same time
-as an epoch is used by it (causal: ≤ t).
+Indirect-H height in and reports z).  These functions are the filter's one definition: Firefly's
+streaming form (:class:`~firefly_vlp.localize.firefly.FireflyStream`) calls them as samples
+arrive, and its batch path is the same form replayed over the log's event stream
+(:func:`~firefly_vlp.localize.streaming.replay`, in :data:`~firefly_vlp.log.EVENT_ORDER`).  A
+sample at the same time as an epoch is used by it (causal: ≤ t).
 
 Robustness, beyond the paper (see :class:`HeightFilterParams`): the debiased acceleration is
 clipped at ``max_acceleration_mps2``, and an input is held for ``max_hold_s`` only: after that
@@ -52,9 +52,8 @@ with a ±1 m barometer step and a 0.5 s 50 g burst):
   from where it was) if its level held, or as motion
   taken in as it reads if not (t3's and t7's spin-up dips run straight into the climb).  While
   a spell is open eq. 7-8 do not pull toward the barometer (k1 = k2 = 0).  The test is against the
-  barometer's own recent readings rather than against z, so that the filter stays linear
-  between faults and its batch form (:mod:`~firefly_vlp.localize.height_scan`) a scan: over
-  the five samples' 0.25 s the drone climbs a few cm, and in the air the real flights t1-t4
+  barometer's own recent readings rather than against z (the screen does not depend on the
+  filter's state): over the five samples' 0.25 s the drone climbs a few cm, and in the air the real flights t1-t4
   (where the settings were chosen; t5-t8 checked) stay within 0.81 m of that median (t3's
   fastest climb; the others within 0.35 m).  The epochs of an open spell are flagged.  The
   screen is armed ``baro_screen_after_s`` after the LEDs first give a trusted Indirect-H

@@ -23,7 +23,7 @@ import math
 import sys
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -239,8 +239,13 @@ class Noise:
         sqrt(M² + floor²) (the Rician mean's large-signal form, exact in mean square): a
         drone on the pad, far from every LED, reads the floor, not zero.
         """
-        power = np.asarray(power_w, dtype=float)
-        return np.sqrt(power**2 + self.floor_w**2)
+        return expected_reading_w(np.asarray(power_w, dtype=float), self.floor_w)
+
+
+def expected_reading_w(power_w: Any, floor_w: Any) -> Any:
+    """:meth:`Noise.expected_reading_w` for a floor ``floor_w`` (W): sqrt(M² + floor²), on arrays
+    or (compiled, in the localizers' kernels) on floats."""
+    return np.sqrt(power_w**2 + floor_w**2)
 
 
 #: LEDs are on one line seen from above when the smaller spread of their horizontal positions

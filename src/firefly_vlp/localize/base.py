@@ -31,7 +31,6 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from firefly_vlp.channel import received_power
 from firefly_vlp.errors import InputError
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray, Testbed, on_one_line
@@ -199,29 +198,22 @@ def screened_fixes(testbed: Testbed, power_w: FloatArray, position_m: FloatArray
     counted = measured(testbed, power)
     good = inside & (counted.sum(-1) >= 3)
     if good.any():
-        model = testbed.noise.expected_reading_w(received_power(testbed, pos[good]))
-        counts = counted[good]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            # A reading where the model sees nothing (out of view) is missed without bound.
-            ratio = np.where(
-                model > 0, np.where(counts, power[good], 1.0) / np.where(model > 0, model, 1.0), 0.0
-            )
-            miss = np.where(counts, np.abs(np.log(ratio)), np.nan)
-        median = _row_median(miss)  # ≥ 3 LEDs count in every row
-        good[good] = ~(median > np.log(MAX_MODEL_MISS))
+        # The forward model's miss (median over the LEDs that count; ≥ 3 in every row checked),
+        # compiled: numpy's per-call cost on one row was most of a streamed epoch's.
+        from firefly_vlp.localize.compiled import model, screen  # numba: imported on first use
+
+        miss = np.empty(len(pos))
+        screen.model_miss_rows(
+            model.model_arrays(testbed, 0.0),
+            float(testbed.noise.floor_w),
+            np.ascontiguousarray(power),
+            np.ascontiguousarray(counted),
+            np.ascontiguousarray(pos),
+            good,
+            miss,
+        )
+        good &= ~(miss > np.log(MAX_MODEL_MISS))
     return np.where(good[:, None], pos, np.nan)
-
-
-def _row_median(values: FloatArray) -> FloatArray:
-    """Each row's median over its non-NaN values (n, k) -> (n,), as ``np.nanmedian(values, -1)``
-    gives it (the mean of the two middle ones for an even count) but without its per-call cost,
-    which on one row (a streamed epoch) was most of the epoch's."""
-    ordered = np.sort(values, axis=-1)  # NaN last
-    count = np.sum(~np.isnan(ordered), axis=-1)
-    rows = np.arange(len(ordered))
-    low = ordered[rows, np.maximum((count - 1) // 2, 0)]
-    high = ordered[rows, np.maximum(count // 2, 0) - (count == 0)]
-    return np.where(count > 0, (low + high) / 2, np.nan)
 
 
 def check_layout(testbed: Testbed) -> None:

@@ -53,7 +53,8 @@ with a ±1 m barometer step and a 0.5 s 50 g burst):
   taken in as it reads if not (t3's and t7's spin-up dips run straight into the climb).  While
   a spell is open eq. 7-8 do not pull toward the barometer (k1 = k2 = 0).  The test is against the
   barometer's own recent readings rather than against z (the screen does not depend on the
-  filter's state): over the five samples' 0.25 s the drone climbs a few cm, and in the air the real flights t1-t4
+  filter's state): over the five samples' 0.25 s the drone climbs a few cm, and in the air the
+  real flights t1-t4
   (where the settings were chosen; t5-t8 checked) stay within 0.81 m of that median (t3's
   fastest climb; the others within 0.35 m).  The epochs of an open spell are flagged.  The
   screen is armed ``baro_screen_after_s`` after the LEDs first give a trusted Indirect-H

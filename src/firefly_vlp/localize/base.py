@@ -26,6 +26,7 @@ Availability, in the evaluation's summary, is the share of epochs with an ``ok``
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Protocol
 
@@ -232,7 +233,16 @@ def weak_geometry(testbed: Testbed, usable: np.ndarray) -> np.ndarray:
     (:func:`~firefly_vlp.testbed.on_one_line`): a 2D solve from them is ill-conditioned, and its
     fix is "degraded".  (A testbed whose LEDs all lie so is refused when it is built.)"""
     use = np.atleast_2d(np.asarray(usable, dtype=bool))
+    if len(use) == 1:  # a streamed epoch: one of few patterns, each decided once
+        return np.array([_weak_pattern(testbed, use[0].tobytes())])
     return on_one_line(testbed.led_positions_m[:, :2], use)
+
+
+@functools.lru_cache(maxsize=1024)
+def _weak_pattern(testbed: Testbed, usable: bytes) -> bool:
+    """:func:`weak_geometry` of one epoch's usable LEDs (as the bytes of an (L,) bool array)."""
+    use = np.frombuffer(usable, dtype=bool)[None, :]
+    return bool(on_one_line(testbed.led_positions_m[:, :2], use)[0])
 
 
 def estimates_from_fixes(log: FlightLog, position_m: FloatArray, evals: np.ndarray) -> Estimates:

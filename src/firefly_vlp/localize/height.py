@@ -405,18 +405,19 @@ def on_barometer(
         armed,
         after_gap,
     )
+    taken: dict[str, Any] = {  # what every reading changes, taken in or held out
+        "t_s": t_s,
+        "z_m": z,
+        "v_mps": v,
+        "baro_recent_m": recent,
+        "baro_armed": armed,
+        "baro_seen_t_s": t_s,
+        "baro_offset_m": screen.offset_m,
+        "baro_spell_m": screen.spell_m,
+        "baro_cleared": screen.cleared,
+    }
     if not screen.accepted:
-        return state._replace(
-            t_s=t_s,
-            z_m=z,
-            v_mps=v,
-            baro_recent_m=recent,
-            baro_armed=armed,
-            baro_seen_t_s=t_s,
-            baro_offset_m=screen.offset_m,
-            baro_spell_m=screen.spell_m,
-            baro_cleared=screen.cleared,
-        )
+        return state._replace(**taken)
     window = screen.window_m
     average = sum(window) / len(window)
     prev = state.baro_average_m
@@ -426,21 +427,7 @@ def on_barometer(
         h_bar += delta
         if state.level and math.isfinite(state.h_ih_m):
             h_bar = h_bar * (1 - params.epsilon) + params.epsilon * state.h_ih_m  # (eq. 9)
-    return state._replace(
-        t_s=t_s,
-        z_m=z,
-        v_mps=v,
-        h_bar_m=h_bar,
-        baro_window_m=window,
-        baro_average_m=average,
-        baro_t_s=t_s,
-        baro_recent_m=recent,
-        baro_armed=armed,
-        baro_seen_t_s=t_s,
-        baro_offset_m=screen.offset_m,
-        baro_spell_m=screen.spell_m,
-        baro_cleared=screen.cleared,
-    )
+    return state._replace(**taken, h_bar_m=h_bar, baro_window_m=window, baro_average_m=average, baro_t_s=t_s)
 
 
 def on_epoch(

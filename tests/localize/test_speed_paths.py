@@ -36,13 +36,13 @@ from firefly_vlp.localize.base import STATUS_OK
 from firefly_vlp.localize.fusion import STATUS_DEGRADED, FusionFilter, FusionParams
 from firefly_vlp.localize.height import (
     HeightFilterParams,
-    debiased_acceleration,
     initial_state,
     on_acceleration,
     on_attitude,
     on_barometer,
     on_epoch,
 )
+from firefly_vlp.localize.inputs import debiased_acceleration
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.simulate.direct_readings import synthetic_flight
 from firefly_vlp.testbed import Testbed

@@ -1,0 +1,144 @@
+"""The ``fusion`` localizer: its streaming form (:class:`FusionStream`, the filter fed sample by
+sample) and its batch path, the replay of a log through that form
+(:func:`~firefly_vlp.localize.streaming.replay`, the one replay loop)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from firefly_vlp.errors import InputError
+from firefly_vlp.localize.base import Estimates
+from firefly_vlp.localize.fusion.filter import FusionFilter, FusionFix
+from firefly_vlp.localize.fusion.params import FusionParams
+from firefly_vlp.localize.streaming import StreamingLocalizer, replay
+from firefly_vlp.log import FlightLog
+from firefly_vlp.testbed import FloatArray, Testbed
+
+
+@dataclass(frozen=True, kw_only=True)
+class FusionResult:
+    """Estimates plus the filter's own (n, 3, 3) position covariance at each epoch."""
+
+    estimates: Estimates
+    position_cov_m2: np.ndarray
+
+    def nees(self, log: FlightLog, min_true_height_m: float = 0.25) -> np.ndarray:
+        """Normalised estimation error squared eᵀ·P⁻¹·e of the position at each epoch with an
+        estimate, while the true height exceeds ``min_true_height_m`` (as scored).
+
+        A consistent filter's NEES averages the state dimension, 3.
+        """
+        if log.truth is None:
+            raise InputError(f"flight {log.name}: NEES needs ground truth")
+        truth = log.truth.interpolate(self.estimates.t_s)
+        error = self.estimates.position_m - truth
+        keep = (truth[:, 2] > min_true_height_m) & np.all(np.isfinite(error), axis=-1)
+        cov = self.position_cov_m2[keep]
+        return np.einsum("ni,ni->n", error[keep], np.linalg.solve(cov, error[keep][..., None])[..., 0])
+
+
+@dataclass(frozen=True, kw_only=True)
+class Fusion:
+    """The fusion localizer (see the package docstring)."""
+
+    params: FusionParams = field(default_factory=FusionParams)
+    name: str = "fusion"
+
+    def locate(self, log: FlightLog) -> Estimates:
+        return self.run(log).estimates
+
+    def run(self, log: FlightLog) -> FusionResult:
+        """Estimates and covariances of ``log`` (causal): the log replayed through :meth:`streaming`."""
+        stream = self.streaming(log.testbed, log.takeoff_height_m)
+        estimates = replay(log, stream)
+        return FusionResult(estimates=estimates, position_cov_m2=stream.position_cov_m2)
+
+    def streaming(self, testbed: Testbed, takeoff_height_m: float | None = None) -> FusionStream:
+        """The filter one sample at a time (see :class:`FusionStream`)."""
+        return FusionStream(self, testbed, FusionFilter(testbed, self.params, takeoff_height_m))
+
+
+class FusionStream(StreamingLocalizer):
+    """Fusion's streaming form: a :class:`~firefly_vlp.localize.fusion.filter.FusionFilter`
+    stepped by every sample.  Its estimate at an epoch is the filter's own: status "none" before
+    the first horizontal fix, then "ok" or "degraded" (it keeps estimating through epochs without
+    enough LEDs: nothing is "held"), with σ from the filter's covariance.
+
+    ``position_cov_m2`` holds the (n, 3, 3) covariances of the epochs last estimated.
+    """
+
+    reads = ("acceleration", "attitude", "barometer", "power")
+
+    def __init__(self, localizer: Fusion | Any, testbed: Testbed, flt: FusionFilter) -> None:
+        super().__init__(testbed, localizer.name)
+        self.filter = flt
+        self.position_cov_m2 = np.zeros((0, 3, 3))
+
+    def _on_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
+        self.filter.acceleration(t_s, acceleration_mps2)
+
+    def _on_attitude(self, t_s: float, attitude_rad: FloatArray) -> None:
+        self.filter.attitude(t_s, attitude_rad)
+
+    def _on_barometer(self, t_s: float, altitude_m: FloatArray) -> None:
+        self.filter.barometer(t_s, float(altitude_m[0]))
+
+    def _step(self, t_s: float, power_w: FloatArray, prepared: Any) -> FusionFix:
+        return self.filter.power(t_s, power_w)
+
+    def _estimates(self, t_s: FloatArray, power_w: FloatArray, steps: Sequence[Any]) -> Estimates:
+        n = len(steps)
+        cov = np.array([fix.position_cov_m2 for fix in steps], dtype=float).reshape(n, 3, 3)
+        self.position_cov_m2 = cov
+        return fusion_estimates(
+            self.testbed,
+            t_s,
+            power_w,
+            np.array([fix.position_m for fix in steps], dtype=float).reshape(n, 3),
+            cov,
+            np.array([fix.status for fix in steps], dtype=object),
+            np.array([fix.evals for fix in steps], dtype=int),
+        )
+
+
+def fusion_estimates(
+    testbed: Testbed,
+    t_s: FloatArray,
+    power_w: FloatArray,
+    position_m: np.ndarray,
+    cov_m2: np.ndarray,
+    status: np.ndarray,
+    evals: np.ndarray,
+) -> Estimates:
+    """Estimates of the fusion filter's epochs (n,) from their readings (n, L): positions
+    (n, 3), their covariances (n, 3, 3), statuses (n,) and evaluations (n,), σ from the
+    covariances."""
+    return Estimates(
+        t_s=t_s,
+        position_m=position_m,
+        evals=evals,
+        n_leds=testbed.noise.usable(power_w).sum(-1),
+        status=status.astype(str),
+        sigma_m=position_std_m(cov_m2),
+    )
+
+
+def fusion_result(
+    log: FlightLog, position_m: np.ndarray, cov_m2: np.ndarray, status: np.ndarray, evals: np.ndarray
+) -> FusionResult:
+    """The result of a fusion-filter run over ``log``'s power epochs (:func:`fusion_estimates`)."""
+    power = log.require("power")[0]
+    estimates = fusion_estimates(log.testbed, power.t_s, power.values, position_m, cov_m2, status, evals)
+    return FusionResult(estimates=estimates, position_cov_m2=cov_m2)
+
+
+def position_std_m(position_cov_m2: np.ndarray) -> np.ndarray:
+    """σx, σy, σz (..., 3) from position covariances (..., 3, 3)."""
+    return np.sqrt(np.diagonal(position_cov_m2, axis1=-2, axis2=-1))
+
+
+__all__ = ["Fusion", "FusionResult", "FusionStream", "fusion_estimates", "fusion_result", "position_std_m"]

@@ -20,6 +20,7 @@ from firefly_vlp.cli import main
 from firefly_vlp.errors import InputError
 from firefly_vlp.io import load_flight, write_flight
 from firefly_vlp.localize import METHODS, get_localizer
+from firefly_vlp.localize.barometer_screen import screen_barometer
 from firefly_vlp.localize.base import (
     ROOM_MARGIN_M,
     STATUS_DEGRADED,
@@ -29,7 +30,7 @@ from firefly_vlp.localize.base import (
     STATUSES,
     status_summary,
 )
-from firefly_vlp.localize.height import HeightFilterParams, screen_barometer
+from firefly_vlp.localize.height import HeightFilterParams
 from firefly_vlp.localize.indirect_h import indirect_h_fix
 from firefly_vlp.localize.streaming import locate_per_epoch, streaming_localizer
 from firefly_vlp.log import FlightLog, Stream

@@ -10,8 +10,9 @@ import pytest
 from firefly_vlp.analysis.evaluate import evaluate, markdown_table
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize import FusionParams, get_localizer, is_causal, streaming_localizer
-from firefly_vlp.localize.fusion import FusionFilter, replay, transition_matrix
+from firefly_vlp.localize.fusion import Fusion, FusionFilter, FusionStream, transition_matrix
 from firefly_vlp.localize.smoother import rts_smooth
+from firefly_vlp.localize.streaming import replay
 from firefly_vlp.log import Stream
 from firefly_vlp.simulate.direct_readings import SyntheticFlight, synthetic_flight
 from firefly_vlp.testbed import Testbed
@@ -92,8 +93,7 @@ def test_the_filter_counts_the_decisions_the_smoother_does_not_cross() -> None:
     counts = []
     for run in (log, gapped):
         flt = FusionFilter(run.testbed, FusionParams(), run.takeoff_height_m)
-        for _ in replay(flt, run):
-            pass
+        replay(run, FusionStream(Fusion(), run.testbed, flt))
         counts.append(flt.resets)
     assert counts[0] >= 1 and counts[1] == counts[0] + 1  # the first fix, then the one after the gap
 

@@ -315,7 +315,7 @@ def test_fusion_integrates_a_stale_acceleration_for_exactly_max_hold() -> None:
 def test_the_screens_median_is_numpys_bit_for_bit() -> None:
     """The barometer screens' short-tuple median (pure Python: numpy's per call cost them 85 % of
     Firefly's batch time) equals ``np.median`` exactly, NaN included, for every window length."""
-    from firefly_vlp.localize.height import _median
+    from firefly_vlp.localize.barometer_screen import median as _median
 
     rng = np.random.default_rng(3)
     for n in range(1, 12):

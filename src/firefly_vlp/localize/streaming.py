@@ -228,32 +228,31 @@ def replay(log: FlightLog, stream: StreamingLocalizer, *, per_epoch: bool = Fals
     fix made at once.  ``per_epoch``: each sample pushed as a drone would, each epoch's estimate
     made as it arrives.  The same parts on the same kernels, so the same estimates.
     """
+    names, kinds, index, times = log.event_table(stream.reads, by=stream.name)  # requires them
     power = log.require("power", by=stream.name)[0]
-    if per_epoch:
-        fixes: list[EpochEstimate] = []
-        for event in log.events(stream.reads, by=stream.name):
-            fix = stream.take(event.stream, event.t_s, event.values)
-            if fix is not None:
-                fixes.append(fix)
-        return _joined(fixes)
-    # The same events, as the log's arrays (a log's streams are checked and each in time order,
-    # so the merged order is too: the times need no second check, only the first against the
-    # samples the stream has taken in before).
-    names, kinds, index, times = log.event_table(stream.reads, by=stream.name)
-    if len(times):
-        stream._take_time(float(times[0]), names[int(kinds[0])])
-        stream._t_s = float(times[-1])
-    prepared = stream._prepare(power.values)
-    steps: list[Any] = [None] * len(power)
+    values = [log.require(name)[0].values for name in names]
     power_kind = names.index("power")
     takes = [stream._sensors.get(name) for name in names]
-    values = [log.require(name)[0].values for name in names]
+    fixes: list[EpochEstimate] = []
+    prepared: Sequence[Any] = ()
+    steps: list[Any] = [None] * len(power)
+    if not per_epoch:
+        # A log's streams are checked and each in time order, so the merged order is too: only
+        # the first time is checked, against the samples the stream has taken in before.
+        if len(times):
+            stream._take_time(float(times[0]), names[int(kinds[0])])
+            stream._t_s = float(times[-1])
+        prepared = stream._prepare(power.values)
     for kind, i, t in zip(kinds.tolist(), index.tolist(), times.tolist(), strict=True):
-        if kind == power_kind:
+        if per_epoch:  # pushed as a drone would: each epoch estimated as it arrives
+            fix = stream.take(names[kind], t, values[kind][i])
+            if fix is not None:
+                fixes.append(fix)
+        elif kind == power_kind:
             steps[i] = stream._step(t, values[kind][i], prepared[i])
         elif (take := takes[kind]) is not None:
             take(t, values[kind][i])
-    return stream._estimates(power.t_s, power.values, steps)
+    return _joined(fixes) if per_epoch else stream._estimates(power.t_s, power.values, steps)
 
 
 def locate_per_epoch(localizer: Localizer, log: FlightLog) -> Estimates:

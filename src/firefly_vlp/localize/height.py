@@ -41,11 +41,12 @@ with a ±1 m barometer step and a 0.5 s 50 g burst):
   gives at most about 1 g, the real flights stay below 0.75 g in the air) is a knock or a
   sensor fault: it is not taken in at all (neither integrated nor counted in the bias), and the
   epochs within ``max_hold_s`` of it are flagged (:func:`fault_suspected`).
-* The barometer is screened sample by sample (:mod:`~firefly_vlp.localize.barometer_screen`):
-  a reading far from the median of the last ones opens a *suspect spell* in which readings are
-  held out (the filter coasts on the acceleration; eq. 7-8 do not pull toward the barometer,
-  k1 = k2 = 0), ended as a transient or as a step in the barometer's zero (re-anchored).  The
-  epochs of an open spell are flagged.
+* The barometer is screened sample by sample (:mod:`~firefly_vlp.localize.barometer_screen`)
+  against the height the filter carries on without it: a reading that disagrees with the
+  accelerometer opens a *suspect spell* in which readings are held out (eq. 7-8 do not pull
+  toward the barometer, k1 = k2 = 0), ended as a transient, as motion, or as a step in the
+  barometer's zero, after which the spell's samples are *replayed* from the state before it
+  with the barometer re-anchored (:func:`_replayed`).  The epochs of an open spell are flagged.
 """
 
 from __future__ import annotations
@@ -139,6 +140,12 @@ class HeightFilterState(NamedTuple):
     baro_offset_m: float = 0.0
     baro_spell_m: tuple[float, ...] = ()
     baro_cleared: int = 0
+    #: The zeros (reading − z) of the readings in ``baro_window_m``, and the open spell's readings.
+    baro_zeros_m: tuple[float, ...] = ()
+    baro_spell_readings_m: tuple[float, ...] = ()
+    #: While a spell is open: the state before its first reading, then the events taken in
+    #: since, (kind, time, values...), taken in again once the spell ends as a step (re-anchored).
+    baro_replay: tuple[Any, ...] = ()
     #: Time of the first epoch with a trusted Indirect-H height (s; NaN before): arms the screen.
     lit_t_s: float = math.nan
     #: Whether the screen is armed, and the raw readings it keeps until it is (:func:`arm_screen`).
@@ -207,12 +214,47 @@ def _advanced(state: HeightFilterState, t_s: float, params: HeightFilterParams) 
     return z, v
 
 
+#: The kinds of the events a spell's replay keeps (:func:`_recorded`).
+ACCELERATION, ATTITUDE, BAROMETER, EPOCH = 0, 1, 2, 3
+#: At most this many events are kept for a spell's replay (a barometer that stops mid-spell):
+#: past it the spell, if it ends as a step, is re-anchored from the coasting state instead.
+MAX_REPLAY_EVENTS = 4096
+
+
+def _recorded(state: HeightFilterState, event: tuple[Any, ...]) -> HeightFilterState:
+    """``state`` with ``event`` kept for the open spell's replay (if one is open and not full)."""
+    if not state.baro_replay:
+        return state
+    if len(state.baro_replay) > MAX_REPLAY_EVENTS:
+        return state._replace(baro_replay=())
+    return state._replace(baro_replay=(*state.baro_replay, event))
+
+
+def _replayed(replay: tuple[Any, ...], offset_m: float, params: HeightFilterParams) -> HeightFilterState:
+    """The state after a spell that ended as a step: the spell's events taken in again from the
+    state before it, the barometer re-anchored (``offset_m``) from the spell's first reading on
+    (causal: only samples already taken in; the spell's own fixes stay as they were, degraded)."""
+    start, *events = replay
+    state = start._replace(baro_offset_m=offset_m)
+    for kind, t_s, *values in events:
+        if kind == ACCELERATION:
+            state = on_acceleration(state, t_s, values[0], params)
+        elif kind == ATTITUDE:
+            state = on_attitude(state, t_s, values[0], values[1], params)
+        elif kind == BAROMETER:
+            state = on_barometer(state, t_s, values[0], params)
+        else:
+            state = on_epoch(state, t_s, values[0], params, values[1])[0]
+    return state
+
+
 def on_acceleration(
     state: HeightFilterState, t_s: float, a_z_mps2: float, params: HeightFilterParams
 ) -> HeightFilterState:
     """Take in a raw vertical acceleration sample (m/s², world frame, gravity removed).
 
     An implausible one (:func:`implausible_acceleration`) is a fault: only its time is kept."""
+    state = _recorded(state, (ACCELERATION, t_s, a_z_mps2))
     z, v = _advanced(state, t_s, params)
     if implausible_acceleration(a_z_mps2, params):
         return state._replace(t_s=t_s, z_m=z, v_mps=v, acc_fault_t_s=t_s)
@@ -226,6 +268,7 @@ def on_attitude(
     state: HeightFilterState, t_s: float, roll_rad: float, pitch_rad: float, params: HeightFilterParams
 ) -> HeightFilterState:
     """Take in an attitude sample: it opens or closes the drift correction's tilt gate."""
+    state = _recorded(state, (ATTITUDE, t_s, roll_rad, pitch_rad))
     z, v = _advanced(state, t_s, params)
     gate = math.radians(params.tilt_gate_deg)
     return state._replace(t_s=t_s, z_m=z, v_mps=v, level=abs(roll_rad) < gate and abs(pitch_rad) < gate)
@@ -236,34 +279,42 @@ def on_barometer(
 ) -> HeightFilterState:
     """Take in a barometer altitude (m, any offset): its moving average's change, and eq. 9.
 
-    Screened first (:func:`screen_barometer`): a reading held out leaves the filter coasting."""
+    Screened first (:func:`screen_barometer`): a reading held out leaves the filter coasting;
+    a spell that ends as a step is replayed (:func:`_replayed`)."""
+    before = state
+    state = _recorded(state, (BAROMETER, t_s, baro_m))
     z, v = _advanced(state, t_s, params)
     lit = t_s >= state.lit_t_s + params.baro_screen_after_s  # False while lit_t_s is NaN
     recent, armed = arm_screen(state.baro_recent_m, state.baro_armed, baro_m, lit, params)
     after_gap = not is_fresh(t_s, state.baro_seen_t_s, params.max_hold_s)
+    state = state._replace(baro_recent_m=recent, baro_armed=armed, baro_seen_t_s=t_s)
     screen = screen_barometer(
         state.baro_window_m,
+        state.baro_zeros_m,
         state.baro_offset_m,
         state.baro_spell_m,
+        state.baro_spell_readings_m,
         state.baro_cleared,
         baro_m,
+        z,
         params,
         armed,
         after_gap,
     )
-    taken: dict[str, Any] = {  # what every reading changes, taken in or held out
-        "t_s": t_s,
-        "z_m": z,
-        "v_mps": v,
-        "baro_recent_m": recent,
-        "baro_armed": armed,
-        "baro_seen_t_s": t_s,
-        "baro_offset_m": screen.offset_m,
-        "baro_spell_m": screen.spell_m,
-        "baro_cleared": screen.cleared,
-    }
+    if before.baro_spell_m and screen.offset_m != before.baro_offset_m and state.baro_replay:
+        return _replayed(state.baro_replay, screen.offset_m, params)  # a step: re-anchored
+    state = state._replace(
+        baro_offset_m=screen.offset_m,
+        baro_spell_m=screen.spell_m,
+        baro_spell_readings_m=screen.spell_readings_m,
+        baro_cleared=screen.cleared,
+        baro_zeros_m=screen.zeros_m,
+        baro_replay=state.baro_replay if screen.spell_m else (),
+    )
     if not screen.accepted:
-        return state._replace(**taken)
+        if not before.baro_spell_m:  # a spell opens: what its replay starts from, and its first reading
+            state = state._replace(baro_replay=(before, (BAROMETER, t_s, baro_m)))
+        return state._replace(t_s=t_s, z_m=z, v_mps=v)
     window = screen.window_m
     average = sum(window) / len(window)
     prev = state.baro_average_m
@@ -273,7 +324,15 @@ def on_barometer(
         h_bar += delta
         if state.level and math.isfinite(state.h_ih_m):
             h_bar = h_bar * (1 - params.epsilon) + params.epsilon * state.h_ih_m  # (eq. 9)
-    return state._replace(**taken, h_bar_m=h_bar, baro_window_m=window, baro_average_m=average, baro_t_s=t_s)
+    return state._replace(
+        t_s=t_s,
+        z_m=z,
+        v_mps=v,
+        h_bar_m=h_bar,
+        baro_window_m=window,
+        baro_average_m=average,
+        baro_t_s=t_s,
+    )
 
 
 def on_epoch(
@@ -288,6 +347,7 @@ def on_epoch(
     The height is clipped to [0, ``ceiling_m``]; it is NaN until the filter has started (at the
     take-off height, or else at the first finite Indirect-H height).
     """
+    state = _recorded(state, (EPOCH, t_s, indirect_h_m, ceiling_m))
     z, v = _advanced(state, t_s, params)
     h_bar, h_ih = state.h_bar_m, state.h_ih_m
     if math.isfinite(indirect_h_m):
@@ -297,4 +357,5 @@ def on_epoch(
     lit = t_s if math.isnan(state.lit_t_s) and math.isfinite(indirect_h_m) else state.lit_t_s
     new = state._replace(t_s=t_s, z_m=z, v_mps=v, h_bar_m=h_bar, h_ih_m=h_ih, lit_t_s=lit)
     return new, (min(max(z, 0.0), ceiling_m) if math.isfinite(z) else math.nan)
+
 

@@ -8,12 +8,30 @@ import numpy as np
 import pytest
 
 from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs
-from firefly_vlp.localize.fusion import Fusion, FusionFilter, FusionParams, replay
-from firefly_vlp.localize.height import BAROMETER
-from firefly_vlp.log import Stream
+from firefly_vlp.localize.fusion import Fusion, FusionFilter, FusionParams, FusionStream
+from firefly_vlp.localize.streaming import replay
+from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.simulate.direct_readings import synthetic_flight
 from firefly_vlp.simulate.scenario import Scenario
 from firefly_vlp.testbed import Testbed
+
+
+class _HeightsAtBarometer(FusionStream):
+    """Fusion's streaming form, keeping the filter's height after each barometer sample."""
+
+    heights: list[float]
+
+    def _on_barometer(self, t_s: float, altitude_m: np.ndarray) -> None:
+        super()._on_barometer(t_s, altitude_m)
+        self.heights.append(float(self.filter.x[2]))
+
+
+def _heights_at_barometer(flt: FusionFilter, log: FlightLog) -> list[float]:
+    """The filter's height after each of ``log``'s barometer samples, the log replayed through it."""
+    stream = _HeightsAtBarometer(Fusion(), log.testbed, flt)
+    stream.heights = []
+    replay(log, stream)
+    return stream.heights
 
 
 @pytest.mark.slow
@@ -55,7 +73,7 @@ def test_the_spin_up_dip_does_not_pull_the_height_below_the_pad() -> None:
         climb_error = {}
         for with_pad in (True, False):
             flt = FusionFilter(log.testbed, FusionParams(pad_margin_m=0.1 if with_pad else 0.0), z0)
-            heights = [flt.x[2] for kind, _, _ in replay(flt, log) if kind == BAROMETER]
+            heights = _heights_at_barometer(flt, log)
             t = log.barometer.t_s
             error = np.abs(np.array(heights) - log.truth.interpolate(t)[:, 2])
             lift_off = t[np.argmax(log.truth.interpolate(t)[:, 2] > z0 + 0.02)]
@@ -82,6 +100,6 @@ def test_a_barometer_step_on_the_pad_is_a_step_not_an_outage(step_m: float) -> N
         stepped = Stream(b.t_s, b.values + np.where(b.t_s >= 1.0, step_m, 0.0)[:, None])
         faulty = dataclasses.replace(log, barometer=stepped)
         flt = FusionFilter(faulty.testbed, FusionParams(), faulty.takeoff_height_m)
-        heights = np.array([flt.x[2] for kind, _, _ in replay(flt, faulty) if kind == BAROMETER])
+        heights = np.array(_heights_at_barometer(flt, faulty))
         error = np.abs(heights - log.truth.interpolate(b.t_s)[:, 2])
         assert error[b.t_s > 3.0].max() < 0.25

@@ -26,12 +26,12 @@ Availability, in the evaluation's summary, is the share of epochs with an ``ok``
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from firefly_vlp.channel import received_power
 from firefly_vlp.errors import InputError
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray, Testbed, on_one_line
@@ -160,16 +160,22 @@ def is_causal(localizer: Localizer) -> bool:
 
 
 def hold_missing(
-    position_m: FloatArray, fixed: np.ndarray, degraded: np.ndarray | None = None
+    position_m: FloatArray,
+    fixed: np.ndarray,
+    degraded: np.ndarray | None = None,
+    before_m: FloatArray | None = None,
 ) -> tuple[FloatArray, np.ndarray]:
     """Hold the last fix over epochs without one; returns positions and status (causal).
 
-    ``degraded`` (n,) marks the fixes made under a suspected fault or weak geometry."""
+    ``degraded`` (n,) marks the fixes made under a suspected fault or weak geometry;
+    ``before_m`` (3,) is the last fix before these epochs, if any (held until the first)."""
     last = np.where(fixed, np.arange(len(fixed)), -1)
     last = np.maximum.accumulate(last) if len(last) else last
-    held = np.where(last[:, None] >= 0, position_m[np.maximum(last, 0)], np.nan)
+    initial = np.full(3, np.nan) if before_m is None else np.asarray(before_m, dtype=float)
+    held = np.where(last[:, None] >= 0, position_m[np.maximum(last, 0)], initial)
     made = STATUS_OK if degraded is None else np.where(degraded, STATUS_DEGRADED, STATUS_OK)
-    status = np.where(fixed, made, np.where(last >= 0, STATUS_HELD, STATUS_NONE))
+    none = STATUS_NONE if before_m is None else STATUS_HELD
+    status = np.where(fixed, made, np.where(last >= 0, STATUS_HELD, none))
     return held, status
 
 
@@ -193,16 +199,21 @@ def screened_fixes(testbed: Testbed, power_w: FloatArray, position_m: FloatArray
     counted = measured(testbed, power)
     good = inside & (counted.sum(-1) >= 3)
     if good.any():
-        model = testbed.noise.expected_reading_w(received_power(testbed, pos[good]))
-        counts = counted[good]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            # A reading where the model sees nothing (out of view) is missed without bound.
-            ratio = np.where(
-                model > 0, np.where(counts, power[good], 1.0) / np.where(model > 0, model, 1.0), 0.0
-            )
-            miss = np.where(counts, np.abs(np.log(ratio)), np.nan)
-        median = np.nanmedian(miss, axis=-1)  # ≥ 3 LEDs count in every row
-        good[good] = ~(median > np.log(MAX_MODEL_MISS))
+        # The forward model's miss (median over the LEDs that count; ≥ 3 in every row checked),
+        # compiled: numpy's per-call cost on one row was most of a streamed epoch's.
+        from firefly_vlp.localize.compiled import model, screen  # numba: imported on first use
+
+        miss = np.empty(len(pos))
+        screen.model_miss_rows(
+            model.model_arrays(testbed, 0.0),
+            float(testbed.noise.floor_w),
+            np.ascontiguousarray(power),
+            np.ascontiguousarray(counted),
+            np.ascontiguousarray(pos),
+            good,
+            miss,
+        )
+        good &= ~(miss > np.log(MAX_MODEL_MISS))
     return np.where(good[:, None], pos, np.nan)
 
 
@@ -222,22 +233,42 @@ def weak_geometry(testbed: Testbed, usable: np.ndarray) -> np.ndarray:
     (:func:`~firefly_vlp.testbed.on_one_line`): a 2D solve from them is ill-conditioned, and its
     fix is "degraded".  (A testbed whose LEDs all lie so is refused when it is built.)"""
     use = np.atleast_2d(np.asarray(usable, dtype=bool))
+    if len(use) == 1:  # a streamed epoch: one of few patterns, each decided once
+        return np.array([_weak_pattern(testbed, use[0].tobytes())])
     return on_one_line(testbed.led_positions_m[:, :2], use)
+
+
+@functools.lru_cache(maxsize=1024)
+def _weak_pattern(testbed: Testbed, usable: bytes) -> bool:
+    """:func:`weak_geometry` of one epoch's usable LEDs (as the bytes of an (L,) bool array)."""
+    use = np.frombuffer(usable, dtype=bool)[None, :]
+    return bool(on_one_line(testbed.led_positions_m[:, :2], use)[0])
 
 
 def estimates_from_fixes(log: FlightLog, position_m: FloatArray, evals: np.ndarray) -> Estimates:
     """Estimates of a memoryless localizer: per-epoch fixes (n, 3), NaN where none, screened
     (:func:`screened_fixes`), flagged degraded on weak geometry, held over."""
     (power_stream,) = log.require("power")
-    testbed, power = log.testbed, power_stream.values
-    check_layout(testbed)
-    usable = testbed.noise.usable(power)
-    pos = screened_fixes(testbed, power, position_m)
-    held, status = hold_missing(pos, np.all(np.isfinite(pos), axis=-1), weak_geometry(testbed, usable))
-    return Estimates(
-        t_s=power_stream.t_s,
-        position_m=held,
-        evals=evals,
-        n_leds=usable.sum(-1),
-        status=status,
-    )
+    check_layout(log.testbed)
+    return screened_estimates(log.testbed, power_stream.t_s, power_stream.values, position_m, evals)
+
+
+def screened_estimates(
+    testbed: Testbed,
+    t_s: FloatArray,
+    power_w: FloatArray,
+    position_m: FloatArray,
+    evals: np.ndarray,
+    degraded: np.ndarray | None = None,
+    before_m: FloatArray | None = None,
+) -> Estimates:
+    """Estimates of epochs (n,) from their fixes (n, 3), NaN where none: screened
+    (:func:`screened_fixes`), flagged degraded on weak geometry or where ``degraded`` (n,),
+    held over epochs without one (from ``before_m``, the last fix before them, if any)."""
+    usable = testbed.noise.usable(power_w)
+    pos = screened_fixes(testbed, power_w, position_m)
+    flagged = weak_geometry(testbed, usable)
+    if degraded is not None:
+        flagged = flagged | degraded
+    held, status = hold_missing(pos, np.all(np.isfinite(pos), axis=-1), flagged, before_m)
+    return Estimates(t_s=t_s, position_m=held, evals=evals, n_leds=usable.sum(-1), status=status)

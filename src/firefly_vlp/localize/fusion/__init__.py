@@ -3,8 +3,10 @@
 State x = [p (3), v (3), b] — position and velocity in the testbed frame and the barometer's
 zero offset b (m).  Streams are consumed in time order as they arrive; an estimate is reported
 at each received-power epoch, after every sample at or before it.  :class:`FusionFilter` holds
-the recursive state and takes one sample at a time: the batch path replays a log through it,
-and ``streaming_localizer(Fusion(), ...)`` feeds it live, with the same estimates.
+the recursive state and takes one sample at a time; :class:`FusionStream` is fusion's streaming
+form over it (``streaming_localizer(Fusion(), ...)`` feeds it live), and the batch path is the
+replay of a log through that form (:func:`~firefly_vlp.localize.streaming.replay`, the one
+replay loop), with the same estimates.
 
 *Prediction* over dt (at every sample of any stream)::
 
@@ -73,14 +75,22 @@ The package, in data-flow order: :mod:`.params` (:class:`FusionParams`), :mod:`.
 process and measurement models, each with its Jacobian, and the Kalman updates),
 :mod:`.guards` (barometer spells, re-anchoring, divergence), :mod:`.init` (the prior and the
 horizontal (re-)initialisation), :mod:`.filter` (:class:`FusionFilter`, the streaming form) and
-:mod:`.localizer` (:class:`Fusion`, whose batch path replays a log through the filter).  The
+:mod:`.localizer` (:class:`Fusion` and its streaming form :class:`FusionStream`; the batch path
+replays a log through that form).  The
 accelerometer's bias and stale-input rules are :mod:`~firefly_vlp.localize.inputs`, shared with
 the height filter.
 """
 
 from firefly_vlp.localize.base import STATUS_DEGRADED
 from firefly_vlp.localize.fusion.filter import FusionFilter, FusionFix
-from firefly_vlp.localize.fusion.localizer import Fusion, FusionResult, fusion_result, position_std_m, replay
+from firefly_vlp.localize.fusion.localizer import (
+    Fusion,
+    FusionResult,
+    FusionStream,
+    fusion_estimates,
+    fusion_result,
+    position_std_m,
+)
 from firefly_vlp.localize.fusion.models import transition_matrix
 from firefly_vlp.localize.fusion.params import FusionParams
 
@@ -91,8 +101,9 @@ __all__ = [
     "FusionFix",
     "FusionParams",
     "FusionResult",
+    "FusionStream",
+    "fusion_estimates",
     "fusion_result",
     "position_std_m",
-    "replay",
     "transition_matrix",
 ]

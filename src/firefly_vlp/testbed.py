@@ -23,7 +23,7 @@ import math
 import sys
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -239,8 +239,7 @@ class Noise:
         sqrt(M² + floor²) (the Rician mean's large-signal form, exact in mean square): a
         drone on the pad, far from every LED, reads the floor, not zero.
         """
-        power = np.asarray(power_w, dtype=float)
-        return np.sqrt(power**2 + self.floor_w**2)
+        return expected_reading_w(np.asarray(power_w, dtype=float), self.floor_w)
 
 
 #: LEDs are on one line seen from above when the smaller spread of their horizontal positions
@@ -248,6 +247,12 @@ class Noise:
 #: the larger: a 2D solve's normal matrix is then (nearly) singular, and a fix mirrored across
 #: the line fits as well as the fix.  (All at one point: both spreads 0, on one line too.)
 COLLINEAR_RATIO = 0.05
+
+
+def expected_reading_w(power_w: Any, floor_w: Any) -> Any:
+    """:meth:`Noise.expected_reading_w`'s sqrt(M² + floor²), for arrays or floats (the compiled
+    kernels compile it from this source)."""
+    return np.sqrt(power_w**2 + floor_w**2)
 
 
 def on_one_line(xy_m: FloatArray, use: np.ndarray) -> np.ndarray:

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from firefly_vlp.channel import receiver_up_axis
 from firefly_vlp.layout import height_range, parallel_side
 from firefly_vlp.localize.base import (
     STATUS_DEGRADED,
@@ -39,9 +38,8 @@ from firefly_vlp.localize.fusion.models import (
     V,
     barometer_measurement,
     bound_measurement,
+    model_arrays,
     power_update,
-    predict,
-    scalar_update,
 )
 from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.localize.inputs import debias, implausible, is_fresh, stale_split
@@ -79,9 +77,20 @@ class FusionFilter:
         self._hi = np.array([room[0], room[1], high_z])
         self._z0 = takeoff_height_m if takeoff_height_m is not None else 0.5 * room[2]
         self.x, self.cov = initial_state(room, self._z0, takeoff_height_m is not None, prm)
+        from firefly_vlp.localize.fusion import kernels  # numba: imported on first use
+
+        self._kernels = kernels
+        self._model = model_arrays(testbed)
+        self._process = (
+            prm.horizontal_velocity_time_s,
+            prm.horizontal_acc_density,
+            prm.vertical_acc_density,
+            prm.baro_drift_std_m_per_sqrt_s,
+            prm.use_horizontal_acceleration,
+        )
         self._t = math.nan
         self._acc_sum, self._acc_count = np.zeros(3), 0  # the running bias (inputs.debias)
-        self._a = np.zeros(3)
+        self._a = self._no_acceleration = np.zeros(3)
         self._acc_t = math.nan
         self._acc_fault_t = math.nan  # the latest implausible acceleration sample
         self._attitude = np.zeros(3)
@@ -105,8 +114,10 @@ class FusionFilter:
         # A step that crosses the time the acceleration goes stale is split there.
         for end in stale_split(self._t, t_s, self._acc_t, self.params.max_hold_s):
             if end > self._t:
-                held = self._a if is_fresh(self._t, self._acc_t, self.params.max_hold_s) else np.zeros(3)
-                self.x, self.cov = predict(self.x, self.cov, held, end - self._t, self.params)
+                fresh = is_fresh(self._t, self._acc_t, self.params.max_hold_s)
+                held = self._a if fresh else self._no_acceleration
+                step = end - self._t
+                self.x, self.cov = self._kernels.predict(self.x, self.cov, held, step, *self._process)
                 self._t = end
         self._keep_above_pad()
 
@@ -124,7 +135,7 @@ class FusionFilter:
         ``pad_std_m``, moving the correlated states along."""
         value, h = bound_measurement(self.x, axis)
         s = self.cov[axis, axis] + self.params.pad_std_m**2
-        self.x, self.cov = scalar_update(self.x, self.cov, h, bound - value, s)
+        self.x, self.cov = self._kernels.scalar_update(self.x, self.cov, h, bound - value, s)
 
     def _keep_in_room(self) -> None:
         """Project a position outside the room (or below the LEDs) onto its bound, as the pad's
@@ -202,7 +213,7 @@ class FusionFilter:
             return
         if verdict is Verdict.DROP:
             return
-        self.x, self.cov = scalar_update(x, cov, BAROMETER_ROW, innovation, s)
+        self.x, self.cov = self._kernels.scalar_update(x, cov, BAROMETER_ROW, innovation, s)
         self._keep_above_pad()
 
     def power(self, t_s: float, power_w: np.ndarray) -> FusionFix:
@@ -225,8 +236,9 @@ class FusionFilter:
                 self.resets += 1
                 self._off_in_a_row, apart = 0, False
                 self._initialised = True
-        up = receiver_up_axis(self._attitude)
-        self.x, self.cov, used, gated, spent = power_update(testbed, self.x, self.cov, power, usable, up, prm)
+        self.x, self.cov, used, gated, spent = power_update(
+            testbed, self.x, self.cov, power, usable, self._attitude, prm, self._model
+        )
         self._keep_above_pad()
         self._last_epoch = (power, usable, self._attitude)
         # One LED out of the innovation gate is an outlier; two or more say the state is off

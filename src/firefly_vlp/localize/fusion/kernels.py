@@ -1,0 +1,171 @@
+"""Fusion's compiled kernels (numba, cached on disk): the one definition of its models'
+arithmetic, which :mod:`.models` documents and the filter calls.
+
+* :func:`transition`, :func:`process_noise`, :func:`predict`: the process model (eq. 10-11);
+* :func:`power_model`: the received power's model in log space and its Jacobian (eq. 12),
+  through the channel's own compiled equations (:mod:`~firefly_vlp.localize.compiled.model`:
+  eq. 1 and eq. 2 compiled from :mod:`~firefly_vlp.channel`'s source) and the noise's
+  expected reading (:func:`~firefly_vlp.testbed.expected_reading_w`, compiled from its source);
+* :func:`power_update`: the gated iterated EKF update with one epoch's powers;
+* :func:`scalar_update`: the Kalman update with one scalar measurement.
+
+Imported on first use (by :class:`~firefly_vlp.localize.fusion.FusionFilter` and the model
+functions), not with the package, so that start-up does not import numba.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from firefly_vlp import testbed as _testbed
+from firefly_vlp.localize.compiled.model import jit, lambertian_gradient, led_power, visible
+
+#: The state's dimension: position (3), velocity (3), barometer offset.
+DIM = 7
+_B = 6
+
+_expected_reading_w = jit(_testbed.expected_reading_w)
+
+
+@jit
+def transition(dt: float, tau_s: float) -> np.ndarray:
+    """F over ``dt`` for the horizontal velocity's time constant ``tau_s`` (see models)."""
+    phi = math.exp(-dt / tau_s)
+    f = np.eye(DIM)
+    f[2, 5] = dt
+    for axis in range(2):
+        f[axis, 3 + axis] = tau_s * (1 - phi)
+        f[3 + axis, 3 + axis] = phi
+    return f
+
+
+@jit
+def process_noise(dt: float, q_h: float, q_z: float, sigma_b: float) -> np.ndarray:
+    """Q over ``dt`` (see models): white acceleration of density q_h, q_h, q_z, and σ_b²·dt."""
+    q = np.zeros((DIM, DIM))
+    for axis in range(3):
+        density = q_z if axis == 2 else q_h
+        q_a = density**2
+        q[axis, axis] = q_a * dt**3 / 3
+        q[axis, 3 + axis] = q[3 + axis, axis] = q_a * dt**2 / 2
+        q[3 + axis, 3 + axis] = q_a * dt
+    q[_B, _B] = sigma_b**2 * dt
+    return q
+
+
+@jit
+def predict(
+    x: np.ndarray,
+    cov: np.ndarray,
+    a: np.ndarray,
+    dt: float,
+    tau_s: float,
+    q_h: float,
+    q_z: float,
+    sigma_b: float,
+    horizontal: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """x ← F x + the held acceleration's kinematics on the driven axes, P ← F P Fᵀ + Q."""
+    f = transition(dt, tau_s)
+    x_new = f @ x
+    for axis in (2, 0, 1):
+        if axis == 2 or horizontal:
+            x_new[axis] += 0.5 * a[axis] * dt * dt
+            x_new[3 + axis] += a[axis] * dt
+    return x_new, f @ cov @ f.T + process_noise(dt, q_h, q_z, sigma_b)
+
+
+@jit
+def power_model(
+    model: tuple,
+    floor_w: float,
+    tiny_w: float,
+    x: np.ndarray,
+    up: np.ndarray,
+    log_expected: np.ndarray,
+    jacobian: np.ndarray,
+    cos_psi: np.ndarray,
+) -> None:
+    """Into ``log_expected`` (L,), ``jacobian`` (L, DIM) and ``cos_psi`` (L,): log E_i at state
+    ``x`` for the receiver's up axis ``up``, its Jacobian (∇ log E = M·∇M / E²), and each LED's
+    emission cosine.  E = max(sqrt(M² + floor²), ``tiny_w``)."""
+    normals, orders, sign = model[1], model[2], model[7]
+    for i in range(log_expected.shape[0]):
+        pr, vx, vy, vz, d, c_psi, c_theta = led_power(model, i, x[0], x[1], x[2], up)
+        cos_psi[i] = c_psi
+        expected = max(_expected_reading_w(pr, floor_w), tiny_w)
+        log_expected[i] = math.log(expected)
+        for k in range(DIM):
+            jacobian[i, k] = 0.0
+        if visible(c_psi, c_theta, model[4]):
+            va, vb, d2 = c_psi * d, c_theta * d, d * d
+            scale = pr / expected**2
+            v = (vx, vy, vz)
+            for k in range(3):
+                grad = lambertian_gradient(pr, orders[i], normals[i, k], va, sign * up[k], vb, v[k], d2)
+                jacobian[i, k] = grad * scale
+
+
+@jit
+def scalar_update(
+    x: np.ndarray, cov: np.ndarray, h: np.ndarray, innovation: float, s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Kalman update with one scalar measurement of row ``h``: innovation and its variance s."""
+    gain = cov @ h / s
+    return x + gain * innovation, cov - np.outer(gain, h @ cov)
+
+
+@jit
+def power_update(
+    model: tuple,
+    floor_w: float,
+    tiny_w: float,
+    x: np.ndarray,
+    cov: np.ndarray,
+    log_p: np.ndarray,
+    usable: np.ndarray,
+    r_var: np.ndarray,
+    up: np.ndarray,
+    iterations: int,
+    gate_sigma: float,
+    cos_trusted: float,
+) -> tuple[np.ndarray, np.ndarray, int, int, int]:
+    """The gated iterated EKF update (see models.power_update): (state, covariance, LEDs used,
+    LEDs gated out among the trusted, model evaluations)."""
+    n = log_p.shape[0]
+    if not usable.any():
+        return x, cov, 0, 0, 0
+    log_e = np.empty(n)
+    h = np.zeros((n, DIM))
+    cos_psi = np.empty(n)
+    x_i = x.copy()
+    keep = usable.copy()
+    gated = 0
+    spent = 0
+    new_x = x
+    hk = np.zeros((0, DIM))
+    gain = np.zeros((DIM, 0))
+    for it in range(iterations):
+        power_model(model, floor_w, tiny_w, x_i, up, log_e, h, cos_psi)
+        spent += 1
+        # IEKF: linearise at x_i, innovation relative to the prior.
+        innovation = log_p - log_e - h @ (x - x_i)
+        if it == 0:
+            for i in range(n):
+                hc = h[i] @ cov
+                s_ii = (hc * h[i]).sum() + r_var[i]
+                trusted = usable[i] and cos_psi[i] >= cos_trusted
+                keep[i] = trusted and innovation[i] ** 2 <= gate_sigma**2 * s_ii
+                gated += 1 if trusted and not keep[i] else 0
+            if not keep.any():
+                return x, cov, 0, gated, spent
+        rows = np.nonzero(keep)[0]
+        hk = np.ascontiguousarray(h[rows])
+        s = hk @ cov @ hk.T + np.diag(r_var[rows])
+        gain = np.linalg.solve(s, hk @ cov).T
+        new_x = x + gain @ innovation[rows]
+        x_i = new_x
+    new_cov = cov - gain @ hk @ cov
+    return new_x, 0.5 * (new_cov + new_cov.T), int(keep.sum()), gated, spent

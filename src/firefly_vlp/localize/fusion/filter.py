@@ -99,12 +99,23 @@ class FusionFilter:
         self._last_epoch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._last_power_t = -math.inf
         self._off_in_a_row = 0
+        self._doubt = False  # a divergence suspected: the next epoch checks its own 2D fix
         self._initialised = False  # no estimate is reported before the first horizontal fix
         self._pad_m: float | None = takeoff_height_m  # the pad's height, until the estimate has left it
+        self._weak: dict[bytes, bool] = {}  # weak_geometry by the usable LEDs' pattern
         #: How many times the filter has overruled its own state (a horizontal re-initialisation,
         #: a height reset, a barometer re-anchor): decisions, not measurements (the smoother
         #: does not smooth across them).
         self.resets = 0
+
+    def _weak_geometry(self, usable: np.ndarray) -> bool:
+        """:func:`~firefly_vlp.localize.base.weak_geometry` of one epoch, kept per pattern of
+        usable LEDs (it depends on nothing else)."""
+        key = usable.tobytes()
+        weak = self._weak.get(key)
+        if weak is None:
+            weak = self._weak[key] = bool(weak_geometry(self.testbed, usable)[0])
+        return weak
 
     def _advance(self, t_s: float) -> None:
         """Predict to ``t_s`` (eq. 10-11), with the acceleration held while fresh."""
@@ -169,7 +180,8 @@ class FusionFilter:
         """A world-frame, gravity-removed acceleration (3,) m/s², bias removed as it comes."""
         self._advance(t_s)
         a = np.asarray(acceleration_mps2, dtype=float)
-        if np.any(implausible(a if self.params.use_horizontal_acceleration else a[2:], self.params)):
+        driven = a if self.params.use_horizontal_acceleration else float(a[2])
+        if np.any(implausible(driven, self.params)):
             self._acc_fault_t = t_s  # a knock or a sensor fault: neither integrated nor in the bias
             return
         self._a, self._acc_sum, self._acc_count = debias(self._acc_sum, self._acc_count, a, self.params)
@@ -227,15 +239,19 @@ class FusionFilter:
         strong = usable & (power >= prm.min_snr * testbed.noise.floor_w)
         apart = False
         if strong.sum() >= 3:
-            fix, spent_init = fix_xy(testbed, self.x, power, usable, self._attitude)
-            uncertain = np.sqrt(np.linalg.eigvalsh(self.cov[:2, :2])[-1]) > prm.init_xy_std_m
-            apart = outside_ellipse(fix, self.x, self.cov, prm.fix_xy_std_m)
             lost = self._off_in_a_row >= prm.lost_after_epochs or t_s - self._last_power_t > prm.max_coast_s
-            if np.all(np.isfinite(fix)) and (uncertain or lost or not self._initialised):
-                self.x, self.cov = initialise_xy(self.x, self.cov, fix, prm)
-                self.resets += 1
-                self._off_in_a_row, apart = 0, False
-                self._initialised = True
+            uncertain = _largest_std_xy(self.cov) > prm.init_xy_std_m
+            # The epoch's own 2D fix only where it is needed: to (re-)initialise, and while a
+            # divergence is suspected (the last epoch gated an LED out, or its fix lay apart).
+            needed = not self._initialised or uncertain or lost or self._doubt
+            if needed or prm.fix_every_epoch:
+                fix, spent_init = fix_xy(testbed, self.x, power, usable, self._attitude)
+                apart = outside_ellipse(fix, self.x, self.cov, prm.fix_xy_std_m)
+                if np.all(np.isfinite(fix)) and (uncertain or lost or not self._initialised):
+                    self.x, self.cov = initialise_xy(self.x, self.cov, fix, prm)
+                    self.resets += 1
+                    self._off_in_a_row, apart = 0, False
+                    self._initialised = True
         self.x, self.cov, used, gated, spent = power_update(
             testbed, self.x, self.cov, power, usable, self._attitude, prm, self._model
         )
@@ -245,6 +261,7 @@ class FusionFilter:
         # (a filter that drifts away keeps gating out the LEDs that would pull it back).
         inconsistent = gated >= 2
         self._off_in_a_row = self._off_in_a_row + 1 if (apart or inconsistent) else 0
+        self._doubt = gated >= 1 or self._off_in_a_row > 0
         self._last_power_t = t_s
         self._keep_in_room()
         evals = spent + spent_init
@@ -256,9 +273,16 @@ class FusionFilter:
             or np.trace(cov_p) > prm.degraded_trace_m2
             or self.fault_suspected(t_s)
             or int(measured(testbed, power).sum()) < 3
-            or bool(weak_geometry(testbed, usable)[0])
+            or self._weak_geometry(usable)
         )
         return FusionFix(self.x[P].copy(), cov_p, STATUS_DEGRADED if degraded else STATUS_OK, evals)
+
+
+def _largest_std_xy(cov: np.ndarray) -> float:
+    """The horizontal position's largest standard deviation: the square root of the larger
+    eigenvalue of the covariance's (x, y) block, in closed form."""
+    a, b, c = cov[0, 0], cov[0, 1], cov[1, 1]
+    return math.sqrt(0.5 * (a + c) + math.hypot(0.5 * (a - c), b))
 
 
 __all__ = ["FusionFilter", "FusionFix"]

@@ -72,6 +72,12 @@ class FusionParams(InputParams):
     #: outside the filter's 99.9 % horizontal ellipse (widened by the fix's uncertainty), the
     #: horizontal state is declared lost and re-initialised from the fix.
     lost_after_epochs: int = 3
+    #: The epoch's own Firefly 2D fix is computed only where it is needed: while the filter is
+    #: not initialised or its horizontal position is uncertain, after a gap, and while a
+    #: divergence is suspected (the last epoch gated an LED out or its fix lay apart).  True:
+    #: at every epoch with three strong LEDs, as before issue 14 (the divergence test then
+    #: sees every epoch; it costs a full Firefly fix per epoch).
+    fix_every_epoch: bool = False
     iterations: int = 3
     degraded_trace_m2: float = 0.25
     #: The take-off pad (when the log gives its height z₀): the drone cannot be below it.  Until

@@ -35,7 +35,6 @@ from firefly_vlp.localize.fusion.models import (
     BAROMETER_ROW,
     B,
     P,
-    V,
     barometer_measurement,
     bound_measurement,
     model_arrays,
@@ -75,6 +74,7 @@ class FusionFilter:
         room = np.asarray(testbed.room_m, dtype=float)
         self._lo = np.array([0.0, 0.0, low_z])
         self._hi = np.array([room[0], room[1], high_z])
+        self._lo_m, self._hi_m = self._lo.tolist(), self._hi.tolist()
         self._z0 = takeoff_height_m if takeoff_height_m is not None else 0.5 * room[2]
         self.x, self.cov = initial_state(room, self._z0, takeoff_height_m is not None, prm)
         from firefly_vlp.localize.fusion import kernels  # numba: imported on first use
@@ -90,6 +90,7 @@ class FusionFilter:
         )
         self._t = math.nan
         self._acc_sum, self._acc_count = np.zeros(3), 0  # the running bias (inputs.debias)
+        self._acc_sum_z = 0.0  # its vertical axis alone, when only that is driven
         self._a = self._no_acceleration = np.zeros(3)
         self._acc_t = math.nan
         self._acc_fault_t = math.nan  # the latest implausible acceleration sample
@@ -153,14 +154,17 @@ class FusionFilter:
         projection does (a barometer that reads the drone above the ceiling has its offset
         moved), then clip, with the speed into a bound it sits on zeroed."""
         for axis in range(3):
-            bound = min(max(self.x[axis], self._lo[axis]), self._hi[axis])
-            if bound != self.x[axis]:
+            value, low, high = float(self.x[axis]), self._lo_m[axis], self._hi_m[axis]
+            bound = min(max(value, low), high)
+            if bound != value:
                 self._project(axis, bound)
-        p = self.x[P]
-        low, high = p <= self._lo, p >= self._hi
-        self.x[P] = np.clip(p, self._lo, self._hi)
-        v = self.x[V]
-        self.x[V] = np.where(low, np.maximum(v, 0.0), np.where(high, np.minimum(v, 0.0), v))
+        x = self.x
+        for axis in range(3):
+            value, low, high = float(x[axis]), self._lo_m[axis], self._hi_m[axis]
+            if value <= low:
+                x[axis], x[3 + axis] = min(low, high), max(x[3 + axis], 0.0)
+            elif value >= high:
+                x[axis], x[3 + axis] = high, min(x[3 + axis], 0.0)
 
     @property
     def on_pad(self) -> bool:
@@ -180,11 +184,19 @@ class FusionFilter:
         """A world-frame, gravity-removed acceleration (3,) m/s², bias removed as it comes."""
         self._advance(t_s)
         a = np.asarray(acceleration_mps2, dtype=float)
-        driven = a if self.params.use_horizontal_acceleration else float(a[2])
-        if np.any(implausible(driven, self.params)):
-            self._acc_fault_t = t_s  # a knock or a sensor fault: neither integrated nor in the bias
-            return
-        self._a, self._acc_sum, self._acc_count = debias(self._acc_sum, self._acc_count, a, self.params)
+        prm = self.params
+        if prm.use_horizontal_acceleration:
+            if np.any(implausible(a, prm)):
+                self._acc_fault_t = t_s  # a knock or a sensor fault: neither integrated nor in the bias
+                return
+            self._a, self._acc_sum, self._acc_count = debias(self._acc_sum, self._acc_count, a, prm)
+        else:  # only the vertical axis is driven: its bias alone
+            a_z = float(a[2])
+            if implausible(a_z, prm):
+                self._acc_fault_t = t_s
+                return
+            a_z, self._acc_sum_z, self._acc_count = debias(self._acc_sum_z, self._acc_count, a_z, prm)
+            self._a = np.array([0.0, 0.0, a_z])
         self._acc_t = t_s
 
     def attitude(self, t_s: float, attitude_rad: np.ndarray) -> None:

@@ -91,7 +91,7 @@ class FusionFilter:
         self._t = math.nan
         self._acc_sum, self._acc_count = np.zeros(3), 0  # the running bias (inputs.debias)
         self._acc_sum_z = 0.0  # its vertical axis alone, when only that is driven
-        self._a = self._no_acceleration = np.zeros(3)
+        self._a, self._no_acceleration = np.zeros(3), np.zeros(3)
         self._acc_t = math.nan
         self._acc_fault_t = math.nan  # the latest implausible acceleration sample
         self._attitude = np.zeros(3)
@@ -129,7 +129,7 @@ class FusionFilter:
                 fresh = is_fresh(self._t, self._acc_t, self.params.max_hold_s)
                 held = self._a if fresh else self._no_acceleration
                 step = end - self._t
-                self.x, self.cov = self._kernels.predict(self.x, self.cov, held, step, *self._process)
+                self._kernels.predict(self.x, self.cov, held, step, *self._process)  # in place
                 self._t = end
         self._keep_above_pad()
 
@@ -147,7 +147,7 @@ class FusionFilter:
         ``pad_std_m``, moving the correlated states along."""
         value, h = bound_measurement(self.x, axis)
         s = self.cov[axis, axis] + self.params.pad_std_m**2
-        self.x, self.cov = self._kernels.scalar_update(self.x, self.cov, h, bound - value, s)
+        self._kernels.scalar_update(self.x, self.cov, h, bound - value, s)  # in place
 
     def _keep_in_room(self) -> None:
         """Project a position outside the room (or below the LEDs) onto its bound, as the pad's
@@ -195,8 +195,7 @@ class FusionFilter:
             if implausible(a_z, prm):
                 self._acc_fault_t = t_s
                 return
-            a_z, self._acc_sum_z, self._acc_count = debias(self._acc_sum_z, self._acc_count, a_z, prm)
-            self._a = np.array([0.0, 0.0, a_z])
+            self._a[2], self._acc_sum_z, self._acc_count = debias(self._acc_sum_z, self._acc_count, a_z, prm)
         self._acc_t = t_s
 
     def attitude(self, t_s: float, attitude_rad: np.ndarray) -> None:
@@ -237,7 +236,7 @@ class FusionFilter:
             return
         if verdict is Verdict.DROP:
             return
-        self.x, self.cov = self._kernels.scalar_update(x, cov, BAROMETER_ROW, innovation, s)
+        self._kernels.scalar_update(x, cov, BAROMETER_ROW, innovation, s)  # in place (x is self.x)
         self._keep_above_pad()
 
     def power(self, t_s: float, power_w: np.ndarray) -> FusionFix:
@@ -265,7 +264,7 @@ class FusionFilter:
                     self._off_in_a_row, apart = 0, False
                     self._initialised = True
         self.x, self.cov, used, gated, spent = power_update(
-            testbed, self.x, self.cov, power, usable, self._attitude, prm, self._model
+            testbed, self.x, self.cov, power, usable, self._attitude, prm, self._model, in_place=True
         )
         self._keep_above_pad()
         self._last_epoch = (power, usable, self._attitude)

@@ -20,7 +20,13 @@ import math
 import numpy as np
 
 from firefly_vlp import testbed as _testbed
-from firefly_vlp.localize.compiled.model import jit, lambertian_gradient, led_power, visible
+from firefly_vlp.localize.compiled.model import (
+    jit,
+    lambertian_gradient,
+    led_power,
+    up_axis_components,
+    visible,
+)
 
 #: The state's dimension: position (3), velocity (3), barometer offset.
 DIM = 7
@@ -66,15 +72,33 @@ def predict(
     q_z: float,
     sigma_b: float,
     horizontal: bool,
-) -> tuple[np.ndarray, np.ndarray]:
-    """x ← F x + the held acceleration's kinematics on the driven axes, P ← F P Fᵀ + Q."""
+) -> None:
+    """In place: x ← F x + the held acceleration's kinematics on the driven axes, P ← F P Fᵀ + Q."""
     f = transition(dt, tau_s)
-    x_new = f @ x
+    x_old = x.copy()
+    for i in range(DIM):
+        total = 0.0
+        for k in range(DIM):
+            total += f[i, k] * x_old[k]
+        x[i] = total
     for axis in (2, 0, 1):
         if axis == 2 or horizontal:
-            x_new[axis] += 0.5 * a[axis] * dt * dt
-            x_new[3 + axis] += a[axis] * dt
-    return x_new, f @ cov @ f.T + process_noise(dt, q_h, q_z, sigma_b)
+            x[axis] += 0.5 * a[axis] * dt * dt
+            x[3 + axis] += a[axis] * dt
+    # F P Fᵀ + Q, in loops: small matrices, where a BLAS call costs more than its arithmetic.
+    fp = np.zeros((DIM, DIM))
+    for i in range(DIM):
+        for k in range(DIM):
+            if f[i, k] != 0.0:
+                for j in range(DIM):
+                    fp[i, j] += f[i, k] * cov[k, j]
+    q = process_noise(dt, q_h, q_z, sigma_b)
+    for i in range(DIM):
+        for j in range(DIM):
+            total = 0.0
+            for k in range(DIM):
+                total += fp[i, k] * f[j, k]
+            cov[i, j] = total + q[i, j]
 
 
 @jit
@@ -109,12 +133,15 @@ def power_model(
 
 
 @jit
-def scalar_update(
-    x: np.ndarray, cov: np.ndarray, h: np.ndarray, innovation: float, s: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Kalman update with one scalar measurement of row ``h``: innovation and its variance s."""
+def scalar_update(x: np.ndarray, cov: np.ndarray, h: np.ndarray, innovation: float, s: float) -> None:
+    """In place: the Kalman update with one scalar measurement of row ``h``, its innovation and
+    its innovation variance s = h P hᵀ + r."""
     gain = cov @ h / s
-    return x + gain * innovation, cov - np.outer(gain, h @ cov)
+    hp = h @ cov
+    for i in range(DIM):
+        x[i] += gain[i] * innovation
+        for j in range(DIM):
+            cov[i, j] -= gain[i] * hp[j]
 
 
 @jit
@@ -127,16 +154,19 @@ def power_update(
     log_p: np.ndarray,
     usable: np.ndarray,
     r_var: np.ndarray,
-    up: np.ndarray,
+    attitude: np.ndarray,
     iterations: int,
     gate_sigma: float,
     cos_trusted: float,
-) -> tuple[np.ndarray, np.ndarray, int, int, int]:
-    """The gated iterated EKF update (see models.power_update): (state, covariance, LEDs used,
-    LEDs gated out among the trusted, model evaluations)."""
+) -> tuple[int, int, int]:
+    """In place, the gated iterated EKF update (see models.power_update) of ``x`` and ``cov``
+    at the receiver's ``attitude``: (LEDs used, LEDs gated out among the trusted, model
+    evaluations)."""
     n = log_p.shape[0]
     if not usable.any():
-        return x, cov, 0, 0, 0
+        return 0, 0, 0
+    up = np.empty(3)
+    up[0], up[1], up[2] = up_axis_components(attitude[0], attitude[1], attitude[2])
     log_e = np.empty(n)
     h = np.zeros((n, DIM))
     cos_psi = np.empty(n)
@@ -160,7 +190,7 @@ def power_update(
                 keep[i] = trusted and innovation[i] ** 2 <= gate_sigma**2 * s_ii
                 gated += 1 if trusted and not keep[i] else 0
             if not keep.any():
-                return x, cov, 0, gated, spent
+                return 0, gated, spent
         rows = np.nonzero(keep)[0]
         hk = np.ascontiguousarray(h[rows])
         s = hk @ cov @ hk.T + np.diag(r_var[rows])
@@ -168,4 +198,6 @@ def power_update(
         new_x = x + gain @ innovation[rows]
         x_i = new_x
     new_cov = cov - gain @ hk @ cov
-    return new_x, 0.5 * (new_cov + new_cov.T), int(keep.sum()), gated, spent
+    x[:] = new_x
+    cov[:, :] = 0.5 * (new_cov + new_cov.T)
+    return int(keep.sum()), gated, spent

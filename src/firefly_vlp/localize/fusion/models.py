@@ -23,7 +23,6 @@ import math
 
 import numpy as np
 
-from firefly_vlp.channel import receiver_up_axis
 from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.localize.trilateration import TINY_W
 from firefly_vlp.testbed import FloatArray, Testbed
@@ -68,9 +67,10 @@ def predict(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 10-11 over dt: the vertical axis driven by the held acceleration ``a`` (3,) (all
     three with ``use_horizontal_acceleration``), the horizontal velocity decaying."""
-    return _kernels().predict(
-        np.ascontiguousarray(x, dtype=float),
-        np.ascontiguousarray(cov, dtype=float),
+    x, cov = np.array(x, dtype=float), np.array(cov, dtype=float)
+    _kernels().predict(
+        x,
+        cov,
         np.ascontiguousarray(a, dtype=float),
         float(dt),
         prm.horizontal_velocity_time_s,
@@ -79,6 +79,7 @@ def predict(
         prm.baro_drift_std_m_per_sqrt_s,
         prm.use_horizontal_acceleration,
     )
+    return x, cov
 
 
 def power_measurement(testbed: Testbed, x: np.ndarray, up_axis: FloatArray) -> tuple[np.ndarray, np.ndarray]:
@@ -128,7 +129,9 @@ def scalar_update(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Kalman update with one scalar measurement of row ``h`` (DIM,): its innovation and its
     innovation variance s = h P hᵀ + r."""
-    return _kernels().scalar_update(x, cov, h, float(innovation), float(s))
+    x, cov = np.array(x, dtype=float), np.array(cov, dtype=float)
+    _kernels().scalar_update(x, cov, np.ascontiguousarray(h, dtype=float), float(innovation), float(s))
+    return x, cov
 
 
 def power_update(
@@ -140,6 +143,8 @@ def power_update(
     attitude_rad: np.ndarray,
     prm: FusionParams,
     model: tuple | None = None,
+    *,
+    in_place: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, int, int, int]:
     """Gated iterated EKF update with the log powers of one epoch (eq. 12), linearised at each
     iterate (IEKF) because log M is strongly curved at the Lambertian orders of real LEDs.
@@ -150,12 +155,15 @@ def power_update(
     ``max_emission_angle_deg`` or outside the innovation gate (at the first linearisation) are
     left out.  Returns the state, its covariance, the LEDs used, the LEDs the innovation gate
     rejected (not counting those beyond the trusted angle), and the model evaluations.
-    ``model``: :func:`model_arrays` of the testbed, when the caller keeps it.
+    ``model``: :func:`model_arrays` of the testbed, when the caller keeps it; ``in_place``:
+    update ``x`` and ``cov`` themselves (C-contiguous float arrays) rather than copies.
     """
     log_p = np.log(np.where(usable, power, 1.0))
     # At the readings, so fixed over the iterations; every lit LED's leakage, a clipped one's too.
     r_var = testbed.noise.reading_log_std(power, prm.power_log_std) ** 2
-    return _kernels().power_update(
+    if not in_place:
+        x, cov = np.array(x, dtype=float), np.array(cov, dtype=float)
+    used, gated, spent = _kernels().power_update(
         model_arrays(testbed) if model is None else model,
         testbed.noise.floor_w,
         TINY_W,
@@ -164,11 +172,12 @@ def power_update(
         log_p,
         np.ascontiguousarray(usable, dtype=bool),
         r_var,
-        receiver_up_axis(attitude_rad),
+        np.ascontiguousarray(attitude_rad, dtype=float),
         prm.iterations,
         prm.gate_sigma,
         math.cos(math.radians(prm.max_emission_angle_deg)),
     )
+    return x, cov, used, gated, spent
 
 
 __all__ = [

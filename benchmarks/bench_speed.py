@@ -50,15 +50,38 @@ import numpy as np
 #: as evaluations too, at the sweep's ~16; we take 65 for all (an overestimate of the arithmetic,
 #: so the ratio is a lower bound on the overhead).  indirect-h: a candidate height, eq. 3 scaled,
 #: eq. 5 applied, eq. 6's residual ~ 16.  pso: eq. 1 (geometry 17, the power 25, the rest 8) and
-#: eq. 7's residual ~ 50.  fusion: per LED per evaluation, the tilt-aware model and gradient, ~ 65,
-#: plus its EKF algebra, which the evaluations do not count.
+#: eq. 7's residual ~ 50.  fusion: per LED per evaluation, the tilt-aware model and gradient, ~ 65
+#: (its own Firefly 2D fixes, where it needs them, count their evaluations too), plus its EKF
+#: algebra, which the evaluations do not count: :func:`fusion_algebra_flops`.
 FLOPS_PER_EVALUATION_PER_LED = {
     "firefly": 65,
     "indirect-h": 16,
     "indirect-h-fast": 16,
     "pso": 50,
     "fusion": 65,
+    "fusion-smoother": 65,
 }
+#: Fusion's EKF algebra, counted from its kernels (7 states): a prediction at every sample
+#: (F·x 98, F·P over F's 10 non-zeros ~ 140, (F·P)·Fᵀ 686, Q ~ 30: ~ 1000); a scalar
+#: update (barometer, a bound: ~ 200); per IEKF iteration with k LEDs kept, H·P·Hᵀ, the k × k
+#: solve and the gain (~ 2·7·7·k + 2·7·k² + k³ + 2·7·7·k: ~ 1300 for k = 4).
+FUSION_PREDICT_FLOPS = 1000
+FUSION_SCALAR_UPDATE_FLOPS = 200
+FUSION_ITERATION_FLOPS_PER_LED = 325
+
+
+def fusion_algebra_flops(log, evals_per_fix: float) -> float:
+    """Fusion's EKF algebra per fix (flops) on ``log``: a prediction per sample of any stream,
+    a scalar update per barometer sample, and the IEKF's algebra per evaluation (an upper
+    bound: its own 2D fixes count as evaluations too)."""
+    samples = sum(len(s) for s in (log.acceleration, log.attitude, log.barometer, log.power))
+    epochs = len(log.power)
+    n_leds = log.testbed.n_leds
+    return (
+        samples / epochs * FUSION_PREDICT_FLOPS
+        + len(log.barometer) / epochs * FUSION_SCALAR_UPDATE_FLOPS
+        + evals_per_fix * n_leds * FUSION_ITERATION_FLOPS_PER_LED
+    )
 #: The rate the arithmetic estimate assumes (flop/s).
 ARITHMETIC_RATE = 1e9
 
@@ -132,6 +155,8 @@ def localize_section() -> None:
         evals = estimates.evals_per_fix
         per_led = FLOPS_PER_EVALUATION_PER_LED.get(name, math.nan)
         flops = evals * n_leds * per_led
+        if name.startswith("fusion"):
+            flops += fusion_algebra_flops(long_log, evals)
         arith_rate = ARITHMETIC_RATE / flops
         print(
             f"{name:>16} {batch_rate:12.0f} {stream_rate:13.0f} {evals:10.0f} {flops:10.0f} "
@@ -198,6 +223,11 @@ def jit_section() -> None:
         for label in ("cold", "warm"):
             cpu, wall, _ = child_run([sys.executable, "-c", code], env=_numba_cache_env(cache))
             print(f"every method on one synthetic flight ({label} cache): {cpu:.2f} s CPU, {wall:.2f} s wall")
+    fusion = code.replace("for m in METHODS", "for m in ['fusion']")
+    with tempfile.TemporaryDirectory() as cache:
+        for label in ("cold", "warm"):
+            cpu, wall, _ = child_run([sys.executable, "-c", fusion], env=_numba_cache_env(cache))
+            print(f"fusion alone on one synthetic flight ({label} cache): {cpu:.2f} s CPU, {wall:.2f} s wall")
 
 
 def lofo_section() -> None:

@@ -85,3 +85,34 @@ def test_a_barometer_step_on_the_pad_is_a_step_not_an_outage(step_m: float) -> N
         heights = np.array([flt.x[2] for kind, _, _ in replay(flt, faulty) if kind == BAROMETER])
         error = np.abs(heights - log.truth.interpolate(b.t_s)[:, 2])
         assert error[b.t_s > 3.0].max() < 0.25
+
+
+@pytest.mark.parametrize("every_epoch", [False, True])
+def test_a_filter_knocked_off_horizontally_finds_its_way_back(every_epoch: bool) -> None:
+    """Its own 2D fix runs only where needed (``fix_every_epoch=False``: a fraction of the
+    evaluations), yet a filter whose horizontal state is knocked 1.5 m off mid-flight is caught
+    (the LEDs it mispredicts are gated out, its own fix lies apart) and re-initialised: within
+    a second it is back within 0.3 m of the truth, as when the fix runs at every epoch."""
+    log = synthetic_flight(Testbed.paper(), np.random.default_rng(21))
+    prm = FusionParams(fix_every_epoch=every_epoch)
+    flt = FusionFilter(log.testbed, prm, log.takeoff_height_m)
+    assert log.power is not None and log.truth is not None
+    knock_t = float(log.power.t_s[len(log.power) // 2])
+    errors, evals, knocked = [], [], False
+    for _, i, fix in replay(flt, log):
+        if fix is None:
+            continue
+        t = float(log.power.t_s[i])
+        if not knocked and t >= knock_t:
+            flt.x[0] += 1.5 if flt.x[0] < 1.0 else -1.5
+            knocked = True
+        evals.append(fix.evals)
+        if t > knock_t:
+            errors.append(
+                (t - knock_t, float(np.linalg.norm(fix.position_m[:2] - log.truth.interpolate([t])[0, :2])))
+            )
+    assert max(e for dt, e in errors if dt < 0.3) > 0.5  # it was knocked off
+    assert max(e for dt, e in errors if 1.0 <= dt <= 2.0) < 0.3  # and is back
+    if not every_epoch:
+        full = Fusion(params=FusionParams(fix_every_epoch=True)).locate(log).evals_per_fix
+        assert np.mean(evals) < 0.5 * full

@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from firefly_vlp.analysis.evaluate import campaign_csv_texts, evaluate
 from firefly_vlp.channel import received_power
 from firefly_vlp.cli import main
 from firefly_vlp.errors import InputError
-from firefly_vlp.evaluate import campaign_csv_texts, evaluate
 from firefly_vlp.io import load_flight, write_flight
 from firefly_vlp.localize import METHODS, get_localizer
 from firefly_vlp.localize.base import (
@@ -35,7 +35,7 @@ from firefly_vlp.localize.indirect_h import indirect_h_fix
 from firefly_vlp.localize.streaming import locate_per_epoch, streaming_localizer
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.plausibility import check_units
-from firefly_vlp.synthetic import synthetic_flight
+from firefly_vlp.simulate.direct_readings import synthetic_flight
 from firefly_vlp.testbed import Led, Testbed
 
 MEMORYLESS = ("firefly", "indirect-h-fast", "pso")
@@ -55,7 +55,7 @@ def logs_flight() -> FlightLog:
     return _flight(Testbed.firefly_logs())
 
 
-@pytest.mark.parametrize("method", MEMORYLESS)
+@pytest.mark.parametrize("method", [*MEMORYLESS, "indirect-h"])
 @pytest.mark.parametrize("preset", ["paper", "firefly-logs"])
 def test_readings_far_below_the_floor_are_never_a_fix(method: str, preset: str) -> None:
     """Every reading 1e-30 W: on the real logs' testbed that is far below its noise floor (not a
@@ -160,51 +160,59 @@ def test_an_implausible_acceleration_is_not_integrated_and_is_flagged(method: st
     np.testing.assert_allclose(streamed.position_m, estimates.position_m, atol=1e-9)
 
 
-def _screen_all(readings: np.ndarray, params: HeightFilterParams) -> tuple[np.ndarray, np.ndarray]:
-    """Accepted (n,) and the re-anchored readings (n,), reading by reading."""
+def _screen_all(
+    readings: np.ndarray, heights: np.ndarray, params: HeightFilterParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """Accepted (n,) and the re-anchored readings (n,), reading by reading, against the filter's
+    heights (n,) at each."""
     window: tuple[float, ...] = ()
-    offset, spell, cleared = 0.0, (), 0
+    zeros: tuple[float, ...] = ()
+    offset, spell, spell_readings, cleared = 0.0, (), (), 0
     accepted, out = [], []
-    for value in readings.tolist():
-        s = screen_barometer(window, offset, spell, cleared, value, params)
+    for value, z in zip(readings.tolist(), heights.tolist(), strict=True):
+        s = screen_barometer(window, zeros, offset, spell, spell_readings, cleared, value, z, params)
         accepted.append(s.accepted)
         out.append(s.reading_m)
-        window, offset, spell, cleared = s.window_m, s.offset_m, s.spell_m, s.cleared
+        window, zeros, offset, cleared = s.window_m, s.zeros_m, s.offset_m, s.cleared
+        spell, spell_readings = s.spell_m, s.spell_readings_m
     return np.array(accepted), np.array(out)
 
 
 def test_the_barometer_screen_tells_a_step_from_a_spike_and_from_a_climb() -> None:
+    """The screen compares the barometer with the filter's (accelerometer-carried) height: a
+    step in its zero, a wild reading, and a climb it does or does not share with the height."""
     params = HeightFilterParams()
     rng = np.random.default_rng(5)
     t = np.arange(400) * 0.05
     height = 1.0 + 0.3 * np.sin(t / 2)
     noise = rng.normal(0.0, 0.1, len(t))
     step = height + noise + np.where(t >= 10.0, 1.0, 0.0)
-    accepted, reading = _screen_all(step, params)
+    accepted, reading = _screen_all(step, height, params)
     at = int(np.searchsorted(t, 10.0))
+    assert accepted[:at].all()
     assert not accepted[at : at + params.baro_step_after - 1].any()  # the spell, held out
     after = at + params.baro_step_after
     assert accepted[after:].all()
-    np.testing.assert_allclose(reading[after:] - (height + noise)[after:], 0.0, atol=0.15)  # re-anchored
+    np.testing.assert_allclose(reading[after:] - (height + noise)[after:], 0.0, atol=0.1)  # re-anchored
 
     spike = height + noise
     spike[200] += 1e6
-    accepted, reading = _screen_all(spike, params)
+    accepted, reading = _screen_all(spike, height, params)
     assert not accepted[200] and accepted[201 + params.baro_clear_after :].all()
     np.testing.assert_array_equal(reading[205:], spike[205:])  # a transient: no offset
 
-    # A climb at 1 m/s is not held out; one at 2 m/s for 1.5 s is, for a while, and then taken
-    # in as it reads (its level moved on: not a step).
-    slow = np.where(t < 10.0, 0.2, np.minimum(0.2 + 1.0 * (t - 10.0), 1.7)) + noise
-    assert _screen_all(slow, params)[0].all()
-    fast = np.where(t < 10.0, 0.2, np.minimum(0.2 + 2.0 * (t - 10.0), 3.2)) + noise
-    accepted, reading = _screen_all(fast, params)
+    # A climb at 2 m/s that the height shares (the accelerometer felt it) is never held out;
+    # the same climb against a height that stays put (the barometer alone moving: the air) is,
+    # for a while, and then taken in as it reads (its level moved on: not a step).
+    fast = np.where(t < 10.0, 0.2, np.minimum(0.2 + 2.0 * (t - 10.0), 3.2))
+    assert _screen_all(fast + noise, fast, params)[0].all()
+    accepted, reading = _screen_all(fast + noise, np.full(len(t), 0.2), params)
     assert not accepted.all()
-    np.testing.assert_array_equal(reading, fast)  # never re-anchored
+    np.testing.assert_array_equal(reading, fast + noise)  # never re-anchored
     assert accepted[-50:].all()
     # The batch form's screen is this one.
-    batch_accepted, _ = screened_barometer(step, params)
-    np.testing.assert_array_equal(batch_accepted, _screen_all(step, params)[0])
+    batch_accepted, _ = screened_barometer(step, height, params)
+    np.testing.assert_array_equal(batch_accepted, _screen_all(step, height, params)[0])
 
 
 def test_firefly_flags_a_barometer_step_and_streams_the_same() -> None:
@@ -223,6 +231,27 @@ def test_firefly_flags_a_barometer_step_and_streams_the_same() -> None:
     # put the height 1 m off, and the drift correction takes 17 s to halve that.
     gap = np.abs(estimates.position_m[late, 2] - clean.position_m[late, 2])
     assert np.nanmax(gap) < 0.4 and np.nanmean(gap) < 0.25
+    streamed = locate_per_epoch(localizer, faulty)
+    np.testing.assert_array_equal(streamed.status, estimates.status)
+    np.testing.assert_allclose(streamed.position_m, estimates.position_m, atol=1e-9)
+
+
+def test_firefly_is_not_pinned_at_the_ceiling_by_a_wild_barometer_step() -> None:
+    """+1e6 m from 12 s on (issue 11: it pinned Firefly's height at the ceiling, status "ok"):
+    flagged while the screen holds it out, then re-anchored, and the height stays the clean
+    flight's, in batch and streaming alike."""
+    log = _flight(Testbed.paper())
+    b = log.barometer
+    faulty = dataclasses.replace(
+        log, barometer=Stream(b.t_s, b.values + np.where(b.t_s >= 12.0, 1e6, 0.0)[:, None])
+    )
+    localizer = get_localizer("firefly")
+    clean, estimates = localizer.locate(log), localizer.locate(faulty)
+    t = estimates.t_s
+    assert np.all(estimates.status[(t > 12.1) & (t < 12.9)] == STATUS_DEGRADED)
+    assert np.nanmax(estimates.position_m[t > 12.0, 2]) < log.testbed.room_m[2] - 0.2
+    gap = np.abs(estimates.position_m[t > 14.0, 2] - clean.position_m[t > 14.0, 2])
+    assert np.nanmax(gap) < 0.2
     streamed = locate_per_epoch(localizer, faulty)
     np.testing.assert_array_equal(streamed.status, estimates.status)
     np.testing.assert_allclose(streamed.position_m, estimates.position_m, atol=1e-9)
@@ -249,12 +278,16 @@ def test_the_summary_gives_availability_and_the_statuses_apart(logs_flight: Flig
     assert "availability" in campaign_csv_texts(result)["summary.csv"].splitlines()[0]
 
 
-@pytest.mark.parametrize("case", ["all NaN", "truth elsewhere", "truth below the gate"])
+@pytest.mark.parametrize("case", ["all NaN", "all saturated", "truth elsewhere", "truth below the gate"])
 def test_an_evaluation_with_nothing_to_score_says_so(logs_flight: FlightLog, case: str) -> None:
     log = logs_flight
     assert log.truth is not None
     if case == "all NaN":
         log = _with_power(log, np.full_like(log.power.values, np.nan))
+        why = "no method made a single fix"
+    elif case == "all saturated":  # every reading at the receiver's rail
+        rail = np.asarray(log.testbed.noise.saturation_w, dtype=float)
+        log = _with_power(log, np.broadcast_to(rail, log.power.values.shape).copy())
         why = "no method made a single fix"
     elif case == "truth elsewhere":
         log = dataclasses.replace(log, truth=Stream(log.truth.t_s + 1000.0, log.truth.values))

@@ -51,7 +51,11 @@ seen beyond ``max_emission_angle_deg`` off its axis, is left out of that epoch. 
 an outlier; two or more count as a sign the state is off (below).  The height is kept above the
 LED plane.  The horizontal state is (re-)initialised from the epoch's own Firefly 2D fix at the
 filter's height at the start, after a gap, and when fixes and filter disagree for
-``lost_after_epochs`` epochs.
+``lost_after_epochs`` epochs.  That fix is computed only where it is needed (issue 14): before
+the first fix, while the horizontal position is uncertain, after a gap, and while a divergence
+is suspected (the last epoch gated an LED out, or its fix lay apart); on the 8 real flights
+this changed no estimate and cut the model evaluations per fix from 15-18 to 3
+(``fix_every_epoch`` restores the old rule).
 
 The noise levels were chosen on the real flights t1-t4 (leave-one-flight-out calibrated) and
 checked on t5-t8.  Estimates are reported as "degraded" (:mod:`~firefly_vlp.localize.base`'s
@@ -74,6 +78,8 @@ process and measurement models, each with its Jacobian, and the Kalman updates),
 :mod:`.guards` (barometer spells, re-anchoring, divergence), :mod:`.init` (the prior and the
 horizontal (re-)initialisation), :mod:`.filter` (:class:`FusionFilter`, the streaming form) and
 :mod:`.localizer` (:class:`Fusion`, whose batch path replays a log through the filter).  The
+arithmetic of the models and updates is compiled once, in :mod:`.kernels` (numba, cached on
+disk, imported when a filter is first built).  The
 accelerometer's bias and stale-input rules are :mod:`~firefly_vlp.localize.inputs`, shared with
 the height filter.
 """

@@ -6,7 +6,6 @@ import argparse
 import contextlib
 import sys
 from collections.abc import Callable, Iterator
-from pathlib import Path
 
 from firefly_vlp.cli.common import silent
 
@@ -17,8 +16,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     say = silent if args.quiet else print
     spec = sweep.load_sweep(args.file)  # every field and value checked before any work
     sweep.require_sweep_extra()
-    out = Path(args.out)
-    sweep.claim_output_folder(out, spec)
+    inputs = [args.file, *sweep.input_files(spec)]
+    out = sweep.open_sweep_folder(args.out, spec, force=args.force, inputs=inputs)  # or resumed
     pending = len(sweep.pending_points(spec, out))
     with (
         sweep.open_executor(

@@ -175,17 +175,17 @@ class Noise:
         return expected_reading_w(np.asarray(power_w, dtype=float), self.floor_w)
 
 
-def expected_reading_w(power_w: Any, floor_w: Any) -> Any:
-    """:meth:`Noise.expected_reading_w` for a floor ``floor_w`` (W): sqrt(M² + floor²), on arrays
-    or (compiled, in the localizers' kernels) on floats."""
-    return np.sqrt(power_w**2 + floor_w**2)
-
-
 #: LEDs are on one line seen from above when the smaller spread of their horizontal positions
 #: (the square root of the smaller eigenvalue of their covariance, m) is at most this fraction of
 #: the larger: a 2D solve's normal matrix is then (nearly) singular, and a fix mirrored across
 #: the line fits as well as the fix.  (All at one point: both spreads 0, on one line too.)
 COLLINEAR_RATIO = 0.05
+
+
+def expected_reading_w(power_w: Any, floor_w: Any) -> Any:
+    """:meth:`Noise.expected_reading_w`'s sqrt(M² + floor²), for arrays or floats (the compiled
+    kernels compile it from this source)."""
+    return np.sqrt(power_w**2 + floor_w**2)
 
 
 def on_one_line(xy_m: FloatArray, use: np.ndarray) -> np.ndarray:

@@ -113,16 +113,18 @@ def test_a_filter_knocked_off_horizontally_finds_its_way_back(every_epoch: bool)
     a second it is back within 0.3 m of the truth, as when the fix runs at every epoch."""
     log = synthetic_flight(Testbed.paper(), np.random.default_rng(21))
     prm = FusionParams(fix_every_epoch=every_epoch)
-    flt = FusionFilter(log.testbed, prm, log.takeoff_height_m)
+    stream = Fusion(params=prm).streaming(log.testbed, log.takeoff_height_m)
     assert log.power is not None and log.truth is not None
     knock_t = float(log.power.t_s[len(log.power) // 2])
     errors, evals, knocked = [], [], False
-    for _, i, fix in replay(flt, log):
+    for event in log.events(stream.reads):
+        fix = stream.take(event.stream, event.t_s, event.values)
         if fix is None:
             continue
-        t = float(log.power.t_s[i])
+        t = fix.t_s
         if not knocked and t >= knock_t:
-            flt.x[0] += 1.5 if flt.x[0] < 1.0 else -1.5
+            x = stream.filter.x
+            x[0] += 1.5 if x[0] < 1.0 else -1.5
             knocked = True
         evals.append(fix.evals)
         if t > knock_t:

@@ -1,4 +1,5 @@
-"""Shared fixtures: the real Firefly flight logs (skipped where absent) and a synthetic flight.
+"""Shared fixtures: the real Firefly flight logs (skipped where absent) and a synthetic flight;
+:func:`spawn`, a command as a child process that cannot outlive the test run.
 
 The real logs are never part of the repository: they are read in place from
 ``FIREFLY_FLIGHTS_DIR``, by default ``../shared/data/firefly-flights`` next to the repository.
@@ -6,11 +7,17 @@ The real logs are never part of the repository: they are read in place from
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import dataclasses
 import os
+import signal
+import subprocess
+import sys
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -101,3 +108,72 @@ def flight_t2(load_real_flight: Callable[[str], FlightLog]) -> FlightLog:
 def synthetic_log() -> FlightLog:
     """The synthetic loop flight over the paper's testbed, seed 1."""
     return synthetic_flight(Testbed.paper(), np.random.default_rng(1))
+
+
+# --- child processes that cannot outlive the test run ------------------------------------------
+#
+# ``firefly emulate`` serves until it is stopped, and ``firefly live`` until its link times out:
+# a test run killed in the middle (Ctrl-C twice, SIGTERM, SIGKILL, a CI timeout) used to leave
+# them running.  :func:`spawn` starts each in a process group of its own, asks the kernel to send
+# it SIGTERM when the test run's process dies however it dies (Linux ``PR_SET_PDEATHSIG``; both
+# commands stop cleanly on SIGTERM), and the autouse fixture below ends the group of every child
+# still running when its test ends, passed, failed or interrupted.
+
+#: The command as a user runs it (``python -m firefly_vlp``).
+FIREFLY = [sys.executable, "-m", "firefly_vlp"]
+_PR_SET_PDEATHSIG = 1
+_LIBC: Any = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
+_CHILDREN: list[subprocess.Popen[str]] = []
+
+
+def _die_with_the_test_run() -> None:  # runs in the child, between fork and exec
+    if _LIBC is not None:
+        _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+def spawn(argv: list[str], **options: Any) -> subprocess.Popen[str]:
+    """``subprocess.Popen(argv, text=True, **options)`` in a new session (its own process group),
+    SIGTERMed by the kernel if the test run dies, and stopped at the end of the test."""
+    process = subprocess.Popen(
+        argv, text=True, start_new_session=True, preexec_fn=_die_with_the_test_run, **options
+    )
+    _CHILDREN.append(process)
+    return process
+
+
+def run_command(argv: list[str], timeout_s: float, **options: Any) -> subprocess.CompletedProcess[str]:
+    """``subprocess.run(argv, capture_output=True, text=True, timeout=...)`` through :func:`spawn`:
+    on a timeout the child's whole group is killed before the error is raised."""
+    process = spawn(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, **options)
+    try:
+        out, err = process.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        stop_group(process)
+        raise
+    return subprocess.CompletedProcess(argv, process.returncode, out, err)
+
+
+def stop_group(process: subprocess.Popen[str], grace_s: float = 5.0) -> None:
+    """End ``process`` and its group while it runs: SIGTERM, then SIGKILL after ``grace_s``.
+    (A child already reaped is left alone: its group id may belong to another process by now.)"""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        if process.poll() is not None:
+            break
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(process.pid, sig)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            process.wait(timeout=grace_s)
+    with contextlib.suppress(ValueError, OSError, subprocess.TimeoutExpired):
+        process.communicate(timeout=grace_s)  # close its pipes
+
+
+@pytest.fixture(autouse=True)
+def _children_stopped() -> Iterator[None]:
+    """Every child :func:`spawn` started in a test is stopped when the test ends."""
+    first = len(_CHILDREN)
+    try:
+        yield
+    finally:
+        for process in _CHILDREN[first:]:
+            stop_group(process)
+        del _CHILDREN[first:]

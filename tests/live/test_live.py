@@ -28,6 +28,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from conftest import FIREFLY, run_command, spawn, stop_group
 from firefly_vlp.cli import main
 from firefly_vlp.io import load_flight, read_estimates, write_flight
 from firefly_vlp.io.mapping import LogMapping, flight_from_samples
@@ -40,7 +41,6 @@ from firefly_vlp.simulate.scenario import load_scenario
 
 pytest.importorskip("cflib", reason="the live tests need cflib: pip install 'firefly-vlp[crazyflie]'")
 
-FIREFLY = [sys.executable, "-m", "firefly_vlp"]
 #: Wall-clock bound on any one command (they take a few seconds).
 TIMEOUT_S = 90
 #: Flight time at which the tiny flight's 24-bit ms clock wraps.
@@ -75,7 +75,7 @@ class Emulated:
 
     def __init__(self, flight: Path, folder: Path, *extra: str, speed: float) -> None:
         self.extpos_csv = folder / "extpos.csv"
-        self.process = subprocess.Popen(
+        self.process = spawn(
             [
                 *FIREFLY,
                 "emulate",
@@ -90,7 +90,6 @@ class Emulated:
             ],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
-            text=True,
         )
         assert self.process.stdout is not None
         first = self.process.stdout.readline()
@@ -120,9 +119,7 @@ def emulate(tmp_path: Path) -> Iterator[object]:
 
     yield start
     for emulated in started:
-        if emulated.process.poll() is None:
-            emulated.process.kill()
-            emulated.process.communicate()
+        stop_group(emulated.process)
 
 
 class InProcess:
@@ -148,7 +145,7 @@ def live(
     """``firefly live``: as a command, or through ``cli.main`` in this process."""
     argv = ["live", "--uri", uri, "--method", method, "--out", str(out), *extra]
     if not in_process:
-        return subprocess.run([*FIREFLY, *argv], capture_output=True, text=True, timeout=TIMEOUT_S)
+        return run_command([*FIREFLY, *argv], TIMEOUT_S)
     stdout, stderr = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
         code = main(argv)
@@ -194,9 +191,13 @@ def check_live_run(
     log = load_flight(flight)
     emulated = InProcess(flight, speed=speed) if in_process else emulate(flight, speed=speed)  # type: ignore[operator]
     out, record = tmp_path / "est.csv", tmp_path / "rec"
+    # The flight is over once no data come for --idle-stop s: 1 s for the emulator in this
+    # process; 5 s for the emulator as a command of its own, which a loaded machine can keep
+    # from running for over a second (the run then ended before the flight did).
+    idle_stop = "1" if in_process else "5"
     run = live(
-        emulated.uri, out, "--testbed", testbed, "--send-extpos", "--record", str(record), "--idle-stop", "1",
-        method=method, in_process=in_process,
+        emulated.uri, out, "--testbed", testbed, "--send-extpos", "--record", str(record), "--idle-stop",
+        idle_stop, method=method, in_process=in_process,
     )  # fmt: skip
     closing = emulated.stop()
     assert run.returncode == 0, run.stderr
@@ -238,11 +239,16 @@ def test_live_on_emulated_simulated_flight(
 def test_live_on_emulated_real_flight(
     emulate: object, flights_dir: Path, tmp_path: Path, method: str
 ) -> None:
-    """Fusion through the two commands as a user runs them; Firefly in this process (faster)."""
+    """Fusion through the two commands as a user runs them; Firefly in this process (faster).
+
+    The two commands at 4x real time, not 10x: at 10x a loaded machine kept cflib's thread in
+    ``live`` from reading the UDP socket for long enough that its buffer overflowed (16 of t2's
+    253 epochs lost in one run at a load average of 9 on 2 cores)."""
     flight = flights_dir / "logcurve_t2.mat"  # t2 reads without a DataWarning
     in_process = method != "fusion"
+    speed = 10.0 if in_process else 4.0
     difference_m = check_live_run(
-        emulate, flight, tmp_path, method, "firefly-logs", 10.0, in_process=in_process, replay=False
+        emulate, flight, tmp_path, method, "firefly-logs", speed, in_process=in_process, replay=False
     )
     assert difference_m < 1e-9  # the paper's logs hold float32 readings: live receives them as they are
 
@@ -305,7 +311,9 @@ def test_link_dropped_mid_flight(emulate: object, tiny_flight: Path, tmp_path: P
 
 def test_duration_ends_cleanly(tiny_flight: Path, tmp_path: Path) -> None:
     log = load_flight(tiny_flight)
-    emulated = InProcess(tiny_flight)
+    # Real time: at 10x the whole 10 s flight had arrived within a second, before a loaded
+    # machine had taken in 3 s of it, and was all written (100 estimates of 100).
+    emulated = InProcess(tiny_flight, speed=1.0)
     out = tmp_path / "est.csv"
     run = live(emulated.uri, out, "--testbed", str(tiny_flight), "--duration", "3", in_process=True)
     emulated.stop()
@@ -321,7 +329,7 @@ def test_ctrl_c_with_the_status_line_on_a_terminal(tiny_flight: Path, tmp_path: 
     """SIGINT to live: exit 130, one line, every estimate so far written.  Its stderr is a
     terminal here, so the status line shows, overwritten in place, and is cleared at the end."""
     log = load_flight(tiny_flight)
-    emulated = InProcess(tiny_flight, speed=2.0)
+    emulated = InProcess(tiny_flight, speed=1.0)  # real time: a loaded machine lags seconds behind
     out = tmp_path / "est.csv"
     terminal, child_side = os.openpty()
     argv = [
@@ -335,7 +343,7 @@ def test_ctrl_c_with_the_status_line_on_a_terminal(tiny_flight: Path, tmp_path: 
         "--testbed",
         str(tiny_flight),
     ]
-    process = subprocess.Popen([*FIREFLY, *argv], stdout=subprocess.PIPE, stderr=child_side, text=True)
+    process = spawn([*FIREFLY, *argv], stdout=subprocess.PIPE, stderr=child_side)
     os.close(child_side)
     shown: list[bytes] = []
     reader = threading.Thread(target=_read_all, args=(terminal, shown), daemon=True)

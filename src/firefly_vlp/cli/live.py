@@ -25,6 +25,7 @@ def cmd_live(args: argparse.Namespace) -> int:
         raise InputError(EXTRA_HINT) from None
     import logging
 
+    from firefly_vlp.io.outputs import check_distinct_outputs, check_output
     from firefly_vlp.live.client import (
         EXIT_NO_LINK,
         EXIT_STATUS,
@@ -34,6 +35,14 @@ def cmd_live(args: argparse.Namespace) -> int:
         run_live,
     )
 
+    # The output policy before any work: neither output an input, nor anything replaced but
+    # our own output without --force (the estimates are written row by row, so a crash keeps
+    # every row; --force replaces a file or link, never a link's target).
+    inputs = [args.testbed, args.mapping, args.calibration]
+    check_distinct_outputs({"--out": args.out, "--record": args.record})
+    out = check_output(args.out, "file", inputs=inputs, force=args.force)
+    if args.record:
+        check_output(args.record, "folder", inputs=inputs, force=args.force)
     localizer = get_localizer(args.method)
     mapping = load_mapping(args.mapping)
     testbed = load_testbed(args.testbed or mapping.testbed)
@@ -43,8 +52,6 @@ def cmd_live(args: argparse.Namespace) -> int:
     room = calibration.apply(testbed) if isinstance(calibration, Calibration) else testbed
     takeoff = mapping.frame.takeoff_height_m if args.takeoff_height is None else args.takeoff_height
     record = Path(args.record) if args.record else None
-    if record is not None and record.exists() and (not record.is_dir() or any(record.iterdir())):
-        raise InputError(f"{record}: already exists and is not an empty folder; not overwriting it")
     logging.getLogger("cflib").addHandler(logging.NullHandler())  # cflib's own chatter stays quiet
     logging.getLogger("cflib").propagate = False
     tty = sys.stderr.isatty()
@@ -58,7 +65,7 @@ def cmd_live(args: argparse.Namespace) -> int:
             args.uri,
             localizer,
             room,
-            Path(args.out),
+            out,
             mapping=mapping,
             takeoff_height_m=takeoff,
             send_extpos=args.send_extpos,
@@ -84,6 +91,7 @@ def cmd_live(args: argparse.Namespace) -> int:
                     result, mapping, testbed, name=record.name, where=args.uri, takeoff_height_m=takeoff
                 ),
                 record,
+                force=args.force,
             )
             written.append(f"record {record}")
         except InputError as exc:
@@ -99,19 +107,20 @@ def cmd_emulate(args: argparse.Namespace) -> int:
     import threading
 
     from firefly_vlp.io import load_mapping
-    from firefly_vlp.io.outputs import write_file
+    from firefly_vlp.io.outputs import check_output, write_file
     from firefly_vlp.live.emulator import Emulator, logged_flight
     from firefly_vlp.simulate.scenario import load_scenario
 
     if bool(args.flight) == bool(args.scenario):
         raise InputError("emulate takes a FLIGHT, or --scenario to simulate one, not both or neither")
+    extpos_out = None
+    if args.extpos_out:  # checked before any work, written on exit
+        inputs = [args.flight, args.scenario, args.mapping]
+        extpos_out = check_output(args.extpos_out, "file", inputs=inputs, force=args.force)
     if args.scenario:
         log = load_scenario(args.scenario).simulate(flights=1, seed=args.seed)[0]
     else:
         (log,) = load_flights([args.flight], args)
-    extpos_out = Path(args.extpos_out) if args.extpos_out else None
-    if extpos_out is not None and extpos_out.exists():
-        raise InputError(f"{extpos_out}: already exists; not overwriting it")
     flight = logged_flight(log, load_mapping(args.mapping))
     emulator = Emulator(
         flight,
@@ -132,7 +141,7 @@ def cmd_emulate(args: argparse.Namespace) -> int:
     played = "the whole flight" if emulator.finished.is_set() else "part of the flight"
     if extpos_out is not None:
         rows = "".join(f"{t:.17g},{x:.9g},{y:.9g},{z:.9g}\n" for t, x, y, z in emulator.extpos)
-        write_file(extpos_out, "t_s,x_m,y_m,z_m\n" + rows)
+        write_file(extpos_out, "t_s,x_m,y_m,z_m\n" + rows, force=args.force)
     print(
         f"emulator stopped: served {played} in {emulator.packets_sent} packets, "
         f"received {len(emulator.extpos)} external positions"

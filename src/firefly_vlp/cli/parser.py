@@ -246,7 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--send-extpos", action="store_true", help="send each good fix back as an external position"
     )
     p.add_argument("--record", metavar="FOLDER", help="also write everything received as a flight folder")
-    p.add_argument("--force", action="store_true", help="replace an existing --out")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP + " (--out and --record)")
     p.add_argument(
         "--connect-timeout", type=float, default=5.0, help="s to wait for the Crazyflie (default 5)"
     )
@@ -273,6 +273,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--omit", action="append", metavar="VAR", help="leave a log variable out of the TOC")
     p.add_argument("--drop-at", type=float, help="flight time (the log's t_s) at which the link falls silent")
     p.add_argument("--extpos-out", help="CSV to write the external positions received into, on exit")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP + " (--extpos-out)")
     _mapping_options(p)
     p.set_defaults(func=cmd_emulate)
 

@@ -20,7 +20,9 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import os
 import queue
+import signal
 import threading
 import time
 from collections import deque
@@ -34,6 +36,7 @@ import numpy as np
 from firefly_vlp.errors import InputError
 from firefly_vlp.io.estimates import COLUMNS
 from firefly_vlp.io.mapping import LogMapping, Source, flight_from_samples
+from firefly_vlp.io.outputs import check_output
 from firefly_vlp.live.blocks import FETCH_AS, BlockPlan, Sample, SampleMerger, plan_blocks
 from firefly_vlp.live.variables import (
     PERIODS_MS,
@@ -93,8 +96,14 @@ class EstimatesWriter:
     alone when the file is closed without any."""
 
     def __init__(self, path: Path, *, force: bool = False) -> None:
+        check_output(path, "file", force=force)  # the output policy (io/outputs.py)
+        if force and os.path.lexists(path):
+            # Replaced, not written through: a link goes (never its target), and a file's other
+            # hard links keep their contents.
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(path)
         try:
-            self._file: IO[str] = open(path, "w" if force else "x", newline="")  # noqa: SIM115
+            self._file: IO[str] = open(path, "x", newline="")  # noqa: SIM115
         except FileExistsError:
             raise InputError(f"{path}: already exists; not overwriting it (--force to replace)") from None
         except OSError as exc:
@@ -187,10 +196,7 @@ def run_live(
     mapping = mapping or LogMapping.firefly_deck()
     check_power_width(mapping.power[0], testbed.n_leds, uri)
     stream = streaming_localizer(localizer, testbed, takeoff_height_m)  # refuses a non-streaming method
-    if out.exists() and not force:
-        raise InputError(f"{out}: already exists; not overwriting it (--force to replace)")
-    if not out.parent.is_dir():
-        raise InputError(f"{out}: folder {out.parent} does not exist")
+    check_output(out, "file", force=force)  # before connecting: the output policy (io/outputs.py)
 
     inbox: queue.Queue[tuple[Any, ...]] = queue.Queue()
     heard = {"packet": time.monotonic(), "data": time.monotonic()}
@@ -285,8 +291,14 @@ def run_live(
                             cf.extpos.send_extpos(x, y, z)
                             result.extpos_sent += 1
 
+        # Ctrl-C ends the loop between samples, never inside one: a KeyboardInterrupt raised in
+        # the middle of take() lost the rest of the samples released with the one it cut, and
+        # the epochs after them (written at the end, from the drained inbox) were computed
+        # without those samples: not the estimates of the flight as received.
+        interrupted = threading.Event()
+        previous = _catch_sigint(interrupted)
         try:
-            while True:
+            while not interrupted.is_set():
                 try:
                     message = inbox.get(timeout=0.05)
                 except queue.Empty:
@@ -312,8 +324,12 @@ def run_live(
                     recent = [t for t in epochs_at if t > time.perf_counter() - 2.0]
                     status(status_line(result, len(recent) / 2.0, last_fix))
                     last_status = now
+            else:
+                result.reason = INTERRUPTED
         except KeyboardInterrupt:
             result.reason = INTERRUPTED
+        finally:
+            _restore_sigint(previous)
         _drain(inbox, merger, take)
         take(merger.flush())
         result.late = merger.late
@@ -325,6 +341,21 @@ def run_live(
         if writer is not None:
             writer.close()
         _close(cf)
+
+
+def _catch_sigint(flag: threading.Event) -> Any:
+    """SIGINT sets ``flag`` instead of raising KeyboardInterrupt; returns what to restore with
+    :func:`_restore_sigint` (nothing off the main thread, where Python takes no signals)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    previous = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, lambda _signum, _frame: flag.set())
+    return signal.default_int_handler if previous is None else previous
+
+
+def _restore_sigint(previous: Any) -> None:
+    if previous is not None:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _drain(

@@ -2,7 +2,8 @@
 
 The property test builds, for each command, random files, folders and links around its output
 (the output itself missing, a file, a folder of the user's, our own output, a link, an input, the
-current folder ...), runs the command in-process and compares a hash of the whole tree before and
+current folder ...), runs the command (in-process; ``emulate`` as a command of its own, ``live``
+against an emulated Crazyflie on 127.0.0.1) and compares a hash of the whole tree before and
 after: outside the output nothing may change, and the command succeeds exactly when the policy
 says it may write there.
 """
@@ -13,7 +14,9 @@ import contextlib
 import io
 import os
 import shutil
+import signal
 import stat
+import subprocess
 import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -23,9 +26,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from conftest import FIREFLY, spawn
 from firefly_vlp.cli import main
 from firefly_vlp.cli import simulate as cli_simulate
-from firefly_vlp.io import write_flight
+from firefly_vlp.io import load_flight, write_flight
 from firefly_vlp.io.outputs import OUTPUT_MARKER, staged_folder
 from firefly_vlp.simulate import scenario as scenario_module
 from firefly_vlp.simulate.scenario import load_scenario
@@ -99,6 +103,9 @@ STATES = [
     "the-current-folder",
 ]
 
+#: Where live's URI goes in its argv (the emulator's port is known once it is started).
+URI = "{uri}"
+LIVE = ["live", "--uri", URI, "--method", FAST]
 #: command -> (kind of output, argv builder(in folder, output), the input an output may not be)
 COMMANDS = {
     "convert": ("folder", lambda i, o: ["convert", f"{i}/tiny-1", o], "tiny-1"),
@@ -124,9 +131,23 @@ COMMANDS = {
     ),
     # demo reads no file of in/ (no real flights here): in/tiny-1 is just our output to it.
     "demo": ("folder", lambda i, o: ["demo", "--flights", "2", "--quiet", "--out", o], None),
+    # live against an emulated Crazyflie on 127.0.0.1 (in this process, started and stopped by
+    # the example), its room from in/tiny-1; emulate as the command of its own a user runs,
+    # stopped with Ctrl-C once it serves (its --extpos-out is written on exit).
+    "live": (
+        "file",
+        lambda i, o: [*LIVE, "--out", o, "--testbed", f"{i}/tiny-1", "--idle-stop", "1"],
+        "tiny-1",
+    ),
+    "emulate": (
+        "file",
+        lambda i, o: ["emulate", f"{i}/tiny-1", "--port", "0", "--speed", "50", "--extpos-out", o],
+        "tiny-1",
+    ),
 }
+
 #: Fewer examples where a successful run renders figures or simulates.
-EXAMPLES = {"evaluate-report": 5, "bounds": 5, "demo": 6, "simulate": 10}
+EXAMPLES = {"evaluate-report": 5, "bounds": 5, "demo": 6, "simulate": 10, "live": 8, "emulate": 6}
 
 
 def prepare(root: Path, state: str, kind: str, siblings: list[tuple[str, str]], source: str | None) -> str:
@@ -248,15 +269,10 @@ def run_example(inputs: Inputs, command: str, state: str, force: bool, around: l
         output = prepare(root, state, kind, around, source)
         before = tree(root)
         argv = argv_of(str(in_folder), str(root / output)) + (["--force"] if force else [])
-        out, err = io.StringIO(), io.StringIO()
-        demo = quick_demo({"FIREFLY_FLIGHTS_DIR": str(root / "no-flights")}, str(in_folder / "tiny.toml"))
-        with (
-            inside(root / "work"),
-            contextlib.redirect_stdout(out),
-            contextlib.redirect_stderr(err),
-            demo if command == "demo" else contextlib.nullcontext(),
-        ):
-            status = main(argv)
+        if command == "emulate":
+            status, out, err = run_emulate(argv, root / "work")
+        else:
+            status, out, err = run_in_process(command, argv, root, in_folder)
         after = tree(root)
         expected = may_write(state, kind, force, source)
         assert status in (0, 2), err.getvalue()
@@ -277,6 +293,41 @@ def run_example(inputs: Inputs, command: str, state: str, force: bool, around: l
             assert stat.S_IMODE(written.stat().st_mode) == 0o777 & ~_umask()
 
 
+def run_in_process(
+    command: str, argv: list[str], root: Path, in_folder: Path
+) -> tuple[int, io.StringIO, io.StringIO]:
+    """``cli.main(argv)`` in ``root/work``: exit status, stdout, stderr.  ``live`` gets an
+    emulated Crazyflie serving in/tiny-1 on 127.0.0.1 for the run."""
+    out, err = io.StringIO(), io.StringIO()
+    demo = quick_demo({"FIREFLY_FLIGHTS_DIR": str(root / "no-flights")}, str(in_folder / "tiny.toml"))
+    with contextlib.ExitStack() as stack:
+        if command == "live":
+            from firefly_vlp.live.emulator import Emulator, logged_flight
+
+            emulator = Emulator(logged_flight(load_flight(in_folder / "tiny-1")), speed=20.0)
+            emulator.start()
+            stack.callback(emulator.stop)
+            argv = [emulator.uri if a == URI else a for a in argv]
+        stack.enter_context(inside(root / "work"))
+        stack.enter_context(contextlib.redirect_stdout(out))
+        stack.enter_context(contextlib.redirect_stderr(err))
+        stack.enter_context(demo if command == "demo" else contextlib.nullcontext())
+        status = main(argv)
+    return status, out, err
+
+
+def run_emulate(argv: list[str], work: Path) -> tuple[int, io.StringIO, io.StringIO]:
+    """``firefly emulate`` as a command of its own (:func:`conftest.spawn`: it cannot outlive
+    the test run), stopped with Ctrl-C once it serves: exit status, stdout, stderr."""
+    process = spawn([*FIREFLY, *argv], cwd=work, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert process.stdout is not None
+    first = process.stdout.readline()  # "emulating ... on udp://127.0.0.1:PORT ...", or EOF on a refusal
+    if " on udp://" in first:
+        process.send_signal(signal.SIGINT)
+    rest, err = process.communicate(timeout=120)
+    return process.returncode, io.StringIO(first + rest), io.StringIO(err)
+
+
 def _umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
@@ -285,6 +336,11 @@ def _umask() -> int:
 
 @pytest.mark.parametrize("command", list(COMMANDS))
 def test_nothing_outside_the_output_changes(command: str, inputs: Inputs) -> None:
+    if command in ("live", "emulate"):
+        pytest.importorskip(
+            "cflib", reason="live and emulate need cflib: pip install 'firefly-vlp[crazyflie]'"
+        )
+
     @settings(
         max_examples=EXAMPLES.get(command, 20),
         deadline=None,

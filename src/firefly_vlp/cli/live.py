@@ -131,8 +131,9 @@ def cmd_emulate(args: argparse.Namespace) -> int:
         drop_at_s=args.drop_at,
     )
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # stop on SIGTERM as on Ctrl-C
-    print(f"emulating {log.name} on {emulator.uri} at {args.speed:g}x real time; Ctrl-C to stop", flush=True)
-    try:
+    try:  # Ctrl-C from the moment the line below says it may be pressed
+        speed = f"{args.speed:g}x real time"
+        print(f"emulating {log.name} on {emulator.uri} at {speed}; Ctrl-C to stop", flush=True)
         emulator.serve(threading.Event())
     except KeyboardInterrupt:
         pass

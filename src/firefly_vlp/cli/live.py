@@ -26,14 +26,8 @@ def cmd_live(args: argparse.Namespace) -> int:
     import logging
 
     from firefly_vlp.io.outputs import check_distinct_outputs, check_output
-    from firefly_vlp.live.client import (
-        EXIT_NO_LINK,
-        EXIT_STATUS,
-        LinkError,
-        outcome_line,
-        recorded_flight,
-        run_live,
-    )
+    from firefly_vlp.live.client import recorded_flight, run_live
+    from firefly_vlp.live.outcome import EXIT_NO_LINK, EXIT_STATUS, LinkError, outcome_line
 
     # The output policy before any work: neither output an input, nor anything replaced but
     # our own output without --force (the estimates are written row by row, so a crash keeps

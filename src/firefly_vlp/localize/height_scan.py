@@ -43,7 +43,6 @@ from firefly_vlp.localize.height import (
     EPOCH,
     HeightFilterParams,
     arm_screen,
-    debiased_acceleration,
     event_order,
     fault_suspected,
     implausible_acceleration,
@@ -54,6 +53,7 @@ from firefly_vlp.localize.height import (
     on_epoch,
     screen_barometer,
 )
+from firefly_vlp.localize.inputs import debiased_acceleration
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray
 

@@ -66,10 +66,10 @@ with a ±1 m barometer step and a 0.5 s 50 g burst):
   first quiet second of the barometer (armed on the pad, it read t7's slowly deepening spin-up
   dip as a step and put t7's mean error at 74 cm instead of 25).
   Settings chosen on the real flights t1-t4, checked on t5-t8 (steps of ±1 m injected every
-  second of each flight, both calibrations): against the screen on the barometer's own readings
-  it had before, the height over the 3 s after the step moves from the clean flight's by a mean
-  6.0 cm instead of 9.3 (t1-t4) and 8.1 instead of 8.6 (t5-t8), at most 22 cm instead of 89
-  and 67.
+  second of each flight, both calibrations; ``python benchmarks/bench_baro_screen.py``): against
+  the screen on the barometer's own readings it had before, the height over the 3 s after the
+  step moves from the clean flight's by a mean 6.0 cm instead of 9.3 (t1-t4) and 8.1 instead
+  of 8.6 (t5-t8), at most 22 cm instead of 89 and 67.
 """
 
 from __future__ import annotations

@@ -1,23 +1,22 @@
-"""The ``fusion`` localizer: its batch path, the replay of a log through :class:`FusionFilter`.
-
-.. note:: The replay loop here (:func:`replay`) is one of the hand-written loops issue 12 asks
-   to make one (``FlightLog``'s time-ordered event stream and one replay loop for every
-   streaming localizer); when that loop lands, :func:`replay` should become a call of it.
-"""
+"""The ``fusion`` localizer: its streaming form (:class:`FusionStream`, the filter fed sample by
+sample) and its batch path, the replay of a log through that form
+(:func:`~firefly_vlp.localize.streaming.replay`, the one replay loop)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.localize.base import STATUS_NONE, Estimates
+from firefly_vlp.localize.base import Estimates
 from firefly_vlp.localize.fusion.filter import FusionFilter, FusionFix
 from firefly_vlp.localize.fusion.params import FusionParams
-from firefly_vlp.localize.height import ACCELERATION, ATTITUDE, BAROMETER, event_order
+from firefly_vlp.localize.streaming import StreamingLocalizer, replay
 from firefly_vlp.log import FlightLog
+from firefly_vlp.testbed import FloatArray, Testbed
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -44,7 +43,7 @@ class FusionResult:
 
 @dataclass(frozen=True, kw_only=True)
 class Fusion:
-    """The fusion localizer (see the module docstring)."""
+    """The fusion localizer (see the package docstring)."""
 
     params: FusionParams = field(default_factory=FusionParams)
     name: str = "fusion"
@@ -53,62 +52,87 @@ class Fusion:
         return self.run(log).estimates
 
     def run(self, log: FlightLog) -> FusionResult:
-        """Estimates and covariances of ``log`` (causal)."""
-        return _run(log, self.params)
+        """Estimates and covariances of ``log`` (causal): the log replayed through :meth:`streaming`."""
+        stream = self.streaming(log.testbed, log.takeoff_height_m)
+        estimates = replay(log, stream)
+        return FusionResult(estimates=estimates, position_cov_m2=stream.position_cov_m2)
+
+    def streaming(self, testbed: Testbed, takeoff_height_m: float | None = None) -> FusionStream:
+        """The filter one sample at a time (see :class:`FusionStream`)."""
+        return FusionStream(self, testbed, FusionFilter(testbed, self.params, takeoff_height_m))
 
 
-def replay(flt: FusionFilter, log: FlightLog) -> Iterator[tuple[int, int, FusionFix | None]]:
-    """Feed ``log``'s samples to ``flt`` in :func:`event_order`; after each, yield its stream
-    kind, its index in that stream and, for a power epoch, the epoch's estimate."""
-    acc, att, baro, power = log.require("acceleration", "attitude", "barometer", "power", by="fusion")
-    for kind, i, _ in zip(*event_order(acc.t_s, att.t_s, baro.t_s, power.t_s), strict=True):
-        fix = None
-        if kind == ACCELERATION:
-            flt.acceleration(float(acc.t_s[i]), acc.values[i])
-        elif kind == ATTITUDE:
-            flt.attitude(float(att.t_s[i]), att.values[i])
-        elif kind == BAROMETER:
-            flt.barometer(float(baro.t_s[i]), float(baro.values[i, 0]))
-        else:
-            fix = flt.power(float(power.t_s[i]), power.values[i])
-        yield kind, i, fix
+class FusionStream(StreamingLocalizer):
+    """Fusion's streaming form: a :class:`~firefly_vlp.localize.fusion.filter.FusionFilter`
+    stepped by every sample.  Its estimate at an epoch is the filter's own: status "none" before
+    the first horizontal fix, then "ok" or "degraded" (it keeps estimating through epochs without
+    enough LEDs: nothing is "held"), with σ from the filter's covariance.
+
+    ``position_cov_m2`` holds the (n, 3, 3) covariances of the epochs last estimated.
+    """
+
+    reads = ("acceleration", "attitude", "barometer", "power")
+
+    def __init__(self, localizer: Fusion | Any, testbed: Testbed, flt: FusionFilter) -> None:
+        super().__init__(testbed, localizer.name)
+        self.filter = flt
+        self.position_cov_m2 = np.zeros((0, 3, 3))
+
+    def _on_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
+        self.filter.acceleration(t_s, acceleration_mps2)
+
+    def _on_attitude(self, t_s: float, attitude_rad: FloatArray) -> None:
+        self.filter.attitude(t_s, attitude_rad)
+
+    def _on_barometer(self, t_s: float, altitude_m: FloatArray) -> None:
+        self.filter.barometer(t_s, float(altitude_m[0]))
+
+    def _step(self, t_s: float, power_w: FloatArray, prepared: Any) -> FusionFix:
+        return self.filter.power(t_s, power_w)
+
+    def _estimates(self, t_s: FloatArray, power_w: FloatArray, steps: Sequence[Any]) -> Estimates:
+        n = len(steps)
+        cov = np.array([fix.position_cov_m2 for fix in steps], dtype=float).reshape(n, 3, 3)
+        self.position_cov_m2 = cov
+        return fusion_estimates(
+            self.testbed,
+            t_s,
+            power_w,
+            np.array([fix.position_m for fix in steps], dtype=float).reshape(n, 3),
+            cov,
+            np.array([fix.status for fix in steps], dtype=object),
+            np.array([fix.evals for fix in steps], dtype=int),
+        )
 
 
-def _run(log: FlightLog, prm: FusionParams) -> FusionResult:
-    """The log's samples replayed through a :class:`FusionFilter`."""
-    flt = FusionFilter(log.testbed, prm, log.takeoff_height_m)
-    (power,) = log.require("power", by="fusion")
-    n = len(power)
-    out = np.full((n, 3), np.nan)
-    out_cov = np.full((n, 3, 3), np.nan)
-    status = np.full(n, STATUS_NONE, dtype=object)
-    evals = np.zeros(n, dtype=int)
-    for _, i, fix in replay(flt, log):
-        if fix is not None:
-            out[i], out_cov[i], status[i], evals[i] = (
-                fix.position_m,
-                fix.position_cov_m2,
-                fix.status,
-                fix.evals,
-            )
-    return fusion_result(log, out, out_cov, status, evals)
+def fusion_estimates(
+    testbed: Testbed,
+    t_s: FloatArray,
+    power_w: FloatArray,
+    position_m: np.ndarray,
+    cov_m2: np.ndarray,
+    status: np.ndarray,
+    evals: np.ndarray,
+) -> Estimates:
+    """Estimates of the fusion filter's epochs (n,) from their readings (n, L): positions
+    (n, 3), their covariances (n, 3, 3), statuses (n,) and evaluations (n,), σ from the
+    covariances."""
+    return Estimates(
+        t_s=t_s,
+        position_m=position_m,
+        evals=evals,
+        n_leds=testbed.noise.usable(power_w).sum(-1),
+        status=status.astype(str),
+        sigma_m=position_std_m(cov_m2),
+    )
 
 
 def fusion_result(
     log: FlightLog, position_m: np.ndarray, cov_m2: np.ndarray, status: np.ndarray, evals: np.ndarray
 ) -> FusionResult:
-    """The result of a fusion-filter run over ``log``'s power epochs: positions (n, 3), their
-    covariances (n, 3, 3), statuses (n,) and evaluations (n,), with σ from the covariances."""
-    power = log.power
-    assert power is not None  # the run required it
-    estimates = Estimates(
-        t_s=power.t_s,
-        position_m=position_m,
-        evals=evals,
-        n_leds=log.testbed.noise.usable(power.values).sum(-1),
-        status=status.astype(str),
-        sigma_m=position_std_m(cov_m2),
-    )
+    """The result of a fusion-filter run over ``log``'s power epochs (:func:`fusion_estimates`)."""
+    power = log.require("power")[0]
+    estimates = fusion_estimates(log.testbed, power.t_s, power.values, position_m, cov_m2, status, evals)
     return FusionResult(estimates=estimates, position_cov_m2=cov_m2)
 
 
@@ -117,4 +141,4 @@ def position_std_m(position_cov_m2: np.ndarray) -> np.ndarray:
     return np.sqrt(np.diagonal(position_cov_m2, axis1=-2, axis2=-1))
 
 
-__all__ = ["Fusion", "FusionResult", "fusion_result", "position_std_m", "replay"]
+__all__ = ["Fusion", "FusionResult", "FusionStream", "fusion_estimates", "fusion_result", "position_std_m"]

@@ -35,13 +35,14 @@ def height_filter(
     acc, att, baro, power = log.require("acceleration", "attitude", "barometer", "power", by="the benchmark")
     z, flagged = np.full(len(power), np.nan), np.zeros(len(power), dtype=bool)
     ceiling = float(log.testbed.room_m[2])
-    kinds, index, _ = H.event_order(acc.t_s, att.t_s, baro.t_s, power.t_s)
-    for kind, i in zip(kinds.tolist(), index.tolist(), strict=True):
-        if kind == H.ACCELERATION:
+    ordered, kinds, index, _ = log.event_table(("acceleration", "attitude", "barometer", "power"))
+    for k, i in zip(kinds.tolist(), index.tolist(), strict=True):
+        kind = ordered[k]
+        if kind == "acceleration":
             state = H.on_acceleration(state, acc.t_s[i], float(acc.values[i, 2]), params)
-        elif kind == H.ATTITUDE:
+        elif kind == "attitude":
             state = H.on_attitude(state, att.t_s[i], float(att.values[i, 0]), float(att.values[i, 1]), params)
-        elif kind == H.BAROMETER:
+        elif kind == "barometer":
             state = H.on_barometer(state, baro.t_s[i], float(baro.values[i, 0]), params)
         else:
             state, z[i] = H.on_epoch(state, power.t_s[i], float(ih[i]), params, ceiling)

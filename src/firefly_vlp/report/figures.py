@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from firefly_vlp.analysis.ambiguity import HeightAmbiguity
+from firefly_vlp.analysis.consistency import Consistency, consistency
 from firefly_vlp.analysis.crlb import CrlbMap
 from firefly_vlp.analysis.evaluate import (
     CampaignResult,
@@ -27,6 +28,7 @@ from firefly_vlp.localize import Estimates
 from firefly_vlp.log import FlightLog
 from firefly_vlp.report.plots_bounds import plot_crlb_map, plot_height_ambiguity
 from firefly_vlp.report.plots_campaign import plot_error_cdf, plot_error_vs_tilt, plot_mean_error_bars
+from firefly_vlp.report.plots_consistency import plot_mean_nees, plot_nees_vs_time
 from firefly_vlp.report.plots_flight import (
     plot_attitude,
     plot_error_vs_time,
@@ -124,7 +126,7 @@ def campaign_figures(
 
     ``estimates_by_method[m][k]`` are method m's estimates on ``logs[k]``;
     ``trajectory_methods`` picks the methods drawn in the trajectory figures (default: all);
-    ``per_flight=False`` leaves out the four figures of each flight (the all-flight ones only:
+    ``per_flight=False`` leaves out each flight's own figures (the all-flight ones only:
     the per-flight ones are most of a report's drawing time).
     """
     check_inputs(logs, estimates_by_method, {})
@@ -137,6 +139,12 @@ def campaign_figures(
         m: [score(est, log) for log, est in zip(logs, ests, strict=True)]
         for m, ests in estimates_by_method.items()
     }
+    # The methods whose estimates carry σ (on every flight): their NEES (analysis.consistency).
+    nees: dict[str, list[Consistency]] = {}
+    for m, ests in estimates_by_method.items():
+        flight_nees = [consistency(est, log) for log, est in zip(logs, ests, strict=True)]
+        if all(c is not None for c in flight_nees):
+            nees[m] = [c for c in flight_nees if c is not None]
     out = []
 
     fig = new_figure(min(9.0, max(6.4, 2.4 + 0.5 * len(logs) * max(1, len(methods)) / 2)), 3.8)
@@ -166,6 +174,19 @@ def campaign_figures(
             fig,
         )
     )
+
+    if nees:
+        fig = new_figure(min(9.0, max(6.4, 2.4 + 0.5 * len(logs))), 3.6)
+        plot_mean_nees(fig.add_subplot(), [log.name for log in logs], nees)
+        out.append(
+            ReportFigure(
+                "consistency",
+                "Consistency of the methods that give σ: each flight's average NEES (e/σ squared, "
+                "summed over x, y, z) against 3, a consistent method's; above, overconfident.",
+                None,
+                fig,
+            )
+        )
 
     for k, log in enumerate(logs if per_flight else ()):
         stem = f"{k + 1:02d}-{slug(log.name)}"
@@ -200,6 +221,19 @@ def campaign_figures(
                 fig,
             )
         )
+
+        if nees:
+            fig = new_figure(8.0, 3.4)
+            plot_nees_vs_time(fig.add_subplot(), log, {m: series[k] for m, series in nees.items()})
+            out.append(
+                ReportFigure(
+                    f"{stem}_nees",
+                    "NEES over time of the methods that give σ, with each one's average: above the "
+                    "shaded 95 % band a method is overconfident, below it too cautious.",
+                    k,
+                    fig,
+                )
+            )
 
         if log.truth is not None and log.power is not None and log.attitude is not None:
             fig = new_figure(8.0, 3.8)

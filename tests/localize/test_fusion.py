@@ -8,12 +8,30 @@ import numpy as np
 import pytest
 
 from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs
-from firefly_vlp.localize.fusion import Fusion, FusionFilter, FusionParams, replay
-from firefly_vlp.localize.height import BAROMETER
-from firefly_vlp.log import Stream
+from firefly_vlp.localize.fusion import Fusion, FusionFilter, FusionParams, FusionStream
+from firefly_vlp.localize.streaming import replay
+from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.simulate.direct_readings import synthetic_flight
 from firefly_vlp.simulate.scenario import Scenario
 from firefly_vlp.testbed import Testbed
+
+
+class _HeightsAtBarometer(FusionStream):
+    """Fusion's streaming form, keeping the filter's height after each barometer sample."""
+
+    heights: list[float]
+
+    def _on_barometer(self, t_s: float, altitude_m: np.ndarray) -> None:
+        super()._on_barometer(t_s, altitude_m)
+        self.heights.append(float(self.filter.x[2]))
+
+
+def _heights_at_barometer(flt: FusionFilter, log: FlightLog) -> list[float]:
+    """The filter's height after each of ``log``'s barometer samples, the log replayed through it."""
+    stream = _HeightsAtBarometer(Fusion(), log.testbed, flt)
+    stream.heights = []
+    replay(log, stream)
+    return stream.heights
 
 
 @pytest.mark.slow
@@ -55,7 +73,7 @@ def test_the_spin_up_dip_does_not_pull_the_height_below_the_pad() -> None:
         climb_error = {}
         for with_pad in (True, False):
             flt = FusionFilter(log.testbed, FusionParams(pad_margin_m=0.1 if with_pad else 0.0), z0)
-            heights = [flt.x[2] for kind, _, _ in replay(flt, log) if kind == BAROMETER]
+            heights = _heights_at_barometer(flt, log)
             t = log.barometer.t_s
             error = np.abs(np.array(heights) - log.truth.interpolate(t)[:, 2])
             lift_off = t[np.argmax(log.truth.interpolate(t)[:, 2] > z0 + 0.02)]
@@ -82,6 +100,39 @@ def test_a_barometer_step_on_the_pad_is_a_step_not_an_outage(step_m: float) -> N
         stepped = Stream(b.t_s, b.values + np.where(b.t_s >= 1.0, step_m, 0.0)[:, None])
         faulty = dataclasses.replace(log, barometer=stepped)
         flt = FusionFilter(faulty.testbed, FusionParams(), faulty.takeoff_height_m)
-        heights = np.array([flt.x[2] for kind, _, _ in replay(flt, faulty) if kind == BAROMETER])
+        heights = np.array(_heights_at_barometer(flt, faulty))
         error = np.abs(heights - log.truth.interpolate(b.t_s)[:, 2])
         assert error[b.t_s > 3.0].max() < 0.25
+
+
+@pytest.mark.parametrize("every_epoch", [False, True])
+def test_a_filter_knocked_off_horizontally_finds_its_way_back(every_epoch: bool) -> None:
+    """Its own 2D fix runs only where needed (``fix_every_epoch=False``: a fraction of the
+    evaluations), yet a filter whose horizontal state is knocked 1.5 m off mid-flight is caught
+    (the LEDs it mispredicts are gated out, its own fix lies apart) and re-initialised: within
+    a second it is back within 0.3 m of the truth, as when the fix runs at every epoch."""
+    log = synthetic_flight(Testbed.paper(), np.random.default_rng(21))
+    prm = FusionParams(fix_every_epoch=every_epoch)
+    stream = Fusion(params=prm).streaming(log.testbed, log.takeoff_height_m)
+    assert log.power is not None and log.truth is not None
+    knock_t = float(log.power.t_s[len(log.power) // 2])
+    errors, evals, knocked = [], [], False
+    for event in log.events(stream.reads):
+        fix = stream.take(event.stream, event.t_s, event.values)
+        if fix is None:
+            continue
+        t = fix.t_s
+        if not knocked and t >= knock_t:
+            x = stream.filter.x
+            x[0] += 1.5 if x[0] < 1.0 else -1.5
+            knocked = True
+        evals.append(fix.evals)
+        if t > knock_t:
+            errors.append(
+                (t - knock_t, float(np.linalg.norm(fix.position_m[:2] - log.truth.interpolate([t])[0, :2])))
+            )
+    assert max(e for dt, e in errors if dt < 0.3) > 0.5  # it was knocked off
+    assert max(e for dt, e in errors if 1.0 <= dt <= 2.0) < 0.3  # and is back
+    if not every_epoch:
+        full = Fusion(params=FusionParams(fix_every_epoch=True)).locate(log).evals_per_fix
+        assert np.mean(evals) < 0.5 * full

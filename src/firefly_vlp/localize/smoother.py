@@ -35,23 +35,24 @@ NEES 18-41 uncalibrated, against fusion's 7-19): read it as a relative measure.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
+from firefly_vlp.errors import InputError
 from firefly_vlp.localize.base import Estimates
 from firefly_vlp.localize.fusion import (
     FusionFilter,
     FusionFix,
     FusionParams,
     FusionResult,
+    FusionStream,
     fusion_result,
-    replay,
     transition_matrix,
 )
-from firefly_vlp.localize.height import BAROMETER, EPOCH
+from firefly_vlp.localize.streaming import replay
 from firefly_vlp.log import FlightLog
-from firefly_vlp.testbed import FloatArray
+from firefly_vlp.testbed import FloatArray, Testbed
 
 
 def rts_smooth(
@@ -132,34 +133,65 @@ class FusionSmoother:
 
     def run(self, log: FlightLog) -> FusionResult:
         """Smoothed estimates and their (n, 3, 3) position covariances."""
-        flt = _RecordingFilter(log.testbed, self.params, log.takeoff_height_m)
-        records = []
-        epochs: list[tuple[int, int, FusionFix]] = []  # (record index, power epoch, fix)
-        for kind, i, fix in replay(flt, log):
-            if kind in (BAROMETER, EPOCH) or flt.updated:  # the samples that update the state
-                records.append(flt.record())
-            flt.updated = False
-            if fix is not None:
-                epochs.append((len(records) - 1, i, fix))
+        forward = _RecordingStream(self, log.testbed, log.takeoff_height_m)
+        filtered = replay(log, forward)  # the forward pass: fusion's own estimates
         t, x_prior, p_prior, x_post, p_post, resets = (
-            np.array(column) for column in zip(*records, strict=True)
+            np.array(column) for column in zip(*forward.records, strict=True)
         )
         dt = np.diff(t, prepend=t[0])
         f = np.stack([transition_matrix(step, self.params) for step in dt])
         breaks = np.diff(resets, prepend=0) > 0  # the steps at which the filter overruled itself
         x_s, p_s = rts_smooth(x_prior, p_prior, x_post, p_post, f, breaks)
-        x_s[:, :3] = flt.clip(x_s[:, :3])
-        (power,) = log.require("power", by=self.name)
-        n = len(power)
+        x_s[:, :3] = forward.recording.clip(x_s[:, :3])
+        n = len(filtered)
         position = np.full((n, 3), np.nan)
         cov = np.full((n, 3, 3), np.nan)
-        status = np.empty(n, dtype=object)
-        evals = np.zeros(n, dtype=int)
-        for k, i, fix in epochs:
-            status[i], evals[i] = fix.status, fix.evals
-            if np.all(np.isfinite(fix.position_m)):  # the filter has a horizontal fix
+        for i, k in enumerate(forward.epoch_records):
+            if np.all(np.isfinite(filtered.position_m[i])):  # the filter has a horizontal fix
                 position[i], cov[i] = x_s[k, :3], p_s[k, :3, :3]
-        return fusion_result(log, position, cov, status, evals)
+        return fusion_result(log, position, cov, filtered.status.astype(object), filtered.evals)
+
+    def streaming(self, testbed: Testbed, takeoff_height_m: float | None = None) -> None:
+        """Refused: the smoother is not causal."""
+        raise InputError(
+            f"method {self.name!r} is not causal (its estimates use the whole flight): it cannot stream"
+        )
+
+
+class _RecordingStream(FusionStream):
+    """Fusion's streaming form over a :class:`_RecordingFilter`, keeping the record of every
+    sample that updates the state (barometer, power, or a pad projection) and, for each epoch,
+    the index of its record."""
+
+    def __init__(self, smoother: FusionSmoother, testbed: Testbed, takeoff_height_m: float | None) -> None:
+        self.recording = _RecordingFilter(testbed, smoother.params, takeoff_height_m)
+        super().__init__(smoother, testbed, self.recording)
+        self.records: list[tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]] = []
+        self.epoch_records: list[int] = []
+
+    def _keep(self, updates: bool) -> None:
+        flt = self.recording
+        if updates or flt.updated:
+            self.records.append(flt.record())
+        flt.updated = False
+
+    def _on_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
+        super()._on_acceleration(t_s, acceleration_mps2)
+        self._keep(False)
+
+    def _on_attitude(self, t_s: float, attitude_rad: FloatArray) -> None:
+        super()._on_attitude(t_s, attitude_rad)
+        self._keep(False)
+
+    def _on_barometer(self, t_s: float, altitude_m: FloatArray) -> None:
+        super()._on_barometer(t_s, altitude_m)
+        self._keep(True)
+
+    def _step(self, t_s: float, power_w: FloatArray, prepared: Any) -> FusionFix:
+        fix = super()._step(t_s, power_w, prepared)
+        self._keep(True)
+        self.epoch_records.append(len(self.records) - 1)
+        return fix
 
 
 __all__ = ["FusionSmoother", "rts_smooth"]

@@ -3,8 +3,10 @@
 State x = [p (3), v (3), b] — position and velocity in the testbed frame and the barometer's
 zero offset b (m).  Streams are consumed in time order as they arrive; an estimate is reported
 at each received-power epoch, after every sample at or before it.  :class:`FusionFilter` holds
-the recursive state and takes one sample at a time: the batch path replays a log through it,
-and ``streaming_localizer(Fusion(), ...)`` feeds it live, with the same estimates.
+the recursive state and takes one sample at a time; :class:`FusionStream` is fusion's streaming
+form over it (``streaming_localizer(Fusion(), ...)`` feeds it live), and the batch path is the
+replay of a log through that form (:func:`~firefly_vlp.localize.streaming.replay`, the one
+replay loop), with the same estimates.
 
 *Prediction* over dt (at every sample of any stream)::
 
@@ -51,7 +53,11 @@ seen beyond ``max_emission_angle_deg`` off its axis, is left out of that epoch. 
 an outlier; two or more count as a sign the state is off (below).  The height is kept above the
 LED plane.  The horizontal state is (re-)initialised from the epoch's own Firefly 2D fix at the
 filter's height at the start, after a gap, and when fixes and filter disagree for
-``lost_after_epochs`` epochs.
+``lost_after_epochs`` epochs.  That fix is computed only where it is needed (issue 14): before
+the first fix, while the horizontal position is uncertain, after a gap, and while a divergence
+is suspected (the last epoch gated an LED out, or its fix lay apart); on the 8 real flights
+this changed no estimate and cut the model evaluations per fix from 15-18 to 3
+(``fix_every_epoch`` restores the old rule).
 
 The noise levels were chosen on the real flights t1-t4 (leave-one-flight-out calibrated) and
 checked on t5-t8.  Estimates are reported as "degraded" (:mod:`~firefly_vlp.localize.base`'s
@@ -73,14 +79,23 @@ The package, in data-flow order: :mod:`.params` (:class:`FusionParams`), :mod:`.
 process and measurement models, each with its Jacobian, and the Kalman updates),
 :mod:`.guards` (barometer spells, re-anchoring, divergence), :mod:`.init` (the prior and the
 horizontal (re-)initialisation), :mod:`.filter` (:class:`FusionFilter`, the streaming form) and
-:mod:`.localizer` (:class:`Fusion`, whose batch path replays a log through the filter).  The
+:mod:`.localizer` (:class:`Fusion` and its streaming form :class:`FusionStream`; the batch path
+replays a log through that form).  The arithmetic of the models and updates is compiled once, in
+:mod:`.kernels` (numba, cached on disk, imported when a filter is first built).  The
 accelerometer's bias and stale-input rules are :mod:`~firefly_vlp.localize.inputs`, shared with
 the height filter.
 """
 
 from firefly_vlp.localize.base import STATUS_DEGRADED
 from firefly_vlp.localize.fusion.filter import FusionFilter, FusionFix
-from firefly_vlp.localize.fusion.localizer import Fusion, FusionResult, fusion_result, position_std_m, replay
+from firefly_vlp.localize.fusion.localizer import (
+    Fusion,
+    FusionResult,
+    FusionStream,
+    fusion_estimates,
+    fusion_result,
+    position_std_m,
+)
 from firefly_vlp.localize.fusion.models import transition_matrix
 from firefly_vlp.localize.fusion.params import FusionParams
 
@@ -91,8 +106,9 @@ __all__ = [
     "FusionFix",
     "FusionParams",
     "FusionResult",
+    "FusionStream",
+    "fusion_estimates",
     "fusion_result",
     "position_std_m",
-    "replay",
     "transition_matrix",
 ]

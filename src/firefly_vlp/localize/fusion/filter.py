@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from firefly_vlp.channel import receiver_up_axis
 from firefly_vlp.layout import height_range, parallel_side
 from firefly_vlp.localize.base import (
     STATUS_DEGRADED,
@@ -36,12 +35,10 @@ from firefly_vlp.localize.fusion.models import (
     BAROMETER_ROW,
     B,
     P,
-    V,
     barometer_measurement,
     bound_measurement,
+    model_arrays,
     power_update,
-    predict,
-    scalar_update,
 )
 from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.localize.inputs import debias, implausible, is_fresh, stale_split
@@ -77,11 +74,24 @@ class FusionFilter:
         room = np.asarray(testbed.room_m, dtype=float)
         self._lo = np.array([0.0, 0.0, low_z])
         self._hi = np.array([room[0], room[1], high_z])
+        self._lo_m, self._hi_m = self._lo.tolist(), self._hi.tolist()
         self._z0 = takeoff_height_m if takeoff_height_m is not None else 0.5 * room[2]
         self.x, self.cov = initial_state(room, self._z0, takeoff_height_m is not None, prm)
+        from firefly_vlp.localize.fusion import kernels  # numba: imported on first use
+
+        self._kernels = kernels
+        self._model = model_arrays(testbed)
+        self._process = (
+            prm.horizontal_velocity_time_s,
+            prm.horizontal_acc_density,
+            prm.vertical_acc_density,
+            prm.baro_drift_std_m_per_sqrt_s,
+            prm.use_horizontal_acceleration,
+        )
         self._t = math.nan
         self._acc_sum, self._acc_count = np.zeros(3), 0  # the running bias (inputs.debias)
-        self._a = np.zeros(3)
+        self._acc_sum_z = 0.0  # its vertical axis alone, when only that is driven
+        self._a, self._no_acceleration = np.zeros(3), np.zeros(3)
         self._acc_t = math.nan
         self._acc_fault_t = math.nan  # the latest implausible acceleration sample
         self._attitude = np.zeros(3)
@@ -90,12 +100,23 @@ class FusionFilter:
         self._last_epoch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._last_power_t = -math.inf
         self._off_in_a_row = 0
+        self._doubt = False  # a divergence suspected: the next epoch checks its own 2D fix
         self._initialised = False  # no estimate is reported before the first horizontal fix
         self._pad_m: float | None = takeoff_height_m  # the pad's height, until the estimate has left it
+        self._weak: dict[bytes, bool] = {}  # weak_geometry by the usable LEDs' pattern
         #: How many times the filter has overruled its own state (a horizontal re-initialisation,
         #: a height reset, a barometer re-anchor): decisions, not measurements (the smoother
         #: does not smooth across them).
         self.resets = 0
+
+    def _weak_geometry(self, usable: np.ndarray) -> bool:
+        """:func:`~firefly_vlp.localize.base.weak_geometry` of one epoch, kept per pattern of
+        usable LEDs (it depends on nothing else)."""
+        key = usable.tobytes()
+        weak = self._weak.get(key)
+        if weak is None:
+            weak = self._weak[key] = bool(weak_geometry(self.testbed, usable)[0])
+        return weak
 
     def _advance(self, t_s: float) -> None:
         """Predict to ``t_s`` (eq. 10-11), with the acceleration held while fresh."""
@@ -105,8 +126,10 @@ class FusionFilter:
         # A step that crosses the time the acceleration goes stale is split there.
         for end in stale_split(self._t, t_s, self._acc_t, self.params.max_hold_s):
             if end > self._t:
-                held = self._a if is_fresh(self._t, self._acc_t, self.params.max_hold_s) else np.zeros(3)
-                self.x, self.cov = predict(self.x, self.cov, held, end - self._t, self.params)
+                fresh = is_fresh(self._t, self._acc_t, self.params.max_hold_s)
+                held = self._a if fresh else self._no_acceleration
+                step = end - self._t
+                self._kernels.predict(self.x, self.cov, held, step, *self._process)  # in place
                 self._t = end
         self._keep_above_pad()
 
@@ -124,21 +147,24 @@ class FusionFilter:
         ``pad_std_m``, moving the correlated states along."""
         value, h = bound_measurement(self.x, axis)
         s = self.cov[axis, axis] + self.params.pad_std_m**2
-        self.x, self.cov = scalar_update(self.x, self.cov, h, bound - value, s)
+        self._kernels.scalar_update(self.x, self.cov, h, bound - value, s)  # in place
 
     def _keep_in_room(self) -> None:
         """Project a position outside the room (or below the LEDs) onto its bound, as the pad's
         projection does (a barometer that reads the drone above the ceiling has its offset
         moved), then clip, with the speed into a bound it sits on zeroed."""
         for axis in range(3):
-            bound = min(max(self.x[axis], self._lo[axis]), self._hi[axis])
-            if bound != self.x[axis]:
+            value, low, high = float(self.x[axis]), self._lo_m[axis], self._hi_m[axis]
+            bound = min(max(value, low), high)
+            if bound != value:
                 self._project(axis, bound)
-        p = self.x[P]
-        low, high = p <= self._lo, p >= self._hi
-        self.x[P] = np.clip(p, self._lo, self._hi)
-        v = self.x[V]
-        self.x[V] = np.where(low, np.maximum(v, 0.0), np.where(high, np.minimum(v, 0.0), v))
+        x = self.x
+        for axis in range(3):
+            value, low, high = float(x[axis]), self._lo_m[axis], self._hi_m[axis]
+            if value <= low:
+                x[axis], x[3 + axis] = min(low, high), max(x[3 + axis], 0.0)
+            elif value >= high:
+                x[axis], x[3 + axis] = high, min(x[3 + axis], 0.0)
 
     @property
     def on_pad(self) -> bool:
@@ -158,10 +184,18 @@ class FusionFilter:
         """A world-frame, gravity-removed acceleration (3,) m/s², bias removed as it comes."""
         self._advance(t_s)
         a = np.asarray(acceleration_mps2, dtype=float)
-        if np.any(implausible(a if self.params.use_horizontal_acceleration else a[2:], self.params)):
-            self._acc_fault_t = t_s  # a knock or a sensor fault: neither integrated nor in the bias
-            return
-        self._a, self._acc_sum, self._acc_count = debias(self._acc_sum, self._acc_count, a, self.params)
+        prm = self.params
+        if prm.use_horizontal_acceleration:
+            if np.any(implausible(a, prm)):
+                self._acc_fault_t = t_s  # a knock or a sensor fault: neither integrated nor in the bias
+                return
+            self._a, self._acc_sum, self._acc_count = debias(self._acc_sum, self._acc_count, a, prm)
+        else:  # only the vertical axis is driven: its bias alone
+            a_z = float(a[2])
+            if implausible(a_z, prm):
+                self._acc_fault_t = t_s
+                return
+            self._a[2], self._acc_sum_z, self._acc_count = debias(self._acc_sum_z, self._acc_count, a_z, prm)
         self._acc_t = t_s
 
     def attitude(self, t_s: float, attitude_rad: np.ndarray) -> None:
@@ -202,7 +236,7 @@ class FusionFilter:
             return
         if verdict is Verdict.DROP:
             return
-        self.x, self.cov = scalar_update(x, cov, BAROMETER_ROW, innovation, s)
+        self._kernels.scalar_update(x, cov, BAROMETER_ROW, innovation, s)  # in place (x is self.x)
         self._keep_above_pad()
 
     def power(self, t_s: float, power_w: np.ndarray) -> FusionFix:
@@ -216,23 +250,29 @@ class FusionFilter:
         strong = usable & (power >= prm.min_snr * testbed.noise.floor_w)
         apart = False
         if strong.sum() >= 3:
-            fix, spent_init = fix_xy(testbed, self.x, power, usable, self._attitude)
-            uncertain = np.sqrt(np.linalg.eigvalsh(self.cov[:2, :2])[-1]) > prm.init_xy_std_m
-            apart = outside_ellipse(fix, self.x, self.cov, prm.fix_xy_std_m)
             lost = self._off_in_a_row >= prm.lost_after_epochs or t_s - self._last_power_t > prm.max_coast_s
-            if np.all(np.isfinite(fix)) and (uncertain or lost or not self._initialised):
-                self.x, self.cov = initialise_xy(self.x, self.cov, fix, prm)
-                self.resets += 1
-                self._off_in_a_row, apart = 0, False
-                self._initialised = True
-        up = receiver_up_axis(self._attitude)
-        self.x, self.cov, used, gated, spent = power_update(testbed, self.x, self.cov, power, usable, up, prm)
+            uncertain = _largest_std_xy(self.cov) > prm.init_xy_std_m
+            # The epoch's own 2D fix only where it is needed: to (re-)initialise, and while a
+            # divergence is suspected (the last epoch gated an LED out, or its fix lay apart).
+            needed = not self._initialised or uncertain or lost or self._doubt
+            if needed or prm.fix_every_epoch:
+                fix, spent_init = fix_xy(testbed, self.x, power, usable, self._attitude)
+                apart = outside_ellipse(fix, self.x, self.cov, prm.fix_xy_std_m)
+                if np.all(np.isfinite(fix)) and (uncertain or lost or not self._initialised):
+                    self.x, self.cov = initialise_xy(self.x, self.cov, fix, prm)
+                    self.resets += 1
+                    self._off_in_a_row, apart = 0, False
+                    self._initialised = True
+        self.x, self.cov, used, gated, spent = power_update(
+            testbed, self.x, self.cov, power, usable, self._attitude, prm, self._model, in_place=True
+        )
         self._keep_above_pad()
         self._last_epoch = (power, usable, self._attitude)
         # One LED out of the innovation gate is an outlier; two or more say the state is off
         # (a filter that drifts away keeps gating out the LEDs that would pull it back).
         inconsistent = gated >= 2
         self._off_in_a_row = self._off_in_a_row + 1 if (apart or inconsistent) else 0
+        self._doubt = gated >= 1 or self._off_in_a_row > 0
         self._last_power_t = t_s
         self._keep_in_room()
         evals = spent + spent_init
@@ -244,9 +284,16 @@ class FusionFilter:
             or np.trace(cov_p) > prm.degraded_trace_m2
             or self.fault_suspected(t_s)
             or int(measured(testbed, power).sum()) < 3
-            or bool(weak_geometry(testbed, usable)[0])
+            or self._weak_geometry(usable)
         )
         return FusionFix(self.x[P].copy(), cov_p, STATUS_DEGRADED if degraded else STATUS_OK, evals)
+
+
+def _largest_std_xy(cov: np.ndarray) -> float:
+    """The horizontal position's largest standard deviation: the square root of the larger
+    eigenvalue of the covariance's (x, y) block, in closed form."""
+    a, b, c = cov[0, 0], cov[0, 1], cov[1, 1]
+    return math.sqrt(0.5 * (a + c) + math.hypot(0.5 * (a - c), b))
 
 
 __all__ = ["FusionFilter", "FusionFix"]

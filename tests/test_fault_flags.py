@@ -20,6 +20,7 @@ from firefly_vlp.cli import main
 from firefly_vlp.errors import InputError
 from firefly_vlp.io import load_flight, write_flight
 from firefly_vlp.localize import METHODS, get_localizer
+from firefly_vlp.localize.barometer_screen import screen_barometer
 from firefly_vlp.localize.base import (
     ROOM_MARGIN_M,
     STATUS_DEGRADED,
@@ -29,8 +30,7 @@ from firefly_vlp.localize.base import (
     STATUSES,
     status_summary,
 )
-from firefly_vlp.localize.height import HeightFilterParams, screen_barometer
-from firefly_vlp.localize.height_scan import screened_barometer
+from firefly_vlp.localize.height import HeightFilterParams
 from firefly_vlp.localize.indirect_h import indirect_h_fix
 from firefly_vlp.localize.streaming import locate_per_epoch, streaming_localizer
 from firefly_vlp.log import FlightLog, Stream
@@ -211,9 +211,6 @@ def test_the_barometer_screen_tells_a_step_from_a_spike_and_from_a_climb() -> No
     assert not accepted.all()
     np.testing.assert_array_equal(reading, fast + noise)  # never re-anchored
     assert accepted[-50:].all()
-    # The batch form's screen is this one.
-    batch_accepted, _ = screened_barometer(step, height, params)
-    np.testing.assert_array_equal(batch_accepted, _screen_all(step, height, params)[0])
 
 
 def test_firefly_flags_a_barometer_step_and_streams_the_same() -> None:

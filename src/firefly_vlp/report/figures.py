@@ -120,11 +120,14 @@ def campaign_figures(
     result: CampaignResult,
     *,
     trajectory_methods: Sequence[str] | None = None,
+    per_flight: bool = True,
 ) -> list[ReportFigure]:
     """The report's figures, in page order (see the module docstring); nothing is written.
 
     ``estimates_by_method[m][k]`` are method m's estimates on ``logs[k]``;
-    ``trajectory_methods`` picks the methods drawn in the trajectory figures (default: all).
+    ``trajectory_methods`` picks the methods drawn in the trajectory figures (default: all);
+    ``per_flight=False`` leaves out each flight's own figures (the all-flight ones only:
+    the per-flight ones are most of a report's drawing time).
     """
     check_inputs(logs, estimates_by_method, {})
     methods = list(estimates_by_method)
@@ -139,9 +142,9 @@ def campaign_figures(
     # The methods whose estimates carry σ (on every flight): their NEES (analysis.consistency).
     nees: dict[str, list[Consistency]] = {}
     for m, ests in estimates_by_method.items():
-        per_flight = [consistency(est, log) for log, est in zip(logs, ests, strict=True)]
-        if all(c is not None for c in per_flight):
-            nees[m] = [c for c in per_flight if c is not None]
+        flight_nees = [consistency(est, log) for log, est in zip(logs, ests, strict=True)]
+        if all(c is not None for c in flight_nees):
+            nees[m] = [c for c in flight_nees if c is not None]
     out = []
 
     fig = new_figure(min(9.0, max(6.4, 2.4 + 0.5 * len(logs) * max(1, len(methods)) / 2)), 3.8)
@@ -185,7 +188,7 @@ def campaign_figures(
             )
         )
 
-    for k, log in enumerate(logs):
+    for k, log in enumerate(logs if per_flight else ()):
         stem = f"{k + 1:02d}-{slug(log.name)}"
         by_method = {m: ests[k] for m, ests in estimates_by_method.items()}
         fig = new_figure(8.0, 5.2)
@@ -221,7 +224,7 @@ def campaign_figures(
 
         if nees:
             fig = new_figure(8.0, 3.4)
-            plot_nees_vs_time(fig.add_subplot(), log, {m: per_flight[k] for m, per_flight in nees.items()})
+            plot_nees_vs_time(fig.add_subplot(), log, {m: series[k] for m, series in nees.items()})
             out.append(
                 ReportFigure(
                     f"{stem}_nees",

@@ -4,7 +4,8 @@ A design study of the ceiling room: LED grids of 2 × 2, 3 × 3 and 4 × 4 lumin
 spacings (0.6-1.2 m), 17 seeds each (204 points), a 12 s hop per point, Firefly and the fast
 Indirect-H on each.  Prints, for each run, the wall time, the points per second and the median
 compute per point (simulate + evaluate, measured inside the worker), the cluster's speed-up over
-one process, the load average before and after, and checks that the tables agree (timings
+one process, the CPU time per point (the workers' own, or this process's), the load average
+before and after, and checks that the tables agree (timings
 aside).  The cluster's start and stop are timed apart from the sweep itself.
 
 ``--dask-default``: also run the cluster with Dask's own worker environment (its nanny's
@@ -21,6 +22,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import resource
 import tempfile
 import time
 from collections.abc import Iterator
@@ -85,16 +87,28 @@ def _dask_default_cluster(n_workers: int) -> Iterator[Any]:
         yield cluster
 
 
-def _on_cluster(spec: SweepSpec, folder: Path, workers: int, default: bool) -> tuple[SweepRun, float, float]:
+def _cpu_s() -> float:
+    """This process's CPU time (s), user and system, all threads."""
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _on_cluster(
+    spec: SweepSpec, folder: Path, workers: int, default: bool
+) -> tuple[SweepRun, float, float, float]:
+    """The sweep on a cluster: its run, the cluster's start and stop (s), and the CPU time the
+    workers spent (s)."""
     from distributed import Client
 
     start = time.perf_counter()
     starting = _dask_default_cluster(workers) if default else local_cluster(workers)
     with starting as cluster, Client(cluster) as client:
         started = time.perf_counter()
+        before = sum(client.run(_cpu_s).values())
         run = run_sweep(spec, folder, executor=dask_executor(client))
+        cpu = sum(client.run(_cpu_s).values()) - before
         stopping = time.perf_counter()
-    return run, started - start, time.perf_counter() - stopping
+    return run, started - start, time.perf_counter() - stopping, cpu
 
 
 def _load() -> str:
@@ -125,10 +139,12 @@ def main() -> None:
                 out = folder / f"{name}-{round_}"
                 before = _load()
                 if name == "one":
+                    cpu = _cpu_s()
                     runs[name] = run_sweep(spec, out)
+                    cpu = _cpu_s() - cpu
                     extra = ""
                 else:
-                    runs[name], up, down = _on_cluster(spec, out, args.workers, name == "default")
+                    runs[name], up, down, cpu = _on_cluster(spec, out, args.workers, name == "default")
                     extra = f", cluster start {up:.1f} s / stop {down:.1f} s (untimed)"
                 table = collect(spec, out).drop_duplicates("point_id")
                 compute = (table["simulate_s"] + table["evaluate_s"]).median()
@@ -136,6 +152,7 @@ def main() -> None:
                 print(
                     f"round {round_ + 1} {labels[name]:>24}: {run.wall_s:7.1f} s wall, "
                     f"{run.run / run.wall_s:6.2f} points/s, median compute per point {compute:.3f} s, "
+                    f"CPU per point {cpu / run.run:.3f} s, "
                     f"{run.failed} failed; load {before} -> {_load()}{extra}"
                 )
             one = runs["one"].wall_s

@@ -36,8 +36,13 @@ _ALLOCATOR_VARIABLE = "MALLOC_TRIM_THRESHOLD_"
 #: Where a local cluster's scheduler serves its HTTP routes (a free port on the loopback).
 LOOPBACK_ANY_PORT = "127.0.0.1:0"
 #: The Dask settings of :func:`local_cluster`: no ``MALLOC_TRIM_THRESHOLD_`` in the workers'
-#: environment (module docstring).
-LOCAL_CLUSTER_CONFIG = {f"distributed.nanny.pre-spawn-environ.{_ALLOCATOR_VARIABLE}": None}
+#: environment (module docstring), no worker profiler.
+LOCAL_CLUSTER_CONFIG = {
+    f"distributed.nanny.pre-spawn-environ.{_ALLOCATOR_VARIABLE}": None,
+    # Its statistical profiler samples every worker's stack every 10 ms for the dashboard, which
+    # a local cluster here does not serve: CPU spent for nothing, the more so on a loaded machine.
+    "distributed.worker.profile.enabled": False,
+}
 
 
 @contextmanager

@@ -3,6 +3,9 @@
 The faults of issue 11's acceptance tests, on any :class:`~firefly_vlp.log.FlightLog`:
 
 * :func:`barometer_step`: the barometer's zero steps by ``step_m`` at ``t_s`` and stays there;
+* :func:`barometer_ramp`: the barometer's zero drifts by ``drift_m`` over ``duration_s`` from
+  ``t_s`` (a linear ramp) and stays there (issue 17: a real flight's barometer drifted 0.3 m in
+  2 s while the drone held its height);
 * :func:`acceleration_burst`: for ``duration_s`` from ``t_s`` the vertical acceleration reads
   ``g_multiple`` g more (a knock, a clipped or failing sensor).
 
@@ -33,6 +36,25 @@ def barometer_step(log: FlightLog, t_s: float, step_m: float) -> FlightLog:
     return dataclasses.replace(
         log, barometer=Stream(b.t_s, b.values + np.where(b.t_s >= t_s, step_m, 0.0)[:, None])
     )
+
+
+def barometer_ramp(log: FlightLog, t_s: float, duration_s: float, drift_m: float) -> FlightLog:
+    """``log`` with the barometer's readings drifting up by ``drift_m`` over [t_s, t_s + duration_s),
+    linearly, and kept ``drift_m`` higher after."""
+    (b,) = log.require("barometer", by="a barometer drift")
+    ramp = drift_m * np.clip((b.t_s - t_s) / duration_s, 0.0, 1.0)
+    return dataclasses.replace(log, barometer=Stream(b.t_s, b.values + ramp[:, None]))
+
+
+def true_liftoff_s(log: FlightLog, rise_m: float = 0.03) -> float:
+    """When the true height first exceeds the stated take-off height by ``rise_m`` (placing a
+    fault relative to lift-off: a test's knowledge, not an estimator's)."""
+    (truth,) = log.require("truth", by="placing a fault at lift-off")
+    z0 = log.takeoff_height_m if log.takeoff_height_m is not None else float(truth.values[0, 2])
+    above = np.flatnonzero(truth.values[:, 2] > z0 + rise_m)
+    if not len(above):
+        raise ValueError(f"flight {log.name}: the truth never rises {rise_m} m above its take-off height")
+    return float(truth.t_s[above[0]])
 
 
 def acceleration_burst(log: FlightLog, t_s: float, duration_s: float, g_multiple: float) -> FlightLog:

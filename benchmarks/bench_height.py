@@ -38,8 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from _timing import real_flights  # benchmarks/ is on sys.path when a script runs
-from firefly_vlp.evaluate import LEAVE_ONE_OUT, calibrated_logs, evaluate, flight_stats, score
-from firefly_vlp.fault_injection import (
+from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs, evaluate, flight_stats, score
+from firefly_vlp.simulate.faults import (
     FAULTS,
     barometer_ramp,
     barometer_step,
@@ -180,8 +180,8 @@ def usd_flight() -> FlightLog | None:
 
 
 def part_usd(seeds: Sequence[int], methods: list[Localizer]) -> None:
-    from firefly_vlp.onto import simulate_onto
-    from firefly_vlp.scenario import load_scenario
+    from firefly_vlp.simulate.onto import simulate_onto
+    from firefly_vlp.simulate.scenario import load_scenario
 
     flight = usd_flight()
     if flight is None:

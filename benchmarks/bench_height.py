@@ -39,6 +39,9 @@ import numpy as np
 
 from _timing import real_flights  # benchmarks/ is on sys.path when a script runs
 from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs, evaluate, flight_stats, score
+from firefly_vlp.localize import Localizer, get_localizer
+from firefly_vlp.localize.base import STATUS_DEGRADED
+from firefly_vlp.log import FlightLog
 from firefly_vlp.simulate.faults import (
     FAULTS,
     barometer_ramp,
@@ -48,12 +51,11 @@ from firefly_vlp.simulate.faults import (
     recovery,
     true_liftoff_s,
 )
-from firefly_vlp.localize import Localizer, get_localizer
-from firefly_vlp.localize.base import STATUS_DEGRADED
-from firefly_vlp.log import FlightLog
 
 GROUPS = {"t1-t4 (chosen on)": ("t1", "t2", "t3", "t4"), "t5-t8 (checked on)": ("t5", "t6", "t7", "t8")}
-USD_DIR = Path(os.environ.get("CRAZYFLIE_USD_DIR", Path(__file__).parents[1] / "../shared/data/crazyflie-usd"))
+USD_DIR = Path(
+    os.environ.get("CRAZYFLIE_USD_DIR", Path(__file__).parents[1] / "../shared/data/crazyflie-usd")
+)
 
 
 def short(log: FlightLog) -> str:
@@ -77,7 +79,9 @@ def localizers(methods: Sequence[str], settings: dict[str, object]) -> list[Loca
 
 def part_real(logs: list[FlightLog], methods: list[Localizer]) -> None:
     result = evaluate(logs, methods)
-    flights = result.flights.assign(short=[name.removeprefix("logcurve_") for name in result.flights["flight"]])
+    flights = result.flights.assign(
+        short=[name.removeprefix("logcurve_") for name in result.flights["flight"]]
+    )
     print("\n## Eight real flights, leave-one-flight-out calibration (cm: mean / macro-max / height MAE)\n")
     groups = present({**GROUPS, "all eight": tuple(short(log) for log in logs)}, map(short, logs))
     print("| method | " + " | ".join(groups) + " |")
@@ -158,13 +162,23 @@ def part_issue11(all_logs: list[FlightLog], fusion: Localizer) -> None:
             t0 = float(log.power.t_s[0]) + start_s  # type: ignore[union-attr]
             clean = score(fusion.locate(log), log)
             for fault in (*FAULTS, "barometer +0.5 m"):
-                faulty = barometer_step(log, t0, 0.5) if fault == "barometer +0.5 m" else inject(log, fault, t0)
+                faulty = (
+                    barometer_step(log, t0, 0.5) if fault == "barometer +0.5 m" else inject(log, fault, t0)
+                )
                 estimates = fusion.locate(faulty)
                 end = fault_end(estimates, "barometer" if "barometer" in fault else fault, t0)
                 r = recovery(clean, score(estimates, log), end)
-                first = (estimates.t_s >= t0 + (0.15 if "barometer" in fault else 0.05)) & (estimates.t_s < t0 + 0.5)
+                first = (estimates.t_s >= t0 + (0.15 if "barometer" in fault else 0.05)) & (
+                    estimates.t_s < t0 + 0.5
+                )
                 flagged = bool(np.all(estimates.status[first] == STATUS_DEGRADED))
-                cells = [name, calibration, fault, f"{100 * r.clean_window_m:.1f}", f"{100 * r.fault_window_m:.1f}"]
+                cells = [
+                    name,
+                    calibration,
+                    fault,
+                    f"{100 * r.clean_window_m:.1f}",
+                    f"{100 * r.fault_window_m:.1f}",
+                ]
                 cells += [f"{r.window_ratio:.2f}", f"{r.recovery_s:.1f}", "yes" if flagged else "NO"]
                 print("| " + " | ".join(cells) + " |", flush=True)
 
@@ -217,7 +231,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", default="real,faults,issue11,usd")
     parser.add_argument("--seeds", default="1,2,3")
-    parser.add_argument("--method", action="append", help="for real and usd (default: fusion, fusion-smoother, firefly)")
+    parser.add_argument(
+        "--method", action="append", help="for real and usd (default: fusion, fusion-smoother, firefly)"
+    )
     parser.add_argument("--set", action="append", default=[], type=_setting, metavar="NAME=VALUE")
     parser.add_argument("--flights", default="", help="real and faults on these flights only (t1,t2,...)")
     args = parser.parse_args()

@@ -642,6 +642,19 @@ def test_barometer_propwash_dips_with_thrust_near_the_pad_only() -> None:
     assert quiet - b[spin_up].min() > 1.2  # the take-off dip of the real logs
 
 
+def test_barometer_steps_jump_the_zero_and_stay_and_draw_nothing() -> None:
+    """Each step adds its size from its time on (a sample at the step's time included); the
+    noise draws are those of the barometer without steps."""
+    t = np.arange(0.0, 3.0, 0.5)
+    zeros = np.zeros(len(t))
+    baro = _baro(noise_std_m=0.05, steps=((1.0, 0.6), (2.0, -1.0)))
+    out = measure_barometer(baro, t, zeros, zeros, zeros, np.random.default_rng(5))
+    plain = measure_barometer(replace(baro, steps=()), t, zeros, zeros, zeros, np.random.default_rng(5))
+    np.testing.assert_allclose(out - plain, [0.0, 0.0, 0.6, 0.6, -0.4, -0.4], atol=1e-12)
+    with pytest.raises(InputError, match="steps"):
+        Barometer(steps=((1.0, math.nan),))
+
+
 def test_switching_one_source_off_leaves_the_others_draws_unchanged() -> None:
     base = SensorSuite()
     quieter = replace(base, barometer=replace(base.barometer, drift_m_per_rts=0.0, propwash_dip_m=0.0))

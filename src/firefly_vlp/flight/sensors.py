@@ -28,7 +28,7 @@ noise σ_ψ·ξ::
 
 Barometer (altitude, arbitrary offset h₀)::
 
-    h̃ = z + h₀ + σ_w·ξ + x(t) + d(t) − D·m(t)·exp(−h_pad(t)/λ)                     (eq. 4)
+    h̃ = z + h₀ + σ_w·ξ + x(t) + d(t) − D·m(t)·exp(−h_pad(t)/λ) + Σ_k s_k·H(t − t_k)     (eq. 4)
 
 * white noise σ_w·ξ;
 * wander x: first-order Gauss-Markov, stationary std σ_x, correlation time τ, exact on any
@@ -36,7 +36,9 @@ Barometer (altitude, arbitrary offset h₀)::
 * zero drift d: random walk from 0 at the first sample, d_k = d_{k−1} + q·√Δ·ξ_k, so
   Var d(t) = q²·(t − t₀) grows linearly                                                  (eq. 6)
 * propwash: the spinning propellers' wash lowers the pressure reading by up to D near the pad,
-  fading with the height above it h_pad over λ (the real logs dip 0.9-2.6 m at spin-up).
+  fading with the height above it h_pad over λ (the real logs dip 0.9-2.6 m at spin-up);
+* steps: the zero jumps by s_k at time t_k and stays there (H the unit step), for faults and
+  for barometers less kind than the Firefly logs' (none by default).
 """
 
 from __future__ import annotations
@@ -179,11 +181,18 @@ class Barometer:
     propwash_dip_m: float = 2.0
     propwash_height_m: float = 0.01
     altitude_offset_m: float = -54.3
+    #: Steps in the zero: (time s, size m) pairs, the time on the trajectory's clock.
+    steps: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         _check_non_negative(
             "barometer", self, ("noise_std_m", "wander_std_m", "drift_m_per_rts", "propwash_dip_m")
         )
+        for step in self.steps:
+            if len(step) != 2 or not all(math.isfinite(v) for v in step):
+                raise InputError(
+                    f"barometer steps must be (time s, size m) pairs of finite numbers, got {step}"
+                )
         for name in ("wander_time_s", "propwash_height_m"):
             if not getattr(self, name) > 0:
                 raise InputError(f"barometer {name} must be positive, got {getattr(self, name)}")
@@ -231,8 +240,9 @@ def measure_barometer(
         * np.asarray(motor_level)
         * np.exp(-np.asarray(height_above_pad_m) / b.propwash_height_m)
     )
+    steps = sum((size * (t >= at) for at, size in b.steps), np.zeros(len(t)))
     return (
-        np.asarray(height_m, dtype=float) + b.altitude_offset_m + white + wander + drift + propwash
+        np.asarray(height_m, dtype=float) + b.altitude_offset_m + white + wander + drift + propwash + steps
     )  # (eq. 4)
 
 

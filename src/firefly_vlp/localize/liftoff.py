@@ -29,15 +29,19 @@ mean) over the last ``spin_window_s`` exceeds ``spin_std_mps2``.
   this bounds a missed lift-off).
 
 With no accelerometer (a log without one), spin-up cannot be seen: the phase stays "resting"
-until the barometer alone rises ``baro_rise_m`` above its resting level for
-``baro_rise_samples`` readings in a row.
+until the barometer alone rises twice ``baro_rise_m`` above its resting level for
+``baro_rise_samples`` readings in a row (twice: with no spin-up to wait for, the pad's own
+barometer wander, 0.08 m, must not pass for a climb).  Its recent level then holds the dip's
+readings, so in practice this tells lift-off as the barometer comes back out of the dip.
 
 A thrust or motor-command stream, where logged, would say spin-up directly; the Firefly and uSD
 logs carry none, so it is not used.
 
 Settings chosen on the real flights t1-t4 and checked on t5-t8 and the uSD flight (measured by
-us: spin-up 0.55-0.75 s before the truth rises 3 cm on t1-t8, 0.6 s on the uSD flight; the
-climb rule fires within ±0.15 s of it).
+us): spin-up is told 0.57-1.20 s before the truth first rises 3 cm above the pad on t1-t8 and
+0.58 s before on the uSD flight; lift-off (always by the climb rule there) within ±0.05 s of it on
+t1-t4, −0.06 to +0.05 s on t6-t8, +0.23 s on t5 and +0.01 s on the uSD flight.  On the simulated
+flights (``flight/``'s motors and propwash) spin-up comes 0.8 s before, lift-off within 0.05 s.
 """
 
 from __future__ import annotations
@@ -142,7 +146,7 @@ class LiftoffDetector:
         if self.phase == RESTING:
             if self._rest_baro and math.isfinite(level := float(np.median(self._rest_baro))):
                 # No accelerometer to see the spin-up by: the barometer rising alone says lift-off.
-                self._risen = self._risen + 1 if altitude_m > level + prm.baro_rise_m else 0
+                self._risen = self._risen + 1 if altitude_m > level + 2 * prm.baro_rise_m else 0
                 if self._risen >= prm.baro_rise_samples and self._rest_count == 0:
                     self._lift(t_s)
                     return

@@ -1,0 +1,103 @@
+"""Fusion's height under barometer faults (issue 17): drift, steps at every phase, a wrong pad.
+
+Simulated flights (the ``firefly-logs`` testbed, a barometer with steps in its zero from
+:class:`~firefly_vlp.flight.Barometer`) and, where present, the real flights t1-t4 calibrated
+leave-one-flight-out (where fusion's settings were chosen; ``benchmarks/bench_height.py`` prints
+the same figures for t5-t8 too).  Each fault's error is against the same flight's without it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs, score
+from firefly_vlp.flight import Barometer, SensorSuite
+from firefly_vlp.io import read_firefly_mat
+from firefly_vlp.localize import get_localizer
+from firefly_vlp.localize.base import STATUS_DEGRADED
+from firefly_vlp.log import FlightLog
+from firefly_vlp.simulate.direct_readings import SyntheticFlight, synthetic_flight
+from firefly_vlp.simulate.faults import barometer_ramp, barometer_step, true_liftoff_s
+from firefly_vlp.testbed import Testbed
+
+FLIGHTS = Path(
+    os.environ.get("FIREFLY_FLIGHTS_DIR", Path(__file__).parents[2] / "../shared/data/firefly-flights")
+)
+PATHS = sorted(FLIGHTS.glob("logcurve_t*.mat")) if FLIGHTS.is_dir() else []
+
+
+def _mean_error(log: FlightLog, truth: FlightLog) -> float:
+    return float(score(get_localizer("fusion").locate(log), truth).error_m.mean())
+
+
+def _simulated(seed: int, steps: tuple[tuple[float, float], ...] = ()) -> FlightLog:
+    settings = SyntheticFlight(sensors=SensorSuite(barometer=Barometer(steps=steps)))
+    return synthetic_flight(Testbed.firefly_logs(), np.random.default_rng(seed), settings)
+
+
+@pytest.mark.parametrize("when", ["on the pad", "in the climb", "mid-flight"])
+@pytest.mark.parametrize("step_m", [0.5, -0.5])
+def test_a_simulated_barometer_step_at_any_phase(when: str, step_m: float) -> None:
+    """A step of ±0.5 m in the simulated barometer's zero, 2 s before lift-off, 0.5 s into the
+    climb or 8 s into the flight: the mean error stays within 1.3 × the clean flight's and the
+    fixes of the step's first 0.3 s after it is told are "degraded" (in flight)."""
+    clean = _simulated(4)
+    lift = true_liftoff_s(clean)
+    at = {"on the pad": lift - 2.0, "in the climb": lift + 0.5, "mid-flight": lift + 8.0}[when]
+    faulty = _simulated(4, steps=((at, step_m),))
+    assert _mean_error(faulty, clean) <= 1.3 * _mean_error(clean, clean)
+    if when != "on the pad":
+        estimates = get_localizer("fusion").locate(faulty)
+        told = (estimates.t_s >= at + 0.1) & (estimates.t_s < at + 0.3)
+        assert told.any() and np.all(estimates.status[told] == STATUS_DEGRADED)
+
+
+@pytest.fixture(scope="module")
+def real_t1_t4() -> list[FlightLog]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the logs' known trailing rows
+        logs = [read_firefly_mat(p) for p in PATHS]
+    return calibrated_logs(logs, LEAVE_ONE_OUT)[:4]
+
+
+def _mid(log: FlightLog) -> float:
+    lift = true_liftoff_s(log)
+    assert log.truth is not None
+    return lift + 0.5 * (float(log.truth.t_s[-1]) - lift)
+
+
+def _stated_z0(error_m: float) -> Callable[[FlightLog], FlightLog]:
+    def fault(log: FlightLog) -> FlightLog:
+        assert log.takeoff_height_m is not None
+        return dataclasses.replace(log, takeoff_height_m=log.takeoff_height_m + error_m)
+
+    return fault
+
+
+HEIGHT_FAULTS: dict[str, Callable[[FlightLog], FlightLog]] = {
+    "drift 0.3 m in 2 s mid-flight": lambda log: barometer_ramp(log, _mid(log), 2.0, 0.3),
+    "+0.6 m step 2 s before lift-off": lambda log: barometer_step(log, true_liftoff_s(log) - 2.0, 0.6),
+    "+0.5 m step in the climb": lambda log: barometer_step(log, true_liftoff_s(log) + 0.5, 0.5),
+    "-0.5 m step in the climb": lambda log: barometer_step(log, true_liftoff_s(log) + 0.5, -0.5),
+    "z0 stated 0.1 m high": _stated_z0(0.1),
+    "z0 stated 0.1 m low": _stated_z0(-0.1),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(len(PATHS) != 8, reason=f"the eight real Firefly logs are not in {FLIGHTS}")
+@pytest.mark.parametrize("fault", HEIGHT_FAULTS)
+def test_issue_17_barometer_faults_on_the_real_flights(real_t1_t4: list[FlightLog], fault: str) -> None:
+    """Issue 17's faults on t1-t4: the mean error over the four flights at most 1.5 × the clean
+    flights' (before: up to 1.76 × for the step before lift-off, 1.97 × for a step down in the
+    climb)."""
+    clean = np.mean([_mean_error(log, log) for log in real_t1_t4])
+    faulty = np.mean([_mean_error(HEIGHT_FAULTS[fault](log), log) for log in real_t1_t4])
+    assert faulty <= 1.5 * clean, (faulty, clean)

@@ -54,7 +54,11 @@ def test_the_spin_up_dip_does_not_pull_the_height_below_the_pad() -> None:
         assert z0 is not None
         climb_error = {}
         for with_pad in (True, False):
-            flt = FusionFilter(log.testbed, FusionParams(pad_margin_m=0.1 if with_pad else 0.0), z0)
+            # Without: neither the lift-off detector's pad nor the estimate's (margin 0).
+            params = (
+                FusionParams() if with_pad else FusionParams(use_liftoff_detector=False, pad_margin_m=0.0)
+            )
+            flt = FusionFilter(log.testbed, params, z0)
             heights = [flt.x[2] for kind, _, _ in replay(flt, log) if kind == BAROMETER]
             t = log.barometer.t_s
             error = np.abs(np.array(heights) - log.truth.interpolate(t)[:, 2])

@@ -21,7 +21,7 @@ from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs, score
 from firefly_vlp.flight import Barometer, SensorSuite
 from firefly_vlp.io import read_firefly_mat
 from firefly_vlp.localize import get_localizer
-from firefly_vlp.localize.base import STATUS_DEGRADED
+from firefly_vlp.localize.base import STATUS_OK
 from firefly_vlp.log import FlightLog
 from firefly_vlp.simulate.direct_readings import SyntheticFlight, synthetic_flight
 from firefly_vlp.simulate.faults import barometer_ramp, barometer_step, true_liftoff_s
@@ -46,8 +46,9 @@ def _simulated(seed: int, steps: tuple[tuple[float, float], ...] = ()) -> Flight
 @pytest.mark.parametrize("step_m", [0.5, -0.5])
 def test_a_simulated_barometer_step_at_any_phase(when: str, step_m: float) -> None:
     """A step of ±0.5 m in the simulated barometer's zero, 2 s before lift-off, 0.5 s into the
-    climb or 8 s into the flight: the mean error stays within 1.3 × the clean flight's and the
-    fixes of the step's first 0.3 s after it is told are "degraded" (in flight)."""
+    climb or 8 s into the flight: the mean error stays within 1.3 × the clean flight's, and no
+    fix of the step's first 0.3 s after it is told is "ok" (in flight; in the climb the
+    filter may have no horizontal fix yet, "none")."""
     clean = _simulated(4)
     lift = true_liftoff_s(clean)
     at = {"on the pad": lift - 2.0, "in the climb": lift + 0.5, "mid-flight": lift + 8.0}[when]
@@ -56,7 +57,7 @@ def test_a_simulated_barometer_step_at_any_phase(when: str, step_m: float) -> No
     if when != "on the pad":
         estimates = get_localizer("fusion").locate(faulty)
         told = (estimates.t_s >= at + 0.1) & (estimates.t_s < at + 0.3)
-        assert told.any() and np.all(estimates.status[told] == STATUS_DEGRADED)
+        assert told.any() and np.all(estimates.status[told] != STATUS_OK)
 
 
 @pytest.fixture(scope="module")

@@ -25,6 +25,7 @@ from firefly_vlp.localize.base import (
 )
 from firefly_vlp.localize.fusion.guards import (
     BarometerGuard,
+    StepDetector,
     Verdict,
     explains_better,
     height_reset,
@@ -45,6 +46,7 @@ from firefly_vlp.localize.fusion.models import (
 )
 from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.localize.inputs import debias, implausible, is_fresh, stale_split
+from firefly_vlp.localize.liftoff import RESTING, SPINNING, LiftoffDetector
 from firefly_vlp.testbed import Testbed
 
 
@@ -91,7 +93,13 @@ class FusionFilter:
         self._last_power_t = -math.inf
         self._off_in_a_row = 0
         self._initialised = False  # no estimate is reported before the first horizontal fix
-        self._pad_m: float | None = takeoff_height_m  # the pad's height, until the estimate has left it
+        self._pad_m: float | None = takeoff_height_m  # the pad's height, until the drone has left it
+        # The pad's phases from the accelerometer and barometer (FusionParams.use_liftoff_detector).
+        use_detector = prm.use_liftoff_detector and takeoff_height_m is not None
+        self._liftoff = LiftoffDetector(prm.liftoff) if use_detector else None
+        self._steps = StepDetector(prm)
+        self._knock_t = -math.inf  # the latest strong (not implausible) vertical acceleration
+        self._step_t = -math.inf  # the latest step in the barometer's zero told by the detector
         #: How many times the filter has overruled its own state (a horizontal re-initialisation,
         #: a height reset, a barometer re-anchor): decisions, not measurements (the smoother
         #: does not smooth across them).
@@ -116,8 +124,15 @@ class FusionFilter:
         self.resets += 1
 
     def fault_suspected(self, t_s: float) -> bool:
-        """A barometer suspect spell open, or an implausible acceleration within ``max_hold_s``."""
-        return self._guard.spell_open or is_fresh(t_s, self._acc_fault_t, self.params.max_hold_s)
+        """A barometer suspect spell or step watch open, a step told or an implausible
+        acceleration within ``max_hold_s``."""
+        hold = self.params.max_hold_s
+        return (
+            self._guard.spell_open
+            or self._steps.watching
+            or is_fresh(t_s, self._step_t, hold)
+            or is_fresh(t_s, self._acc_fault_t, hold)
+        )
 
     def _project(self, axis: int, bound: float) -> None:
         """The state updated with the measurement "coordinate ``axis`` is ``bound``" of spread
@@ -146,8 +161,23 @@ class FusionFilter:
         return self._pad_m is not None
 
     def _keep_above_pad(self) -> None:
-        """Project a height below the take-off pad back onto it, until the drone has left it."""
+        """The take-off pad's bound: with the lift-off detector, the height held on the pad at
+        rest and kept above it while the motors spin, until lift-off; without, a height below
+        the pad projected back onto it until the estimate has left it."""
         if self._pad_m is None:
+            return
+        if self._liftoff is not None:
+            phase = self._liftoff.at(self._t)
+            if phase == RESTING:
+                if self.x[2] != self._pad_m or self.x[5] != 0.0:
+                    self._project(2, self._pad_m)
+                    self._project(5, 0.0)  # at rest
+            elif phase == SPINNING:
+                if self.x[2] < self._pad_m:
+                    self._project(2, self._pad_m)
+                    self.x[5] = max(self.x[5], 0.0)
+            else:
+                self._pad_m = None  # lifted off
             return
         if self.x[2] > self._pad_m + self.params.pad_margin_m:
             self._pad_m = None  # left the pad
@@ -161,8 +191,12 @@ class FusionFilter:
         if np.any(implausible(a if self.params.use_horizontal_acceleration else a[2:], self.params)):
             self._acc_fault_t = t_s  # a knock or a sensor fault: neither integrated nor in the bias
             return
+        if self._liftoff is not None:
+            self._liftoff.acceleration(t_s, a)
         self._a, self._acc_sum, self._acc_count = debias(self._acc_sum, self._acc_count, a, self.params)
         self._acc_t = t_s
+        if abs(self._a[2]) > self.params.knock_mps2:
+            self._knock_t = t_s
 
     def attitude(self, t_s: float, attitude_rad: np.ndarray) -> None:
         """Roll, pitch, yaw (3,) rad: used by the power updates that follow."""
@@ -178,13 +212,41 @@ class FusionFilter:
         reading = float(altitude_m) - self._baro_first + self._z0
         predicted, h = barometer_measurement(x)
         innovation = reading - predicted
-        if self._pad_m is not None and reading - x[B] < self._pad_m - prm.pad_hold_sigma * prm.baro_std_m:
+        s = h @ cov @ h + prm.baro_std_m**2
+        inside = innovation**2 <= prm.gate_sigma**2 * s
+        phase = None
+        if self._liftoff is not None:
+            self._liftoff.barometer(t_s, float(altitude_m))
+            phase = self._liftoff.at(t_s)
+            if phase == SPINNING or t_s < self._liftoff.liftoff_t_s + prm.propwash_s:
+                self._steps.forget()
+                return  # the propwash dip
+        held, step = self._steps.take(innovation, t_s, self._knock_t)
+        if step:
+            # The step, as measured from baro_step_after samples (reanchor takes a run's first half).
+            self.x, self.cov = reanchor(x, cov, [step] * (2 * prm.baro_step_after), prm)
+            self.resets += 1
+            self._step_t = t_s
+        if held:
+            return
+        if phase == RESTING:
+            verdict, run = self._guard.resting(innovation, inside)
+            if verdict is Verdict.REANCHOR:
+                self._reanchor(run)
+            if verdict is Verdict.USE:
+                self.x, self.cov = scalar_update(x, cov, BAROMETER_ROW, innovation, s)
+                self._keep_above_pad()
+            return
+        if (
+            self._liftoff is None
+            and self._pad_m is not None
+            and reading - x[B] < self._pad_m - prm.pad_hold_sigma * prm.baro_std_m
+        ):
             verdict, run = self._guard.below_the_pad(innovation)  # the spin-up dip, or a step
             if verdict is Verdict.REANCHOR:
                 self._reanchor(run)
             return
-        s = h @ cov @ h + prm.baro_std_m**2
-        verdict, run = self._guard.screen(innovation, innovation**2 <= prm.gate_sigma**2 * s)
+        verdict, run = self._guard.screen(innovation, inside)
         if verdict is Verdict.ARBITRATE:
             # Two seconds of disagreement: either the barometer's zero stepped, or the
             # filter's height ran off (a knock integrated) and gates the barometer out.

@@ -8,10 +8,18 @@ filter's height than the spell's own level; after ``baro_reanchor_after`` sample
 arbitrate (:func:`explains_better`) between a height that ran off (:func:`height_reset`) and a
 step in the barometer's zero (:func:`reanchor`).  On the take-off pad, samples below it are
 dropped, unless as many in a row say the zero stepped on the pad.
+
+Steps are also told early, by :class:`StepDetector` (see ``FusionParams.baro_step_after``): a
+jump in the innovations that keeps its new level while the accelerometer is quiet is a step in
+the zero, whatever the phase of flight, measured as the difference of the levels either side
+of it.  Resting on the pad, where the height is known, a short run off the gate is one
+(:meth:`BarometerGuard.resting`).
 """
 
 from __future__ import annotations
 
+import math
+from collections import deque
 from enum import Enum
 
 import numpy as np
@@ -59,6 +67,18 @@ class BarometerGuard:
             return Verdict.REANCHOR, run
         return Verdict.DROP, []
 
+    def resting(self, innovation: float, inside: bool) -> tuple[Verdict, list[float]]:
+        """A sample while the drone rests on its pad (its height known): off the gate,
+        ``pad_reanchor_after`` in a row are a step in the zero; inside, it is used."""
+        if inside:
+            self.below_pad = []
+            return Verdict.USE, []
+        self.below_pad.append(innovation)
+        if len(self.below_pad) >= self.params.pad_reanchor_after:
+            run, self.below_pad = self.below_pad, []
+            return Verdict.REANCHOR, run
+        return Verdict.DROP, []
+
     def screen(self, innovation: float, inside: bool) -> tuple[Verdict, list[float]]:
         """A sample at or above the pad, ``inside`` the innovation gate or not: its verdict and,
         for a long spell, the spell's innovations."""
@@ -81,6 +101,66 @@ class BarometerGuard:
             self.suspect = [innovation]
             return Verdict.DROP, []
         return Verdict.USE, []
+
+
+class StepDetector:
+    """The barometer's step detector (``FusionParams.baro_step_after``): a jump in the
+    innovations, watched for a few samples, is a step in the zero if it keeps its level.
+
+    Its memory is a few innovations, whatever the flight's length.
+    """
+
+    def __init__(self, prm: FusionParams) -> None:
+        self.params = prm
+        self.recent: deque[float] = deque(maxlen=5)  # the latest innovations taken in
+        self.watch: list[float] = []  # innovations held out since a jump
+        self.watch_t = math.nan
+
+    @property
+    def watching(self) -> bool:
+        return bool(self.watch)
+
+    def forget(self) -> None:
+        """Start afresh (after samples the filter did not take: the propwash dip's)."""
+        self.recent.clear()
+        self.watch = []
+
+    def take(self, innovation: float, t_s: float, knock_t_s: float) -> tuple[bool, float]:
+        """One sample's innovation: (held out, the step found or 0).  ``knock_t_s``: the latest
+        time the accelerometer read beyond ``knock_mps2``."""
+        prm = self.params
+        if prm.baro_step_after <= 0:
+            return False, 0.0
+        if self.watch:
+            self.watch.append(innovation)
+            if len(self.watch) < prm.baro_step_after:
+                return True, 0.0
+            after = np.array(self.watch)
+            before = float(np.median(list(self.recent)[-3:]))
+            # The first samples after the jump against the last before: over those few tenths
+            # of a second the height the innovations are taken against has coasted least.
+            jump = float(np.median(after[:3])) - before
+            kept = bool(np.all(np.abs(after - before) > prm.baro_jump_trigger_m))
+            quiet = not knock_t_s >= self.watch_t - prm.max_hold_s
+            self.watch = []
+            self.recent.clear()
+            if (
+                quiet
+                and kept
+                and abs(jump) >= prm.baro_jump_m
+                and float(np.ptp(after)) <= prm.baro_step_spread_m
+            ):
+                self.recent.extend(after - jump)
+                return True, jump
+            return False, 0.0
+        if (
+            len(self.recent) >= 3
+            and abs(innovation - float(np.median(self.recent))) > prm.baro_jump_trigger_m
+        ):
+            self.watch, self.watch_t = [innovation], t_s
+            return True, 0.0
+        self.recent.append(innovation)
+        return False, 0.0
 
 
 def reanchor(
@@ -136,4 +216,12 @@ def outside_ellipse(fix: np.ndarray, x: np.ndarray, cov: np.ndarray, fix_std_m: 
     return float(d @ np.linalg.solve(s, d)) > _CHI2_2DOF_999
 
 
-__all__ = ["BarometerGuard", "Verdict", "explains_better", "height_reset", "outside_ellipse", "reanchor"]
+__all__ = [
+    "BarometerGuard",
+    "StepDetector",
+    "Verdict",
+    "explains_better",
+    "height_reset",
+    "outside_ellipse",
+    "reanchor",
+]

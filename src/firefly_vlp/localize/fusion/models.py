@@ -100,7 +100,7 @@ BAROMETER_ROW.flags.writeable = False
 
 def bound_measurement(x: np.ndarray, axis: int) -> tuple[float, np.ndarray]:
     """A bound's model (the pad, a wall, the floor or ceiling): the position coordinate
-    ``axis`` (0-2), and its Jacobian (DIM,)."""
+    ``axis`` (0-2; or a speed, 3-5, held at zero on the pad), and its Jacobian (DIM,)."""
     h = np.zeros(DIM)
     h[axis] = 1.0
     return float(x[axis]), h

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from firefly_vlp.errors import InputError, check_number
 from firefly_vlp.localize.inputs import InputParams
+from firefly_vlp.localize.liftoff import LiftoffParams
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -74,7 +75,37 @@ class FusionParams(InputParams):
     lost_after_epochs: int = 3
     iterations: int = 3
     degraded_trace_m2: float = 0.25
-    #: The take-off pad (when the log gives its height z₀): the drone cannot be below it.  Until
+    #: Barometer steps, told early (:class:`~firefly_vlp.localize.fusion.guards.StepDetector`):
+    #: an innovation ``baro_jump_trigger_m`` off the last few opens a watch of
+    #: ``baro_step_after`` samples, held out; if they keep a level of their own (within
+    #: ``baro_step_spread_m``) at least ``baro_jump_m`` from the one before, and no debiased
+    #: vertical acceleration beyond ``knock_mps2`` came from ``max_hold_s`` before the watch on
+    #: (the height cannot have run off), the zero stepped and the offset moves by the jump.  On
+    #: the real flights t1-t8 the barometer's own level moves by at most 0.29 m from five samples
+    #: to the next five in flight (the truth's noise included); the thresholds were chosen on
+    #: t1-t4, where no clean flight has a step told, and checked on t5-t8 (none either).
+    #: ``baro_step_after = 0`` turns the detector off.
+    baro_step_after: int = 4
+    baro_jump_trigger_m: float = 0.25
+    baro_jump_m: float = 0.35
+    baro_step_spread_m: float = 0.25
+    knock_mps2: float = 5.0
+    #: The take-off pad's phases, told by :mod:`~firefly_vlp.localize.liftoff` from the
+    #: accelerometer and the barometer, never from the estimate (``use_liftoff_detector``; the
+    #: rule below, on the estimate, is kept for ``False``): resting, the height is held on the
+    #: pad, its speed zero, and a barometer sample off the gate is a step in its zero
+    #: (``pad_reanchor_after`` of them in a row re-anchor it: the height is known there);
+    #: spinning, the accelerometer takes the climb in from spin-up, bounded below by the pad
+    #: (the real drones rise 2-4 cm before the truth's 3 cm lift-off is told); the barometer
+    #: samples from spin-up to ``propwash_s`` after lift-off are the propwash dip's, dropped
+    #: (the real logs read 12-24 cm low 0.1 s after lift-off, within 5 cm after 0.2 s).
+    #: Chosen on t1-t4 (spin-up and lift-off as the detector's own docstring says).
+    use_liftoff_detector: bool = True
+    liftoff: LiftoffParams = field(default_factory=LiftoffParams)
+    propwash_s: float = 0.3
+    pad_reanchor_after: int = 5
+    #: Without the lift-off detector (``use_liftoff_detector = False``), the take-off pad (when
+    #: the log gives its height z₀): the drone cannot be below it.  Until
     #: the height estimate first rises ``pad_margin_m`` above it, a barometer sample that puts
     #: the drone more than ``pad_hold_sigma`` × σ_baro below the pad is dropped (the
     #: propellers' spin-up dip, −1 to −2.65 m in the real logs, whose first samples would
@@ -104,16 +135,24 @@ class FusionParams(InputParams):
             "max_coast_s",
             "pad_std_m",
             "pad_hold_sigma",
+            "baro_jump_trigger_m",
+            "baro_jump_m",
+            "baro_step_spread_m",
+            "knock_mps2",
         )
         for name in positive:
             check_number(f"fusion {name}", getattr(self, name))
         check_number("fusion baro_drift_std_m_per_sqrt_s", self.baro_drift_std_m_per_sqrt_s, allow_low=True)
         check_number("fusion pad_margin_m", self.pad_margin_m, allow_low=True)
+        check_number("fusion propwash_s", self.propwash_s, allow_low=True)
+        if self.baro_step_after < 0:
+            raise InputError("fusion baro_step_after must be >= 0 (0: no step detector)")
         counts = (
             self.iterations,
             self.lost_after_epochs,
             self.baro_reanchor_after,
             self.baro_clear_after,
+            self.pad_reanchor_after,
         )
         if min(counts) < 1:
             raise InputError("fusion iteration and sample counts must be >= 1")

@@ -43,10 +43,14 @@ def test_nees_of_a_perfect_estimate_is_zero_and_scales_with_the_covariance() -> 
 
 def test_the_spin_up_dip_does_not_pull_the_height_below_the_pad() -> None:
     """The simulated barometer dips 2 m as the propellers spin up on the pad.  The pad bounds the
-    height until the drone has left it: the estimate stays on the pad to 2 cm before lift-off
-    (without the pad the dip pulls it 5 cm or more off in some flight), the dip does not come
-    back after lift-off through the barometer's offset (the first 2 s of the climb are no worse
-    than without the pad, and within 15 cm), and the bound lets go once the drone has climbed."""
+    height until the drone has left it (told by the lift-off detector): the estimate stays on
+    the pad within the stated take-off height's uncertainty (``initial_z_std_m``, 0.1 m; 3.8-6.3
+    cm here, the barometer's wander moving the height within its prior, as the pad's speed is
+    held but not its height), where without the pad the dip pulls it 7-18 cm off; the dip does
+    not come back after lift-off through the barometer's offset (the first 2 s of the climb are
+    no worse than without the pad, and within 20 cm: 6-15 cm here, where holding the height on
+    the pad, and the estimate's old rule, gave 4-5 cm on these flights but 15.74 and 15.25 cm
+    against 15.09 cm mean on the real t1-t4), and the bound lets go once the drone has climbed."""
     on_pad_error = {True: [], False: []}
     for seed in (1, 2, 3):
         log = synthetic_flight(Testbed.firefly_logs(), np.random.default_rng(seed))
@@ -68,9 +72,10 @@ def test_the_spin_up_dip_does_not_pull_the_height_below_the_pad() -> None:
             on_pad_error[with_pad].append(error[on_pad].max())
             climb_error[with_pad] = error[climb].max()
             assert not flt.on_pad
-        assert climb_error[True] <= climb_error[False] and climb_error[True] < 0.15
-    assert max(on_pad_error[True]) < 0.02
-    assert max(on_pad_error[False]) > 0.05
+        assert climb_error[True] <= climb_error[False] and climb_error[True] < 0.2
+        assert on_pad_error[True][-1] < on_pad_error[False][-1]
+    assert max(on_pad_error[True]) < 0.1
+    assert max(on_pad_error[False]) > 0.1
 
 
 @pytest.mark.parametrize("step_m", [1.0, -1.0])

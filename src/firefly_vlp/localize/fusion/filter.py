@@ -161,17 +161,16 @@ class FusionFilter:
         return self._pad_m is not None
 
     def _keep_above_pad(self) -> None:
-        """The take-off pad's bound: with the lift-off detector, the height held on the pad at
-        rest and kept above it while the motors spin, until lift-off; without, a height below
-        the pad projected back onto it until the estimate has left it."""
+        """The take-off pad's bound: with the lift-off detector, the speed held at zero at rest
+        and the height kept above the pad while the motors spin, until lift-off; without, a
+        height below the pad projected back onto it until the estimate has left it."""
         if self._pad_m is None:
             return
         if self._liftoff is not None:
             phase = self._liftoff.at(self._t)
             if phase == RESTING:
-                if self.x[2] != self._pad_m or self.x[5] != 0.0:
-                    self._project(2, self._pad_m)
-                    self._project(5, 0.0)  # at rest
+                if self.x[5] != 0.0:
+                    self._project(5, 0.0)  # at rest; the height keeps its prior (initial_z_std_m)
             elif phase == SPINNING:
                 if self.x[2] < self._pad_m:
                     self._project(2, self._pad_m)

@@ -40,7 +40,12 @@ class FusionParams(InputParams):
     baro_drift_std_m_per_sqrt_s: float = 0.03
     power_log_std: float = 1.0
     initial_xy_std_m: float = 1.0
-    initial_z_std_m: float = 0.05
+    #: The stated take-off height's uncertainty (m): with the lift-off detector the height
+    #: keeps this prior on the pad (only its speed is held at zero there), so that the
+    #: barometer on the pad and the LEDs and barometer in flight can move it.  Chosen on t1-t4
+    #: among 0.05 / 0.1 / 0.15 / 0.2 m: 15.75 / 15.09 / 15.15 / 15.15 cm mean (the height
+    #: held on the pad instead: 15.74 cm).
+    initial_z_std_m: float = 0.1
     gate_sigma: float = 3.0
     #: LEDs seen further off their axis than this are left out of the update.  On the real
     #: flights the calibrated Lambertian model's log residual is within ±0.5 up to about 50°
@@ -92,9 +97,9 @@ class FusionParams(InputParams):
     knock_mps2: float = 5.0
     #: The take-off pad's phases, told by :mod:`~firefly_vlp.localize.liftoff` from the
     #: accelerometer and the barometer, never from the estimate (``use_liftoff_detector``; the
-    #: rule below, on the estimate, is kept for ``False``): resting, the height is held on the
-    #: pad, its speed zero, and a barometer sample off the gate is a step in its zero
-    #: (``pad_reanchor_after`` of them in a row re-anchor it: the height is known there);
+    #: rule below, on the estimate, is kept for ``False``): resting, the speed is held at zero
+    #: and a barometer sample off the gate is a step in its zero (``pad_reanchor_after`` of
+    #: them in a row re-anchor it: the height is known there to ``initial_z_std_m``);
     #: spinning, the accelerometer takes the climb in from spin-up, bounded below by the pad
     #: (the real drones rise 2-4 cm before the truth's 3 cm lift-off is told); the barometer
     #: samples from spin-up to ``propwash_s`` after lift-off are the propwash dip's, dropped

@@ -12,7 +12,6 @@ import pytest
 
 from firefly_vlp.flight import Barometer, SensorSuite
 from firefly_vlp.io import read_firefly_mat
-from firefly_vlp.localize.height import event_order
 from firefly_vlp.localize.liftoff import AIRBORNE, RESTING, SPINNING, LiftoffDetector
 from firefly_vlp.log import FlightLog
 from firefly_vlp.simulate.direct_readings import SyntheticFlight, synthetic_flight
@@ -31,18 +30,14 @@ def _detect(
     """The detector fed ``log``'s accelerometer (unless not) and barometer in time order, and the
     phase after each sample."""
     detector = LiftoffDetector()
-    acc, baro = log.acceleration, log.barometer
-    assert acc is not None and baro is not None
-    acc_t = acc.t_s if with_acceleration else acc.t_s[:0]
-    kinds, index, _ = event_order(acc_t, acc_t[:0], baro.t_s, acc_t[:0])
+    names = ["acceleration", "barometer"] if with_acceleration else ["barometer"]
     phases = []
-    for kind, i in zip(kinds, index, strict=True):
-        if kind == 0:
-            detector.acceleration(float(acc.t_s[i]), acc.values[i])
-            phases.append((float(acc.t_s[i]), detector.phase))
+    for event in log.events(names):
+        if event.stream == "acceleration":
+            detector.acceleration(event.t_s, event.values)
         else:
-            detector.barometer(float(baro.t_s[i]), float(baro.values[i, 0]))
-            phases.append((float(baro.t_s[i]), detector.phase))
+            detector.barometer(event.t_s, float(event.values[0]))
+        phases.append((event.t_s, detector.phase))
     return detector, phases
 
 

@@ -15,6 +15,6 @@ compiled code.
 numba is imported when a localizer first runs, not when the package is imported (start-up); the
 compiled code is cached beside these files (``cache=True``), so only the first run on an install
 compiles (a few seconds), later runs load it.  numba checks a cached kernel against its own
-file only: after editing :mod:`.model` or :mod:`~firefly_vlp.channel`, clear
-``__pycache__/*.nbi`` here (a developer's concern; an install starts with no cache).
+file only, so :mod:`.cache` hashes the sources of every compiled function together and removes
+a cache written from other sources before any kernel loads.
 """

@@ -6,7 +6,7 @@ one module per job beside what it computes:
 * :mod:`.solve`: Firefly's Levenberg–Marquardt solve and linear start (trilateration, firefly);
 * :mod:`.sweep`: Indirect-H's exhaustive and fast height sweeps;
 * :mod:`.swarm`: PSO's fitness and swarm;
-* :mod:`.height`: the height filter's scan.
+* :mod:`.screen`: the fix screen's forward-model miss (:func:`~firefly_vlp.localize.base.screened_fixes`).
 
 Each kernel is the one definition of its algorithm; the modules that document the maths call it
 on any number of rows (epochs), one row when streaming, so batch and streaming run the same

@@ -207,7 +207,7 @@ class FireflyStream(StreamingLocalizer):
     Fixed from those: steps 2 and 3 (:func:`fixes`).
     """
 
-    reads = ("acceleration", "attitude", "barometer", "power")
+    reads = ("power", "attitude", "acceleration", "barometer")
 
     def __init__(self, localizer: Firefly, testbed: Testbed, takeoff_height_m: float | None = None) -> None:
         super().__init__(testbed, localizer.name)

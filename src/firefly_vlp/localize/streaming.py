@@ -84,7 +84,8 @@ class StreamingLocalizer:
     checked and otherwise ignored.
     """
 
-    #: The streams the method reads (the replay takes these in, in the log's event order).
+    #: The streams the method reads, power among them (the replay requires them, in this order,
+    #: and takes them in in the log's event order).
     reads: tuple[str, ...] = ("power",)
 
     def __init__(self, testbed: Testbed, name: str) -> None:
@@ -228,8 +229,8 @@ def replay(log: FlightLog, stream: StreamingLocalizer, *, per_epoch: bool = Fals
     fix made at once.  ``per_epoch``: each sample pushed as a drone would, each epoch's estimate
     made as it arrives.  The same parts on the same kernels, so the same estimates.
     """
-    names, kinds, index, times = log.event_table(stream.reads, by=stream.name)  # requires them
-    power = log.require("power", by=stream.name)[0]
+    power = log.require(*stream.reads, by=stream.name)[stream.reads.index("power")]
+    names, kinds, index, times = log.event_table(stream.reads, by=stream.name)
     values = [log.require(name)[0].values for name in names]
     power_kind = names.index("power")
     takes = [stream._sensors.get(name) for name in names]

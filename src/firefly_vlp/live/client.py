@@ -21,6 +21,7 @@ import contextlib
 import dataclasses
 import math
 import queue
+import signal
 import threading
 import time
 from collections import deque
@@ -33,6 +34,7 @@ import numpy as np
 from firefly_vlp.errors import InputError
 from firefly_vlp.io.mapped_flight import flight_from_samples
 from firefly_vlp.io.mapping import LogMapping, Source
+from firefly_vlp.io.outputs import check_output
 from firefly_vlp.live.blocks import FETCH_AS, BlockPlan, Sample, SampleMerger, plan_blocks
 from firefly_vlp.live.estimates_writer import EstimatesWriter
 from firefly_vlp.live.outcome import (
@@ -101,10 +103,7 @@ def run_live(
     mapping = mapping or LogMapping.firefly_deck()
     check_power_width(mapping.power[0], testbed.n_leds, uri)
     stream = streaming_localizer(localizer, testbed, takeoff_height_m)  # refuses a non-streaming method
-    if out.exists() and not force:
-        raise InputError(f"{out}: already exists; not overwriting it (--force to replace)")
-    if not out.parent.is_dir():
-        raise InputError(f"{out}: folder {out.parent} does not exist")
+    check_output(out, "file", force=force)  # before connecting: the output policy (io/outputs.py)
 
     inbox: queue.Queue[tuple[Any, ...]] = queue.Queue()
     heard = {"packet": time.monotonic(), "data": time.monotonic()}
@@ -199,8 +198,14 @@ def run_live(
                             cf.extpos.send_extpos(x, y, z)
                             result.extpos_sent += 1
 
+        # Ctrl-C ends the loop between samples, never inside one: a KeyboardInterrupt raised in
+        # the middle of take() lost the rest of the samples released with the one it cut, and
+        # the epochs after them (written at the end, from the drained inbox) were computed
+        # without those samples: not the estimates of the flight as received.
+        interrupted = threading.Event()
+        previous = _catch_sigint(interrupted)
         try:
-            while True:
+            while not interrupted.is_set():
                 try:
                     message = inbox.get(timeout=0.05)
                 except queue.Empty:
@@ -226,8 +231,12 @@ def run_live(
                     recent = [t for t in epochs_at if t > time.perf_counter() - 2.0]
                     status(status_line(result, len(recent) / 2.0, last_fix))
                     last_status = now
+            else:
+                result.reason = INTERRUPTED
         except KeyboardInterrupt:
             result.reason = INTERRUPTED
+        finally:
+            _restore_sigint(previous)
         _drain(inbox, merger, take)
         take(merger.flush())
         result.late = merger.late
@@ -239,6 +248,21 @@ def run_live(
         if writer is not None:
             writer.close()
         _close(cf)
+
+
+def _catch_sigint(flag: threading.Event) -> Any:
+    """SIGINT sets ``flag`` instead of raising KeyboardInterrupt; returns what to restore with
+    :func:`_restore_sigint` (nothing off the main thread, where Python takes no signals)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    previous = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, lambda _signum, _frame: flag.set())
+    return signal.default_int_handler if previous is None else previous
+
+
+def _restore_sigint(previous: Any) -> None:
+    if previous is not None:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _drain(

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 from pathlib import Path
 from typing import IO
 
@@ -10,6 +12,7 @@ import numpy as np
 
 from firefly_vlp.errors import InputError
 from firefly_vlp.io.estimates import COLUMNS
+from firefly_vlp.io.outputs import check_output
 from firefly_vlp.localize import EpochEstimate
 from firefly_vlp.localize.base import STD_COLUMNS
 
@@ -22,8 +25,14 @@ class EstimatesWriter:
     alone when the file is closed without any."""
 
     def __init__(self, path: Path, *, force: bool = False) -> None:
+        check_output(path, "file", force=force)  # the output policy (io/outputs.py)
+        if force and os.path.lexists(path):
+            # Replaced, not written through: a link goes (never its target), and a file's other
+            # hard links keep their contents.
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(path)
         try:
-            self._file: IO[str] = open(path, "w" if force else "x", newline="")  # noqa: SIM115
+            self._file: IO[str] = open(path, "x", newline="")  # noqa: SIM115
         except FileExistsError:
             raise InputError(f"{path}: already exists; not overwriting it (--force to replace)") from None
         except OSError as exc:

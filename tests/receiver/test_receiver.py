@@ -584,7 +584,7 @@ def test_the_chain_in_chunks_reads_the_whole_flights_bytes(chunk_windows: int) -
 def test_the_receivers_noise_is_measured_once_per_receiver_not_per_led_layout() -> None:
     """The chain never reads where the LEDs are: a testbed with its LEDs moved gets the same
     floor, crosstalk and ceilings, from the measurement already made."""
-    from firefly_vlp.receiver import chain
+    from firefly_vlp.receiver import characterise
 
     testbed = Testbed.paper()
     moved = replace(
@@ -593,14 +593,18 @@ def test_the_receivers_noise_is_measured_once_per_receiver_not_per_led_layout() 
     )
     params = ChainParams.firmware()
     first = (
-        chain.dark_floor_w(params, testbed),
+        characterise.dark_floor_w(params, testbed),
         crosstalk(params, testbed),
         saturation_reading_w(params, testbed),
     )
-    hits = chain._crosstalk.cache_info().hits
-    again = (chain.dark_floor_w(params, moved), crosstalk(params, moved), saturation_reading_w(params, moved))
+    hits = characterise._crosstalk.cache_info().hits
+    again = (
+        characterise.dark_floor_w(params, moved),
+        crosstalk(params, moved),
+        saturation_reading_w(params, moved),
+    )
     assert again == first
-    assert chain._crosstalk.cache_info().hits == hits + 1
+    assert characterise._crosstalk.cache_info().hits == hits + 1
     other = replace(
         testbed,
         leds=tuple(replace(led, frequency_hz=2 * led.frequency_hz) for led in testbed.leds[:3])

@@ -11,6 +11,7 @@ sample at the ADC rate, window by window at the reading rate.  One file per stag
     demodulate.py    amplitude spectrum, the firmware's bin search, read-out in power units
     chain.py         ChainParams and demodulated_power(): the whole chain, and why it loses
                      amplitude at 240/480 Hz (the numbers are in its docstring)
+    characterise.py  a chain measured on itself: its dark floor, crosstalk, saturation
     plan.py          frequency plans: N frequency IDs a chain separates, and which leak
 
 Use: pick sample times, evaluate the one channel model there, run the chain::
@@ -37,13 +38,11 @@ from firefly_vlp.receiver.adc import Adc, SamplingSchedule, adc_codes, digitise_
 from firefly_vlp.receiver.ambient import AmbientLight, ambient_power_w
 from firefly_vlp.receiver.chain import (
     ChainParams,
-    crosstalk,
-    dark_floor_w,
     demodulated_power,
     demodulated_power_in_chunks,
     photodiode_voltage_v,
-    saturation_reading_w,
 )
+from firefly_vlp.receiver.characterise import crosstalk, dark_floor_w, saturation_reading_w
 from firefly_vlp.receiver.demodulate import (
     BinPicking,
     amplitude_spectrum,

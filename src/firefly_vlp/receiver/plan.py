@@ -31,7 +31,8 @@ import numpy as np
 
 from firefly_vlp.errors import InputError
 from firefly_vlp.optics import Led, Photodiode
-from firefly_vlp.receiver.chain import ChainParams, crosstalk
+from firefly_vlp.receiver.chain import ChainParams
+from firefly_vlp.receiver.characterise import crosstalk
 from firefly_vlp.receiver.demodulate import nominal_bins, search_bins
 from firefly_vlp.testbed import FloatArray, Testbed
 

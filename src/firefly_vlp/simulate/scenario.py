@@ -134,7 +134,7 @@ def with_receiver_noise(params: SimulationParams, fields: Collection[str]) -> Si
         return params
     _check_receiver_noise(fields, "with_receiver_noise")
     testbed, receiver = params.testbed, params.receiver
-    # Each measured once per receiver and set of frequency IDs (receiver.receiver_view).
+    # Each measured once per receiver and set of frequency IDs (receiver.characterise.receiver_view).
     measured = {name: RECEIVER_NOISE[name](receiver, testbed) for name in fields}
     noise = dataclasses.replace(testbed.noise, **measured)
     return dataclasses.replace(params, testbed=dataclasses.replace(testbed, noise=noise))

@@ -304,7 +304,9 @@ def test_a_stale_acceleration_is_integrated_for_exactly_max_hold(t_a: float, hol
 
 
 def test_fusion_integrates_a_stale_acceleration_for_exactly_max_hold() -> None:
-    prm = FusionParams(acc_bias_samples=1)
+    # Without the lift-off detector: it would hold a drone that never spun up at rest (speed 0),
+    # and the rule under test is the stale input's.
+    prm = FusionParams(acc_bias_samples=1, use_liftoff_detector=False)
     flt = FusionFilter(Testbed.paper(), prm, takeoff_height_m=0.2)
     flt.acceleration(0.0, np.zeros(3))  # the bias: zero
     flt.acceleration(31.9, np.array([0.0, 0.0, 2.0]))

@@ -14,6 +14,7 @@ import numba
 import numpy as np
 
 from firefly_vlp import channel
+from firefly_vlp import testbed as _testbed
 from firefly_vlp.localize.compiled.cache import purge_stale_kernels
 from firefly_vlp.testbed import Testbed
 
@@ -28,6 +29,7 @@ visible = jit(channel.visible)
 parallel_distance_power = jit(channel.parallel_distance_power)
 distance_from_power = jit(channel.distance_from_power)
 up_axis_components = jit(channel.up_axis_components)
+expected_reading_w = jit(_testbed.expected_reading_w)  # a reading's mean: sqrt(M² + floor²)
 
 
 def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:

@@ -8,10 +8,7 @@ import math
 
 import numpy as np
 
-from firefly_vlp import testbed
-from firefly_vlp.localize.compiled.model import jit, led_power
-
-expected_reading_w = jit(testbed.expected_reading_w)
+from firefly_vlp.localize.compiled.model import expected_reading_w, jit, led_power
 
 
 @jit

@@ -19,8 +19,8 @@ import math
 
 import numpy as np
 
-from firefly_vlp import testbed as _testbed
 from firefly_vlp.localize.compiled.model import (
+    expected_reading_w,
     jit,
     lambertian_gradient,
     led_power,
@@ -31,8 +31,6 @@ from firefly_vlp.localize.compiled.model import (
 #: The state's dimension: position (3), velocity (3), barometer offset.
 DIM = 7
 _B = 6
-
-_expected_reading_w = jit(_testbed.expected_reading_w)
 
 
 @jit
@@ -119,7 +117,7 @@ def power_model(
     for i in range(log_expected.shape[0]):
         pr, vx, vy, vz, d, c_psi, c_theta = led_power(model, i, x[0], x[1], x[2], up)
         cos_psi[i] = c_psi
-        expected = max(_expected_reading_w(pr, floor_w), tiny_w)
+        expected = max(expected_reading_w(pr, floor_w), tiny_w)
         log_expected[i] = math.log(expected)
         for k in range(DIM):
             jacobian[i, k] = 0.0

@@ -140,3 +140,45 @@ def test_power_falls_with_distance_and_scales_with_pt() -> None:
         base, leds=tuple(dataclasses.replace(led, pt_w=2 * led.pt_w) for led in base.leds)
     )
     np.testing.assert_allclose(received_power(doubled, above), 2 * received_power(base, above))
+
+
+DIFFUSE_W = (3e-7, 2e-7, 4e-7, 1e-7)
+
+
+def test_diffuse_term_adds_the_same_power_everywhere_and_moves_no_gradient() -> None:
+    # Eq. 1b: P = P_LOS + D_i, D_i the same at every pose (also where the line of sight is cut),
+    # so the gradient is the line of sight's alone.
+    plain = Testbed.firefly_logs()
+    lit = plain.with_diffuse_powers(DIFFUSE_W)
+    rng = np.random.default_rng(4)
+    pos = rng.uniform([0.3, 0.3, 0.6], [1.7, 1.7, 1.8], size=(20, 3))
+    att = np.radians(rng.uniform(-8, 8, size=(20, 3)))
+    att[0] = np.radians([0.0, 85.0, 0.0])  # photodiode almost sideways: some LEDs out of view
+    np.testing.assert_allclose(
+        received_power(lit, pos, att) - received_power(plain, pos, att),
+        np.broadcast_to(DIFFUSE_W, (20, 4)),
+        rtol=1e-9,
+    )
+    _, grad_plain = received_power_gradient(plain, pos, att)
+    pr, grad = received_power_gradient(lit, pos, att)
+    np.testing.assert_array_equal(grad, grad_plain)
+    np.testing.assert_array_equal(pr, received_power(lit, pos, att))
+
+
+def test_inversions_round_trip_the_forward_model_with_a_diffuse_term() -> None:
+    testbed = Testbed.firefly_logs().with_diffuse_powers(DIFFUSE_W)
+    rng = np.random.default_rng(5)
+    pos = rng.uniform([0.2, 0.2, 0.5], [1.8, 1.8, 1.9], size=(50, 3))
+    level = np.zeros((50, 3))
+    _, d_true, _, _ = geometry(testbed, pos, level)
+    np.testing.assert_allclose(
+        parallel_distance(testbed, received_power(testbed, pos, level), pos[:, 2]), d_true, rtol=1e-9
+    )
+    att = np.radians(rng.uniform(-10, 10, size=(50, 3)))
+    _, d_true, cos_psi, cos_theta = geometry(testbed, pos, att)
+    power = received_power(testbed, pos, att)
+    np.testing.assert_allclose(tilted_distance(testbed, power, cos_psi, cos_theta), d_true, rtol=1e-9)
+    # A reading below the diffuse term has no distance; one the diffuse term explains, none finite.
+    below = parallel_distance(testbed, 0.9 * np.array(DIFFUSE_W), np.array(1.0))
+    assert np.isnan(below).all()
+    assert np.isposinf(parallel_distance(testbed, np.array(DIFFUSE_W), np.array(1.0))).all()

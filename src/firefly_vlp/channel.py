@@ -1,10 +1,23 @@
-"""The line-of-sight channel: the one forward model, its derivatives, and its inversions.
+"""The channel: the one forward model, its derivatives, and its inversions.
 
-Lambertian emitter of order m, photodiode of area Ar (DESIGN.md, "Channel")::
+Lambertian emitter of order m, photodiode of area Ar (DESIGN.md, "Channel"): the line of sight::
 
-    Pr = Pt·g_i·g_pd · (m+1)/(2π) · cos^m(ψ) · Ar · cos(θ) / d²        (eq. 1)
+    P_LOS = Pt·g_i·g_pd · (m+1)/(2π) · cos^m(ψ) · Ar · cos(θ) / d²      (eq. 1)
 
-zero when the receiver is behind the LED (cos ψ ≤ 0) or outside its field of view (θ > Θc).
+zero when the receiver is behind the LED (cos ψ ≤ 0) or outside its field of view (θ > Θc),
+plus the LED's light off the room's surfaces, a power D_i the same wherever the drone is
+(``Led.diffuse_w``, 0 by default: the plain Lambertian channel)::
+
+    Pr = P_LOS + D_i                                                    (eq. 1b)
+
+On the real Firefly flights D_i is what the data ask for (``benchmarks/bench_pattern.py``):
+with the Lambertian channel alone, the log-power residual at the true pose swings with the
+emission angle (+0.4 on the axis, −0.2 at 20-40°, +0.3 to +1.5 beyond 40°) and, at a fixed
+angle, falls as the power rises, the mark of an additive term, not of a pattern.  Fitted beside
+the gain and order, D_i comes out 0.27-0.34 µW for every LED and flight (about half the median
+reading), the order 16-22 (the datasheet's 14, where the Lambertian fit had put 7), and the
+residual's spread falls from 0.51 to 0.30; a second Lambertian lobe or a receiver response other
+than cos θ adds nothing beside it (t1-t4, where the model was chosen; t5-t8 alike).
 With v = p_r − p_led, a the LED axis and b = −n the reversed photodiode normal in the world,
 cos ψ = v·a/d and cos θ = v·b/d (b = R·e_z for a photodiode facing down, along body −z;
 b = −R·e_z for one facing up, along body +z: ``Photodiode.facing``), so eq. 1 is
@@ -12,7 +25,8 @@ K·(v·a)^m·(v·b)/d^(m+3) and its gradient is::
 
     ∇_p Pr = Pr · [m·a/(v·a) + b/(v·b) − (m+3)·v/d²]                 (eq. 2)
 
-Distance inversions used by the trilateration steps of Firefly (paper §III):
+Distance inversions used by the trilateration steps of Firefly (paper §III), of a reading's
+line-of-sight part Pr − D_i (:func:`direct_power_w`; no distance where it is not positive):
 
 * parallel model (receiver level and facing the LED, LED axis vertical, cos ψ = cos θ = |h|/d
   with h the vertical distance to the LED: floor LEDs facing up under a photodiode facing
@@ -114,6 +128,23 @@ def lambertian_w(k_w: Any, m: Any, cos_psi: Any, cos_theta: Any, d_m: Any) -> An
     return k_w * abs(cos_psi) ** m * cos_theta / d_m**2
 
 
+def total_power_w(direct_w: Any, diffuse_w: Any) -> Any:
+    """Eq. 1b: a reading's power from its line-of-sight part and the LED's diffuse term (arrays
+    or, compiled, floats): the one place it is written."""
+    return direct_w + diffuse_w
+
+
+def direct_power_w(power_w: Any, diffuse_w: Any) -> Any:
+    """Eq. 1b inverted: the line-of-sight part of a power (arrays or, compiled, floats)."""
+    return power_w - diffuse_w
+
+
+def line_of_sight_power(testbed: Testbed, power_w: FloatArray) -> FloatArray:
+    """The line-of-sight part of readings (..., L) of ``testbed``'s LEDs (eq. 1b inverted): what
+    eq. 3 and eq. 4 invert; not positive where the diffuse term explains all of a reading."""
+    return direct_power_w(np.asarray(power_w, dtype=float), testbed.diffuse_powers_w)
+
+
 def lambertian_gradient(pr_w: Any, m: Any, a: Any, va_m: Any, b: Any, vb_m: Any, v_m: Any, d2_m2: Any) -> Any:
     """Eq. 2: ∇_p Pr (one component, or arrays of them) from Pr, the LED axis a, the receiver's
     reversed normal b, v = p − p_led, v·a, v·b and d²: the one place it is written (as eq. 1)."""
@@ -132,7 +163,7 @@ def _lambertian(
 def received_power(
     testbed: Testbed, position_m: FloatArray, attitude_rad: FloatArray | None = None
 ) -> FloatArray:
-    """Received power per LED (W), eq. 1: position (..., 3), attitude (..., 3) -> (..., L).
+    """Received power per LED (W), eq. 1 and 1b: position (..., 3), attitude (..., 3) -> (..., L).
 
     ``attitude_rad=None`` means a level receiver (the parallel assumption).
     """
@@ -143,11 +174,13 @@ def received_power(
 def power_from_geometry(
     testbed: Testbed, d: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray, leds: slice = slice(None)
 ) -> FloatArray:
-    """Eq. 1 with its cut from :func:`geometry`'s d, cos ψ, cos θ (..., L) for the LEDs ``leds``
-    of ``testbed`` (the geometry's columns for them): for a caller that varies only the LEDs'
-    gains and orders at fixed poses (the calibration's fit), the geometry computed once."""
+    """Eq. 1 with its cut, and eq. 1b, from :func:`geometry`'s d, cos ψ, cos θ (..., L) for the
+    LEDs ``leds`` of ``testbed`` (the geometry's columns for them): for a caller that varies only
+    the LEDs' gains, orders and diffuse terms at fixed poses (the calibration's fit), the
+    geometry computed once."""
     seen = _visible(testbed, cos_psi, cos_theta)
-    return np.where(seen, _lambertian(testbed, d, cos_psi, cos_theta, leds), 0.0)
+    direct = np.where(seen, _lambertian(testbed, d, cos_psi, cos_theta, leds), 0.0)
+    return total_power_w(direct, testbed.diffuse_powers_w[leds])
 
 
 def received_power_gradient(
@@ -157,7 +190,8 @@ def received_power_gradient(
     *,
     up_axis: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
-    """Received power (..., L) and its gradient with respect to position (..., L, 3), eq. 2.
+    """Received power (..., L), eq. 1 and 1b, and its gradient with respect to position
+    (..., L, 3), eq. 2 (the diffuse term does not move with the drone).
 
     ``up_axis`` is :func:`receiver_up_axis` of the attitude when the caller has it already
     (an iterative solver at fixed attitudes computes it once).
@@ -174,7 +208,7 @@ def received_power_gradient(
         va = (cos_psi * d)[..., None]
         vb = (cos_theta * d)[..., None]
         grad = lambertian_gradient(pr[..., None], m[:, None], a, va, b, vb, v, d[..., None] ** 2)
-    pr = np.where(visible, pr, 0.0)
+    pr = total_power_w(np.where(visible, pr, 0.0), testbed.diffuse_powers_w)
     grad = np.where(visible[..., None], grad, 0.0)
     return pr, grad
 
@@ -183,12 +217,14 @@ def parallel_distance(testbed: Testbed, power_w: FloatArray, height_m: FloatArra
     """Eq. 3: LED distance (m) from received power (..., L) at receiver height above the LEDs.
 
     ``height_m`` is the receiver's z in the testbed frame (..., ) and is taken relative to each
-    LED's own z.  Non-positive powers give NaN.
+    LED's own z.  A power whose line-of-sight part (:func:`line_of_sight_power`) is negative
+    gives NaN (zero: an infinite distance).
     """
     h = np.asarray(height_m, dtype=float)[..., None] - testbed.led_positions_m[:, 2]
     m = testbed.lambertian_orders
     with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = parallel_distance_power(testbed.power_constants_w, m, h, np.asarray(power_w, dtype=float))
+        direct = line_of_sight_power(testbed, power_w)
+        ratio = parallel_distance_power(testbed.power_constants_w, m, h, direct)
         return distance_from_power(np.where(ratio > 0, ratio, np.nan), m)
 
 
@@ -208,13 +244,15 @@ def distance_from_power(d_power: Any, m: Any) -> Any:
 def tilted_distance(
     testbed: Testbed, power_w: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray
 ) -> FloatArray:
-    """Eq. 4: LED distance (m) from received power with the angles known; all (..., L)."""
+    """Eq. 4: LED distance (m) from received power with the angles known; all (..., L).  A power
+    whose line-of-sight part (:func:`line_of_sight_power`) is negative gives NaN (zero: an
+    infinite distance)."""
     m = testbed.lambertian_orders
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = (
             testbed.power_constants_w
             * np.abs(cos_psi) ** m
             * np.asarray(cos_theta, dtype=float)
-            / np.asarray(power_w, dtype=float)
+            / line_of_sight_power(testbed, power_w)
         )
         return np.sqrt(np.where(ratio > 0, ratio, np.nan))

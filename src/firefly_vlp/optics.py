@@ -31,6 +31,10 @@ class Led:
 
     ``gain`` is a dimensionless per-LED factor on the received power (1 for an ideal LED);
     calibration estimates it.  ``normal`` is the unit emission axis (default straight up).
+    ``diffuse_w`` is the power (W, read out as the channel's line-of-sight power is) that this
+    LED's light reaches the photodiode with off the room's walls, floor and ceiling: the same
+    wherever the drone is (:mod:`~firefly_vlp.channel`, eq. 1b); 0 (the default) is a room
+    without reflections, the plain Lambertian channel.  Calibration estimates it.
     """
 
     position_m: tuple[float, float, float]
@@ -39,6 +43,7 @@ class Led:
     lambertian_order: float
     gain: float = 1.0
     normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    diffuse_w: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position_m", number_vector("LED position_m", self.position_m))
@@ -48,6 +53,7 @@ class Led:
         order = check_number("LED lambertian_order", self.lambertian_order, allow_low=True)
         object.__setattr__(self, "lambertian_order", order)
         object.__setattr__(self, "gain", check_number("LED gain", self.gain))
+        object.__setattr__(self, "diffuse_w", check_number("LED diffuse_w", self.diffuse_w, allow_low=True))
         normal = number_vector("LED normal", self.normal)
         norm = math.sqrt(sum(c * c for c in normal))
         if norm == 0:

@@ -292,6 +292,11 @@ class Testbed:
         return _frozen([led.lambertian_order for led in self.leds])
 
     @cached_property
+    def diffuse_powers_w(self) -> FloatArray:
+        """(L,) the LEDs' diffuse (reflected) power at the photodiode, D_i (W): channel eq. 1b."""
+        return _frozen([led.diffuse_w for led in self.leds])
+
+    @cached_property
     def transmit_powers_w(self) -> FloatArray:
         """(L,) transmit powers Pt (W)."""
         return _frozen([led.pt_w for led in self.leds])
@@ -314,6 +319,15 @@ class Testbed:
             raise InputError(f"need {self.n_leds} LED gains, got {len(gains)}")
         return replace(
             self, leds=tuple(replace(led, gain=g) for led, g in zip(self.leds, gains, strict=True))
+        )
+
+    def with_diffuse_powers(self, diffuse_w: FloatArray | tuple[float, ...]) -> Testbed:
+        """A copy whose LEDs' diffuse terms D_i (W, channel eq. 1b) are ``diffuse_w`` (one per LED)."""
+        diffuse = tuple(float(d) for d in diffuse_w)
+        if len(diffuse) != self.n_leds:
+            raise InputError(f"need {self.n_leds} LED diffuse powers, got {len(diffuse)}")
+        return replace(
+            self, leds=tuple(replace(led, diffuse_w=d) for led, d in zip(self.leds, diffuse, strict=True))
         )
 
     def permuted(self, order: tuple[int, ...] | list[int]) -> Testbed:

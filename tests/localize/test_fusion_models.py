@@ -54,11 +54,17 @@ def clear_of_the_edges(testbed: Testbed, x: np.ndarray, up: np.ndarray, step: fl
     return bool(np.all((np.abs(cos_theta - fov_cos) > margin) & (np.abs(cos_psi) > margin)))
 
 
-@pytest.mark.parametrize("preset", [Testbed.paper, Testbed.firefly_logs, Testbed.ceiling])
+def _firefly_logs_diffuse() -> Testbed:
+    return Testbed.firefly_logs().with_diffuse_powers((3e-7, 2e-7, 4e-7, 1e-7))  # channel eq. 1b
+
+
+@pytest.mark.parametrize(
+    "preset", [Testbed.paper, Testbed.firefly_logs, Testbed.ceiling, _firefly_logs_diffuse]
+)
 def test_the_power_model_jacobian_is_its_derivative(preset) -> None:  # type: ignore[no-untyped-def]
     """∂ log E / ∂x at random states, level and tilted up to ±25°, LEDs on the floor (photodiode
-    facing down: paper, firefly-logs) and on the ceiling (facing up: ceiling), agrees with central
-    differences of log E itself; only position moves it."""
+    facing down: paper, firefly-logs, and firefly-logs with diffuse terms) and on the ceiling
+    (facing up: ceiling), agrees with central differences of log E itself; only position moves it."""
     testbed = preset()
     rng = np.random.default_rng(12)
     checked = tilted = 0

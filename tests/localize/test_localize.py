@@ -49,13 +49,19 @@ def test_linear_ls_recovers_exact_ranges() -> None:
     assert np.all(np.isnan(linear_ls_2d(anchors, r2, two)))
 
 
+#: Diffuse terms of the size the real flights show (channel eq. 1b): 0.1-0.4 µW.
+DIFFUSE_W = (3e-7, 2e-7, 4e-7, 1e-7)
+
+
+@pytest.mark.parametrize("diffuse", [False, True])
 @pytest.mark.parametrize("tilted", [False, True])
-def test_ml_2d_recovers_the_exact_position_from_noiseless_powers(tilted: bool) -> None:
+def test_ml_2d_recovers_the_exact_position_from_noiseless_powers(tilted: bool, diffuse: bool) -> None:
     # Noiseless powers are those of a receiver that leaks nothing between LEDs: with the
     # firmware's crosstalk believed, the far LEDs' exact (leak-free) readings would count as
     # mostly leakage, and two LEDs alone leave the 2D fix ambiguous.
     logs = Testbed.firefly_logs()
     testbed = dataclasses.replace(logs, noise=dataclasses.replace(logs.noise, crosstalk=()))
+    testbed = testbed.with_diffuse_powers(DIFFUSE_W) if diffuse else testbed
     pos = _positions(40, 1)
     att = np.radians(np.random.default_rng(2).uniform(-7, 7, size=(40, 3))) if tilted else None
     power = received_power(testbed, pos, att)
@@ -65,9 +71,11 @@ def test_ml_2d_recovers_the_exact_position_from_noiseless_powers(tilted: bool) -
     assert np.all(sol.evals > 1)
 
 
-@pytest.mark.parametrize("coarse", [None, 0.01])
-def test_indirect_h_recovers_the_exact_position_from_noiseless_level_epochs(coarse: float | None) -> None:
-    testbed = Testbed.paper()
+@pytest.mark.parametrize(("coarse", "diffuse"), [(None, False), (0.01, False), (0.01, True)])
+def test_indirect_h_recovers_the_exact_position_from_noiseless_level_epochs(
+    coarse: float | None, diffuse: bool
+) -> None:
+    testbed = Testbed.paper().with_diffuse_powers(DIFFUSE_W) if diffuse else Testbed.paper()
     pos = _positions(25, 4, z_grid_mm=True)
     power = received_power(testbed, pos)
     fix, evals = indirect_h_fix(testbed, power, IndirectHParams(coarse_step_m=coarse))
@@ -75,9 +83,11 @@ def test_indirect_h_recovers_the_exact_position_from_noiseless_level_epochs(coar
     assert np.all(evals == (2000 if coarse is None else 200 + 3 * 21))
 
 
-def test_firefly_steps_two_and_three_recover_exact_xy_at_the_true_height() -> None:
-    """With the height known, the parallel start plus tilt-aware ML lands on the truth."""
-    testbed = Testbed.firefly_logs()
+@pytest.mark.parametrize("diffuse", [False, True])
+def test_firefly_steps_two_and_three_recover_exact_xy_at_the_true_height(diffuse: bool) -> None:
+    """With the height known, the parallel start plus tilt-aware ML lands on the truth (also
+    with a diffuse term, eq. 1b: the inversions take it out, the solve models it)."""
+    testbed = Testbed.firefly_logs().with_diffuse_powers(DIFFUSE_W) if diffuse else Testbed.firefly_logs()
     pos = _positions(30, 5)
     att = np.radians(np.random.default_rng(6).uniform(-7, 7, size=(30, 3)))
     power = received_power(testbed, pos, att)

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from firefly_vlp.channel import parallel_distance
+from firefly_vlp.channel import parallel_distance, total_power_w
 from firefly_vlp.errors import InputError
 from firefly_vlp.layout import height_range, parallel_side
 from firefly_vlp.localize.base import Estimates, estimates_from_fixes
@@ -103,8 +103,10 @@ def _sweep(
 
 
 def _reference_distance(testbed: Testbed, heights_m: FloatArray) -> FloatArray:
-    """Eq. 3 at the heights (...) for the reference powers K_i (the channel's scale): (..., L)."""
-    return parallel_distance(testbed, testbed.power_constants_w, heights_m)
+    """Eq. 3 at the heights (...) for the reference powers K_i (the channel's scale, as a line of
+    sight: the reading of it adds the diffuse term, eq. 1b): (..., L)."""
+    reference_w = total_power_w(testbed.power_constants_w, testbed.diffuse_powers_w)
+    return parallel_distance(testbed, reference_w, heights_m)
 
 
 def _distance_scale(

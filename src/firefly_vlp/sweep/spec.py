@@ -48,7 +48,7 @@ from firefly_vlp.simulate.scenario import SCENARIOS
 SAMPLINGS = ("grid", "random", "lhs")
 #: The parameter families of our own, besides the scenario's tables.
 LAYOUT_KEYS = ("grid", "spacing_m", "z_m")
-LED_KEYS = ("pt_w", "lambertian_order", "gain", "normal")
+LED_KEYS = ("pt_w", "lambertian_order", "gain", "normal", "diffuse_w")
 #: The scenario file's top-level keys a parameter may start with.
 SCENARIO_KEYS = (
     "flights",

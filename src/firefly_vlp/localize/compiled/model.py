@@ -1,9 +1,9 @@
 """The kernels' shared parts: the compiler's settings, the channel's equations compiled, the
 testbed as the kernels take it, and one LED's received power.
 
-The forward model is the channel's own eq. 1 and eq. 2 (:func:`~firefly_vlp.channel.lambertian_w`,
-:func:`~firefly_vlp.channel.lambertian_gradient`), compiled here from the same source: no second
-copy of the equations.
+The forward model is the channel's own eq. 1, 1b and 2 (:func:`~firefly_vlp.channel.lambertian_w`,
+:func:`~firefly_vlp.channel.total_power_w`, :func:`~firefly_vlp.channel.lambertian_gradient`),
+compiled here from the same source: no second copy of the equations.
 """
 
 from __future__ import annotations
@@ -25,6 +25,8 @@ jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 lambertian_w = jit(channel.lambertian_w)
 lambertian_gradient = jit(channel.lambertian_gradient)
+total_power_w = jit(channel.total_power_w)
+direct_power_w = jit(channel.direct_power_w)
 visible = jit(channel.visible)
 parallel_distance_power = jit(channel.parallel_distance_power)
 distance_from_power = jit(channel.distance_from_power)
@@ -35,8 +37,9 @@ expected_reading_w = jit(_testbed.expected_reading_w)  # a reading's mean: sqrt(
 def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
     """The testbed as the kernels take it: LED positions (L, 3), axes (L, 3), Lambertian orders
     (L,), eq. 1's constants (L,), the field of view's cosine, the model's power floor, the
-    room's extent in x and y (2,), and the sign that turns the body's up axis into b = −n (+1
-    for a photodiode facing down, −1 facing up: ``Photodiode.facing``, as in the channel)."""
+    room's extent in x and y (2,), the sign that turns the body's up axis into b = −n (+1
+    for a photodiode facing down, −1 facing up: ``Photodiode.facing``, as in the channel), and
+    eq. 1b's diffuse terms D_i (L,)."""
     return (
         testbed.led_positions_m,
         testbed.led_normals,
@@ -46,15 +49,17 @@ def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
         float(tiny_w),
         np.asarray(testbed.room_m[:2], dtype=float),
         -1.0 if testbed.photodiode.facing == "up" else 1.0,
+        testbed.diffuse_powers_w,
     )
 
 
 @jit
 def led_power(
     model: tuple, i: int, x: float, y: float, z: float, up: np.ndarray
-) -> tuple[float, float, float, float, float, float, float]:
+) -> tuple[float, float, float, float, float, float, float, float]:
     """LED i's received power at (x, y, z) for the receiver's up axis ``up`` (3,): eq. 1 with
-    its cut, and the geometry (v (3), d, cos ψ, cos θ), as :func:`~firefly_vlp.channel.received_power`
+    its cut and eq. 1b, the geometry (v (3), d, cos ψ, cos θ), and the power's line-of-sight
+    part (eq. 1 alone: what eq. 2's gradient takes), as :func:`~firefly_vlp.channel.received_power`
     computes them (the same operations in the same order, so the same bits)."""
     leds, normals, orders, constants, fov_cos = model[0], model[1], model[2], model[3], model[4]
     b = model[7]  # b = −n = ±up (a photodiode facing down or up)
@@ -63,14 +68,16 @@ def led_power(
     cos_psi = ((vx * normals[i, 0] + vz * normals[i, 2]) + vy * normals[i, 1]) / d  # numpy's einsum order
     cos_theta = (vx * (b * up[0]) + vy * (b * up[1]) + vz * (b * up[2])) / d
     seen = visible(cos_psi, cos_theta, fov_cos)
-    pr = lambertian_w(constants[i], orders[i], cos_psi, cos_theta, d) if seen else 0.0
-    return pr, vx, vy, vz, d, cos_psi, cos_theta
+    direct = lambertian_w(constants[i], orders[i], cos_psi, cos_theta, d) if seen else 0.0
+    return total_power_w(direct, model[8][i]), vx, vy, vz, d, cos_psi, cos_theta, direct
 
 
 @jit
 def parallel_distance(model: tuple, i: int, power_w: float, z: float) -> float:
-    """Eq. 3 for LED i (:func:`~firefly_vlp.channel.parallel_distance`): NaN where it has none."""
-    ratio = parallel_distance_power(model[3][i], model[2][i], z - model[0][i, 2], power_w)
+    """Eq. 3 for LED i's power ``power_w`` (:func:`~firefly_vlp.channel.parallel_distance`: of
+    its line-of-sight part): NaN where it has none."""
+    direct = direct_power_w(power_w, model[8][i])
+    ratio = parallel_distance_power(model[3][i], model[2][i], z - model[0][i, 2], direct)
     return distance_from_power(ratio, model[2][i]) if ratio > 0 else math.nan
 
 

@@ -34,22 +34,21 @@ def _cost_and_jac(
 ) -> float:
     """Weighted residuals r (L,), their Jacobian (2, L) (written in place) and the cost at (x, y, z).
 
-    r_i = (log P_i − log M_i)/σ_i with M the channel (eq. 1) and ∇ log M = ∇M / M (eq. 2); an LED
-    outside the field of view, or behind, has M = 0, taken as the model's floor, and no gradient.
+    r_i = (log P_i − log M_i)/σ_i with M the channel (eq. 1, 1b) and ∇ log M = ∇M / M (eq. 2, the
+    gradient of M's line-of-sight part); an LED outside the field of view, or behind, has no
+    line of sight and no gradient, and a power M at or below the model's floor is taken as it.
     ``model`` is :func:`model_arrays`' tuple.
     """
     normals, orders, tiny_w = model[1], model[2], model[5]
     cost = 0.0
     for i in range(normals.shape[0]):
-        pr, vx, vy, _, d, cos_psi, cos_theta = led_power(model, i, x, y, z, up)
-        if pr > tiny_w:
+        pr, vx, vy, _, d, cos_psi, cos_theta, direct = led_power(model, i, x, y, z, up)
+        gx, gy, log_m = 0.0, 0.0, math.log(max(pr, tiny_w))
+        if pr > tiny_w and direct > 0:
             m, va, vb, d2 = orders[i], cos_psi * d, cos_theta * d, d * d
             b = model[7]  # as in led_power
-            gx = lambertian_gradient(pr, m, normals[i, 0], va, b * up[0], vb, vx, d2) / pr
-            gy = lambertian_gradient(pr, m, normals[i, 1], va, b * up[1], vb, vy, d2) / pr
-            log_m = math.log(pr)
-        else:
-            gx, gy, log_m = 0.0, 0.0, math.log(tiny_w)
+            gx = lambertian_gradient(direct, m, normals[i, 0], va, b * up[0], vb, vx, d2) / pr
+            gy = lambertian_gradient(direct, m, normals[i, 1], va, b * up[1], vb, vy, d2) / pr
         r[i] = (log_p[i] - log_m) * inv_sigma[i]
         jac[0, i] = -gx * inv_sigma[i]
         jac[1, i] = -gy * inv_sigma[i]

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from firefly_vlp.localize.compiled.model import anchor_squares, jit, parallel_distance
+from firefly_vlp.localize.compiled.model import anchor_squares, jit, parallel_distance, total_power_w
 
 
 @jit
@@ -151,7 +151,8 @@ def fast_search_rows(
                 h = min(max(grid[picked[j]] + offsets[r], lowest_m), top_m)
                 local[j * offsets.shape[0] + r] = h
                 for i in range(n_leds):
-                    local_reference[j * offsets.shape[0] + r, i] = parallel_distance(model, i, model[3][i], h)
+                    reference_w = total_power_w(model[3][i], model[8][i])  # the reading of line of sight K_i
+                    local_reference[j * offsets.shape[0] + r, i] = parallel_distance(model, i, reference_w, h)
         _sweep_row(
             scale[row], ok[row], local, local_reference, gain[row], anchors, anchor_sq, local_cost, local_xy
         )

@@ -111,11 +111,12 @@ def power_model(
     cos_psi: np.ndarray,
 ) -> None:
     """Into ``log_expected`` (L,), ``jacobian`` (L, DIM) and ``cos_psi`` (L,): log E_i at state
-    ``x`` for the receiver's up axis ``up``, its Jacobian (∇ log E = M·∇M / E²), and each LED's
-    emission cosine.  E = max(sqrt(M² + floor²), ``tiny_w``)."""
+    ``x`` for the receiver's up axis ``up``, its Jacobian (∇ log E = M·∇M / E², ∇M that of the
+    line-of-sight part: the diffuse term does not move), and each LED's emission cosine.
+    E = max(sqrt(M² + floor²), ``tiny_w``)."""
     normals, orders, sign = model[1], model[2], model[7]
     for i in range(log_expected.shape[0]):
-        pr, vx, vy, vz, d, c_psi, c_theta = led_power(model, i, x[0], x[1], x[2], up)
+        pr, vx, vy, vz, d, c_psi, c_theta, direct = led_power(model, i, x[0], x[1], x[2], up)
         cos_psi[i] = c_psi
         expected = max(expected_reading_w(pr, floor_w), tiny_w)
         log_expected[i] = math.log(expected)
@@ -126,7 +127,7 @@ def power_model(
             scale = pr / expected**2
             v = (vx, vy, vz)
             for k in range(3):
-                grad = lambertian_gradient(pr, orders[i], normals[i, k], va, sign * up[k], vb, v[k], d2)
+                grad = lambertian_gradient(direct, orders[i], normals[i, k], va, sign * up[k], vb, v[k], d2)
                 jacobian[i, k] = grad * scale
 
 

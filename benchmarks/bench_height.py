@@ -3,12 +3,14 @@ synthesised onto a flight from another barometer.
 
 Run: python benchmarks/bench_height.py [--part real,faults,issue11,usd] [--seeds 1,2,3]
                                        [--method fusion ...] [--set name=value ...]
+                                       [--calibration loo|loo-diffuse]
 
 (needs the real flights, via FIREFLY_FLIGHTS_DIR or ../shared/data/firefly-flights, and for
 ``usd`` Bitcraze's uSD flight with its motion capture, via CRAZYFLIE_USD_DIR or
 ../shared/data/crazyflie-usd).  ``--set`` changes fusion's parameters (``FusionParams``) for
 every fusion method of the run, to compare settings; the figures of the closing note are those
-of the defaults.  Parts:
+of the defaults.  ``--calibration loo-diffuse`` fits each LED's diffuse term (channel eq. 1b) in
+the leave-one-flight-out calibration of the real flights too.  Parts:
 
 * ``real``: the eight real flights, leave-one-flight-out calibrated, mean / macro-max / height
   MAE per method over t1-t4 (where fusion's parameters are chosen), t5-t8 (where they are
@@ -38,7 +40,14 @@ from pathlib import Path
 import numpy as np
 
 from _timing import real_flights  # benchmarks/ is on sys.path when a script runs
-from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs, evaluate, flight_stats, score
+from firefly_vlp.analysis.evaluate import (
+    LEAVE_ONE_OUT,
+    LEAVE_ONE_OUT_DIFFUSE,
+    calibrated_logs,
+    evaluate,
+    flight_stats,
+    score,
+)
 from firefly_vlp.localize import Localizer, get_localizer
 from firefly_vlp.localize.base import STATUS_DEGRADED
 from firefly_vlp.log import FlightLog
@@ -236,6 +245,7 @@ def main() -> None:
     )
     parser.add_argument("--set", action="append", default=[], type=_setting, metavar="NAME=VALUE")
     parser.add_argument("--flights", default="", help="real and faults on these flights only (t1,t2,...)")
+    parser.add_argument("--calibration", choices=("loo", "loo-diffuse"), default="loo")
     args = parser.parse_args()
     parts = set(args.part.split(","))
     settings = dict(args.set)
@@ -247,7 +257,8 @@ def main() -> None:
             print("the eight real flights are not there: real, faults and issue11 skipped")
         else:
             wanted = set(args.flights.split(",")) - {""}
-            loo = calibrated_logs(logs, LEAVE_ONE_OUT)
+            mode = LEAVE_ONE_OUT_DIFFUSE if args.calibration == "loo-diffuse" else LEAVE_ONE_OUT
+            loo = calibrated_logs(logs, mode)
             chosen = [log for log in loo if not wanted or short(log) in wanted]
             if "real" in parts:
                 part_real(chosen, methods)

@@ -1,10 +1,12 @@
 """The channel model's residuals on the real flights (issue 17): where log P − log E misses.
 
-Run: python benchmarks/bench_pattern.py [--calibration loo|none] [--flights t1,t2,...]
+Run: python benchmarks/bench_pattern.py [--calibration loo|loo-diffuse|none] [--flights t1,t2,...]
 
 (needs the real flights, via FIREFLY_FLIGHTS_DIR or ../shared/data/firefly-flights).  Each
 flight is scored with its own testbed: uncalibrated, or calibrated on the other flights of the
-run (leave-one-flight-out, ``loo``, the default).  Prints the mean residual at the true pose
+run (leave-one-flight-out, ``loo``, the default; ``loo-diffuse`` fits each LED's diffuse term,
+channel eq. 1b, too).  Prints the residuals' robust spread (1.4826·MAD) and the spread of their
+part common to the LEDs of an epoch, then the mean residual at the true pose
 (:func:`firefly_vlp.analysis.residuals.power_residuals`) by emission angle for the flights of
 each half (t1-t4, where the model is chosen; t5-t8, where it is checked) and per LED; by
 distance at fixed emission angles (an additive term grows as the direct power falls, a pattern
@@ -21,7 +23,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from _timing import real_flights  # benchmarks/ is on sys.path when a script runs
-from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs
+from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, LEAVE_ONE_OUT_DIFFUSE, calibrated_logs
 from firefly_vlp.analysis.residuals import Residuals, binned_mean, power_residuals
 
 GROUPS = {"t1-t4": ("t1", "t2", "t3", "t4"), "t5-t8": ("t5", "t6", "t7", "t8")}
@@ -48,8 +50,25 @@ def in_group(res: Residuals, members: tuple[str, ...]) -> np.ndarray:
     return np.isin(names[res.flight], members)
 
 
+def spread(values: np.ndarray) -> float:
+    return float(1.4826 * np.median(np.abs(values - np.median(values))))
+
+
+def common_mode(res: Residuals) -> np.ndarray:
+    """Each epoch's mean residual over its LEDs."""
+    _, index = np.unique(np.stack([res.flight, res.epoch], axis=1), axis=0, return_inverse=True)
+    index = index.ravel()
+    return np.bincount(index, weights=res.residual) / np.bincount(index)
+
+
 def tables(res: Residuals) -> None:
-    print("mean residual log(P/E) at the true pose (count) by emission angle ψ")
+    for group, members in GROUPS.items():
+        sub = res.select(in_group(res, members))
+        print(
+            f"{group}: residual spread {spread(sub.residual):.3f} (1.4826·MAD, "
+            f"{len(sub.residual)} readings), of the epochs' common part {spread(common_mode(sub)):.3f}"
+        )
+    print("\nmean residual log(P/E) at the true pose (count) by emission angle ψ")
     print(header(EMISSION_EDGES, "°"))
     for group, members in GROUPS.items():
         sub = res.select(in_group(res, members))
@@ -101,7 +120,7 @@ def tables(res: Residuals) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--calibration", choices=("loo", "none"), default="loo")
+    parser.add_argument("--calibration", choices=("loo", "loo-diffuse", "none"), default="loo")
     parser.add_argument("--flights", default="", help="comma-separated short names (default: all eight)")
     args = parser.parse_args()
     logs = real_flights()
@@ -110,7 +129,8 @@ def main() -> None:
     if args.flights:
         wanted = set(args.flights.split(","))
         logs = [log for log in logs if short(log.name) in wanted]
-    scored = calibrated_logs(logs, LEAVE_ONE_OUT if args.calibration == "loo" else None)
+    modes = {"loo": LEAVE_ONE_OUT, "loo-diffuse": LEAVE_ONE_OUT_DIFFUSE, "none": None}
+    scored = calibrated_logs(logs, modes[args.calibration])
     tables(power_residuals(scored))
 
 

@@ -10,14 +10,20 @@ plus the LED's light off the room's surfaces, a power D_i the same wherever the 
 
     Pr = P_LOS + D_i                                                    (eq. 1b)
 
-On the real Firefly flights D_i is what the data ask for (``benchmarks/bench_pattern.py``):
-with the Lambertian channel alone, the log-power residual at the true pose swings with the
-emission angle (+0.4 on the axis, −0.2 at 20-40°, +0.3 to +1.5 beyond 40°) and, at a fixed
-angle, falls as the power rises, the mark of an additive term, not of a pattern.  Fitted beside
-the gain and order, D_i comes out 0.27-0.34 µW for every LED and flight (about half the median
-reading), the order 16-22 (the datasheet's 14, where the Lambertian fit had put 7), and the
-residual's spread falls from 0.51 to 0.30; a second Lambertian lobe or a receiver response other
-than cos θ adds nothing beside it (t1-t4, where the model was chosen; t5-t8 alike).
+On the real Firefly flights D_i is what the data ask for (``benchmarks/bench_pattern.py``,
+leave-one-flight-out): with the Lambertian channel alone, the log-power residual at the true pose
+swings with the emission angle (+0.46 at 0-10°, −0.19 at 20-30°, +0.32 at 40-50°, +0.46 at
+50-60° on t1-t4) and, at a fixed angle, falls as the power rises: the mark of an additive term,
+not of a pattern.  Fitted beside each LED's gain and order (``fit_calibration(fit_diffuse=True)``),
+D_i comes out 0.28-0.32 µW for every LED (fitted on t1-t4 or on t5-t8 alike; about half the
+median reading), the order 16-22 (the datasheet's 14, where the Lambertian fit puts 6.5-7.7), and
+the residual's robust spread falls from 0.51 to 0.30 on t1-t4 (where the model was chosen) and
+from 0.52 to 0.28 on t5-t8 (where it was checked), its part common to an epoch's LEDs from
+0.30 to 0.18 and from 0.34 to 0.20; a second
+Lambertian lobe or a receiver response other than cos θ adds nothing beside it.  What it leaves:
+part of D_i is the other LEDs' leakage into the bin (``Noise.crosstalk``), which the mean reading
+does not model; and on the pad the photodiode reads less than D_i (its view is blocked).
+
 With v = p_r − p_led, a the LED axis and b = −n the reversed photodiode normal in the world,
 cos ψ = v·a/d and cos θ = v·b/d (b = R·e_z for a photodiode facing down, along body −z;
 b = −R·e_z for one facing up, along body +z: ``Photodiode.facing``), so eq. 1 is

@@ -94,7 +94,7 @@ def test_one_flight_gets_gauss_newton_errors_and_few_readings_a_warning() -> Non
 
 
 def test_fit_quality_round_trips_through_toml(tmp_path: Path) -> None:
-    fitted = fit_calibration(_flights(1), quality=True)
+    fitted = fit_calibration(_flights(1), fit_diffuse=True, quality=True)  # every field finite
     path = write_calibration(fitted, tmp_path / "cal.toml")
     text = path.read_text()
     assert text.count("[[fit]]") == 4 and "gain_rel_se" in text
@@ -105,3 +105,38 @@ def test_fit_quality_round_trips_through_toml(tmp_path: Path) -> None:
     (tmp_path / "bad.toml").write_text(text.replace("se_method", "se_mood"))
     with pytest.raises(InputError, match="unknown key 'se_mood'"):
         read_calibration(tmp_path / "bad.toml")
+
+
+# --- the diffuse term (channel eq. 1b) -------------------------------------------------------------
+
+
+def test_fit_recovers_a_diffuse_term_and_the_lambertian_fit_mistakes_it_for_a_wider_pattern() -> None:
+    nominal = Testbed.paper()
+    median_w = float(np.median(synthetic_flight(TRUE.apply(nominal), np.random.default_rng(9)).power.values))
+    diffuse = (0.3 * median_w, 0.2 * median_w, 0.25 * median_w, 0.15 * median_w)  # as on the real logs
+    true = Calibration(gains=TRUE.gains, lambertian_orders=TRUE.lambertian_orders, diffuse_w=diffuse)
+    lit = true.apply(nominal)
+    rngs = np.random.default_rng(5).spawn(2)
+    logs = [synthetic_flight(lit, rng, name=f"d{k}").with_testbed(nominal) for k, rng in enumerate(rngs)]
+    fitted = fit_calibration(logs, fit_diffuse=True)
+    np.testing.assert_allclose(fitted.diffuse_w, diffuse, rtol=0.15)
+    np.testing.assert_allclose(fitted.gains, TRUE.gains, rtol=0.05)
+    np.testing.assert_allclose(fitted.lambertian_orders, TRUE.lambertian_orders, atol=0.6)
+    # Without it, the light off the walls reads as a broader pattern: every order comes out low.
+    lambertian = fit_calibration(logs)
+    assert lambertian.diffuse_w == ()  # not fitted: left as the testbed has them
+    assert np.all(np.array(lambertian.lambertian_orders) < np.array(TRUE.lambertian_orders) - 1.0)
+
+
+def test_a_calibration_with_diffuse_terms_round_trips_and_older_files_still_read(tmp_path: Path) -> None:
+    with_diffuse = Calibration(
+        gains=TRUE.gains, lambertian_orders=TRUE.lambertian_orders, diffuse_w=(1e-7,) * 4
+    )
+    assert read_calibration(write_calibration(with_diffuse, tmp_path / "d.toml")) == with_diffuse
+    assert with_diffuse.apply(Testbed.paper()).diffuse_powers_w.tolist() == [1e-7] * 4
+    older = read_calibration(write_calibration(TRUE, tmp_path / "plain.toml"))  # no diffuse_w keys
+    assert older.diffuse_w == () and older.apply(Testbed.paper().with_diffuse_powers((2e-7,) * 4)) == (
+        TRUE.apply(Testbed.paper()).with_diffuse_powers((2e-7,) * 4)
+    )
+    with pytest.raises(InputError, match="diffuse_w must be finite and >= 0"):
+        Calibration(gains=TRUE.gains, lambertian_orders=TRUE.lambertian_orders, diffuse_w=(-1e-7,) * 4)

@@ -103,6 +103,13 @@ def test_calibrate_prints_and_stores_the_fit_quality(
     assert printed.out.count(" readings") == 4
     table = tomllib.loads(out.read_text())
     assert len(table["fit"]) == 4 and table["fit"][0]["readings"] > 0
+    assert "diffuse" not in printed.out and "diffuse_w" not in table["led"][0]
+    # --diffuse: each LED's diffuse term (channel eq. 1b) fitted, printed and stored too.
+    assert main(["calibrate", str(flight_folder), "--out", str(out), "--diffuse", "--force"]) == 0
+    printed = capsys.readouterr()
+    assert printed.out.count(" µW, residual spread") == 4 and "diffuse " in printed.out
+    table = tomllib.loads(out.read_text())
+    assert all(led["diffuse_w"] >= 0 for led in table["led"]) and "diffuse_se_w" in table["fit"][0]
 
 
 def test_bounds_states_its_noise_and_adds_the_model_error_bound(

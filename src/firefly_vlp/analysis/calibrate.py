@@ -1,16 +1,26 @@
-"""Per-LED calibration from flights with ground truth: gain and effective Lambertian order.
+"""Per-LED calibration from flights with ground truth: gain, Lambertian order, diffuse term.
 
-Real LEDs are not the datasheet's Lambertian emitters, and the on-board FFT reads the higher
-frequency IDs low (DESIGN.md; the logs' README).  For each LED i we fit, at the true positions
-and attitudes of the calibration flights, the gain g_i and (optionally) the order m_i of the one
-forward model, robustly in log space::
+Real LEDs are not the datasheet's Lambertian emitters, the on-board FFT reads the higher
+frequency IDs low (DESIGN.md; the logs' README), and a real room reflects.  For each LED i we
+fit, at the true positions and attitudes of the calibration flights, the gain g_i and
+(optionally) the order m_i and the diffuse term D_i (channel eq. 1b) of the one forward model,
+robustly in log space::
 
-    min over (log g_i, m_i) of  Σ_k ρ( log P_ik − log E_i(p_k, attitude_k; g_i, m_i) )       (eq. 13)
+    min over (log g_i, m_i, D_i ≥ 0) of  Σ_k ρ( log P_ik − log E_i(p_k, att_k; g_i, m_i, D_i) )  (eq. 13)
 
 where E is the expected reading (the model plus the noise floor,
 :meth:`~firefly_vlp.testbed.Noise.expected_reading_w`) and ρ the soft-L1 loss, so that the few
 readings spoiled by occlusion or a landing flip do not drive the fit.  Only epochs whose true
 height exceeds ``min_true_height_m`` (well above the pad, where every LED is in good view) count.
+
+On the real Firefly flights the diffuse term is what the data ask for (``channel`` eq. 1b;
+``benchmarks/bench_pattern.py``): leave-one-flight-out, it takes the residuals' spread at the
+true pose from 0.51 to 0.30 on t1-t4 (where the model was chosen) and from 0.52 to 0.28 on t5-t8
+(where it was checked), and the swing of the residual with the emission angle away (D_i
+0.28-0.32 µW, orders 16-22, fitted on t1-t4 or on t5-t8 alike).  The
+localizers, whose parameters were chosen with the Lambertian calibration, do not all gain from
+it yet (README, "Real flights"), so it is fitted only when asked for (``fit_diffuse``,
+``firefly calibrate --diffuse``, ``--calibration loo-diffuse``).
 
 A :class:`Calibration` applies to any testbed with the same number of LEDs and is stored as TOML.
 """
@@ -56,6 +66,7 @@ class LedFit:
       (robust, as the fit is): the model error the estimators face with this calibration;
     * ``gain_rel_se`` — the standard error of log(gain), i.e. of the gain relative to itself;
     * ``order_se`` — the standard error of the Lambertian order (NaN when it was not fitted);
+    * ``diffuse_se_w`` — the standard error of the diffuse term (W; NaN when it was not fitted);
     * ``se_method`` — ``"jackknife over N flights"`` (refits leaving each flight out: it counts
       what varies from flight to flight), or ``"Gauss-Newton"`` with fewer than three flights
       (it treats readings 0.1 s apart as independent, which they are not: optimistic);
@@ -68,17 +79,20 @@ class LedFit:
     order_se: float
     se_method: str
     warning: str = ""
+    diffuse_se_w: float = float("nan")
 
 
 @dataclass(frozen=True, kw_only=True)
 class Calibration:
-    """Per-LED gains and Lambertian orders, the flights they were fitted on, and (when asked
-    for, :func:`fit_calibration` ``quality=True``) each LED's fit quality."""
+    """Per-LED gains, Lambertian orders and diffuse terms (W, channel eq. 1b; empty: a
+    calibration that leaves them as the testbed has them), the flights they were fitted on, and
+    (when asked for, :func:`fit_calibration` ``quality=True``) each LED's fit quality."""
 
     gains: tuple[float, ...]
     lambertian_orders: tuple[float, ...]
     flights: tuple[str, ...] = ()
     fit: tuple[LedFit, ...] = ()
+    diffuse_w: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         if len(self.gains) != len(self.lambertian_orders):
@@ -89,17 +103,23 @@ class Calibration:
             raise InputError("calibration: lambertian_orders must be finite and >= 0")
         if self.fit and len(self.fit) != len(self.gains):
             raise InputError("calibration: one fit entry per LED, or none")
+        if self.diffuse_w and len(self.diffuse_w) != len(self.gains):
+            raise InputError("calibration: one diffuse_w per LED, or none")
+        if not all(np.isfinite(self.diffuse_w)) or min(self.diffuse_w, default=0.0) < 0:
+            raise InputError(f"calibration: diffuse_w must be finite and >= 0, got {self.diffuse_w}")
 
     def apply(self, testbed: Testbed) -> Testbed:
-        """``testbed`` with these gains and orders (the LED count must match)."""
+        """``testbed`` with these gains, orders and (if any) diffuse terms (the LED count must
+        match)."""
         if len(self.gains) != testbed.n_leds:
             raise InputError(
                 f"calibration is for {len(self.gains)} LEDs, the testbed {testbed.name!r} has "
                 f"{testbed.n_leds}"
             )
+        diffuse = self.diffuse_w or testbed.diffuse_powers_w
         leds = tuple(
-            dataclasses.replace(led, gain=g, lambertian_order=m)
-            for led, g, m in zip(testbed.leds, self.gains, self.lambertian_orders, strict=True)
+            dataclasses.replace(led, gain=g, lambertian_order=m, diffuse_w=float(d))
+            for led, g, m, d in zip(testbed.leds, self.gains, self.lambertian_orders, diffuse, strict=True)
         )
         return dataclasses.replace(testbed, leds=leds)
 
@@ -125,10 +145,21 @@ def truth_samples(
     return t[keep], pos[keep], attitude.interpolate(t)[keep], power.values[keep]
 
 
+#: The diffuse term's unit inside the fit (W): θ's entries of order one.
+_DIFFUSE_UNIT_W = 1e-6
+
+
 def _fit_led(
-    base: Testbed, i: int, pos: FloatArray, att: FloatArray, power: FloatArray, fit_order: bool
+    base: Testbed,
+    i: int,
+    pos: FloatArray,
+    att: FloatArray,
+    power: FloatArray,
+    fit_order: bool,
+    fit_diffuse: bool,
 ) -> tuple[FloatArray, FloatArray, Callable[[FloatArray], FloatArray]]:
-    """Eq. 13 for LED i on the usable readings given: (θ = [log g, m], residuals, residual fn)."""
+    """Eq. 13 for LED i on the usable readings given: (θ = [log g, (m), (D / µW)], residuals,
+    residual fn)."""
     ok = base.noise.usable(power)[:, i]
     if ok.sum() < 10:
         raise InputError(f"calibration: LED {i + 1} has only {int(ok.sum())} usable readings")
@@ -140,16 +171,20 @@ def _fit_led(
     d, cos_psi, cos_theta = d[:, column], cos_psi[:, column], cos_theta[:, column]
 
     def residual(theta: FloatArray) -> FloatArray:
-        order = theta[1] if fit_order else led.lambertian_order
-        led_i = dataclasses.replace(led, gain=float(np.exp(theta[0])), lambertian_order=order)
+        order = float(theta[1]) if fit_order else led.lambertian_order
+        diffuse = float(theta[-1]) * _DIFFUSE_UNIT_W if fit_diffuse else led.diffuse_w
+        led_i = dataclasses.replace(
+            led, gain=float(np.exp(theta[0])), lambertian_order=order, diffuse_w=max(diffuse, 0.0)
+        )
         trial = dataclasses.replace(base, leds=(*base.leds[:i], led_i, *base.leds[i + 1 :]))
         pr = power_from_geometry(trial, d, cos_psi, cos_theta, column)
         model = trial.noise.expected_reading_w(pr)[:, 0]
         return np.log(np.maximum(model, 1e-300)) - log_p
 
-    start = np.array([np.log(led.gain), led.lambertian_order][: 2 if fit_order else 1])
-    lower = [-np.inf, 0.0][: len(start)]
-    fit = least_squares(residual, start, loss="soft_l1", f_scale=0.3, bounds=(lower, np.inf))
+    start = [np.log(led.gain)] + ([led.lambertian_order] if fit_order else [])
+    start += [led.diffuse_w / _DIFFUSE_UNIT_W] if fit_diffuse else []
+    lower = [-np.inf] + [0.0] * (len(start) - 1)
+    fit = least_squares(residual, np.array(start), loss="soft_l1", f_scale=0.3, bounds=(lower, np.inf))
     return fit.x, fit.fun, residual
 
 
@@ -171,10 +206,17 @@ def _gauss_newton_se(
 
 
 def _led_fit(
-    i: int, theta: FloatArray, r: FloatArray, se: FloatArray, se_method: str, fit_order: bool
+    i: int,
+    theta: FloatArray,
+    r: FloatArray,
+    se: FloatArray,
+    se_method: str,
+    fit_order: bool,
+    fit_diffuse: bool,
 ) -> LedFit:
     gain_rel_se = float(se[0])
     order_se = float(se[1]) if fit_order else float("nan")
+    diffuse_se_w = float(se[-1]) * _DIFFUSE_UNIT_W if fit_diffuse else float("nan")
     reasons = []
     if len(r) < POOR_READINGS:
         reasons.append(f"only {len(r)} readings")
@@ -190,6 +232,7 @@ def _led_fit(
         order_se=order_se,
         se_method=se_method,
         warning=warning,
+        diffuse_se_w=diffuse_se_w,
     )
 
 
@@ -209,10 +252,13 @@ def fit_calibration(
     logs: Sequence[FlightLog],
     *,
     fit_order: bool = True,
+    fit_diffuse: bool = False,
     min_true_height_m: float = 0.5,
     quality: bool = False,
 ) -> Calibration:
-    """Eq. 13 on ``logs`` (which need ground truth and share one testbed layout).
+    """Eq. 13 on ``logs`` (which need ground truth and share one testbed layout): each LED's
+    gain, its Lambertian order unless ``fit_order`` is false, and its diffuse term (channel
+    eq. 1b) if ``fit_diffuse``; what is not fitted is kept as the testbed has it.
 
     ``quality=True`` also measures each LED's fit (:class:`LedFit`): the residual spread, and
     standard errors by jackknife over the flights (refitting once per flight left out) when
@@ -228,29 +274,34 @@ def fit_calibration(
         _, pos_k, att_k, power_k = truth_samples(log, min_true_height_m)
         per_flight.append((pos_k, att_k, power_k))
     pos, att, power = _without(per_flight, -1)
-    gains, orders, fits = [], [], []
+    gains, orders, diffuse, fits = [], [], [], []
     jackknife = quality and len(logs) >= JACKKNIFE_MIN_FLIGHTS
     for i, led in enumerate(base.leds):
-        theta, r, residual = _fit_led(base, i, pos, att, power, fit_order)
+        theta, r, residual = _fit_led(base, i, pos, att, power, fit_order, fit_diffuse)
         gains.append(float(np.exp(theta[0])))
         orders.append(float(theta[1]) if fit_order else float(led.lambertian_order))
+        diffuse.append(float(theta[-1]) * _DIFFUSE_UNIT_W if fit_diffuse else float(led.diffuse_w))
         if not quality:
             continue
         if jackknife:
             n = len(logs)
             thetas = np.array(
-                [_fit_led(base, i, *_without(per_flight, out), fit_order)[0] for out in range(n)]
+                [
+                    _fit_led(base, i, *_without(per_flight, out), fit_order, fit_diffuse)[0]
+                    for out in range(n)
+                ]
             )
             se = np.sqrt((n - 1) / n * np.sum((thetas - thetas.mean(0)) ** 2, axis=0))
             method = f"jackknife over {n} flights"
         else:
             se, method = _gauss_newton_se(theta, r, residual), "Gauss-Newton"
-        fits.append(_led_fit(i, theta, r, se, method, fit_order))
+        fits.append(_led_fit(i, theta, r, se, method, fit_order, fit_diffuse))
     return Calibration(
         gains=tuple(gains),
         lambertian_orders=tuple(orders),
         flights=tuple(log.name for log in logs),
         fit=tuple(fits),
+        diffuse_w=tuple(diffuse) if fit_diffuse else (),
     )
 
 
@@ -260,8 +311,13 @@ def write_calibration(calibration: Calibration, path: str | Path, *, force: bool
         "format": FORMAT,
         "flights": list(calibration.flights),
         "led": [
-            {"gain": g, "lambertian_order": m}
-            for g, m in zip(calibration.gains, calibration.lambertian_orders, strict=True)
+            {"gain": g, "lambertian_order": m} | ({"diffuse_w": d} if calibration.diffuse_w else {})
+            for g, m, d in zip(
+                calibration.gains,
+                calibration.lambertian_orders,
+                calibration.diffuse_w or [0.0] * len(calibration.gains),
+                strict=True,
+            )
         ],
     }
     if calibration.fit:
@@ -279,16 +335,19 @@ def read_calibration(path: str | Path) -> Calibration:
     leds = table.get("led")
     if not isinstance(leds, list) or not all(isinstance(led, dict) for led in leds):
         raise InputError(f"{path}: needs [[led]] tables with gain and lambertian_order")
+    with_diffuse = bool(leds) and "diffuse_w" in leds[0]
+    keys = {"gain", "lambertian_order"} | ({"diffuse_w"} if with_diffuse else set())
     for k, led in enumerate(leds):
-        if set(led) != {"gain", "lambertian_order"}:
-            raise InputError(f"{path}: led {k + 1} must have exactly gain and lambertian_order")
+        if set(led) != keys:
+            raise InputError(f"{path}: led {k + 1} must have exactly {', '.join(sorted(keys))}, as led 1")
         if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in led.values()):
-            raise InputError(f"{path}: led {k + 1}: gain and lambertian_order must be numbers")
+            raise InputError(f"{path}: led {k + 1}: {', '.join(sorted(keys))} must be numbers")
     return Calibration(
         gains=tuple(float(led["gain"]) for led in leds),
         lambertian_orders=tuple(float(led["lambertian_order"]) for led in leds),
         flights=tuple(str(f) for f in table.get("flights", [])),
         fit=_read_fit(path, table.get("fit", [])),
+        diffuse_w=tuple(float(led["diffuse_w"]) for led in leds) if with_diffuse else (),
     )
 
 

@@ -110,26 +110,30 @@ class CampaignResult:
 
 #: ``calibration`` argument of :func:`evaluate` for leave-one-flight-out calibration.
 LEAVE_ONE_OUT = "leave-one-flight-out"
+#: The same, with each LED's diffuse term (channel eq. 1b) fitted beside its gain and order.
+LEAVE_ONE_OUT_DIFFUSE = "leave-one-flight-out-diffuse"
 
 
 def calibrated_logs(logs: Sequence[FlightLog], calibration: Calibration | str | None) -> list[FlightLog]:
     """The flights in the testbeds they are scored in.
 
     ``None``: as they are; a :class:`Calibration`: applied to every flight;
-    ``LEAVE_ONE_OUT``: each flight calibrated on all the others, never on itself.
+    ``LEAVE_ONE_OUT``: each flight calibrated on all the others, never on itself
+    (``LEAVE_ONE_OUT_DIFFUSE``: with the LEDs' diffuse terms fitted too).
     """
     if calibration is None:
         return list(logs)
     if isinstance(calibration, Calibration):
         return [log.with_testbed(calibration.apply(log.testbed)) for log in logs]
-    if calibration != LEAVE_ONE_OUT:
+    if calibration not in (LEAVE_ONE_OUT, LEAVE_ONE_OUT_DIFFUSE):
         raise InputError(f"unknown calibration mode {calibration!r}")
+    diffuse = calibration == LEAVE_ONE_OUT_DIFFUSE
     if len(logs) < 2:
         raise InputError("leave-one-flight-out calibration needs at least two flights")
     out = []
     for k, log in enumerate(logs):
         others = [other for j, other in enumerate(logs) if j != k]
-        out.append(log.with_testbed(fit_calibration(others).apply(log.testbed)))
+        out.append(log.with_testbed(fit_calibration(others, fit_diffuse=diffuse).apply(log.testbed)))
     return out
 
 
@@ -139,6 +143,8 @@ def calibration_mode(calibration: Calibration | str | None) -> str:
         return "no calibration"
     if isinstance(calibration, Calibration):
         return f"calibration fitted on {', '.join(calibration.flights) or 'unnamed flights'}"
+    if calibration == LEAVE_ONE_OUT_DIFFUSE:
+        return "leave-one-flight-out calibration with diffuse terms (each flight calibrated on the others)"
     return "leave-one-flight-out calibration (each flight calibrated on the others)"
 
 

@@ -29,12 +29,14 @@ from firefly_vlp.testbed import FloatArray
 
 @dataclass(frozen=True, kw_only=True)
 class Residuals:
-    """One row per usable reading (n,): which flight (index into ``flights``) and LED (0-based),
-    the residual log(P / E), and the geometry at the true pose (angles in degrees, lengths in m;
-    ``leak_ratio`` is the reading's leakage floor over the model's power)."""
+    """One row per usable reading (n,): which flight (index into ``flights``), epoch (its row
+    among the flight's gated epochs) and LED (0-based), the residual log(P / E), and the
+    geometry at the true pose (angles in degrees, lengths in m; ``leak_ratio`` is the reading's
+    leakage floor over the model's power)."""
 
     flights: tuple[str, ...]
     flight: np.ndarray
+    epoch: np.ndarray
     led: np.ndarray
     residual: FloatArray
     emission_deg: FloatArray
@@ -70,6 +72,7 @@ def power_residuals(logs: Sequence[FlightLog], *, min_true_height_m: float = 0.5
         rows, leds = np.nonzero(ok)
         columns = {
             "flight": np.full(len(rows), k),
+            "epoch": rows,
             "led": leds,
             "residual": np.log(power[rows, leds]) - np.log(model[rows, leds]),
             "emission_deg": np.degrees(np.arccos(np.clip(cos_psi[rows, leds], -1.0, 1.0))),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -60,20 +61,23 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     out = check_output(args.out, "file", inputs=args.flights, force=args.force)
     logs = load_flights(args.flights, args)
-    calibration = fit_calibration(logs, fit_order=not args.gain_only, quality=True)
+    calibration = fit_calibration(
+        logs, fit_order=not args.gain_only, fit_diffuse=args.diffuse and not args.gain_only, quality=True
+    )
     write_calibration(calibration, out, force=args.force)
     se_method = calibration.fit[0].se_method if calibration.fit else "none"
     print(
         f"per-LED fit on {len(logs)} flight(s), true height above 0.5 m; ± one standard error "
         f"({se_method}); spread: 1.4826·MAD of log(reading / model)"
     )
-    for i, (g, m, f) in enumerate(
-        zip(calibration.gains, calibration.lambertian_orders, calibration.fit, strict=True)
-    ):
+    diffuse_w = calibration.diffuse_w or (math.nan,) * len(calibration.gains)  # NaN: not fitted
+    per_led = zip(calibration.gains, calibration.lambertian_orders, diffuse_w, calibration.fit, strict=True)
+    for i, (g, m, d, f) in enumerate(per_led):
         order = f"{m:.2f}" if args.gain_only else f"{m:.2f} ± {f.order_se:.2f}"
+        diffuse = "" if math.isnan(d) else f"diffuse {1e6 * d:.3f} ± {1e6 * f.diffuse_se_w:.3f} µW, "
         print(
             f"LED {i + 1}: gain {g:.3f} ± {g * f.gain_rel_se:.3f}, Lambertian order {order}, "
-            f"residual spread {f.residual_log_spread:.3f} (log), {f.readings} readings"
+            f"{diffuse}residual spread {f.residual_log_spread:.3f} (log), {f.readings} readings"
         )
     for f in calibration.fit:
         if f.warning:
@@ -83,7 +87,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def cmd_locate(args: argparse.Namespace) -> int:
-    from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs
+    from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, LEAVE_ONE_OUT_DIFFUSE, calibrated_logs
     from firefly_vlp.io import write_estimates
     from firefly_vlp.io.outputs import check_output
 
@@ -92,7 +96,7 @@ def cmd_locate(args: argparse.Namespace) -> int:
     localizer = get_localizer(args.method)
     out = check_output(args.out, "file", inputs=[args.flight, args.calibration], force=args.force)
     calibration = calibration_option(args.calibration)
-    if calibration == LEAVE_ONE_OUT:
+    if calibration in (LEAVE_ONE_OUT, LEAVE_ONE_OUT_DIFFUSE):
         raise InputError("locate takes a calibration file; leave-one-flight-out is an evaluate mode")
     log = calibrated_logs(load_flights([args.flight], args), calibration)[0]
     estimates = localizer.locate(log)
@@ -107,6 +111,7 @@ def cmd_locate(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from firefly_vlp.analysis.evaluate import (
         LEAVE_ONE_OUT,
+        LEAVE_ONE_OUT_DIFFUSE,
         MIN_TRUE_HEIGHT_M,
         calibration_mode,
         evaluate,
@@ -123,7 +128,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.seed is not None:
         check_seed("--seed", args.seed)
     scenario = load_scenario(args.scenario) if args.scenario else None
-    calibration_file = None if args.calibration in (None, "loo", LEAVE_ONE_OUT) else args.calibration
+    modes = (None, "loo", "loo-diffuse", LEAVE_ONE_OUT, LEAVE_ONE_OUT_DIFFUSE)
+    calibration_file = None if args.calibration in modes else args.calibration
     inputs = [*args.flights, calibration_file, *scenario_inputs(args.scenario, scenario)]
     # Every output refused now, not after the evaluation.
     check_distinct_outputs({"--out": args.out, "--report": args.report})

@@ -115,7 +115,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--calibration",
         help="a CAL.toml from `firefly calibrate`, or `loo` for "
-        "leave-one-flight-out calibration (each flight calibrated on the others)",
+        "leave-one-flight-out calibration (each flight calibrated on the others; `loo-diffuse`: "
+        "with each LED's diffuse term fitted too, channel eq. 1b)",
     )
     p.add_argument(
         "--report",
@@ -165,13 +166,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "calibrate",
-        help="fit per-LED gain and Lambertian order on flights with truth",
+        help="fit per-LED gain and Lambertian order (and diffuse term) on flights with truth",
         epilog="example: firefly calibrate logcurve_t1.mat logcurve_t2.mat --out cal.toml",
     )
     p.add_argument("flights", nargs="+", help="flights with ground truth")
     _mapping_options(p)
     p.add_argument("--out", required=True, help="calibration TOML to write")
-    p.add_argument("--gain-only", action="store_true", help="fit the gains only, keep the orders")
+    p.add_argument(
+        "--gain-only", action="store_true", help="fit the gains only, keep the orders and diffuse terms"
+    )
+    p.add_argument(
+        "--diffuse",
+        action="store_true",
+        help="fit each LED's diffuse term too (channel eq. 1b: the room's reflected light)",
+    )
     p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_calibrate)
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from firefly_vlp.channel import line_of_sight_power
 from firefly_vlp.layout import height_range, parallel_side
 from firefly_vlp.localize.base import (
     STATUS_DEGRADED,
@@ -309,8 +310,9 @@ class FusionFilter:
         power = np.asarray(power_w, dtype=float)
         usable = testbed.noise.usable(power)
         spent_init = 0
-        # Strong: above the receiver's noise floor (the 2D solve weights leakage itself).
-        strong = usable & (power >= prm.min_snr * testbed.noise.floor_w)
+        # Strong: the LED's line of sight (the reading less the room's diffuse light, channel
+        # eq. 1b) above the receiver's noise floor (the 2D solve weights leakage itself).
+        strong = usable & (line_of_sight_power(testbed, power) >= prm.min_snr * testbed.noise.floor_w)
         apart = False
         if strong.sum() >= 3:
             lost = self._off_in_a_row >= prm.lost_after_epochs or t_s - self._last_power_t > prm.max_coast_s

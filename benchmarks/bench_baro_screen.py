@@ -1,16 +1,16 @@
 """Firefly's barometer screen on the real flights: ±1 m steps injected at every second.
 
 Run: python benchmarks/bench_baro_screen.py
-(needs the real flights, via FIREFLY_FLIGHTS_DIR or ../shared/data/firefly-flights).  The height
-filter alone (:mod:`firefly_vlp.localize.height`'s event functions, Indirect-H computed once per
-flight and calibration), for t1-t4 (where the screen's settings were chosen) and t5-t8 (where
-they are checked), uncalibrated and leave-one-flight-out calibrated: a +1 m and a -1 m step at
-every whole second from 6 s after the first power epoch to 5 s before the last.  For each
-step, the handling's end (the first fix after 0.2 s that is not degraded) and, over the 3 s
-after it while the drone is above the scoring gate, the mean height deviation from the clean
-flight's filter and the ratio of the height errors (faulty ÷ clean).  Printed: their mean,
-90th percentile and maximum, the share of steps flagged throughout their handling, and the
-epochs the screen flags on the clean flights.
+(needs the real flights, via FIREFLY_FLIGHTS_DIR or ../shared/data/firefly-flights). The height
+filter alone (:class:`firefly_vlp.localize.height.HeightFilter`'s compiled event functions,
+Indirect-H computed once per flight and calibration), for t1-t4 (where the screen's settings
+were chosen) and t5-t8 (where they are checked), uncalibrated and leave-one-flight-out
+calibrated: a +1 m and a -1 m step at every whole second from 6 s after the first power epoch to
+5 s before the last. For each step, the handling's end (the first fix after 0.2 s that is not
+degraded) and, over the 3 s after it while the drone is above the scoring gate, the mean height
+deviation from the clean flight's filter and the ratio of the height errors (faulty ÷ clean).
+Printed: their mean, 90th percentile and maximum, the share of steps flagged throughout their
+handling, and the epochs the screen flags on the clean flights.
 """
 
 from __future__ import annotations
@@ -30,23 +30,15 @@ GATE_M = 0.25  # the evaluation's truth-height gate
 def height_filter(
     log: FlightLog, ih: np.ndarray, params: H.HeightFilterParams
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Fused heights and fault flags at the power epochs, sample by sample."""
-    state = H.initial_state(log.takeoff_height_m)
-    acc, att, baro, power = log.require("acceleration", "attitude", "barometer", "power", by="the benchmark")
-    z, flagged = np.full(len(power), np.nan), np.zeros(len(power), dtype=bool)
-    ceiling = float(log.testbed.room_m[2])
-    ordered, kinds, index, _ = log.event_table(("acceleration", "attitude", "barometer", "power"))
-    for k, i in zip(kinds.tolist(), index.tolist(), strict=True):
-        kind = ordered[k]
-        if kind == "acceleration":
-            state = H.on_acceleration(state, acc.t_s[i], float(acc.values[i, 2]), params)
-        elif kind == "attitude":
-            state = H.on_attitude(state, att.t_s[i], float(att.values[i, 0]), float(att.values[i, 1]), params)
-        elif kind == "barometer":
-            state = H.on_barometer(state, baro.t_s[i], float(baro.values[i, 0]), params)
-        else:
-            state, z[i] = H.on_epoch(state, power.t_s[i], float(ih[i]), params, ceiling)
-            flagged[i] = H.fault_suspected(state, power.t_s[i], params)
+    """Fused heights and fault flags at the power epochs: the log's events through the filter's
+    compiled dispatch, one after another."""
+    acc, att, baro, _ = log.require("acceleration", "attitude", "barometer", "power", by="the benchmark")
+    height = H.HeightFilter(params, float(log.testbed.room_m[2]), log.takeoff_height_m)
+    ordered, kinds, index, times = log.event_table(("acceleration", "attitude", "barometer", "power"))
+    codes = np.array([H.EVENT_KINDS[name] for name in ordered])[kinds]
+    z, flagged, _ = height.take_table(
+        codes, index, times, acc.values[:, 2], att.values, baro.values[:, 0], ih, np.zeros(3)
+    )
     return z, flagged
 
 

@@ -20,7 +20,7 @@ from firefly_vlp.cli import main
 from firefly_vlp.errors import InputError
 from firefly_vlp.io import load_flight, write_flight
 from firefly_vlp.localize import METHODS, get_localizer
-from firefly_vlp.localize.barometer_screen import screen_barometer
+from firefly_vlp.localize.barometer_screen import screen_readings
 from firefly_vlp.localize.base import (
     ROOM_MARGIN_M,
     STATUS_DEGRADED,
@@ -166,17 +166,7 @@ def _screen_all(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Accepted (n,) and the re-anchored readings (n,), reading by reading, against the filter's
     heights (n,) at each."""
-    window: tuple[float, ...] = ()
-    zeros: tuple[float, ...] = ()
-    offset, spell, spell_readings, cleared = 0.0, (), (), 0
-    accepted, out = [], []
-    for value, z in zip(readings.tolist(), heights.tolist(), strict=True):
-        s = screen_barometer(window, zeros, offset, spell, spell_readings, cleared, value, z, params)
-        accepted.append(s.accepted)
-        out.append(s.reading_m)
-        window, zeros, offset, cleared = s.window_m, s.zeros_m, s.offset_m, s.cleared
-        spell, spell_readings = s.spell_m, s.spell_readings_m
-    return np.array(accepted), np.array(out)
+    return screen_readings(readings, heights, params)
 
 
 def test_the_barometer_screen_tells_a_step_from_a_spike_and_from_a_climb() -> None:

@@ -16,6 +16,7 @@ KERNEL_MODULES = (
     "firefly_vlp.localize.compiled.sweep",
     "firefly_vlp.localize.compiled.swarm",
     "firefly_vlp.localize.compiled.screen",
+    "firefly_vlp.localize.compiled.height",
     "firefly_vlp.localize.fusion.kernels",
 )
 

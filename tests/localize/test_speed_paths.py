@@ -34,14 +34,7 @@ from firefly_vlp.localize import (
 )
 from firefly_vlp.localize.base import STATUS_OK
 from firefly_vlp.localize.fusion import STATUS_DEGRADED, FusionFilter, FusionParams
-from firefly_vlp.localize.height import (
-    HeightFilterParams,
-    initial_state,
-    on_acceleration,
-    on_attitude,
-    on_barometer,
-    on_epoch,
-)
+from firefly_vlp.localize.height import HeightFilter, HeightFilterParams
 from firefly_vlp.localize.inputs import debiased_acceleration
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.simulate.direct_readings import synthetic_flight
@@ -176,28 +169,28 @@ def test_the_height_filters_running_bias_is_the_vectorised_one() -> None:
     """The streaming bias (sum and count in the state) equals :func:`debiased_acceleration`."""
     acc_z = np.random.default_rng(3).normal(0.1, 0.3, 100)
     params = HeightFilterParams(acc_bias_samples=40)
-    state = initial_state(0.2)
+    height = HeightFilter(params, 3.0, 0.2)
     streamed = []
     for i, a in enumerate(acc_z):
-        state = on_acceleration(state, 0.01 * i, float(a), params)
-        streamed.append(state.a_z_mps2)
+        height.acceleration(0.01 * i, float(a))
+        streamed.append(height.a_z_mps2)
     np.testing.assert_array_equal(streamed, debiased_acceleration(acc_z[:, None], 40)[:, 0])
-    assert state.acc_bias_count == 40
+    assert height.acc_bias_count == 40
 
 
 def _height_step_by_step(log: FlightLog, ih_m: np.ndarray, params: HeightFilterParams) -> np.ndarray:
     """The height filter's event functions stepped one sample at a time over the log's events."""
-    state = initial_state(log.takeoff_height_m)
+    height = HeightFilter(params, float(log.testbed.room_m[2]), log.takeoff_height_m)
     out = np.full(len(log.power), np.nan)
     for t, name, i, values in log.events(("acceleration", "attitude", "barometer", "power")):
         if name == "acceleration":
-            state = on_acceleration(state, t, float(values[2]), params)
+            height.acceleration(t, float(values[2]))
         elif name == "attitude":
-            state = on_attitude(state, t, float(values[0]), float(values[1]), params)
+            height.attitude(t, float(values[0]), float(values[1]))
         elif name == "barometer":
-            state = on_barometer(state, t, float(values[0]), params)
+            height.barometer(t, float(values[0]))
         else:
-            state, out[i] = on_epoch(state, t, float(ih_m[i]), params, log.testbed.room_m[2])
+            out[i] = height.epoch(t, float(ih_m[i]))[0]
     return out
 
 
@@ -315,14 +308,16 @@ def test_fusion_integrates_a_stale_acceleration_for_exactly_max_hold() -> None:
 
 
 def test_the_screens_median_is_numpys_bit_for_bit() -> None:
-    """The barometer screens' short-tuple median (pure Python: numpy's per call cost them 85 % of
-    Firefly's batch time) equals ``np.median`` exactly, NaN included, for every window length."""
-    from firefly_vlp.localize.barometer_screen import median as _median
+    """The barometer screen's compiled median (of a window, or of a spell's 190 slopes) equals
+    ``np.median`` exactly, NaN included, for every window length."""
+    from firefly_vlp.localize.compiled.height import median as _median
 
     rng = np.random.default_rng(3)
-    for n in range(1, 12):
+    for n in (*range(1, 12), 190):
         for _ in range(300):
-            values = tuple(rng.normal(0.0, 10.0 ** rng.integers(-3, 4), n).tolist())
-            assert _median(values) == float(np.median(values))
-        with_nan = (*values[:-1], math.nan)
-        assert math.isnan(_median(with_nan)) and math.isnan(float(np.median(with_nan)))
+            values = rng.normal(0.0, 10.0 ** rng.integers(-3, 4), n)
+            assert _median(values, 0, n) == float(np.median(values))
+        with_nan = np.append(values[:-1], math.nan)
+        assert math.isnan(_median(with_nan, 0, n)) and math.isnan(float(np.median(with_nan)))
+        padded = np.concatenate([[7.0], values, [-7.0]])  # a window inside a longer array
+        assert _median(padded, 1, n) == float(np.median(values))

@@ -49,15 +49,7 @@ import numpy as np
 from firefly_vlp.errors import InputError
 from firefly_vlp.layout import parallel_side
 from firefly_vlp.localize.base import Estimates, check_layout
-from firefly_vlp.localize.height import (
-    HeightFilterParams,
-    fault_suspected,
-    initial_state,
-    on_acceleration,
-    on_attitude,
-    on_barometer,
-    on_epoch,
-)
+from firefly_vlp.localize.height import EVENT_KINDS, HeightFilter, HeightFilterParams
 from firefly_vlp.localize.indirect_h import IndirectHParams, indirect_h_fix
 from firefly_vlp.localize.streaming import StreamingLocalizer, replay
 from firefly_vlp.localize.trilateration import (
@@ -202,9 +194,10 @@ class FireflyStream(StreamingLocalizer):
     epoch count (Indirect-H runs at every ``indirect_h_every``-th epoch, from the first).
 
     Prepared per epoch from its readings alone: step 1's Indirect-H height.  Stepped at the
-    epoch: the fused height (the height filter's event functions,
-    :mod:`~firefly_vlp.localize.height`), the attitude then, whether a fault is suspected.
-    Fixed from those: steps 2 and 3 (:func:`fixes`).
+    epoch: the fused height (the height filter's compiled event functions,
+    :class:`~firefly_vlp.localize.height.HeightFilter`; batch, the whole event table through
+    the same compiled dispatch), the attitude then, whether a fault is suspected.  Fixed from
+    those: steps 2 and 3 (:func:`fixes`).
     """
 
     reads = ("power", "attitude", "acceleration", "barometer")
@@ -214,42 +207,99 @@ class FireflyStream(StreamingLocalizer):
         parallel_side(testbed, "firefly")
         check_layout(testbed)
         self.params = localizer.params
-        self._height = initial_state(takeoff_height_m)
+        self._height = HeightFilter(self.params.height, float(testbed.room_m[2]), takeoff_height_m)
         self._attitude = np.zeros(3)  # level until the first attitude sample
         self._epochs = 0  # epochs prepared so far: Indirect-H runs at those ≡ 0 mod indirect_h_every
-        self._ceiling_m = float(testbed.room_m[2])
 
     def _on_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
-        self._height = on_acceleration(self._height, t_s, float(acceleration_mps2[2]), self.params.height)
+        self._height.acceleration(t_s, float(acceleration_mps2[2]))
 
     def _on_attitude(self, t_s: float, attitude_rad: FloatArray) -> None:
         self._attitude = attitude_rad
-        roll, pitch = float(attitude_rad[0]), float(attitude_rad[1])
-        self._height = on_attitude(self._height, t_s, roll, pitch, self.params.height)
+        self._height.attitude(t_s, float(attitude_rad[0]), float(attitude_rad[1]))
 
     def _on_barometer(self, t_s: float, altitude_m: FloatArray) -> None:
-        self._height = on_barometer(self._height, t_s, float(altitude_m[0]), self.params.height)
+        self._height.barometer(t_s, float(altitude_m[0]))
 
     def _prepare(self, power_w: FloatArray) -> Sequence[Any]:
         p = self.params
         usable = self.testbed.noise.usable(power_w)
         sweep = (self._epochs + np.arange(len(power_w))) % p.indirect_h_every == 0
         self._epochs += len(power_w)
-        ih_z, ih_evals = drift_reference(self.testbed, power_w, usable, p, sweep)
-        return list(zip(ih_z.tolist(), ih_evals.tolist(), strict=True))
+        return _Prepared(*drift_reference(self.testbed, power_w, usable, p, sweep))
 
     def _step(self, t_s: float, power_w: FloatArray, prepared: Any) -> Any:
         ih_z, ih_evals = prepared
-        p = self.params
-        self._height, z_m = on_epoch(self._height, t_s, ih_z, p.height, self._ceiling_m)
-        return z_m, self._attitude, fault_suspected(self._height, t_s, p.height), ih_evals
+        z_m, fault = self._height.epoch(t_s, ih_z)
+        return z_m, self._attitude, fault, ih_evals
+
+    def _step_table(
+        self,
+        names: tuple[str, ...],
+        kinds: np.ndarray,
+        index: np.ndarray,
+        times: FloatArray,
+        values: Sequence[FloatArray],
+        prepared: Sequence[Any],
+    ) -> Sequence[Any]:
+        assert isinstance(prepared, _Prepared)
+        stream = dict(zip(names, values, strict=True))
+        codes = np.array([EVENT_KINDS[name] for name in names], dtype=np.int64)[kinds]
+        last = self._attitude.copy()
+        z, faults, attitude = self._height.take_table(
+            codes,
+            index,
+            times,
+            stream["acceleration"][:, 2],
+            stream["attitude"],
+            stream["barometer"][:, 0],
+            prepared.ih_z,
+            last,
+        )
+        self._attitude = last
+        return _Steps(z, attitude, faults, prepared.ih_evals)
 
     def _estimates(self, t_s: FloatArray, power_w: FloatArray, steps: Sequence[Any]) -> Estimates:
-        z, attitude, faults, ih_evals = zip(*steps, strict=True) if steps else ((),) * 4
+        if not isinstance(steps, _Steps):  # epoch by epoch: (z, attitude, fault, evaluations) each
+            z, attitude, faults, ih_evals = zip(*steps, strict=True) if steps else ((),) * 4
+            steps = _Steps(
+                np.array(z, dtype=float),
+                np.array(attitude, dtype=float).reshape(-1, 3),
+                np.array(faults, dtype=bool),
+                np.array(ih_evals, dtype=int),
+            )
         usable = self.testbed.noise.usable(power_w)
-        tilt = np.array(attitude, dtype=float).reshape(-1, 3) if self.params.tilt_correction else None
-        z_m = np.array(z, dtype=float)
-        pos, _, evals = fixes(self.testbed, power_w, usable, z_m, tilt, np.array(ih_evals, dtype=int))
+        tilt = steps.attitude if self.params.tilt_correction else None
+        pos, _, evals = fixes(self.testbed, power_w, usable, steps.z_m, tilt, steps.ih_evals)
         # Not a fix from readings far below the floor or outside the room; degraded while a
         # sensor fault is suspected or the LEDs are on one line (localize.base).
-        return self.held(t_s, power_w, pos, evals, np.array(faults, dtype=bool))
+        return self.held(t_s, power_w, pos, evals, steps.faults)
+
+
+class _Prepared(Sequence[Any]):
+    """The epochs' Indirect-H heights (n,) and evaluations (n,); item i is epoch i's pair."""
+
+    def __init__(self, ih_z: FloatArray, ih_evals: np.ndarray) -> None:
+        self.ih_z, self.ih_evals = ih_z, ih_evals
+
+    def __len__(self) -> int:
+        return len(self.ih_z)
+
+    def __getitem__(self, i: Any) -> Any:
+        return float(self.ih_z[i]), int(self.ih_evals[i])
+
+
+class _Steps(Sequence[Any]):
+    """The epochs' steps: fused heights (n,), attitudes (n, 3), fault flags (n,), Indirect-H
+    evaluations (n,)."""
+
+    def __init__(
+        self, z_m: FloatArray, attitude: FloatArray, faults: np.ndarray, ih_evals: np.ndarray
+    ) -> None:
+        self.z_m, self.attitude, self.faults, self.ih_evals = z_m, attitude, faults, ih_evals
+
+    def __len__(self) -> int:
+        return len(self.z_m)
+
+    def __getitem__(self, i: Any) -> Any:
+        return float(self.z_m[i]), self.attitude[i], bool(self.faults[i]), int(self.ih_evals[i])

@@ -17,22 +17,24 @@ Indirect-H assumes a level receiver::
 Δbaro is the change of the barometer's trailing moving average.  The accelerometer bias is the
 running mean of the first samples (causal: at any time only samples already seen count).
 
-The filter is event-driven and its recursive state is explicit: a :class:`HeightFilterState`
-(a handful of numbers and the barometer window, so O(1) memory however long the flight) and
-one pure function per kind of event, each stepping eq. 7-8 from the state's time to the event's
-with the latest inputs held and then taking the event in: :func:`on_acceleration`,
-:func:`on_attitude`, :func:`on_barometer` and :func:`on_epoch` (a power epoch: takes the
-Indirect-H height in and reports z).  These functions are the filter's one definition: Firefly's
-streaming form (:class:`~firefly_vlp.localize.firefly.FireflyStream`) calls them as samples
-arrive, and its batch path is the same form replayed over the log's event stream
-(:func:`~firefly_vlp.localize.streaming.replay`, in :data:`~firefly_vlp.log.EVENT_ORDER`).  A
-sample at the same time as an epoch is used by it (causal: ≤ t).
+The filter is event-driven and its recursive state is explicit: a :class:`HeightFilter` holds
+it in arrays (a handful of numbers, the barometer windows and an open spell's replay, so O(1)
+memory however long the flight), and one compiled function per kind of event
+(:mod:`~firefly_vlp.localize.compiled.height`: acceleration, attitude, barometer, power epoch)
+steps eq. 7-8 from the state's time to the event's with the latest inputs held and then takes
+the event in; an epoch takes the Indirect-H height in and reports z.  These functions are the
+filter's one definition: Firefly's streaming form
+(:class:`~firefly_vlp.localize.firefly.FireflyStream`) calls them one sample at a time as samples
+arrive (:meth:`HeightFilter.acceleration`, ...), and its batch path hands them the log's whole
+event table (:meth:`HeightFilter.take_table`, from :func:`~firefly_vlp.localize.streaming.replay`,
+in :data:`~firefly_vlp.log.EVENT_ORDER`), through the same compiled dispatch, one event after
+another.  A sample at the same time as an epoch is used by it (causal: ≤ t).
 
 Robustness, beyond the paper (see :class:`HeightFilterParams`): the debiased acceleration is
 clipped at ``max_acceleration_mps2``, and an input is held for ``max_hold_s`` only: after that
 the acceleration counts as zero and the barometer stops pulling (k1 = k2 = 0), a step being
-split where an input goes stale (:func:`stale_times`).  So a gap in a stream, or in all of them,
-neither integrates a stale acceleration nor pulls toward a stale barometer.
+split where an input goes stale (:func:`~firefly_vlp.localize.inputs.stale_split`).  So a gap
+in a stream, or in all of them, neither integrates a stale acceleration nor pulls toward a stale barometer.
 
 Faults, beyond the paper (see :class:`HeightFilterParams`; tested on the real flights t1 and t3
 with a ±1 m barometer step and a 0.5 s 50 g burst):
@@ -40,24 +42,25 @@ with a ±1 m barometer step and a 0.5 s 50 g burst):
 * A vertical acceleration beyond ``implausible_acceleration_mps2`` (3 g; a Crazyflie's thrust
   gives at most about 1 g, the real flights stay below 0.75 g in the air) is a knock or a
   sensor fault: it is not taken in at all (neither integrated nor counted in the bias), and the
-  epochs within ``max_hold_s`` of it are flagged (:func:`fault_suspected`).
+  epochs within ``max_hold_s`` of it are flagged.
 * The barometer is screened sample by sample (:mod:`~firefly_vlp.localize.barometer_screen`)
   against the height the filter carries on without it: a reading that disagrees with the
   accelerometer opens a *suspect spell* in which readings are held out (eq. 7-8 do not pull
   toward the barometer, k1 = k2 = 0), ended as a transient, as motion, or as a step in the
   barometer's zero, after which the spell's samples are *replayed* from the state before it
-  with the barometer re-anchored (:func:`_replayed`).  The epochs of an open spell are flagged.
+  with the barometer re-anchored.  The epochs of an open spell are flagged.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+
+import numpy as np
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.localize.barometer_screen import arm_screen, screen_barometer
-from firefly_vlp.localize.inputs import InputParams, debias, implausible, is_fresh
+from firefly_vlp.localize.inputs import InputParams
+from firefly_vlp.testbed import FloatArray
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -104,258 +107,148 @@ class HeightFilterParams(InputParams):
             raise InputError("height filter needs 1 <= baro_clear_after < baro_step_after")
 
 
-class HeightFilterState(NamedTuple):
-    """The height filter between two events (SI units; NaN where not known yet).
-
-    An immutable record, replaced (not modified) by each event function.  (A named tuple rather
-    than a frozen dataclass: it is rebuilt once per sample, and building a tuple is cheaper.)
-    """
-
-    #: Time of the last event taken in (s, log clock).
-    t_s: float
-    #: Fused height (m, testbed frame) and vertical speed (m/s) at ``t_s``.
-    z_m: float
-    v_mps: float
-    #: Drift-corrected barometer height (m, testbed frame).
-    h_bar_m: float
-    #: Latest debiased vertical acceleration (m/s²), held between samples.
-    a_z_mps2: float
-    #: Whether the latest attitude sample was inside the tilt gate.
-    level: bool
-    #: Latest Indirect-H height (m).
-    h_ih_m: float
-    #: The last ``baro_average_samples`` barometer readings (m) and their previous mean.
-    baro_window_m: tuple[float, ...]
-    baro_average_m: float
-    #: Sum and count of the first ``acc_bias_samples`` vertical accelerations (the bias).
-    acc_bias_sum_mps2: float
-    acc_bias_count: int
-    #: Times of the latest acceleration and barometer samples taken in (s; NaN before the first).
-    acc_t_s: float
-    baro_t_s: float
-    #: Faults: the time of the latest implausible acceleration (s; NaN if none yet), the
-    #: barometer's re-anchored zero (m, taken off every reading), and the residuals (m) of
-    #: the open suspect spell (empty if none) with its count of readings back inside in a row.
-    acc_fault_t_s: float = math.nan
-    baro_offset_m: float = 0.0
-    baro_spell_m: tuple[float, ...] = ()
-    baro_cleared: int = 0
-    #: The zeros (reading − z) of the readings in ``baro_window_m``, and the open spell's readings.
-    baro_zeros_m: tuple[float, ...] = ()
-    baro_spell_readings_m: tuple[float, ...] = ()
-    #: While a spell is open: the state before its first reading, then the events taken in
-    #: since, (kind, time, values...), taken in again once the spell ends as a step (re-anchored).
-    baro_replay: tuple[Any, ...] = ()
-    #: Time of the first epoch with a trusted Indirect-H height (s; NaN before): arms the screen.
-    lit_t_s: float = math.nan
-    #: Whether the screen is armed, and the raw readings it keeps until it is (:func:`arm_screen`).
-    baro_armed: bool = False
-    baro_recent_m: tuple[float, ...] = ()
-    #: Time of the latest barometer reading, taken in or not (s; NaN before the first).
-    baro_seen_t_s: float = math.nan
-
-
-def initial_state(takeoff_height_m: float | None = None) -> HeightFilterState:
-    """The filter before any sample: started at the take-off height when it is known.
-
-    Otherwise it starts at the first Indirect-H height an epoch brings (see :func:`on_epoch`).
-    """
-    nan = math.nan
-    if takeoff_height_m is None:
-        z, v = nan, nan
-    else:
-        z, v = float(takeoff_height_m), 0.0
-    return HeightFilterState(nan, z, v, z, 0.0, False, nan, (), nan, 0.0, 0, nan, nan)
-
-
-def implausible_acceleration(a_mps2: Any, params: HeightFilterParams) -> Any:
-    """Is a raw vertical acceleration sample (m/s²) beyond what the drone can do (a fault)?
-    (A float, or an array of samples: the batch form screens a stream at once.)"""
-    return implausible(a_mps2, params)
-
-
-def fault_suspected(state: HeightFilterState, t_s: float, params: HeightFilterParams) -> bool:
-    """Is a sensor fault suspected at ``t_s``: a barometer spell open, or an implausible
-    acceleration within ``max_hold_s``?  (The epoch's fix is then "degraded".)"""
-    return bool(state.baro_spell_m) or is_fresh(t_s, state.acc_fault_t_s, params.max_hold_s)
-
-
-def stale_times(state: HeightFilterState, t_s: float, params: HeightFilterParams) -> list[float]:
-    """The times in (state's time, ``t_s``) at which a held input goes stale, in order.
-
-    A step that crosses one is split there, so that a gap in every stream (a radio drop-out)
-    integrates the last inputs for ``max_hold_s`` only, not for the whole gap.
-    """
-    ends = (state.acc_t_s + params.max_hold_s, state.baro_t_s + params.max_hold_s)
-    return sorted(end for end in ends if state.t_s < end < t_s)  # NaN compares False
-
-
-def _advanced(state: HeightFilterState, t_s: float, params: HeightFilterParams) -> tuple[float, float]:
-    """Height and vertical speed carried from the state's time to ``t_s`` (eq. 7-8), with the
-    inputs held: the acceleration and gains, zero for inputs gone stale (:func:`is_fresh`), and no
-    pull toward the barometer while a suspect spell holds it out; the step split where one goes
-    stale (:func:`stale_times`)."""
-    z, v, t = state.z_m, state.v_mps, state.t_s
-    if not (math.isfinite(z) and math.isfinite(t)):
-        return z, v
-    hold = params.max_hold_s
-    acc_until, baro_until = state.acc_t_s + hold, state.baro_t_s + hold
-    ends: tuple[float, ...] = (t_s,)
-    if t < acc_until < t_s or t < baro_until < t_s:  # NaN compares False
-        ends = (*stale_times(state, t_s, params), t_s)
-    h_bar, a_held, spell = state.h_bar_m, state.a_z_mps2, bool(state.baro_spell_m)
-    for end in ends:
-        a = a_held if t < acc_until else 0.0  # is_fresh, written out: once per sample
-        k1, k2 = params.gains if t < baro_until and not spell else (0.0, 0.0)
-        dt = end - t
-        e = h_bar - z
-        z, v = z + v * dt + k1 * e * dt + (k2 * e + a) * dt * dt / 2, v + (k2 * e + a) * dt  # (eq. 7, 8)
-        t = end
-    return z, v
-
-
-#: The kinds of the events a spell's replay keeps (:func:`_recorded`).
-ACCELERATION, ATTITUDE, BAROMETER, EPOCH = 0, 1, 2, 3
-#: At most this many events are kept for a spell's replay (a barometer that stops mid-spell):
-#: past it the spell, if it ends as a step, is re-anchored from the coasting state instead.
-MAX_REPLAY_EVENTS = 4096
-
-
-def _recorded(state: HeightFilterState, event: tuple[Any, ...]) -> HeightFilterState:
-    """``state`` with ``event`` kept for the open spell's replay (if one is open and not full)."""
-    if not state.baro_replay:
-        return state
-    if len(state.baro_replay) > MAX_REPLAY_EVENTS:
-        return state._replace(baro_replay=())
-    return state._replace(baro_replay=(*state.baro_replay, event))
-
-
-def _replayed(replay: tuple[Any, ...], offset_m: float, params: HeightFilterParams) -> HeightFilterState:
-    """The state after a spell that ended as a step: the spell's events taken in again from the
-    state before it, the barometer re-anchored (``offset_m``) from the spell's first reading on
-    (causal: only samples already taken in; the spell's own fixes stay as they were, degraded)."""
-    start, *events = replay
-    state = start._replace(baro_offset_m=offset_m)
-    for kind, t_s, *values in events:
-        if kind == ACCELERATION:
-            state = on_acceleration(state, t_s, values[0], params)
-        elif kind == ATTITUDE:
-            state = on_attitude(state, t_s, values[0], values[1], params)
-        elif kind == BAROMETER:
-            state = on_barometer(state, t_s, values[0], params)
-        else:
-            state = on_epoch(state, t_s, values[0], params, values[1])[0]
-    return state
-
-
-def on_acceleration(
-    state: HeightFilterState, t_s: float, a_z_mps2: float, params: HeightFilterParams
-) -> HeightFilterState:
-    """Take in a raw vertical acceleration sample (m/s², world frame, gravity removed).
-
-    An implausible one (:func:`implausible_acceleration`) is a fault: only its time is kept."""
-    state = _recorded(state, (ACCELERATION, t_s, a_z_mps2))
-    z, v = _advanced(state, t_s, params)
-    if implausible_acceleration(a_z_mps2, params):
-        return state._replace(t_s=t_s, z_m=z, v_mps=v, acc_fault_t_s=t_s)
-    a_z, total, count = debias(state.acc_bias_sum_mps2, state.acc_bias_count, a_z_mps2, params)
-    return state._replace(
-        t_s=t_s, z_m=z, v_mps=v, a_z_mps2=a_z, acc_bias_sum_mps2=total, acc_bias_count=count, acc_t_s=t_s
+def kernel_params(params: HeightFilterParams, ceiling_m: float) -> FloatArray:
+    """``params`` (and the room's ceiling, where the reported height is clipped) as the compiled
+    kernels take them (:mod:`~firefly_vlp.localize.compiled.height`'s ``P_*`` places)."""
+    return np.array(
+        [
+            params.gains[0],
+            params.gains[1],
+            params.epsilon,
+            math.radians(params.tilt_gate_deg),
+            params.baro_average_samples,
+            params.baro_fault_m,
+            params.baro_clear_after,
+            params.baro_step_after,
+            params.baro_screen_after_s,
+            params.acc_bias_samples,
+            params.max_acceleration_mps2,
+            params.max_hold_s,
+            params.implausible_acceleration_mps2,
+            ceiling_m,
+        ],
+        dtype=float,
     )
 
 
-def on_attitude(
-    state: HeightFilterState, t_s: float, roll_rad: float, pitch_rad: float, params: HeightFilterParams
-) -> HeightFilterState:
-    """Take in an attitude sample: it opens or closes the drift correction's tilt gate."""
-    state = _recorded(state, (ATTITUDE, t_s, roll_rad, pitch_rad))
-    z, v = _advanced(state, t_s, params)
-    gate = math.radians(params.tilt_gate_deg)
-    return state._replace(t_s=t_s, z_m=z, v_mps=v, level=abs(roll_rad) < gate and abs(pitch_rad) < gate)
+class HeightFilter:
+    """The height filter's state (arrays), stepped by the compiled event functions.
 
-
-def on_barometer(
-    state: HeightFilterState, t_s: float, baro_m: float, params: HeightFilterParams
-) -> HeightFilterState:
-    """Take in a barometer altitude (m, any offset): its moving average's change, and eq. 9.
-
-    Screened first (:func:`screen_barometer`): a reading held out leaves the filter coasting;
-    a spell that ends as a step is replayed (:func:`_replayed`)."""
-    before = state
-    state = _recorded(state, (BAROMETER, t_s, baro_m))
-    z, v = _advanced(state, t_s, params)
-    lit = t_s >= state.lit_t_s + params.baro_screen_after_s  # False while lit_t_s is NaN
-    recent, armed = arm_screen(state.baro_recent_m, state.baro_armed, baro_m, lit, params)
-    after_gap = not is_fresh(t_s, state.baro_seen_t_s, params.max_hold_s)
-    state = state._replace(baro_recent_m=recent, baro_armed=armed, baro_seen_t_s=t_s)
-    screen = screen_barometer(
-        state.baro_window_m,
-        state.baro_zeros_m,
-        state.baro_offset_m,
-        state.baro_spell_m,
-        state.baro_spell_readings_m,
-        state.baro_cleared,
-        baro_m,
-        z,
-        params,
-        armed,
-        after_gap,
-    )
-    if before.baro_spell_m and screen.offset_m != before.baro_offset_m and state.baro_replay:
-        return _replayed(state.baro_replay, screen.offset_m, params)  # a step: re-anchored
-    state = state._replace(
-        baro_offset_m=screen.offset_m,
-        baro_spell_m=screen.spell_m,
-        baro_spell_readings_m=screen.spell_readings_m,
-        baro_cleared=screen.cleared,
-        baro_zeros_m=screen.zeros_m,
-        baro_replay=state.baro_replay if screen.spell_m else (),
-    )
-    if not screen.accepted:
-        if not before.baro_spell_m:  # a spell opens: what its replay starts from, and its first reading
-            state = state._replace(baro_replay=(before, (BAROMETER, t_s, baro_m)))
-        return state._replace(t_s=t_s, z_m=z, v_mps=v)
-    window = screen.window_m
-    average = sum(window) / len(window)
-    prev = state.baro_average_m
-    delta = average - prev if math.isfinite(prev) else 0.0
-    h_bar = state.h_bar_m
-    if math.isfinite(h_bar):
-        h_bar += delta
-        if state.level and math.isfinite(state.h_ih_m):
-            h_bar = h_bar * (1 - params.epsilon) + params.epsilon * state.h_ih_m  # (eq. 9)
-    return state._replace(
-        t_s=t_s,
-        z_m=z,
-        v_mps=v,
-        h_bar_m=h_bar,
-        baro_window_m=window,
-        baro_average_m=average,
-        baro_t_s=t_s,
-    )
-
-
-def on_epoch(
-    state: HeightFilterState,
-    t_s: float,
-    indirect_h_m: float,
-    params: HeightFilterParams,
-    ceiling_m: float,
-) -> tuple[HeightFilterState, float]:
-    """Take in a power epoch's Indirect-H height (NaN if none) and report the fused height.
-
-    The height is clipped to [0, ``ceiling_m``]; it is NaN until the filter has started (at the
-    take-off height, or else at the first finite Indirect-H height).
+    Started at the take-off height when it is known; otherwise at the first Indirect-H height an
+    epoch brings (:meth:`epoch`).  Events must come in time order (the caller keeps it: the
+    streaming form checks every pushed sample).  One call per event (:meth:`acceleration`,
+    :meth:`attitude`, :meth:`barometer`, :meth:`epoch`), or a whole event table at once
+    (:meth:`take_table`): the same compiled dispatch either way.
     """
-    state = _recorded(state, (EPOCH, t_s, indirect_h_m, ceiling_m))
-    z, v = _advanced(state, t_s, params)
-    h_bar, h_ih = state.h_bar_m, state.h_ih_m
-    if math.isfinite(indirect_h_m):
-        h_ih = indirect_h_m
-        if not math.isfinite(z):
-            z, v, h_bar = h_ih, 0.0, h_ih
-    lit = t_s if math.isnan(state.lit_t_s) and math.isfinite(indirect_h_m) else state.lit_t_s
-    new = state._replace(t_s=t_s, z_m=z, v_mps=v, h_bar_m=h_bar, h_ih_m=h_ih, lit_t_s=lit)
-    return new, (min(max(z, 0.0), ceiling_m) if math.isfinite(z) else math.nan)
+
+    def __init__(
+        self, params: HeightFilterParams, ceiling_m: float, takeoff_height_m: float | None = None
+    ) -> None:
+        from firefly_vlp.localize.compiled import height as kernels  # numba: imported on first use
+
+        self._k = kernels
+        self.params = params
+        self._params = kernel_params(params, ceiling_m)
+        size = kernels.window_starts(self._params)[-1]
+        self._state = np.zeros((2, size))
+        state = self._state[0]
+        nan = math.nan
+        z, v = (nan, nan) if takeoff_height_m is None else (float(takeoff_height_m), 0.0)
+        for place, value in (
+            (kernels.T, nan),
+            (kernels.Z, z),
+            (kernels.V, v),
+            (kernels.H_BAR, z),
+            (kernels.H_IH, nan),
+            (kernels.BARO_AVERAGE, nan),
+            (kernels.ACC_T, nan),
+            (kernels.BARO_T, nan),
+            (kernels.ACC_FAULT_T, nan),
+            (kernels.LIT_T, nan),
+            (kernels.BARO_SEEN_T, nan),
+        ):
+            state[place] = value
+        self._record = np.zeros((kernels.MAX_REPLAY_EVENTS + 1, 4))
+        self._meta = np.zeros(3, dtype=np.int64)
+
+    def acceleration(self, t_s: float, a_z_mps2: float) -> None:
+        """A raw vertical acceleration sample (m/s², world frame, gravity removed)."""
+        self._take(self._k.ACCELERATION, t_s, a_z_mps2, 0.0)
+
+    def attitude(self, t_s: float, roll_rad: float, pitch_rad: float) -> None:
+        """An attitude sample (its roll and pitch open or close eq. 9's tilt gate)."""
+        self._take(self._k.ATTITUDE, t_s, roll_rad, pitch_rad)
+
+    def barometer(self, t_s: float, altitude_m: float) -> None:
+        """A barometer altitude (m, any offset)."""
+        self._take(self._k.BAROMETER, t_s, altitude_m, 0.0)
+
+    def epoch(self, t_s: float, indirect_h_m: float) -> tuple[float, bool]:
+        """A power epoch with its Indirect-H height (NaN if none): (the fused height, clipped to
+        [0, ceiling], NaN until the filter has started; whether a sensor fault is suspected: a
+        barometer spell open, or an implausible acceleration within ``max_hold_s``)."""
+        return self._take(self._k.EPOCH, t_s, indirect_h_m, 0.0)
+
+    def _take(self, kind: int, t_s: float, value: float, other: float) -> tuple[float, bool]:
+        height, fault = self._k.take(
+            self._state, self._record, self._meta, kind, t_s, value, other, self._params
+        )
+        return height, fault
+
+    def take_table(
+        self,
+        kinds: np.ndarray,
+        index: np.ndarray,
+        times: FloatArray,
+        acceleration_z_mps2: FloatArray,
+        attitude_rad: FloatArray,
+        barometer_m: FloatArray,
+        indirect_h_m: FloatArray,
+        last_attitude_rad: FloatArray,
+    ) -> tuple[FloatArray, np.ndarray, FloatArray]:
+        """Every event of a time-ordered table (``kinds`` (m,) as :data:`EVENT_KINDS` name them,
+        ``index`` (m,) each one's row in its stream, ``times`` (m,)) taken in, one after
+        another: the streams' vertical accelerations (a,), attitudes (r, 3), barometer
+        altitudes (b,) and the epochs' Indirect-H heights (n,).  Per epoch: (fused heights (n,),
+        fault flags (n,), the latest attitude (n, 3)); ``last_attitude_rad`` (3,) is the latest
+        attitude before the table, updated."""
+        n = len(indirect_h_m)
+        height, fault, attitude = np.full(n, np.nan), np.zeros(n, dtype=bool), np.zeros((n, 3))
+        self._k.take_table(
+            self._state,
+            self._record,
+            self._meta,
+            self._params,
+            np.ascontiguousarray(kinds, dtype=np.int64),
+            np.ascontiguousarray(index, dtype=np.int64),
+            np.ascontiguousarray(times, dtype=float),
+            np.ascontiguousarray(acceleration_z_mps2, dtype=float),
+            np.ascontiguousarray(attitude_rad, dtype=float).reshape(-1, 3),
+            np.ascontiguousarray(barometer_m, dtype=float),
+            np.ascontiguousarray(indirect_h_m, dtype=float),
+            last_attitude_rad,
+            height,
+            fault,
+            attitude,
+        )
+        return height, fault, attitude
+
+    @property
+    def z_m(self) -> float:
+        """The fused height (m) at the last event taken in (NaN before the filter has started)."""
+        return float(self._state[0, self._k.Z])
+
+    @property
+    def a_z_mps2(self) -> float:
+        """The latest debiased vertical acceleration (m/s²), held between samples."""
+        return float(self._state[0, self._k.A_Z])
+
+    @property
+    def acc_bias_count(self) -> int:
+        """How many samples the accelerometer's bias is the mean of so far."""
+        return int(self._state[0, self._k.ACC_BIAS_COUNT])
 
 
+#: The event kinds of :meth:`HeightFilter.take_table`, by stream name (the compiled
+#: dispatch's codes: acceleration, attitude, barometer, power epoch).
+EVENT_KINDS = {"acceleration": 0, "attitude": 1, "barometer": 2, "power": 3}

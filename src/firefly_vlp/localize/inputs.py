@@ -68,7 +68,13 @@ def stale_split(t_from_s: float, t_to_s: float, sample_t_s: float, max_hold_s: f
 def implausible(acceleration_mps2: Any, params: InputParams) -> Any:
     """Is a raw acceleration sample (m/s²) beyond what the drone can do?  Element by element: a
     float gives a bool, an array (samples or axes) an array of them."""
-    return abs(acceleration_mps2) > params.implausible_acceleration_mps2
+    return beyond(acceleration_mps2, params.implausible_acceleration_mps2)
+
+
+def beyond(value: Any, limit: float) -> Any:
+    """|value| > limit, element by element (:func:`implausible`'s test on plain numbers, which
+    the compiled height filter compiles from this source)."""
+    return abs(value) > limit
 
 
 @overload
@@ -90,13 +96,25 @@ def debias(total: Any, count: int, acceleration_mps2: Any, params: InputParams) 
     (0 and 0 before any); the sample, a float or a vector of axes, counts in the bias while
     fewer than that have been seen.
     """
-    if count < params.acc_bias_samples:
-        total, count = total + acceleration_mps2, count + 1
+    debiased, total, count = debias_step(total, count, acceleration_mps2, params.acc_bias_samples)
     limit = params.max_acceleration_mps2
-    debiased = acceleration_mps2 - total / count
     if isinstance(debiased, float):
-        return min(max(debiased, -limit), limit), total, count
+        return clip_acceleration(debiased, limit), total, count
     return np.clip(debiased, -limit, limit), total, count
+
+
+def debias_step(total: Any, count: Any, acceleration_mps2: Any, bias_samples: Any) -> tuple[Any, Any, Any]:
+    """:func:`debias` before the clip, on plain numbers (or arrays): (the sample less the running
+    bias, the bias's new sum and count).  Arithmetic only, so that the compiled height filter
+    compiles this very function (:mod:`~firefly_vlp.localize.compiled.height`)."""
+    if count < bias_samples:
+        total, count = total + acceleration_mps2, count + 1
+    return acceleration_mps2 - total / count, total, count
+
+
+def clip_acceleration(value: float, limit: float) -> float:
+    """A debiased acceleration (a float) clipped to ± ``limit`` (compiled by the height filter too)."""
+    return min(max(value, -limit), limit)
 
 
 def debiased_acceleration(acceleration_mps2: FloatArray, bias_samples: int) -> FloatArray:
@@ -111,4 +129,14 @@ def debiased_acceleration(acceleration_mps2: FloatArray, bias_samples: int) -> F
     return acc - bias
 
 
-__all__ = ["InputParams", "debias", "debiased_acceleration", "implausible", "is_fresh", "stale_split"]
+__all__ = [
+    "InputParams",
+    "beyond",
+    "clip_acceleration",
+    "debias",
+    "debias_step",
+    "debiased_acceleration",
+    "implausible",
+    "is_fresh",
+    "stale_split",
+]

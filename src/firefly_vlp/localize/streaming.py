@@ -20,17 +20,19 @@ flight, and splits an epoch into three parts:
 * ``_step(t, power (L,), prepared)``: the recursion at the epoch, after every sensor sample
   at or before it (``_on_acceleration``, ``_on_attitude``, ``_on_barometer``); returns what
   the fix needs from the state (Firefly: the fused height, the attitude, a fault flag);
+  ``_step_table`` runs the recursion over a whole event table (by default these parts, event
+  by event; a method with a compiled recursion hands the table to its compiled dispatch);
 * ``_estimates(t (n,), power (n, L), steps)``: the fixes from those, vectorised, screened and
   held (:meth:`StreamingLocalizer.held` carries the last fix from call to call).
 
 :func:`replay` is the one loop that turns a log's event stream (:meth:`FlightLog.events`, with
-its documented order at equal time stamps) and a streaming localizer into estimates.  Batch
-(``per_epoch=False``) it prepares every epoch at once, steps the recursion event by event and
-makes every fix at once; per epoch it pushes each sample as a drone would, one epoch prepared,
-stepped and fixed at a time.  Both run the same three parts on the same kernels (one row or
-many), so their estimates are the same; the batch path of a recursive method (Firefly,
-fusion) is this replay, and a memoryless one (Indirect-H, PSO) keeps its vectorised kernel,
-tested equal.  :func:`locate_per_epoch` is the per-epoch replay.
+its documented order at equal time stamps) and a streaming localizer into estimates. Batch
+(``per_epoch=False``) it prepares every epoch at once, steps the recursion event by event
+(``_step_table``) and makes every fix at once; per epoch it pushes each sample as a drone would,
+one epoch prepared, stepped and fixed at a time. Both run the same three parts on the same
+kernels (one row or many), so their estimates are the same; the batch path of a recursive method
+(Firefly, fusion) is this replay, and a memoryless one (Indirect-H, PSO) keeps its vectorised
+kernel, tested equal. :func:`locate_per_epoch` is the per-epoch replay.
 
 Samples must be pushed in time order (a sample older than the last one taken in is refused),
 and at equal time stamps in :data:`~firefly_vlp.log.EVENT_ORDER` (sensors, then power) to get
@@ -148,6 +150,33 @@ class StreamingLocalizer:
         """The recursion at an epoch (L,): what its fix needs from the state."""
         return None
 
+    def _step_table(
+        self,
+        names: tuple[str, ...],
+        kinds: np.ndarray,
+        index: np.ndarray,
+        times: FloatArray,
+        values: Sequence[FloatArray],
+        prepared: Sequence[Any],
+    ) -> Sequence[Any]:
+        """The recursion over a time-ordered event table (:meth:`~firefly_vlp.log.FlightLog.event_table`:
+        ``names`` the streams, ``kinds`` (m,) each event's stream among them, ``index`` (m,) its
+        row, ``times`` (m,); ``values`` each stream's samples): each event taken in, in order, by
+        the sensor parts or, for a power epoch, :meth:`_step`; the steps of the epochs in order.
+
+        A method whose recursion is compiled takes the whole table into its compiled dispatch
+        (Firefly: its height filter's), the same event functions it runs one sample at a time.
+        """
+        power_kind = names.index("power")
+        takes = [self._sensors.get(name) for name in names]
+        steps: list[Any] = [None] * len(values[power_kind])
+        for kind, i, t in zip(kinds.tolist(), index.tolist(), times.tolist(), strict=True):
+            if kind == power_kind:
+                steps[i] = self._step(t, values[kind][i], prepared[i])
+            elif (take := takes[kind]) is not None:
+                take(t, values[kind][i])
+        return steps
+
     def _estimates(self, t_s: FloatArray, power_w: FloatArray, steps: Sequence[Any]) -> Estimates:
         """The epochs' (n,) estimates from their readings (n, L) and steps (vectorised)."""
         raise NotImplementedError
@@ -206,7 +235,7 @@ def streaming_localizer(
     what its own ``streaming`` method builds (a localizer without one does not stream).
 
     ``takeoff_height_m`` is the photodiode's height on the pad when known (Firefly's height
-    filter starts there; see :func:`~firefly_vlp.localize.height.initial_state`).
+    filter starts there; see :class:`~firefly_vlp.localize.height.HeightFilter`).
     """
     if takeoff_height_m is not None and not math.isfinite(takeoff_height_m):
         raise InputError(f"streaming: takeoff_height_m must be finite, got {takeoff_height_m!r}")
@@ -232,11 +261,6 @@ def replay(log: FlightLog, stream: StreamingLocalizer, *, per_epoch: bool = Fals
     power = log.require(*stream.reads, by=stream.name)[stream.reads.index("power")]
     names, kinds, index, times = log.event_table(stream.reads, by=stream.name)
     values = [log.require(name)[0].values for name in names]
-    power_kind = names.index("power")
-    takes = [stream._sensors.get(name) for name in names]
-    fixes: list[EpochEstimate] = []
-    prepared: Sequence[Any] = ()
-    steps: list[Any] = [None] * len(power)
     if not per_epoch:
         # A log's streams are checked and each in time order, so the merged order is too: only
         # the first time is checked, against the samples the stream has taken in before.
@@ -244,16 +268,14 @@ def replay(log: FlightLog, stream: StreamingLocalizer, *, per_epoch: bool = Fals
             stream._take_time(float(times[0]), names[int(kinds[0])])
             stream._t_s = float(times[-1])
         prepared = stream._prepare(power.values)
+        steps = stream._step_table(names, kinds, index, times, values, prepared)
+        return stream._estimates(power.t_s, power.values, steps)
+    fixes: list[EpochEstimate] = []
     for kind, i, t in zip(kinds.tolist(), index.tolist(), times.tolist(), strict=True):
-        if per_epoch:  # pushed as a drone would: each epoch estimated as it arrives
-            fix = stream.take(names[kind], t, values[kind][i])
-            if fix is not None:
-                fixes.append(fix)
-        elif kind == power_kind:
-            steps[i] = stream._step(t, values[kind][i], prepared[i])
-        elif (take := takes[kind]) is not None:
-            take(t, values[kind][i])
-    return _joined(fixes) if per_epoch else stream._estimates(power.t_s, power.values, steps)
+        fix = stream.take(names[kind], t, values[kind][i])  # pushed as a drone would: each
+        if fix is not None:  # epoch estimated as it arrives
+            fixes.append(fix)
+    return _joined(fixes)
 
 
 def locate_per_epoch(localizer: Localizer, log: FlightLog) -> Estimates:

@@ -1,0 +1,442 @@
+"""Firefly's height filter, compiled (:mod:`~firefly_vlp.localize.height`, eq. 7-9, and its
+barometer screen, :mod:`~firefly_vlp.localize.barometer_screen`): its state in arrays, one
+function per kind of event, and the event dispatch that the streaming form calls once per
+sample and the batch replay calls over a whole event table.
+
+These are the filter's one definition.  The arrays (their layout is :class:`HeightFilter`'s,
+in :mod:`~firefly_vlp.localize.height`):
+
+* ``state`` (2, S) float: row 0 the filter's state, row 1 the state before the open suspect
+  spell's first reading (what a spell that ends as a step is replayed from);
+* ``record`` (MAX_REPLAY_EVENTS + 1, 4) float: the events taken in since that reading (kind,
+  time, two values), the spell's replay;
+* ``meta`` (3,) int: whether a replay is recorded, where it starts in ``record``, and how many
+  rows of ``record`` are in use;
+* ``params`` (P,) float: the settings (:func:`~firefly_vlp.localize.height.kernel_params`).
+
+The IMU input rules are :mod:`~firefly_vlp.localize.inputs`' own functions, compiled from their
+source (shared with fusion).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from firefly_vlp.localize import inputs
+from firefly_vlp.localize.compiled.model import jit
+
+debias_step = jit(inputs.debias_step)
+clip_acceleration = jit(inputs.clip_acceleration)
+is_fresh = jit(inputs.is_fresh)
+beyond = jit(inputs.beyond)
+
+#: Event kinds (the record's first column; the dispatch's ``kind``).
+ACCELERATION, ATTITUDE, BAROMETER, EPOCH = 0, 1, 2, 3
+#: At most this many events are kept for a spell's replay (a barometer that stops mid-spell):
+#: past it the spell, if it ends as a step, is re-anchored from the coasting state instead.
+MAX_REPLAY_EVENTS = 4096
+
+# The settings' places in ``params``.
+P_K1, P_K2, P_EPSILON, P_GATE, P_AVERAGE_N, P_FAULT, P_CLEAR_AFTER, P_STEP_AFTER = 0, 1, 2, 3, 4, 5, 6, 7
+P_SCREEN_AFTER, P_BIAS_N, P_MAX_ACC, P_HOLD, P_IMPLAUSIBLE, P_CEILING = 8, 9, 10, 11, 12, 13
+N_PARAMS = 14
+
+# The state's places in a row of ``state``: scalars (NaN where not known yet; flags 0/1), then
+# the counts of the windows, then the windows themselves (see :func:`window_starts`).
+T, Z, V, H_BAR, A_Z, LEVEL, H_IH, BARO_AVERAGE = 0, 1, 2, 3, 4, 5, 6, 7
+ACC_BIAS_SUM, ACC_BIAS_COUNT, ACC_T, BARO_T, ACC_FAULT_T, BARO_OFFSET, BARO_CLEARED = 8, 9, 10, 11, 12, 13, 14
+LIT_T, BARO_ARMED, BARO_SEEN_T = 15, 16, 17
+N_WINDOW, N_ZEROS, N_SPELL, N_RECENT = 18, 19, 20, 21
+N_SCALARS = 22
+
+
+@jit
+def window_starts(params: np.ndarray) -> tuple[int, int, int, int, int, int]:
+    """Where the windows start in a state row, and the row's length: the barometer window and
+    its zeros (``baro_average_samples`` each), the open spell's residuals and readings and the
+    screen's recent raw readings (``baro_step_after`` each)."""
+    n, m = int(params[P_AVERAGE_N]), int(params[P_STEP_AFTER])
+    window = N_SCALARS
+    zeros = window + n
+    spell = zeros + n
+    readings = spell + m
+    recent = readings + m
+    return window, zeros, spell, readings, recent, recent + m
+
+
+@jit
+def _push(s: np.ndarray, count_at: int, start: int, size: int, value: float) -> None:
+    """Append ``value`` to the window at ``start`` (capacity ``size``, count at ``count_at``),
+    keeping its last ``size`` values: ``(*window, value)[-size:]``."""
+    count = int(s[count_at])
+    if count < size:
+        s[start + count] = value
+        s[count_at] = count + 1
+        return
+    for k in range(size - 1):
+        s[start + k] = s[start + k + 1]
+    s[start + size - 1] = value
+
+
+@jit
+def _copy(source: np.ndarray, target: np.ndarray) -> None:
+    for k in range(source.shape[0]):
+        target[k] = source[k]
+
+
+@jit
+def median(values: np.ndarray, start: int, n: int) -> float:
+    """``float(np.median(values[start : start + n]))``, bit for bit (the middle value, or the
+    mean of the two middle ones; NaN if any is)."""
+    ordered = np.empty(n)
+    for i in range(n):  # insertion sort: the windows are short (a spell's slopes, 190, the longest)
+        v = values[start + i]
+        if v != v:
+            return math.nan
+        j = i
+        while j > 0 and ordered[j - 1] > v:
+            ordered[j] = ordered[j - 1]
+            j -= 1
+        ordered[j] = v
+    half = n // 2
+    return ordered[half] if n % 2 else (ordered[half - 1] + ordered[half]) / 2
+
+
+@jit
+def step_at(residuals: np.ndarray, k: float) -> float:
+    """The Theil-Sen line through ``residuals`` (one per sample, indices 0, 1, ...) at index ``k``."""
+    n = len(residuals)
+    slopes = np.empty(n * (n - 1) // 2)
+    p = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            slopes[p] = (residuals[j] - residuals[i]) / (j - i)
+            p += 1
+    slope = median(slopes, 0, len(slopes))
+    detrended = np.empty(n)
+    for i in range(n):
+        detrended[i] = residuals[i] - slope * i
+    return median(detrended, 0, n) + slope * k
+
+
+@jit
+def advanced(s: np.ndarray, t_s: float, params: np.ndarray) -> tuple[float, float]:
+    """Height and vertical speed carried from the state's time to ``t_s`` (eq. 7-8), with the
+    inputs held: the acceleration and gains, zero for inputs gone stale (``is_fresh``), and no
+    pull toward the barometer while a suspect spell holds it out; the step split where an input
+    goes stale (``inputs.stale_split``, for the two inputs: the sorted stale times inside)."""
+    z, v, t = s[Z], s[V], s[T]
+    if not (math.isfinite(z) and math.isfinite(t)):
+        return z, v
+    hold = params[P_HOLD]
+    acc_until, baro_until = s[ACC_T] + hold, s[BARO_T] + hold
+    acc_inside = t < acc_until < t_s  # NaN compares False
+    baro_inside = t < baro_until < t_s
+    both = acc_inside and baro_inside
+    first = min(acc_until, baro_until) if both else acc_until if acc_inside else baro_until
+    second = max(acc_until, baro_until)
+    n_ends = 2 if both else 1 if acc_inside or baro_inside else 0
+    h_bar, a_held, spell = s[H_BAR], s[A_Z], s[N_SPELL] > 0
+    for k in range(n_ends + 1):
+        end = t_s if k == n_ends else first if k == 0 else second
+        a = a_held if t < acc_until else 0.0
+        fresh = t < baro_until and not spell
+        k1 = params[P_K1] if fresh else 0.0
+        k2 = params[P_K2] if fresh else 0.0
+        dt = end - t
+        e = h_bar - z
+        z, v = z + v * dt + k1 * e * dt + (k2 * e + a) * dt * dt / 2, v + (k2 * e + a) * dt  # (eq. 7, 8)
+        t = end
+    return z, v
+
+
+@jit
+def on_acceleration(s: np.ndarray, t_s: float, a_z_mps2: float, params: np.ndarray) -> None:
+    """Take in a raw vertical acceleration sample (m/s², world frame, gravity removed).
+
+    An implausible one is a fault: only its time is kept."""
+    z, v = advanced(s, t_s, params)
+    s[T], s[Z], s[V] = t_s, z, v
+    if beyond(a_z_mps2, params[P_IMPLAUSIBLE]):
+        s[ACC_FAULT_T] = t_s
+        return
+    debiased, total, count = debias_step(s[ACC_BIAS_SUM], s[ACC_BIAS_COUNT], a_z_mps2, params[P_BIAS_N])
+    s[A_Z] = clip_acceleration(debiased, params[P_MAX_ACC])
+    s[ACC_BIAS_SUM], s[ACC_BIAS_COUNT], s[ACC_T] = total, count, t_s
+
+
+@jit
+def on_attitude(s: np.ndarray, t_s: float, roll_rad: float, pitch_rad: float, params: np.ndarray) -> None:
+    """Take in an attitude sample: it opens or closes the drift correction's tilt gate."""
+    z, v = advanced(s, t_s, params)
+    gate = params[P_GATE]
+    s[T], s[Z], s[V] = t_s, z, v
+    s[LEVEL] = 1.0 if abs(roll_rad) < gate and abs(pitch_rad) < gate else 0.0
+
+
+@jit
+def arm_screen(s: np.ndarray, baro_m: float, lit: bool, params: np.ndarray) -> bool:
+    """Whether the barometer screen opens spells from this raw reading on (updating the readings
+    it keeps until then): armed, once and for good, at the first reading after ``lit`` (
+    ``baro_screen_after_s`` after the first trusted Indirect-H height) at which the last
+    ``baro_step_after`` readings all lie within ``baro_fault_m`` of their median."""
+    if s[BARO_ARMED]:
+        return True
+    recent = window_starts(params)[4]
+    m = int(params[P_STEP_AFTER])
+    _push(s, N_RECENT, recent, m, baro_m)
+    if lit and int(s[N_RECENT]) == m:
+        centre = median(s, recent, m)
+        spread = abs(s[recent] - centre)  # Python's max: the first of equals, NaN only first
+        for k in range(1, m):
+            d = abs(s[recent + k] - centre)
+            if d > spread:
+                spread = d
+        if spread <= params[P_FAULT]:
+            s[N_RECENT] = 0
+            s[BARO_ARMED] = 1.0
+            return True
+    return False
+
+
+@jit
+def _take_reading(s: np.ndarray, reading: float, zero: float, known: bool, params: np.ndarray) -> None:
+    """The window if the reading is taken in: ``reading`` appended to the window, its ``zero``
+    to theirs (or theirs emptied, if the zero is not known)."""
+    window, zeros = window_starts(params)[:2]
+    n = int(params[P_AVERAGE_N])
+    _push(s, N_WINDOW, window, n, reading)
+    if known:
+        _push(s, N_ZEROS, zeros, n, zero)
+    else:
+        s[N_ZEROS] = 0
+
+
+@jit
+def screen_barometer(
+    s: np.ndarray, baro_m: float, z_m: float, armed: bool, after_gap: bool, params: np.ndarray
+) -> tuple[bool, float]:
+    """The barometer's fault screen for one raw reading (see
+    :mod:`~firefly_vlp.localize.barometer_screen`), against the filter's height ``z_m`` carried to
+    it (NaN before the filter has started): the windows, offset, spell and its count of
+    readings back inside updated in ``s``; returns (taken in, the reading in the re-anchored
+    zero)."""
+    window, zeros, spell, readings = window_starts(params)[:4]
+    n, fault_m = int(params[P_AVERAGE_N]), params[P_FAULT]
+    offset = s[BARO_OFFSET]
+    reading = baro_m - offset
+    zero = reading - z_m  # the barometer's zero against the filter's height
+    known = math.isfinite(zero)
+    if after_gap:  # the window starts again from this reading
+        s[window], s[N_WINDOW] = reading, 1
+        s[zeros], s[N_ZEROS] = zero, 1 if known else 0
+        s[N_SPELL], s[BARO_CLEARED] = 0, 0
+        return True, reading
+    n_spell, n_zeros = int(s[N_SPELL]), int(s[N_ZEROS])
+    if not (n_zeros and known) or not (armed or n_spell):
+        _take_reading(s, reading, zero, known, params)
+        s[N_SPELL], s[BARO_CLEARED] = 0, 0
+        return True, reading
+    reference = median(s, zeros, n_zeros)
+    residual = zero - reference  # the reading against the height the accelerometer carried on
+    inside = abs(residual) <= fault_m
+    if not n_spell:
+        if inside:
+            _take_reading(s, reading, zero, known, params)
+            s[BARO_CLEARED] = 0
+            return True, reading
+        s[spell], s[readings], s[N_SPELL], s[BARO_CLEARED] = residual, reading, 1, 0
+        return False, reading
+    s[spell + n_spell], s[readings + n_spell] = residual, reading
+    n_spell += 1
+    cleared = s[BARO_CLEARED] + 1 if inside else 0.0
+    if cleared >= params[P_CLEAR_AFTER]:  # a transient, over: this reading is taken in again
+        _take_reading(s, reading, zero, known, params)
+        s[N_SPELL], s[BARO_CLEARED] = 0, 0
+        return True, reading
+    if n_spell >= params[P_STEP_AFTER]:
+        # A step in the zero holds its level against the accelerometer's height, but for the
+        # coasting's slow drift: the residuals follow a line (Theil-Sen: robust to a wild
+        # reading), and the step is that line at the spell's first reading, before the coasting
+        # drifted.  A spell whose level moved on (its halves' medians further apart than
+        # baro_fault_m: the spin-up dip running into the take-off climb) was the air or the
+        # drone, and is taken in as it reads: the window starts again from its latest readings.
+        half = n_spell // 2
+        s[N_SPELL], s[BARO_CLEARED] = 0, 0
+        if abs(median(s, spell + half, n_spell - half) - median(s, spell, half)) > fault_m:
+            kept = min(n, n_spell)
+            for k in range(kept):
+                s[window + k] = s[readings + n_spell - kept + k]
+                s[zeros + k] = s[spell + n_spell - kept + k] + reference
+            s[N_WINDOW], s[N_ZEROS] = kept, kept
+            return True, reading
+        step = step_at(s[spell : spell + n_spell], 0.0)
+        _take_reading(s, reading - step, zero - step, known, params)
+        s[BARO_OFFSET] = offset + step
+        return True, reading - step
+    s[N_SPELL], s[BARO_CLEARED] = n_spell, cleared
+    return False, reading
+
+
+@jit
+def on_barometer(state: np.ndarray, t_s: float, baro_m: float, params: np.ndarray) -> tuple[bool, bool]:
+    """Take in a barometer altitude (m, any offset): screened first (:func:`screen_barometer`),
+    then its moving average's change, and eq. 9.  Returns (a spell opened: its replay starts
+    here, with ``state[1]`` the state before it; a spell ended as a step: replay it)."""
+    s = state[0]
+    had_spell, old_offset = s[N_SPELL] > 0, s[BARO_OFFSET]
+    if not had_spell:  # what a spell opened by this reading is replayed from
+        _copy(s, state[1])
+    z, v = advanced(s, t_s, params)
+    lit = t_s >= s[LIT_T] + params[P_SCREEN_AFTER]  # False while lit_t_s is NaN
+    armed = arm_screen(s, baro_m, lit, params)
+    after_gap = not is_fresh(t_s, s[BARO_SEEN_T], params[P_HOLD])
+    s[BARO_SEEN_T] = t_s
+    accepted, _ = screen_barometer(s, baro_m, z, armed, after_gap, params)
+    s[T], s[Z], s[V] = t_s, z, v
+    if not accepted:
+        return not had_spell, False
+    window = window_starts(params)[0]
+    count = int(s[N_WINDOW])
+    total = 0.0
+    for k in range(count):
+        total += s[window + k]
+    average = total / count
+    prev = s[BARO_AVERAGE]
+    delta = average - prev if math.isfinite(prev) else 0.0
+    h_bar = s[H_BAR]
+    if math.isfinite(h_bar):
+        h_bar += delta
+        if s[LEVEL] and math.isfinite(s[H_IH]):
+            h_bar = h_bar * (1 - params[P_EPSILON]) + params[P_EPSILON] * s[H_IH]  # (eq. 9)
+    s[H_BAR], s[BARO_AVERAGE], s[BARO_T] = h_bar, average, t_s
+    return False, had_spell and s[BARO_OFFSET] != old_offset  # a step: re-anchored
+
+
+@jit
+def on_epoch(s: np.ndarray, t_s: float, indirect_h_m: float, params: np.ndarray) -> float:
+    """Take in a power epoch's Indirect-H height (NaN if none) and report the fused height,
+    clipped to [0, ceiling]; NaN until the filter has started (at the take-off height, or else
+    at the first finite Indirect-H height)."""
+    z, v = advanced(s, t_s, params)
+    h_bar = s[H_BAR]
+    if math.isfinite(indirect_h_m):
+        s[H_IH] = indirect_h_m
+        if not math.isfinite(z):
+            z, v, h_bar = indirect_h_m, 0.0, indirect_h_m
+        if math.isnan(s[LIT_T]):
+            s[LIT_T] = t_s
+    s[T], s[Z], s[V], s[H_BAR] = t_s, z, v, h_bar
+    return min(max(z, 0.0), params[P_CEILING]) if math.isfinite(z) else math.nan
+
+
+@jit
+def fault_suspected(s: np.ndarray, t_s: float, params: np.ndarray) -> bool:
+    """Is a sensor fault suspected at ``t_s``: a barometer spell open, or an implausible
+    acceleration within ``max_hold_s``?  (The epoch's fix is then "degraded".)"""
+    return s[N_SPELL] > 0 or is_fresh(t_s, s[ACC_FAULT_T], params[P_HOLD])
+
+
+@jit
+def take(
+    state: np.ndarray,
+    record: np.ndarray,
+    meta: np.ndarray,
+    kind: int,
+    t_s: float,
+    value: float,
+    other: float,
+    params: np.ndarray,
+) -> tuple[float, bool]:
+    """Take in one event (``kind``; ``value``, ``other``: the vertical acceleration; roll and
+    pitch; the barometer altitude; the epoch's Indirect-H height), in time order: for an epoch,
+    (the fused height, whether a fault is suspected); (NaN, False) for the others.
+
+    While a suspect spell is open its events are recorded; a spell that ends as a step is
+    replayed from the state before it with the barometer re-anchored (causal: only events
+    already taken in; the spell's own fixes stay as they were, degraded), which may open, and
+    replay, a spell again.
+    """
+    if not meta[0]:
+        meta[1], meta[2] = 0, 0
+    row = meta[2]
+    record[row, 0], record[row, 1], record[row, 2], record[row, 3] = kind, t_s, value, other
+    meta[2] = row + 1
+    cursor = row
+    height, fault = math.nan, False
+    s = state[0]
+    while cursor < meta[2]:
+        if meta[0] and cursor - meta[1] >= MAX_REPLAY_EVENTS:
+            meta[0] = 0  # the replay grew too long: a step is re-anchored from the coasting state
+        k, t, a, b = int(record[cursor, 0]), record[cursor, 1], record[cursor, 2], record[cursor, 3]
+        if k == ACCELERATION:
+            on_acceleration(s, t, a, params)
+        elif k == ATTITUDE:
+            on_attitude(s, t, a, b, params)
+        elif k == BAROMETER:
+            opened, stepped = on_barometer(state, t, a, params)
+            if opened:
+                meta[0], meta[1] = 1, cursor
+            elif stepped and meta[0]:
+                offset = s[BARO_OFFSET]
+                _copy(state[1], s)
+                s[BARO_OFFSET] = offset
+                meta[0] = 0
+                cursor = meta[1]
+                continue
+            elif not s[N_SPELL]:
+                meta[0] = 0
+        else:
+            height = on_epoch(s, t, a, params)
+            fault = fault_suspected(s, t, params)
+        cursor += 1
+    if not meta[0]:
+        meta[2] = 0
+    elif meta[1]:  # keep the open replay at the start of the record
+        start, end = meta[1], meta[2]
+        for row in range(end - start):
+            for c in range(4):
+                record[row, c] = record[start + row, c]
+        meta[1], meta[2] = 0, end - start
+    return height, fault
+
+
+@jit
+def take_table(
+    state: np.ndarray,
+    record: np.ndarray,
+    meta: np.ndarray,
+    params: np.ndarray,
+    kinds: np.ndarray,
+    index: np.ndarray,
+    times: np.ndarray,
+    acceleration_z: np.ndarray,
+    attitude: np.ndarray,
+    barometer: np.ndarray,
+    indirect_h: np.ndarray,
+    last_attitude: np.ndarray,
+    height_out: np.ndarray,
+    fault_out: np.ndarray,
+    attitude_out: np.ndarray,
+) -> None:
+    """:func:`take` for every event of a table, in its order: ``kinds`` (m,) event kinds,
+    ``index`` (m,) the event's row in its stream, ``times`` (m,); the streams' values (vertical
+    accelerations (a,), attitudes (r, 3), barometer altitudes (b,), the epochs' Indirect-H
+    heights (n,)).  Writes per epoch its fused height, fault flag and the latest attitude
+    (``last_attitude`` (3,), updated: level before the first sample)."""
+    for e in range(kinds.shape[0]):
+        kind, i, t = kinds[e], index[e], times[e]
+        if kind == ACCELERATION:
+            take(state, record, meta, kind, t, acceleration_z[i], 0.0, params)
+        elif kind == ATTITUDE:
+            for c in range(3):
+                last_attitude[c] = attitude[i, c]
+            take(state, record, meta, kind, t, attitude[i, 0], attitude[i, 1], params)
+        elif kind == BAROMETER:
+            take(state, record, meta, kind, t, barometer[i], 0.0, params)
+        else:
+            height_out[i], fault_out[i] = take(state, record, meta, kind, t, indirect_h[i], 0.0, params)
+            for c in range(3):
+                attitude_out[i, c] = last_attitude[c]

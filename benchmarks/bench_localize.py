@@ -28,6 +28,7 @@ import numpy as np
 
 from _timing import best_of, real_flights  # benchmarks/ is on sys.path when a script runs
 from firefly_vlp.analysis.evaluate import evaluate
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.localize import (
     METHODS,
     Firefly,
@@ -39,7 +40,8 @@ from firefly_vlp.localize import (
     streaming_localizer,
 )
 from firefly_vlp.log import FlightLog, Stream
-from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
 
 #: The methods the 60 s replay budget of issue 4 is about.
@@ -51,7 +53,12 @@ def _flights() -> tuple[str, list[FlightLog]]:
     if real:
         return "real Firefly flights", real
     rng = np.random.default_rng(0)
-    return "synthetic flights", [synthetic_flight(Testbed.paper(), rng) for _ in range(8)]
+    return "synthetic flights", [
+        simulate_flight(
+            SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings()), PaperRoute(), rng
+        )
+        for _ in range(8)
+    ]
 
 
 def _span_s(log: FlightLog) -> float:
@@ -124,7 +131,11 @@ def _replay(logs: list[FlightLog]) -> None:
 
 
 def _long_flight(minutes: float) -> None:
-    chunk = synthetic_flight(Testbed.paper(), np.random.default_rng(0))
+    chunk = simulate_flight(
+        SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings()),
+        PaperRoute(),
+        np.random.default_rng(0),
+    )
     span = _span_s(chunk) + 0.1
     repeats = max(1, round(60 * minutes / span))
     power = chunk.power

@@ -112,14 +112,17 @@ def child_run(cmd: list[str], **kwargs: object) -> tuple[float, float, subproces
 def _flights():
     sys.path.insert(0, str(Path(__file__).parent))
     from _timing import real_flights
-    from firefly_vlp.simulate.direct_readings import synthetic_flight
+    from firefly_vlp.flight import PaperRoute
+    from firefly_vlp.simulate.direct_readings import DirectReadings
+    from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
     from firefly_vlp.testbed import Testbed
 
     real = real_flights()
     if real:
         return "real Firefly flights", real
     rng = np.random.default_rng(0)
-    return "synthetic flights", [synthetic_flight(Testbed.paper(), rng) for _ in range(8)]
+    params = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
+    return "synthetic flights", [simulate_flight(params, PaperRoute(), rng) for _ in range(8)]
 
 
 def _joined(logs):
@@ -215,9 +218,10 @@ def jit_section() -> None:
     print("\n## compiled kernels: first run on an empty cache (compiles) and on a warm one, fresh processes")
     code = (
         "import numpy as np; from firefly_vlp.localize import METHODS, get_localizer, locate_per_epoch; "
-        "from firefly_vlp.simulate.direct_readings import synthetic_flight; "
-        "from firefly_vlp.testbed import Testbed; "
-        "log = synthetic_flight(Testbed.paper(), np.random.default_rng(0)); "
+        "from firefly_vlp import DirectReadings, SimulationParams, simulate_flight; "
+        "from firefly_vlp.flight import PaperRoute; from firefly_vlp.testbed import Testbed; "
+        "params = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings()); "
+        "log = simulate_flight(params, PaperRoute(), np.random.default_rng(0)); "
         "[get_localizer(m).locate(log) for m in METHODS]"
     )
     with tempfile.TemporaryDirectory() as cache:
@@ -274,8 +278,8 @@ def long_trajectory(duration_s: float, seed: int = 0):
 
 def simulator_memory_child(duration_s: float) -> None:
     """(In a fresh process.)  Simulate one ``duration_s`` flight with 16 LEDs; print MB."""
-    from firefly_vlp.simulate.full_chain import simulate_flight
     from firefly_vlp.simulate.scenario import Scenario
+    from firefly_vlp.simulate.simulator import simulate_flight
 
     params = dataclasses.replace(Scenario.paper().params, testbed=sixteen_led_testbed())
     trajectory = long_trajectory(duration_s)
@@ -300,8 +304,8 @@ def peak_rss_kib() -> int:
 
 
 def simulator_section(memory_s: float) -> None:
-    from firefly_vlp.simulate.full_chain import SimulationParams, simulate_flight
     from firefly_vlp.simulate.scenario import Scenario, with_receiver_noise
+    from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 
     print("\n## simulator (CPU time)")
     scenario = Scenario.paper()

@@ -22,10 +22,16 @@ from typing import Any
 import numpy as np
 import pytest
 
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.io import read_firefly_mat
 from firefly_vlp.log import DataWarning, FlightLog, Stream
-from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
+
+#: The paper's testbed read by the direct-readings receiver (no receiver chain).
+PAPER_DIRECT = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
+
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_FLIGHTS_DIR = REPO_ROOT / "../shared/data/firefly-flights"
@@ -50,7 +56,7 @@ def expected_data_warnings(flight: str) -> list[str]:
 def gapped_flight() -> tuple[FlightLog, FlightLog, np.ndarray, np.ndarray]:
     """A synthetic loop flight and its copy with no reading at all before 0.35 s and only two
     LEDs between 8 and 9 s (one NaN, one zero): (clean, gapped, epoch times, the gap's mask)."""
-    log = synthetic_flight(Testbed.paper(), np.random.default_rng(9))
+    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(9))
     power = log.power.values.copy()
     t = log.power.t_s
     gap = (t > 8.0) & (t < 9.0)
@@ -107,7 +113,7 @@ def flight_t2(load_real_flight: Callable[[str], FlightLog]) -> FlightLog:
 @pytest.fixture
 def synthetic_log() -> FlightLog:
     """The synthetic loop flight over the paper's testbed, seed 1."""
-    return synthetic_flight(Testbed.paper(), np.random.default_rng(1))
+    return simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(1))
 
 
 # --- child processes that cannot outlive the test run ------------------------------------------

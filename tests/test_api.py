@@ -9,16 +9,22 @@ import pytest
 
 from firefly_vlp.analysis.evaluate import evaluate
 from firefly_vlp.errors import InputError
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.io import read_estimates, write_estimates
 from firefly_vlp.localize import FusionParams, get_localizer
 from firefly_vlp.log import FlightLog, Stream
-from firefly_vlp.simulate.direct_readings import SyntheticFlight, synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
 
 
 @pytest.fixture(scope="module")
 def log() -> FlightLog:
-    return synthetic_flight(Testbed.paper(), np.random.default_rng(3), SyntheticFlight(power_log_std=0.1))
+    return simulate_flight(
+        SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings(log_std=0.1)),
+        PaperRoute(),
+        np.random.default_rng(3),
+    )
 
 
 def test_get_localizer_takes_parameters_and_labels_them() -> None:
@@ -64,7 +70,11 @@ def test_evaluate_takes_one_method_name_or_any_iterable(log: FlightLog) -> None:
 
 
 def test_equality_by_value_never_raises(log: FlightLog) -> None:
-    same = synthetic_flight(Testbed.paper(), np.random.default_rng(3), SyntheticFlight(power_log_std=0.1))
+    same = simulate_flight(
+        SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings(log_std=0.1)),
+        PaperRoute(),
+        np.random.default_rng(3),
+    )
     assert same is not log and same.power.values is not log.power.values
     assert log == same and log.power == same.power
     power = log.power.values.copy()

@@ -6,7 +6,7 @@ The package in data-flow order::
     channel.py   the one forward model Pr(position, attitude), its gradient, its inversions
     receiver/    square waves, photodiode, ADC, FFT readings (the simulated signal chain)
     flight/      trajectories, quadrotor attitude, IMU and barometer models
-    simulate/    full_chain, direct_readings, onto (a real flight), scenario, faults
+    simulate/    simulator (full chain or direct readings), onto (a real flight), scenario, faults
     log.py       FlightLog: multi-rate streams of one flight, real or simulated
     io/          Firefly .mat logs, the canonical flight folder, Crazyflie logs, the estimates file
     localize/    firefly, indirect-h (+ fast), pso, fusion behind one registry, METHODS
@@ -45,9 +45,9 @@ if TYPE_CHECKING:
     from firefly_vlp.localize import METHODS, Estimates, get_localizer
     from firefly_vlp.log import DataWarning, FlightLog, Stream
     from firefly_vlp.optics import Led, Photodiode
-    from firefly_vlp.simulate.direct_readings import SyntheticFlight, synthetic_flight
-    from firefly_vlp.simulate.full_chain import SimulationParams, simulate_flight
+    from firefly_vlp.simulate.direct_readings import DirectReadings
     from firefly_vlp.simulate.scenario import Scenario, load_scenario
+    from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
     from firefly_vlp.testbed import Noise, Testbed
 
 __version__ = "0.1.0"
@@ -81,10 +81,9 @@ _HOME = {
     "Stream": "firefly_vlp.log",
     "Scenario": "firefly_vlp.simulate.scenario",
     "load_scenario": "firefly_vlp.simulate.scenario",
-    "SimulationParams": "firefly_vlp.simulate.full_chain",
-    "simulate_flight": "firefly_vlp.simulate.full_chain",
-    "SyntheticFlight": "firefly_vlp.simulate.direct_readings",
-    "synthetic_flight": "firefly_vlp.simulate.direct_readings",
+    "DirectReadings": "firefly_vlp.simulate.direct_readings",
+    "SimulationParams": "firefly_vlp.simulate.simulator",
+    "simulate_flight": "firefly_vlp.simulate.simulator",
     "Led": "firefly_vlp.optics",
     "Noise": "firefly_vlp.testbed",
     "Photodiode": "firefly_vlp.optics",
@@ -109,6 +108,7 @@ __all__ = [
     "Calibration",
     "CampaignResult",
     "DataWarning",
+    "DirectReadings",
     "Estimates",
     "FlightLog",
     "InputError",
@@ -118,7 +118,6 @@ __all__ = [
     "Scenario",
     "SimulationParams",
     "Stream",
-    "SyntheticFlight",
     "Testbed",
     "evaluate",
     "fit_calibration",
@@ -134,7 +133,6 @@ __all__ = [
     "rotation_matrix",
     "score",
     "simulate_flight",
-    "synthetic_flight",
     "tilted_distance",
     "write_calibration",
     "write_estimates",

@@ -10,7 +10,9 @@ import pytest
 from firefly_vlp.analysis.calibrate import Calibration, fit_calibration, read_calibration, write_calibration
 from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs
 from firefly_vlp.errors import InputError
-from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.flight import PaperRoute
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
 
 TRUE = Calibration(gains=(0.7, 1.1, 0.8, 0.5), lambertian_orders=(9.0, 12.0, 7.0, 14.0))
@@ -20,7 +22,9 @@ def _flights(n: int) -> list:
     nominal = Testbed.paper()
     lit = TRUE.apply(nominal)
     rngs = np.random.default_rng(4).spawn(n)
-    return [synthetic_flight(lit, rng, name=f"f{k}").with_testbed(nominal) for k, rng in enumerate(rngs)]
+    # The log says the nominal testbed; the light radiates as the calibrated one.
+    params = SimulationParams(testbed=nominal, true_testbed=lit, receiver=DirectReadings())
+    return [simulate_flight(params, PaperRoute(), rng, name=f"f{k}") for k, rng in enumerate(rngs)]
 
 
 def test_fit_recovers_the_true_gains_and_orders() -> None:
@@ -58,13 +62,11 @@ def test_toml_round_trip_and_refusals(tmp_path: Path) -> None:
 
 
 def test_fit_quality_measures_the_readings_spread_and_standard_errors() -> None:
-    from firefly_vlp.simulate.direct_readings import SyntheticFlight
-
     logs = _flights(3)
     fitted = fit_calibration(logs, quality=True)
     assert len(fitted.fit) == 4
     # The flights' readings scatter about the model by exp(N(0, s²)): the fit's spread is s.
-    s = SyntheticFlight().power_log_std
+    s = DirectReadings().log_std
     for f in fitted.fit:
         assert f.se_method == "jackknife over 3 flights"
         assert f.readings > 100 and f.warning == ""

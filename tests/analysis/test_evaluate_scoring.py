@@ -16,10 +16,16 @@ import numpy as np
 import pytest
 
 from firefly_vlp.analysis.evaluate import MIN_TRUE_HEIGHT_M, evaluate, flight_stats, markdown_table, score
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.localize.base import STATUS_NONE, STATUS_OK, Estimates
 from firefly_vlp.log import FlightLog, Stream
-from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
+
+#: The paper's testbed read by the direct-readings receiver (no receiver chain).
+PAPER_DIRECT = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
+
 
 #: Truth: a climb from the floor to 0.5 m over the first second, then a hover (testbed frame).
 TRUTH_T_S = np.array([0.0, 1.0, 2.0, 3.0])
@@ -27,7 +33,7 @@ TRUTH_M = np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.5], [1.0, 1.0, 0.5], [1.0, 1.0
 
 
 def _flight(name: str) -> FlightLog:
-    log = synthetic_flight(Testbed.paper(), np.random.default_rng(0), name=name)
+    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(0), name=name)
     return dataclasses.replace(log, truth=Stream(TRUTH_T_S, TRUTH_M))
 
 

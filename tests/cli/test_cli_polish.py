@@ -15,17 +15,22 @@ import pytest
 from firefly_vlp.cli import main
 from firefly_vlp.cli.common import check_methods
 from firefly_vlp.errors import InputError
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.io import read_flight, write_estimates, write_flight
 from firefly_vlp.io.toml_write import dumps
 from firefly_vlp.localize import METHODS, get_localizer
 from firefly_vlp.log import Stream
-from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
+
+#: The paper's testbed read by the direct-readings receiver (no receiver chain).
+PAPER_DIRECT = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
 
 
 @pytest.fixture(scope="module")
 def flight_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    log = synthetic_flight(Testbed.paper(), np.random.default_rng(3), name="f1")
+    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(3), name="f1")
     return write_flight(log, tmp_path_factory.mktemp("flights") / "f1")
 
 
@@ -68,7 +73,7 @@ def test_a_closed_pipe_ends_quietly(flight_folder: Path) -> None:
 
 
 def test_numbers_are_written_without_float_noise(tmp_path: Path) -> None:
-    log = synthetic_flight(Testbed.paper(), np.random.default_rng(0))
+    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(0))
     t = np.round(172.0 + 0.1 * np.arange(len(log.power)), 3)  # times as a log's ms clock gives them
     assert repr(float(t[1])) == "172.1" and f"{t[1]:.17g}" == "172.09999999999999"
     log = replace(log, power=Stream(t, log.power.values))

@@ -19,6 +19,7 @@ from test_io import assert_same_flight
 from firefly_vlp.channel import rotation_matrix
 from firefly_vlp.cli import main
 from firefly_vlp.errors import InputError
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.io import load_flight, load_mapping, read_firefly_mat, read_flight
 from firefly_vlp.io.crazyflie_logs import cfclient_samples
 from firefly_vlp.io.firefly_mat import MAT_VARIABLES, _read_tables
@@ -28,8 +29,15 @@ from firefly_vlp.io.mocap import MocapRecording, align_mocap
 from firefly_vlp.io.usd_log import decode_usd_log, encode_usd_log
 from firefly_vlp.localize import METHODS, get_localizer
 from firefly_vlp.log import DataWarning, FlightLog
-from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
+
+#: The paper's testbed read by the direct-readings receiver (no receiver chain).
+PAPER_DIRECT = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
+#: The logs' testbed read by the direct-readings receiver (no receiver chain).
+LOGS_DIRECT = SimulationParams(testbed=Testbed.firefly_logs(), receiver=DirectReadings())
+
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -225,7 +233,7 @@ def test_cfclient_blocks_keep_their_own_time_stamps_and_a_variable_in_two_blocks
 def test_a_flight_with_powers_only_runs_the_methods_that_need_only_powers(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    full = synthetic_flight(Testbed.firefly_logs(), np.random.default_rng(3))
+    full = simulate_flight(LOGS_DIRECT, PaperRoute(), np.random.default_rng(3))
     powers_only = FlightLog(name="powers", testbed=full.testbed, power=full.power, truth=full.truth)
     for name in METHODS:
         localizer = get_localizer(name)
@@ -556,7 +564,7 @@ def test_motion_capture_truth_follows_the_range_sensor(
 def test_mocap_alignment_recovers_a_known_clock_and_frame(events: bool) -> None:
     # A synthetic flight as truth; the "mocap" sees it in a turned, shifted frame on a clock
     # 2.5 s late running 800 ppm fast; the log has the truth as its estimate and a range sensor.
-    flight = synthetic_flight(Testbed.paper(), np.random.default_rng(5))
+    flight = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(5))
     truth = flight.truth
     assert truth is not None and flight.attitude is not None
     t = np.arange(truth.t_s[0], truth.t_s[-1], 1 / 300)

@@ -138,7 +138,7 @@ def test_the_memory_estimate_covers_what_a_simulation_takes() -> None:
     # tracemalloc sees numpy's buffers: the estimate must not be below the real peak.
     scenario = load_scenario("paper")
     trajectory = scenario.trajectories(0)[0]
-    from firefly_vlp.simulate.full_chain import simulate_flight, simulation_bytes
+    from firefly_vlp.simulate.simulator import simulate_flight, simulation_bytes
 
     tracemalloc.start()
     try:

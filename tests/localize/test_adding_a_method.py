@@ -18,11 +18,17 @@ import numpy as np
 import pytest
 
 from firefly_vlp.analysis.evaluate import evaluate
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.localize import METHODS, Estimates, get_localizer, locate_per_epoch, streaming_localizer
 from firefly_vlp.localize.streaming import StreamingLocalizer, replay
 from firefly_vlp.log import FlightLog
-from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import FloatArray, Testbed
+
+#: The paper's testbed read by the direct-readings receiver (no receiver chain).
+PAPER_DIRECT = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
+
 
 # ---- the method's module -------------------------------------------------------------------
 
@@ -74,7 +80,10 @@ def test_a_method_written_as_one_module_and_registered_in_one_line_runs_everywhe
     monkeypatch.setitem(METHODS, "toy-centroid", Centroid)  # the one registry line
 
     rng = np.random.default_rng(11)
-    logs = [dataclasses.replace(synthetic_flight(Testbed.paper(), rng), name=f"loop{k}") for k in range(2)]
+    logs = [
+        dataclasses.replace(simulate_flight(PAPER_DIRECT, PaperRoute(), rng), name=f"loop{k}")
+        for k in range(2)
+    ]
     log = logs[0]
     batch = get_localizer("toy-centroid").locate(log)
     assert np.mean(batch.status == "ok") > 0.8  # not a vacuous comparison

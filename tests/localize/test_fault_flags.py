@@ -18,6 +18,7 @@ from firefly_vlp.analysis.evaluate import campaign_csv_texts, evaluate
 from firefly_vlp.channel import received_power
 from firefly_vlp.cli import main
 from firefly_vlp.errors import InputError
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.io import load_flight, write_flight
 from firefly_vlp.localize import METHODS, get_localizer
 from firefly_vlp.localize.barometer_screen import screen_barometer
@@ -36,14 +37,19 @@ from firefly_vlp.localize.streaming import locate_per_epoch, streaming_localizer
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.optics import Led
 from firefly_vlp.plausibility import check_units
-from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
 
 MEMORYLESS = ("firefly", "indirect-h-fast", "pso")
 
 
 def _flight(testbed: Testbed, seed: int = 1) -> FlightLog:
-    return synthetic_flight(testbed, np.random.default_rng(seed))
+    return simulate_flight(
+        SimulationParams(testbed=testbed, receiver=DirectReadings()),
+        PaperRoute(),
+        np.random.default_rng(seed),
+    )
 
 
 def _with_power(log: FlightLog, power: np.ndarray) -> FlightLog:

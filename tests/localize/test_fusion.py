@@ -8,12 +8,19 @@ import numpy as np
 import pytest
 
 from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.localize.fusion import Fusion, FusionFilter, FusionParams, FusionStream
 from firefly_vlp.localize.streaming import replay
 from firefly_vlp.log import FlightLog, Stream
-from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
 from firefly_vlp.simulate.scenario import Scenario
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
+
+#: The paper's testbed read by the direct-readings receiver (no receiver chain).
+PAPER_DIRECT = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
+#: The logs' testbed read by the direct-readings receiver (no receiver chain).
+LOGS_DIRECT = SimulationParams(testbed=Testbed.firefly_logs(), receiver=DirectReadings())
 
 
 class _HeightsAtBarometer(FusionStream):
@@ -71,7 +78,7 @@ def test_the_spin_up_dip_does_not_pull_the_height_below_the_pad() -> None:
     against 15.09 cm mean on the real t1-t4), and the bound lets go once the drone has climbed."""
     on_pad_error = {True: [], False: []}
     for seed in (1, 2, 3):
-        log = synthetic_flight(Testbed.firefly_logs(), np.random.default_rng(seed))
+        log = simulate_flight(LOGS_DIRECT, PaperRoute(), np.random.default_rng(seed))
         z0 = log.takeoff_height_m
         assert z0 is not None
         climb_error = {}
@@ -104,7 +111,7 @@ def test_a_barometer_step_on_the_pad_is_a_step_not_an_outage(step_m: float) -> N
     within 25 cm through the climb and the rest of the flight (a barometer left out until
     lift-off let it run 0.6 m off)."""
     for seed in (1, 2, 3):
-        log = synthetic_flight(Testbed.firefly_logs(), np.random.default_rng(seed))
+        log = simulate_flight(LOGS_DIRECT, PaperRoute(), np.random.default_rng(seed))
         b = log.barometer
         stepped = Stream(b.t_s, b.values + np.where(b.t_s >= 1.0, step_m, 0.0)[:, None])
         faulty = dataclasses.replace(log, barometer=stepped)
@@ -120,7 +127,7 @@ def test_a_filter_knocked_off_horizontally_finds_its_way_back(every_epoch: bool)
     evaluations), yet a filter whose horizontal state is knocked 1.5 m off mid-flight is caught
     (the LEDs it mispredicts are gated out, its own fix lies apart) and re-initialised: within
     a second it is back within 0.3 m of the truth, as when the fix runs at every epoch."""
-    log = synthetic_flight(Testbed.paper(), np.random.default_rng(21))
+    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(21))
     prm = FusionParams(fix_every_epoch=every_epoch)
     stream = Fusion(params=prm).streaming(log.testbed, log.takeoff_height_m)
     assert log.power is not None and log.truth is not None

@@ -18,13 +18,14 @@ import numpy as np
 import pytest
 
 from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs, score
-from firefly_vlp.flight import Barometer, SensorSuite
+from firefly_vlp.flight import Barometer, PaperRoute, SensorSuite
 from firefly_vlp.io import read_firefly_mat
 from firefly_vlp.localize import get_localizer
 from firefly_vlp.localize.base import STATUS_OK
 from firefly_vlp.log import FlightLog
-from firefly_vlp.simulate.direct_readings import SyntheticFlight, synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
 from firefly_vlp.simulate.faults import barometer_ramp, barometer_step, true_liftoff_s
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
 
 FLIGHTS = Path(
@@ -38,8 +39,12 @@ def _mean_error(log: FlightLog, truth: FlightLog) -> float:
 
 
 def _simulated(seed: int, steps: tuple[tuple[float, float], ...] = ()) -> FlightLog:
-    settings = SyntheticFlight(sensors=SensorSuite(barometer=Barometer(steps=steps)))
-    return synthetic_flight(Testbed.firefly_logs(), np.random.default_rng(seed), settings)
+    params = SimulationParams(
+        testbed=Testbed.firefly_logs(),
+        receiver=DirectReadings(),
+        sensors=SensorSuite(barometer=Barometer(steps=steps)),
+    )
+    return simulate_flight(params, PaperRoute(), np.random.default_rng(seed))
 
 
 @pytest.mark.parametrize("when", ["on the pad", "in the climb", "mid-flight"])

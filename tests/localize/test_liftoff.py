@@ -10,12 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from firefly_vlp.flight import Barometer, SensorSuite
+from firefly_vlp.flight import Barometer, PaperRoute, SensorSuite
 from firefly_vlp.io import read_firefly_mat
 from firefly_vlp.localize.liftoff import AIRBORNE, RESTING, SPINNING, LiftoffDetector
 from firefly_vlp.log import FlightLog
-from firefly_vlp.simulate.direct_readings import SyntheticFlight, synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
 from firefly_vlp.simulate.faults import true_liftoff_s
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
 
 FLIGHTS = Path(
@@ -42,8 +43,12 @@ def _detect(
 
 
 def _flight(seed: int, barometer: Barometer | None = None) -> FlightLog:
-    settings = SyntheticFlight(sensors=SensorSuite(barometer=barometer or Barometer()))
-    return synthetic_flight(Testbed.firefly_logs(), np.random.default_rng(seed), settings)
+    params = SimulationParams(
+        testbed=Testbed.firefly_logs(),
+        receiver=DirectReadings(),
+        sensors=SensorSuite(barometer=barometer or Barometer()),
+    )
+    return simulate_flight(params, PaperRoute(), np.random.default_rng(seed))
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])

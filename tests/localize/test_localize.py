@@ -9,6 +9,7 @@ import pytest
 
 from conftest import gapped_flight
 from firefly_vlp.channel import parallel_distance, received_power
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.localize import (
     METHODS,
     Fusion,
@@ -23,8 +24,12 @@ from firefly_vlp.localize.base import STATUS_HELD, STATUS_NONE, STATUS_OK
 from firefly_vlp.localize.fusion import STATUS_DEGRADED
 from firefly_vlp.localize.indirect_h import IndirectHParams
 from firefly_vlp.log import Stream
-from firefly_vlp.simulate.direct_readings import SyntheticFlight, synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
+
+#: The paper's testbed read by the direct-readings receiver (no receiver chain).
+PAPER_DIRECT = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
 
 
 def _positions(n: int, seed: int, z_grid_mm: bool = False) -> np.ndarray:
@@ -91,7 +96,11 @@ def test_firefly_steps_two_and_three_recover_exact_xy_at_the_true_height() -> No
 
 
 def _noiseless_flight(testbed: Testbed):
-    return synthetic_flight(testbed, np.random.default_rng(0), SyntheticFlight().noiseless())
+    return simulate_flight(
+        SimulationParams(testbed=testbed, receiver=DirectReadings()).noiseless(),
+        PaperRoute(),
+        np.random.default_rng(0),
+    )
 
 
 def test_firefly_tracks_a_noiseless_flight_closely() -> None:
@@ -112,7 +121,7 @@ def _permuted_log(log, order):
 
 @pytest.mark.parametrize("method", list(METHODS))
 def test_permuting_leds_changes_nothing(method: str) -> None:
-    log = synthetic_flight(Testbed.paper(), np.random.default_rng(7))
+    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(7))
     est = get_localizer(method).locate(log)
     other = get_localizer(method).locate(_permuted_log(log, [3, 1, 0, 2]))
     np.testing.assert_allclose(other.position_m, est.position_m, atol=1e-9)
@@ -120,7 +129,7 @@ def test_permuting_leds_changes_nothing(method: str) -> None:
 
 @pytest.mark.parametrize("method", list(METHODS))
 def test_localizers_are_causal_unless_they_say_not(method: str) -> None:
-    log = synthetic_flight(Testbed.paper(), np.random.default_rng(8))
+    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(8))
     full = get_localizer(method).locate(log)
     for cut in (6.05, 11.3):
         part = get_localizer(method).locate(log.until(cut))

@@ -24,12 +24,18 @@ from conftest import gapped_flight
 from firefly_vlp.analysis.evaluate import flight_stats, score
 from firefly_vlp.channel import received_power
 from firefly_vlp.errors import InputError
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.io import read_firefly_mat
 from firefly_vlp.localize.base import STATUS_HELD, STATUS_OK
 from firefly_vlp.localize.pso import Pso, PsoParams, _raw_uniform, fitness, pso_fix, search_box
 from firefly_vlp.log import FlightLog, Stream
-from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
+
+#: The paper's testbed read by the direct-readings receiver (no receiver chain).
+PAPER_DIRECT = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
+
 
 FLIGHTS = Path(
     os.environ.get("FIREFLY_FLIGHTS_DIR", Path(__file__).parents[2] / "../shared/data/firefly-flights")
@@ -106,7 +112,7 @@ def test_noiseless_level_epochs_on_the_paper_testbed_land_in_the_fitness_valley(
 
 
 def test_same_seed_same_bytes_other_seed_differs() -> None:
-    log = synthetic_flight(Testbed.paper(), np.random.default_rng(0))
+    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(0))
     a = Pso().locate(log)
     b = Pso().locate(log)
     assert a.position_m.tobytes() == b.position_m.tobytes()
@@ -115,7 +121,7 @@ def test_same_seed_same_bytes_other_seed_differs() -> None:
 
 
 def test_pso_is_causal() -> None:
-    log = synthetic_flight(Testbed.paper(), np.random.default_rng(0))
+    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(0))
     full = Pso().locate(log)
     for cut in (0.25, 6.05, 11.3):
         part = Pso().locate(log.until(cut))
@@ -134,7 +140,7 @@ def _permuted(log: FlightLog, order: list[int]) -> FlightLog:
 
 @pytest.mark.parametrize("order", [[3, 1, 0, 2], [1, 2, 3, 0]])
 def test_permuting_leds_changes_nothing(order: list[int]) -> None:
-    log = synthetic_flight(Testbed.paper(), np.random.default_rng(7))
+    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(7))
     est = Pso().locate(log)
     other = Pso().locate(_permuted(log, order))
     np.testing.assert_allclose(other.position_m, est.position_m, atol=1e-9)
@@ -155,7 +161,7 @@ def test_held_epochs_cost_nothing_and_leave_the_other_epochs_draws_alone() -> No
 
 
 def test_fixes_stay_in_the_box_above_the_leds() -> None:
-    log = synthetic_flight(Testbed.paper(), np.random.default_rng(3))
+    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(3))
     est = Pso(params=PsoParams(n_particles=20, iterations=5)).locate(log)
     lower, upper = search_box(log.testbed, PsoParams())
     made = np.all(np.isfinite(est.position_m), axis=-1)  # on the pad the small swarm's are not

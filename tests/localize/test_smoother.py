@@ -9,13 +9,18 @@ import pytest
 
 from firefly_vlp.analysis.evaluate import evaluate, markdown_table
 from firefly_vlp.errors import InputError
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.localize import FusionParams, get_localizer, is_causal, streaming_localizer
 from firefly_vlp.localize.fusion import Fusion, FusionFilter, FusionStream, transition_matrix
 from firefly_vlp.localize.smoother import rts_smooth
 from firefly_vlp.localize.streaming import replay
 from firefly_vlp.log import Stream
-from firefly_vlp.simulate.direct_readings import SyntheticFlight, synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
+
+#: The paper's testbed read by the direct-readings receiver (no receiver chain).
+PAPER_DIRECT = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
 
 
 def _kalman(f, q, h, r, x0, p0, y):
@@ -87,7 +92,7 @@ def test_fusion_transition_composes_over_time() -> None:
 def test_the_filter_counts_the_decisions_the_smoother_does_not_cross() -> None:
     # A 2 s gap in the power stream: past max_coast_s, the next fix re-initialises the
     # horizontal state.
-    log = synthetic_flight(Testbed.paper(), np.random.default_rng(5))
+    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(5))
     keep = (log.power.t_s < 10.0) | (log.power.t_s > 12.0)
     gapped = dataclasses.replace(log, power=Stream(log.power.t_s[keep], log.power.values[keep]))
     counts = []
@@ -107,9 +112,9 @@ def test_smoother_is_labelled_non_causal_and_does_not_stream() -> None:
 
 @pytest.fixture(scope="module")
 def flights():
-    settings = SyntheticFlight(power_log_std=0.3)
+    params = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings(log_std=0.3))
     rngs = [np.random.default_rng(s) for s in range(3)]
-    return [synthetic_flight(Testbed.paper(), rng, settings, name=f"s{k}") for k, rng in enumerate(rngs)]
+    return [simulate_flight(params, PaperRoute(), rng, name=f"s{k}") for k, rng in enumerate(rngs)]
 
 
 def test_smoother_improves_on_the_filter_where_the_model_holds(flights) -> None:

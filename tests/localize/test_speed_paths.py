@@ -20,6 +20,7 @@ import pytest
 
 from firefly_vlp.channel import parallel_distance
 from firefly_vlp.errors import InputError
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.localize import (
     METHODS,
     Estimates,
@@ -44,8 +45,13 @@ from firefly_vlp.localize.height import (
 )
 from firefly_vlp.localize.inputs import debiased_acceleration
 from firefly_vlp.log import FlightLog, Stream
-from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
+
+#: The paper's testbed read by the direct-readings receiver (no receiver chain).
+PAPER_DIRECT = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
+
 
 STREAMING_METHODS = [m for m in METHODS if is_causal(get_localizer(m))]
 #: The order the batch path takes samples in at equal time stamps.
@@ -117,7 +123,7 @@ def _check_paths(method: str, log: FlightLog) -> None:
 
 @pytest.mark.parametrize("method", STREAMING_METHODS)
 def test_batch_per_epoch_and_streaming_agree_on_a_synthetic_flight(method: str) -> None:
-    _check_paths(method, synthetic_flight(Testbed.paper(), np.random.default_rng(0)))
+    _check_paths(method, simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(0)))
 
 
 @pytest.mark.parametrize("method", ["firefly", "indirect-h", "pso", "fusion"])
@@ -134,7 +140,7 @@ def test_streaming_memory_stays_flat_over_a_long_flight() -> None:
     the test short under ``tracemalloc``.  Anything kept per sample or per epoch (a list of
     readings or of estimates) would exceed the bounds.
     """
-    chunk = synthetic_flight(Testbed.paper(), np.random.default_rng(0))
+    chunk = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(0))
     chunk = dataclasses.replace(chunk, power=_every(chunk.power, 50))
     span = max(s.t_s[-1] for s in chunk.streams.values()) + 0.1
     repeats = 72
@@ -223,7 +229,7 @@ def _faulty(log: FlightLog) -> FlightLog:
 @pytest.mark.parametrize("method", STREAMING_METHODS)
 def test_batch_per_epoch_and_streaming_agree_through_gaps_a_knock_and_a_drop_out(method: str) -> None:
     """Inputs going stale, an implausible acceleration and every stream silent for 2 s."""
-    log = _faulty(synthetic_flight(Testbed.paper(), np.random.default_rng(6)))
+    log = _faulty(simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(6)))
     batch = get_localizer(method).locate(log)
     _assert_same(locate_per_epoch(get_localizer(method), log), batch)
     _assert_same(_streamed(method, log), batch)
@@ -233,7 +239,9 @@ def test_batch_per_epoch_and_streaming_agree_through_gaps_a_knock_and_a_drop_out
 def test_indirect_h_sweep_matches_a_height_by_height_oracle(coarse: float | None) -> None:
     """The vectorised sweep against eq. 3, 5 and 6 evaluated one candidate height at a time."""
     testbed = Testbed.paper()
-    log = synthetic_flight(testbed, np.random.default_rng(4))
+    log = simulate_flight(
+        SimulationParams(testbed=testbed, receiver=DirectReadings()), PaperRoute(), np.random.default_rng(4)
+    )
     power = log.power.values[40:200:8]
     usable = np.isfinite(power) & (power > 0)
     fix, _ = indirect_h_fix(testbed, power, IndirectHParams(coarse_step_m=coarse))
@@ -284,7 +292,7 @@ def test_a_stale_acceleration_is_integrated_for_exactly_max_hold(t_a: float, hol
     coasts.  The barometer (two samples at the start) is long stale, so nothing else moves it.
     Against the exact answer (the first two t_a are where (t_a + hold) − t_a < hold
     in floating point, which a freshness test written as now − t < hold gets wrong)."""
-    log = synthetic_flight(Testbed.paper(), np.random.default_rng(6))
+    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(6))
     acc_t = np.append(np.arange(0.0, t_a - 0.01, 0.02), t_a)
     acc = np.zeros((len(acc_t), 3))
     acc[-1, 2] = 2.0

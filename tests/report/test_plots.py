@@ -24,11 +24,17 @@ from firefly_vlp.analysis.ambiguity import height_ambiguity
 from firefly_vlp.analysis.crlb import crlb_map
 from firefly_vlp.analysis.evaluate import Errors, evaluate, score
 from firefly_vlp.errors import InputError
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.localize import Estimates, get_localizer
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.report import plots_bounds, plots_campaign, plots_flight, plots_style
-from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
+
+#: The paper's testbed read by the direct-readings receiver (no receiver chain).
+PAPER_DIRECT = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
+
 
 METHODS = ("firefly", "indirect-h-fast")
 
@@ -36,7 +42,7 @@ METHODS = ("firefly", "indirect-h-fast")
 @pytest.fixture(scope="module")
 def flights() -> list[FlightLog]:
     rng = np.random.default_rng(0)
-    return [synthetic_flight(Testbed.paper(), rng, name=f"synthetic-{k}") for k in (1, 2)]
+    return [simulate_flight(PAPER_DIRECT, PaperRoute(), rng, name=f"synthetic-{k}") for k in (1, 2)]
 
 
 @pytest.fixture(scope="module")

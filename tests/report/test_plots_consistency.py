@@ -11,19 +11,24 @@ from matplotlib.figure import Figure
 
 from firefly_vlp.analysis.consistency import Consistency, consistency, nees_band
 from firefly_vlp.analysis.evaluate import CampaignResult, evaluate
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.localize import Estimates
 from firefly_vlp.log import FlightLog
 from firefly_vlp.report.figures import campaign_figures
 from firefly_vlp.report.plots_consistency import plot_mean_nees, plot_nees_vs_time
 from firefly_vlp.report.plots_style import takeoff_time_s
-from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
+
+#: The paper's testbed read by the direct-readings receiver (no receiver chain).
+PAPER_DIRECT = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
 
 
 @pytest.fixture(scope="module")
 def flights() -> list[FlightLog]:
     rng = np.random.default_rng(3)
-    return [synthetic_flight(Testbed.paper(), rng, name=f"synthetic-{k}") for k in (1, 2)]
+    return [simulate_flight(PAPER_DIRECT, PaperRoute(), rng, name=f"synthetic-{k}") for k in (1, 2)]
 
 
 @pytest.fixture(scope="module")

@@ -27,12 +27,18 @@ from firefly_vlp.analysis.ambiguity import height_ambiguity
 from firefly_vlp.analysis.crlb import crlb_map
 from firefly_vlp.analysis.evaluate import CampaignResult, evaluate, markdown_table
 from firefly_vlp.errors import InputError
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.localize import Estimates
 from firefly_vlp.log import FlightLog
 from firefly_vlp.report import figures as report_figures
 from firefly_vlp.report import write as report_write
-from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
+
+#: The paper's testbed read by the direct-readings receiver (no receiver chain).
+PAPER_DIRECT = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
+
 
 CHROMIUM = Path("/usr/bin/chromium")
 METHODS = ("firefly", "indirect-h-fast")
@@ -58,7 +64,7 @@ Campaign = tuple[list[FlightLog], dict[str, list[Estimates]], CampaignResult]
 
 @pytest.fixture(scope="module")
 def campaign() -> Campaign:
-    logs = [synthetic_flight(Testbed.paper(), np.random.default_rng(0))]
+    logs = [simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(0))]
     result = evaluate(logs, METHODS, baseline="indirect-h-fast")
     return logs, result.estimates, result
 
@@ -404,7 +410,9 @@ def test_cli_bounds_and_evaluate_report(tmp_path: Path, capsys: pytest.CaptureFi
 
     from firefly_vlp.io import write_flight
 
-    flight = write_flight(synthetic_flight(Testbed.paper(), np.random.default_rng(0)), tmp_path / "flight")
+    flight = write_flight(
+        simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(0)), tmp_path / "flight"
+    )
     folder = tmp_path / "report"
     argv = ["evaluate", str(flight), "--method", "firefly", "--report", str(folder), "--quiet"]
     assert main(argv) == 0

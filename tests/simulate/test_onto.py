@@ -13,14 +13,19 @@ from firefly_vlp.analysis.evaluate import evaluate
 from firefly_vlp.channel import received_power
 from firefly_vlp.cli import main
 from firefly_vlp.errors import InputError
+from firefly_vlp.flight import PaperRoute
 from firefly_vlp.io import read_flight, write_flight
 from firefly_vlp.localize import METHODS
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.receiver import ChainParams, discrete_square_wave_gain
-from firefly_vlp.simulate.direct_readings import synthetic_flight
-from firefly_vlp.simulate.full_chain import SimulationParams
+from firefly_vlp.simulate.direct_readings import DirectReadings
 from firefly_vlp.simulate.onto import placement_shift_m, simulate_onto
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
+
+#: The paper's testbed read by the direct-readings receiver (no receiver chain).
+PAPER_DIRECT = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
+
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -77,7 +82,7 @@ def test_the_true_attitude_is_the_motion_capture_s_when_there_is_one() -> None:
 
 
 def test_placement_centres_the_track_over_the_leds_and_refuses_a_track_too_big_for_the_room() -> None:
-    flight = synthetic_flight(Testbed.paper(), np.random.default_rng(2))
+    flight = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(2))
     far = dataclasses.replace(
         flight, truth=Stream(flight.truth.t_s, flight.truth.values + np.array([5.0, -3.0, 0.0]))
     )  # type: ignore[union-attr]
@@ -97,7 +102,7 @@ def test_placement_centres_the_track_over_the_leds_and_refuses_a_track_too_big_f
 def test_simulate_onto_through_the_cli_writes_one_canonical_folder(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    flight = synthetic_flight(Testbed.paper(), np.random.default_rng(4))
+    flight = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(4))
     bare = write_flight(dataclasses.replace(flight, power=None), tmp_path / "bare")
     status = main(
         ["simulate", "--onto", str(bare), "--testbed", "paper", "--seed", "3", "--out", str(tmp_path / "lit")]

@@ -179,6 +179,7 @@ def cmd_bounds(args: argparse.Namespace) -> int:
     from firefly_vlp.analysis.crlb import ReadingNoise, crlb_map
     from firefly_vlp.analysis.floor_grid import clipped_cells
     from firefly_vlp.io.outputs import check_output
+    from firefly_vlp.receiver import ChainParams
     from firefly_vlp.report.tables import bounds_summary
     from firefly_vlp.report.write import check_report_folder, write_bounds_report
     from firefly_vlp.simulate.scenario import load_scenario
@@ -187,6 +188,11 @@ def cmd_bounds(args: argparse.Namespace) -> int:
     if args.scenario is not None:
         # The light as it really radiates, and the noise the scenario's receiver chain adds.
         params = load_scenario(args.scenario).params
+        if not isinstance(params.receiver, ChainParams):
+            raise InputError(
+                f"bounds --scenario {args.scenario}: its receiver reads the channel directly, with no "
+                "receiver noise to bound a fix by; give a scenario with a receiver chain"
+            )
         testbed = params.true_testbed or params.testbed
         noise = ReadingNoise.from_chain(params.receiver, testbed)
         source = f"scenario {args.scenario}"

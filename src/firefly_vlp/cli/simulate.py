@@ -40,7 +40,8 @@ def cmd_simulate_onto(args: argparse.Namespace) -> int:
     print(
         f"placed {log.name} over testbed {scenario.params.testbed.name} (moved by x {shift[0]:+.3f} m, "
         f"y {shift[1]:+.3f} m: its track's centre over the LEDs' centre, heights kept); synthesised "
-        f"{len(onto.power)} power readings through scenario {scenario.name!r}'s receiver chain, seed {seed}; "
+        f"{len(onto.power)} power readings through scenario {scenario.name!r}'s receiver "
+        f"({type(scenario.params.receiver).__name__}), seed {seed}; "
         f"kept {', '.join(n for n in onto.streams if n not in ('power', 'truth'))}; wrote {out}"
     )
     return 0

@@ -3,9 +3,11 @@
 =================== ============================================================================
 module              simulates
 =================== ============================================================================
-``full_chain``      flight -> channel -> the receiver chain (square waves, photodiode, ADC, FFT)
-``direct_readings`` flight -> channel readings at the true pose times a log-normal error (no
-                    receiver chain: what exact-recovery tests need)
+``simulator``       ``simulate_flight``: flight -> channel -> the receiver ``SimulationParams``
+                    names, chosen by its type (``ChainParams`` or ``DirectReadings``)
+``full_chain``      the ``ChainParams`` receiver: square waves, photodiode, ADC, FFT
+``direct_readings`` the ``DirectReadings`` receiver: the channel at the true pose times a
+                    log-normal error (no chain: what exact-recovery tests need)
 ``onto``            light onto a real flight's true poses (a log without a photodiode)
 ``scenario``        named presets and TOML scenario files: testbed, receiver, route, noise
 ``faults``          sensor faults injected into a flight, and an estimator's recovery from them

@@ -2,9 +2,10 @@
 
 A real log without a photodiode (a uSD-card log with motion capture, say) has true poses and
 real barometer, accelerometer and attitude streams.  :func:`simulate_onto` puts a testbed's LEDs
-around it and synthesises the received powers through the full receiver chain
-(:func:`firefly_vlp.simulate.full_chain.synthesise_power`: the one channel model, square waves, photodiode,
-ADC, FFT) at the flight's true positions and attitudes, keeping every other stream as logged.
+around it and synthesises the received powers through the scenario's receiver
+(:func:`firefly_vlp.simulate.simulator.synthesise_power`: the one channel model, then the full
+chain — square waves, photodiode, ADC, FFT — or the direct readings) at the flight's true
+positions and attitudes, keeping every other stream as logged.
 
 Placement rule: the flight is moved horizontally, never vertically nor turned, so that the
 centre of its true track's horizontal bounding box lies over the centre of the testbed's LEDs
@@ -26,7 +27,7 @@ import numpy as np
 
 from firefly_vlp.errors import InputError
 from firefly_vlp.log import FlightLog, Stream
-from firefly_vlp.simulate.full_chain import SimulationParams, synthesise_power
+from firefly_vlp.simulate.simulator import SimulationParams, synthesise_power
 from firefly_vlp.testbed import FloatArray
 
 

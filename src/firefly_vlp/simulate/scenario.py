@@ -27,7 +27,10 @@ A scenario file is TOML; every table is optional and starts from the preset name
     [trajectory]
     kind = "campaign"         # "campaign" | "paper-route" | "waypoints" | "crazyflie"
     file = "path.csv"         # for waypoints / crazyflie (relative to the scenario file)
-    [receiver]                # firefly_vlp.receiver.ChainParams fields; preset = firmware|coherent|ideal
+    [receiver]                # preset = firmware|coherent|ideal|ceiling: a receiver chain
+                              # (firefly_vlp.receiver.ChainParams fields), or preset =
+                              # "direct-readings": the channel read at the true pose
+                              # (firefly_vlp.simulate.DirectReadings: rate_hz, offset_s, log_std)
     [quadrotor]               # firefly_vlp.flight.Quadrotor fields; preset = default|ideal
     [sensors]                 # firefly_vlp.flight.SensorSuite fields; preset = default|noiseless|firefly-logs
     [noise]
@@ -66,7 +69,8 @@ from firefly_vlp.limits import MAX_FLIGHTS, check_count, check_memory, check_see
 from firefly_vlp.log import FlightLog
 from firefly_vlp.receiver import ChainParams, SamplingSchedule, dark_floor_w, saturation_reading_w
 from firefly_vlp.receiver import crosstalk as receiver_crosstalk
-from firefly_vlp.simulate.full_chain import SimulationParams, simulate_flight, simulation_bytes
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight, simulation_bytes
 from firefly_vlp.testbed import Noise, Testbed
 
 TRAJECTORY_KINDS = ("campaign", "paper-route", "waypoints", "crazyflie")
@@ -128,14 +132,18 @@ def with_receiver_noise(params: SimulationParams, fields: Collection[str]) -> Si
     lit at a time (:func:`~firefly_vlp.receiver.crosstalk`,
     :func:`~firefly_vlp.receiver.saturation_reading_w`).  The paper's table gives none of them,
     and a testbed without a floor makes the estimators read the pad's noise (about 0.04 µW
-    through the deck's electronics) as light.
+    through the deck's electronics) as light.  A :class:`DirectReadings` receiver reads the
+    channel alone: no floor, no crosstalk, no ceilings (:class:`~firefly_vlp.testbed.Noise`'s
+    defaults).
     """
     if not fields:
         return params
     _check_receiver_noise(fields, "with_receiver_noise")
     testbed, receiver = params.testbed, params.receiver
-    # Each measured once per receiver and set of frequency IDs (receiver.characterise.receiver_view).
-    measured = {name: RECEIVER_NOISE[name](receiver, testbed) for name in fields}
+    if isinstance(receiver, DirectReadings):
+        measured = {name: getattr(Noise(), name) for name in fields}
+    else:  # each measured once per receiver and set of frequency IDs (characterise.receiver_view)
+        measured = {name: RECEIVER_NOISE[name](receiver, testbed) for name in fields}
     noise = dataclasses.replace(testbed.noise, **measured)
     return dataclasses.replace(params, testbed=dataclasses.replace(testbed, noise=noise))
 
@@ -257,6 +265,16 @@ class Scenario:
 
 SCENARIOS = {"paper": Scenario.paper, "firefly-logs": Scenario.firefly_logs, "ceiling": Scenario.ceiling}
 
+#: A scenario file's receiver presets (``[receiver] preset = ...``): four receiver chains and
+#: the direct readings.
+RECEIVERS: dict[str, Callable[[], Any]] = {
+    "firmware": _firmware_10hz,
+    "coherent": ChainParams.coherent,
+    "ideal": ChainParams.ideal,
+    "ceiling": ceiling_receiver,
+    "direct-readings": DirectReadings,
+}
+
 
 def _preset_of(table: dict[str, Any], where: str, presets: dict[str, Any], default: str) -> Any:
     name = table.pop("preset", default)
@@ -280,21 +298,11 @@ def scenario_from_table(table: dict[str, Any], where: str, folder: Path) -> Scen
     if "true_testbed" in table:
         true = testbed_from_table(table["true_testbed"], f"{where}.true_testbed")
         params = dataclasses.replace(params, true_testbed=true)
-    for key, cls, presets in (
-        (
-            "receiver",
-            ChainParams,
-            {
-                "firmware": _firmware_10hz,
-                "coherent": ChainParams.coherent,
-                "ideal": ChainParams.ideal,
-                "ceiling": ceiling_receiver,
-            },
-        ),
-        ("quadrotor", Quadrotor, {"default": Quadrotor, "ideal": Quadrotor.ideal}),
+    for key, presets in (
+        ("receiver", RECEIVERS),
+        ("quadrotor", {"default": Quadrotor, "ideal": Quadrotor.ideal}),
         (
             "sensors",
-            SensorSuite,
             {
                 "default": SensorSuite,
                 "noiseless": SensorSuite.noiseless,
@@ -307,7 +315,9 @@ def scenario_from_table(table: dict[str, Any], where: str, folder: Path) -> Scen
             start = (
                 _preset_of(sub, f"{where}.{key}", presets, "") if "preset" in sub else getattr(params, key)
             )
-            params = dataclasses.replace(params, **{key: build_dataclass(cls, sub, f"{where}.{key}", start)})
+            # The preset's (else the base's) type: a receiver's fields are its kind's.
+            built = build_dataclass(type(start), sub, f"{where}.{key}", start)
+            params = dataclasses.replace(params, **{key: built})
     if "noise" in table:
         noise = dict(_table(table["noise"], f"{where}.noise"))
         enabled = noise.pop("enabled", True)
@@ -316,12 +326,7 @@ def scenario_from_table(table: dict[str, Any], where: str, folder: Path) -> Scen
         if not isinstance(enabled, bool):
             raise InputError(f"{where}.noise.enabled: expected true or false, got {enabled!r}")
         if not enabled:
-            params = dataclasses.replace(
-                params,
-                receiver=params.receiver.noiseless(),
-                quadrotor=Quadrotor.ideal(),
-                sensors=SensorSuite.noiseless(),
-            )
+            params = params.noiseless()
     kind, file = base.trajectory, base.trajectory_file
     if "trajectory" in table:
         traj = dict(_table(table["trajectory"], f"{where}.trajectory"))
@@ -389,4 +394,4 @@ def load_scenario(name_or_path: str) -> Scenario:
     return scenario_from_table(table, str(path), path.parent)
 
 
-__all__ = ["SCENARIOS", "Scenario", "ceiling_receiver", "load_scenario", "scenario_from_table"]
+__all__ = ["RECEIVERS", "SCENARIOS", "Scenario", "ceiling_receiver", "load_scenario", "scenario_from_table"]

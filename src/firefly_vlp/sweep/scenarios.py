@@ -3,7 +3,8 @@
 A parameter is a path into the scenario file's tables (``receiver.noise.electronics_std_v``),
 ``leds.FIELD`` (that field of every LED) or ``layout.grid`` / ``layout.spacing_m`` /
 ``layout.z_m`` (a grid of the base testbed's first LED, centred in its room, at the IDs of a
-frequency plan on the point's receiver).  :func:`point_table` builds the point's table and
+frequency plan on the point's receiver chain; a direct-readings receiver has no FFT bins to keep
+apart, and its LEDs take multiples of the lowest ID).  :func:`point_table` builds the point's table and
 :func:`point_scenario` its :class:`~firefly_vlp.simulate.scenario.Scenario`, with every check of a
 scenario file; :func:`check_values` builds each parameter's every value alone, before any work.
 """
@@ -19,8 +20,10 @@ from typing import Any
 from firefly_vlp.errors import InputError
 from firefly_vlp.io.tables import read_toml
 from firefly_vlp.io.testbed_toml import testbed_to_table
-from firefly_vlp.receiver import ChainParams, frequency_plan
+from firefly_vlp.receiver import frequency_plan
+from firefly_vlp.simulate.direct_readings import DirectReadings
 from firefly_vlp.simulate.scenario import SCENARIOS, Scenario, scenario_from_table
+from firefly_vlp.simulate.simulator import Receiver
 from firefly_vlp.sweep.spec import SweepSpec
 from firefly_vlp.testbed import PRESETS, Testbed
 
@@ -49,8 +52,12 @@ def _scenario_of(scenario: str, folder: Path, digest: str) -> Scenario:
 
 
 @functools.lru_cache(maxsize=32)
-def _plan_frequencies(receiver: ChainParams, n_leds: int, min_frequency_hz: float) -> tuple[float, ...]:
-    """The frequency IDs of a layout of ``n_leds`` on ``receiver`` (one plan per worker and size)."""
+def _plan_frequencies(receiver: Receiver, n_leds: int, min_frequency_hz: float) -> tuple[float, ...]:
+    """The frequency IDs of a layout of ``n_leds`` on ``receiver`` (one plan per worker and size):
+    a receiver chain's frequency plan; for direct readings, which never see a frequency, distinct
+    IDs k·``min_frequency_hz``."""
+    if isinstance(receiver, DirectReadings):
+        return tuple(min_frequency_hz * k for k in range(1, n_leds + 1))
     return frequency_plan(receiver, n_leds, min_frequency_hz=min_frequency_hz).frequencies_hz
 
 
@@ -65,7 +72,7 @@ def _testbed_reference(testbed: Testbed) -> dict[str, Any]:
 
 
 def _grid_leds(
-    testbed: Testbed, receiver: ChainParams, layout: dict[str, Any], where: str
+    testbed: Testbed, receiver: Receiver, layout: dict[str, Any], where: str
 ) -> list[dict[str, Any]]:
     """The LED tables of a grid layout (``layout.grid``, ``layout.spacing_m``, ``layout.z_m``)
     of the base testbed's first LED, centred in its room, at a frequency plan's IDs."""

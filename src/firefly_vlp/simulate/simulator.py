@@ -1,0 +1,157 @@
+"""The simulator: flight -> channel -> receiver -> FlightLog, one function for every receiver.
+
+For one trajectory, :func:`simulate_flight`
+
+1. flies it with the quadrotor model and reads the IMU, attitude estimate, barometer and truth on
+   their own millisecond clocks (:func:`firefly_vlp.flight.simulate_sensors`);
+2. reads the received powers with the receiver ``params.receiver`` is, chosen by its type:
+
+   ========================================= ================================================
+   receiver                                  reads
+   ========================================= ================================================
+   :class:`~firefly_vlp.receiver.ChainParams` the full chain at every ADC sample: square
+                                             waves, photodiode, ADC, FFT
+                                             (:mod:`~firefly_vlp.simulate.full_chain`)
+   :class:`DirectReadings`                   the channel at the true pose times a log-normal
+                                             error, on a 10 Hz clock: no chain
+                                             (:mod:`~firefly_vlp.simulate.direct_readings`)
+   ========================================= ================================================
+
+   both through the one forward model :func:`firefly_vlp.channel.received_power` of the light as
+   it really radiates (``true_testbed``, else ``testbed``);
+3. returns a :class:`~firefly_vlp.log.FlightLog` like the real ones, with the take-off height.
+
+Randomness: one generator per flight, split into independent children for the flight and the
+receiver, so the same seed gives the same bytes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from firefly_vlp.errors import InputError
+from firefly_vlp.flight import Quadrotor, SensorSuite, check_inside_room, simulate_sensors
+from firefly_vlp.flight.trajectory import Trajectory
+from firefly_vlp.log import FlightLog, Stream
+from firefly_vlp.receiver import ChainParams
+from firefly_vlp.simulate.direct_readings import DirectReadings, direct_power
+from firefly_vlp.simulate.full_chain import chain_power
+from firefly_vlp.testbed import FloatArray, Testbed
+
+#: The receivers the simulator reads a flight with.
+Receiver = ChainParams | DirectReadings
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimulationParams:
+    """Everything but the trajectory: testbed, receiver, quadrotor, sensors.
+
+    ``testbed`` is what the log says (what the estimators believe); ``true_testbed``, when given,
+    is how the light really behaves — other LED gains or radiation patterns, as real LEDs
+    differ from their datasheet — so that a simulation can carry the model error real flights
+    have.  It must have the same LEDs, in the same places.  ``receiver`` chooses how the powers
+    are read (module docstring): the firmware's chain by default.
+    """
+
+    testbed: Testbed = field(default_factory=Testbed.paper)
+    true_testbed: Testbed | None = None
+    receiver: Receiver = field(default_factory=ChainParams.firmware)
+    quadrotor: Quadrotor = field(default_factory=Quadrotor)
+    sensors: SensorSuite = field(default_factory=SensorSuite)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.receiver, ChainParams | DirectReadings):
+            raise InputError(
+                "simulation receiver must be a ChainParams or a DirectReadings, got "
+                f"{type(self.receiver).__name__}"
+            )
+
+    def noiseless(self) -> SimulationParams:
+        """The same simulation with every noise source and disturbance off."""
+        return replace(
+            self,
+            receiver=self.receiver.noiseless(),
+            quadrotor=Quadrotor.ideal(),
+            sensors=SensorSuite.noiseless(),
+        )
+
+
+def _rates_per_s(receiver: Receiver) -> tuple[float, float]:
+    """Poses evaluated and readings made per flight-second by ``receiver``."""
+    if isinstance(receiver, DirectReadings):
+        return receiver.rate_hz, receiver.rate_hz
+    sampling = receiver.sampling
+    return sampling.samples_per_window / sampling.epoch_period_s, 1.0 / sampling.epoch_period_s
+
+
+#: Peak bytes per pose evaluated while one flight is simulated, besides 64 per LED: the pose, the
+#: channel and the receiver chain's work arrays (measured with tracemalloc on the paper's
+#: flights: 398 B per ADC sample with 4 LEDs; this leaves a quarter more).
+_BYTES_PER_ADC_SAMPLE = 256
+
+
+def simulation_bytes(params: SimulationParams, durations_s: Sequence[float]) -> float:
+    """Memory (bytes) simulating flights of ``durations_s`` needs: the largest flight's work
+    arrays (every pose's channel and chain) plus every flight's log kept."""
+    durations = np.asarray(durations_s, dtype=float)
+    if durations.size == 0:
+        return 0.0
+    if not np.all(np.isfinite(durations)) or np.any(durations < 0):
+        raise InputError(f"flight durations must be finite and >= 0, got {durations_s}")
+    n_leds = params.testbed.n_leds
+    samples_per_s, readings_per_s = _rates_per_s(params.receiver)
+    work = float(durations.max()) * samples_per_s * (_BYTES_PER_ADC_SAMPLE + 64 * n_leds)
+    sensors = params.sensors
+    row_bytes_per_s = 8 * (
+        (n_leds + 1) * readings_per_s
+        + 4 * sensors.acceleration_clock.rate_hz
+        + 8 * sensors.state_clock.rate_hz  # attitude and truth
+        + 2 * sensors.barometer_clock.rate_hz
+    )
+    return work + float(durations.sum()) * row_bytes_per_s
+
+
+def synthesise_power(
+    params: SimulationParams,
+    pose: Callable[[FloatArray], tuple[FloatArray, FloatArray]],
+    start_s: float,
+    duration_s: float,
+    rng: np.random.Generator,
+) -> Stream:
+    """Step 2: the received-power readings of ``params``' receiver over [start_s, start_s +
+    duration_s], with ``pose(t_s)`` giving the true position (n, 3) m and attitude (n, 3) rad at
+    any times.  Also light onto a real flight's poses."""
+    light = params.true_testbed or params.testbed
+    if light.n_leds != params.testbed.n_leds or not np.allclose(
+        light.led_positions_m, params.testbed.led_positions_m
+    ):
+        raise InputError("true_testbed must have the testbed's LEDs, in the same places")
+    receiver = params.receiver
+    if isinstance(receiver, DirectReadings):
+        return direct_power(receiver, light, pose, start_s, duration_s, rng)
+    return chain_power(receiver, params.testbed, light, pose, start_s, duration_s, rng)
+
+
+def simulate_flight(
+    params: SimulationParams, trajectory: Trajectory, rng: np.random.Generator, *, name: str = "simulated"
+) -> FlightLog:
+    """One simulated flight along ``trajectory`` (see the module docstring)."""
+    check_inside_room(trajectory, params.testbed, step_s=0.01)
+    flight_rng, receiver_rng = rng.spawn(2)
+    sim = simulate_sensors(trajectory, params.quadrotor, params.sensors, rng=flight_rng)
+    duration = trajectory.end_s - trajectory.start_s
+    power = synthesise_power(params, sim.pose, trajectory.start_s, duration, receiver_rng)
+    return sim.flight_log(name=name, testbed=params.testbed, power=power)
+
+
+__all__ = [
+    "DirectReadings",
+    "Receiver",
+    "SimulationParams",
+    "simulate_flight",
+    "simulation_bytes",
+    "synthesise_power",
+]

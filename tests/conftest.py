@@ -56,7 +56,7 @@ def expected_data_warnings(flight: str) -> list[str]:
 def gapped_flight() -> tuple[FlightLog, FlightLog, np.ndarray, np.ndarray]:
     """A synthetic loop flight and its copy with no reading at all before 0.35 s and only two
     LEDs between 8 and 9 s (one NaN, one zero): (clean, gapped, epoch times, the gap's mask)."""
-    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(9))
+    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(9), name="synthetic")
     power = log.power.values.copy()
     t = log.power.t_s
     gap = (t > 8.0) & (t < 9.0)
@@ -113,7 +113,7 @@ def flight_t2(load_real_flight: Callable[[str], FlightLog]) -> FlightLog:
 @pytest.fixture
 def synthetic_log() -> FlightLog:
     """The synthetic loop flight over the paper's testbed, seed 1."""
-    return simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(1))
+    return simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(1), name="synthetic")
 
 
 # --- child processes that cannot outlive the test run ------------------------------------------

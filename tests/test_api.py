@@ -24,6 +24,7 @@ def log() -> FlightLog:
         SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings(log_std=0.1)),
         PaperRoute(),
         np.random.default_rng(3),
+        name="synthetic",
     )
 
 
@@ -74,6 +75,7 @@ def test_equality_by_value_never_raises(log: FlightLog) -> None:
         SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings(log_std=0.1)),
         PaperRoute(),
         np.random.default_rng(3),
+        name="synthetic",
     )
     assert same is not log and same.power.values is not log.power.values
     assert log == same and log.power == same.power

@@ -64,7 +64,7 @@ Campaign = tuple[list[FlightLog], dict[str, list[Estimates]], CampaignResult]
 
 @pytest.fixture(scope="module")
 def campaign() -> Campaign:
-    logs = [simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(0))]
+    logs = [simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(0), name="synthetic")]
     result = evaluate(logs, METHODS, baseline="indirect-h-fast")
     return logs, result.estimates, result
 

@@ -82,7 +82,7 @@ def test_the_true_attitude_is_the_motion_capture_s_when_there_is_one() -> None:
 
 
 def test_placement_centres_the_track_over_the_leds_and_refuses_a_track_too_big_for_the_room() -> None:
-    flight = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(2))
+    flight = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(2), name="synthetic")
     far = dataclasses.replace(
         flight, truth=Stream(flight.truth.t_s, flight.truth.values + np.array([5.0, -3.0, 0.0]))
     )  # type: ignore[union-attr]
@@ -102,7 +102,7 @@ def test_placement_centres_the_track_over_the_leds_and_refuses_a_track_too_big_f
 def test_simulate_onto_through_the_cli_writes_one_canonical_folder(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    flight = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(4))
+    flight = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(4), name="synthetic")
     bare = write_flight(dataclasses.replace(flight, power=None), tmp_path / "bare")
     status = main(
         ["simulate", "--onto", str(bare), "--testbed", "paper", "--seed", "3", "--out", str(tmp_path / "lit")]

@@ -53,15 +53,12 @@ GRAVITY_MPS2 = 9.80665
 
 def attitude_for_thrust(specific_thrust_mps2: ArrayLike, yaw_rad: ArrayLike = 0.0) -> FloatArray:
     """Roll, pitch, yaw (..., 3) whose body z axis is along ``specific_thrust_mps2`` (..., 3), eq. 2."""
+    from firefly_vlp.flight.kernels import thrust_attitude  # compiled on first use: f' = Rz(−ψ)·f, eq. 2
+
     f = np.asarray(specific_thrust_mps2, dtype=float)
     psi = np.broadcast_to(np.asarray(yaw_rad, dtype=float), f.shape[:-1])
-    c, s = np.cos(psi), np.sin(psi)
-    fx = c * f[..., 0] + s * f[..., 1]  # f' = Rz(−ψ)·f
-    fy = -s * f[..., 0] + c * f[..., 1]
-    fz = f[..., 2]
-    pitch = np.arctan2(fx, fz)  # (eq. 2)
-    roll = np.arctan2(-fy, np.hypot(fx, fz))
-    return np.stack([roll, pitch, psi], axis=-1)
+    flat = np.ascontiguousarray(f.reshape(-1, 3))
+    return thrust_attitude(flat, np.ascontiguousarray(psi.ravel())).reshape(*f.shape[:-1], 3)
 
 
 def attitude_for_acceleration(acceleration_mps2: ArrayLike, yaw_rad: ArrayLike = 0.0) -> FloatArray:
@@ -205,15 +202,29 @@ class Disturbances:
 
     def gust_mps2(self, t_s: FloatArray) -> FloatArray:
         """Gust specific force w (n, 3) at ``t_s`` (n,), horizontal (eq. 3)."""
-        arg = 2 * np.pi * self.gust_frequency_hz * t_s[:, None, None] + self.gust_phase_rad
-        w = self.gust_amplitude_mps2 * np.sin(arg).sum(axis=1)  # (eq. 3)
-        return np.concatenate([w, np.zeros((len(t_s), 1))], axis=1)
+        from firefly_vlp.flight.kernels import sum_of_sines  # compiled on first use
+
+        w = np.zeros((len(t_s), 3))
+        w[:, :2] = sum_of_sines(  # (eq. 3)
+            np.ascontiguousarray(t_s, dtype=float),
+            self.gust_frequency_hz,
+            self.gust_phase_rad,
+            self.gust_amplitude_mps2,
+        )
+        return w
 
     def oscillation_rad(self, t_s: FloatArray) -> FloatArray:
         """Roll, pitch, yaw offsets (n, 3) at ``t_s`` (n,) (eq. 4)."""
-        arg = 2 * np.pi * self.oscillation_frequency_hz * t_s[:, None] + self.oscillation_phase_rad
-        wobble = self.oscillation_amplitude_rad * np.sin(arg)  # (eq. 4)
-        return np.concatenate([wobble, np.zeros((len(t_s), 1))], axis=1)
+        from firefly_vlp.flight.kernels import sum_of_sines  # compiled on first use
+
+        wobble = np.zeros((len(t_s), 3))
+        wobble[:, :2] = sum_of_sines(  # (eq. 4): one sine per axis
+            np.ascontiguousarray(t_s, dtype=float),
+            np.full((1, 2), self.oscillation_frequency_hz),
+            self.oscillation_phase_rad.reshape(1, 2),
+            self.oscillation_amplitude_rad,
+        )
+        return wobble
 
 
 def draw_disturbances(quadrotor: Quadrotor, rng: np.random.Generator) -> Disturbances:

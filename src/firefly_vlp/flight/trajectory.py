@@ -109,13 +109,11 @@ def evaluate_held(pp: PPoly, t_s: ArrayLike) -> tuple[FloatArray, FloatArray, Fl
     t = np.asarray(t_s, dtype=float)
     if not np.all(np.isfinite(t)):
         raise InputError("trajectory times t_s must be finite")
-    flat = t.ravel()
-    start, end = float(pp.x[0]), float(pp.x[-1])
-    clipped = np.clip(flat, start, end)
-    inside = ((flat >= start) & (flat <= end))[:, None]
-    value = pp(clipped)
-    rate = np.where(inside, pp(clipped, 1), 0.0)
-    curvature = np.where(inside, pp(clipped, 2), 0.0)
+    from firefly_vlp.flight.kernels import polynomial_held  # compiled on first use
+
+    coefficients = np.ascontiguousarray(pp.c, dtype=float)
+    breaks = np.ascontiguousarray(pp.x, dtype=float)
+    value, rate, curvature = polynomial_held(coefficients, breaks, np.ascontiguousarray(t.ravel()))
     return value, rate, curvature, t.shape
 
 
@@ -197,6 +195,10 @@ class HermiteTrajectory:
         return kinematics_from(self._pp, t_s)
 
 
+#: Samples of the room check evaluated at once.
+_ROOM_CHUNK = 1 << 15
+
+
 def check_inside_room(
     trajectory: Trajectory, testbed: Testbed, *, margin_m: float = 0.0, step_s: float = 1e-3
 ) -> None:
@@ -209,14 +211,18 @@ def check_inside_room(
         raise InputError(f"room check step_s must be positive, got {step_s}")
     n = int(np.ceil((trajectory.end_s - trajectory.start_s) / step_s)) + 1
     t = np.linspace(trajectory.start_s, trajectory.end_s, max(n, 2))
-    p = trajectory.evaluate(t).position_m
     low = np.full(3, margin_m)
     high = np.asarray(testbed.room_m, dtype=float) - margin_m
-    outside = (p < low) | (p > high)
-    rows = np.flatnonzero(outside.any(axis=1))
-    if rows.size == 0:
+    for lo in range(0, t.size, _ROOM_CHUNK):  # a chunk of samples at a time: memory bounded by it
+        p = trajectory.evaluate(t[lo : lo + _ROOM_CHUNK]).position_m
+        outside = (p < low) | (p > high)
+        rows = np.flatnonzero(outside.any(axis=1))
+        if rows.size:
+            break
+    else:
         return
     i = int(rows[0])
+    t = t[lo:]
     axis = int(np.flatnonzero(outside[i])[0])
     below = p[i, axis] < low[axis]
     limit = low[axis] if below else high[axis]

@@ -239,9 +239,10 @@ def _readings(
     return epoch_t_s, power_w
 
 
-#: Windows the chunked chain runs at once (:func:`demodulated_power_in_chunks`): 256 windows of
-#: 64 samples hold a few MB per LED-sized array, whatever the flight's length.
-CHUNK_WINDOWS = 256
+#: Windows the chunked chain runs at once (:func:`demodulated_power_in_chunks`): 128 windows of
+#: 64 samples hold 1 MB per LED-sized array with 16 LEDs, whatever the flight's length (256
+#: gave the same readings and 10 MB more at the peak of a 1 h flight with 16 LEDs).
+CHUNK_WINDOWS = 128
 
 
 def demodulated_power_in_chunks(

@@ -107,10 +107,11 @@ def one_pole_square_wave(u_cycles: FloatArray, duty_cycle: float, period_over_ta
     with np.errstate(over="ignore", invalid="ignore"):
         y1 = np.expm1(-a * duty_cycle) / np.expm1(-a)  # (eq. 5)
         y0 = y1 * np.exp(-a * (1.0 - duty_cycle))
-        rising = 1.0 - (1.0 - y0) * np.exp(-a * u)  # (eq. 4)
-        falling = y1 * np.exp(-a * (u - duty_cycle))
+        # One exponential per sample: the rising edge's while on, the falling edge's while off.
+        decay = np.exp(np.where(on, -a * u, -a * (u - duty_cycle)))
+        level = np.where(on, 1.0 - (1.0 - y0) * decay, y1 * decay)  # (eq. 4)
     square = on.astype(float)
-    return np.where(np.isinf(a), square, np.where(on, rising, falling))
+    return np.where(np.isinf(a), square, level)
 
 
 def output_voltage_v(

@@ -1,0 +1,45 @@
+"""The flight's compiled kernels give the bits of the numpy and scipy arithmetic they replaced."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from firefly_vlp.flight import Quadrotor, attitude_for_thrust, draw_disturbances
+from firefly_vlp.flight.trajectory import evaluate_held, piecewise_polynomial
+
+
+def test_the_trajectory_polynomials_are_scipys_to_the_bit_and_held_outside() -> None:
+    rng = np.random.default_rng(0)
+    breaks = np.cumsum(rng.uniform(0.2, 3.0, 9))
+    pp = piecewise_polynomial(breaks, rng.normal(size=(8, 6, 4)))  # quintic pieces, x y z yaw
+    # Inside, on every break, at both ends and outside the span.
+    t = np.concatenate([rng.uniform(breaks[0], breaks[-1], 500), breaks, [breaks[0] - 1, breaks[-1] + 2]])
+    value, rate, curvature, shape = evaluate_held(pp, t)
+    clipped = np.clip(t, breaks[0], breaks[-1])
+    inside = ((t >= breaks[0]) & (t <= breaks[-1]))[:, None]
+    assert shape == t.shape
+    assert value.tobytes() == pp(clipped).tobytes()
+    assert rate.tobytes() == np.where(inside, pp(clipped, 1), 0.0).tobytes()
+    assert curvature.tobytes() == np.where(inside, pp(clipped, 2), 0.0).tobytes()
+    assert np.all(rate[-2:] == 0) and np.all(curvature[-2:] == 0)
+    # Another order: a cubic's pieces.
+    cubic = piecewise_polynomial(breaks, rng.normal(size=(8, 4, 3)))
+    assert evaluate_held(cubic, t)[1].tobytes() == np.where(inside, cubic(clipped, 1), 0.0).tobytes()
+
+
+def test_gusts_oscillation_and_attitude_are_the_numpy_formulas_to_the_bit() -> None:
+    d = draw_disturbances(Quadrotor(), np.random.default_rng(3))
+    t = np.sort(np.random.default_rng(4).uniform(0.0, 3600.0, 2000))
+    arg = 2 * np.pi * d.gust_frequency_hz * t[:, None, None] + d.gust_phase_rad
+    gust = d.gust_amplitude_mps2 * np.sin(arg).sum(axis=1)  # eq. 3 as numpy summed it
+    assert d.gust_mps2(t).tobytes() == np.column_stack([gust, np.zeros(len(t))]).tobytes()
+    arg = 2 * np.pi * d.oscillation_frequency_hz * t[:, None] + d.oscillation_phase_rad
+    wobble = d.oscillation_amplitude_rad * np.sin(arg)
+    assert d.oscillation_rad(t).tobytes() == np.column_stack([wobble, np.zeros(len(t))]).tobytes()
+    f = np.random.default_rng(5).normal([0.0, 0.0, 9.8], 2.0, size=(2000, 3))
+    psi = np.random.default_rng(6).uniform(-np.pi, np.pi, 2000)
+    c, s = np.cos(psi), np.sin(psi)
+    fx, fy = c * f[:, 0] + s * f[:, 1], -s * f[:, 0] + c * f[:, 1]
+    expected = np.stack([np.arctan2(-fy, np.hypot(fx, f[:, 2])), np.arctan2(fx, f[:, 2]), psi], axis=-1)
+    assert attitude_for_thrust(f, psi).tobytes() == expected.tobytes()
+    assert attitude_for_thrust(f[0], psi[0]).shape == (3,)

@@ -10,11 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from firefly_vlp.channel import received_power
 from firefly_vlp.cli import main
 from firefly_vlp.errors import InputError
 from firefly_vlp.flight import PaperRoute
 from firefly_vlp.log import FlightLog
 from firefly_vlp.receiver import ChainParams
+from firefly_vlp.simulate.compiled import channel_powers
 from firefly_vlp.simulate.direct_readings import DirectReadings
 from firefly_vlp.simulate.scenario import Scenario, load_scenario
 from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight, simulation_bytes
@@ -154,3 +156,23 @@ def test_a_sweep_grid_on_direct_readings_gets_distinct_frequency_ids(tmp_path: P
     testbed = point_scenario(spec, {"layout.grid": 3}, "test").params.testbed
     frequencies = [led.frequency_hz for led in testbed.leds]
     assert len(set(frequencies)) == 9 and min(frequencies) == 60.0
+
+
+def test_the_compiled_channel_is_the_channels_forward_model() -> None:
+    """The chain's channel at every ADC sample is the one forward model compiled: its bits for a
+    level receiver; tilted, the last bits of numpy's einsum (the readings above stay the bytes
+    recorded on main: a last-bit change of the light moves no ADC code there)."""
+    rng = np.random.default_rng(0)
+    for testbed in (Testbed.paper(), Testbed.ceiling()):
+        position = rng.uniform(0.05, 1.0, (500, 3)) * np.asarray(testbed.room_m)
+        attitude = np.column_stack([rng.normal(0.0, 0.2, (500, 2)), rng.uniform(-np.pi, np.pi, 500)])
+        level = np.zeros((500, 3))
+        assert (
+            channel_powers(testbed, position, level).tobytes()
+            == received_power(testbed, position, level).tobytes()
+        )
+        np.testing.assert_allclose(
+            channel_powers(testbed, position, attitude),
+            received_power(testbed, position, attitude),
+            rtol=1e-13,
+        )

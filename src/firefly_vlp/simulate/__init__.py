@@ -8,6 +8,7 @@ module              simulates
 ``full_chain``      the ``ChainParams`` receiver: square waves, photodiode, ADC, FFT
 ``direct_readings`` the ``DirectReadings`` receiver: the channel at the true pose times a
                     log-normal error (no chain: what exact-recovery tests need)
+``compiled``        the channel at every ADC sample, through its compiled twin
 ``onto``            light onto a real flight's true poses (a log without a photodiode)
 ``scenario``        named presets and TOML scenario files: testbed, receiver, route, noise
 ``faults``          sensor faults injected into a flight, and an estimator's recovery from them

@@ -5,7 +5,8 @@ A :class:`~firefly_vlp.receiver.ChainParams` receiver (chosen by giving it as
 the deck does:
 
 1. at every ADC sample time of the receiver's windows, take the true pose and evaluate the one
-   forward model :func:`firefly_vlp.channel.received_power` per LED;
+   forward model :func:`firefly_vlp.channel.received_power` per LED (compiled:
+   :func:`firefly_vlp.simulate.compiled.channel_powers`);
 2. run the receiver chain on those envelopes (:func:`firefly_vlp.receiver.demodulated_power`, a
    chunk of windows at a time with steps 1 and 2 together, so memory is bounded by the chunk):
    square waves, ambient light, photodiode noise, ADC, FFT bin picking — one reading per window,
@@ -20,9 +21,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from firefly_vlp.channel import received_power
 from firefly_vlp.log import Stream
 from firefly_vlp.receiver import ChainParams, demodulated_power_in_chunks, sample_times_s
+from firefly_vlp.simulate.compiled import channel_powers
 from firefly_vlp.testbed import FloatArray, Testbed
 
 
@@ -42,7 +43,7 @@ def chain_power(
 
     def channel_w(t_chunk: FloatArray) -> FloatArray:
         position, attitude = pose(t_chunk)
-        return received_power(light, position, attitude)
+        return channel_powers(light, position, attitude)  # the one forward model, compiled
 
     # A chunk of windows at a time: memory is bounded by a chunk, not the flight (the readings
     # are the whole-flight chain's, to the bit).

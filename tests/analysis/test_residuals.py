@@ -5,14 +5,17 @@ from __future__ import annotations
 import numpy as np
 
 from firefly_vlp.analysis.residuals import binned_mean, power_residuals
-from firefly_vlp.simulate.direct_readings import SyntheticFlight, synthetic_flight
+from firefly_vlp.flight import PaperRoute
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
 
 DIFFUSE_W = (3e-7, 2e-7, 4e-7, 1e-7)
 
 
 def _noiseless(testbed: Testbed):  # type: ignore[no-untyped-def]
-    return synthetic_flight(testbed, np.random.default_rng(0), SyntheticFlight().noiseless())
+    params = SimulationParams(testbed=testbed, receiver=DirectReadings()).noiseless()
+    return simulate_flight(params, PaperRoute(), np.random.default_rng(0), name="synthetic")
 
 
 def test_residuals_vanish_where_the_model_is_the_light_and_show_a_missing_diffuse_term() -> None:

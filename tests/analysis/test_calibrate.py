@@ -114,12 +114,14 @@ def test_fit_quality_round_trips_through_toml(tmp_path: Path) -> None:
 
 def test_fit_recovers_a_diffuse_term_and_the_lambertian_fit_mistakes_it_for_a_wider_pattern() -> None:
     nominal = Testbed.paper()
-    median_w = float(np.median(synthetic_flight(TRUE.apply(nominal), np.random.default_rng(9)).power.values))
+    sim = SimulationParams(testbed=TRUE.apply(nominal), receiver=DirectReadings())
+    median_w = float(np.median(simulate_flight(sim, PaperRoute(), np.random.default_rng(9)).power.values))
     diffuse = (0.3 * median_w, 0.2 * median_w, 0.25 * median_w, 0.15 * median_w)  # as on the real logs
     true = Calibration(gains=TRUE.gains, lambertian_orders=TRUE.lambertian_orders, diffuse_w=diffuse)
     lit = true.apply(nominal)
     rngs = np.random.default_rng(5).spawn(2)
-    logs = [synthetic_flight(lit, rng, name=f"d{k}").with_testbed(nominal) for k, rng in enumerate(rngs)]
+    params = SimulationParams(testbed=nominal, true_testbed=lit, receiver=DirectReadings())
+    logs = [simulate_flight(params, PaperRoute(), rng, name=f"d{k}") for k, rng in enumerate(rngs)]
     fitted = fit_calibration(logs, fit_diffuse=True)
     np.testing.assert_allclose(fitted.diffuse_w, diffuse, rtol=0.15)
     np.testing.assert_allclose(fitted.gains, TRUE.gains, rtol=0.05)

@@ -56,15 +56,35 @@ def led_power(
     """LED i's received power at (x, y, z) for the receiver's up axis ``up`` (3,): eq. 1 with
     its cut, and the geometry (v (3), d, cos ψ, cos θ), as :func:`~firefly_vlp.channel.received_power`
     computes them (the same operations in the same order, so the same bits)."""
-    leds, normals, orders, constants, fov_cos = model[0], model[1], model[2], model[3], model[4]
+    vx, vy, vz, d, cos_psi, cos_theta = led_geometry(model, i, x, y, z, up)
+    pr = power_from_geometry(model[3][i], model[2][i], model[4], d, cos_psi, cos_theta)
+    return pr, vx, vy, vz, d, cos_psi, cos_theta
+
+
+@jit
+def led_geometry(
+    model: tuple, i: int, x: float, y: float, z: float, up: np.ndarray
+) -> tuple[float, float, float, float, float, float]:
+    """:func:`led_power`'s geometry of LED i: v (3), d, cos ψ, cos θ.  Apart from
+    :func:`power_from_geometry` so that a kernel can compute it for many positions in a loop
+    the compiler vectorises (divisions and square roots four at a time), then the powers."""
+    leds, normals = model[0], model[1]
     b = model[7]  # b = −n = ±up (a photodiode facing down or up)
     vx, vy, vz = x - leds[i, 0], y - leds[i, 1], z - leds[i, 2]
     d = math.sqrt(vx * vx + vy * vy + vz * vz)
     cos_psi = ((vx * normals[i, 0] + vz * normals[i, 2]) + vy * normals[i, 1]) / d  # numpy's einsum order
     cos_theta = (vx * (b * up[0]) + vy * (b * up[1]) + vz * (b * up[2])) / d
+    return vx, vy, vz, d, cos_psi, cos_theta
+
+
+@jit
+def power_from_geometry(
+    constant_w: float, order: float, fov_cos: float, d: float, cos_psi: float, cos_theta: float
+) -> float:
+    """:func:`led_power`'s power of an LED from its geometry: eq. 1 with its cut, for the LED's
+    constant and order (``model[3][i]``, ``model[2][i]``) and the field of view's cosine."""
     seen = visible(cos_psi, cos_theta, fov_cos)
-    pr = lambertian_w(constants[i], orders[i], cos_psi, cos_theta, d) if seen else 0.0
-    return pr, vx, vy, vz, d, cos_psi, cos_theta
+    return lambertian_w(constant_w, order, cos_psi, cos_theta, d) if seen else 0.0
 
 
 @jit

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from firefly_vlp.localize.compiled.model import jit, led_power
+from firefly_vlp.localize.compiled.model import jit, led_geometry, power_from_geometry
 
 #: 2⁻⁵³: a 53-bit integer to a double in [0, 1), exactly (numpy's ``random`` of a 64-bit generator).
 _TO_UNIT = 1.0 / 9007199254740992.0
@@ -33,16 +33,27 @@ def _fitness(
     pt: np.ndarray,
     level: np.ndarray,
     out: np.ndarray,
+    scratch: np.ndarray,
 ) -> None:
     """PSO's eq. 7 at positions (3, P), level receiver, into ``out`` (P,): Σ over the usable
-    LEDs, in order, of (H_i − Pr_i/Pt_i)²."""
+    LEDs, in order, of (H_i − Pr_i/Pt_i)².  ``scratch`` (3, P) holds one LED's geometry at every
+    particle: its loop has no branch and no call, so the compiler vectorises it (the square
+    roots and divisions four at a time, each still correctly rounded: the same bits), and the
+    powers (eq. 1's power, a libm call) follow in a loop of their own."""
     n = position.shape[1]
+    orders, constants, fov_cos = model[2], model[3], model[4]
+    d, cos_psi, cos_theta = scratch[0], scratch[1], scratch[2]
     for j in range(n):
         out[j] = 0.0
     for i in range(target.shape[0]):
         if usable[i]:  # (the others add 0)
             for j in range(n):
-                diff = led_power(model, i, position[0, j], position[1, j], position[2, j], level)[0] / pt[i]
+                g = led_geometry(model, i, position[0, j], position[1, j], position[2, j], level)
+                d[j], cos_psi[j], cos_theta[j] = g[3], g[4], g[5]
+            for j in range(n):
+                d[j] = power_from_geometry(constants[i], orders[i], fov_cos, d[j], cos_psi[j], cos_theta[j])
+            for j in range(n):
+                diff = d[j] / pt[i]
                 diff -= target[i]
                 out[j] += diff * diff
 
@@ -71,6 +82,7 @@ def swarm_rows(
     best_x = np.empty((3, n_particles))
     best_f = np.empty(n_particles)
     f = np.empty(n_particles)
+    scratch = np.empty((3, n_particles))
     v_max = upper - lower  # Vmax = Xmax (Eberhart & Shi 2000)
     level = np.array([0.0, 0.0, 1.0])
     for e in range(target.shape[0]):
@@ -80,7 +92,7 @@ def swarm_rows(
                 x[k, j] = lower[k] + (upper[k] - lower[k]) * _unit(start[0, j, k])
                 v[k, j] = v_max[k] * (2.0 * _unit(start[1, j, k]) - 1.0)
                 best_x[k, j] = x[k, j]
-        _fitness(model, x, target[e], usable[e], pt, level, best_f)
+        _fitness(model, x, target[e], usable[e], pt, level, best_f, scratch)
         g = np.argmin(best_f)
         sb0, sb1, sb2 = best_x[0, g], best_x[1, g], best_x[2, g]
         for it in range(1, raw_draws.shape[1]):
@@ -97,7 +109,7 @@ def swarm_rows(
                     v[k, j] = vk
                     x[k, j] = min(max(x[k, j] + vk, lower[k]), upper[k])
             # Synchronous update: every particle moves before the bests change.
-            _fitness(model, x, target[e], usable[e], pt, level, f)
+            _fitness(model, x, target[e], usable[e], pt, level, f, scratch)
             for j in range(n_particles):
                 if f[j] < best_f[j]:
                     best_f[j] = f[j]
@@ -118,5 +130,6 @@ def fitness_rows(
 ) -> None:
     """:func:`_fitness` at positions (n, P, 3) for the epochs' targets and usable LEDs (n, L) into (n, P)."""
     level = np.array([0.0, 0.0, 1.0])
+    scratch = np.empty((3, positions.shape[1]))
     for e in range(positions.shape[0]):
-        _fitness(model, np.ascontiguousarray(positions[e].T), target[e], usable[e], pt, level, out[e])
+        _fitness(model, np.ascontiguousarray(positions[e].T), target[e], usable[e], pt, level, out[e], scratch)

@@ -1,9 +1,9 @@
 """The kernels' shared parts: the compiler's settings, the channel's equations compiled, the
 testbed as the kernels take it, and one LED's received power.
 
-The forward model is the channel's own eq. 1 and eq. 2 (:func:`~firefly_vlp.channel.lambertian_w`,
-:func:`~firefly_vlp.channel.lambertian_gradient`), compiled here from the same source: no second
-copy of the equations.
+The forward model is the channel's own eq. 1, 1b and 2 (:func:`~firefly_vlp.channel.lambertian_w`,
+:func:`~firefly_vlp.channel.total_power_w`, :func:`~firefly_vlp.channel.lambertian_gradient`),
+compiled here from the same source: no second copy of the equations.
 """
 
 from __future__ import annotations
@@ -25,6 +25,8 @@ jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 lambertian_w = jit(channel.lambertian_w)
 lambertian_gradient = jit(channel.lambertian_gradient)
+total_power_w = jit(channel.total_power_w)
+direct_power_w = jit(channel.direct_power_w)
 visible = jit(channel.visible)
 parallel_distance_power = jit(channel.parallel_distance_power)
 distance_from_power = jit(channel.distance_from_power)
@@ -35,8 +37,9 @@ expected_reading_w = jit(_testbed.expected_reading_w)  # a reading's mean: sqrt(
 def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
     """The testbed as the kernels take it: LED positions (L, 3), axes (L, 3), Lambertian orders
     (L,), eq. 1's constants (L,), the field of view's cosine, the model's power floor, the
-    room's extent in x and y (2,), and the sign that turns the body's up axis into b = −n (+1
-    for a photodiode facing down, −1 facing up: ``Photodiode.facing``, as in the channel)."""
+    room's extent in x and y (2,), the sign that turns the body's up axis into b = −n (+1
+    for a photodiode facing down, −1 facing up: ``Photodiode.facing``, as in the channel), and
+    eq. 1b's diffuse terms D_i (L,)."""
     return (
         testbed.led_positions_m,
         testbed.led_normals,
@@ -46,19 +49,21 @@ def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
         float(tiny_w),
         np.asarray(testbed.room_m[:2], dtype=float),
         -1.0 if testbed.photodiode.facing == "up" else 1.0,
+        testbed.diffuse_powers_w,
     )
 
 
 @jit
 def led_power(
     model: tuple, i: int, x: float, y: float, z: float, up: np.ndarray
-) -> tuple[float, float, float, float, float, float, float]:
+) -> tuple[float, float, float, float, float, float, float, float]:
     """LED i's received power at (x, y, z) for the receiver's up axis ``up`` (3,): eq. 1 with
-    its cut, and the geometry (v (3), d, cos ψ, cos θ), as :func:`~firefly_vlp.channel.received_power`
+    its cut and eq. 1b, the geometry (v (3), d, cos ψ, cos θ), and the power's line-of-sight
+    part (eq. 1 alone: what eq. 2's gradient takes), as :func:`~firefly_vlp.channel.received_power`
     computes them (the same operations in the same order, so the same bits)."""
     vx, vy, vz, d, cos_psi, cos_theta = led_geometry(model, i, x, y, z, up)
-    pr = power_from_geometry(model[3][i], model[2][i], model[4], d, cos_psi, cos_theta)
-    return pr, vx, vy, vz, d, cos_psi, cos_theta
+    pr, direct = power_from_geometry(model[3][i], model[2][i], model[8][i], model[4], d, cos_psi, cos_theta)
+    return pr, vx, vy, vz, d, cos_psi, cos_theta, direct
 
 
 @jit
@@ -79,18 +84,30 @@ def led_geometry(
 
 @jit
 def power_from_geometry(
-    constant_w: float, order: float, fov_cos: float, d: float, cos_psi: float, cos_theta: float
-) -> float:
-    """:func:`led_power`'s power of an LED from its geometry: eq. 1 with its cut, for the LED's
-    constant and order (``model[3][i]``, ``model[2][i]``) and the field of view's cosine."""
+    constant_w: float,
+    order: float,
+    diffuse_w: float,
+    fov_cos: float,
+    d: float,
+    cos_psi: float,
+    cos_theta: float,
+) -> tuple[float, float]:
+    """:func:`led_power`'s power of an LED from its geometry: eq. 1 with its cut and eq. 1b, and
+    its line-of-sight part (eq. 1 alone), for the LED's constant, order and diffuse term
+    (``model[3][i]``, ``model[2][i]``, ``model[8][i]``) and the field of view's cosine (``model[4]``).
+    Scalars, not the model: a kernel takes the arrays out of the model once, outside its loops
+    (an array taken out of the tuple inside an inner loop costs a reference count each time)."""
     seen = visible(cos_psi, cos_theta, fov_cos)
-    return lambertian_w(constant_w, order, cos_psi, cos_theta, d) if seen else 0.0
+    direct = lambertian_w(constant_w, order, cos_psi, cos_theta, d) if seen else 0.0
+    return total_power_w(direct, diffuse_w), direct
 
 
 @jit
 def parallel_distance(model: tuple, i: int, power_w: float, z: float) -> float:
-    """Eq. 3 for LED i (:func:`~firefly_vlp.channel.parallel_distance`): NaN where it has none."""
-    ratio = parallel_distance_power(model[3][i], model[2][i], z - model[0][i, 2], power_w)
+    """Eq. 3 for LED i's power ``power_w`` (:func:`~firefly_vlp.channel.parallel_distance`: of
+    its line-of-sight part): NaN where it has none."""
+    direct = direct_power_w(power_w, model[8][i])
+    ratio = parallel_distance_power(model[3][i], model[2][i], z - model[0][i, 2], direct)
     return distance_from_power(ratio, model[2][i]) if ratio > 0 else math.nan
 
 

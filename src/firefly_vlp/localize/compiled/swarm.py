@@ -41,7 +41,7 @@ def _fitness(
     roots and divisions four at a time, each still correctly rounded: the same bits), and the
     powers (eq. 1's power, a libm call) follow in a loop of their own."""
     n = position.shape[1]
-    orders, constants, fov_cos = model[2], model[3], model[4]
+    orders, constants, fov_cos, diffuse = model[2], model[3], model[4], model[8]
     d, cos_psi, cos_theta = scratch[0], scratch[1], scratch[2]
     for j in range(n):
         out[j] = 0.0
@@ -51,7 +51,9 @@ def _fitness(
                 g = led_geometry(model, i, position[0, j], position[1, j], position[2, j], level)
                 d[j], cos_psi[j], cos_theta[j] = g[3], g[4], g[5]
             for j in range(n):
-                d[j] = power_from_geometry(constants[i], orders[i], fov_cos, d[j], cos_psi[j], cos_theta[j])
+                d[j] = power_from_geometry(
+                    constants[i], orders[i], diffuse[i], fov_cos, d[j], cos_psi[j], cos_theta[j]
+                )[0]
             for j in range(n):
                 diff = d[j] / pt[i]
                 diff -= target[i]
@@ -132,4 +134,6 @@ def fitness_rows(
     level = np.array([0.0, 0.0, 1.0])
     scratch = np.empty((3, positions.shape[1]))
     for e in range(positions.shape[0]):
-        _fitness(model, np.ascontiguousarray(positions[e].T), target[e], usable[e], pt, level, out[e], scratch)
+        _fitness(
+            model, np.ascontiguousarray(positions[e].T), target[e], usable[e], pt, level, out[e], scratch
+        )

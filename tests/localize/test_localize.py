@@ -190,3 +190,17 @@ def test_a_clipped_led_still_leaks_into_the_other_readings() -> None:
     assert not testbed.noise.usable(clipped)[0, 0]
     np.testing.assert_allclose(with_leak.xy_m, without.xy_m, atol=0.05)
     assert with_leak.cost[0] < 0.9 * without.cost[0]
+
+
+def test_readings_the_rooms_diffuse_light_explains_make_no_fix() -> None:
+    # Channel eq. 1b: a reading at or below its LED's diffuse term has no line of sight in it
+    # (the photodiode near the pad on the real flights): it does not count towards a fix.
+    from firefly_vlp.localize.base import measured, screened_fixes
+
+    testbed = Testbed.firefly_logs().with_diffuse_powers(DIFFUSE_W)
+    pos = _positions(5, 7)
+    seen = received_power(testbed, pos, np.zeros((5, 3)))
+    swamped = np.broadcast_to(np.array(DIFFUSE_W), (5, 4))
+    assert measured(testbed, seen).all() and not measured(testbed, swamped).any()
+    assert np.isfinite(screened_fixes(testbed, seen, pos)).all()
+    assert np.isnan(screened_fixes(testbed, swamped, pos)).all()

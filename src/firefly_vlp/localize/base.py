@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
+from firefly_vlp.channel import line_of_sight_power
 from firefly_vlp.errors import InputError
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray, Testbed, on_one_line
@@ -180,11 +181,12 @@ def hold_missing(
 
 
 def measured(testbed: Testbed, power_w: FloatArray) -> np.ndarray:
-    """Readings (n, L) that count towards a fix: usable and not far below the noise floor."""
+    """Readings (n, L) that count towards a fix: usable, and their line of sight (the reading
+    less the room's diffuse light, channel eq. 1b) not far below the noise floor."""
     power = np.asarray(power_w, dtype=float)
     usable = testbed.noise.usable(power)
     with np.errstate(invalid="ignore"):
-        return usable & (power >= FAINT_FRACTION * testbed.noise.floor_w)
+        return usable & (line_of_sight_power(testbed, power) >= FAINT_FRACTION * testbed.noise.floor_w)
 
 
 def screened_fixes(testbed: Testbed, power_w: FloatArray, position_m: FloatArray) -> FloatArray:

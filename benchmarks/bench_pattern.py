@@ -10,8 +10,8 @@ part common to the LEDs of an epoch, then the mean residual at the true pose
 (:func:`firefly_vlp.analysis.residuals.power_residuals`) by emission angle for the flights of
 each half (t1-t4, where the model is chosen; t5-t8, where it is checked) and per LED; by
 distance at fixed emission angles (an additive term grows as the direct power falls, a pattern
-does not); by incidence minus emission angle on tilted epochs (the receiver's response); and by
-flight.
+does not); by incidence minus emission angle on tilted epochs (the receiver's response); by
+flight; and the height the powers alone give at the true horizontal position, against the truth.
 """
 
 from __future__ import annotations
@@ -23,8 +23,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from _timing import real_flights  # benchmarks/ is on sys.path when a script runs
+from firefly_vlp.analysis.calibrate import truth_samples
 from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, LEAVE_ONE_OUT_DIFFUSE, calibrated_logs
-from firefly_vlp.analysis.residuals import Residuals, binned_mean, power_residuals
+from firefly_vlp.analysis.residuals import Residuals, binned_mean, power_heights, power_residuals
+from firefly_vlp.log import FlightLog
 
 GROUPS = {"t1-t4": ("t1", "t2", "t3", "t4"), "t5-t8": ("t5", "t6", "t7", "t8")}
 EMISSION_EDGES = (0, 10, 20, 30, 40, 50, 60, 70, 80)
@@ -40,9 +42,7 @@ def row(label: str, means: np.ndarray, counts: np.ndarray, width: int = 14) -> s
 
 
 def header(edges: Sequence[float], unit: str, width: int = 14) -> str:
-    return f"{'':<{width}}" + "".join(
-        f"{f'{a:g}-{b:g}{unit}':>13}" for a, b in itertools.pairwise(edges)
-    )
+    return f"{'':<{width}}" + "".join(f"{f'{a:g}-{b:g}{unit}':>13}" for a, b in itertools.pairwise(edges))
 
 
 def in_group(res: Residuals, members: tuple[str, ...]) -> np.ndarray:
@@ -118,6 +118,20 @@ def tables(res: Residuals) -> None:
         print(row(group, *binned_mean(part.residual, part.height_m, h_edges)))
 
 
+def height_table(logs: Sequence[FlightLog]) -> None:
+    print("\npower-only height at the true horizontal position (cm: mean bias / median bias / MAE)")
+    grid = np.arange(0.3, 2.6, 0.01)
+    for group, members in GROUPS.items():
+        bias = [
+            power_heights(log, grid) - truth_samples(log, 0.5)[1][:, 2]
+            for log in logs
+            if short(log.name) in members
+        ]
+        if bias:
+            b = 100 * np.concatenate(bias)
+            print(f"{group}: {b.mean():+.1f} / {np.median(b):+.1f} / {np.abs(b).mean():.1f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calibration", choices=("loo", "loo-diffuse", "none"), default="loo")
@@ -132,6 +146,7 @@ def main() -> None:
     modes = {"loo": LEAVE_ONE_OUT, "loo-diffuse": LEAVE_ONE_OUT_DIFFUSE, "none": None}
     scored = calibrated_logs(logs, modes[args.calibration])
     tables(power_residuals(scored))
+    height_table(scored)
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from firefly_vlp.analysis.residuals import binned_mean, power_residuals
+from firefly_vlp.analysis.residuals import binned_mean, power_heights, power_residuals
 from firefly_vlp.simulate.direct_readings import SyntheticFlight, synthetic_flight
 from firefly_vlp.testbed import Testbed
 
@@ -29,3 +29,12 @@ def test_residuals_vanish_where_the_model_is_the_light_and_show_a_missing_diffus
     np.testing.assert_allclose(missed.residual - exact.residual, np.log1p(d / exact.reading_w), rtol=1e-9)
     means, counts = binned_mean(missed.residual, missed.emission_deg, (0, 20, 40, 60))
     assert counts.min() > 0 and np.all(np.diff(means) > 0)
+
+
+def test_power_heights_recover_the_true_height_where_the_model_is_the_light() -> None:
+    from firefly_vlp.analysis.calibrate import truth_samples
+
+    log = _noiseless(Testbed.paper())
+    grid = np.arange(0.3, 2.2, 0.005)
+    heights = power_heights(log, grid)
+    np.testing.assert_allclose(heights, truth_samples(log, 0.5)[1][:, 2], atol=0.01)

@@ -100,3 +100,24 @@ def binned_mean(values: FloatArray, by: FloatArray, edges: Sequence[float]) -> t
     total = np.bincount(index[inside], weights=values[inside], minlength=len(edges) - 1)
     with np.errstate(invalid="ignore", divide="ignore"):
         return total / count, count
+
+
+def power_heights(log: FlightLog, heights_m: FloatArray, *, min_true_height_m: float = 0.5) -> FloatArray:
+    """The height the powers alone give at each gated epoch's true horizontal position and
+    attitude (k,): the candidate of ``heights_m`` (H,) that minimises Σ_i (log P_i − log E_i)² /
+    σ_i², σ_i the reading's log-power spread (:meth:`~firefly_vlp.testbed.Noise.reading_log_std`
+    with the testbed's ``log_std``), over the usable readings.  What the channel model says about
+    height where the horizontal is known: its bias and spread against the truth."""
+    testbed = log.testbed
+    _, pos, att, power = truth_samples(log, min_true_height_m)
+    usable = testbed.noise.usable(power)
+    inv_var = np.where(usable, testbed.noise.reading_log_std(power) ** -2.0, 0.0)
+    log_p = np.log(np.where(usable, power, 1.0))
+    cost = np.empty((len(pos), len(heights_m)))
+    for j, z in enumerate(heights_m):
+        trial = pos.copy()
+        trial[:, 2] = z
+        with np.errstate(divide="ignore"):
+            miss = log_p - np.log(model_readings(testbed, trial, att))
+        cost[:, j] = np.sum(np.where(usable, miss**2 * inv_var, 0.0), axis=-1)
+    return np.asarray(heights_m, dtype=float)[np.argmin(cost, axis=-1)]

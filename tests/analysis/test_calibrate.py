@@ -10,7 +10,9 @@ import pytest
 from firefly_vlp.analysis.calibrate import Calibration, fit_calibration, read_calibration, write_calibration
 from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs
 from firefly_vlp.errors import InputError
-from firefly_vlp.simulate.direct_readings import synthetic_flight
+from firefly_vlp.flight import PaperRoute
+from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
 
 TRUE = Calibration(gains=(0.7, 1.1, 0.8, 0.5), lambertian_orders=(9.0, 12.0, 7.0, 14.0))
@@ -20,7 +22,9 @@ def _flights(n: int) -> list:
     nominal = Testbed.paper()
     lit = TRUE.apply(nominal)
     rngs = np.random.default_rng(4).spawn(n)
-    return [synthetic_flight(lit, rng, name=f"f{k}").with_testbed(nominal) for k, rng in enumerate(rngs)]
+    # The log says the nominal testbed; the light radiates as the calibrated one.
+    params = SimulationParams(testbed=nominal, true_testbed=lit, receiver=DirectReadings())
+    return [simulate_flight(params, PaperRoute(), rng, name=f"f{k}") for k, rng in enumerate(rngs)]
 
 
 def test_fit_recovers_the_true_gains_and_orders() -> None:
@@ -58,13 +62,11 @@ def test_toml_round_trip_and_refusals(tmp_path: Path) -> None:
 
 
 def test_fit_quality_measures_the_readings_spread_and_standard_errors() -> None:
-    from firefly_vlp.simulate.direct_readings import SyntheticFlight
-
     logs = _flights(3)
     fitted = fit_calibration(logs, quality=True)
     assert len(fitted.fit) == 4
     # The flights' readings scatter about the model by exp(N(0, s²)): the fit's spread is s.
-    s = SyntheticFlight().power_log_std
+    s = DirectReadings().log_std
     for f in fitted.fit:
         assert f.se_method == "jackknife over 3 flights"
         assert f.readings > 100 and f.warning == ""
@@ -112,12 +114,14 @@ def test_fit_quality_round_trips_through_toml(tmp_path: Path) -> None:
 
 def test_fit_recovers_a_diffuse_term_and_the_lambertian_fit_mistakes_it_for_a_wider_pattern() -> None:
     nominal = Testbed.paper()
-    median_w = float(np.median(synthetic_flight(TRUE.apply(nominal), np.random.default_rng(9)).power.values))
+    sim = SimulationParams(testbed=TRUE.apply(nominal), receiver=DirectReadings())
+    median_w = float(np.median(simulate_flight(sim, PaperRoute(), np.random.default_rng(9)).power.values))
     diffuse = (0.3 * median_w, 0.2 * median_w, 0.25 * median_w, 0.15 * median_w)  # as on the real logs
     true = Calibration(gains=TRUE.gains, lambertian_orders=TRUE.lambertian_orders, diffuse_w=diffuse)
     lit = true.apply(nominal)
     rngs = np.random.default_rng(5).spawn(2)
-    logs = [synthetic_flight(lit, rng, name=f"d{k}").with_testbed(nominal) for k, rng in enumerate(rngs)]
+    params = SimulationParams(testbed=nominal, true_testbed=lit, receiver=DirectReadings())
+    logs = [simulate_flight(params, PaperRoute(), rng, name=f"d{k}") for k, rng in enumerate(rngs)]
     fitted = fit_calibration(logs, fit_diffuse=True)
     np.testing.assert_allclose(fitted.diffuse_w, diffuse, rtol=0.15)
     np.testing.assert_allclose(fitted.gains, TRUE.gains, rtol=0.05)

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from firefly_vlp.analysis.consistency import consistency
 from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs
+from firefly_vlp.io.estimates import read_estimates, write_estimates
 from firefly_vlp.localize.fusion import Fusion, FusionFilter, FusionParams, FusionStream
 from firefly_vlp.localize.streaming import replay
 from firefly_vlp.log import FlightLog, Stream
@@ -38,25 +41,41 @@ def _heights_at_barometer(flt: FusionFilter, log: FlightLog) -> list[float]:
 def test_fusion_is_consistent_on_the_simulated_real_testbed() -> None:
     """ANEES within a factor of 2 of the 3 position dimensions (issue 5), on the ``firefly-logs``
     scenario calibrated leave-one-flight-out as the real flights are: its LEDs radiate as the real
-    ones do, the regime the filter's noise levels were set for."""
+    ones do, the regime the filter's noise levels were set for.  The NEES is the package's one
+    (:func:`~firefly_vlp.analysis.consistency.consistency`, from the σ the estimates carry)."""
     logs = calibrated_logs(Scenario.firefly_logs().simulate(), LEAVE_ONE_OUT)
-    nees = np.concatenate([Fusion().run(log).nees(log) for log in logs])
+    per_flight = [consistency(Fusion().locate(log), log) for log in logs]
+    nees = np.concatenate([c.nees for c in per_flight if c is not None])
+    assert len(per_flight) == 8 and all(c is not None for c in per_flight)
     assert len(nees) > 1000
     assert 1.5 <= nees.mean() <= 6.0
     # Not a few wild epochs behind a good mean: the median is of the same size.
     assert 1.0 <= np.median(nees) <= 6.0
 
 
-def test_nees_of_a_perfect_estimate_is_zero_and_scales_with_the_covariance() -> None:
+def test_fusions_sigma_is_its_covariance_and_its_nees_what_the_estimates_file_gives(tmp_path: Path) -> None:
+    """The σ fusion's estimates carry is the square root of its covariance's diagonal, so the
+    NEES from them is zero for a perfect estimate and a quarter for σ doubled; and read back
+    from the estimates file it is the same NEES, bit for bit."""
     log = Scenario.paper().simulate(flights=1)[0]
     result = Fusion().run(log)
-    estimated = np.all(np.isfinite(result.estimates.position_m), axis=-1)[:, None]
-    truth = np.where(estimated, log.truth.interpolate(result.estimates.t_s), np.nan)
-    perfect = dataclasses.replace(result, estimates=dataclasses.replace(result.estimates, position_m=truth))
-    assert len(perfect.nees(log)) > 100
-    np.testing.assert_allclose(perfect.nees(log), 0.0, atol=1e-20)
-    doubled = dataclasses.replace(result, position_cov_m2=2 * result.position_cov_m2)
-    np.testing.assert_allclose(doubled.nees(log), result.nees(log) / 2)
+    est = result.estimates
+    assert est.sigma_m is not None
+    np.testing.assert_array_equal(est.sigma_m, np.sqrt(np.diagonal(result.position_cov_m2, axis1=1, axis2=2)))
+    c = consistency(est, log)
+    assert c is not None and len(c.nees) > 100
+    fixed = np.all(np.isfinite(est.position_m), axis=-1)[:, None]
+    truth = np.where(fixed, log.truth.interpolate(est.t_s), np.nan)
+    perfect = consistency(dataclasses.replace(est, position_m=truth), log)
+    assert perfect is not None
+    np.testing.assert_array_equal(perfect.t_s, c.t_s)
+    np.testing.assert_allclose(perfect.nees, 0.0, atol=1e-20)
+    doubled = consistency(dataclasses.replace(est, sigma_m=2 * est.sigma_m), log)
+    assert doubled is not None
+    np.testing.assert_allclose(doubled.nees, c.nees / 4, rtol=1e-12)
+    back = consistency(read_estimates(write_estimates(est, tmp_path / "fusion.csv")), log)
+    assert back is not None
+    np.testing.assert_array_equal(back.nees, c.nees)
 
 
 def test_the_spin_up_dip_does_not_pull_the_height_below_the_pad() -> None:

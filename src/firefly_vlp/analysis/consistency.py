@@ -14,11 +14,15 @@ average NEES (ANEES) is compared with 3; for independent epochs N·ANEES would b
 degrees of freedom, but a filter's errors are correlated in time, so that narrow band would
 overstate the evidence and is not used.
 
-Eq. 1 uses the σ the estimates carry, as the estimates file does (``sx_m, sy_m, sz_m``), not the
-full covariance: correlations between the axes are left out (fusion's own
-:meth:`~firefly_vlp.localize.fusion.FusionResult.nees` uses its full covariance).  The epochs are
-the scored ones (truth above the 0.25 m gate, inside the truth's span) whose estimate is a fresh
-fix (``ok`` or ``degraded``) with every σ finite and positive.
+This is the package's one NEES: a σ-based, diagonal NEES over x, y, z.  It uses the σ the
+estimates carry because that is what the estimates file can carry (DESIGN.md: the columns
+``t_s,x_m,y_m,z_m`` and, for a method that gives them, ``sx_m,sy_m,sz_m``; no covariance), so a
+NEES computed from a file read back is the NEES of the method in memory, and every method with σ
+is judged alike, fusion's full (3, 3) covariance
+(:attr:`~firefly_vlp.localize.fusion.FusionResult.position_cov_m2`) included: its correlations
+between the axes are left out.  The epochs are the scored ones (truth above the 0.25 m gate,
+inside the truth's span) whose estimate is a fresh fix (``ok`` or ``degraded``) with every σ
+finite and positive.
 """
 
 from __future__ import annotations

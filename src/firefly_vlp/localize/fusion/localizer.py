@@ -10,7 +10,6 @@ from typing import Any
 
 import numpy as np
 
-from firefly_vlp.errors import InputError
 from firefly_vlp.localize.base import Estimates
 from firefly_vlp.localize.fusion.filter import FusionFilter, FusionFix
 from firefly_vlp.localize.fusion.params import FusionParams
@@ -21,24 +20,11 @@ from firefly_vlp.testbed import FloatArray, Testbed
 
 @dataclass(frozen=True, kw_only=True)
 class FusionResult:
-    """Estimates plus the filter's own (n, 3, 3) position covariance at each epoch."""
+    """Estimates plus the filter's own (n, 3, 3) position covariance at each epoch (the estimates
+    carry its diagonal as σ; their consistency is :func:`~firefly_vlp.analysis.consistency.consistency`)."""
 
     estimates: Estimates
     position_cov_m2: np.ndarray
-
-    def nees(self, log: FlightLog, min_true_height_m: float = 0.25) -> np.ndarray:
-        """Normalised estimation error squared eᵀ·P⁻¹·e of the position at each epoch with an
-        estimate, while the true height exceeds ``min_true_height_m`` (as scored).
-
-        A consistent filter's NEES averages the state dimension, 3.
-        """
-        if log.truth is None:
-            raise InputError(f"flight {log.name}: NEES needs ground truth")
-        truth = log.truth.interpolate(self.estimates.t_s)
-        error = self.estimates.position_m - truth
-        keep = (truth[:, 2] > min_true_height_m) & np.all(np.isfinite(error), axis=-1)
-        cov = self.position_cov_m2[keep]
-        return np.einsum("ni,ni->n", error[keep], np.linalg.solve(cov, error[keep][..., None])[..., 0])
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -48,17 +48,25 @@ def _window_mean(errors: Errors, start: float, end: float) -> float:
     return float(errors.error_m[inside].mean())
 
 
+#: Each method's errors on the clean, calibrated flight (the same for every reading's test).
+_clean_errors: dict[str, Errors] = {}
+
+
 def _check(
     method: str, clean: FlightLog, faulty: FlightLog, fault_end_s: float, during: tuple[float, float]
-) -> None:
+) -> Estimates:
+    """Check ``method`` on ``faulty`` against ``clean``; its estimates on ``faulty``."""
     localizer = get_localizer(method)
-    e_clean, e_fault = score(localizer.locate(clean), clean), score(localizer.locate(faulty), clean)
+    if method not in _clean_errors:
+        _clean_errors[method] = score(localizer.locate(clean), clean)
     estimates = localizer.locate(faulty)
+    e_clean, e_fault = _clean_errors[method], score(estimates, clean)
     assert len(estimates) == len(faulty.power)
     assert np.all(np.isfinite(estimates.position_m[estimates.t_s > clean.power.t_s[0] + 5]))
     assert _window_mean(e_fault, *during) <= 2.0 * _window_mean(e_clean, *during)
     after = (fault_end_s + 2.0, fault_end_s + 5.0)
     assert _window_mean(e_fault, *after) <= 1.1 * _window_mean(e_clean, *after)
+    return estimates
 
 
 @pytest.mark.parametrize("reading", ["missing", "zero", "saturated"])
@@ -73,8 +81,7 @@ def test_one_led_dropped_for_five_seconds(flight: FlightLog, method: str, readin
     ceiling = flight.testbed.noise.saturation_w[1]
     power[dropped, 1] = {"missing": np.nan, "zero": 0.0, "saturated": ceiling}[reading]
     faulty = dataclasses.replace(flight, power=Stream(t, power))
-    _check(method, flight, faulty, t0 + 5.0, (t0, t0 + 5.0))
-    estimates = get_localizer(method).locate(faulty)
+    estimates = _check(method, flight, faulty, t0 + 5.0, (t0, t0 + 5.0))
     assert np.all(estimates.n_leds[dropped] == 3)
 
 
@@ -170,6 +177,8 @@ def t1_t3() -> dict[tuple[str, str], FlightLog]:
 
 
 _clean: dict[tuple[str, str, str], tuple[Estimates, Errors]] = {}
+#: The runs with a fault, by (method, flight, calibration, fault): both tests below judge each.
+_faulty: dict[tuple[str, str, str, str], Estimates] = {}
 
 
 def _clean_run(
@@ -190,7 +199,10 @@ def _faulty_run(
     clean_log = t1_t3[flight, calibration]
     t0 = float(clean_log.power.t_s[0]) + FAULT_START_S
     _, clean_errors = _clean_run(t1_t3, (flight, calibration), method)
-    estimates = get_localizer(method).locate(inject(clean_log, fault, t0))
+    key = (method, flight, calibration, fault)
+    if key not in _faulty:
+        _faulty[key] = get_localizer(method).locate(inject(clean_log, fault, t0))
+    estimates = _faulty[key]
     return estimates, t0, fault_end(estimates, fault, t0), clean_errors, clean_log
 
 

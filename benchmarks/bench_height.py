@@ -24,7 +24,9 @@ of the defaults.  Parts:
   was "degraded".
 * ``usd``: Bitcraze's ``flow_carpet_log01`` (another drone's barometer, 50 Hz; IMU 1 kHz) lit
   with the ``firefly-logs`` testbed for each seed (``simulate --onto``), uncalibrated: mean
-  error and height MAE of fusion, firefly and indirect-h, per seed and on average.
+  error and height MAE of fusion, fusion learning the LEDs' common gain and order in flight
+  (:data:`LEARNT_LEDS`, as for a testbed nobody calibrated), firefly and indirect-h, per seed
+  and on average.
 """
 
 from __future__ import annotations
@@ -52,6 +54,9 @@ from firefly_vlp.simulate.faults import (
     true_liftoff_s,
 )
 
+#: Fusion learning the LEDs' common gain and order in flight (``FusionParams.power_gain_std``),
+#: for the uncalibrated testbed of the ``usd`` part: chosen on uSD seed 1.
+LEARNT_LEDS = {"power_gain_std": 0.5, "power_order_std": 1.5, "power_common_time_s": 60.0}
 GROUPS = {"t1-t4 (chosen on)": ("t1", "t2", "t3", "t4"), "t5-t8 (checked on)": ("t5", "t6", "t7", "t8")}
 USD_DIR = Path(
     os.environ.get("CRAZYFLIE_USD_DIR", Path(__file__).parents[1] / "../shared/data/crazyflie-usd")
@@ -257,6 +262,9 @@ def main() -> None:
                 part_issue11(logs, fusion)
     if "usd" in parts:
         usd_methods = localizers(args.method or ["fusion", "firefly", "indirect-h"], settings)
+        if not args.method:
+            learnt = {**LEARNT_LEDS, **settings}
+            usd_methods.insert(1, get_localizer("fusion", label="fusion, LEDs learnt", **learnt))
         part_usd([int(s) for s in args.seeds.split(",")], usd_methods)
 
 

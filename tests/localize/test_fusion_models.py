@@ -12,6 +12,8 @@ from firefly_vlp.layout import height_range
 from firefly_vlp.localize.fusion import FusionParams, transition_matrix
 from firefly_vlp.localize.fusion.models import (
     DIM,
+    C,
+    M,
     barometer_measurement,
     bound_measurement,
     power_measurement,
@@ -43,6 +45,8 @@ def random_state(testbed: Testbed, rng: np.random.Generator) -> np.ndarray:
     x[2] = rng.uniform(low, high)
     x[3:6] = rng.normal(0.0, 0.5, 3)
     x[6] = rng.normal(0.0, 0.2)
+    x[C] = rng.normal(0.0, 0.3)  # the LEDs' common gain (log) and order errors
+    x[M] = rng.uniform(-3.0, 0.5)
     return x
 
 
@@ -58,7 +62,7 @@ def clear_of_the_edges(testbed: Testbed, x: np.ndarray, up: np.ndarray, step: fl
 def test_the_power_model_jacobian_is_its_derivative(preset) -> None:  # type: ignore[no-untyped-def]
     """∂ log E / ∂x at random states, level and tilted up to ±25°, LEDs on the floor (photodiode
     facing down: paper, firefly-logs) and on the ceiling (facing up: ceiling), agrees with central
-    differences of log E itself; only position moves it."""
+    differences of log E itself; only position and the LEDs' common gain and order errors move it."""
     testbed = preset()
     rng = np.random.default_rng(12)
     checked = tilted = 0
@@ -70,15 +74,17 @@ def test_the_power_model_jacobian_is_its_derivative(preset) -> None:  # type: ig
             continue
         value, jacobian = power_measurement(testbed, x, up)
         assert value.shape == (testbed.n_leds,) and jacobian.shape == (testbed.n_leds, DIM)
+        strong = value > np.log(max(10 * testbed.noise.floor_w, 1e-12))
+        if not strong.any():
+            continue  # every LED near the floor at this state (weak LEDs, a lowered order)
         numeric = numeric_jacobian(lambda s, up=up: power_measurement(testbed, s, up)[0], x)
         # Per LED: 1e-6 of its largest entry, plus the differences' own rounding (log E is
         # about −17; an LED far below the floor has a gradient near zero, lost in that rounding).
         scale = np.max(np.abs(jacobian), axis=1, keepdims=True)
         rounding = 1e-14 * np.abs(value)[:, None] / STEP
         assert np.all(np.abs(jacobian - numeric) <= 1e-6 * scale + rounding)
-        strong = value > np.log(max(10 * testbed.noise.floor_w, 1e-12))
-        assert strong.sum() >= 1 and np.all(scale[strong] > 1e3 * rounding[strong])
-        assert np.all(jacobian[:, 3:] == 0.0)
+        assert np.all(scale[strong] > 1e3 * rounding[strong])
+        assert np.all(jacobian[:, 3:C] == 0.0)
         checked += 1
         tilted += bool(np.any(attitude[:2]))
     assert tilted >= 9
@@ -90,10 +96,33 @@ def test_the_power_model_goes_through_the_one_channel() -> None:
 
     testbed = Testbed.firefly_logs()
     x = random_state(testbed, np.random.default_rng(3))
+    x[C] = x[M] = 0.0
     attitude = np.radians([8.0, -5.0, 30.0])
     value, _ = power_measurement(testbed, x, receiver_up_axis(attitude))
     m = received_power(testbed, x[:3], attitude)
     np.testing.assert_allclose(value, np.log(np.sqrt(m**2 + testbed.noise.floor_w**2)), rtol=1e-12)
+
+
+def test_the_leds_common_errors_are_a_testbed_of_other_gains_and_orders() -> None:
+    """With the common errors (c, Δm) in the state, log E is the channel's own for LEDs of gain
+    g·e^c and Lambertian order m + Δm: what a calibration would have fitted."""
+    import dataclasses
+
+    from firefly_vlp.channel import received_power
+
+    testbed = Testbed.firefly_logs()
+    rng = np.random.default_rng(9)
+    for c, dm in ((-0.76, -4.7), (0.3, 2.0), (0.0, -1.6)):
+        x = random_state(testbed, rng)
+        x[C], x[M] = c, dm
+        attitude = np.radians(rng.uniform(-10.0, 10.0, 3))
+        value, _ = power_measurement(testbed, x, receiver_up_axis(attitude))
+        leds = tuple(
+            dataclasses.replace(led, gain=led.gain * math.exp(c), lambertian_order=led.lambertian_order + dm)
+            for led in testbed.leds
+        )
+        m = received_power(dataclasses.replace(testbed, leds=leds), x[:3], attitude)
+        np.testing.assert_allclose(value, np.log(np.sqrt(m**2 + testbed.noise.floor_w**2)), rtol=1e-9)
 
 
 @pytest.mark.parametrize("horizontal", [False, True])

@@ -88,6 +88,9 @@ class FusionFilter:
             prm.horizontal_acc_density,
             prm.vertical_acc_density,
             prm.baro_drift_std_m_per_sqrt_s,
+            prm.power_gain_std,
+            prm.power_order_std,
+            prm.power_common_time_s,
             prm.use_horizontal_acceleration,
         )
         self._t = math.nan
@@ -312,6 +315,7 @@ class FusionFilter:
         # Strong: above the receiver's noise floor (the 2D solve weights leakage itself).
         strong = usable & (power >= prm.min_snr * testbed.noise.floor_w)
         apart = False
+        fix = None
         if strong.sum() >= 3:
             lost = self._off_in_a_row >= prm.lost_after_epochs or t_s - self._last_power_t > prm.max_coast_s
             uncertain = _largest_std_xy(self.cov) > prm.init_xy_std_m
@@ -329,6 +333,16 @@ class FusionFilter:
         self.x, self.cov, used, gated, spent = power_update(
             testbed, self.x, self.cov, power, usable, self._attitude, prm, self._model, in_place=True
         )
+        if prm.fix_when_few_trusted and self._initialised and used < 3 and strong.sum() >= 3:
+            # Fewer than three LEDs within the trusted angle (low over the LEDs): the horizontal
+            # state would coast on one or two; the epoch's own 2D fix, from every strong LED,
+            # is taken in as a measurement of x and y instead (when it lies within the ellipse).
+            if fix is None:
+                fix, spent_fix = fix_xy(testbed, self.x, power, usable, self._attitude)
+                spent_init += spent_fix
+                apart = outside_ellipse(fix, self.x, self.cov, prm.fix_xy_std_m)
+            if np.all(np.isfinite(fix)) and not apart:
+                self.x, self.cov = horizontal_update(self.x, self.cov, fix, prm.fix_xy_std_m)
         self._keep_above_pad()
         self._last_epoch = (power, usable, self._attitude)
         # One LED out of the innovation gate is an outlier; two or more say the state is off
@@ -350,6 +364,25 @@ class FusionFilter:
             or self._weak_geometry(usable)
         )
         return FusionFix(self.x[P].copy(), cov_p, STATUS_DEGRADED if degraded else STATUS_OK, evals)
+
+
+def horizontal_update(
+    x: np.ndarray, cov: np.ndarray, fix: np.ndarray, std_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The state updated with a 2D fix (2,) of spread ``std_m`` as a measurement of x and y
+    that moves the horizontal position and speed only (a Schmidt update: the gain's other rows
+    zeroed, the covariance in Joseph form, so it stays that of the estimate): the fix is taken
+    at the filter's own height, so it must not move the height or the barometer's offset."""
+    x, cov = x.copy(), cov.copy()
+    horizontal = [0, 1, 3, 4]
+    for axis in range(2):
+        gain = np.zeros(len(x))
+        gain[horizontal] = cov[horizontal, axis] / (cov[axis, axis] + std_m**2)
+        x += gain * (float(fix[axis]) - x[axis])
+        a = np.eye(len(x))
+        a[:, axis] -= gain
+        cov = a @ cov @ a.T + std_m**2 * np.outer(gain, gain)
+    return x, 0.5 * (cov + cov.T)
 
 
 def _largest_std_xy(cov: np.ndarray) -> float:

@@ -25,7 +25,8 @@ def initial_state(
     z0_std = prm.initial_z_std_m if takeoff_known else room_m[2]
     x = np.zeros(DIM)
     x[P] = [*(0.5 * room_m[:2]), z0_m]
-    cov = np.diag([prm.initial_xy_std_m**2] * 2 + [z0_std**2] + [0.1**2] * 3 + [0.05**2])
+    common = [prm.power_gain_std**2, prm.power_order_std**2]  # the LEDs' common errors' priors
+    cov = np.diag([prm.initial_xy_std_m**2] * 2 + [z0_std**2] + [0.1**2] * 3 + [0.05**2] + common)
     return x, cov
 
 

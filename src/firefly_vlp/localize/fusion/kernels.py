@@ -28,17 +28,24 @@ from firefly_vlp.localize.compiled.model import (
     visible,
 )
 
-#: The state's dimension: position (3), velocity (3), barometer offset.
-DIM = 7
+#: The state's dimension: position (3), velocity (3), barometer offset, the LEDs' common gain
+#: (log) and order errors.
+DIM = 9
 _B = 6
+_C = 7
+_M = 8
+#: The lowest Lambertian order the order error may bring an LED to.
+_LOWEST_ORDER = 0.5
 
 
 @jit
-def transition(dt: float, tau_s: float) -> np.ndarray:
-    """F over ``dt`` for the horizontal velocity's time constant ``tau_s`` (see models)."""
+def transition(dt: float, tau_s: float, tau_c: float) -> np.ndarray:
+    """F over ``dt`` for the horizontal velocity's time constant ``tau_s`` and the LEDs'
+    common errors' ``tau_c`` (inf: constants) (see models)."""
     phi = math.exp(-dt / tau_s)
     f = np.eye(DIM)
     f[2, 5] = dt
+    f[_C, _C] = f[_M, _M] = math.exp(-dt / tau_c)
     for axis in range(2):
         f[axis, 3 + axis] = tau_s * (1 - phi)
         f[3 + axis, 3 + axis] = phi
@@ -46,8 +53,11 @@ def transition(dt: float, tau_s: float) -> np.ndarray:
 
 
 @jit
-def process_noise(dt: float, q_h: float, q_z: float, sigma_b: float) -> np.ndarray:
-    """Q over ``dt`` (see models): white acceleration of density q_h, q_h, q_z, and σ_b²·dt."""
+def process_noise(
+    dt: float, q_h: float, q_z: float, sigma_b: float, sigma_c: float, sigma_m: float, tau_c: float
+) -> np.ndarray:
+    """Q over ``dt`` (see models): white acceleration of density q_h, q_h, q_z; σ_b²·dt; the
+    LEDs' common gain and order errors' Gauss-Markov σ²·(1 − e^(−2dt/τ_c)), σ = σ_c, σ_m."""
     q = np.zeros((DIM, DIM))
     for axis in range(3):
         density = q_z if axis == 2 else q_h
@@ -56,6 +66,8 @@ def process_noise(dt: float, q_h: float, q_z: float, sigma_b: float) -> np.ndarr
         q[axis, 3 + axis] = q[3 + axis, axis] = q_a * dt**2 / 2
         q[3 + axis, 3 + axis] = q_a * dt
     q[_B, _B] = sigma_b**2 * dt
+    q[_C, _C] = sigma_c**2 * -math.expm1(-2 * dt / tau_c)
+    q[_M, _M] = sigma_m**2 * -math.expm1(-2 * dt / tau_c)
     return q
 
 
@@ -69,10 +81,13 @@ def predict(
     q_h: float,
     q_z: float,
     sigma_b: float,
+    sigma_c: float,
+    sigma_m: float,
+    tau_c: float,
     horizontal: bool,
 ) -> None:
     """In place: x ← F x + the held acceleration's kinematics on the driven axes, P ← F P Fᵀ + Q."""
-    f = transition(dt, tau_s)
+    f = transition(dt, tau_s, tau_c)
     x_old = x.copy()
     for i in range(DIM):
         total = 0.0
@@ -90,7 +105,7 @@ def predict(
             if f[i, k] != 0.0:
                 for j in range(DIM):
                     fp[i, j] += f[i, k] * cov[k, j]
-    q = process_noise(dt, q_h, q_z, sigma_b)
+    q = process_noise(dt, q_h, q_z, sigma_b, sigma_c, sigma_m, tau_c)
     for i in range(DIM):
         for j in range(DIM):
             total = 0.0
@@ -112,22 +127,33 @@ def power_model(
 ) -> None:
     """Into ``log_expected`` (L,), ``jacobian`` (L, DIM) and ``cos_psi`` (L,): log E_i at state
     ``x`` for the receiver's up axis ``up``, its Jacobian (∇ log E = M·∇M / E²), and each LED's
-    emission cosine.  E = max(sqrt(M² + floor²), ``tiny_w``)."""
+    emission cosine.  E = max(sqrt(M² + floor²), ``tiny_w``).
+
+    M is eq. 1 of LEDs whose gain is e^c and order m + Δm (c, Δm: the state's last two, common
+    to all LEDs): M = M(p; m)·e^c·cos^Δm ψ·(m + Δm + 1)/(m + 1), the order kept above
+    ``_LOWEST_ORDER``; its gradient is eq. 2 at the order m + Δm."""
     normals, orders, sign = model[1], model[2], model[7]
     for i in range(log_expected.shape[0]):
         pr, vx, vy, vz, d, c_psi, c_theta = led_power(model, i, x[0], x[1], x[2], up)
         cos_psi[i] = c_psi
-        expected = max(expected_reading_w(pr, floor_w), tiny_w)
-        log_expected[i] = math.log(expected)
         for k in range(DIM):
             jacobian[i, k] = 0.0
-        if visible(c_psi, c_theta, model[4]):
+        seen = visible(c_psi, c_theta, model[4])
+        order = max(orders[i] + x[_M], _LOWEST_ORDER)
+        if seen and (x[_C] != 0.0 or x[_M] != 0.0):
+            pr *= math.exp(x[_C]) * c_psi ** (order - orders[i]) * (order + 1) / (orders[i] + 1)
+        expected = max(expected_reading_w(pr, floor_w), tiny_w)
+        log_expected[i] = math.log(expected)
+        if seen:
             va, vb, d2 = c_psi * d, c_theta * d, d * d
             scale = pr / expected**2
             v = (vx, vy, vz)
             for k in range(3):
-                grad = lambertian_gradient(pr, orders[i], normals[i, k], va, sign * up[k], vb, v[k], d2)
+                grad = lambertian_gradient(pr, order, normals[i, k], va, sign * up[k], vb, v[k], d2)
                 jacobian[i, k] = grad * scale
+            jacobian[i, _C] = pr * scale
+            if orders[i] + x[_M] > _LOWEST_ORDER:
+                jacobian[i, _M] = pr * scale * (math.log(c_psi) + 1 / (order + 1))
 
 
 @jit

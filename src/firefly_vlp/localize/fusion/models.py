@@ -1,12 +1,15 @@
 """The fusion filter's models, each with its Jacobian, and the Kalman updates that use them.
 
-State x = [p (3), v (3), b] (:data:`P`, :data:`V`, :data:`B`; :data:`DIM` = 7).
+State x = [p (3), v (3), b, c, Δm] (:data:`P`, :data:`V`, :data:`B`, :data:`C`, :data:`M`;
+:data:`DIM` = 9): position, velocity, the barometer's zero offset, and the LEDs' common gain
+error (log) and Lambertian order error (the two a calibration fits, here learnt in flight).
 
 * Process (eq. 10-11): x ← F(dt)·x + inputs, P ← F P Fᵀ + Q(dt) (:func:`transition_matrix`,
   :func:`process_noise`, :func:`predict`); F is also the mean's Jacobian.
 * Received power (eq. 12), LED by LED in log space, through the one forward model (the
   channel's eq. 1 and 2, compiled from :mod:`~firefly_vlp.channel`'s source):
   :func:`power_measurement`.
+* Received power from LEDs of gain e^c and order m_i + Δm (:func:`power_measurement`).
 * Barometer: y = p_z + b (:func:`barometer_measurement`).
 * Bounds (the take-off pad, the room, the LED plane): a coordinate measured,
   :func:`bound_measurement`.
@@ -27,8 +30,9 @@ from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.localize.trilateration import TINY_W
 from firefly_vlp.testbed import FloatArray, Testbed
 
-#: State layout: position, velocity, barometer offset; the state's dimension.
-P, V, B, DIM = slice(0, 3), slice(3, 6), 6, 7
+#: State layout: position, velocity, barometer offset, the LEDs' common gain (log) and order
+#: errors; the state's dimension.
+P, V, B, C, M, DIM = slice(0, 3), slice(3, 6), 6, 7, 8, 9
 
 
 def _kernels():
@@ -49,16 +53,24 @@ def transition_matrix(dt: float, prm: FusionParams) -> np.ndarray:
     """F of eq. 10-11 over ``dt`` (the acceleration enters as an input, not through F).
 
     Vertical: p_z ← p_z + v_z·dt; horizontal: v ← φ·v, p ← p + τ·(1 − φ)·v, φ = e^(−dt/τ); b
-    constant.  It depends on the step's length only, and F(dt₁)·F(dt₂) = F(dt₁ + dt₂).
+    constant; c ← e^(−dt/τ_c)·c.  It depends on the step's length only, and F(dt₁)·F(dt₂) =
+    F(dt₁ + dt₂).
     """
-    return _kernels().transition(float(dt), prm.horizontal_velocity_time_s)
+    return _kernels().transition(float(dt), prm.horizontal_velocity_time_s, prm.power_common_time_s)
 
 
 def process_noise(dt: float, prm: FusionParams) -> np.ndarray:
     """Q over ``dt`` (eq. 11): continuous white acceleration on each axis (densities q_h, q_h,
-    q_z) integrated over the step, and a random-walk barometer offset."""
+    q_z) integrated over the step, a random-walk barometer offset, and the LEDs' common gain
+    and order errors as Gauss-Markov processes (σ_c, σ_m, τ_c)."""
     return _kernels().process_noise(
-        float(dt), prm.horizontal_acc_density, prm.vertical_acc_density, prm.baro_drift_std_m_per_sqrt_s
+        float(dt),
+        prm.horizontal_acc_density,
+        prm.vertical_acc_density,
+        prm.baro_drift_std_m_per_sqrt_s,
+        prm.power_gain_std,
+        prm.power_order_std,
+        prm.power_common_time_s,
     )
 
 
@@ -77,6 +89,9 @@ def predict(
         prm.horizontal_acc_density,
         prm.vertical_acc_density,
         prm.baro_drift_std_m_per_sqrt_s,
+        prm.power_gain_std,
+        prm.power_order_std,
+        prm.power_common_time_s,
         prm.use_horizontal_acceleration,
     )
     return x, cov
@@ -184,6 +199,8 @@ __all__ = [
     "BAROMETER_ROW",
     "DIM",
     "B",
+    "C",
+    "M",
     "P",
     "V",
     "barometer_measurement",

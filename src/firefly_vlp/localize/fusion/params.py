@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from firefly_vlp.errors import InputError, check_number
@@ -39,6 +40,23 @@ class FusionParams(InputParams):
     baro_std_m: float = 0.2
     baro_drift_std_m_per_sqrt_s: float = 0.03
     power_log_std: float = 1.0
+    #: The LEDs' common errors, learnt in flight (the two things a calibration fits, common to
+    #: all LEDs): the gain e^c (``power_gain_std``: the prior and stationary spread of c) and the
+    #: Lambertian order m_i + Δm (``power_order_std``), each a Gauss-Markov process of time
+    #: constant ``power_common_time_s`` (inf: constants); 0 leaves one out (the default).
+    #: For an uncalibrated testbed: the nominal firefly-logs model reads the synthesised LEDs
+    #: (the gains and orders calibration fits on the real flights) with a common log error of
+    #: sd 0.71 that stays correlated for over 10 s (0.73 at 10 s), and a least-squares common
+    #: (c, Δm) at the truth is (−0.76, −4.7) on the uSD flight; on the real flights
+    #: leave-one-flight-out calibrated the common error is sd 0.39-0.73, decorrelated within
+    #: 1 s, and (c, Δm) ≈ (0.0, −1.6).  Learning them (0.5, 1.5, 60 s, chosen on uSD seed 1)
+    #: makes fusion beat Firefly's height on the uncalibrated uSD flights, but on calibrated
+    #: flights the extra freedom takes the LEDs' height information the barometer needs (t2
+    #: and t4 LOFO 17.7 / 10.7 cm -> 24.4 / 19.2 cm), so it is off by default: turn it on for a
+    #: testbed that was not calibrated.
+    power_gain_std: float = 0.0
+    power_order_std: float = 0.0
+    power_common_time_s: float = math.inf
     initial_xy_std_m: float = 1.0
     #: The stated take-off height's uncertainty (m): with the lift-off detector the height
     #: keeps this prior on the pad (only its speed is held at zero there), so that the
@@ -84,6 +102,17 @@ class FusionParams(InputParams):
     #: at every epoch with three strong LEDs, as before issue 14 (the divergence test then
     #: sees every epoch; it costs a full Firefly fix per epoch).
     fix_every_epoch: bool = False
+    #: When fewer than three LEDs are within ``max_emission_angle_deg`` but at least three read
+    #: strong (low over the LEDs, where the trusted cone is narrow), the epoch's own Firefly 2D
+    #: fix (from every strong LED, at the filter's height) is taken in as a measurement of x and
+    #: y of spread ``fix_xy_std_m`` that moves the horizontal state only (a Schmidt update: the
+    #: fix is taken at the filter's height and must not move it).  Without it the horizontal
+    #: state coasted on one or two LEDs: on Bitcraze's uSD flight lit with firefly-logs (seed
+    #: 1, 0.47 m up) fusion's error grew to 1.6 m there.  Chosen on t1-t4 (LOFO: mean / max /
+    #: height MAE 14.85 / 35.2 / 10.18 cm against 15.09 / 34.99 / 9.99 without; taking the fix
+    #: into every state instead, 15.99 / 37.34 / 11.53) and uSD seed 1 (40.1 against 43.1 cm,
+    #: max 82 against 159 cm).
+    fix_when_few_trusted: bool = True
     iterations: int = 3
     degraded_trace_m2: float = 0.25
     #: Barometer steps, told early (:class:`~firefly_vlp.localize.fusion.guards.StepDetector`):
@@ -156,6 +185,10 @@ class FusionParams(InputParams):
         check_number("fusion baro_drift_std_m_per_sqrt_s", self.baro_drift_std_m_per_sqrt_s, allow_low=True)
         check_number("fusion pad_margin_m", self.pad_margin_m, allow_low=True)
         check_number("fusion propwash_s", self.propwash_s, allow_low=True)
+        check_number("fusion power_gain_std", self.power_gain_std, allow_low=True)
+        check_number("fusion power_order_std", self.power_order_std, allow_low=True)
+        if not math.isinf(self.power_common_time_s):
+            check_number("fusion power_common_time_s", self.power_common_time_s)
         if self.baro_step_after < 0:
             raise InputError("fusion baro_step_after must be >= 0 (0: no step detector)")
         counts = (

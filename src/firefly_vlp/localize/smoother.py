@@ -77,8 +77,13 @@ def rts_smooth(
     for k in range(n - 2, -1, -1):
         if breaks is not None and breaks[k + 1]:
             continue
-        # C = P_k|k Fᵀ P_k+1|k⁻¹, as a solve against the (symmetric) predicted covariance.
-        c = np.linalg.solve(p_prior[k + 1], f[k + 1] @ p_post[k]).T
+        # C = P_k|k Fᵀ P_k+1|k⁻¹, as a solve against the (symmetric) predicted covariance, on
+        # the states it holds uncertain: a state of zero variance (a model term left out, such
+        # as fusion's LED errors by default) is known and correlated with none, its gain nil.
+        prior = p_prior[k + 1]
+        active = np.diag(prior) > 0
+        c = np.zeros_like(prior)
+        c[:, active] = np.linalg.solve(prior[np.ix_(active, active)], (f[k + 1] @ p_post[k])[active]).T
         x_s[k] = x_post[k] + c @ (x_s[k + 1] - x_prior[k + 1])
         p = p_post[k] + c @ (p_s[k + 1] - p_prior[k + 1]) @ c.T
         p_s[k] = 0.5 * (p + p.T)

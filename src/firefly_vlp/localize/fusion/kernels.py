@@ -126,22 +126,26 @@ def power_model(
     cos_psi: np.ndarray,
 ) -> None:
     """Into ``log_expected`` (L,), ``jacobian`` (L, DIM) and ``cos_psi`` (L,): log E_i at state
-    ``x`` for the receiver's up axis ``up``, its Jacobian (∇ log E = M·∇M / E²), and each LED's
-    emission cosine.  E = max(sqrt(M² + floor²), ``tiny_w``).
+    ``x`` for the receiver's up axis ``up``, its Jacobian (∇ log E = M·∇M / E², ∇M that of the
+    line-of-sight part: the diffuse term does not move), and each LED's emission cosine.
+    E = max(sqrt(M² + floor²), ``tiny_w``).
 
-    M is eq. 1 of LEDs whose gain is e^c and order m + Δm (c, Δm: the state's last two, common
-    to all LEDs): M = M(p; m)·e^c·cos^Δm ψ·(m + Δm + 1)/(m + 1), the order kept above
-    ``_LOWEST_ORDER``; its gradient is eq. 2 at the order m + Δm."""
+    M is eq. 1b of LEDs whose gain is e^c and order m + Δm (c, Δm: the state's last two, common
+    to all LEDs, what a calibration fits): the line-of-sight part e^c·M_d(p; m)·cos^Δm ψ·
+    (m + Δm + 1)/(m + 1) (the order kept above ``_LOWEST_ORDER``) plus the diffuse term as it
+    is; ∇M is eq. 2 at the order m + Δm."""
     normals, orders, sign = model[1], model[2], model[7]
     for i in range(log_expected.shape[0]):
-        pr, vx, vy, vz, d, c_psi, c_theta = led_power(model, i, x[0], x[1], x[2], up)
+        pr, vx, vy, vz, d, c_psi, c_theta, direct = led_power(model, i, x[0], x[1], x[2], up)
         cos_psi[i] = c_psi
         for k in range(DIM):
             jacobian[i, k] = 0.0
         seen = visible(c_psi, c_theta, model[4])
         order = max(orders[i] + x[_M], _LOWEST_ORDER)
         if seen and (x[_C] != 0.0 or x[_M] != 0.0):
-            pr *= math.exp(x[_C]) * c_psi ** (order - orders[i]) * (order + 1) / (orders[i] + 1)
+            diffuse = pr - direct
+            direct *= math.exp(x[_C]) * c_psi ** (order - orders[i]) * (order + 1) / (orders[i] + 1)
+            pr = direct + diffuse
         expected = max(expected_reading_w(pr, floor_w), tiny_w)
         log_expected[i] = math.log(expected)
         if seen:
@@ -149,11 +153,11 @@ def power_model(
             scale = pr / expected**2
             v = (vx, vy, vz)
             for k in range(3):
-                grad = lambertian_gradient(pr, order, normals[i, k], va, sign * up[k], vb, v[k], d2)
+                grad = lambertian_gradient(direct, order, normals[i, k], va, sign * up[k], vb, v[k], d2)
                 jacobian[i, k] = grad * scale
-            jacobian[i, _C] = pr * scale
+            jacobian[i, _C] = direct * scale
             if orders[i] + x[_M] > _LOWEST_ORDER:
-                jacobian[i, _M] = pr * scale * (math.log(c_psi) + 1 / (order + 1))
+                jacobian[i, _M] = direct * scale * (math.log(c_psi) + 1 / (order + 1))
 
 
 @jit

@@ -16,6 +16,7 @@ from firefly_vlp.localize.fusion.models import (
     M,
     barometer_measurement,
     bound_measurement,
+    horizontal_update,
     power_measurement,
     predict,
     process_noise,
@@ -204,3 +205,30 @@ def test_fusion_and_the_height_filter_share_one_input_rule() -> None:
     for k, a in enumerate(acc[:, 2]):
         value, scalar[0], scalar[1] = debias(float(scalar[0]), int(scalar[1]), float(a), prm)
         assert value == out[k][2]
+
+
+def test_the_2d_fix_update_moves_the_horizontal_state_only() -> None:
+    """A 2D fix taken in (FusionParams.fix_when_few_trusted) moves x, y and their speeds, never
+    the height, its speed, the barometer's offset or the LED errors, however they correlate; with
+    no correlation it is the Kalman update itself; its covariance stays symmetric positive."""
+    rng = np.random.default_rng(21)
+    a = rng.normal(size=(DIM, DIM))
+    cov = a @ a.T / DIM + 0.01 * np.eye(DIM)
+    x = random_state(Testbed.firefly_logs(), rng)
+    fix = x[:2] + rng.normal(0.0, 0.3, 2)
+    new_x, new_cov = horizontal_update(x, cov, fix, 0.15)
+    others = [2, 5, 6, C, M]
+    np.testing.assert_array_equal(new_x[others], x[others])
+    np.testing.assert_allclose(new_cov[np.ix_(others, others)], cov[np.ix_(others, others)], atol=1e-12)
+    assert np.all(np.linalg.eigvalsh(new_cov) > 0) and np.all(np.diag(new_cov)[:2] < np.diag(cov)[:2])
+    block = np.zeros_like(cov)
+    horizontal = [0, 1, 3, 4]
+    block[np.ix_(horizontal, horizontal)] = cov[np.ix_(horizontal, horizontal)]
+    block[np.ix_(others, others)] = cov[np.ix_(others, others)]
+    h = np.zeros((2, DIM))
+    h[0, 0] = h[1, 1] = 1.0
+    s = h @ block @ h.T + 0.15**2 * np.eye(2)
+    gain = block @ h.T @ np.linalg.inv(s)
+    kx, kc = horizontal_update(x, block, fix, 0.15)
+    np.testing.assert_allclose(kx, x + gain @ (fix - x[:2]), atol=1e-12)
+    np.testing.assert_allclose(kc, block - gain @ h @ block, atol=1e-12)

@@ -1,7 +1,9 @@
 """``fusion``: a causal, multi-rate extended Kalman filter over VLP, IMU and barometer.
 
-State x = [p (3), v (3), b] — position and velocity in the testbed frame and the barometer's
-zero offset b (m).  Streams are consumed in time order as they arrive; an estimate is reported
+State x = [p (3), v (3), b, c, Δm] — position and velocity in the testbed frame, the barometer's
+zero offset b (m), and the LEDs' common gain (log) and Lambertian order errors, learnt in flight
+for a testbed nobody calibrated (``FusionParams.power_gain_std``; by default they are left out:
+known, zero, with zero variance).  Streams are consumed in time order as they arrive; an estimate is reported
 at each received-power epoch, after every sample at or before it.  :class:`FusionFilter` holds
 the recursive state and takes one sample at a time; :class:`FusionStream` is fusion's streaming
 form over it (``streaming_localizer(Fusion(), ...)`` feeds it live), and the batch path is the
@@ -47,6 +49,10 @@ flights (0.49): those residuals are correlated in time (lag-one correlation ≈ 
 half common to the four LEDs, and a white model at their spread made the filter overconfident.
 (Per-LED Gauss-Markov error states, the textbook remedy, absorbed the height information along
 with the error and were worse on the real flights: 24.7 against 16.3 cm.)
+
+Low over the LEDs, where fewer than three lie within the trusted angle, the epoch's own Firefly
+2D fix (from every strong LED) is taken in as a measurement of the horizontal state alone
+(``fix_when_few_trusted``).
 
 Every update is *gated*: an LED whose normalised innovation exceeds ``gate_sigma``, or that is
 seen beyond ``max_emission_angle_deg`` off its axis, is left out of that epoch.  One LED out is

@@ -38,6 +38,7 @@ from firefly_vlp.localize.fusion.models import (
     P,
     barometer_measurement,
     bound_measurement,
+    horizontal_update,
     model_arrays,
     power_update,
 )
@@ -364,25 +365,6 @@ class FusionFilter:
             or self._weak_geometry(usable)
         )
         return FusionFix(self.x[P].copy(), cov_p, STATUS_DEGRADED if degraded else STATUS_OK, evals)
-
-
-def horizontal_update(
-    x: np.ndarray, cov: np.ndarray, fix: np.ndarray, std_m: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """The state updated with a 2D fix (2,) of spread ``std_m`` as a measurement of x and y
-    that moves the horizontal position and speed only (a Schmidt update: the gain's other rows
-    zeroed, the covariance in Joseph form, so it stays that of the estimate): the fix is taken
-    at the filter's own height, so it must not move the height or the barometer's offset."""
-    x, cov = x.copy(), cov.copy()
-    horizontal = [0, 1, 3, 4]
-    for axis in range(2):
-        gain = np.zeros(len(x))
-        gain[horizontal] = cov[horizontal, axis] / (cov[axis, axis] + std_m**2)
-        x += gain * (float(fix[axis]) - x[axis])
-        a = np.eye(len(x))
-        a[:, axis] -= gain
-        cov = a @ cov @ a.T + std_m**2 * np.outer(gain, gain)
-    return x, 0.5 * (cov + cov.T)
 
 
 def _largest_std_xy(cov: np.ndarray) -> float:

@@ -41,6 +41,7 @@ from firefly_vlp.localize.fusion.models import (
     horizontal_update,
     model_arrays,
     power_update,
+    process_arguments,
 )
 from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.localize.inputs import debias, implausible, is_fresh, stale_split
@@ -84,16 +85,7 @@ class FusionFilter:
 
         self._kernels = kernels
         self._model = model_arrays(testbed)
-        self._process = (
-            prm.horizontal_velocity_time_s,
-            prm.horizontal_acc_density,
-            prm.vertical_acc_density,
-            prm.baro_drift_std_m_per_sqrt_s,
-            prm.power_gain_std,
-            prm.power_order_std,
-            prm.power_common_time_s,
-            prm.use_horizontal_acceleration,
-        )
+        self._process = process_arguments(prm)
         self._t = math.nan
         self._acc_sum, self._acc_count = np.zeros(3), 0  # the running bias (inputs.debias)
         self._acc_sum_z = 0.0  # its vertical axis alone, when only that is driven

@@ -63,28 +63,13 @@ def process_noise(dt: float, prm: FusionParams) -> np.ndarray:
     """Q over ``dt`` (eq. 11): continuous white acceleration on each axis (densities q_h, q_h,
     q_z) integrated over the step, a random-walk barometer offset, and the LEDs' common gain
     and order errors as Gauss-Markov processes (σ_c, σ_m, τ_c)."""
-    return _kernels().process_noise(
-        float(dt),
-        prm.horizontal_acc_density,
-        prm.vertical_acc_density,
-        prm.baro_drift_std_m_per_sqrt_s,
-        prm.power_gain_std,
-        prm.power_order_std,
-        prm.power_common_time_s,
-    )
+    return _kernels().process_noise(float(dt), *process_arguments(prm)[1:7])
 
 
-def predict(
-    x: np.ndarray, cov: np.ndarray, a: np.ndarray, dt: float, prm: FusionParams
-) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 10-11 over dt: the vertical axis driven by the held acceleration ``a`` (3,) (all
-    three with ``use_horizontal_acceleration``), the horizontal velocity decaying."""
-    x, cov = np.array(x, dtype=float), np.array(cov, dtype=float)
-    _kernels().predict(
-        x,
-        cov,
-        np.ascontiguousarray(a, dtype=float),
-        float(dt),
+def process_arguments(prm: FusionParams) -> tuple[float, float, float, float, float, float, float, bool]:
+    """The process model's parameters in the order the kernels take them (after dt): τ, q_h,
+    q_z, σ_b, σ_c, σ_m, τ_c and whether the horizontal acceleration drives the state."""
+    return (
         prm.horizontal_velocity_time_s,
         prm.horizontal_acc_density,
         prm.vertical_acc_density,
@@ -94,6 +79,15 @@ def predict(
         prm.power_common_time_s,
         prm.use_horizontal_acceleration,
     )
+
+
+def predict(
+    x: np.ndarray, cov: np.ndarray, a: np.ndarray, dt: float, prm: FusionParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 10-11 over dt: the vertical axis driven by the held acceleration ``a`` (3,) (all
+    three with ``use_horizontal_acceleration``), the horizontal velocity decaying."""
+    x, cov = np.array(x, dtype=float), np.array(cov, dtype=float)
+    _kernels().predict(x, cov, np.ascontiguousarray(a, dtype=float), float(dt), *process_arguments(prm))
     return x, cov
 
 
@@ -229,6 +223,7 @@ __all__ = [
     "power_measurement",
     "power_update",
     "predict",
+    "process_arguments",
     "process_noise",
     "scalar_update",
     "transition_matrix",

@@ -12,8 +12,11 @@ from firefly_vlp.layout import height_range
 from firefly_vlp.localize.fusion import FusionParams, transition_matrix
 from firefly_vlp.localize.fusion.models import (
     DIM,
+    C,
+    M,
     barometer_measurement,
     bound_measurement,
+    horizontal_update,
     power_measurement,
     predict,
     process_noise,
@@ -43,6 +46,8 @@ def random_state(testbed: Testbed, rng: np.random.Generator) -> np.ndarray:
     x[2] = rng.uniform(low, high)
     x[3:6] = rng.normal(0.0, 0.5, 3)
     x[6] = rng.normal(0.0, 0.2)
+    x[C] = rng.normal(0.0, 0.3)  # the LEDs' common gain (log) and order errors
+    x[M] = rng.uniform(-3.0, 0.5)
     return x
 
 
@@ -64,7 +69,8 @@ def _firefly_logs_diffuse() -> Testbed:
 def test_the_power_model_jacobian_is_its_derivative(preset) -> None:  # type: ignore[no-untyped-def]
     """∂ log E / ∂x at random states, level and tilted up to ±25°, LEDs on the floor (photodiode
     facing down: paper, firefly-logs, and firefly-logs with diffuse terms) and on the ceiling
-    (facing up: ceiling), agrees with central differences of log E itself; only position moves it."""
+    (facing up: ceiling), agrees with central differences of log E itself; only position and the
+    LEDs' common gain and order errors move it."""
     testbed = preset()
     rng = np.random.default_rng(12)
     checked = tilted = 0
@@ -76,15 +82,18 @@ def test_the_power_model_jacobian_is_its_derivative(preset) -> None:  # type: ig
             continue
         value, jacobian = power_measurement(testbed, x, up)
         assert value.shape == (testbed.n_leds,) and jacobian.shape == (testbed.n_leds, DIM)
+        strong = value > np.log(max(10 * testbed.noise.floor_w, 1e-12))
+        if not strong.any():
+            continue  # every LED near the floor at this state (weak LEDs, a lowered order)
         numeric = numeric_jacobian(lambda s, up=up: power_measurement(testbed, s, up)[0], x)
         # Per LED: 1e-6 of its largest entry, plus the differences' own rounding (log E is
         # about −17; an LED far below the floor has a gradient near zero, lost in that rounding).
         scale = np.max(np.abs(jacobian), axis=1, keepdims=True)
         rounding = 1e-14 * np.abs(value)[:, None] / STEP
         assert np.all(np.abs(jacobian - numeric) <= 1e-6 * scale + rounding)
-        strong = value > np.log(max(10 * testbed.noise.floor_w, 1e-12))
-        assert strong.sum() >= 1 and np.all(scale[strong] > 1e3 * rounding[strong])
-        assert np.all(jacobian[:, 3:] == 0.0)
+        if not np.any(scale[strong] > 1e3 * rounding[strong]):
+            continue  # the strong readings are diffuse light, which the position hardly moves
+        assert np.all(jacobian[:, 3:C] == 0.0)
         checked += 1
         tilted += bool(np.any(attitude[:2]))
     assert tilted >= 9
@@ -96,10 +105,33 @@ def test_the_power_model_goes_through_the_one_channel() -> None:
 
     testbed = Testbed.firefly_logs()
     x = random_state(testbed, np.random.default_rng(3))
+    x[C] = x[M] = 0.0
     attitude = np.radians([8.0, -5.0, 30.0])
     value, _ = power_measurement(testbed, x, receiver_up_axis(attitude))
     m = received_power(testbed, x[:3], attitude)
     np.testing.assert_allclose(value, np.log(np.sqrt(m**2 + testbed.noise.floor_w**2)), rtol=1e-12)
+
+
+def test_the_leds_common_errors_are_a_testbed_of_other_gains_and_orders() -> None:
+    """With the common errors (c, Δm) in the state, log E is the channel's own for LEDs of gain
+    g·e^c and Lambertian order m + Δm: what a calibration would have fitted."""
+    import dataclasses
+
+    from firefly_vlp.channel import received_power
+
+    testbed = _firefly_logs_diffuse()  # the diffuse terms (eq. 1b) stay as they are
+    rng = np.random.default_rng(9)
+    for c, dm in ((-0.76, -4.7), (0.3, 2.0), (0.0, -1.6)):
+        x = random_state(testbed, rng)
+        x[C], x[M] = c, dm
+        attitude = np.radians(rng.uniform(-10.0, 10.0, 3))
+        value, _ = power_measurement(testbed, x, receiver_up_axis(attitude))
+        leds = tuple(
+            dataclasses.replace(led, gain=led.gain * math.exp(c), lambertian_order=led.lambertian_order + dm)
+            for led in testbed.leds
+        )
+        m = received_power(dataclasses.replace(testbed, leds=leds), x[:3], attitude)
+        np.testing.assert_allclose(value, np.log(np.sqrt(m**2 + testbed.noise.floor_w**2)), rtol=1e-9)
 
 
 @pytest.mark.parametrize("horizontal", [False, True])
@@ -173,3 +205,30 @@ def test_fusion_and_the_height_filter_share_one_input_rule() -> None:
     for k, a in enumerate(acc[:, 2]):
         value, scalar[0], scalar[1] = debias(float(scalar[0]), int(scalar[1]), float(a), prm)
         assert value == out[k][2]
+
+
+def test_the_2d_fix_update_moves_the_horizontal_state_only() -> None:
+    """A 2D fix taken in (FusionParams.fix_when_few_trusted) moves x, y and their speeds, never
+    the height, its speed, the barometer's offset or the LED errors, however they correlate; with
+    no correlation it is the Kalman update itself; its covariance stays symmetric positive."""
+    rng = np.random.default_rng(21)
+    a = rng.normal(size=(DIM, DIM))
+    cov = a @ a.T / DIM + 0.01 * np.eye(DIM)
+    x = random_state(Testbed.firefly_logs(), rng)
+    fix = x[:2] + rng.normal(0.0, 0.3, 2)
+    new_x, new_cov = horizontal_update(x, cov, fix, 0.15)
+    others = [2, 5, 6, C, M]
+    np.testing.assert_array_equal(new_x[others], x[others])
+    np.testing.assert_allclose(new_cov[np.ix_(others, others)], cov[np.ix_(others, others)], atol=1e-12)
+    assert np.all(np.linalg.eigvalsh(new_cov) > 0) and np.all(np.diag(new_cov)[:2] < np.diag(cov)[:2])
+    block = np.zeros_like(cov)
+    horizontal = [0, 1, 3, 4]
+    block[np.ix_(horizontal, horizontal)] = cov[np.ix_(horizontal, horizontal)]
+    block[np.ix_(others, others)] = cov[np.ix_(others, others)]
+    h = np.zeros((2, DIM))
+    h[0, 0] = h[1, 1] = 1.0
+    s = h @ block @ h.T + 0.15**2 * np.eye(2)
+    gain = block @ h.T @ np.linalg.inv(s)
+    kx, kc = horizontal_update(x, block, fix, 0.15)
+    np.testing.assert_allclose(kx, x + gain @ (fix - x[:2]), atol=1e-12)
+    np.testing.assert_allclose(kc, block - gain @ h @ block, atol=1e-12)

@@ -153,14 +153,21 @@ class StepDetector:
                 self.recent.extend(after - jump)
                 return True, jump
             return False, 0.0
-        if (
-            len(self.recent) >= 3
-            and abs(innovation - float(np.median(self.recent))) > prm.baro_jump_trigger_m
-        ):
+        if len(self.recent) >= 3 and abs(innovation - _median(self.recent)) > prm.baro_jump_trigger_m:
             self.watch, self.watch_t = [innovation], t_s
             return True, 0.0
         self.recent.append(innovation)
         return False, 0.0
+
+
+def _median(values: deque[float]) -> float:
+    """``np.median`` of a few floats (the same number: the middle one, or the mean of the two
+    middle ones), at every barometer sample without numpy's overhead on five values (~20 µs)."""
+    ordered = sorted(values)
+    if any(math.isnan(v) for v in ordered):
+        return math.nan
+    n = len(ordered)
+    return ordered[n // 2] if n % 2 else (ordered[n // 2 - 1] + ordered[n // 2]) / 2
 
 
 def reanchor(

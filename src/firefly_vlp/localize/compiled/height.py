@@ -427,16 +427,21 @@ def take_table(
     heights (n,)).  Writes per epoch its fused height, fault flag and the latest attitude
     (``last_attitude`` (3,), updated: level before the first sample)."""
     for e in range(kinds.shape[0]):
-        kind, i, t = kinds[e], index[e], times[e]
+        kind, i = kinds[e], index[e]
+        other = 0.0
         if kind == ACCELERATION:
-            take(state, record, meta, kind, t, acceleration_z[i], 0.0, params)
+            value = acceleration_z[i]
         elif kind == ATTITUDE:
             for c in range(3):
                 last_attitude[c] = attitude[i, c]
-            take(state, record, meta, kind, t, attitude[i, 0], attitude[i, 1], params)
+            value, other = attitude[i, 0], attitude[i, 1]
         elif kind == BAROMETER:
-            take(state, record, meta, kind, t, barometer[i], 0.0, params)
+            value = barometer[i]
         else:
-            height_out[i], fault_out[i] = take(state, record, meta, kind, t, indirect_h[i], 0.0, params)
+            value = indirect_h[i]
+        # One call site: the dispatch is compiled (and inlined) once.
+        height, fault = take(state, record, meta, kind, times[e], value, other, params)
+        if kind == EPOCH:
+            height_out[i], fault_out[i] = height, fault
             for c in range(3):
                 attitude_out[i, c] = last_attitude[c]

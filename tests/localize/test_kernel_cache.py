@@ -17,6 +17,8 @@ KERNEL_MODULES = (
     "firefly_vlp.localize.compiled.swarm",
     "firefly_vlp.localize.compiled.screen",
     "firefly_vlp.localize.compiled.height",
+    "firefly_vlp.localize.compiled.height_state",
+    "firefly_vlp.localize.compiled.barometer_screen",
     "firefly_vlp.localize.fusion.kernels",
 )
 

@@ -310,7 +310,7 @@ def test_fusion_integrates_a_stale_acceleration_for_exactly_max_hold() -> None:
 def test_the_screens_median_is_numpys_bit_for_bit() -> None:
     """The barometer screen's compiled median (of a window, or of a spell's 190 slopes) equals
     ``np.median`` exactly, NaN included, for every window length."""
-    from firefly_vlp.localize.compiled.height import median as _median
+    from firefly_vlp.localize.compiled.barometer_screen import median as _median
 
     rng = np.random.default_rng(3)
     for n in (*range(1, 12), 190):
@@ -321,3 +321,16 @@ def test_the_screens_median_is_numpys_bit_for_bit() -> None:
         assert math.isnan(_median(with_nan, 0, n)) and math.isnan(float(np.median(with_nan)))
         padded = np.concatenate([[7.0], values, [-7.0]])  # a window inside a longer array
         assert _median(padded, 1, n) == float(np.median(values))
+
+
+def test_the_height_filters_event_kinds_are_its_kernels() -> None:
+    """The stream names' codes the batch path hands the compiled dispatch are its own."""
+    from firefly_vlp.localize.compiled import height_state as layout
+    from firefly_vlp.localize.height import EVENT_KINDS
+
+    assert EVENT_KINDS == {
+        "acceleration": layout.ACCELERATION,
+        "attitude": layout.ATTITUDE,
+        "barometer": layout.BAROMETER,
+        "power": layout.EPOCH,
+    }

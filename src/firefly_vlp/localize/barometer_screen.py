@@ -32,7 +32,7 @@ it had before, the height over the 3 s after the step moves from the clean fligh
 and 67.
 
 Its settings are :class:`~firefly_vlp.localize.height.HeightFilterParams`'.  The screen is
-compiled with the filter's event functions (:mod:`~firefly_vlp.localize.compiled.height`:
+compiled beside the filter's event functions (:mod:`~firefly_vlp.localize.compiled.barometer_screen`:
 ``screen_barometer``, ``arm_screen``, the median and the Theil-Sen step), its one definition;
 :func:`screen_readings` runs it alone over a series of readings.
 """
@@ -57,11 +57,12 @@ def screen_readings(
     it (n,) (m; NaN: the filter not started): (taken in (n,), each reading in the re-anchored
     zero (n,)).  ``armed``: whether the screen opens spells (in the filter, the compiled ``arm_screen``'s
     rule decides).  The filter's own compiled screen, called reading by reading with no gaps."""
-    from firefly_vlp.localize.compiled import height as kernels  # numba: imported on first use
+    from firefly_vlp.localize.compiled import barometer_screen as kernels  # numba: on first use
+    from firefly_vlp.localize.compiled.height_state import window_starts
     from firefly_vlp.localize.height import kernel_params
 
     p = kernel_params(params, math.inf)
-    state = np.zeros(kernels.window_starts(p)[-1])
+    state = np.zeros(window_starts(p)[-1])
     readings = np.asarray(readings_m, dtype=float)
     heights = np.asarray(heights_m, dtype=float)
     accepted, out = np.zeros(len(readings), dtype=bool), np.empty(len(readings))

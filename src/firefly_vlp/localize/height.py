@@ -145,49 +145,50 @@ class HeightFilter:
         self, params: HeightFilterParams, ceiling_m: float, takeoff_height_m: float | None = None
     ) -> None:
         from firefly_vlp.localize.compiled import height as kernels  # numba: imported on first use
+        from firefly_vlp.localize.compiled import height_state as layout
 
-        self._k = kernels
+        self._k, self._layout = kernels, layout
         self.params = params
         self._params = kernel_params(params, ceiling_m)
-        size = kernels.window_starts(self._params)[-1]
+        size = layout.window_starts(self._params)[-1]
         self._state = np.zeros((2, size))
         state = self._state[0]
         nan = math.nan
         z, v = (nan, nan) if takeoff_height_m is None else (float(takeoff_height_m), 0.0)
         for place, value in (
-            (kernels.T, nan),
-            (kernels.Z, z),
-            (kernels.V, v),
-            (kernels.H_BAR, z),
-            (kernels.H_IH, nan),
-            (kernels.BARO_AVERAGE, nan),
-            (kernels.ACC_T, nan),
-            (kernels.BARO_T, nan),
-            (kernels.ACC_FAULT_T, nan),
-            (kernels.LIT_T, nan),
-            (kernels.BARO_SEEN_T, nan),
+            (layout.T, nan),
+            (layout.Z, z),
+            (layout.V, v),
+            (layout.H_BAR, z),
+            (layout.H_IH, nan),
+            (layout.BARO_AVERAGE, nan),
+            (layout.ACC_T, nan),
+            (layout.BARO_T, nan),
+            (layout.ACC_FAULT_T, nan),
+            (layout.LIT_T, nan),
+            (layout.BARO_SEEN_T, nan),
         ):
             state[place] = value
-        self._record = np.zeros((kernels.MAX_REPLAY_EVENTS + 1, 4))
+        self._record = np.zeros((layout.MAX_REPLAY_EVENTS + 1, 4))
         self._meta = np.zeros(3, dtype=np.int64)
 
     def acceleration(self, t_s: float, a_z_mps2: float) -> None:
         """A raw vertical acceleration sample (m/s², world frame, gravity removed)."""
-        self._take(self._k.ACCELERATION, t_s, a_z_mps2, 0.0)
+        self._take(self._layout.ACCELERATION, t_s, a_z_mps2, 0.0)
 
     def attitude(self, t_s: float, roll_rad: float, pitch_rad: float) -> None:
         """An attitude sample (its roll and pitch open or close eq. 9's tilt gate)."""
-        self._take(self._k.ATTITUDE, t_s, roll_rad, pitch_rad)
+        self._take(self._layout.ATTITUDE, t_s, roll_rad, pitch_rad)
 
     def barometer(self, t_s: float, altitude_m: float) -> None:
         """A barometer altitude (m, any offset)."""
-        self._take(self._k.BAROMETER, t_s, altitude_m, 0.0)
+        self._take(self._layout.BAROMETER, t_s, altitude_m, 0.0)
 
     def epoch(self, t_s: float, indirect_h_m: float) -> tuple[float, bool]:
         """A power epoch with its Indirect-H height (NaN if none): (the fused height, clipped to
         [0, ceiling], NaN until the filter has started; whether a sensor fault is suspected: a
         barometer spell open, or an implausible acceleration within ``max_hold_s``)."""
-        return self._take(self._k.EPOCH, t_s, indirect_h_m, 0.0)
+        return self._take(self._layout.EPOCH, t_s, indirect_h_m, 0.0)
 
     def _take(self, kind: int, t_s: float, value: float, other: float) -> tuple[float, bool]:
         height, fault = self._k.take(
@@ -236,17 +237,17 @@ class HeightFilter:
     @property
     def z_m(self) -> float:
         """The fused height (m) at the last event taken in (NaN before the filter has started)."""
-        return float(self._state[0, self._k.Z])
+        return float(self._state[0, self._layout.Z])
 
     @property
     def a_z_mps2(self) -> float:
         """The latest debiased vertical acceleration (m/s²), held between samples."""
-        return float(self._state[0, self._k.A_Z])
+        return float(self._state[0, self._layout.A_Z])
 
     @property
     def acc_bias_count(self) -> int:
         """How many samples the accelerometer's bias is the mean of so far."""
-        return int(self._state[0, self._k.ACC_BIAS_COUNT])
+        return int(self._state[0, self._layout.ACC_BIAS_COUNT])
 
 
 #: The event kinds of :meth:`HeightFilter.take_table`, by stream name (the compiled

@@ -3,16 +3,8 @@ barometer screen, :mod:`~firefly_vlp.localize.barometer_screen`): its state in a
 function per kind of event, and the event dispatch that the streaming form calls once per
 sample and the batch replay calls over a whole event table.
 
-These are the filter's one definition.  The arrays (their layout is :class:`HeightFilter`'s,
-in :mod:`~firefly_vlp.localize.height`):
-
-* ``state`` (2, S) float: row 0 the filter's state, row 1 the state before the open suspect
-  spell's first reading (what a spell that ends as a step is replayed from);
-* ``record`` (MAX_REPLAY_EVENTS + 1, 4) float: the events taken in since that reading (kind,
-  time, two values), the spell's replay;
-* ``meta`` (3,) int: whether a replay is recorded, where it starts in ``record``, and how many
-  rows of ``record`` are in use;
-* ``params`` (P,) float: the settings (:func:`~firefly_vlp.localize.height.kernel_params`).
+These are the filter's one definition, on the arrays of :mod:`.height_state`; the barometer's
+screen is :mod:`.barometer_screen`.
 
 The IMU input rules are :mod:`~firefly_vlp.localize.inputs`' own functions, compiled from their
 source (shared with fusion).
@@ -25,100 +17,50 @@ import math
 import numpy as np
 
 from firefly_vlp.localize import inputs
+from firefly_vlp.localize.compiled.barometer_screen import arm_screen, screen_barometer
+from firefly_vlp.localize.compiled.height_state import (
+    A_Z,
+    ACC_BIAS_COUNT,
+    ACC_BIAS_SUM,
+    ACC_FAULT_T,
+    ACC_T,
+    ACCELERATION,
+    ATTITUDE,
+    BARO_AVERAGE,
+    BARO_OFFSET,
+    BARO_SEEN_T,
+    BARO_T,
+    BAROMETER,
+    EPOCH,
+    H_BAR,
+    H_IH,
+    LEVEL,
+    LIT_T,
+    MAX_REPLAY_EVENTS,
+    N_SPELL,
+    N_WINDOW,
+    P_BIAS_N,
+    P_CEILING,
+    P_EPSILON,
+    P_GATE,
+    P_HOLD,
+    P_IMPLAUSIBLE,
+    P_K1,
+    P_K2,
+    P_MAX_ACC,
+    P_SCREEN_AFTER,
+    T,
+    V,
+    Z,
+    copy_row,
+    window_starts,
+)
 from firefly_vlp.localize.compiled.model import jit
 
 debias_step = jit(inputs.debias_step)
 clip_acceleration = jit(inputs.clip_acceleration)
 is_fresh = jit(inputs.is_fresh)
 beyond = jit(inputs.beyond)
-
-#: Event kinds (the record's first column; the dispatch's ``kind``).
-ACCELERATION, ATTITUDE, BAROMETER, EPOCH = 0, 1, 2, 3
-#: At most this many events are kept for a spell's replay (a barometer that stops mid-spell):
-#: past it the spell, if it ends as a step, is re-anchored from the coasting state instead.
-MAX_REPLAY_EVENTS = 4096
-
-# The settings' places in ``params``.
-P_K1, P_K2, P_EPSILON, P_GATE, P_AVERAGE_N, P_FAULT, P_CLEAR_AFTER, P_STEP_AFTER = 0, 1, 2, 3, 4, 5, 6, 7
-P_SCREEN_AFTER, P_BIAS_N, P_MAX_ACC, P_HOLD, P_IMPLAUSIBLE, P_CEILING = 8, 9, 10, 11, 12, 13
-N_PARAMS = 14
-
-# The state's places in a row of ``state``: scalars (NaN where not known yet; flags 0/1), then
-# the counts of the windows, then the windows themselves (see :func:`window_starts`).
-T, Z, V, H_BAR, A_Z, LEVEL, H_IH, BARO_AVERAGE = 0, 1, 2, 3, 4, 5, 6, 7
-ACC_BIAS_SUM, ACC_BIAS_COUNT, ACC_T, BARO_T, ACC_FAULT_T, BARO_OFFSET, BARO_CLEARED = 8, 9, 10, 11, 12, 13, 14
-LIT_T, BARO_ARMED, BARO_SEEN_T = 15, 16, 17
-N_WINDOW, N_ZEROS, N_SPELL, N_RECENT = 18, 19, 20, 21
-N_SCALARS = 22
-
-
-@jit
-def window_starts(params: np.ndarray) -> tuple[int, int, int, int, int, int]:
-    """Where the windows start in a state row, and the row's length: the barometer window and
-    its zeros (``baro_average_samples`` each), the open spell's residuals and readings and the
-    screen's recent raw readings (``baro_step_after`` each)."""
-    n, m = int(params[P_AVERAGE_N]), int(params[P_STEP_AFTER])
-    window = N_SCALARS
-    zeros = window + n
-    spell = zeros + n
-    readings = spell + m
-    recent = readings + m
-    return window, zeros, spell, readings, recent, recent + m
-
-
-@jit
-def _push(s: np.ndarray, count_at: int, start: int, size: int, value: float) -> None:
-    """Append ``value`` to the window at ``start`` (capacity ``size``, count at ``count_at``),
-    keeping its last ``size`` values: ``(*window, value)[-size:]``."""
-    count = int(s[count_at])
-    if count < size:
-        s[start + count] = value
-        s[count_at] = count + 1
-        return
-    for k in range(size - 1):
-        s[start + k] = s[start + k + 1]
-    s[start + size - 1] = value
-
-
-@jit
-def _copy(source: np.ndarray, target: np.ndarray) -> None:
-    for k in range(source.shape[0]):
-        target[k] = source[k]
-
-
-@jit
-def median(values: np.ndarray, start: int, n: int) -> float:
-    """``float(np.median(values[start : start + n]))``, bit for bit (the middle value, or the
-    mean of the two middle ones; NaN if any is)."""
-    ordered = np.empty(n)
-    for i in range(n):  # insertion sort: the windows are short (a spell's slopes, 190, the longest)
-        v = values[start + i]
-        if v != v:
-            return math.nan
-        j = i
-        while j > 0 and ordered[j - 1] > v:
-            ordered[j] = ordered[j - 1]
-            j -= 1
-        ordered[j] = v
-    half = n // 2
-    return ordered[half] if n % 2 else (ordered[half - 1] + ordered[half]) / 2
-
-
-@jit
-def step_at(residuals: np.ndarray, k: float) -> float:
-    """The Theil-Sen line through ``residuals`` (one per sample, indices 0, 1, ...) at index ``k``."""
-    n = len(residuals)
-    slopes = np.empty(n * (n - 1) // 2)
-    p = 0
-    for i in range(n):
-        for j in range(i + 1, n):
-            slopes[p] = (residuals[j] - residuals[i]) / (j - i)
-            p += 1
-    slope = median(slopes, 0, len(slopes))
-    detrended = np.empty(n)
-    for i in range(n):
-        detrended[i] = residuals[i] - slope * i
-    return median(detrended, 0, n) + slope * k
 
 
 @jit
@@ -177,110 +119,6 @@ def on_attitude(s: np.ndarray, t_s: float, roll_rad: float, pitch_rad: float, pa
 
 
 @jit
-def arm_screen(s: np.ndarray, baro_m: float, lit: bool, params: np.ndarray) -> bool:
-    """Whether the barometer screen opens spells from this raw reading on (updating the readings
-    it keeps until then): armed, once and for good, at the first reading after ``lit`` (
-    ``baro_screen_after_s`` after the first trusted Indirect-H height) at which the last
-    ``baro_step_after`` readings all lie within ``baro_fault_m`` of their median."""
-    if s[BARO_ARMED]:
-        return True
-    recent = window_starts(params)[4]
-    m = int(params[P_STEP_AFTER])
-    _push(s, N_RECENT, recent, m, baro_m)
-    if lit and int(s[N_RECENT]) == m:
-        centre = median(s, recent, m)
-        spread = abs(s[recent] - centre)  # Python's max: the first of equals, NaN only first
-        for k in range(1, m):
-            d = abs(s[recent + k] - centre)
-            if d > spread:
-                spread = d
-        if spread <= params[P_FAULT]:
-            s[N_RECENT] = 0
-            s[BARO_ARMED] = 1.0
-            return True
-    return False
-
-
-@jit
-def _take_reading(s: np.ndarray, reading: float, zero: float, known: bool, params: np.ndarray) -> None:
-    """The window if the reading is taken in: ``reading`` appended to the window, its ``zero``
-    to theirs (or theirs emptied, if the zero is not known)."""
-    window, zeros = window_starts(params)[:2]
-    n = int(params[P_AVERAGE_N])
-    _push(s, N_WINDOW, window, n, reading)
-    if known:
-        _push(s, N_ZEROS, zeros, n, zero)
-    else:
-        s[N_ZEROS] = 0
-
-
-@jit
-def screen_barometer(
-    s: np.ndarray, baro_m: float, z_m: float, armed: bool, after_gap: bool, params: np.ndarray
-) -> tuple[bool, float]:
-    """The barometer's fault screen for one raw reading (see
-    :mod:`~firefly_vlp.localize.barometer_screen`), against the filter's height ``z_m`` carried to
-    it (NaN before the filter has started): the windows, offset, spell and its count of
-    readings back inside updated in ``s``; returns (taken in, the reading in the re-anchored
-    zero)."""
-    window, zeros, spell, readings = window_starts(params)[:4]
-    n, fault_m = int(params[P_AVERAGE_N]), params[P_FAULT]
-    offset = s[BARO_OFFSET]
-    reading = baro_m - offset
-    zero = reading - z_m  # the barometer's zero against the filter's height
-    known = math.isfinite(zero)
-    if after_gap:  # the window starts again from this reading
-        s[window], s[N_WINDOW] = reading, 1
-        s[zeros], s[N_ZEROS] = zero, 1 if known else 0
-        s[N_SPELL], s[BARO_CLEARED] = 0, 0
-        return True, reading
-    n_spell, n_zeros = int(s[N_SPELL]), int(s[N_ZEROS])
-    if not (n_zeros and known) or not (armed or n_spell):
-        _take_reading(s, reading, zero, known, params)
-        s[N_SPELL], s[BARO_CLEARED] = 0, 0
-        return True, reading
-    reference = median(s, zeros, n_zeros)
-    residual = zero - reference  # the reading against the height the accelerometer carried on
-    inside = abs(residual) <= fault_m
-    if not n_spell:
-        if inside:
-            _take_reading(s, reading, zero, known, params)
-            s[BARO_CLEARED] = 0
-            return True, reading
-        s[spell], s[readings], s[N_SPELL], s[BARO_CLEARED] = residual, reading, 1, 0
-        return False, reading
-    s[spell + n_spell], s[readings + n_spell] = residual, reading
-    n_spell += 1
-    cleared = s[BARO_CLEARED] + 1 if inside else 0.0
-    if cleared >= params[P_CLEAR_AFTER]:  # a transient, over: this reading is taken in again
-        _take_reading(s, reading, zero, known, params)
-        s[N_SPELL], s[BARO_CLEARED] = 0, 0
-        return True, reading
-    if n_spell >= params[P_STEP_AFTER]:
-        # A step in the zero holds its level against the accelerometer's height, but for the
-        # coasting's slow drift: the residuals follow a line (Theil-Sen: robust to a wild
-        # reading), and the step is that line at the spell's first reading, before the coasting
-        # drifted.  A spell whose level moved on (its halves' medians further apart than
-        # baro_fault_m: the spin-up dip running into the take-off climb) was the air or the
-        # drone, and is taken in as it reads: the window starts again from its latest readings.
-        half = n_spell // 2
-        s[N_SPELL], s[BARO_CLEARED] = 0, 0
-        if abs(median(s, spell + half, n_spell - half) - median(s, spell, half)) > fault_m:
-            kept = min(n, n_spell)
-            for k in range(kept):
-                s[window + k] = s[readings + n_spell - kept + k]
-                s[zeros + k] = s[spell + n_spell - kept + k] + reference
-            s[N_WINDOW], s[N_ZEROS] = kept, kept
-            return True, reading
-        step = step_at(s[spell : spell + n_spell], 0.0)
-        _take_reading(s, reading - step, zero - step, known, params)
-        s[BARO_OFFSET] = offset + step
-        return True, reading - step
-    s[N_SPELL], s[BARO_CLEARED] = n_spell, cleared
-    return False, reading
-
-
-@jit
 def on_barometer(state: np.ndarray, t_s: float, baro_m: float, params: np.ndarray) -> tuple[bool, bool]:
     """Take in a barometer altitude (m, any offset): screened first (:func:`screen_barometer`),
     then its moving average's change, and eq. 9.  Returns (a spell opened: its replay starts
@@ -288,7 +126,7 @@ def on_barometer(state: np.ndarray, t_s: float, baro_m: float, params: np.ndarra
     s = state[0]
     had_spell, old_offset = s[N_SPELL] > 0, s[BARO_OFFSET]
     if not had_spell:  # what a spell opened by this reading is replayed from
-        _copy(s, state[1])
+        copy_row(s, state[1])
     z, v = advanced(s, t_s, params)
     lit = t_s >= s[LIT_T] + params[P_SCREEN_AFTER]  # False while lit_t_s is NaN
     armed = arm_screen(s, baro_m, lit, params)
@@ -381,7 +219,7 @@ def take(
                 meta[0], meta[1] = 1, cursor
             elif stepped and meta[0]:
                 offset = s[BARO_OFFSET]
-                _copy(state[1], s)
+                copy_row(state[1], s)
                 s[BARO_OFFSET] = offset
                 meta[0] = 0
                 cursor = meta[1]

@@ -10,6 +10,7 @@ The chain, one file each::
     quadrotor.py    attitude from acceleration (exact tilt), gusts, oscillation, motors: fly()
     sensors.py      accelerometer, attitude estimate, barometer, millisecond clocks
     streams.py      simulate_sensors(): the four log streams and the true pose at any time
+    kernels.py      the compiled arithmetic of the above at many times (numba; the same bits)
 
 Quick start::
 

@@ -23,7 +23,6 @@ import numpy as np
 
 from firefly_vlp.log import Stream
 from firefly_vlp.receiver import ChainParams, demodulated_power_in_chunks, sample_times_s
-from firefly_vlp.simulate.compiled import channel_powers
 from firefly_vlp.testbed import FloatArray, Testbed
 
 
@@ -39,6 +38,8 @@ def chain_power(
     """The chain's readings over [start_s, start_s + duration_s]: ``light``'s channel at
     ``pose(t_s)`` (position, attitude (n, 3)) at the ADC sample times, read by ``receiver`` as
     tuned for ``testbed`` (its LEDs' frequency IDs and read-out scale)."""
+    from firefly_vlp.simulate.compiled import channel_powers  # numba: imported when first needed
+
     t = sample_times_s(receiver.sampling, duration_s, start_s=start_s)
 
     def channel_w(t_chunk: FloatArray) -> FloatArray:

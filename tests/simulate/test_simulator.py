@@ -117,7 +117,7 @@ def test_the_receiver_is_chosen_by_its_type_and_only_the_power_differs() -> None
     with pytest.raises(InputError, match="log_std >= 0"):
         DirectReadings(log_std=-0.1)
     # The direct receiver's work is one pose per reading, the chain's one per ADC sample.
-    assert simulation_bytes(_direct(Testbed.paper()), [600.0]) < simulation_bytes(chain, [600.0]) / 10
+    assert simulation_bytes(_direct(Testbed.paper()), [600.0]) < simulation_bytes(chain, [600.0]) / 2
 
 
 def test_a_scenario_file_picks_the_direct_readings_by_its_preset(

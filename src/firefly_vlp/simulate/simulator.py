@@ -27,6 +27,7 @@ receiver, so the same seed gives the same bytes.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
@@ -37,6 +38,7 @@ from firefly_vlp.flight import Quadrotor, SensorSuite, check_inside_room, simula
 from firefly_vlp.flight.trajectory import Trajectory
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.receiver import ChainParams
+from firefly_vlp.receiver.chain import CHUNK_WINDOWS
 from firefly_vlp.simulate.direct_readings import DirectReadings, direct_power
 from firefly_vlp.simulate.full_chain import chain_power
 from firefly_vlp.testbed import FloatArray, Testbed
@@ -79,32 +81,46 @@ class SimulationParams:
         )
 
 
-def _rates_per_s(receiver: Receiver) -> tuple[float, float]:
-    """Poses evaluated and readings made per flight-second by ``receiver``."""
+def _rates_per_s(receiver: Receiver) -> tuple[float, float, float]:
+    """Poses evaluated and readings made per flight-second by ``receiver``, and how many poses
+    it evaluates at once (the chain a chunk of windows at a time, the direct readings all)."""
     if isinstance(receiver, DirectReadings):
-        return receiver.rate_hz, receiver.rate_hz
+        return receiver.rate_hz, receiver.rate_hz, math.inf
     sampling = receiver.sampling
-    return sampling.samples_per_window / sampling.epoch_period_s, 1.0 / sampling.epoch_period_s
+    per_s = sampling.samples_per_window / sampling.epoch_period_s
+    return per_s, 1.0 / sampling.epoch_period_s, float(CHUNK_WINDOWS * sampling.samples_per_window)
 
 
-#: Peak bytes per pose evaluated while one flight is simulated, besides 64 per LED: the pose, the
-#: channel and the receiver chain's work arrays (measured with tracemalloc on the paper's
-#: flights: 398 B per ADC sample with 4 LEDs; this leaves a quarter more).
-_BYTES_PER_ADC_SAMPLE = 256
+#: Peak bytes per pose evaluated at once, besides 64 per LED: the pose, the channel and the
+#: receiver chain's work arrays, and per pose of the whole flight (its sample time and the
+#: chain's bookkeeping).  Measured with tracemalloc on the paper's flights (4 LEDs, 25-36 s):
+#: a peak of 2.24-2.34 MB, 2.0 MB for a chunk of 8192 samples plus 15 B per sample of the
+#: flight; these leave a half more.
+_BYTES_PER_ADC_SAMPLE = 128
+_BYTES_PER_FLIGHT_SAMPLE = 24
+#: The sensors' work per sample of their clocks (the whole flight's at once: kinematics, motor
+#: level, noise): the direct readings' 600 s flight peaks at 6.25 MB, most of it its sensors'.
+_BYTES_PER_SENSOR_SAMPLE = 96
 
 
 def simulation_bytes(params: SimulationParams, durations_s: Sequence[float]) -> float:
     """Memory (bytes) simulating flights of ``durations_s`` needs: the largest flight's work
-    arrays (every pose's channel and chain) plus every flight's log kept."""
+    arrays (the poses evaluated at once, their channel and chain, and each pose's time) plus
+    every flight's log kept."""
     durations = np.asarray(durations_s, dtype=float)
     if durations.size == 0:
         return 0.0
     if not np.all(np.isfinite(durations)) or np.any(durations < 0):
         raise InputError(f"flight durations must be finite and >= 0, got {durations_s}")
     n_leds = params.testbed.n_leds
-    samples_per_s, readings_per_s = _rates_per_s(params.receiver)
-    work = float(durations.max()) * samples_per_s * (_BYTES_PER_ADC_SAMPLE + 64 * n_leds)
+    samples_per_s, readings_per_s, at_once = _rates_per_s(params.receiver)
+    samples = float(durations.max()) * samples_per_s
+    work = min(samples, at_once) * (_BYTES_PER_ADC_SAMPLE + 64 * n_leds) + samples * _BYTES_PER_FLIGHT_SAMPLE
     sensors = params.sensors
+    sensor_per_s = (
+        sensors.acceleration_clock.rate_hz + sensors.state_clock.rate_hz + sensors.barometer_clock.rate_hz
+    )
+    work += float(durations.max()) * sensor_per_s * _BYTES_PER_SENSOR_SAMPLE
     row_bytes_per_s = 8 * (
         (n_leds + 1) * readings_per_s
         + 4 * sensors.acceleration_clock.rate_hz

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from firefly_vlp.channel import line_of_sight_power
 from firefly_vlp.layout import height_range, parallel_side
 from firefly_vlp.localize.base import (
     STATUS_DEGRADED,
@@ -38,8 +39,10 @@ from firefly_vlp.localize.fusion.models import (
     P,
     barometer_measurement,
     bound_measurement,
+    horizontal_update,
     model_arrays,
     power_update,
+    process_arguments,
 )
 from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.localize.inputs import debias, implausible, is_fresh, stale_split
@@ -83,13 +86,7 @@ class FusionFilter:
 
         self._kernels = kernels
         self._model = model_arrays(testbed)
-        self._process = (
-            prm.horizontal_velocity_time_s,
-            prm.horizontal_acc_density,
-            prm.vertical_acc_density,
-            prm.baro_drift_std_m_per_sqrt_s,
-            prm.use_horizontal_acceleration,
-        )
+        self._process = process_arguments(prm)
         self._t = math.nan
         self._acc_sum, self._acc_count = np.zeros(3), 0  # the running bias (inputs.debias)
         self._acc_sum_z = 0.0  # its vertical axis alone, when only that is driven
@@ -309,9 +306,11 @@ class FusionFilter:
         power = np.asarray(power_w, dtype=float)
         usable = testbed.noise.usable(power)
         spent_init = 0
-        # Strong: above the receiver's noise floor (the 2D solve weights leakage itself).
-        strong = usable & (power >= prm.min_snr * testbed.noise.floor_w)
+        # Strong: the LED's line of sight (the reading less the room's diffuse light, channel
+        # eq. 1b) above the receiver's noise floor (the 2D solve weights leakage itself).
+        strong = usable & (line_of_sight_power(testbed, power) >= prm.min_snr * testbed.noise.floor_w)
         apart = False
+        fix = None
         if strong.sum() >= 3:
             lost = self._off_in_a_row >= prm.lost_after_epochs or t_s - self._last_power_t > prm.max_coast_s
             uncertain = _largest_std_xy(self.cov) > prm.init_xy_std_m
@@ -329,6 +328,16 @@ class FusionFilter:
         self.x, self.cov, used, gated, spent = power_update(
             testbed, self.x, self.cov, power, usable, self._attitude, prm, self._model, in_place=True
         )
+        if prm.fix_when_few_trusted and self._initialised and used < 3 and strong.sum() >= 3:
+            # Fewer than three LEDs within the trusted angle (low over the LEDs): the horizontal
+            # state would coast on one or two; the epoch's own 2D fix, from every strong LED,
+            # is taken in as a measurement of x and y instead (when it lies within the ellipse).
+            if fix is None:
+                fix, spent_fix = fix_xy(testbed, self.x, power, usable, self._attitude)
+                spent_init += spent_fix
+                apart = outside_ellipse(fix, self.x, self.cov, prm.fix_xy_std_m)
+            if np.all(np.isfinite(fix)) and not apart:
+                self.x, self.cov = horizontal_update(self.x, self.cov, fix, prm.fix_xy_std_m)
         self._keep_above_pad()
         self._last_epoch = (power, usable, self._attitude)
         # One LED out of the innovation gate is an outlier; two or more say the state is off

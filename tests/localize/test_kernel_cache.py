@@ -66,6 +66,8 @@ def test_a_cache_from_other_sources_is_removed_and_one_from_these_kept(tmp_path:
     assert all(f.exists() for f in fresh)
     (root / "plain.py").write_text("x = 2\n")  # no compiled function there: still kept
     assert not purge_stale_kernels(root) and all(f.exists() for f in fresh)
+    (root / "plain.py").write_text("jitter = 3\n")  # a word that holds "jit" is not the compiler
+    assert not purge_stale_kernels(root) and all(f.exists() for f in fresh)
     (root / "channel.py").write_text("def f(x):\n    return 2 * x\n")  # a callee edited alone
     assert purge_stale_kernels(root)
     assert not any(f.exists() for f in fresh)

@@ -11,21 +11,24 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 from pathlib import Path
 
 _PACKAGE = Path(__file__).resolve().parents[2]  # src/firefly_vlp
 
 #: The modules whose functions are compiled by name elsewhere (``jit(channel.lambertian_w)``,
 #: ``jit(inputs.debias_step)``); every other compiled function lives in a module that uses the
-#: compiler (``jit``).
+#: compiler (the word ``jit``; "jitter" is not it).
 COMPILED_FROM = ("channel.py", "testbed.py", "localize/inputs.py")
+
+_USES_THE_COMPILER = re.compile(r"\bjit\b")
 
 
 def kernel_sources(package: Path = _PACKAGE) -> list[Path]:
     """The package's files that hold compiled functions, sorted."""
     found = {package / name for name in COMPILED_FROM if (package / name).exists()}
     for path in package.rglob("*.py"):
-        if "jit" in path.read_text(encoding="utf-8"):
+        if _USES_THE_COMPILER.search(path.read_text(encoding="utf-8")):
             found.add(path)
     return sorted(found)
 

@@ -160,63 +160,54 @@ def is_causal(localizer: Localizer) -> bool:
     return bool(getattr(localizer, "causal", True))
 
 
-def hold_missing(
-    position_m: FloatArray,
-    fixed: np.ndarray,
-    degraded: np.ndarray | None = None,
-    before_m: FloatArray | None = None,
-) -> tuple[FloatArray, np.ndarray]:
-    """Hold the last fix over epochs without one; returns positions and status (causal).
-
-    ``degraded`` (n,) marks the fixes made under a suspected fault or weak geometry;
-    ``before_m`` (3,) is the last fix before these epochs, if any (held until the first)."""
-    last = np.where(fixed, np.arange(len(fixed)), -1)
-    last = np.maximum.accumulate(last) if len(last) else last
-    initial = np.full(3, np.nan) if before_m is None else np.asarray(before_m, dtype=float)
-    held = np.where(last[:, None] >= 0, position_m[np.maximum(last, 0)], initial)
-    made = STATUS_OK if degraded is None else np.where(degraded, STATUS_DEGRADED, STATUS_OK)
-    none = STATUS_NONE if before_m is None else STATUS_HELD
-    status = np.where(fixed, made, np.where(last >= 0, STATUS_HELD, none))
-    return held, status
-
-
 def measured(testbed: Testbed, power_w: FloatArray) -> np.ndarray:
     """Readings (n, L) that count towards a fix: usable, and their line of sight (the reading
     less the room's diffuse light, channel eq. 1b) not far below the noise floor."""
     power = np.asarray(power_w, dtype=float)
-    usable = testbed.noise.usable(power)
+    return _counted(testbed, power, testbed.noise.usable(power))
+
+
+def _counted(testbed: Testbed, power_w: FloatArray, usable: np.ndarray) -> np.ndarray:
+    """:func:`measured` from the readings (n, L) and which of them are usable (n, L)."""
     with np.errstate(invalid="ignore"):
-        return usable & (line_of_sight_power(testbed, power) >= FAINT_FRACTION * testbed.noise.floor_w)
+        return usable & (line_of_sight_power(testbed, power_w) >= FAINT_FRACTION * testbed.noise.floor_w)
 
 
 def screened_fixes(testbed: Testbed, power_w: FloatArray, position_m: FloatArray) -> FloatArray:
     """Fixes (n, 3) with NaN where the epoch is no fix: fewer than three readings that count
     (:func:`measured`), a position outside the room by more than :data:`ROOM_MARGIN_M`, or one
     at which the forward model (level receiver) misses the readings by :data:`MAX_MODEL_MISS`."""
-    pos = np.asarray(position_m, dtype=float)
-    power = np.asarray(power_w, dtype=float)
-    room = np.asarray(testbed.room_m, dtype=float)
-    with np.errstate(invalid="ignore"):
-        inside = np.all((pos >= -ROOM_MARGIN_M) & (pos <= room + ROOM_MARGIN_M), axis=-1)
-    counted = measured(testbed, power)
-    good = inside & (counted.sum(-1) >= 3)
-    if good.any():
-        # The forward model's miss (median over the LEDs that count; ≥ 3 in every row checked),
-        # compiled: numpy's per-call cost on one row was most of a streamed epoch's.
-        from firefly_vlp.localize.compiled import model, screen  # numba: imported on first use
+    from firefly_vlp.localize.compiled import screen  # numba: imported on first use
 
-        miss = np.empty(len(pos))
-        screen.model_miss_rows(
-            model.model_arrays(testbed, 0.0),
-            float(testbed.noise.floor_w),
-            np.ascontiguousarray(power),
-            np.ascontiguousarray(counted),
-            np.ascontiguousarray(pos),
-            good,
-            miss,
-        )
-        good &= ~(miss > np.log(MAX_MODEL_MISS))
-    return np.where(good[:, None], pos, np.nan)
+    fix = np.empty((len(position_m), 3))
+    screen.screen_rows(*_screen_inputs(testbed, power_w, measured(testbed, power_w), position_m), fix)
+    return fix
+
+
+def _screen_inputs(
+    testbed: Testbed, power_w: FloatArray, counted: np.ndarray, position_m: FloatArray
+) -> tuple[tuple, float, FloatArray, np.ndarray, FloatArray, FloatArray, float, float]:
+    """The compiled screen's inputs (:func:`~firefly_vlp.localize.compiled.screen.screen_rows`):
+    the forward model (level receiver), the floor, the readings and which count, the positions,
+    the room and its margin, the largest miss in log.  (Compiled: numpy's per-call cost on one
+    row was most of a streamed epoch's.)"""
+    from firefly_vlp.localize.compiled import model  # numba: imported on first use
+
+    return (
+        model.model_arrays(testbed, 0.0),
+        float(testbed.noise.floor_w),
+        np.ascontiguousarray(power_w, dtype=float),
+        np.ascontiguousarray(counted),
+        np.ascontiguousarray(position_m, dtype=float),
+        np.asarray(testbed.room_m, dtype=float),
+        ROOM_MARGIN_M,
+        _MAX_LOG_MISS,
+    )
+
+
+_MAX_LOG_MISS = float(np.log(MAX_MODEL_MISS))
+#: Status codes of the compiled hold (:func:`~firefly_vlp.localize.compiled.screen.hold_rows`).
+_STATUS_NAMES = np.array(STATUSES)
 
 
 def check_layout(testbed: Testbed) -> None:
@@ -267,10 +258,21 @@ def screened_estimates(
     """Estimates of epochs (n,) from their fixes (n, 3), NaN where none: screened
     (:func:`screened_fixes`), flagged degraded on weak geometry or where ``degraded`` (n,),
     held over epochs without one (from ``before_m``, the last fix before them, if any)."""
-    usable = testbed.noise.usable(power_w)
-    pos = screened_fixes(testbed, power_w, position_m)
+    from firefly_vlp.localize.compiled import screen  # numba: imported on first use
+
+    power = np.asarray(power_w, dtype=float)
+    usable = testbed.noise.usable(power)
     flagged = weak_geometry(testbed, usable)
     if degraded is not None:
         flagged = flagged | degraded
-    held, status = hold_missing(pos, np.all(np.isfinite(pos), axis=-1), flagged, before_m)
-    return Estimates(t_s=t_s, position_m=held, evals=evals, n_leds=usable.sum(-1), status=status)
+    before = np.full(3, np.nan) if before_m is None else np.asarray(before_m, dtype=float)
+    fix, held, status = (
+        np.empty((len(power), 3)),
+        np.empty((len(power), 3)),
+        np.empty(len(power), dtype=np.int64),
+    )
+    screen.screen_rows(*_screen_inputs(testbed, power, _counted(testbed, power, usable), position_m), fix)
+    screen.hold_rows(fix, np.ascontiguousarray(flagged), before, held, status)
+    return Estimates(
+        t_s=t_s, position_m=held, evals=evals, n_leds=usable.sum(-1), status=_STATUS_NAMES[status]
+    )

@@ -6,7 +6,8 @@ one module per job beside what it computes:
 * :mod:`.solve`: Firefly's Levenberg–Marquardt solve and linear start (trilateration, firefly);
 * :mod:`.sweep`: Indirect-H's exhaustive and fast height sweeps;
 * :mod:`.swarm`: PSO's fitness and swarm;
-* :mod:`.screen`: the fix screen's forward-model miss (:func:`~firefly_vlp.localize.base.screened_fixes`);
+* :mod:`.screen`: the fix screen (:func:`~firefly_vlp.localize.base.screened_fixes`) and the hold
+  of the last fix (:func:`~firefly_vlp.localize.base.screened_estimates`);
 * :mod:`.height` (with :mod:`.height_state`, its arrays, and :mod:`.barometer_screen`): Firefly's
   height filter, its event functions and their dispatch (streaming: one call per sample; batch:
   a whole event table).

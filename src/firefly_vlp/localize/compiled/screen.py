@@ -44,3 +44,63 @@ def model_miss_rows(
             ordered = np.sort(miss[:k])
             half = k // 2
             miss_out[r] = ordered[half] if k % 2 else (ordered[half - 1] + ordered[half]) / 2
+
+
+@jit
+def screen_rows(
+    model: tuple,
+    floor_w: float,
+    power_w: np.ndarray,
+    counted: np.ndarray,
+    position_m: np.ndarray,
+    room_m: np.ndarray,
+    margin_m: float,
+    max_log_miss: float,
+    fix_out: np.ndarray,
+) -> None:
+    """:func:`~firefly_vlp.localize.base.screened_fixes` row by row: each row's position
+    (n, 3) into ``fix_out``, or NaN where it lies outside the room (0..``room_m`` (3,)) by more
+    than ``margin_m``, fewer than three readings are ``counted`` (n, L), or the forward model
+    misses them (:func:`model_miss_rows`) by more than ``max_log_miss`` (in log)."""
+    n, n_leds = counted.shape
+    good = np.zeros(n, dtype=np.bool_)
+    for r in range(n):
+        inside = True
+        for k in range(3):
+            p = position_m[r, k]
+            if not (p >= -margin_m and p <= room_m[k] + margin_m):  # NaN is outside
+                inside = False
+        readings = 0
+        for i in range(n_leds):
+            readings += counted[r, i]
+        good[r] = inside and readings >= 3
+    miss = np.empty(n)
+    model_miss_rows(model, floor_w, power_w, counted, position_m, good, miss)
+    for r in range(n):
+        keep = good[r] and not miss[r] > max_log_miss
+        for k in range(3):
+            fix_out[r, k] = position_m[r, k] if keep else math.nan
+
+
+@jit
+def hold_rows(
+    fix_m: np.ndarray,
+    flagged: np.ndarray,
+    before_m: np.ndarray,
+    held_out: np.ndarray,
+    status_out: np.ndarray,
+) -> None:
+    """Hold the last fix over the rows (n, 3) without one (a NaN), causal; from ``before_m``
+    (3,), the last fix before these rows (NaN: none yet), until the first.  Into ``held_out``
+    (n, 3) and ``status_out`` (n,), the index in :data:`~firefly_vlp.localize.base.STATUSES`:
+    0 ok, 1 degraded (a fix where ``flagged`` (n,)), 2 held, 3 none."""
+    last0, last1, last2 = before_m[0], before_m[1], before_m[2]
+    have = not math.isnan(last0)
+    for r in range(fix_m.shape[0]):
+        x, y, z = fix_m[r, 0], fix_m[r, 1], fix_m[r, 2]
+        if math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
+            last0, last1, last2, have = x, y, z, True
+            status_out[r] = 1 if flagged[r] else 0
+        else:
+            status_out[r] = 2 if have else 3
+        held_out[r, 0], held_out[r, 1], held_out[r, 2] = last0, last1, last2

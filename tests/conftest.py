@@ -98,6 +98,21 @@ def load_real_flight(flights_dir: Path) -> Callable[[str], FlightLog]:
 
 
 @pytest.fixture(scope="session")
+def real_logs(load_real_flight: Callable[[str], FlightLog]) -> dict[str, FlightLog]:
+    """The eight real logs by flight name (``"t1"`` .. ``"t8"``), read once for the whole run.
+    Their arrays are read-only: a test that changes a reading works on a copy, never on the
+    logs the other tests share."""
+    logs = {}
+    for flight in FLIGHTS:
+        log = load_real_flight(flight)
+        for stream in log.streams.values():
+            stream.t_s.flags.writeable = False
+            stream.values.flags.writeable = False
+        logs[flight] = log
+    return logs
+
+
+@pytest.fixture(scope="session")
 def flight_t1(flights_dir: Path) -> FlightLog:
     """Real flight t1 (its acceleration table ends with a NaN-time row: a DataWarning)."""
     with pytest.warns(DataWarning, match=r"logcurve_t1\.mat:axayaz: dropped 1 trailing row"):

@@ -30,8 +30,8 @@ def _load(path: Path):
 
 
 @pytest.fixture(scope="module")
-def campaign():
-    logs = [_load(p) for p in PATHS]
+def campaign(real_logs):
+    logs = list(real_logs.values())
     return logs, evaluate(logs, ["firefly", "indirect-h"]).summary.set_index("method")
 
 
@@ -76,8 +76,8 @@ def test_real_flight_is_localized_causally() -> None:
 
 
 @pytest.fixture(scope="module")
-def calibrated_campaign():
-    logs = [_load(p) for p in PATHS]
+def calibrated_campaign(real_logs):
+    logs = list(real_logs.values())
     result = evaluate(logs, ["firefly", "fusion"], calibration=LEAVE_ONE_OUT)
     return result.summary.set_index("method")
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -19,7 +18,6 @@ import pytest
 
 from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs, score
 from firefly_vlp.flight import Barometer, PaperRoute, SensorSuite
-from firefly_vlp.io import read_firefly_mat
 from firefly_vlp.localize import get_localizer
 from firefly_vlp.localize.base import STATUS_OK
 from firefly_vlp.log import FlightLog
@@ -66,10 +64,8 @@ def test_a_simulated_barometer_step_at_any_phase(when: str, step_m: float) -> No
 
 
 @pytest.fixture(scope="module")
-def real_t1_t4() -> list[FlightLog]:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the logs' known trailing rows
-        logs = [read_firefly_mat(p) for p in PATHS]
+def real_t1_t4(real_logs: dict[str, FlightLog]) -> list[FlightLog]:
+    logs = list(real_logs.values())
     return calibrated_logs(logs, LEAVE_ONE_OUT)[:4]
 
 

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from firefly_vlp.flight import Barometer, PaperRoute, SensorSuite
-from firefly_vlp.io import read_firefly_mat
 from firefly_vlp.localize.liftoff import AIRBORNE, RESTING, SPINNING, LiftoffDetector
 from firefly_vlp.log import FlightLog
 from firefly_vlp.simulate.direct_readings import DirectReadings
@@ -99,13 +97,11 @@ def test_a_drone_left_on_its_pad_never_lifts_off() -> None:
 
 
 @pytest.mark.skipif(len(PATHS) != 8, reason=f"the eight real Firefly logs are not in {FLIGHTS}")
-def test_lift_off_of_the_real_flights() -> None:
+def test_lift_off_of_the_real_flights(real_logs: dict[str, FlightLog]) -> None:
     """On every real flight the motors spin up 0.5-1.3 s before the truth rises 3 cm, and
     lift-off is told within 0.1 s of that on t1-t4 (where the thresholds were chosen) and within
     0.25 s on t5-t8 (checked; t5 is the latest, +0.23 s)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the logs' known trailing rows
-        logs = [read_firefly_mat(p) for p in PATHS]
+    logs = list(real_logs.values())
     for k, log in enumerate(logs):
         detector, _ = _detect(log)
         lift = true_liftoff_s(log)

@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +24,6 @@ from firefly_vlp.analysis.evaluate import flight_stats, score
 from firefly_vlp.channel import received_power
 from firefly_vlp.errors import InputError
 from firefly_vlp.flight import PaperRoute
-from firefly_vlp.io import read_firefly_mat
 from firefly_vlp.localize.base import STATUS_HELD, STATUS_OK
 from firefly_vlp.localize.pso import Pso, PsoParams, _raw_uniform, fitness, pso_fix, search_box
 from firefly_vlp.log import FlightLog, Stream
@@ -202,10 +200,8 @@ def test_no_room_above_the_leds_raises_input_error() -> None:
 
 @needs_flights
 @pytest.mark.slow
-def test_real_flights_match_the_papers_pso_figure() -> None:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # known trailing NaN rows (t1, t4, t5); tested in test_io
-        logs = [read_firefly_mat(p) for p in PATHS]
+def test_real_flights_match_the_papers_pso_figure(real_logs: dict[str, FlightLog]) -> None:
+    logs = list(real_logs.values())
     start = time.perf_counter()
     stats = [flight_stats(score(Pso().locate(log), log)) for log in logs]
     elapsed = time.perf_counter() - start

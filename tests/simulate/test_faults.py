@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +15,6 @@ import pytest
 
 from firefly_vlp.analysis.calibrate import fit_calibration
 from firefly_vlp.analysis.evaluate import Errors, score
-from firefly_vlp.io import read_firefly_mat
 from firefly_vlp.localize import get_localizer
 from firefly_vlp.localize.base import STATUS_DEGRADED, STATUS_OK, Estimates
 from firefly_vlp.log import FlightLog, Stream
@@ -34,10 +32,8 @@ FAULT_START_S = 10.0  # after take-off, in the loop
 
 
 @pytest.fixture(scope="module")
-def flight() -> FlightLog:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        logs = [read_firefly_mat(p) for p in PATHS]
+def flight(real_logs: dict[str, FlightLog]) -> FlightLog:
+    logs = list(real_logs.values())
     calibration = fit_calibration(logs[1:], fit_order=True)
     return logs[0].with_testbed(calibration.apply(logs[0].testbed))
 
@@ -163,11 +159,9 @@ def test_a_knock_that_runs_fusions_height_off_is_caught_by_the_leds(flight: Flig
 
 
 @pytest.fixture(scope="module")
-def t1_t3() -> dict[tuple[str, str], FlightLog]:
+def t1_t3(real_logs: dict[str, FlightLog]) -> dict[tuple[str, str], FlightLog]:
     """t1 and t3, as they are and calibrated on the other seven flights (each fit once)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        logs = {p.stem.removeprefix("logcurve_"): read_firefly_mat(p) for p in PATHS}
+    logs = real_logs
     out = {}
     for name in ("t1", "t3"):
         others = [log for other, log in logs.items() if other != name]

@@ -175,30 +175,10 @@ class Noise:
         return expected_reading_w(np.asarray(power_w, dtype=float), self.floor_w)
 
 
-#: LEDs are on one line seen from above when the smaller spread of their horizontal positions
-#: (the square root of the smaller eigenvalue of their covariance, m) is at most this fraction of
-#: the larger: a 2D solve's normal matrix is then (nearly) singular, and a fix mirrored across
-#: the line fits as well as the fix.  (All at one point: both spreads 0, on one line too.)
-COLLINEAR_RATIO = 0.05
-
-
 def expected_reading_w(power_w: Any, floor_w: Any) -> Any:
     """:meth:`Noise.expected_reading_w`'s sqrt(M² + floor²), for arrays or floats (the compiled
     kernels compile it from this source)."""
     return np.sqrt(power_w**2 + floor_w**2)
-
-
-def on_one_line(xy_m: FloatArray, use: np.ndarray) -> np.ndarray:
-    """Whether the used LEDs (..., L) of horizontal positions ``xy_m`` (L, 2) are (nearly) on one
-    line seen from above (see :data:`COLLINEAR_RATIO`), (...) bool."""
-    use = np.asarray(use, dtype=bool)
-    w = use.astype(float)
-    count = np.maximum(w.sum(-1), 1.0)[..., None]
-    mean = (w @ xy_m) / count  # (..., 2)
-    centred = xy_m - mean[..., None, :]  # (..., L, 2)
-    cov = np.einsum("...l,...li,...lj->...ij", w, centred, centred) / count[..., None]
-    eig = np.linalg.eigvalsh(cov)  # ascending
-    return np.sqrt(np.maximum(eig[..., 0], 0.0)) <= COLLINEAR_RATIO * np.sqrt(np.maximum(eig[..., 1], 0.0))
 
 
 def _present(readings: FloatArray) -> np.ndarray:

@@ -35,7 +35,7 @@ import numpy as np
 from firefly_vlp.channel import line_of_sight_power
 from firefly_vlp.errors import InputError
 from firefly_vlp.log import FlightLog
-from firefly_vlp.testbed import FloatArray, Testbed, on_one_line
+from firefly_vlp.testbed import FloatArray, Testbed
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -219,6 +219,26 @@ def screened_fixes(testbed: Testbed, power_w: FloatArray, position_m: FloatArray
     return np.where(good[:, None], pos, np.nan)
 
 
+#: LEDs are on one line seen from above when the smaller spread of their horizontal positions
+#: (the square root of the smaller eigenvalue of their covariance, m) is at most this fraction of
+#: the larger: a 2D solve's normal matrix is then (nearly) singular, and a fix mirrored across
+#: the line fits as well as the fix.  (All at one point: both spreads 0, on one line too.)
+COLLINEAR_RATIO = 0.05
+
+
+def on_one_line(xy_m: FloatArray, use: np.ndarray) -> np.ndarray:
+    """Whether the used LEDs (..., L) of horizontal positions ``xy_m`` (L, 2) are (nearly) on one
+    line seen from above (see :data:`COLLINEAR_RATIO`), (...) bool."""
+    use = np.asarray(use, dtype=bool)
+    w = use.astype(float)
+    count = np.maximum(w.sum(-1), 1.0)[..., None]
+    mean = (w @ xy_m) / count  # (..., 2)
+    centred = xy_m - mean[..., None, :]  # (..., L, 2)
+    cov = np.einsum("...l,...li,...lj->...ij", w, centred, centred) / count[..., None]
+    eig = np.linalg.eigvalsh(cov)  # ascending
+    return np.sqrt(np.maximum(eig[..., 0], 0.0)) <= COLLINEAR_RATIO * np.sqrt(np.maximum(eig[..., 1], 0.0))
+
+
 def check_layout(testbed: Testbed) -> None:
     """Refuse to localize in a testbed whose LEDs all lie on one line (or at one point) seen
     from above: no fix could tell a position from its mirror image (InputError, one line).
@@ -232,7 +252,7 @@ def check_layout(testbed: Testbed) -> None:
 
 def weak_geometry(testbed: Testbed, usable: np.ndarray) -> np.ndarray:
     """Epochs (n,) whose usable LEDs (n, L) are (nearly) on one line seen from above
-    (:func:`~firefly_vlp.testbed.on_one_line`): a 2D solve from them is ill-conditioned, and its
+    (:func:`on_one_line`): a 2D solve from them is ill-conditioned, and its
     fix is "degraded".  (A testbed whose LEDs all lie so is refused when it is built.)"""
     use = np.atleast_2d(np.asarray(usable, dtype=bool))
     if len(use) == 1:  # a streamed epoch: one of few patterns, each decided once

@@ -17,6 +17,8 @@ KERNEL_MODULES = (
     "firefly_vlp.localize.compiled.swarm",
     "firefly_vlp.localize.compiled.screen",
     "firefly_vlp.localize.compiled.height",
+    "firefly_vlp.localize.compiled.height_state",
+    "firefly_vlp.localize.compiled.barometer_screen",
     "firefly_vlp.localize.fusion.kernels",
 )
 
@@ -63,6 +65,8 @@ def test_a_cache_from_other_sources_is_removed_and_one_from_these_kept(tmp_path:
     assert not purge_stale_kernels(root)  # the same sources: the cache is kept
     assert all(f.exists() for f in fresh)
     (root / "plain.py").write_text("x = 2\n")  # no compiled function there: still kept
+    assert not purge_stale_kernels(root) and all(f.exists() for f in fresh)
+    (root / "plain.py").write_text("jitter = 3\n")  # a word that holds "jit" is not the compiler
     assert not purge_stale_kernels(root) and all(f.exists() for f in fresh)
     (root / "channel.py").write_text("def f(x):\n    return 2 * x\n")  # a callee edited alone
     assert purge_stale_kernels(root)

@@ -1,12 +1,15 @@
 """The fusion filter's models, each with its Jacobian, and the Kalman updates that use them.
 
-State x = [p (3), v (3), b] (:data:`P`, :data:`V`, :data:`B`; :data:`DIM` = 7).
+State x = [p (3), v (3), b, c, Δm] (:data:`P`, :data:`V`, :data:`B`, :data:`C`, :data:`M`;
+:data:`DIM` = 9): position, velocity, the barometer's zero offset, and the LEDs' common gain
+error (log) and Lambertian order error (the two a calibration fits, here learnt in flight).
 
 * Process (eq. 10-11): x ← F(dt)·x + inputs, P ← F P Fᵀ + Q(dt) (:func:`transition_matrix`,
   :func:`process_noise`, :func:`predict`); F is also the mean's Jacobian.
 * Received power (eq. 12), LED by LED in log space, through the one forward model (the
   channel's eq. 1 and 2, compiled from :mod:`~firefly_vlp.channel`'s source):
   :func:`power_measurement`.
+* Received power from LEDs of gain e^c and order m_i + Δm (:func:`power_measurement`).
 * Barometer: y = p_z + b (:func:`barometer_measurement`).
 * Bounds (the take-off pad, the room, the LED plane): a coordinate measured,
   :func:`bound_measurement`.
@@ -27,8 +30,9 @@ from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.localize.trilateration import TINY_W
 from firefly_vlp.testbed import FloatArray, Testbed
 
-#: State layout: position, velocity, barometer offset; the state's dimension.
-P, V, B, DIM = slice(0, 3), slice(3, 6), 6, 7
+#: State layout: position, velocity, barometer offset, the LEDs' common gain (log) and order
+#: errors; the state's dimension.
+P, V, B, C, M, DIM = slice(0, 3), slice(3, 6), 6, 7, 8, 9
 
 
 def _kernels():
@@ -49,16 +53,31 @@ def transition_matrix(dt: float, prm: FusionParams) -> np.ndarray:
     """F of eq. 10-11 over ``dt`` (the acceleration enters as an input, not through F).
 
     Vertical: p_z ← p_z + v_z·dt; horizontal: v ← φ·v, p ← p + τ·(1 − φ)·v, φ = e^(−dt/τ); b
-    constant.  It depends on the step's length only, and F(dt₁)·F(dt₂) = F(dt₁ + dt₂).
+    constant; c ← e^(−dt/τ_c)·c.  It depends on the step's length only, and F(dt₁)·F(dt₂) =
+    F(dt₁ + dt₂).
     """
-    return _kernels().transition(float(dt), prm.horizontal_velocity_time_s)
+    return _kernels().transition(float(dt), prm.horizontal_velocity_time_s, prm.power_common_time_s)
 
 
 def process_noise(dt: float, prm: FusionParams) -> np.ndarray:
     """Q over ``dt`` (eq. 11): continuous white acceleration on each axis (densities q_h, q_h,
-    q_z) integrated over the step, and a random-walk barometer offset."""
-    return _kernels().process_noise(
-        float(dt), prm.horizontal_acc_density, prm.vertical_acc_density, prm.baro_drift_std_m_per_sqrt_s
+    q_z) integrated over the step, a random-walk barometer offset, and the LEDs' common gain
+    and order errors as Gauss-Markov processes (σ_c, σ_m, τ_c)."""
+    return _kernels().process_noise(float(dt), *process_arguments(prm)[1:7])
+
+
+def process_arguments(prm: FusionParams) -> tuple[float, float, float, float, float, float, float, bool]:
+    """The process model's parameters in the order the kernels take them (after dt): τ, q_h,
+    q_z, σ_b, σ_c, σ_m, τ_c and whether the horizontal acceleration drives the state."""
+    return (
+        prm.horizontal_velocity_time_s,
+        prm.horizontal_acc_density,
+        prm.vertical_acc_density,
+        prm.baro_drift_std_m_per_sqrt_s,
+        prm.power_gain_std,
+        prm.power_order_std,
+        prm.power_common_time_s,
+        prm.use_horizontal_acceleration,
     )
 
 
@@ -68,17 +87,7 @@ def predict(
     """Eq. 10-11 over dt: the vertical axis driven by the held acceleration ``a`` (3,) (all
     three with ``use_horizontal_acceleration``), the horizontal velocity decaying."""
     x, cov = np.array(x, dtype=float), np.array(cov, dtype=float)
-    _kernels().predict(
-        x,
-        cov,
-        np.ascontiguousarray(a, dtype=float),
-        float(dt),
-        prm.horizontal_velocity_time_s,
-        prm.horizontal_acc_density,
-        prm.vertical_acc_density,
-        prm.baro_drift_std_m_per_sqrt_s,
-        prm.use_horizontal_acceleration,
-    )
+    _kernels().predict(x, cov, np.ascontiguousarray(a, dtype=float), float(dt), *process_arguments(prm))
     return x, cov
 
 
@@ -134,6 +143,25 @@ def scalar_update(
     return x, cov
 
 
+def horizontal_update(
+    x: np.ndarray, cov: np.ndarray, fix: np.ndarray, std_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The state updated with a 2D fix (2,) of spread ``std_m`` as a measurement of x and y
+    that moves the horizontal position and speed only (a Schmidt update: the gain's other rows
+    zeroed, the covariance in Joseph form, so it stays that of the estimate): the fix is taken
+    at the filter's own height, so it must not move the height or the barometer's offset."""
+    x, cov = x.copy(), cov.copy()
+    horizontal = [0, 1, 3, 4]
+    for axis in range(2):
+        gain = np.zeros(len(x))
+        gain[horizontal] = cov[horizontal, axis] / (cov[axis, axis] + std_m**2)
+        x += gain * (float(fix[axis]) - x[axis])
+        a = np.eye(len(x))
+        a[:, axis] -= gain
+        cov = a @ cov @ a.T + std_m**2 * np.outer(gain, gain)
+    return x, 0.5 * (cov + cov.T)
+
+
 def power_update(
     testbed: Testbed,
     x: np.ndarray,
@@ -184,14 +212,18 @@ __all__ = [
     "BAROMETER_ROW",
     "DIM",
     "B",
+    "C",
+    "M",
     "P",
     "V",
     "barometer_measurement",
     "bound_measurement",
+    "horizontal_update",
     "model_arrays",
     "power_measurement",
     "power_update",
     "predict",
+    "process_arguments",
     "process_noise",
     "scalar_update",
     "transition_matrix",

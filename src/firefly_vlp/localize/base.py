@@ -274,14 +274,18 @@ def screened_estimates(
     evals: np.ndarray,
     degraded: np.ndarray | None = None,
     before_m: FloatArray | None = None,
+    *,
+    usable: np.ndarray | None = None,
 ) -> Estimates:
     """Estimates of epochs (n,) from their fixes (n, 3), NaN where none: screened
     (:func:`screened_fixes`), flagged degraded on weak geometry or where ``degraded`` (n,),
-    held over epochs without one (from ``before_m``, the last fix before them, if any)."""
+    held over epochs without one (from ``before_m``, the last fix before them, if any).
+    ``usable`` (n, L) is the readings' ``Noise.usable`` when the caller has it."""
     from firefly_vlp.localize.compiled import screen  # numba: imported on first use
 
     power = np.asarray(power_w, dtype=float)
-    usable = testbed.noise.usable(power)
+    if usable is None:
+        usable = testbed.noise.usable(power)
     flagged = weak_geometry(testbed, usable)
     if degraded is not None:
         flagged = flagged | degraded

@@ -144,10 +144,11 @@ def drift_reference(
     every usable LED stands ``drift_min_snr`` above the noise floor.
     """
     n = len(power_w)
-    ih = np.full((n, 3), np.nan)
     evals = np.zeros(n, dtype=int)
-    if sweep.any():
-        ih[sweep], evals[sweep] = indirect_h_fix(testbed, power_w[sweep], params.indirect_h)
+    if not sweep.any():  # no Indirect-H at these epochs (3 in 4 streamed ones): no heights to gate
+        return np.full(n, np.nan), evals
+    ih = np.full((n, 3), np.nan)
+    ih[sweep], evals[sweep] = indirect_h_fix(testbed, power_w[sweep], params.indirect_h)
     with np.errstate(invalid="ignore"):
         weakest = np.min(np.where(usable, power_w, np.inf), axis=-1)
     trusted = weakest >= params.drift_min_snr * testbed.noise.floor_w
@@ -273,7 +274,7 @@ class FireflyStream(StreamingLocalizer):
         pos, _, evals = fixes(self.testbed, power_w, usable, steps.z_m, tilt, steps.ih_evals)
         # Not a fix from readings far below the floor or outside the room; degraded while a
         # sensor fault is suspected or the LEDs are on one line (localize.base).
-        return self.held(t_s, power_w, pos, evals, steps.faults)
+        return self.held(t_s, power_w, pos, evals, steps.faults, usable=usable)
 
 
 class _Prepared(Sequence[Any]):

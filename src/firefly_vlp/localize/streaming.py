@@ -188,12 +188,17 @@ class StreamingLocalizer:
         position_m: FloatArray,
         evals: np.ndarray,
         degraded: np.ndarray | None = None,
+        *,
+        usable: np.ndarray | None = None,
     ) -> Estimates:
         """Estimates from the epochs' fixes (n, 3), NaN where none: screened, flagged degraded
         on weak geometry or ``degraded`` (n,), held over epochs without one, from the last fix
-        of the epochs before (:func:`~firefly_vlp.localize.base.screened_estimates`)."""
+        of the epochs before (:func:`~firefly_vlp.localize.base.screened_estimates`; ``usable``
+        the readings' ``Noise.usable``, if the caller has it)."""
         last = self._last_fix
-        estimates = screened_estimates(self.testbed, t_s, power_w, position_m, evals, degraded, last)
+        estimates = screened_estimates(
+            self.testbed, t_s, power_w, position_m, evals, degraded, last, usable=usable
+        )
         if len(estimates) and estimates.status[-1] != STATUS_NONE:
             self._last_fix = estimates.position_m[-1].copy()
         return estimates

@@ -8,7 +8,7 @@ from collections import deque
 import numpy as np
 import pytest
 
-from firefly_vlp.localize.fusion.guards import _median
+from firefly_vlp.localize.fusion.guards import _median_of as _median
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 5])

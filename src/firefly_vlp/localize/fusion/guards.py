@@ -24,6 +24,7 @@ from enum import Enum
 
 import numpy as np
 
+from firefly_vlp.localize.compiled.barometer_screen import median
 from firefly_vlp.localize.fusion.init import fixes_at
 from firefly_vlp.localize.fusion.models import B
 from firefly_vlp.localize.fusion.params import FusionParams
@@ -153,21 +154,17 @@ class StepDetector:
                 self.recent.extend(after - jump)
                 return True, jump
             return False, 0.0
-        if len(self.recent) >= 3 and abs(innovation - _median(self.recent)) > prm.baro_jump_trigger_m:
+        if len(self.recent) >= 3 and abs(innovation - _median_of(self.recent)) > prm.baro_jump_trigger_m:
             self.watch, self.watch_t = [innovation], t_s
             return True, 0.0
         self.recent.append(innovation)
         return False, 0.0
 
 
-def _median(values: deque[float]) -> float:
-    """``np.median`` of a few floats (the same number: the middle one, or the mean of the two
-    middle ones), at every barometer sample without numpy's overhead on five values (~20 µs)."""
-    ordered = sorted(values)
-    if any(math.isnan(v) for v in ordered):
-        return math.nan
-    n = len(ordered)
-    return ordered[n // 2] if n % 2 else (ordered[n // 2 - 1] + ordered[n // 2]) / 2
+def _median_of(values: deque[float]) -> float:
+    """``np.median`` of a few floats, bit for bit, by the barometer screen's compiled median
+    (at every barometer sample: without numpy's overhead on five values, ~20 µs)."""
+    return median(np.fromiter(values, dtype=float, count=len(values)), 0, len(values))
 
 
 def reanchor(

@@ -125,13 +125,21 @@ def _visible(testbed: Testbed, cos_psi: FloatArray, cos_theta: FloatArray) -> Fl
     return visible(cos_psi, cos_theta, np.cos(testbed.photodiode.fov_half_angle_rad))
 
 
-def lambertian_w(k_w: Any, m: Any, cos_psi: Any, cos_theta: Any, d_m: Any) -> Any:
-    """Eq. 1 from the geometry, before the visibility cut: the one place it is written.
+def lambertian_pattern(m: Any, cos_psi: Any) -> Any:
+    """Eq. 1's radiation pattern of an LED of order m, |cos ψ|^m (arrays or, compiled, floats):
+    the one place it is written.  PSO's kernel raises the same |cos ψ| to the same m with its
+    own vectorised power (:mod:`~firefly_vlp.localize.compiled.vector_pow`), not libm's."""
+    return abs(cos_psi) ** m
+
+
+def lambertian_w(k_w: Any, pattern: Any, cos_theta: Any, d_m: Any) -> Any:
+    """Eq. 1 from the LED's pattern |cos ψ|^m (:func:`lambertian_pattern`) and the rest of the
+    geometry, before the visibility cut: the one place it is written.
 
     Plain arithmetic, so that it runs on numpy arrays (:func:`received_power`) and, compiled, on
     floats inside the localizers' compiled kernels (:mod:`~firefly_vlp.localize.compiled`).
     """
-    return k_w * abs(cos_psi) ** m * cos_theta / d_m**2
+    return k_w * pattern * cos_theta / d_m**2
 
 
 def total_power_w(direct_w: Any, diffuse_w: Any) -> Any:
@@ -163,7 +171,7 @@ def _lambertian(
     """Eq. 1 for a testbed's LEDs ``leds``, (..., L)."""
     k_w, m = testbed.power_constants_w[leds], testbed.lambertian_orders[leds]
     with np.errstate(invalid="ignore", divide="ignore"):
-        return lambertian_w(k_w, m, cos_psi, cos_theta, d)
+        return lambertian_w(k_w, lambertian_pattern(m, cos_psi), cos_theta, d)
 
 
 def received_power(

@@ -215,13 +215,49 @@ def test_real_flights_match_the_papers_pso_figure(real_logs: dict[str, FlightLog
     [np.random.PCG64, np.random.PCG64DXSM, np.random.Philox, np.random.SFC64, np.random.MT19937],
 )
 def test_the_swarms_draws_are_the_generators_own(bit_generator: type) -> None:
-    """The swarm's uniform draws (raw 64-bit outputs, made doubles in the kernel) equal
-    ``Generator.random``'s, and leave the generator where it would have been."""
-    from firefly_vlp.localize.compiled.swarm import _unit
+    """The swarm's uniform draws of each step (made in the kernel from a PCG64 state, else from
+    raw 64-bit outputs drawn beforehand) equal ``Generator.random``'s, and leave the generator
+    where it would have been."""
+    from firefly_vlp.localize.compiled import pcg64
+    from firefly_vlp.localize.compiled.swarm import draws
 
-    ours, numpy_own = np.random.Generator(bit_generator(7)), np.random.Generator(bit_generator(7))
-    raw = _raw_uniform(ours, (3, 2, 5, 3))
-    assert raw.dtype == np.uint64 and raw.shape == (3, 2, 5, 3)
-    doubles = np.array([_unit(value) for value in raw.ravel()]).reshape(raw.shape)
-    np.testing.assert_array_equal(doubles, numpy_own.random((3, 2, 5, 3)))
-    np.testing.assert_array_equal(ours.random(4), numpy_own.random(4))
+    shape = (3, 2, 5, 3)  # (steps, 2, particles, 3)
+    ours = [np.random.Generator(bit_generator(seed)) for seed in (7, 8)]
+    numpy_own = [np.random.Generator(bit_generator(seed)) for seed in (7, 8)]
+    bits = [g.bit_generator for g in ours]
+    pcg = bit_generator is np.random.PCG64
+    states = pcg64.states_of(bits) if pcg else np.empty((0, 4), dtype=np.uint64)
+    raw = np.empty((0, *shape), np.uint64) if pcg else np.stack([_raw_uniform(g, shape) for g in ours])
+    units = np.empty((2, 3, 5))
+    for e, generator in enumerate(numpy_own):
+        for step, expected in enumerate(generator.random(shape)):
+            draws(states, raw, e, step, units)
+            np.testing.assert_array_equal(units, expected.transpose(0, 2, 1))
+    if pcg:
+        pcg64.set_states(bits, states)
+    for mine, theirs in zip(ours, numpy_own, strict=True):
+        np.testing.assert_array_equal(mine.random(4), theirs.random(4))
+
+
+def test_the_compiled_pcg64_stream_is_numpys_and_keeps_the_buffered_half() -> None:
+    """A long stream from states numpy's own generators made (spawned, one with a buffered 32-bit
+    half), and each generator moved on by exactly the draws made."""
+    from firefly_vlp.localize.compiled import pcg64
+    from firefly_vlp.localize.compiled.swarm import draws
+
+    ours, numpy_own = (np.random.default_rng(3).spawn(3) for _ in range(2))
+    for g in (ours[1], numpy_own[1]):
+        g.integers(0, 2**32, dtype=np.uint32)  # leaves half of a 64-bit output buffered
+    bits = [g.bit_generator for g in ours]
+    states = pcg64.states_of(bits)
+    units = np.empty((2, 3, 400))
+    for e, generator in enumerate(numpy_own):
+        expected = generator.random((5, 2, 400, 3))
+        for step in range(5):
+            draws(states, np.empty((0, 5, 2, 400, 3), np.uint64), e, step, units)
+            np.testing.assert_array_equal(units, expected[step].transpose(0, 2, 1))
+    pcg64.set_states(bits, states)
+    for mine, theirs in zip(ours, numpy_own, strict=True):
+        assert mine.bit_generator.state == theirs.bit_generator.state
+        mine_next, theirs_next = (g.integers(0, 2**32, 3, dtype=np.uint32) for g in (mine, theirs))
+        np.testing.assert_array_equal(mine_next, theirs_next)

@@ -170,24 +170,32 @@ def _swarm(
     upper: FloatArray,
 ) -> FloatArray:
     """Eq. 8-9 for epochs (m, L) that each have three usable LEDs: swarm bests (m, 3)."""
-    from firefly_vlp.localize.compiled import model, swarm  # numba: imported on first use
+    from firefly_vlp.localize.compiled import model, pcg64, swarm  # numba: imported on first use
     from firefly_vlp.localize.trilateration import TINY_W
 
     target = np.where(usable, power_w, 0.0) / testbed.transmit_powers_w  # Pr/Pt (m, L)
     # Each epoch's uniform draws, the start's then each iteration's, from its own generator in
-    # the order the swarm uses them (one call draws what consecutive calls would), as the raw
-    # 64-bit outputs the kernel makes them doubles from.
+    # the order the swarm uses them (one call draws what consecutive calls would): made in the
+    # kernel from the generators' states where they are PCG64 (what ``spawn`` makes of
+    # ``default_rng``'s), else drawn here as the raw 64-bit outputs the kernel makes them from.
     shape = (params.iterations + 1, 2, params.n_particles, 3)
-    draws = np.empty((len(epoch_rngs), *shape), dtype=np.uint64)
-    for k, generator in enumerate(epoch_rngs):
-        draws[k] = _raw_uniform(generator, shape)
+    bit_generators = [rng.bit_generator for rng in epoch_rngs]
+    pcg = all(type(b) is np.random.PCG64 for b in bit_generators)
+    if pcg:
+        states, raw = pcg64.states_of(bit_generators), np.empty((0, *shape), dtype=np.uint64)
+    else:
+        states = np.empty((0, 4), dtype=np.uint64)
+        raw = np.stack([_raw_uniform(rng, shape) for rng in epoch_rngs])
     best = np.empty((len(epoch_rngs), 3))
     swarm.swarm_rows(
         model.model_arrays(testbed, TINY_W),
         np.ascontiguousarray(target),
         np.ascontiguousarray(usable),
         testbed.transmit_powers_w,
-        draws,
+        states,
+        raw,
+        params.n_particles,
+        params.iterations,
         np.asarray(lower, dtype=float),
         np.asarray(upper, dtype=float),
         float(params.inertia),
@@ -195,6 +203,8 @@ def _swarm(
         float(params.social),
         best,
     )
+    if pcg:
+        pcg64.set_states(bit_generators, states)  # where drawing them here would have left them
     return best
 
 

@@ -1,9 +1,10 @@
 """The kernels' shared parts: the compiler's settings, the channel's equations compiled, the
 testbed as the kernels take it, and one LED's received power.
 
-The forward model is the channel's own eq. 1, 1b and 2 (:func:`~firefly_vlp.channel.lambertian_w`,
-:func:`~firefly_vlp.channel.total_power_w`, :func:`~firefly_vlp.channel.lambertian_gradient`),
-compiled here from the same source: no second copy of the equations.
+The forward model is the channel's own eq. 1, 1b and 2 (:func:`~firefly_vlp.channel.lambertian_pattern`,
+:func:`~firefly_vlp.channel.lambertian_w`, :func:`~firefly_vlp.channel.total_power_w`,
+:func:`~firefly_vlp.channel.lambertian_gradient`), compiled here from the same source: no second
+copy of the equations.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ purge_stale_kernels()  # before any kernel loads (numba checks a cache against o
 #: IEEE arithmetic (a division by zero gives inf or NaN, as numpy's), compiled once per install.
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
+lambertian_pattern = jit(channel.lambertian_pattern)
 lambertian_w = jit(channel.lambertian_w)
 lambertian_gradient = jit(channel.lambertian_gradient)
 total_power_w = jit(channel.total_power_w)
@@ -98,7 +100,7 @@ def power_from_geometry(
     Scalars, not the model: a kernel takes the arrays out of the model once, outside its loops
     (an array taken out of the tuple inside an inner loop costs a reference count each time)."""
     seen = visible(cos_psi, cos_theta, fov_cos)
-    direct = lambertian_w(constant_w, order, cos_psi, cos_theta, d) if seen else 0.0
+    direct = lambertian_w(constant_w, lambertian_pattern(order, cos_psi), cos_theta, d) if seen else 0.0
     return total_power_w(direct, diffuse_w), direct
 
 

@@ -16,13 +16,13 @@ import numpy as np
 
 from firefly_vlp.localize.compiled.model import (
     jit,
-    lambertian_pattern,
     lambertian_w,
     led_geometry,
     total_power_w,
     visible,
 )
 from firefly_vlp.localize.compiled.pcg64 import step as pcg64_step
+from firefly_vlp.localize.compiled.vector_pow import pow_positive
 
 #: 2⁻⁵³: a 53-bit integer to a double in [0, 1), exactly (numpy's ``random`` of a 64-bit generator).
 _TO_UNIT = 1.0 / 9007199254740992.0
@@ -45,9 +45,13 @@ def _fitness(
     out: np.ndarray,
 ) -> None:
     """PSO's eq. 7 at positions (3, P), level receiver, into ``out`` (P,): Σ over the usable
-    LEDs, in order, of (H_i − Pr_i/Pt_i)²: one loop over the particles per LED, the geometry
-    (:func:`~.model.led_geometry`), eq. 1 with its cut, eq. 1b and the residual, the same
-    operations as :func:`~.model.led_power` in the same order (the same bits)."""
+    LEDs, in order, of (H_i − Pr_i/Pt_i)².  One loop over the particles per LED, with no call
+    and no branch, so the compiler vectorises it (four particles at a time): the geometry
+    (:func:`~.model.led_geometry`); eq. 1's pattern |cos ψ|^m (``channel.lambertian_pattern``)
+    raised by :func:`~.vector_pow.pow_positive` (libm's ``pow``, a call, kept the loop scalar
+    and was 60 % of its time; this one is within ~30 ulp of it, not to the bit); the cut as a
+    select (the pattern is computed at every particle, used where the LED is seen); eq. 1b and
+    the residual."""
     n = position.shape[1]
     orders, constants, fov_cos, diffuse = model[2], model[3], model[4], model[8]
     for j in range(n):
@@ -61,7 +65,7 @@ def _fitness(
                 )
                 seen = visible(cos_psi, cos_theta, fov_cos)
                 # (eq. 1: a pattern where the LED is not seen, even NaN, is not used)
-                direct = lambertian_w(k_w, lambertian_pattern(m, cos_psi), cos_theta, d)
+                direct = lambertian_w(k_w, pow_positive(abs(cos_psi), m), cos_theta, d)
                 diff = total_power_w(direct if seen else 0.0, diffuse_w) / pt_w  # (eq. 1b)
                 diff -= target_i
                 out[j] += diff * diff  # (eq. 7)

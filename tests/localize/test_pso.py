@@ -71,10 +71,13 @@ def test_fitness_is_zero_at_the_truth_and_uses_every_gain_of_the_forward_model()
     power = received_power(testbed, pos)
     pt_w = np.array([led.pt_w for led in testbed.leds])
     usable = testbed.noise.usable(power)
-    at_truth = fitness(testbed, pos[:, None, :], power / pt_w, usable)
-    np.testing.assert_array_equal(at_truth, 0.0)
-    moved = fitness(testbed, pos[:, None, :] + [0.01, 0.0, 0.0], power / pt_w, usable)
-    assert np.all(moved > 0)
+    at_truth = fitness(testbed, pos[:, None, :], power / pt_w, usable)[:, 0]
+    # Zero but for the rounding of eq. 1's pattern (the swarm's vectorised power is within
+    # ~30 ulp of the channel's pow, so each H_i within ~1e-14 of it, relatively).
+    scale = np.sum((power / pt_w) ** 2, axis=-1)
+    assert np.all(at_truth <= 1e-26 * scale)
+    moved = fitness(testbed, pos[:, None, :] + [0.01, 0.0, 0.0], power / pt_w, usable)[:, 0]
+    assert np.all(moved > 1e-8 * scale)  # 1 cm off: a relative residual above 1e-4
 
 
 def test_noiseless_epochs_in_a_well_conditioned_channel_come_back_within_centimetres() -> None:

@@ -34,7 +34,7 @@ from firefly_vlp.localize import (
     streaming_localizer,
 )
 from firefly_vlp.localize.base import STATUS_OK
-from firefly_vlp.localize.fusion import STATUS_DEGRADED, FusionFilter, FusionParams
+from firefly_vlp.localize.fusion import STATUS_DEGRADED, Fusion, FusionFilter, FusionParams
 from firefly_vlp.localize.height import HeightFilter, HeightFilterParams
 from firefly_vlp.localize.inputs import debiased_acceleration
 from firefly_vlp.log import FlightLog, Stream
@@ -304,15 +304,27 @@ def test_a_stale_acceleration_is_integrated_for_exactly_max_hold(t_a: float, hol
     np.testing.assert_allclose(_height_step_by_step(log, np.full(3, np.nan), params), expected, atol=1e-9)
 
 
-def test_fusion_integrates_a_stale_acceleration_for_exactly_max_hold() -> None:
+@pytest.mark.parametrize("takeoff_m", [0.2, None])
+def test_fusion_integrates_a_stale_acceleration_for_exactly_max_hold(takeoff_m: float | None) -> None:
     # Without the lift-off detector: it would hold a drone that never spun up at rest (speed 0),
-    # and the rule under test is the stale input's.
+    # and the rule under test is the stale input's.  With no pad (None) the samples are the
+    # compiled event functions' from the first on.
     prm = FusionParams(acc_bias_samples=1, use_liftoff_detector=False)
-    flt = FusionFilter(Testbed.paper(), prm, takeoff_height_m=0.2)
+    flt = FusionFilter(Testbed.paper(), prm, takeoff_height_m=takeoff_m)
     flt.acceleration(0.0, np.zeros(3))  # the bias: zero
     flt.acceleration(31.9, np.array([0.0, 0.0, 2.0]))
     flt.attitude(33.9, np.zeros(3))  # 2 s later, nothing in between
     assert flt.x[5] == pytest.approx(2.0 * prm.max_hold_s, abs=1e-9)  # v_z
+
+
+def test_fusion_driven_by_the_horizontal_acceleration_agrees_batch_and_per_epoch() -> None:
+    """``use_horizontal_acceleration``, whose acceleration samples the filter takes in itself
+    rather than through the compiled IMU run: the batch and per-epoch paths still agree."""
+    fusion = Fusion(params=FusionParams(use_horizontal_acceleration=True))
+    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(0))
+    batch = fusion.locate(log)
+    assert np.mean(np.isin(batch.status, [STATUS_OK, STATUS_DEGRADED])) > 0.8
+    _assert_same(locate_per_epoch(fusion, log), batch)
 
 
 def test_the_screens_median_is_numpys_bit_for_bit() -> None:

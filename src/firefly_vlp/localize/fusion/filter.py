@@ -45,7 +45,7 @@ from firefly_vlp.localize.fusion.models import (
     process_arguments,
 )
 from firefly_vlp.localize.fusion.params import FusionParams
-from firefly_vlp.localize.inputs import debias, implausible, is_fresh, stale_split
+from firefly_vlp.localize.inputs import debias, implausible, is_fresh
 from firefly_vlp.localize.liftoff import RESTING, SPINNING, LiftoffDetector
 from firefly_vlp.testbed import Testbed
 
@@ -86,14 +86,20 @@ class FusionFilter:
 
         self._kernels = kernels
         self._model = model_arrays(testbed)
-        self._process = process_arguments(prm)
-        self._t = math.nan
-        self._acc_sum, self._acc_count = np.zeros(3), 0  # the running bias (inputs.debias)
-        self._acc_sum_z = 0.0  # its vertical axis alone, when only that is driven
-        self._a, self._no_acceleration = np.zeros(3), np.zeros(3)
-        self._acc_t = math.nan
-        self._acc_fault_t = math.nan  # the latest implausible acceleration sample
-        self._attitude = np.zeros(3)
+        # The IMU's state, as the compiled event functions take it (kernels.S_*): the held
+        # acceleration, the state's time, the inputs' times, the vertical bias, the attitude.
+        k = kernels
+        self._s = np.zeros(k.S_SIZE)
+        self._s[[k.S_T, k.S_ACC_T, k.S_FAULT_T]] = math.nan  # no sample yet
+        self._s[k.S_KNOCK_T] = -math.inf  # the latest strong (not implausible) vertical acceleration
+        self._acc_sum = np.zeros(3)  # the running bias's sum (inputs.debias) of all three axes
+        limits = (
+            prm.implausible_acceleration_mps2,
+            prm.acc_bias_samples,
+            prm.max_acceleration_mps2,
+            prm.knock_mps2,
+        )
+        self._q = np.array([prm.max_hold_s, *process_arguments(prm), *limits], dtype=float)  # kernels.Q_*
         self._baro_first = math.nan
         self._guard = BarometerGuard(prm)
         self._last_epoch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -107,7 +113,6 @@ class FusionFilter:
         use_detector = prm.use_liftoff_detector and takeoff_height_m is not None
         self._liftoff = LiftoffDetector(prm.liftoff) if use_detector else None
         self._steps = StepDetector(prm)
-        self._knock_t = -math.inf  # the latest strong (not implausible) vertical acceleration
         self._step_t = -math.inf  # the latest step in the barometer's zero told by the detector
         #: How many times the filter has overruled its own state (a horizontal re-initialisation,
         #: a height reset, a barometer re-anchor): decisions, not measurements (the smoother
@@ -123,20 +128,16 @@ class FusionFilter:
             weak = self._weak[key] = bool(weak_geometry(self.testbed, usable)[0])
         return weak
 
+    @property
+    def _t(self) -> float:
+        """The state's time (NaN before the first sample)."""
+        return float(self._s[self._kernels.S_T])
+
     def _advance(self, t_s: float) -> None:
-        """Predict to ``t_s`` (eq. 10-11), with the acceleration held while fresh."""
-        if math.isnan(self._t):  # the first sample: nothing to predict over
-            self._t = t_s
-            return
-        # A step that crosses the time the acceleration goes stale is split there.
-        for end in stale_split(self._t, t_s, self._acc_t, self.params.max_hold_s):
-            if end > self._t:
-                fresh = is_fresh(self._t, self._acc_t, self.params.max_hold_s)
-                held = self._a if fresh else self._no_acceleration
-                step = end - self._t
-                self._kernels.predict(self.x, self.cov, held, step, *self._process)  # in place
-                self._t = end
-        self._keep_above_pad()
+        """Predict to ``t_s`` (eq. 10-11), with the acceleration held while fresh (the step
+        split where it goes stale), then the pad's bound; nothing on the first sample."""
+        if self._kernels.advance(self._s, self.x, self.cov, t_s, self._q):  # in place
+            self._keep_above_pad()
 
     def _reanchor(self, innovations: list[float]) -> None:
         """The barometer's zero stepped by what ``innovations`` measure (guards.reanchor)."""
@@ -151,7 +152,7 @@ class FusionFilter:
             self._guard.spell_open
             or self._steps.watching
             or is_fresh(t_s, self._step_t, hold)
-            or is_fresh(t_s, self._acc_fault_t, hold)
+            or is_fresh(t_s, float(self._s[self._kernels.S_FAULT_T]), hold)
         )
 
     def _project(self, axis: int, bound: float) -> None:
@@ -206,34 +207,44 @@ class FusionFilter:
         elif self.x[2] < self._pad_m:
             self._project(2, self._pad_m)
 
+    @property
+    def imu_compiled(self) -> bool:
+        """Whether an IMU sample is the compiled event functions' alone (kernels.imu_run):
+        once the pad no longer bounds the state, when only the vertical axis is driven."""
+        return self._pad_m is None and not self.params.use_horizontal_acceleration
+
     def acceleration(self, t_s: float, acceleration_mps2: np.ndarray) -> None:
         """A world-frame, gravity-removed acceleration (3,) m/s², bias removed as it comes."""
+        k, s = self._kernels, self._s
+        if self.imu_compiled:
+            k.on_vertical_acceleration(s, self.x, self.cov, t_s, float(acceleration_mps2[2]), self._q)
+            return
         self._advance(t_s)
         a = np.asarray(acceleration_mps2, dtype=float)
         prm = self.params
         if prm.use_horizontal_acceleration:
             if np.any(implausible(a, prm)):
-                self._acc_fault_t = t_s  # a knock or a sensor fault: neither integrated nor in the bias
+                s[k.S_FAULT_T] = t_s  # a knock or a sensor fault: neither integrated nor in the bias
                 return
             if self._liftoff is not None:
                 self._liftoff.acceleration(t_s, a)
-            self._a, self._acc_sum, self._acc_count = debias(self._acc_sum, self._acc_count, a, prm)
-        else:  # only the vertical axis is driven: its bias alone
-            a_z = float(a[2])
-            if implausible(a_z, prm):
-                self._acc_fault_t = t_s
-                return
-            if self._liftoff is not None:
-                self._liftoff.acceleration(t_s, a)
-            self._a[2], self._acc_sum_z, self._acc_count = debias(self._acc_sum_z, self._acc_count, a_z, prm)
-        self._acc_t = t_s
-        if abs(self._a[2]) > self.params.knock_mps2:
-            self._knock_t = t_s
+            held, self._acc_sum, count = debias(self._acc_sum, int(s[k.S_COUNT]), a, prm)
+            s[k.S_A : k.S_A + 3], s[k.S_COUNT], s[k.S_ACC_T] = held, count, t_s
+            if abs(held[2]) > prm.knock_mps2:
+                s[k.S_KNOCK_T] = t_s
+        # Only the vertical axis is driven: its bias alone, as the compiled path takes it.
+        elif k.take_vertical_acceleration(s, t_s, float(a[2]), self._q) and self._liftoff is not None:
+            self._liftoff.acceleration(t_s, a)
 
     def attitude(self, t_s: float, attitude_rad: np.ndarray) -> None:
         """Roll, pitch, yaw (3,) rad: used by the power updates that follow."""
+        k = self._kernels
+        if self._pad_m is None:
+            a = attitude_rad
+            k.on_attitude(self._s, self.x, self.cov, t_s, float(a[0]), float(a[1]), float(a[2]), self._q)
+            return
         self._advance(t_s)
-        self._attitude = np.asarray(attitude_rad, dtype=float)
+        self._s[k.S_ATT : k.S_ATT + 3] = attitude_rad
 
     def barometer(self, t_s: float, altitude_m: float) -> None:
         """A barometer altitude (m, any offset): relative to the first, from the take-off height."""
@@ -253,7 +264,7 @@ class FusionFilter:
             if phase == SPINNING or t_s < self._liftoff.liftoff_t_s + prm.propwash_s:
                 self._steps.forget()
                 return  # the propwash dip
-        held, step = self._steps.take(innovation, t_s, self._knock_t)
+        held, step = self._steps.take(innovation, t_s, float(self._s[self._kernels.S_KNOCK_T]))
         if step:
             # The step, as measured from baro_step_after samples (reanchor takes a run's first half).
             self.x, self.cov = reanchor(x, cov, [step] * (2 * prm.baro_step_after), prm)
@@ -304,6 +315,7 @@ class FusionFilter:
         self._advance(t_s)
         prm, testbed = self.params, self.testbed
         power = np.asarray(power_w, dtype=float)
+        attitude = self._s[self._kernels.S_ATT : self._kernels.S_ATT + 3].copy()
         usable = testbed.noise.usable(power)
         spent_init = 0
         # Strong: the LED's line of sight (the reading less the room's diffuse light, channel
@@ -318,7 +330,7 @@ class FusionFilter:
             # divergence is suspected (the last epoch gated an LED out, or its fix lay apart).
             needed = not self._initialised or uncertain or lost or self._doubt
             if needed or prm.fix_every_epoch:
-                fix, spent_init = fix_xy(testbed, self.x, power, usable, self._attitude)
+                fix, spent_init = fix_xy(testbed, self.x, power, usable, attitude)
                 apart = outside_ellipse(fix, self.x, self.cov, prm.fix_xy_std_m)
                 if np.all(np.isfinite(fix)) and (uncertain or lost or not self._initialised):
                     self.x, self.cov = initialise_xy(self.x, self.cov, fix, prm)
@@ -326,20 +338,20 @@ class FusionFilter:
                     self._off_in_a_row, apart = 0, False
                     self._initialised = True
         self.x, self.cov, used, gated, spent = power_update(
-            testbed, self.x, self.cov, power, usable, self._attitude, prm, self._model, in_place=True
+            testbed, self.x, self.cov, power, usable, attitude, prm, self._model, in_place=True
         )
         if prm.fix_when_few_trusted and self._initialised and used < 3 and strong.sum() >= 3:
             # Fewer than three LEDs within the trusted angle (low over the LEDs): the horizontal
             # state would coast on one or two; the epoch's own 2D fix, from every strong LED,
             # is taken in as a measurement of x and y instead (when it lies within the ellipse).
             if fix is None:
-                fix, spent_fix = fix_xy(testbed, self.x, power, usable, self._attitude)
+                fix, spent_fix = fix_xy(testbed, self.x, power, usable, attitude)
                 spent_init += spent_fix
                 apart = outside_ellipse(fix, self.x, self.cov, prm.fix_xy_std_m)
             if np.all(np.isfinite(fix)) and not apart:
                 self.x, self.cov = horizontal_update(self.x, self.cov, fix, prm.fix_xy_std_m)
         self._keep_above_pad()
-        self._last_epoch = (power, usable, self._attitude)
+        self._last_epoch = (power, usable, attitude)
         # One LED out of the innovation gate is an outlier; two or more say the state is off
         # (a filter that drifts away keeps gating out the LEDs that would pull it back).
         inconsistent = gated >= 2

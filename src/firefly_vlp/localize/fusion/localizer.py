@@ -76,6 +76,45 @@ class FusionStream(StreamingLocalizer):
     def _step(self, t_s: float, power_w: FloatArray, prepared: Any) -> FusionFix:
         return self.filter.power(t_s, power_w)
 
+    def _step_table(
+        self,
+        names: tuple[str, ...],
+        kinds: np.ndarray,
+        index: np.ndarray,
+        times: FloatArray,
+        values: Sequence[FloatArray],
+        prepared: Sequence[Any],
+    ) -> Sequence[Any]:
+        """The events in order, as one sample at a time (the base's parts), except that a run of
+        IMU samples the compiled event functions take alone (``FusionFilter.imu_compiled``) is
+        handed to their compiled loop whole (:func:`~firefly_vlp.localize.fusion.kernels.imu_run`)."""
+        flt = self.filter
+        k = flt._kernels
+        codes_of = {"acceleration": k.EV_ACCELERATION, "attitude": k.EV_ATTITUDE}
+        codes = np.array([codes_of.get(name, k.EV_OTHER) for name in names], dtype=np.int64)[kinds]
+        stream = dict(zip(names, values, strict=True))
+        acc_z = np.array(stream["acceleration"][:, 2], dtype=float)  # own, writeable copies: one
+        attitude = np.array(stream["attitude"], dtype=float)  # compiled specialisation
+        rows = np.ascontiguousarray(index, dtype=np.int64)
+        at = np.ascontiguousarray(times, dtype=float)
+        takes = [self._sensors.get(name) for name in names]
+        power_kind = names.index("power")
+        steps: list[Any] = [None] * len(values[power_kind])
+        kind_list, row_list, time_list = kinds.tolist(), index.tolist(), times.tolist()
+        i, m = 0, len(kind_list)
+        while i < m:
+            kind = kind_list[i]
+            if codes[i] != k.EV_OTHER and flt.imu_compiled:
+                i = k.imu_run(flt._s, flt.x, flt.cov, flt._q, codes, rows, at, acc_z, attitude, i)
+                continue
+            row = row_list[i]
+            if kind == power_kind:
+                steps[row] = self._step(time_list[i], values[kind][row], prepared[row])
+            elif (take := takes[kind]) is not None:
+                take(time_list[i], values[kind][row])
+            i += 1
+        return steps
+
     def _estimates(self, t_s: FloatArray, power_w: FloatArray, steps: Sequence[Any]) -> Estimates:
         n = len(steps)
         cov = np.array([fix.position_cov_m2 for fix in steps], dtype=float).reshape(n, 3, 3)

@@ -8,6 +8,8 @@ from collections import deque
 import numpy as np
 import pytest
 
+from firefly_vlp.localize.fusion import FusionParams
+from firefly_vlp.localize.fusion.guards import StepDetector
 from firefly_vlp.localize.fusion.guards import _median_of as _median
 
 
@@ -24,3 +26,24 @@ def test_median_of_a_few_innovations_is_numpys_to_the_bit(n: int) -> None:
 def test_median_with_a_nan_is_nan_as_numpys() -> None:
     values = deque([1.0, math.nan, 2.0])
     assert math.isnan(_median(values)) and math.isnan(float(np.median(values)))
+
+
+def _taken(detector: StepDetector, innovations: list[float], t0_s: float) -> list[float]:
+    """The steps the detector tells over ``innovations`` at 20 Hz from ``t0_s`` (accelerometer quiet)."""
+    return [step for k, v in enumerate(innovations) if (step := detector.take(v, t0_s + 0.05 * k, -math.inf)[1])]
+
+
+def test_a_re_anchoring_moves_the_step_detectors_memory_and_is_no_step() -> None:
+    """After the filter moves its predicted reading by 0.56 m without a sample (a re-anchoring),
+    the innovations fall by as much: with its memory shifted, the detector tells no step of
+    −0.56 m (on t5 such "steps" undid four re-anchorings); a real step after it is still told."""
+    rng = np.random.default_rng(5)
+    detector = StepDetector(FusionParams())
+    assert not _taken(detector, (0.56 + 0.03 * rng.standard_normal(5)).tolist(), 0.0)
+    detector.shift(0.56)
+    assert not _taken(detector, (0.03 * rng.standard_normal(10)).tolist(), 1.0)
+    steps = _taken(detector, (0.5 + 0.03 * rng.standard_normal(6)).tolist(), 2.0)
+    assert len(steps) == 1 and abs(steps[0] - 0.5) < 0.1
+    unshifted = StepDetector(FusionParams())
+    _taken(unshifted, (0.56 + 0.03 * rng.standard_normal(5)).tolist(), 0.0)
+    assert _taken(unshifted, (0.03 * rng.standard_normal(10)).tolist(), 1.0)  # the bug it guards

@@ -140,7 +140,9 @@ class FusionFilter:
 
     def _reanchor(self, innovations: list[float]) -> None:
         """The barometer's zero stepped by what ``innovations`` measure (guards.reanchor)."""
+        b = self.x[B]
         self.x, self.cov = reanchor(self.x, self.cov, innovations, self.params)
+        self._steps.shift(self.x[B] - b)  # the innovations it keeps are against the old zero
         self.resets += 1
 
     def fault_suspected(self, t_s: float) -> bool:
@@ -290,6 +292,7 @@ class FusionFilter:
             in_room = self._lo[2] <= baro_height <= self._hi[2]
             if in_room and epoch is not None and explains_better(self.testbed, baro_height, x[2], *epoch):
                 self.x, self.cov = height_reset(x, cov, baro_height, prm.baro_std_m)
+                self._steps.shift(self.x[2] - x[2])
                 self.resets += 1
             else:
                 self._reanchor(run)

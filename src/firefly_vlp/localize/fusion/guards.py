@@ -126,6 +126,17 @@ class StepDetector:
         self.recent.clear()
         self.watch = []
 
+    def shift(self, change_m: float) -> None:
+        """The filter's predicted barometer reading (z + b) moved by ``change_m`` without a
+        sample (a re-anchoring, a height reset): the innovations kept are moved with it, so that
+        the change is not taken for a jump in the next sample's innovation.
+
+        Without this, on t5 with a +0.5 m step in the climb, each re-anchoring by the suspect
+        spell's arbitration was followed 0.2 s later by a "step" of the opposite sign that undid
+        it (the kept innovations were those from before it), four times over 7 s."""
+        self.recent = deque((v - change_m for v in self.recent), maxlen=self.recent.maxlen)
+        self.watch = [v - change_m for v in self.watch]
+
     def take(self, innovation: float, t_s: float, knock_t_s: float) -> tuple[bool, float]:
         """One sample's innovation: (held out, the step found or 0).  ``knock_t_s``: the latest
         time the accelerometer read beyond ``knock_mps2``."""

@@ -30,7 +30,8 @@ def test_median_with_a_nan_is_nan_as_numpys() -> None:
 
 def _taken(detector: StepDetector, innovations: list[float], t0_s: float) -> list[float]:
     """The steps the detector tells over ``innovations`` at 20 Hz from ``t0_s`` (accelerometer quiet)."""
-    return [step for k, v in enumerate(innovations) if (step := detector.take(v, t0_s + 0.05 * k, -math.inf)[1])]
+    told = [detector.take(v, t0_s + 0.05 * k, -math.inf)[1] for k, v in enumerate(innovations)]
+    return [step for step in told if step]
 
 
 def test_a_re_anchoring_moves_the_step_detectors_memory_and_is_no_step() -> None:

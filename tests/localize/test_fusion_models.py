@@ -18,6 +18,7 @@ from firefly_vlp.localize.fusion.models import (
     bound_measurement,
     horizontal_update,
     power_measurement,
+    power_update,
     predict,
     process_noise,
 )
@@ -232,3 +233,41 @@ def test_the_2d_fix_update_moves_the_horizontal_state_only() -> None:
     kx, kc = horizontal_update(x, block, fix, 0.15)
     np.testing.assert_allclose(kx, x + gain @ (fix - x[:2]), atol=1e-12)
     np.testing.assert_allclose(kc, block - gain @ h @ block, atol=1e-12)
+
+
+def test_a_held_power_update_moves_neither_the_height_nor_the_barometer_offset() -> None:
+    """The powers' update while the barometer is suspect (``hold_vertical``): the height, its
+    speed and the barometer's offset and their variances stay as they were, however they
+    correlate; the horizontal state moves as without the hold when nothing correlates with the
+    vertical; the covariance stays symmetric positive."""
+    testbed = Testbed.firefly_logs()
+    rng = np.random.default_rng(22)
+    x = random_state(testbed, rng)
+    x[C] = x[M] = 0.0
+    x[2] = 1.2
+    prm = FusionParams()
+    attitude = np.zeros(3)
+    truth = x[:3] + np.array([0.2, -0.1, 0.3])
+    up = receiver_up_axis(attitude)
+    log_e, _ = power_measurement(testbed, np.concatenate([truth, x[3:]]), up)
+    power = np.exp(log_e)
+    usable = testbed.noise.usable(power)
+    a = rng.normal(size=(DIM, DIM))
+    cov = a @ a.T / DIM * 0.05 + 0.01 * np.eye(DIM)
+    vertical = [2, 5, 6]
+    inputs = (testbed, x, cov, power, usable, attitude, prm)
+    held_x, held_cov, used, _, _ = power_update(*inputs, hold_vertical=True)
+    assert used >= 3
+    np.testing.assert_array_equal(held_x[vertical], x[vertical])
+    box = np.ix_(vertical, vertical)
+    np.testing.assert_allclose(held_cov[box], cov[box], atol=1e-12)
+    assert np.allclose(held_cov, held_cov.T) and np.all(np.linalg.eigvalsh(held_cov) > 0)
+    assert np.all(np.diag(held_cov)[:2] < np.diag(cov)[:2])
+    free_x, _, _, _, _ = power_update(*inputs)
+    assert abs(free_x[2] - x[2]) > 1e-3  # without the hold the powers do move the height
+    block = cov.copy()
+    block[np.ix_(vertical, [0, 1, 3, 4, C, M])] = block[np.ix_([0, 1, 3, 4, C, M], vertical)] = 0.0
+    block[2, 2] = 1e-12  # a height known: then the hold changes nothing horizontally
+    hx, _, _, _, _ = power_update(testbed, x, block, power, usable, attitude, prm, hold_vertical=True)
+    kx, _, _, _, _ = power_update(testbed, x, block, power, usable, attitude, prm)
+    np.testing.assert_allclose(hx[[0, 1, 3, 4]], kx[[0, 1, 3, 4]], atol=1e-6)

@@ -328,8 +328,19 @@ class FusionFilter:
                     self.resets += 1
                     self._off_in_a_row, apart = 0, False
                     self._initialised = True
+        # While the barometer is suspect, the powers do not move the height (hold_height_on_suspect).
+        hold = prm.hold_height_on_suspect and (self._guard.spell_open or self._steps.watching)
         self.x, self.cov, used, gated, spent = power_update(
-            testbed, self.x, self.cov, power, usable, self._attitude, prm, self._model, in_place=True
+            testbed,
+            self.x,
+            self.cov,
+            power,
+            usable,
+            self._attitude,
+            prm,
+            self._model,
+            in_place=True,
+            hold_vertical=hold,
         )
         if prm.fix_when_few_trusted and self._initialised and used < 3 and strong.sum() >= 3:
             # Fewer than three LEDs within the trusted angle (low over the LEDs): the horizontal

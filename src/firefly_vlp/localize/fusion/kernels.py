@@ -186,10 +186,12 @@ def power_update(
     iterations: int,
     gate_sigma: float,
     cos_trusted: float,
+    hold_vertical: bool,
 ) -> tuple[int, int, int]:
     """In place, the gated iterated EKF update (see models.power_update) of ``x`` and ``cov``
     at the receiver's ``attitude``: (LEDs used, LEDs gated out among the trusted, model
-    evaluations)."""
+    evaluations).  ``hold_vertical``: a Schmidt update that moves neither the height, its speed
+    nor the barometer's offset (their gain rows zeroed, the covariance in Joseph form)."""
     n = log_p.shape[0]
     if not usable.any():
         return 0, 0, 0
@@ -223,9 +225,17 @@ def power_update(
         hk = np.ascontiguousarray(h[rows])
         s = hk @ cov @ hk.T + np.diag(r_var[rows])
         gain = np.linalg.solve(s, hk @ cov).T
+        if hold_vertical:
+            gain[2, :] = 0.0
+            gain[5, :] = 0.0
+            gain[_B, :] = 0.0
         new_x = x + gain @ innovation[rows]
         x_i = new_x
-    new_cov = cov - gain @ hk @ cov
+    if hold_vertical:
+        a = np.eye(DIM) - gain @ hk
+        new_cov = a @ cov @ a.T + gain @ np.diag(r_var[rows]) @ gain.T
+    else:
+        new_cov = cov - gain @ hk @ cov
     x[:] = new_x
     cov[:, :] = 0.5 * (new_cov + new_cov.T)
     return int(keep.sum()), gated, spent

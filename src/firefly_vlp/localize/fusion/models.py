@@ -173,6 +173,7 @@ def power_update(
     model: tuple | None = None,
     *,
     in_place: bool = False,
+    hold_vertical: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, int, int, int]:
     """Gated iterated EKF update with the log powers of one epoch (eq. 12), linearised at each
     iterate (IEKF) because log M is strongly curved at the Lambertian orders of real LEDs.
@@ -184,7 +185,9 @@ def power_update(
     left out.  Returns the state, its covariance, the LEDs used, the LEDs the innovation gate
     rejected (not counting those beyond the trusted angle), and the model evaluations.
     ``model``: :func:`model_arrays` of the testbed, when the caller keeps it; ``in_place``:
-    update ``x`` and ``cov`` themselves (C-contiguous float arrays) rather than copies.
+    update ``x`` and ``cov`` themselves (C-contiguous float arrays) rather than copies;
+    ``hold_vertical``: a Schmidt update that moves neither the height, its speed nor the
+    barometer's offset (while the barometer is suspect: ``FusionParams.hold_height_on_suspect``).
     """
     log_p = np.log(np.where(usable, power, 1.0))
     # At the readings, so fixed over the iterations; every lit LED's leakage, a clipped one's too.
@@ -204,6 +207,7 @@ def power_update(
         prm.iterations,
         prm.gate_sigma,
         math.cos(math.radians(prm.max_emission_angle_deg)),
+        hold_vertical,
     )
     return x, cov, used, gated, spent
 

@@ -130,6 +130,17 @@ class FusionParams(InputParams):
     baro_jump_m: float = 0.35
     baro_step_spread_m: float = 0.25
     knock_mps2: float = 5.0
+    #: While a barometer suspect spell or step watch is open (the barometer held out), the
+    #: powers' update is a Schmidt update that moves neither the height, its speed nor the
+    #: barometer's offset: the height coasts on the accelerometer until the spell's end or its
+    #: arbitration.  The powers' height alone sits low on the real flights (about 0.25 m, from
+    #: the pad's grazing angles up), and with the barometer out it pulled the coasting height
+    #: down: on t3 with a +0.5 m step 0.5 s into the climb the height fell 0.36 m below the
+    #: accelerometer's own coast within the 2 s spell, so that the arbitration then chose the
+    #: wrong height.  Chosen on t1-t4 with the faults of ``benchmarks/bench_height.py --part
+    #: faults`` (that step: worst flight 1.94 -> 1.26 x the clean mean; clean flights 14.34 ->
+    #: 14.32 cm mean over t1-t8), checked on t5-t8.
+    hold_height_on_suspect: bool = True
     #: The take-off pad's phases, told by :mod:`~firefly_vlp.localize.liftoff` from the
     #: accelerometer and the barometer, never from the estimate (``use_liftoff_detector``; the
     #: rule below, on the estimate, is kept for ``False``): resting, the speed is held at zero

@@ -93,13 +93,27 @@ HEIGHT_FAULTS: dict[str, Callable[[FlightLog], FlightLog]] = {
 }
 
 
+#: The faults within 1.5 × on each of t1-t4, not only on average (the drift and the step down
+#: in the climb are not: 2.02 × on t4 and 1.84 × on t3).
+PER_FLIGHT = (
+    "+0.6 m step 2 s before lift-off",
+    "+0.5 m step in the climb",
+    "z0 stated 0.1 m high",
+    "z0 stated 0.1 m low",
+)
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(len(PATHS) != 8, reason=f"the eight real Firefly logs are not in {FLIGHTS}")
 @pytest.mark.parametrize("fault", HEIGHT_FAULTS)
 def test_issue_17_barometer_faults_on_the_real_flights(real_t1_t4: list[FlightLog], fault: str) -> None:
     """Issue 17's faults on t1-t4: the mean error over the four flights at most 1.5 × the clean
     flights' (before: up to 1.76 × for the step before lift-off, 1.97 × for a step down in the
-    climb)."""
-    clean = np.mean([_mean_error(log, log) for log in real_t1_t4])
-    faulty = np.mean([_mean_error(HEIGHT_FAULTS[fault](log), log) for log in real_t1_t4])
-    assert faulty <= 1.5 * clean, (faulty, clean)
+    climb); and for the faults of :data:`PER_FLIGHT`, on every flight (the +0.5 m step in the
+    climb was 2.22 × on t3 before the step detector's memory moved with a re-anchoring and the
+    powers held the height while the barometer is suspect; 1.26 × after)."""
+    clean = np.array([_mean_error(log, log) for log in real_t1_t4])
+    faulty = np.array([_mean_error(HEIGHT_FAULTS[fault](log), log) for log in real_t1_t4])
+    assert faulty.mean() <= 1.5 * clean.mean(), (faulty, clean)
+    if fault in PER_FLIGHT:
+        assert np.all(faulty <= 1.5 * clean), faulty / clean

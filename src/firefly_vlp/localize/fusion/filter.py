@@ -141,7 +141,9 @@ class FusionFilter:
 
     def _reanchor(self, innovations: list[float]) -> None:
         """The barometer's zero stepped by what ``innovations`` measure (guards.reanchor)."""
+        b = self.x[B]
         self.x, self.cov = reanchor(self.x, self.cov, innovations, self.params)
+        self._steps.shift(self.x[B] - b)  # the innovations it keeps are against the old zero
         self.resets += 1
 
     def fault_suspected(self, t_s: float) -> bool:
@@ -301,6 +303,7 @@ class FusionFilter:
             in_room = self._lo[2] <= baro_height <= self._hi[2]
             if in_room and epoch is not None and explains_better(self.testbed, baro_height, x[2], *epoch):
                 self.x, self.cov = height_reset(x, cov, baro_height, prm.baro_std_m)
+                self._steps.shift(self.x[2] - x[2])
                 self.resets += 1
             else:
                 self._reanchor(run)
@@ -337,8 +340,19 @@ class FusionFilter:
                     self.resets += 1
                     self._off_in_a_row, apart = 0, False
                     self._initialised = True
+        # While the barometer is suspect, the powers do not move the height (hold_height_on_suspect).
+        hold = prm.hold_height_on_suspect and (self._guard.spell_open or self._steps.watching)
         self.x, self.cov, used, gated, spent = power_update(
-            testbed, self.x, self.cov, power, usable, attitude, prm, self._model, in_place=True
+            testbed,
+            self.x,
+            self.cov,
+            power,
+            usable,
+            attitude,
+            prm,
+            self._model,
+            in_place=True,
+            hold_vertical=hold,
         )
         if prm.fix_when_few_trusted and self._initialised and used < 3 and strong.sum() >= 3:
             # Fewer than three LEDs within the trusted angle (low over the LEDs): the horizontal

@@ -19,8 +19,8 @@ from firefly_vlp.localize.base import (
     STATUS_DEGRADED,
     STATUS_NONE,
     STATUS_OK,
+    _counted,
     check_layout,
-    measured,
     weak_geometry,
 )
 from firefly_vlp.localize.fusion.guards import (
@@ -53,12 +53,13 @@ from firefly_vlp.testbed import Testbed
 @dataclass(frozen=True)
 class FusionFix:
     """The filter's answer at one power epoch: position (3,) and its covariance (3, 3), NaN
-    before the first horizontal fix; status "ok" | "degraded" | "none"; model evaluations."""
+    before the first horizontal fix; status "ok" | "degraded" | "none"; evaluations; usable LEDs."""
 
     position_m: np.ndarray
     position_cov_m2: np.ndarray
     status: str
     evals: int
+    n_leds: int
 
 
 class FusionFilter:
@@ -136,8 +137,8 @@ class FusionFilter:
     def _advance(self, t_s: float) -> None:
         """Predict to ``t_s`` (eq. 10-11), with the acceleration held while fresh (the step
         split where it goes stale), then the pad's bound; nothing on the first sample."""
-        if self._kernels.advance(self._s, self.x, self.cov, t_s, self._q):  # in place
-            self._keep_above_pad()
+        if self._kernels.advance(self._s, self.x, self.cov, t_s, self._q) and self._pad_m is not None:
+            self._keep_above_pad()  # (in place; off the pad, nothing to bound)
 
     def _reanchor(self, innovations: list[float]) -> None:
         """The barometer's zero stepped by what ``innovations`` measure (guards.reanchor)."""
@@ -324,9 +325,8 @@ class FusionFilter:
         # Strong: the LED's line of sight (the reading less the room's diffuse light, channel
         # eq. 1b) above the receiver's noise floor (the 2D solve weights leakage itself).
         strong = usable & (line_of_sight_power(testbed, power) >= prm.min_snr * testbed.noise.floor_w)
-        apart = False
-        fix = None
-        if strong.sum() >= 3:
+        apart, fix, n_strong = False, None, int(strong.sum())
+        if n_strong >= 3:
             lost = self._off_in_a_row >= prm.lost_after_epochs or t_s - self._last_power_t > prm.max_coast_s
             uncertain = _largest_std_xy(self.cov) > prm.init_xy_std_m
             # The epoch's own 2D fix only where it is needed: to (re-)initialise, and while a
@@ -354,7 +354,7 @@ class FusionFilter:
             in_place=True,
             hold_vertical=hold,
         )
-        if prm.fix_when_few_trusted and self._initialised and used < 3 and strong.sum() >= 3:
+        if prm.fix_when_few_trusted and self._initialised and used < 3 and n_strong >= 3:
             # Fewer than three LEDs within the trusted angle (low over the LEDs): the horizontal
             # state would coast on one or two; the epoch's own 2D fix, from every strong LED,
             # is taken in as a measurement of x and y instead (when it lies within the ellipse).
@@ -373,18 +373,18 @@ class FusionFilter:
         self._doubt = gated >= 1 or self._off_in_a_row > 0
         self._last_power_t = t_s
         self._keep_in_room()
-        evals = spent + spent_init
+        evals, n_leds = spent + spent_init, int(usable.sum())
         if not self._initialised:
-            return FusionFix(np.full(3, np.nan), np.full((3, 3), np.nan), STATUS_NONE, evals)
+            return FusionFix(np.full(3, np.nan), np.full((3, 3), np.nan), STATUS_NONE, evals, n_leds)
         cov_p = self.cov[P, P].copy()
         degraded = (
             used < 3
             or np.trace(cov_p) > prm.degraded_trace_m2
             or self.fault_suspected(t_s)
-            or int(measured(testbed, power).sum()) < 3
+            or int(_counted(testbed, power, usable).sum()) < 3  # base.measured
             or self._weak_geometry(usable)
         )
-        return FusionFix(self.x[P].copy(), cov_p, STATUS_DEGRADED if degraded else STATUS_OK, evals)
+        return FusionFix(self.x[P].copy(), cov_p, STATUS_DEGRADED if degraded else STATUS_OK, evals, n_leds)
 
 
 def _largest_std_xy(cov: np.ndarray) -> float:

@@ -125,8 +125,9 @@ class FusionStream(StreamingLocalizer):
             power_w,
             np.array([fix.position_m for fix in steps], dtype=float).reshape(n, 3),
             cov,
-            np.array([fix.status for fix in steps], dtype=object),
+            np.array([fix.status for fix in steps], dtype=str),
             np.array([fix.evals for fix in steps], dtype=int),
+            np.array([fix.n_leds for fix in steps], dtype=int),
         )
 
 
@@ -138,15 +139,16 @@ def fusion_estimates(
     cov_m2: np.ndarray,
     status: np.ndarray,
     evals: np.ndarray,
+    n_leds: np.ndarray | None = None,
 ) -> Estimates:
     """Estimates of the fusion filter's epochs (n,) from their readings (n, L): positions
-    (n, 3), their covariances (n, 3, 3), statuses (n,) and evaluations (n,), σ from the
-    covariances."""
+    (n, 3), their covariances (n, 3, 3), statuses (n,), evaluations (n,) and usable LEDs (n,;
+    None: counted from the readings), σ from the covariances."""
     return Estimates(
         t_s=t_s,
         position_m=position_m,
         evals=evals,
-        n_leds=testbed.noise.usable(power_w).sum(-1),
+        n_leds=testbed.noise.usable(power_w).sum(-1) if n_leds is None else n_leds,
         status=status.astype(str),
         sigma_m=position_std_m(cov_m2),
     )

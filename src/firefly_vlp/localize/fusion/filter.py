@@ -80,7 +80,6 @@ class FusionFilter:
         room = np.asarray(testbed.room_m, dtype=float)
         self._lo = np.array([0.0, 0.0, low_z])
         self._hi = np.array([room[0], room[1], high_z])
-        self._lo_m, self._hi_m = self._lo.tolist(), self._hi.tolist()
         self._z0 = takeoff_height_m if takeoff_height_m is not None else 0.5 * room[2]
         self.x, self.cov = initial_state(room, self._z0, takeoff_height_m is not None, prm)
         from firefly_vlp.localize.fusion import kernels  # numba: imported on first use
@@ -166,21 +165,9 @@ class FusionFilter:
         self._kernels.scalar_update(self.x, self.cov, h, bound - value, s)  # in place
 
     def _keep_in_room(self) -> None:
-        """Project a position outside the room (or below the LEDs) onto its bound, as the pad's
-        projection does (a barometer that reads the drone above the ceiling has its offset
-        moved), then clip, with the speed into a bound it sits on zeroed."""
-        for axis in range(3):
-            value, low, high = float(self.x[axis]), self._lo_m[axis], self._hi_m[axis]
-            bound = min(max(value, low), high)
-            if bound != value:
-                self._project(axis, bound)
-        x = self.x
-        for axis in range(3):
-            value, low, high = float(x[axis]), self._lo_m[axis], self._hi_m[axis]
-            if value <= low:
-                x[axis], x[3 + axis] = min(low, high), max(x[3 + axis], 0.0)
-            elif value >= high:
-                x[axis], x[3 + axis] = high, min(x[3 + axis], 0.0)
+        """Keep the position in the room and below the LEDs (kernels.keep_in_room: projected
+        onto a bound, as the pad's projection does, then clipped)."""
+        self._kernels.keep_in_room(self.x, self.cov, self._lo, self._hi, self.params.pad_std_m**2)  # in place
 
     @property
     def on_pad(self) -> bool:

@@ -174,6 +174,27 @@ def scalar_update(x: np.ndarray, cov: np.ndarray, h: np.ndarray, innovation: flo
 
 
 @jit
+def keep_in_room(x: np.ndarray, cov: np.ndarray, low: np.ndarray, high: np.ndarray, bound_var: float) -> None:
+    """In place: a position outside its bounds ``low``, ``high`` (3,) (the room; the LED plane
+    above) projected onto them, each a measurement "coordinate = bound" of variance
+    ``bound_var`` that moves the correlated states along (a barometer that reads the drone above
+    the ceiling has its offset moved), then clipped, the speed into a bound it sits on zeroed."""
+    for axis in range(3):
+        value = x[axis]
+        bound = min(max(value, low[axis]), high[axis])
+        if bound != value:
+            h = np.zeros(DIM)
+            h[axis] = 1.0
+            scalar_update(x, cov, h, bound - value, cov[axis, axis] + bound_var)
+    for axis in range(3):
+        value = x[axis]
+        if value <= low[axis]:
+            x[axis], x[3 + axis] = min(low[axis], high[axis]), max(x[3 + axis], 0.0)
+        elif value >= high[axis]:
+            x[axis], x[3 + axis] = high[axis], min(x[3 + axis], 0.0)
+
+
+@jit
 def power_update(
     model: tuple,
     floor_w: float,

@@ -37,6 +37,7 @@ from firefly_vlp.localize.fusion.models import (
     BAROMETER_ROW,
     B,
     P,
+    W,
     barometer_measurement,
     bound_measurement,
     horizontal_update,
@@ -272,7 +273,7 @@ class FusionFilter:
         if (
             self._liftoff is None
             and self._pad_m is not None
-            and reading - x[B] < self._pad_m - prm.pad_hold_sigma * prm.baro_std_m
+            and reading - x[B] - x[W] < self._pad_m - prm.pad_hold_sigma * prm.baro_std_m
         ):
             verdict, run = self._guard.below_the_pad(innovation)  # the spin-up dip, or a step
             if verdict is Verdict.REANCHOR:
@@ -284,7 +285,7 @@ class FusionFilter:
             # filter's height ran off (a knock integrated) and gates the barometer out.
             # The LEDs arbitrate: the height at which the latest epoch's 2D solve
             # explains the powers better is the one believed.
-            baro_height = reading - x[B]
+            baro_height = reading - x[B] - x[W]
             epoch = self._last_epoch if t_s - self._last_power_t <= prm.max_coast_s else None
             # A height outside the room is no candidate, however the powers fit it.
             in_room = self._lo[2] <= baro_height <= self._hi[2]

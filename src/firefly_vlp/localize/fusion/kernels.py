@@ -29,23 +29,27 @@ from firefly_vlp.localize.compiled.model import (
 )
 
 #: The state's dimension: position (3), velocity (3), barometer offset, the LEDs' common gain
-#: (log) and order errors.
-DIM = 9
+#: (log) and order errors, the barometer offset's drift rate and its wander.
+DIM = 11
 _B = 6
 _C = 7
 _M = 8
+_D = 9
+_W = 10
 #: The lowest Lambertian order the order error may bring an LED to.
 _LOWEST_ORDER = 0.5
 
 
 @jit
-def transition(dt: float, tau_s: float, tau_c: float) -> np.ndarray:
-    """F over ``dt`` for the horizontal velocity's time constant ``tau_s`` and the LEDs'
-    common errors' ``tau_c`` (inf: constants) (see models)."""
+def transition(dt: float, tau_s: float, tau_c: float, tau_w: float) -> np.ndarray:
+    """F over ``dt`` for the horizontal velocity's time constant ``tau_s``, the LEDs'
+    common errors' ``tau_c`` (inf: constants) and the barometer wander's ``tau_w`` (see models)."""
     phi = math.exp(-dt / tau_s)
     f = np.eye(DIM)
     f[2, 5] = dt
     f[_C, _C] = f[_M, _M] = math.exp(-dt / tau_c)
+    f[_B, _D] = dt
+    f[_W, _W] = math.exp(-dt / tau_w)
     for axis in range(2):
         f[axis, 3 + axis] = tau_s * (1 - phi)
         f[3 + axis, 3 + axis] = phi
@@ -54,10 +58,21 @@ def transition(dt: float, tau_s: float, tau_c: float) -> np.ndarray:
 
 @jit
 def process_noise(
-    dt: float, q_h: float, q_z: float, sigma_b: float, sigma_c: float, sigma_m: float, tau_c: float
+    dt: float,
+    q_h: float,
+    q_z: float,
+    sigma_b: float,
+    sigma_c: float,
+    sigma_m: float,
+    tau_c: float,
+    sigma_d: float,
+    sigma_w: float,
+    tau_w: float,
 ) -> np.ndarray:
     """Q over ``dt`` (see models): white acceleration of density q_h, q_h, q_z; σ_b²·dt; the
-    LEDs' common gain and order errors' Gauss-Markov σ²·(1 − e^(−2dt/τ_c)), σ = σ_c, σ_m."""
+    LEDs' common gain and order errors' Gauss-Markov σ²·(1 − e^(−2dt/τ_c)), σ = σ_c, σ_m; the
+    barometer drift rate's random walk σ_d (integrated into the offset as the
+    acceleration is into the position) and its wander's σ_w²·(1 − e^(−2dt/τ_w))."""
     q = np.zeros((DIM, DIM))
     for axis in range(3):
         density = q_z if axis == 2 else q_h
@@ -65,9 +80,12 @@ def process_noise(
         q[axis, axis] = q_a * dt**3 / 3
         q[axis, 3 + axis] = q[3 + axis, axis] = q_a * dt**2 / 2
         q[3 + axis, 3 + axis] = q_a * dt
-    q[_B, _B] = sigma_b**2 * dt
+    q[_B, _B] = sigma_b**2 * dt + sigma_d**2 * dt**3 / 3  # the offset integrates its drift rate
+    q[_B, _D] = q[_D, _B] = sigma_d**2 * dt**2 / 2
     q[_C, _C] = sigma_c**2 * -math.expm1(-2 * dt / tau_c)
     q[_M, _M] = sigma_m**2 * -math.expm1(-2 * dt / tau_c)
+    q[_D, _D] = sigma_d**2 * dt
+    q[_W, _W] = sigma_w**2 * -math.expm1(-2 * dt / tau_w)
     return q
 
 
@@ -84,10 +102,13 @@ def predict(
     sigma_c: float,
     sigma_m: float,
     tau_c: float,
+    sigma_d: float,
+    sigma_w: float,
+    tau_w: float,
     horizontal: bool,
 ) -> None:
     """In place: x ← F x + the held acceleration's kinematics on the driven axes, P ← F P Fᵀ + Q."""
-    f = transition(dt, tau_s, tau_c)
+    f = transition(dt, tau_s, tau_c, tau_w)
     x_old = x.copy()
     for i in range(DIM):
         total = 0.0
@@ -105,7 +126,7 @@ def predict(
             if f[i, k] != 0.0:
                 for j in range(DIM):
                     fp[i, j] += f[i, k] * cov[k, j]
-    q = process_noise(dt, q_h, q_z, sigma_b, sigma_c, sigma_m, tau_c)
+    q = process_noise(dt, q_h, q_z, sigma_b, sigma_c, sigma_m, tau_c, sigma_d, sigma_w, tau_w)
     for i in range(DIM):
         for j in range(DIM):
             total = 0.0

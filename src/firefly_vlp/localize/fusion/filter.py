@@ -247,8 +247,11 @@ class FusionFilter:
         reading = float(altitude_m) - self._baro_first + self._z0
         predicted, h = barometer_measurement(x)
         innovation = reading - predicted
-        s = h @ cov @ h + prm.baro_std_m**2
-        inside = innovation**2 <= prm.gate_sigma**2 * s
+        spread = h @ cov @ h
+        # The gate screens against the barometer's spread with its excursions (baro_std_m); the
+        # update weighs a sample by its own noise beside the wander state (baro_noise_std_m).
+        inside = innovation**2 <= prm.gate_sigma**2 * (spread + prm.baro_std_m**2)
+        s = spread + prm.barometer_noise_m**2
         phase = None
         if self._liftoff is not None:
             self._liftoff.barometer(t_s, float(altitude_m))

@@ -29,12 +29,12 @@ from firefly_vlp.localize.compiled.model import (
 )
 
 #: The state's dimension: position (3), velocity (3), barometer offset, the LEDs' common gain
-#: (log) and order errors, the barometer offset's drift rate and its wander.
+#: (log) and order errors, the vertical accelerometer's in-flight bias and the barometer's wander.
 DIM = 11
 _B = 6
 _C = 7
 _M = 8
-_D = 9
+_BA = 9
 _W = 10
 #: The lowest Lambertian order the order error may bring an LED to.
 _LOWEST_ORDER = 0.5
@@ -48,7 +48,8 @@ def transition(dt: float, tau_s: float, tau_c: float, tau_w: float) -> np.ndarra
     f = np.eye(DIM)
     f[2, 5] = dt
     f[_C, _C] = f[_M, _M] = math.exp(-dt / tau_c)
-    f[_B, _D] = dt
+    f[2, _BA] = -0.5 * dt * dt  # the accelerometer's bias, taken off the acceleration it drives
+    f[5, _BA] = -dt
     f[_W, _W] = math.exp(-dt / tau_w)
     for axis in range(2):
         f[axis, 3 + axis] = tau_s * (1 - phi)
@@ -65,14 +66,15 @@ def process_noise(
     sigma_c: float,
     sigma_m: float,
     tau_c: float,
-    sigma_d: float,
+    sigma_a: float,
     sigma_w: float,
     tau_w: float,
 ) -> np.ndarray:
     """Q over ``dt`` (see models): white acceleration of density q_h, q_h, q_z; σ_b²·dt; the
     LEDs' common gain and order errors' Gauss-Markov σ²·(1 − e^(−2dt/τ_c)), σ = σ_c, σ_m; the
-    barometer drift rate's random walk σ_d (integrated into the offset as the
-    acceleration is into the position) and its wander's σ_w²·(1 − e^(−2dt/τ_w))."""
+    accelerometer bias's random walk σ_a (m/s²/√s: σ_a²·dt, and what it adds to the speed and
+    height it drives, integrated as the white acceleration is) and the barometer wander's
+    Gauss-Markov σ_w²·(1 − e^(−2dt/τ_w))."""
     q = np.zeros((DIM, DIM))
     for axis in range(3):
         density = q_z if axis == 2 else q_h
@@ -80,11 +82,18 @@ def process_noise(
         q[axis, axis] = q_a * dt**3 / 3
         q[axis, 3 + axis] = q[3 + axis, axis] = q_a * dt**2 / 2
         q[3 + axis, 3 + axis] = q_a * dt
-    q[_B, _B] = sigma_b**2 * dt + sigma_d**2 * dt**3 / 3  # the offset integrates its drift rate
-    q[_B, _D] = q[_D, _B] = sigma_d**2 * dt**2 / 2
+    q[_B, _B] = sigma_b**2 * dt
     q[_C, _C] = sigma_c**2 * -math.expm1(-2 * dt / tau_c)
     q[_M, _M] = sigma_m**2 * -math.expm1(-2 * dt / tau_c)
-    q[_D, _D] = sigma_d**2 * dt
+    # The bias's walk β, integrated into v_z (−∫β) and z (−∫∫β) over the step.
+    q_b = sigma_a**2
+    q[_BA, _BA] = q_b * dt
+    q[5, _BA] = q[_BA, 5] = -q_b * dt**2 / 2
+    q[2, _BA] = q[_BA, 2] = -q_b * dt**3 / 6
+    q[5, 5] += q_b * dt**3 / 3
+    q[2, 5] += q_b * dt**4 / 8
+    q[5, 2] = q[2, 5]
+    q[2, 2] += q_b * dt**5 / 20
     q[_W, _W] = sigma_w**2 * -math.expm1(-2 * dt / tau_w)
     return q
 
@@ -102,7 +111,7 @@ def predict(
     sigma_c: float,
     sigma_m: float,
     tau_c: float,
-    sigma_d: float,
+    sigma_a: float,
     sigma_w: float,
     tau_w: float,
     horizontal: bool,
@@ -126,7 +135,7 @@ def predict(
             if f[i, k] != 0.0:
                 for j in range(DIM):
                     fp[i, j] += f[i, k] * cov[k, j]
-    q = process_noise(dt, q_h, q_z, sigma_b, sigma_c, sigma_m, tau_c, sigma_d, sigma_w, tau_w)
+    q = process_noise(dt, q_h, q_z, sigma_b, sigma_c, sigma_m, tau_c, sigma_a, sigma_w, tau_w)
     for i in range(DIM):
         for j in range(DIM):
             total = 0.0

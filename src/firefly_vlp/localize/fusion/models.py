@@ -1,11 +1,12 @@
 """The fusion filter's models, each with its Jacobian, and the Kalman updates that use them.
 
-State x = [p (3), v (3), b, c, Δm, ḃ, w] (:data:`P`, :data:`V`, :data:`B`, :data:`C`,
-:data:`M`, :data:`D`, :data:`W`; :data:`DIM` = 11): position, velocity, the barometer's zero
+State x = [p (3), v (3), b, c, Δm, β, w] (:data:`P`, :data:`V`, :data:`B`, :data:`C`,
+:data:`M`, :data:`BA`, :data:`W`; :data:`DIM` = 11): position, velocity, the barometer's zero
 offset, the LEDs' common gain error (log) and Lambertian order error (the two a calibration
-fits, here learnt in flight), the barometer offset's drift rate and its wander (the barometer's
-error is b + w + white noise: an offset that drifts, a Gauss-Markov wander of about a second,
-and per-sample noise; see :class:`~firefly_vlp.localize.fusion.params.FusionParams`).
+fits, here learnt in flight), the vertical accelerometer's in-flight bias (beyond the one taken
+on the pad), and the barometer's wander (its error is b + w + per-sample noise: an offset that
+walks slowly and a Gauss-Markov wander of about a second; see
+:class:`~firefly_vlp.localize.fusion.params.FusionParams`).
 
 * Process (eq. 10-11): x ← F(dt)·x + inputs, P ← F P Fᵀ + Q(dt) (:func:`transition_matrix`,
   :func:`process_noise`, :func:`predict`); F is also the mean's Jacobian.
@@ -34,8 +35,8 @@ from firefly_vlp.localize.trilateration import TINY_W
 from firefly_vlp.testbed import FloatArray, Testbed
 
 #: State layout: position, velocity, barometer offset, the LEDs' common gain (log) and order
-#: errors, the barometer offset's drift rate and wander; the state's dimension.
-P, V, B, C, M, D, W, DIM = slice(0, 3), slice(3, 6), 6, 7, 8, 9, 10, 11
+#: errors, the vertical accelerometer's bias, the barometer's wander; the state's dimension.
+P, V, B, C, M, BA, W, DIM = slice(0, 3), slice(3, 6), 6, 7, 8, 9, 10, 11
 
 
 def _kernels():
@@ -55,8 +56,8 @@ def model_arrays(testbed: Testbed) -> tuple:
 def transition_matrix(dt: float, prm: FusionParams) -> np.ndarray:
     """F of eq. 10-11 over ``dt`` (the acceleration enters as an input, not through F).
 
-    Vertical: p_z ← p_z + v_z·dt; horizontal: v ← φ·v, p ← p + τ·(1 − φ)·v, φ = e^(−dt/τ); b ←
-    b + ḃ·dt; c ← e^(−dt/τ_c)·c (and Δm); w ← e^(−dt/τ_w)·w.  It depends on the step's length
+    Vertical: p_z ← p_z + v_z·dt − β·dt²/2, v_z ← v_z − β·dt; horizontal: v ← φ·v, p ← p +
+    τ·(1 − φ)·v, φ = e^(−dt/τ); b, β constant; c ← e^(−dt/τ_c)·c (and Δm); w ← e^(−dt/τ_w)·w.  It depends on the step's length
     only, and F(dt₁)·F(dt₂) = F(dt₁ + dt₂).
     """
     return _kernels().transition(
@@ -66,8 +67,8 @@ def transition_matrix(dt: float, prm: FusionParams) -> np.ndarray:
 
 def process_noise(dt: float, prm: FusionParams) -> np.ndarray:
     """Q over ``dt`` (eq. 11): continuous white acceleration on each axis (densities q_h, q_h,
-    q_z) integrated over the step, a random-walk barometer offset whose drift rate walks too
-    (σ_b, σ_ḃ), the LEDs' common gain and order errors as Gauss-Markov processes (σ_c, σ_m,
+    q_z) integrated over the step, a random-walk barometer offset (σ_b) and accelerometer bias
+    (σ_β, integrated into the speed and height it drives), the LEDs' common gain and order errors as Gauss-Markov processes (σ_c, σ_m,
     τ_c), and the barometer's wander as one (σ_w, τ_w)."""
     return _kernels().process_noise(float(dt), *process_arguments(prm)[1:10])
 
@@ -76,7 +77,7 @@ def process_arguments(
     prm: FusionParams,
 ) -> tuple[float, float, float, float, float, float, float, float, float, float, bool]:
     """The process model's parameters in the order the kernels take them (after dt): τ, q_h,
-    q_z, σ_b, σ_c, σ_m, τ_c, σ_ḃ, σ_w, τ_w and whether the horizontal acceleration drives the
+    q_z, σ_b, σ_c, σ_m, τ_c, σ_β, σ_w, τ_w and whether the horizontal acceleration drives the
     state."""
     return (
         prm.horizontal_velocity_time_s,
@@ -86,7 +87,7 @@ def process_arguments(
         prm.power_gain_std,
         prm.power_order_std,
         prm.power_common_time_s,
-        prm.baro_rate_walk_mps_per_sqrt_s,
+        prm.acc_bias_walk_mps2_per_sqrt_s,
         prm.baro_wander_std_m,
         prm.baro_wander_time_s,
         prm.use_horizontal_acceleration,
@@ -224,8 +225,8 @@ __all__ = [
     "BAROMETER_ROW",
     "DIM",
     "B",
+    "BA",
     "C",
-    "D",
     "M",
     "P",
     "V",

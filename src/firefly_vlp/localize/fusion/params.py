@@ -51,10 +51,16 @@ class FusionParams(InputParams):
     #: rms 0.010 m/s.  No covariate explains the wander (speed, tilt, acceleration, height:
     #: each fitted per flight takes at most 2 cm of its 9-14 cm, with signs that change from
     #: flight to flight).  0 leaves a state out (the wander's time constant is then unused).
-    baro_rate_std_mps: float = 0.0
-    baro_rate_walk_mps_per_sqrt_s: float = 0.0
+    acc_bias_std_mps2: float = 0.0
+    acc_bias_walk_mps2_per_sqrt_s: float = 0.0
     baro_wander_std_m: float = 0.0
     baro_wander_time_s: float = 1.0
+    baro_noise_std_m: float | None = None
+
+    @property
+    def barometer_noise_m(self) -> float:
+        """The barometer's per-sample noise in its update: ``baro_noise_std_m``, or ``baro_std_m``."""
+        return self.baro_std_m if self.baro_noise_std_m is None else self.baro_noise_std_m
     power_log_std: float = 1.0
     #: The LEDs' common errors, learnt in flight (the two things a calibration fits, common to
     #: all LEDs): the gain e^c (``power_gain_std``: the prior and stationary spread of c) and the
@@ -203,7 +209,7 @@ class FusionParams(InputParams):
         check_number("fusion pad_margin_m", self.pad_margin_m, allow_low=True)
         check_number("fusion propwash_s", self.propwash_s, allow_low=True)
         check_number("fusion power_gain_std", self.power_gain_std, allow_low=True)
-        for name in ("baro_rate_std_mps", "baro_rate_walk_mps_per_sqrt_s", "baro_wander_std_m"):
+        for name in ("acc_bias_std_mps2", "acc_bias_walk_mps2_per_sqrt_s", "baro_wander_std_m"):
             check_number(f"fusion {name}", getattr(self, name), allow_low=True)
         check_number("fusion power_order_std", self.power_order_std, allow_low=True)
         if not math.isinf(self.power_common_time_s):

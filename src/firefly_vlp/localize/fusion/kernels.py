@@ -220,8 +220,9 @@ def power_update(
 ) -> tuple[int, int, int]:
     """In place, the gated iterated EKF update (see models.power_update) of ``x`` and ``cov``
     at the receiver's ``attitude``: (LEDs used, LEDs gated out among the trusted, model
-    evaluations).  ``hold_vertical``: a Schmidt update that moves neither the height, its speed
-    nor the barometer's offset (their gain rows zeroed, the covariance in Joseph form)."""
+    evaluations).  ``hold_vertical``: a Schmidt update that moves neither the height, its speed,
+    the barometer's offset and wander nor the accelerometer's bias (their gain rows zeroed, the
+    covariance in Joseph form)."""
     n = log_p.shape[0]
     if not usable.any():
         return 0, 0, 0
@@ -259,6 +260,8 @@ def power_update(
             gain[2, :] = 0.0
             gain[5, :] = 0.0
             gain[_B, :] = 0.0
+            gain[_BA, :] = 0.0  # the accelerometer's bias and the barometer's wander: vertical too
+            gain[_W, :] = 0.0
         new_x = x + gain @ innovation[rows]
         x_i = new_x
     if hold_vertical:

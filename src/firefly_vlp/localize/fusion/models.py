@@ -57,8 +57,8 @@ def transition_matrix(dt: float, prm: FusionParams) -> np.ndarray:
     """F of eq. 10-11 over ``dt`` (the acceleration enters as an input, not through F).
 
     Vertical: p_z ← p_z + v_z·dt − β·dt²/2, v_z ← v_z − β·dt; horizontal: v ← φ·v, p ← p +
-    τ·(1 − φ)·v, φ = e^(−dt/τ); b, β constant; c ← e^(−dt/τ_c)·c (and Δm); w ← e^(−dt/τ_w)·w.  It depends on the step's length
-    only, and F(dt₁)·F(dt₂) = F(dt₁ + dt₂).
+    τ·(1 − φ)·v, φ = e^(−dt/τ); b, β constant; c ← e^(−dt/τ_c)·c (and Δm); w ← e^(−dt/τ_w)·w.
+    It depends on the step's length only, and F(dt₁)·F(dt₂) = F(dt₁ + dt₂).
     """
     return _kernels().transition(
         float(dt), prm.horizontal_velocity_time_s, prm.power_common_time_s, prm.baro_wander_time_s
@@ -68,8 +68,9 @@ def transition_matrix(dt: float, prm: FusionParams) -> np.ndarray:
 def process_noise(dt: float, prm: FusionParams) -> np.ndarray:
     """Q over ``dt`` (eq. 11): continuous white acceleration on each axis (densities q_h, q_h,
     q_z) integrated over the step, a random-walk barometer offset (σ_b) and accelerometer bias
-    (σ_β, integrated into the speed and height it drives), the LEDs' common gain and order errors as Gauss-Markov processes (σ_c, σ_m,
-    τ_c), and the barometer's wander as one (σ_w, τ_w)."""
+    (σ_β, integrated into the speed and height it drives), the LEDs' common gain and order
+    errors as Gauss-Markov processes (σ_c, σ_m, τ_c), and the barometer's wander as one (σ_w,
+    τ_w)."""
     return _kernels().process_noise(float(dt), *process_arguments(prm)[1:10])
 
 
@@ -226,10 +227,10 @@ def power_update(
 
 
 __all__ = [
+    "BA",
     "BAROMETER_ROW",
     "DIM",
     "B",
-    "BA",
     "C",
     "M",
     "P",

@@ -11,11 +11,9 @@ from firefly_vlp.channel import geometry, receiver_up_axis
 from firefly_vlp.layout import height_range
 from firefly_vlp.localize.fusion import FusionParams, transition_matrix
 from firefly_vlp.localize.fusion.models import (
-    BA,
     DIM,
     C,
     M,
-    W,
     barometer_measurement,
     bound_measurement,
     horizontal_update,
@@ -51,8 +49,6 @@ def random_state(testbed: Testbed, rng: np.random.Generator) -> np.ndarray:
     x[6] = rng.normal(0.0, 0.2)
     x[C] = rng.normal(0.0, 0.3)  # the LEDs' common gain (log) and order errors
     x[M] = rng.uniform(-3.0, 0.5)
-    x[BA] = rng.normal(0.0, 0.05)  # the accelerometer's bias and the barometer's wander
-    x[W] = rng.normal(0.0, 0.1)
     return x
 
 
@@ -175,37 +171,12 @@ def test_the_vertical_process_noise_is_white_acceleration_integrated() -> None:
     assert np.all(np.linalg.eigvalsh(q) >= -1e-15)
 
 
-def test_the_accelerometer_bias_walk_is_integrated_into_speed_and_height() -> None:
-    """With the bias β walking (σ_β), Q's (z, v_z, β) block is ∫₀^dt Φ(s) G Gᵀ Φ(s)ᵀ ds of
-    ż = v, v̇ = a − β (white a of density q_z), β̇ = white of density σ_β; β is taken off the
-    acceleration through F; the barometer's wander keeps its stationary spread σ_w."""
-    prm = FusionParams(acc_bias_std_mps2=0.02, acc_bias_walk_mps2_per_sqrt_s=0.3, baro_wander_std_m=0.1)
-    dt = 0.4
-    s = np.linspace(0.0, dt, 20001)
-    phi = np.zeros((3, 3, len(s)))  # Φ(s) of (z, v_z, β)
-    phi[0, 0] = phi[1, 1] = phi[2, 2] = 1.0
-    phi[0, 1], phi[0, 2], phi[1, 2] = s, -0.5 * s * s, -s
-    exact = np.zeros((3, 3))
-    for column, density in ((1, prm.vertical_acc_density), (2, prm.acc_bias_walk_mps2_per_sqrt_s)):
-        g = phi[:, column]
-        exact += np.trapezoid(g[:, None] * g[None, :] * density**2, s, axis=-1)
-    block = [2, 5, BA]
-    np.testing.assert_allclose(process_noise(dt, prm)[np.ix_(block, block)], exact, rtol=1e-6, atol=1e-15)
-    f = transition_matrix(dt, prm)
-    assert f[2, BA] == pytest.approx(-dt * dt / 2) and f[5, BA] == pytest.approx(-dt)
-    cov = np.diag(np.full(DIM, 0.01))
-    cov[W, W] = prm.baro_wander_std_m**2
-    for _ in range(5):
-        cov = predict(np.zeros(DIM), cov, np.zeros(3), dt, prm)[1]
-    assert cov[W, W] == pytest.approx(prm.baro_wander_std_m**2)
-
-
 def test_the_barometer_and_bound_models_jacobians() -> None:
     rng = np.random.default_rng(5)
     for _ in range(5):
         x = random_state(Testbed.ceiling(), rng)
         value, row = barometer_measurement(x)
-        assert value == pytest.approx(x[2] + x[6] + x[W])
+        assert value == pytest.approx(x[2] + x[6])
         np.testing.assert_allclose(numeric_jacobian(lambda s: barometer_measurement(s)[0], x), row, atol=1e-9)
         for axis in range(3):
             value, row = bound_measurement(x, axis)

@@ -37,7 +37,6 @@ from firefly_vlp.localize.fusion.models import (
     BAROMETER_ROW,
     B,
     P,
-    W,
     barometer_measurement,
     bound_measurement,
     horizontal_update,
@@ -247,11 +246,8 @@ class FusionFilter:
         reading = float(altitude_m) - self._baro_first + self._z0
         predicted, h = barometer_measurement(x)
         innovation = reading - predicted
-        spread = h @ cov @ h
-        # The gate screens against the barometer's spread with its excursions (baro_std_m); the
-        # update weighs a sample by its own noise beside the wander state (baro_noise_std_m).
-        inside = innovation**2 <= prm.gate_sigma**2 * (spread + prm.baro_std_m**2)
-        s = spread + prm.barometer_noise_m**2
+        s = h @ cov @ h + prm.baro_std_m**2
+        inside = innovation**2 <= prm.gate_sigma**2 * s
         phase = None
         if self._liftoff is not None:
             self._liftoff.barometer(t_s, float(altitude_m))
@@ -278,7 +274,7 @@ class FusionFilter:
         if (
             self._liftoff is None
             and self._pad_m is not None
-            and reading - x[B] - x[W] < self._pad_m - prm.pad_hold_sigma * prm.baro_std_m
+            and reading - x[B] < self._pad_m - prm.pad_hold_sigma * prm.baro_std_m
         ):
             verdict, run = self._guard.below_the_pad(innovation)  # the spin-up dip, or a step
             if verdict is Verdict.REANCHOR:
@@ -290,7 +286,7 @@ class FusionFilter:
             # filter's height ran off (a knock integrated) and gates the barometer out.
             # The LEDs arbitrate: the height at which the latest epoch's 2D solve
             # explains the powers better is the one believed.
-            baro_height = reading - x[B] - x[W]
+            baro_height = reading - x[B]
             epoch = self._last_epoch if t_s - self._last_power_t <= prm.max_coast_s else None
             # A height outside the room is no candidate, however the powers fit it.
             in_room = self._lo[2] <= baro_height <= self._hi[2]

@@ -26,8 +26,7 @@ def initial_state(
     x = np.zeros(DIM)
     x[P] = [*(0.5 * room_m[:2]), z0_m]
     common = [prm.power_gain_std**2, prm.power_order_std**2]  # the LEDs' common errors' priors
-    baro = [prm.acc_bias_std_mps2**2, prm.baro_wander_std_m**2]  # accelerometer bias; the wander: stationary
-    cov = np.diag([prm.initial_xy_std_m**2] * 2 + [z0_std**2] + [0.1**2] * 3 + [0.05**2] + common + baro)
+    cov = np.diag([prm.initial_xy_std_m**2] * 2 + [z0_std**2] + [0.1**2] * 3 + [0.05**2] + common)
     return x, cov
 
 

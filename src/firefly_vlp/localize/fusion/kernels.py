@@ -29,28 +29,23 @@ from firefly_vlp.localize.compiled.model import (
 )
 
 #: The state's dimension: position (3), velocity (3), barometer offset, the LEDs' common gain
-#: (log) and order errors, the vertical accelerometer's in-flight bias and the barometer's wander.
-DIM = 11
+#: (log) and order errors.
+DIM = 9
 _B = 6
 _C = 7
 _M = 8
-_BA = 9
-_W = 10
 #: The lowest Lambertian order the order error may bring an LED to.
 _LOWEST_ORDER = 0.5
 
 
 @jit
-def transition(dt: float, tau_s: float, tau_c: float, tau_w: float) -> np.ndarray:
-    """F over ``dt`` for the horizontal velocity's time constant ``tau_s``, the LEDs'
-    common errors' ``tau_c`` (inf: constants) and the barometer wander's ``tau_w`` (see models)."""
+def transition(dt: float, tau_s: float, tau_c: float) -> np.ndarray:
+    """F over ``dt`` for the horizontal velocity's time constant ``tau_s`` and the LEDs'
+    common errors' ``tau_c`` (inf: constants) (see models)."""
     phi = math.exp(-dt / tau_s)
     f = np.eye(DIM)
     f[2, 5] = dt
     f[_C, _C] = f[_M, _M] = math.exp(-dt / tau_c)
-    f[2, _BA] = -0.5 * dt * dt  # the accelerometer's bias, taken off the acceleration it drives
-    f[5, _BA] = -dt
-    f[_W, _W] = math.exp(-dt / tau_w)
     for axis in range(2):
         f[axis, 3 + axis] = tau_s * (1 - phi)
         f[3 + axis, 3 + axis] = phi
@@ -59,22 +54,10 @@ def transition(dt: float, tau_s: float, tau_c: float, tau_w: float) -> np.ndarra
 
 @jit
 def process_noise(
-    dt: float,
-    q_h: float,
-    q_z: float,
-    sigma_b: float,
-    sigma_c: float,
-    sigma_m: float,
-    tau_c: float,
-    sigma_a: float,
-    sigma_w: float,
-    tau_w: float,
+    dt: float, q_h: float, q_z: float, sigma_b: float, sigma_c: float, sigma_m: float, tau_c: float
 ) -> np.ndarray:
     """Q over ``dt`` (see models): white acceleration of density q_h, q_h, q_z; σ_b²·dt; the
-    LEDs' common gain and order errors' Gauss-Markov σ²·(1 − e^(−2dt/τ_c)), σ = σ_c, σ_m; the
-    accelerometer bias's random walk σ_a (m/s²/√s: σ_a²·dt, and what it adds to the speed and
-    height it drives, integrated as the white acceleration is) and the barometer wander's
-    Gauss-Markov σ_w²·(1 − e^(−2dt/τ_w))."""
+    LEDs' common gain and order errors' Gauss-Markov σ²·(1 − e^(−2dt/τ_c)), σ = σ_c, σ_m."""
     q = np.zeros((DIM, DIM))
     for axis in range(3):
         density = q_z if axis == 2 else q_h
@@ -85,16 +68,6 @@ def process_noise(
     q[_B, _B] = sigma_b**2 * dt
     q[_C, _C] = sigma_c**2 * -math.expm1(-2 * dt / tau_c)
     q[_M, _M] = sigma_m**2 * -math.expm1(-2 * dt / tau_c)
-    # The bias's walk β, integrated into v_z (−∫β) and z (−∫∫β) over the step.
-    q_b = sigma_a**2
-    q[_BA, _BA] = q_b * dt
-    q[5, _BA] = q[_BA, 5] = -q_b * dt**2 / 2
-    q[2, _BA] = q[_BA, 2] = -q_b * dt**3 / 6
-    q[5, 5] += q_b * dt**3 / 3
-    q[2, 5] += q_b * dt**4 / 8
-    q[5, 2] = q[2, 5]
-    q[2, 2] += q_b * dt**5 / 20
-    q[_W, _W] = sigma_w**2 * -math.expm1(-2 * dt / tau_w)
     return q
 
 
@@ -111,13 +84,10 @@ def predict(
     sigma_c: float,
     sigma_m: float,
     tau_c: float,
-    sigma_a: float,
-    sigma_w: float,
-    tau_w: float,
     horizontal: bool,
 ) -> None:
     """In place: x ← F x + the held acceleration's kinematics on the driven axes, P ← F P Fᵀ + Q."""
-    f = transition(dt, tau_s, tau_c, tau_w)
+    f = transition(dt, tau_s, tau_c)
     x_old = x.copy()
     for i in range(DIM):
         total = 0.0
@@ -135,7 +105,7 @@ def predict(
             if f[i, k] != 0.0:
                 for j in range(DIM):
                     fp[i, j] += f[i, k] * cov[k, j]
-    q = process_noise(dt, q_h, q_z, sigma_b, sigma_c, sigma_m, tau_c, sigma_a, sigma_w, tau_w)
+    q = process_noise(dt, q_h, q_z, sigma_b, sigma_c, sigma_m, tau_c)
     for i in range(DIM):
         for j in range(DIM):
             total = 0.0
@@ -220,9 +190,8 @@ def power_update(
 ) -> tuple[int, int, int]:
     """In place, the gated iterated EKF update (see models.power_update) of ``x`` and ``cov``
     at the receiver's ``attitude``: (LEDs used, LEDs gated out among the trusted, model
-    evaluations).  ``hold_vertical``: a Schmidt update that moves neither the height, its speed,
-    the barometer's offset and wander nor the accelerometer's bias (their gain rows zeroed, the
-    covariance in Joseph form)."""
+    evaluations).  ``hold_vertical``: a Schmidt update that moves neither the height, its speed
+    nor the barometer's offset (their gain rows zeroed, the covariance in Joseph form)."""
     n = log_p.shape[0]
     if not usable.any():
         return 0, 0, 0
@@ -260,8 +229,6 @@ def power_update(
             gain[2, :] = 0.0
             gain[5, :] = 0.0
             gain[_B, :] = 0.0
-            gain[_BA, :] = 0.0  # the accelerometer's bias and the barometer's wander: vertical too
-            gain[_W, :] = 0.0
         new_x = x + gain @ innovation[rows]
         x_i = new_x
     if hold_vertical:

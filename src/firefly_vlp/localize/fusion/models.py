@@ -1,12 +1,8 @@
 """The fusion filter's models, each with its Jacobian, and the Kalman updates that use them.
 
-State x = [p (3), v (3), b, c, Δm, β, w] (:data:`P`, :data:`V`, :data:`B`, :data:`C`,
-:data:`M`, :data:`BA`, :data:`W`; :data:`DIM` = 11): position, velocity, the barometer's zero
-offset, the LEDs' common gain error (log) and Lambertian order error (the two a calibration
-fits, here learnt in flight), the vertical accelerometer's in-flight bias (beyond the one taken
-on the pad), and the barometer's wander (its error is b + w + per-sample noise: an offset that
-walks slowly and a Gauss-Markov wander of about a second; see
-:class:`~firefly_vlp.localize.fusion.params.FusionParams`).
+State x = [p (3), v (3), b, c, Δm] (:data:`P`, :data:`V`, :data:`B`, :data:`C`, :data:`M`;
+:data:`DIM` = 9): position, velocity, the barometer's zero offset, and the LEDs' common gain
+error (log) and Lambertian order error (the two a calibration fits, here learnt in flight).
 
 * Process (eq. 10-11): x ← F(dt)·x + inputs, P ← F P Fᵀ + Q(dt) (:func:`transition_matrix`,
   :func:`process_noise`, :func:`predict`); F is also the mean's Jacobian.
@@ -14,7 +10,7 @@ walks slowly and a Gauss-Markov wander of about a second; see
   channel's eq. 1 and 2, compiled from :mod:`~firefly_vlp.channel`'s source):
   :func:`power_measurement`.
 * Received power from LEDs of gain e^c and order m_i + Δm (:func:`power_measurement`).
-* Barometer: y = p_z + b + w (:func:`barometer_measurement`).
+* Barometer: y = p_z + b (:func:`barometer_measurement`).
 * Bounds (the take-off pad, the room, the LED plane): a coordinate measured,
   :func:`bound_measurement`.
 
@@ -35,8 +31,8 @@ from firefly_vlp.localize.trilateration import TINY_W
 from firefly_vlp.testbed import FloatArray, Testbed
 
 #: State layout: position, velocity, barometer offset, the LEDs' common gain (log) and order
-#: errors, the vertical accelerometer's bias, the barometer's wander; the state's dimension.
-P, V, B, C, M, BA, W, DIM = slice(0, 3), slice(3, 6), 6, 7, 8, 9, 10, 11
+#: errors; the state's dimension.
+P, V, B, C, M, DIM = slice(0, 3), slice(3, 6), 6, 7, 8, 9
 
 
 def _kernels():
@@ -56,30 +52,23 @@ def model_arrays(testbed: Testbed) -> tuple:
 def transition_matrix(dt: float, prm: FusionParams) -> np.ndarray:
     """F of eq. 10-11 over ``dt`` (the acceleration enters as an input, not through F).
 
-    Vertical: p_z ← p_z + v_z·dt − β·dt²/2, v_z ← v_z − β·dt; horizontal: v ← φ·v, p ← p +
-    τ·(1 − φ)·v, φ = e^(−dt/τ); b, β constant; c ← e^(−dt/τ_c)·c (and Δm); w ← e^(−dt/τ_w)·w.
-    It depends on the step's length only, and F(dt₁)·F(dt₂) = F(dt₁ + dt₂).
+    Vertical: p_z ← p_z + v_z·dt; horizontal: v ← φ·v, p ← p + τ·(1 − φ)·v, φ = e^(−dt/τ); b
+    constant; c ← e^(−dt/τ_c)·c.  It depends on the step's length only, and F(dt₁)·F(dt₂) =
+    F(dt₁ + dt₂).
     """
-    return _kernels().transition(
-        float(dt), prm.horizontal_velocity_time_s, prm.power_common_time_s, prm.baro_wander_time_s
-    )
+    return _kernels().transition(float(dt), prm.horizontal_velocity_time_s, prm.power_common_time_s)
 
 
 def process_noise(dt: float, prm: FusionParams) -> np.ndarray:
     """Q over ``dt`` (eq. 11): continuous white acceleration on each axis (densities q_h, q_h,
-    q_z) integrated over the step, a random-walk barometer offset (σ_b) and accelerometer bias
-    (σ_β, integrated into the speed and height it drives), the LEDs' common gain and order
-    errors as Gauss-Markov processes (σ_c, σ_m, τ_c), and the barometer's wander as one (σ_w,
-    τ_w)."""
-    return _kernels().process_noise(float(dt), *process_arguments(prm)[1:10])
+    q_z) integrated over the step, a random-walk barometer offset, and the LEDs' common gain
+    and order errors as Gauss-Markov processes (σ_c, σ_m, τ_c)."""
+    return _kernels().process_noise(float(dt), *process_arguments(prm)[1:7])
 
 
-def process_arguments(
-    prm: FusionParams,
-) -> tuple[float, float, float, float, float, float, float, float, float, float, bool]:
+def process_arguments(prm: FusionParams) -> tuple[float, float, float, float, float, float, float, bool]:
     """The process model's parameters in the order the kernels take them (after dt): τ, q_h,
-    q_z, σ_b, σ_c, σ_m, τ_c, σ_β, σ_w, τ_w and whether the horizontal acceleration drives the
-    state."""
+    q_z, σ_b, σ_c, σ_m, τ_c and whether the horizontal acceleration drives the state."""
     return (
         prm.horizontal_velocity_time_s,
         prm.horizontal_acc_density,
@@ -88,9 +77,6 @@ def process_arguments(
         prm.power_gain_std,
         prm.power_order_std,
         prm.power_common_time_s,
-        prm.acc_bias_walk_mps2_per_sqrt_s,
-        prm.baro_wander_std_m,
-        prm.baro_wander_time_s,
         prm.use_horizontal_acceleration,
     )
 
@@ -130,13 +116,13 @@ def power_measurement(testbed: Testbed, x: np.ndarray, up_axis: FloatArray) -> t
 
 
 def barometer_measurement(x: np.ndarray) -> tuple[float, np.ndarray]:
-    """The barometer's model (relative altitude): y = p_z + b + w, and its Jacobian (DIM,)."""
-    return float(x[2] + x[B] + x[W]), BAROMETER_ROW
+    """The barometer's model (relative altitude): y = p_z + b, and its Jacobian (DIM,)."""
+    return float(x[2] + x[B]), BAROMETER_ROW
 
 
 #: ∂y/∂x of the barometer's model: constant.
 BAROMETER_ROW = np.zeros(DIM)
-BAROMETER_ROW[2] = BAROMETER_ROW[B] = BAROMETER_ROW[W] = 1.0
+BAROMETER_ROW[2] = BAROMETER_ROW[B] = 1.0
 
 
 def bound_measurement(x: np.ndarray, axis: int) -> tuple[float, np.ndarray]:
@@ -227,7 +213,6 @@ def power_update(
 
 
 __all__ = [
-    "BA",
     "BAROMETER_ROW",
     "DIM",
     "B",
@@ -235,7 +220,6 @@ __all__ = [
     "M",
     "P",
     "V",
-    "W",
     "barometer_measurement",
     "bound_measurement",
     "horizontal_update",

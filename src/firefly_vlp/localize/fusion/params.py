@@ -15,11 +15,7 @@ class FusionParams(InputParams):
     """Noise model and gates of the fusion filter (SI units).
 
     Defaults: q_z (``vertical_acc_density``, m/s²/√Hz: white acceleration, so the filter does
-    not depend on how often samples arrive) covers the logged vertical acceleration's error (on
-    t1-t4, its double integral from the true speed misses the true climb by 2.6 / 6.1 / 13.6 cm
-    rms over 1 / 2 / 4 s, i.e. q_z ≈ 0.045 / 0.037 / 0.030; chosen on t1-t4 LOFO with the
-    barometer's wander among 0.02 / 0.03 / 0.04: height MAE 10.23 / 9.48 / 9.95 cm; it was 0.06
-    with the white barometer);
+    not depend on how often samples arrive) covers the logged vertical acceleration's error;
     q_h and τ the horizontal manoeuvres of a small quadrotor (the stationary speed spread is
     q_h·sqrt(τ/2) = 0.18 m/s); σ_baro is the spread of the Crazyflie barometer (0.1-0.3 m in the
     real logs' hover segments); σ_b lets its zero drift wander by centimetres per second; σ_P
@@ -37,40 +33,12 @@ class FusionParams(InputParams):
     vertical, or all three with ``use_horizontal_acceleration``).
     """
 
-    vertical_acc_density: float = 0.03
+    vertical_acc_density: float = 0.06
     horizontal_acc_density: float = 0.25
     horizontal_velocity_time_s: float = 1.0
     use_horizontal_acceleration: bool = False
     baro_std_m: float = 0.2
     baro_drift_std_m_per_sqrt_s: float = 0.03
-    #: The barometer's error beyond its offset b: a wander w (the state's last), Gauss-Markov of
-    #: spread ``baro_wander_std_m`` and time constant ``baro_wander_time_s``, on top of the
-    #: per-sample noise ``baro_noise_std_m`` the update weighs a sample by (None: ``baro_std_m``,
-    #: which stays the spread the barometer's gate and guards screen against, its excursions
-    #: included).  Measured against the truth on t1-t4 in flight (the barometer less the true
-    #: height, less each flight's own line; its structure function ½E[(e(t+τ) − e(t))²] at
-    #: τ = 0.05-3 s fitted by σ_n² + σ_w²(1 − e^(−τ/τ_w))): σ_n = 0.045 m, σ_w = 0.107 m,
-    #: τ_w = 0.87 s (on t5-t8: 0.048 m, 0.094 m, 0.62 s).  With it, fusion's barometer
-    #: innovations are consistent (t1, t3 LOFO, gate off: rms 1.00 σ, 5.0 % beyond 2σ, 0.24 %
-    #: beyond 3σ; white 0.2 m alone: rms 0.58 σ).  No covariate explains the wander (speed,
-    #: tilt, acceleration, height: each, fitted per flight, takes at most 2 cm of its 9-14 cm,
-    #: with signs that change from flight to flight).  Screening against the wander's own σ
-    #: instead drops 45 % of t3's samples (the lift-off climb reads 0.3-0.8 m off): so the gate
-    #: keeps ``baro_std_m``.
-    baro_noise_std_m: float | None = 0.045
-    baro_wander_std_m: float = 0.107
-    baro_wander_time_s: float = 0.87
-    #: The vertical accelerometer's in-flight bias β beyond the one taken on the pad (a state:
-    #: prior spread ``acc_bias_std_mps2``, random walk ``acc_bias_walk_mps2_per_sqrt_s``).  On
-    #: t1-t4 the bias that best explains 3 s double integrals of the acceleration against the
-    #: truth is +0.034, −0.001, +0.006, +0.019 m/s² (rms 0.020; scale 0.97-1.03, so no scale
-    #: state); learning it (0.02, walk 0 / 0.01) loses on t1-t4 LOFO (height MAE 9.48 ->
-    #: 9.92 / 10.82 cm: t1, the flight with the largest bias, 9.1 -> 11.2 cm: the LEDs' height
-    #: errors go into β), so it is off (0).  A barometer drift-rate state lost likewise
-    #: (prior 0.018 m/s, the rms of t1-t4's own drift rates: height MAE 10.2 -> 17.8 cm).
-    acc_bias_std_mps2: float = 0.0
-    acc_bias_walk_mps2_per_sqrt_s: float = 0.0
-
     power_log_std: float = 1.0
     #: The LEDs' common errors, learnt in flight (the two things a calibration fits, common to
     #: all LEDs): the gain e^c (``power_gain_std``: the prior and stationary spread of c) and the
@@ -210,7 +178,6 @@ class FusionParams(InputParams):
             "horizontal_acc_density",
             "horizontal_velocity_time_s",
             "baro_std_m",
-            "baro_wander_time_s",
             "initial_xy_std_m",
             "initial_z_std_m",
             "gate_sigma",
@@ -230,13 +197,9 @@ class FusionParams(InputParams):
         check_number("fusion pad_margin_m", self.pad_margin_m, allow_low=True)
         check_number("fusion propwash_s", self.propwash_s, allow_low=True)
         check_number("fusion power_gain_std", self.power_gain_std, allow_low=True)
-        for name in ("acc_bias_std_mps2", "acc_bias_walk_mps2_per_sqrt_s", "baro_wander_std_m"):
-            check_number(f"fusion {name}", getattr(self, name), allow_low=True)
         check_number("fusion power_order_std", self.power_order_std, allow_low=True)
         if not math.isinf(self.power_common_time_s):
             check_number("fusion power_common_time_s", self.power_common_time_s)
-        if self.baro_noise_std_m is not None:
-            check_number("fusion baro_noise_std_m", self.baro_noise_std_m)
         if self.baro_step_after < 0:
             raise InputError("fusion baro_step_after must be >= 0 (0: no step detector)")
         counts = (
@@ -248,11 +211,6 @@ class FusionParams(InputParams):
         )
         if min(counts) < 1:
             raise InputError("fusion iteration and sample counts must be >= 1")
-
-    @property
-    def barometer_noise_m(self) -> float:
-        """The barometer's per-sample noise in its update: ``baro_noise_std_m``, or ``baro_std_m``."""
-        return self.baro_std_m if self.baro_noise_std_m is None else self.baro_noise_std_m
 
 
 __all__ = ["FusionParams"]

@@ -109,6 +109,19 @@ def test_lift_off_of_the_real_flights(real_logs: dict[str, FlightLog]) -> None:
         assert abs(detector.liftoff_t_s - lift) < (0.1 if k < 4 else 0.25), log.name
 
 
+@pytest.mark.skipif(len(PATHS) != 8, reason=f"the eight real Firefly logs are not in {FLIGHTS}")
+def test_the_accelerometers_own_climb_from_the_pad(real_logs: dict[str, FlightLog]) -> None:
+    """The accelerometer's climb from spin-up (``coast_m``) ends ``coast_s`` after lift-off
+    within 0.1 m of the truth's climb on t1-t4 and 0.2 m on t5-t8 (t5: 0.17 m): what fusion's
+    climb check holds the barometer against."""
+    for k, log in enumerate(real_logs.values()):
+        detector, _ = _detect(log)
+        assert not detector.coasting and log.truth is not None and log.takeoff_height_m is not None
+        end = detector.liftoff_t_s + detector.params.coast_s
+        climb = float(log.truth.interpolate(np.array([end]))[0, 2]) - log.takeoff_height_m
+        assert abs(detector.coast_m - climb) < (0.1 if k < 4 else 0.2), (log.name, detector.coast_m, climb)
+
+
 def test_settings_are_checked() -> None:
     from firefly_vlp.errors import InputError
     from firefly_vlp.localize.liftoff import LiftoffParams

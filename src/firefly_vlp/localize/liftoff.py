@@ -69,9 +69,21 @@ class LiftoffParams:
     baro_rise_samples: int = 3
     rest_baro_samples: int = 10
     max_spin_s: float = 3.0
+    #: The accelerometer's own height (:attr:`LiftoffDetector.coast_m`) is integrated from
+    #: spin-up, where the drone sits on its pad, until this long after lift-off.
+    coast_s: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("spin_window_s", "spin_std_mps2", "climb_m", "leak_time_s", "baro_rise_m", "max_spin_s"):
+        names = (
+            "spin_window_s",
+            "spin_std_mps2",
+            "climb_m",
+            "leak_time_s",
+            "baro_rise_m",
+            "max_spin_s",
+            "coast_s",
+        )
+        for name in names:
             check_number(f"lift-off {name}", getattr(self, name))
         if min(self.baro_rise_samples, self.rest_baro_samples) < 1:
             raise InputError("lift-off sample counts must be >= 1")
@@ -92,6 +104,27 @@ class LiftoffDetector:
         self._rest_baro: deque[float] = deque(maxlen=self.params.rest_baro_samples)
         self._baro_level = math.nan
         self._risen = 0
+        #: The climb from the pad by the accelerometer alone (m), from spin-up to ``coast_s``
+        #: after lift-off, and its speed and latest sample.
+        self.coast_m = 0.0
+        self._coast_v, self._coast_a, self._coast_t = 0.0, 0.0, math.nan
+
+    @property
+    def coasting(self) -> bool:
+        """Is :attr:`coast_m` still being integrated (spinning, or airborne for less than
+        ``coast_s``)?"""
+        return self.phase == SPINNING or (
+            self.phase == AIRBORNE and self._coast_t < self.liftoff_t_s + self.params.coast_s
+        )
+
+    def _coast(self, t_s: float, a_z: float) -> None:
+        """One vertical acceleration (its resting mean removed) into the accelerometer's height:
+        constant acceleration from the previous sample, no leak and no bound."""
+        if math.isfinite(self._coast_t) and t_s > self._coast_t:
+            dt = t_s - self._coast_t
+            self.coast_m += self._coast_v * dt + 0.5 * self._coast_a * dt * dt
+            self._coast_v += self._coast_a * dt
+        self._coast_a, self._coast_t = a_z, t_s
 
     @property
     def on_pad(self) -> bool:
@@ -108,10 +141,14 @@ class LiftoffDetector:
     def acceleration(self, t_s: float, acceleration_mps2: np.ndarray) -> None:
         """A world-frame, gravity-removed acceleration sample (3,) m/s²."""
         self._check_time(t_s)
-        if self.phase == AIRBORNE:
-            return
         a = np.asarray(acceleration_mps2, dtype=float)
         if not np.all(np.isfinite(a)):
+            return
+        if self.coasting:
+            self._coast(
+                t_s, float(a[2]) - (self._rest_sum[2] / self._rest_count if self._rest_count else 0.0)
+            )
+        if self.phase == AIRBORNE:
             return
         prm = self.params
         if self.phase == RESTING:
@@ -123,6 +160,8 @@ class LiftoffDetector:
                 self.phase, self.spin_t_s = SPINNING, t_s
                 self._baro_level = float(np.median(self._rest_baro)) if self._rest_baro else math.nan
                 self._acc_t = t_s
+                bias = self._rest_sum[2] / self._rest_count if self._rest_count else 0.0
+                self._coast(t_s, float(a[2]) - bias)
                 return
             self._rest_sum, self._rest_count = self._rest_sum + a, self._rest_count + 1
             return

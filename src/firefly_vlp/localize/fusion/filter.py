@@ -9,6 +9,7 @@ its own measurement model; a power epoch reports an estimate.  The batch path
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +28,7 @@ from firefly_vlp.localize.fusion.guards import (
     BarometerGuard,
     StepDetector,
     Verdict,
+    climb_step,
     explains_better,
     height_reset,
     outside_ellipse,
@@ -46,7 +48,7 @@ from firefly_vlp.localize.fusion.models import (
 )
 from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.localize.inputs import debias, implausible, is_fresh, stale_split
-from firefly_vlp.localize.liftoff import RESTING, SPINNING, LiftoffDetector
+from firefly_vlp.localize.liftoff import AIRBORNE, RESTING, SPINNING, LiftoffDetector
 from firefly_vlp.testbed import Testbed
 
 
@@ -107,6 +109,10 @@ class FusionFilter:
         use_detector = prm.use_liftoff_detector and takeoff_height_m is not None
         self._liftoff = LiftoffDetector(prm.liftoff) if use_detector else None
         self._steps = StepDetector(prm)
+        self._climb_readings: deque[float] = deque(maxlen=max(prm.climb_check_samples, 1))
+        self._climb_checked = not prm.climb_check  # the climb's barometer against the accelerometer
+        self._pad_offset = math.nan  # the barometer's offset as the drone left the pad ...
+        self._told_offset = 0.0  # ... and the steps in it told since
         self._knock_t = -math.inf  # the latest strong (not implausible) vertical acceleration
         self._step_t = -math.inf  # the latest step in the barometer's zero told by the detector
         #: How many times the filter has overruled its own state (a horizontal re-initialisation,
@@ -143,6 +149,32 @@ class FusionFilter:
         b = self.x[B]
         self.x, self.cov = reanchor(self.x, self.cov, innovations, self.params)
         self._steps.shift(self.x[B] - b)  # the innovations it keeps are against the old zero
+        self._told_offset += self.x[B] - b
+        self.resets += 1
+
+    def _check_the_climb(self, t_s: float, reading: float) -> None:
+        """The barometer ``liftoff.coast_s`` after lift-off against the accelerometer's own
+        climb from the pad (``FusionParams.climb_check``): a step in its zero hidden in the
+        propwash dip's tail is re-anchored, and the height measured as the accelerometer's."""
+        assert self._liftoff is not None
+        self._climb_readings.append(reading)
+        if self._liftoff.coasting:
+            return
+        self._climb_checked = True
+        coast_z = self._z0 + self._liftoff.coast_m
+        if not math.isfinite(self._pad_offset) or self._guard.spell_open or self._steps.watching:
+            return  # no barometer sample while the motors spun; or a spell, which arbitrates itself
+        step = climb_step(self._climb_readings, self._pad_offset + self._told_offset, coast_z, self.params)
+        if not step:
+            return
+        before = self.x[2] + self.x[B]
+        self.x, self.cov = reanchor(self.x, self.cov, [step, step], self.params)  # its spread
+        self.x[B] = self._pad_offset + self._told_offset + step  # measured from the pad's offset
+        value, h = bound_measurement(self.x, 2)
+        s = self.cov[2, 2] + self.params.climb_coast_std_m**2
+        self._kernels.scalar_update(self.x, self.cov, h, coast_z - value, s)  # in place
+        self._steps.shift(self.x[2] + self.x[B] - before)
+        self._step_t = t_s
         self.resets += 1
 
     def fault_suspected(self, t_s: float) -> bool:
@@ -254,11 +286,21 @@ class FusionFilter:
             phase = self._liftoff.at(t_s)
             if phase == SPINNING or t_s < self._liftoff.liftoff_t_s + prm.propwash_s:
                 self._steps.forget()
+                if phase == SPINNING:
+                    self._pad_offset, self._told_offset = float(x[B]), 0.0
                 return  # the propwash dip
+            if not self._climb_checked and phase == AIRBORNE:
+                self._check_the_climb(t_s, reading)
+                x, cov = self.x, self.cov
+                predicted, h = barometer_measurement(x)
+                innovation = reading - predicted
+                s = h @ cov @ h + prm.baro_std_m**2
+                inside = innovation**2 <= prm.gate_sigma**2 * s
         held, step = self._steps.take(innovation, t_s, self._knock_t)
         if step:
             # The step, as measured from baro_step_after samples (reanchor takes a run's first half).
             self.x, self.cov = reanchor(x, cov, [step] * (2 * prm.baro_step_after), prm)
+            self._told_offset += step
             self.resets += 1
             self._step_t = t_s
         if held:

@@ -178,6 +178,15 @@ def _median_of(values: deque[float]) -> float:
     return median(np.fromiter(values, dtype=float, count=len(values)), 0, len(values))
 
 
+def climb_step(readings: deque[float], offset_m: float, coast_z_m: float, prm: FusionParams) -> float:
+    """The step in the barometer's zero seen at the end of the accelerometer's coast from the
+    pad (``FusionParams.climb_check``): the barometer's height (the median of the last
+    ``readings`` less the offset ``offset_m``) less the accelerometer's ``coast_z_m``, if at
+    least ``baro_jump_m``; else 0."""
+    level = float(np.median(np.fromiter(readings, dtype=float))) - offset_m - coast_z_m
+    return level if abs(level) >= prm.baro_jump_m else 0.0
+
+
 def reanchor(
     x: np.ndarray, cov: np.ndarray, innovations: list[float], prm: FusionParams
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -235,6 +244,7 @@ __all__ = [
     "BarometerGuard",
     "StepDetector",
     "Verdict",
+    "climb_step",
     "explains_better",
     "height_reset",
     "outside_ellipse",

@@ -130,6 +130,23 @@ class FusionParams(InputParams):
     baro_jump_m: float = 0.35
     baro_step_spread_m: float = 0.25
     knock_mps2: float = 5.0
+    #: The climb's check (``climb_check``; once, ``LiftoffParams.coast_s`` after lift-off, unless
+    #: a suspect spell or step watch is open, which arbitrate themselves): the barometer's height
+    #: (the median of its last ``climb_check_samples`` readings less its offset as the drone left
+    #: the pad and the steps told since) against the accelerometer's own climb from the pad since
+    #: spin-up (:attr:`~firefly_vlp.localize.liftoff.LiftoffDetector.coast_m`).  A difference
+    #: of at least ``baro_jump_m`` is a step in the zero that the propwash dip's tail hid from
+    #: the step detector (which sees jumps): the offset is re-anchored by it and the height then
+    #: measured as the accelerometer's (spread ``climb_coast_std_m``: the accelerometer's climb is
+    #: within 0.08 m of the truth then on t1-t4, 0.17 m on t5-t8).  On the clean real flights
+    #: the difference is within ±0.12 m but on t3 (+0.31 m: its dip runs into the climb and the
+    #: barometer overshoots), so no clean flight tells a step; with a -0.5 m step 0.5 s into the
+    #: climb it is -0.40 m on t5 (told: 1.92 -> 1.51 × the clean mean) and -0.19 m on t3 (not
+    #: told).  Designed on the traces of t3 and t5 with that step; its threshold is the step
+    #: detector's (chosen on t1-t4).
+    climb_check: bool = True
+    climb_check_samples: int = 3
+    climb_coast_std_m: float = 0.1
     #: While a barometer suspect spell or step watch is open (the barometer held out), the
     #: powers' update is a Schmidt update that moves neither the height, its speed nor the
     #: barometer's offset: the height coasts on the accelerometer until the spell's end or its
@@ -190,6 +207,7 @@ class FusionParams(InputParams):
             "baro_jump_m",
             "baro_step_spread_m",
             "knock_mps2",
+            "climb_coast_std_m",
         )
         for name in positive:
             check_number(f"fusion {name}", getattr(self, name))
@@ -208,6 +226,7 @@ class FusionParams(InputParams):
             self.baro_reanchor_after,
             self.baro_clear_after,
             self.pad_reanchor_after,
+            self.climb_check_samples,
         )
         if min(counts) < 1:
             raise InputError("fusion iteration and sample counts must be >= 1")

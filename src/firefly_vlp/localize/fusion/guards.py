@@ -24,7 +24,6 @@ from enum import Enum
 
 import numpy as np
 
-from firefly_vlp.localize.compiled.barometer_screen import median
 from firefly_vlp.localize.fusion.init import fixes_at
 from firefly_vlp.localize.fusion.models import B
 from firefly_vlp.localize.fusion.params import FusionParams
@@ -175,6 +174,8 @@ class StepDetector:
 def _median_of(values: deque[float]) -> float:
     """``np.median`` of a few floats, bit for bit, by the barometer screen's compiled median
     (at every barometer sample: without numpy's overhead on five values, ~20 µs)."""
+    from firefly_vlp.localize.compiled.barometer_screen import median  # numba: imported on first use
+
     return median(np.fromiter(values, dtype=float, count=len(values)), 0, len(values))
 
 

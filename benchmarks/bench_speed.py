@@ -20,8 +20,10 @@ Sections (``--skip`` takes their names):
   method's LOFO evaluation on it and on the real flights (so fusion's share is visible);
 * ``lofo``: the 8-flight, 5-method leave-one-flight-out ``evaluate`` (what ``firefly evaluate
   ... --calibration loo`` runs), CPU and wall;
-* ``jit``: every method on one synthetic flight in a fresh process, on an empty compiled-kernel
-  cache (what the first run after an install pays: numba compiles) and on the warm one;
+* ``jit``: the first run's compile, per module (``firefly demo`` on a fresh copy of the package:
+  :mod:`_compile_times`), then every method on one synthetic flight in a fresh process, on an
+  empty compiled-kernel cache (what the first run after an install pays: numba compiles) and on
+  the warm one;
 * ``simulator``: flight-seconds simulated per CPU-second with 4 LEDs (the paper's scenario), the
   receiver-noise set-up of a scenario (4 and 16 LEDs), and the peak memory of one
   ``--sim-memory-s`` flight with 16 LEDs (a fresh process; its peak RSS less the same process's
@@ -216,6 +218,10 @@ def demo_section() -> None:
 
 def jit_section() -> None:
     print("\n## compiled kernels: first run on an empty cache (compiles) and on a warm one, fresh processes")
+    sys.path.insert(0, str(Path(__file__).parent))
+    from _compile_times import print_first_run_compile
+
+    print_first_run_compile()
     code = (
         "import numpy as np; from firefly_vlp.localize import METHODS, get_localizer, locate_per_epoch; "
         "from firefly_vlp import DirectReadings, SimulationParams, simulate_flight; "

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numba
 
-from firefly_vlp.localize.compiled.cache import kernel_sources, purge_stale_kernels
+from firefly_vlp.localize.compiled.cache import kernel_dependencies, kernel_sources, purge_stale_kernels
 
 KERNEL_MODULES = (
     "firefly_vlp.localize.compiled.model",
@@ -19,6 +19,7 @@ KERNEL_MODULES = (
     "firefly_vlp.localize.compiled.height",
     "firefly_vlp.localize.compiled.height_state",
     "firefly_vlp.localize.compiled.barometer_screen",
+    "firefly_vlp.localize.compiled.linalg",
     "firefly_vlp.localize.fusion.kernels",
 )
 
@@ -35,39 +36,87 @@ def test_every_compiled_function_is_in_a_hashed_source() -> None:
     assert seen >= 20
 
 
+def _callees(function: numba.core.registry.CPUDispatcher) -> set[numba.core.registry.CPUDispatcher]:
+    """The compiled functions ``function`` names: its globals, and their attributes (``model.f``)."""
+    found = set()
+    scope = function.py_func.__globals__
+    names = function.py_func.__code__.co_names
+    for name in names:
+        value = scope.get(name)
+        candidates = [value] + [getattr(value, n, None) for n in names if isinstance(value, type(numba))]
+        found.update(c for c in candidates if isinstance(c, numba.core.registry.CPUDispatcher))
+    return found
+
+
+def test_every_compiled_function_it_calls_is_among_a_kernel_files_dependencies() -> None:
+    dependencies = kernel_dependencies()
+    checked = 0
+    for name in (*KERNEL_MODULES, "firefly_vlp.flight.kernels", "firefly_vlp.simulate.compiled"):
+        module = importlib.import_module(name)
+        for value in vars(module).values():
+            if not isinstance(value, numba.core.registry.CPUDispatcher):
+                continue
+            if value.py_func.__module__ != name:
+                continue  # compiled here from another file's function: that file's
+            own = Path(value.py_func.__code__.co_filename).resolve()
+            for callee in _callees(value):
+                where = Path(callee.py_func.__code__.co_filename).resolve()
+                assert where in {p.resolve() for p in dependencies[own]}, (value, callee)
+                checked += 1
+    assert checked >= 40
+
+
 def _package(root: Path) -> Path:
+    """A package ``pkg``: the channel (compiled by name), a model that compiles it, two kernel
+    files on the model (one by a relative import), one kernel file on neither, a plain file."""
     (root / "__pycache__").mkdir(parents=True)
     (root / "channel.py").write_text("def f(x):\n    return x\n")
     (root / "testbed.py").write_text("")
-    (root / "kernels.py").write_text("from m import jit\n")
+    (root / "model.py").write_text("from pkg import (\n    channel,  # compiled by name\n)\n\njit = 1\n")
+    (root / "kernels.py").write_text("from pkg.model import jit\n")
+    (root / "leaf.py").write_text("from .model import jit\n")
+    (root / "alone.py").write_text("import numba\n\njit = numba.njit\n")
     (root / "plain.py").write_text("x = 1\n")
     return root
 
 
-def _cache(root: Path) -> list[Path]:
-    files = [
-        root / "__pycache__" / n
-        for n in ("kernels.k-1.py311.nbi", "kernels.k-1.py311.1.nbc", "channel.f-1.py311.nbi")
-    ]
-    for f in files:
-        f.write_bytes(b"cached")
+def _cache(root: Path) -> dict[str, list[Path]]:
+    files = {
+        stem: [
+            root / "__pycache__" / f"{stem}.k-1.py311.nbi",
+            root / "__pycache__" / f"{stem}.k-1.py311.1.nbc",
+        ]
+        for stem in ("channel", "model", "kernels", "leaf", "alone")
+    }
+    for pair in files.values():
+        for f in pair:
+            f.write_bytes(b"cached")
     return files
+
+
+def _kept(files: dict[str, list[Path]]) -> set[str]:
+    return {stem for stem, pair in files.items() if all(f.exists() for f in pair)}
 
 
 def test_a_cache_from_other_sources_is_removed_and_one_from_these_kept(tmp_path: Path) -> None:
     root = _package(tmp_path / "pkg")
     other = root / "__pycache__" / "plain.cpython-311.pyc"
     other.write_bytes(b"python's own")
+    everything = {"channel", "model", "kernels", "leaf", "alone"}
     stale = _cache(root)
     assert purge_stale_kernels(root)  # no stamp yet: whatever is cached came from unknown sources
-    assert not any(f.exists() for f in stale) and other.exists()
+    assert not _kept(stale) and other.exists()
     fresh = _cache(root)
     assert not purge_stale_kernels(root)  # the same sources: the cache is kept
-    assert all(f.exists() for f in fresh)
+    assert _kept(fresh) == everything
     (root / "plain.py").write_text("x = 2\n")  # no compiled function there: still kept
-    assert not purge_stale_kernels(root) and all(f.exists() for f in fresh)
+    assert not purge_stale_kernels(root) and _kept(fresh) == everything
     (root / "plain.py").write_text("jitter = 3\n")  # a word that holds "jit" is not the compiler
-    assert not purge_stale_kernels(root) and all(f.exists() for f in fresh)
+    assert not purge_stale_kernels(root) and _kept(fresh) == everything
+    (root / "leaf.py").write_text("from .model import jit\n\ny = 1\n")  # a kernel file alone
+    assert purge_stale_kernels(root)
+    assert _kept(fresh) == everything - {"leaf"}
+    fresh = _cache(root)
     (root / "channel.py").write_text("def f(x):\n    return 2 * x\n")  # a callee edited alone
     assert purge_stale_kernels(root)
-    assert not any(f.exists() for f in fresh)
+    assert _kept(fresh) == {"alone"}  # every file that imports the channel, through the model too

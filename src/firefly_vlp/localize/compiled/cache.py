@@ -3,13 +3,17 @@
 numba checks a cached kernel against the file that defines it only, yet a kernel inlines the
 compiled functions it calls from other files (the channel's equations, :func:`.model.led_power`):
 after an edit of :mod:`~firefly_vlp.channel` alone, a kernel of :mod:`.solve` would load machine
-code built from the old equations.  So the sources of every compiled function are hashed
-together, and a cache written from other sources is removed before any kernel loads.
+code built from the old equations.  So each file of compiled functions is checked against the
+files of compiled functions it imports, directly or through other modules (its top-level
+``import`` statements: a compiled function sees its module's globals only, so whatever it calls
+was imported there): a cache written from other sources of these is removed before any kernel
+loads, and the caches of the files that import none of the edited ones are kept.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import re
 from pathlib import Path
@@ -24,13 +28,82 @@ COMPILED_FROM = ("channel.py", "testbed.py", "localize/inputs.py")
 _USES_THE_COMPILER = re.compile(r"\bjit\b")
 
 
-def kernel_sources(package: Path = _PACKAGE) -> list[Path]:
-    """The package's files that hold compiled functions, sorted."""
+def kernel_sources(package: Path = _PACKAGE, texts: dict[Path, str] | None = None) -> list[Path]:
+    """The package's files that hold compiled functions, sorted (``texts``: filled with every
+    file's text, read once)."""
+    texts = {} if texts is None else texts
     found = {package / name for name in COMPILED_FROM if (package / name).exists()}
     for path in package.rglob("*.py"):
-        if _USES_THE_COMPILER.search(path.read_text(encoding="utf-8")):
+        texts[path] = path.read_text(encoding="utf-8")
+        if _USES_THE_COMPILER.search(texts[path]):
             found.add(path)
     return sorted(found)
+
+
+_TOP_LEVEL_IMPORT = re.compile(
+    r"^(?:from\s+(\.*[\w.]*)\s+import\s+(\([^)]*\)|[^\n]*)|import\s+([^\n]*))", re.M
+)
+
+
+def _module_files(package: Path, dotted: str) -> list[Path]:
+    """The package's file of module ``dotted`` (``firefly_vlp.a.b``), as a module or a package."""
+    parts = dotted.split(".")
+    if parts[0] != package.name:
+        return []
+    rel = Path(*parts[1:]) if parts[1:] else None
+    candidates = (
+        (package / "__init__.py",)
+        if rel is None
+        else (package / rel.with_suffix(".py"), package / rel / "__init__.py")
+    )
+    return [path for path in candidates if path.is_file()]
+
+
+def imported_modules(path: Path, package: Path = _PACKAGE, text: str | None = None) -> set[Path]:
+    """The package's files that the file ``path`` (its ``text``) imports at its top level
+    (``import a.b``, ``from a.b import c``, where c may itself be a module; relative imports too)."""
+    found: set[Path] = set()
+    text = path.read_text(encoding="utf-8") if text is None else text
+    for match in _TOP_LEVEL_IMPORT.finditer(text):
+        origin, names, plain = match.groups()
+        if plain is not None:
+            for name in plain.split(","):
+                found.update(_module_files(package, name.split(" as ")[0].strip()))
+            continue
+        dots = len(origin) - len(origin.lstrip("."))
+        if dots:  # relative: from the file's own package, one level up per extra dot
+            base = path.relative_to(package).parent.parts[
+                : len(path.relative_to(package).parent.parts) - (dots - 1)
+            ]
+            origin = ".".join((package.name, *base, *filter(None, [origin.lstrip(".")])))
+        found.update(_module_files(package, origin))
+        for name in names.strip("()").replace("\n", " ").split(","):
+            name = name.split("#")[0].split(" as ")[0].strip()
+            if name:
+                found.update(_module_files(package, f"{origin}.{name}"))
+    found.discard(path)
+    return found
+
+
+def kernel_dependencies(package: Path = _PACKAGE) -> dict[Path, list[Path]]:
+    """For each file of compiled functions, itself and the files of compiled functions it
+    imports, directly or through any of the package's modules (sorted)."""
+    texts: dict[Path, str] = {}
+    sources = kernel_sources(package, texts)
+    kernels = set(sources)
+    imports: dict[Path, set[Path]] = {}
+    dependencies = {}
+    for source in sources:
+        seen, todo = {source}, [source]
+        while todo:
+            path = todo.pop()
+            if path not in imports:
+                imports[path] = imported_modules(path, package, texts.get(path))
+            for module in imports[path] - seen:
+                seen.add(module)
+                todo.append(module)
+        dependencies[source] = sorted(seen & kernels)
+    return dependencies
 
 
 def sources_digest(sources: list[Path], package: Path = _PACKAGE) -> str:
@@ -42,26 +115,32 @@ def sources_digest(sources: list[Path], package: Path = _PACKAGE) -> str:
 
 
 def purge_stale_kernels(package: Path = _PACKAGE) -> bool:
-    """Remove ``package``'s cached kernels (``__pycache__/*.nbi``, ``*.nbc`` beside each source)
-    when they were written from other sources than today's; True when it removed them.  A cache
-    that cannot be written (a read-only install) is left to numba: an install's files are
-    replaced whole, never edited in place."""
-    sources = kernel_sources(package)
-    digest = sources_digest(sources, package)
-    stamp = package / "__pycache__" / "kernel-sources.sha256"
+    """Remove the cached kernels (``__pycache__/*.nbi``, ``*.nbc`` beside each source) of each
+    of ``package``'s files of compiled functions that was cached from other sources of itself or
+    of the files of compiled functions it imports (:func:`kernel_dependencies`) than today's;
+    True when it removed any.  A cache that cannot be written (a read-only install) is left to
+    numba: an install's files are replaced whole, never edited in place."""
+    digests = {
+        str(source.relative_to(package)): sources_digest(depends, package)
+        for source, depends in kernel_dependencies(package).items()
+    }
+    stamp = package / "__pycache__" / "kernel-sources.json"
     try:
-        if stamp.read_text(encoding="ascii") == digest:
-            return False
-    except OSError:
-        pass
+        stamped = json.loads(stamp.read_text(encoding="ascii"))
+    except (OSError, ValueError):
+        stamped = {}  # none yet: whatever is cached came from unknown sources
+    if stamped == digests:
+        return False
+    stale = [name for name, digest in digests.items() if stamped.get(name) != digest]
     try:
-        for source in sources:
+        for name in stale:
+            source = package / name
             for cached in (source.parent / "__pycache__").glob(f"{source.stem}.*.nb[ic]"):
                 cached.unlink(missing_ok=True)
         stamp.parent.mkdir(exist_ok=True)
         tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}.tmp")
-        tmp.write_text(digest, encoding="ascii")
+        tmp.write_text(json.dumps(digests, indent=0, sort_keys=True), encoding="ascii")
         os.replace(tmp, stamp)
     except OSError:
         return False
-    return True
+    return bool(stale)

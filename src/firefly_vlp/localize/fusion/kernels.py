@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from firefly_vlp.localize.compiled.linalg import solve
 from firefly_vlp.localize.compiled.model import (
     expected_reading_w,
     jit,
@@ -224,7 +225,7 @@ def power_update(
         rows = np.nonzero(keep)[0]
         hk = np.ascontiguousarray(h[rows])
         s = hk @ cov @ hk.T + np.diag(r_var[rows])
-        gain = np.linalg.solve(s, hk @ cov).T
+        gain = solve(s, hk @ cov).T  # np.linalg.solve's bits, compiled in a fraction of its time
         if hold_vertical:
             gain[2, :] = 0.0
             gain[5, :] = 0.0
@@ -236,6 +237,9 @@ def power_update(
         new_cov = a @ cov @ a.T + gain @ np.diag(r_var[rows]) @ gain.T
     else:
         new_cov = cov - gain @ hk @ cov
-    x[:] = new_x
-    cov[:, :] = 0.5 * (new_cov + new_cov.T)
+    # Element by element: a slice copy compiles numba's formatted shape-mismatch error (seconds).
+    for i in range(DIM):
+        x[i] = new_x[i]
+        for j in range(DIM):
+            cov[i, j] = 0.5 * (new_cov[i, j] + new_cov[j, i])
     return int(keep.sum()), gated, spent

@@ -1,0 +1,114 @@
+"""What a first run compiles: ``firefly demo`` in a fresh process on a temporary copy of the
+package (so an empty compiled-kernel cache beside its sources, as on a fresh clone), with a
+listener on numba's compile events that charges each compile's CPU time, less that of the
+compiles nested in it, to the module of the function compiled (numba's own library code, such as
+its ``np.linalg`` or ``np.sort``, under numba's modules).
+
+Run alone: ``python benchmarks/_compile_times.py [TREE]`` (TREE: another checkout's root, to
+compare; by default this one), or through ``bench_speed.py --only jit``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def child(out_json: str, argv: list[str]) -> None:
+    """(In the fresh process.)  Run the CLI with ``argv`` under the compile listener; write to
+    ``out_json`` the CPU seconds per module, each top-level kernel's signature count, the total."""
+    import numba.core.event as event
+
+    by_module: dict[str, float] = defaultdict(float)
+    signatures: dict[str, int] = defaultdict(int)
+    stack: list[list[float]] = []  # [start CPU, CPU of the compiles nested in it]
+
+    class Listener(event.Listener):
+        def on_start(self, ev: event.Event) -> None:
+            stack.append([time.process_time(), 0.0])
+
+        def on_end(self, ev: event.Event) -> None:
+            start, nested = stack.pop()
+            spent = time.process_time() - start
+            function = ev.data["dispatcher"].py_func
+            by_module[function.__module__] += spent - nested
+            if stack:
+                stack[-1][1] += spent
+            else:  # called from Python: a kernel's entry, one compile per signature
+                signatures[f"{function.__module__}.{function.__qualname__}"] += 1
+
+    event.register("numba:compile", Listener())
+    from firefly_vlp.cli import main
+
+    status = main(argv)
+    Path(out_json).write_text(json.dumps({"modules": by_module, "signatures": signatures, "status": status}))
+
+
+def first_run_compile(root: Path = ROOT) -> dict:
+    """``firefly demo --quiet`` on a fresh copy of ``root``'s package: the child's CPU and wall
+    seconds, and :func:`child`'s figures."""
+    with tempfile.TemporaryDirectory() as folder:
+        copy = Path(folder) / "src"
+        shutil.copytree(
+            root / "src" / "firefly_vlp",
+            copy / "firefly_vlp",
+            ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"),
+        )
+        out = Path(folder) / "compile.json"
+        env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}  # the cache beside the copy
+        env["PYTHONPATH"] = str(copy)
+        flights = (ROOT / "../shared/data/firefly-flights").resolve()  # the demo's default, from here
+        if "FIREFLY_FLIGHTS_DIR" not in env and flights.is_dir():
+            env["FIREFLY_FLIGHTS_DIR"] = str(flights)
+        demo = ["demo", "--quiet", "--out", str(Path(folder) / "demo")]
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--child", str(out), *demo]
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        start = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True, env=env, cwd=folder)
+        wall = time.perf_counter() - start
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        figures = json.loads(out.read_text())
+    figures["cpu"] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    figures["wall"] = wall
+    return figures
+
+
+def print_first_run_compile(root: Path = ROOT) -> None:
+    figures = first_run_compile(root)
+    ours: dict[str, float] = {}
+    numba_own = 0.0
+    for module, seconds in figures["modules"].items():
+        if module.startswith("firefly_vlp"):
+            ours[module] = seconds
+        else:
+            numba_own += seconds
+    total = sum(ours.values()) + numba_own
+    print(
+        f"firefly demo --quiet, fresh copy of the package (empty kernel cache): {figures['cpu']:.2f} s CPU, "
+        f"{figures['wall']:.2f} s wall, of which compiling {total:.2f} s CPU:"
+    )
+    for module, seconds in sorted(ours.items(), key=lambda item: -item[1]):
+        print(f"  {seconds:6.2f} s  {module}")
+    print(f"  {numba_own:6.2f} s  numba's own library code (np.linalg, np.sort, array helpers, ...)")
+    several = {name: n for name, n in figures["signatures"].items() if n > 1}
+    kernels = len(figures["signatures"])
+    print(
+        f"  {kernels} kernels entered from Python; compiled for more than one signature: {several or 'none'}"
+    )
+
+
+if __name__ == "__main__":
+    if sys.argv[1:2] == ["--child"]:
+        child(sys.argv[2], sys.argv[3:])
+    else:
+        print_first_run_compile(Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT)

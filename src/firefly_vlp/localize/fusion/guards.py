@@ -24,7 +24,6 @@ from enum import Enum
 
 import numpy as np
 
-from firefly_vlp.localize.compiled.barometer_screen import median
 from firefly_vlp.localize.fusion.init import fixes_at
 from firefly_vlp.localize.fusion.models import B
 from firefly_vlp.localize.fusion.params import FusionParams
@@ -126,6 +125,17 @@ class StepDetector:
         self.recent.clear()
         self.watch = []
 
+    def shift(self, change_m: float) -> None:
+        """The filter's predicted barometer reading (z + b) moved by ``change_m`` without a
+        sample (a re-anchoring, a height reset): the innovations kept are moved with it, so that
+        the change is not taken for a jump in the next sample's innovation.
+
+        Without this, on t5 with a +0.5 m step in the climb, each re-anchoring by the suspect
+        spell's arbitration was followed 0.2 s later by a "step" of the opposite sign that undid
+        it (the kept innovations were those from before it), four times over 7 s."""
+        self.recent = deque((v - change_m for v in self.recent), maxlen=self.recent.maxlen)
+        self.watch = [v - change_m for v in self.watch]
+
     def take(self, innovation: float, t_s: float, knock_t_s: float) -> tuple[bool, float]:
         """One sample's innovation: (held out, the step found or 0).  ``knock_t_s``: the latest
         time the accelerometer read beyond ``knock_mps2``."""
@@ -164,7 +174,18 @@ class StepDetector:
 def _median_of(values: deque[float]) -> float:
     """``np.median`` of a few floats, bit for bit, by the barometer screen's compiled median
     (at every barometer sample: without numpy's overhead on five values, ~20 µs)."""
+    from firefly_vlp.localize.compiled.barometer_screen import median  # numba: imported on first use
+
     return median(np.fromiter(values, dtype=float, count=len(values)), 0, len(values))
+
+
+def climb_step(readings: deque[float], offset_m: float, coast_z_m: float, prm: FusionParams) -> float:
+    """The step in the barometer's zero seen at the end of the accelerometer's coast from the
+    pad (``FusionParams.climb_check``): the barometer's height (the median of the last
+    ``readings`` less the offset ``offset_m``) less the accelerometer's ``coast_z_m``, if at
+    least ``baro_jump_m``; else 0."""
+    level = float(np.median(np.fromiter(readings, dtype=float))) - offset_m - coast_z_m
+    return level if abs(level) >= prm.baro_jump_m else 0.0
 
 
 def reanchor(
@@ -224,6 +245,7 @@ __all__ = [
     "BarometerGuard",
     "StepDetector",
     "Verdict",
+    "climb_step",
     "explains_better",
     "height_reset",
     "outside_ellipse",

@@ -84,7 +84,8 @@ barometer out).
 The package, in data-flow order: :mod:`.params` (:class:`FusionParams`), :mod:`.models` (the
 process and measurement models, each with its Jacobian, and the Kalman updates),
 :mod:`.guards` (barometer spells, re-anchoring, divergence), :mod:`.init` (the prior and the
-horizontal (re-)initialisation), :mod:`.filter` (:class:`FusionFilter`, the streaming form) and
+horizontal (re-)initialisation), :mod:`.pad` (the take-off pad's bound and the climb check),
+:mod:`.filter` (:class:`FusionFilter`, the streaming form) and
 :mod:`.localizer` (:class:`Fusion` and its streaming form :class:`FusionStream`; the batch path
 replays a log through that form).  The arithmetic of the models and updates is compiled once, in
 :mod:`.kernels` (numba, cached on disk, imported when a filter is first built).  The

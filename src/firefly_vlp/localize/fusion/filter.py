@@ -28,7 +28,6 @@ from firefly_vlp.localize.fusion.guards import (
     BarometerGuard,
     StepDetector,
     Verdict,
-    climb_step,
     explains_better,
     height_reset,
     outside_ellipse,
@@ -40,12 +39,12 @@ from firefly_vlp.localize.fusion.models import (
     B,
     P,
     barometer_measurement,
-    bound_measurement,
     horizontal_update,
     model_arrays,
     power_update,
     process_arguments,
 )
+from firefly_vlp.localize.fusion.pad import TakeoffPad
 from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.localize.inputs import debias, implausible, is_fresh
 from firefly_vlp.localize.liftoff import AIRBORNE, RESTING, SPINNING, LiftoffDetector
@@ -64,7 +63,7 @@ class FusionFix:
     n_leds: int
 
 
-class FusionFilter:
+class FusionFilter(TakeoffPad):
     """The fusion filter's recursive state, taking samples one at a time in time order.
 
     The batch path (:meth:`Fusion.run`) replays a log through it; the streaming localizer
@@ -134,11 +133,6 @@ class FusionFilter:
             weak = self._weak[key] = bool(weak_geometry(self.testbed, usable)[0])
         return weak
 
-    @property
-    def _t(self) -> float:
-        """The state's time (NaN before the first sample)."""
-        return float(self._s[self._kernels.S_T])
-
     def _advance(self, t_s: float) -> None:
         """Predict to ``t_s`` (eq. 10-11), with the acceleration held while fresh (the step
         split where it goes stale), then the pad's bound; nothing on the first sample."""
@@ -153,31 +147,6 @@ class FusionFilter:
         self._told_offset += self.x[B] - b
         self.resets += 1
 
-    def _check_the_climb(self, t_s: float, reading: float) -> None:
-        """The barometer ``liftoff.coast_s`` after lift-off against the accelerometer's own
-        climb from the pad (``FusionParams.climb_check``): a step in its zero hidden in the
-        propwash dip's tail is re-anchored, and the height measured as the accelerometer's."""
-        assert self._liftoff is not None
-        self._climb_readings.append(reading)
-        if self._liftoff.coasting:
-            return
-        self._climb_checked = True
-        coast_z = self._z0 + self._liftoff.coast_m
-        if not math.isfinite(self._pad_offset) or self._guard.spell_open or self._steps.watching:
-            return  # no barometer sample while the motors spun; or a spell, which arbitrates itself
-        step = climb_step(self._climb_readings, self._pad_offset + self._told_offset, coast_z, self.params)
-        if not step:
-            return
-        before = self.x[2] + self.x[B]
-        self.x, self.cov = reanchor(self.x, self.cov, [step, step], self.params)  # its spread
-        self.x[B] = self._pad_offset + self._told_offset + step  # measured from the pad's offset
-        value, h = bound_measurement(self.x, 2)
-        s = self.cov[2, 2] + self.params.climb_coast_std_m**2
-        self._kernels.scalar_update(self.x, self.cov, h, coast_z - value, s)  # in place
-        self._steps.shift(self.x[2] + self.x[B] - before)
-        self._step_t = t_s
-        self.resets += 1
-
     def fault_suspected(self, t_s: float) -> bool:
         """A barometer suspect spell or step watch open, a step told or an implausible
         acceleration within ``max_hold_s``."""
@@ -189,45 +158,10 @@ class FusionFilter:
             or is_fresh(t_s, float(self._s[self._kernels.S_FAULT_T]), hold)
         )
 
-    def _project(self, axis: int, bound: float) -> None:
-        """The state updated with the measurement "coordinate ``axis`` is ``bound``" of spread
-        ``pad_std_m``, moving the correlated states along."""
-        value, h = bound_measurement(self.x, axis)
-        s = self.cov[axis, axis] + self.params.pad_std_m**2
-        self._kernels.scalar_update(self.x, self.cov, h, bound - value, s)  # in place
-
     def _keep_in_room(self) -> None:
         """Keep the position in the room and below the LEDs (kernels.keep_in_room: projected
         onto a bound, as the pad's projection does, then clipped)."""
         self._kernels.keep_in_room(self.x, self.cov, self._lo, self._hi, self.params.pad_std_m**2)  # in place
-
-    @property
-    def on_pad(self) -> bool:
-        """Whether the take-off pad still bounds the height (see ``FusionParams.pad_margin_m``)."""
-        return self._pad_m is not None
-
-    def _keep_above_pad(self) -> None:
-        """The take-off pad's bound: with the lift-off detector, the speed held at zero at rest
-        and the height kept above the pad while the motors spin, until lift-off; without, a
-        height below the pad projected back onto it until the estimate has left it."""
-        if self._pad_m is None:
-            return
-        if self._liftoff is not None:
-            phase = self._liftoff.at(self._t)
-            if phase == RESTING:
-                if self.x[5] != 0.0:
-                    self._project(5, 0.0)  # at rest; the height keeps its prior (initial_z_std_m)
-            elif phase == SPINNING:
-                if self.x[2] < self._pad_m:
-                    self._project(2, self._pad_m)
-                    self.x[5] = max(self.x[5], 0.0)
-            else:
-                self._pad_m = None  # lifted off
-            return
-        if self.x[2] > self._pad_m + self.params.pad_margin_m:
-            self._pad_m = None  # left the pad
-        elif self.x[2] < self._pad_m:
-            self._project(2, self._pad_m)
 
     @property
     def imu_compiled(self) -> bool:

@@ -1,0 +1,111 @@
+"""The fusion filter's take-off pad (a part of :class:`~firefly_vlp.localize.fusion.filter.FusionFilter`):
+the pad's bound on the height until lift-off, and the climb check after it.
+
+With the lift-off detector (:mod:`~firefly_vlp.localize.liftoff`, from the accelerometer and the
+barometer, never the estimate), the vertical speed is held at zero at rest and the height kept
+above the pad while the motors spin; without it, a height below the pad is projected back onto
+it until the estimate has left it.  ``liftoff.coast_s`` after lift-off the barometer is checked
+against the accelerometer's own climb from the pad (``FusionParams.climb_check``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from types import ModuleType
+
+import numpy as np
+
+from firefly_vlp.localize.fusion.guards import BarometerGuard, StepDetector, climb_step, reanchor
+from firefly_vlp.localize.fusion.models import B, bound_measurement
+from firefly_vlp.localize.fusion.params import FusionParams
+from firefly_vlp.localize.liftoff import RESTING, SPINNING, LiftoffDetector
+
+
+class TakeoffPad:
+    """The pad's bound and the climb check, on the filter's own state (set by its ``__init__``)."""
+
+    params: FusionParams
+    x: np.ndarray
+    cov: np.ndarray
+    resets: int
+    _kernels: ModuleType
+    _s: np.ndarray
+    _z0: float
+    _pad_m: float | None
+    _liftoff: LiftoffDetector | None
+    _guard: BarometerGuard
+    _steps: StepDetector
+    _climb_readings: deque[float]
+    _climb_checked: bool
+    _pad_offset: float
+    _told_offset: float
+    _step_t: float
+
+    @property
+    def _t(self) -> float:
+        """The state's time (NaN before the first sample)."""
+        return float(self._s[self._kernels.S_T])
+
+    def _check_the_climb(self, t_s: float, reading: float) -> None:
+        """The barometer ``liftoff.coast_s`` after lift-off against the accelerometer's own
+        climb from the pad (``FusionParams.climb_check``): a step in its zero hidden in the
+        propwash dip's tail is re-anchored, and the height measured as the accelerometer's."""
+        assert self._liftoff is not None
+        self._climb_readings.append(reading)
+        if self._liftoff.coasting:
+            return
+        self._climb_checked = True
+        coast_z = self._z0 + self._liftoff.coast_m
+        if not math.isfinite(self._pad_offset) or self._guard.spell_open or self._steps.watching:
+            return  # no barometer sample while the motors spun; or a spell, which arbitrates itself
+        step = climb_step(self._climb_readings, self._pad_offset + self._told_offset, coast_z, self.params)
+        if not step:
+            return
+        before = self.x[2] + self.x[B]
+        self.x, self.cov = reanchor(self.x, self.cov, [step, step], self.params)  # its spread
+        self.x[B] = self._pad_offset + self._told_offset + step  # measured from the pad's offset
+        value, h = bound_measurement(self.x, 2)
+        s = self.cov[2, 2] + self.params.climb_coast_std_m**2
+        self._kernels.scalar_update(self.x, self.cov, h, coast_z - value, s)  # in place
+        self._steps.shift(self.x[2] + self.x[B] - before)
+        self._step_t = t_s
+        self.resets += 1
+
+    def _project(self, axis: int, bound: float) -> None:
+        """The state updated with the measurement "coordinate ``axis`` is ``bound``" of spread
+        ``pad_std_m``, moving the correlated states along."""
+        value, h = bound_measurement(self.x, axis)
+        s = self.cov[axis, axis] + self.params.pad_std_m**2
+        self._kernels.scalar_update(self.x, self.cov, h, bound - value, s)  # in place
+
+    @property
+    def on_pad(self) -> bool:
+        """Whether the take-off pad still bounds the height (see ``FusionParams.pad_margin_m``)."""
+        return self._pad_m is not None
+
+    def _keep_above_pad(self) -> None:
+        """The take-off pad's bound: with the lift-off detector, the speed held at zero at rest
+        and the height kept above the pad while the motors spin, until lift-off; without, a
+        height below the pad projected back onto it until the estimate has left it."""
+        if self._pad_m is None:
+            return
+        if self._liftoff is not None:
+            phase = self._liftoff.at(self._t)
+            if phase == RESTING:
+                if self.x[5] != 0.0:
+                    self._project(5, 0.0)  # at rest; the height keeps its prior (initial_z_std_m)
+            elif phase == SPINNING:
+                if self.x[2] < self._pad_m:
+                    self._project(2, self._pad_m)
+                    self.x[5] = max(self.x[5], 0.0)
+            else:
+                self._pad_m = None  # lifted off
+            return
+        if self.x[2] > self._pad_m + self.params.pad_margin_m:
+            self._pad_m = None  # left the pad
+        elif self.x[2] < self._pad_m:
+            self._project(2, self._pad_m)
+
+
+__all__ = ["TakeoffPad"]

@@ -257,13 +257,23 @@ def campaign_figures(
 
 
 def render_figure(fig: Figure, svg: bool = True) -> tuple[bytes, bytes | None]:
-    """PNG and (unless ``svg=False``) SVG bytes of ``fig``, free of time stamps."""
+    """PNG and (unless ``svg=False``) SVG bytes of ``fig``, free of time stamps.
+
+    The figure is laid out once, when the PNG is drawn: the SVG keeps that layout (constrained
+    layout works in inches, the same at either resolution) instead of measuring every label
+    again, which was a third of its drawing time.  Artists drawn ``rasterized`` (dense point
+    clouds, fine grids) are embedded in the SVG at the PNG's resolution."""
     _, _, rc_context = require_matplotlib()
     png, vector = io.BytesIO(), io.BytesIO()
     with rc_context({"svg.hashsalt": _SVG_SALT}):
         fig.savefig(png, format="png", dpi=PNG_DPI, metadata={"Software": None})
         if svg:
-            fig.savefig(vector, format="svg", metadata={"Date": None, "Creator": None})
+            engine = fig.get_layout_engine()
+            fig.set_layout_engine("none")
+            try:
+                fig.savefig(vector, format="svg", dpi=PNG_DPI, metadata={"Date": None, "Creator": None})
+            finally:
+                fig.set_layout_engine(engine)
     return png.getvalue(), vector.getvalue() if svg else None
 
 

@@ -23,7 +23,7 @@ from firefly_vlp.testbed import FloatArray
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
-from firefly_vlp.report.plots_style import legend_below, mark_leds
+from firefly_vlp.report.plots_style import legend_below, mark_leds, plain_log_ticks
 
 
 def plot_crlb_map(
@@ -51,7 +51,9 @@ def plot_crlb_map(
     mesh = ax.pcolormesh(
         crlb.x_m, crlb.y_m, masked, shading="nearest", norm=norm, cmap="viridis", rasterized=True
     )
-    ax.figure.colorbar(mesh, ax=ax, label="RMS error bound (mm)")
+    bar = ax.figure.colorbar(mesh, ax=ax, label="RMS error bound (mm)")
+    if norm is not None:
+        plain_log_ticks(bar.ax.yaxis)
     mark_leds(ax, crlb.led_positions_m)
     handles: list[Any] = [
         Line2D([], [], marker="s", color="gold", markeredgecolor="black", linestyle="none", label="LED")

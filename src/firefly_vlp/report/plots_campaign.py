@@ -134,7 +134,8 @@ def plot_error_vs_tilt(
             continue
         style = method_style(method)
         color = colors[method] if colors and method in colors else style["color"]
-        ax.scatter(tilt, err, s=4, alpha=0.25, color=color, linewidths=0)
+        # Rasterized: in an SVG, thousands of dots would be thousands of elements.
+        ax.scatter(tilt, err, s=4, alpha=0.25, color=color, linewidths=0, rasterized=True)
         edges = np.arange(0.0, math.ceil(tilt.max() / bin_deg + 1e-9) * bin_deg + bin_deg / 2, bin_deg)
         which = np.clip(np.digitize(tilt, edges) - 1, 0, max(len(edges) - 2, 0))
         centres, medians = [], []

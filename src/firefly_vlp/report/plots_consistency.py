@@ -32,6 +32,7 @@ from firefly_vlp.report.plots_style import (
     legend_outside,
     line_style,
     method_style,
+    plain_log_ticks,
     takeoff_time_s,
 )
 
@@ -48,6 +49,7 @@ def _consistent_reference(ax: Axes, *, band: bool) -> None:
         ax.axhspan(low, high, color="#999999", alpha=0.15, linewidth=0, label=label)
     ax.axhline(POSITION_DOF, color="black", linewidth=0.8, label=f"consistent mean ({POSITION_DOF})")
     ax.set_yscale("log")
+    plain_log_ticks(ax.yaxis)
 
 
 def plot_nees_vs_time(ax: Axes, log: FlightLog, consistency_by_method: Mapping[str, Consistency]) -> Axes:

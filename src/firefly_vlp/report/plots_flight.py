@@ -43,6 +43,7 @@ from firefly_vlp.report.plots_style import (
     legend_outside,
     line_style,
     mark_leds,
+    plain_log_ticks,
     takeoff_time_s,
 )
 
@@ -201,6 +202,7 @@ def plot_power_vs_model(ax: Axes, log: FlightLog) -> Axes:
     from matplotlib.ticker import NullLocator
 
     ax.yaxis.set_minor_locator(NullLocator())  # decades only: readable, and a third of the drawing time
+    plain_log_ticks(ax.yaxis)
     ax.set_xlabel("time since take-off (s)")
     ax.set_ylabel("received power (µW)")
     ax.set_title(f"{log.name}: readings against the model ({log.testbed.name})")

@@ -112,6 +112,25 @@ def finish_time_axes(ax: Axes, ylabel: str) -> Axes:
     return ax
 
 
+def plain_log_ticks(axis: Any) -> None:
+    """Label a base-10 log-scaled ``axis`` (``ax.yaxis``, a colour bar's ``cbar.ax.yaxis``) with
+    plain numbers (0.01, 0.5, 2, 30, 1e-05), not matplotlib's default ``2×10¹``; the ticks that
+    get a label are matplotlib's choice, as by default.
+
+    The default labels are mathtext, whose layout loads the STIX and Computer Modern fonts: where
+    matplotlib's font list lacks them (a font cache written by another matplotlib install) every
+    figure printed ``findfont: Font family ['STIXGeneral'] not found`` on stderr, and parsing
+    them was a tenth of a log figure's drawing time.  No figure of a report uses mathtext."""
+    from matplotlib.ticker import LogFormatter
+
+    class PlainLogFormatter(LogFormatter):
+        def __call__(self, x: float, pos: int | None = None) -> str:
+            return f"{x:g}" if super().__call__(x, pos) else ""
+
+    axis.set_major_formatter(PlainLogFormatter())
+    axis.set_minor_formatter(PlainLogFormatter(labelOnlyBase=False))
+
+
 def legend_below(ax: Axes, handles: Sequence[Any]) -> None:
     """A map's legend under the figure, outside the map and its colour bar."""
     ax.figure.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize="small")

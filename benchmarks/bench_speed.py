@@ -18,8 +18,9 @@ Sections (``--skip`` takes their names):
 * ``demo``: ``firefly demo`` in a fresh process (CPU and wall; on an empty compiled-kernel cache,
   then a warm one), and its parts measured in this process: the simulated campaign, and each
   method's LOFO evaluation on it and on the real flights (so fusion's share is visible);
-* ``lofo``: the 8-flight, 5-method leave-one-flight-out ``evaluate`` (what ``firefly evaluate
-  ... --calibration loo`` runs), CPU and wall;
+* ``lofo``: ``firefly evaluate`` of the 8 real flights with the 5 causal methods and
+  ``--calibration loo`` in a fresh process (CPU and wall: the issue's row), then the same
+  leave-one-flight-out ``evaluate`` in this process (5 methods, and all 6);
 * ``jit``: every method on one synthetic flight in a fresh process, on an empty compiled-kernel
   cache (what the first run after an install pays: numba compiles) and on the warm one;
 * ``simulator``: flight-seconds simulated per CPU-second with 4 LEDs (the paper's scenario), the
@@ -237,15 +238,31 @@ def jit_section() -> None:
 
 def lofo_section() -> None:
     from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, evaluate
-    from firefly_vlp.localize import METHODS
+    from firefly_vlp.localize import METHODS, get_localizer, is_causal
 
+    sys.path.insert(0, str(Path(__file__).parent))
+    from _timing import real_flight_paths
+
+    causal = [m for m in METHODS if is_causal(get_localizer(m))]  # the demo's, and the five
+    real = real_flight_paths()
+    if real:
+        # What a user runs (the row): a fresh process, imports and kernel loading included.
+        firefly = str(Path(sys.executable).with_name("firefly"))
+        command = [firefly, "evaluate", *map(str, real), "--method", ",".join(causal), "--calibration", "loo"]
+        cpu, wall, _ = child_run([*command, "--quiet"])
+        print(
+            f"\n## firefly evaluate, {len(real)} real flights, {len(causal)} methods, --calibration loo "
+            f"(a fresh process): {cpu:.2f} s CPU, {wall:.2f} s wall"
+        )
     label, logs = _flights()
-    start_cpu, start = time.process_time(), time.perf_counter()
-    evaluate(logs, list(METHODS), calibration=LEAVE_ONE_OUT)
-    cpu, wall = time.process_time() - start_cpu, time.perf_counter() - start
-    print(
-        f"\n## LOFO evaluate, {len(logs)} {label}, {len(METHODS)} methods: {cpu:.2f} s CPU, {wall:.2f} s wall"
-    )
+    for methods in (causal, list(METHODS)):
+        start_cpu, start = time.process_time(), time.perf_counter()
+        evaluate(logs, methods, calibration=LEAVE_ONE_OUT)
+        cpu, wall = time.process_time() - start_cpu, time.perf_counter() - start
+        print(
+            f"LOFO evaluate in this process, {len(logs)} {label}, {len(methods)} methods: {cpu:.2f} s CPU, "
+            f"{wall:.2f} s wall"
+        )
 
 
 def sixteen_led_testbed():

@@ -4,12 +4,14 @@ The rules (DESIGN.md, "Scoring"): the 3D error of each estimate against the trut
 interpolated to its time; only while the true height exceeds 0.25 m (strictly) and the truth
 covers the time; per flight mean, median, max, std (population) and the mean absolute height
 error; a campaign row is the mean over flights of each per-flight statistic (a macro mean, not
-pooled over epochs); the improvement of A over B is (B − A) / B.
+pooled over epochs; the time per fix, a median over flights); the improvement of A over B is
+(B − A) / B.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,6 +90,29 @@ class _Fixed:
 
     def locate(self, log: FlightLog) -> Estimates:
         return self.by_flight[log.name]
+
+
+class _SlowFirst:
+    """A toy whose first fix waits, as a method's first flight loads (or compiles) its kernels."""
+
+    name = "toy"
+
+    def __init__(self, estimates: Estimates) -> None:
+        self.estimates, self.calls = estimates, 0
+
+    def locate(self, log: FlightLog) -> Estimates:
+        self.calls += 1
+        if self.calls == 1:
+            time.sleep(0.05)
+        return self.estimates
+
+
+def test_the_time_per_fix_is_the_median_over_flights() -> None:
+    estimates = _estimates([1.5, 2.5], [[1.1, 1.0, 0.5], [1.0, 1.3, 0.5]])
+    result = evaluate([_flight(name) for name in "abc"], [_SlowFirst(estimates)], baseline="toy")
+    per_flight = result.flights["us_per_fix"].to_numpy()
+    assert per_flight[0] > 20_000 > 10 * max(per_flight[1:])  # 50 ms over two fixes
+    assert result.summary["us_per_fix"].iloc[0] == np.median(per_flight)
 
 
 def test_campaign_is_a_macro_mean_and_improvement_is_relative() -> None:

@@ -206,6 +206,9 @@ def evaluate(
         _check_scorable(log, rows[-len(names) :], [estimates[name][-1] for name in names])
     flights = pd.DataFrame(rows)
     summary = flights.groupby("method", sort=False)[FLIGHT_COLUMNS].mean().reset_index()
+    # The time per fix is the median over flights: a method's first flight also loads its
+    # compiled kernels (on a first run, compiles them: 40 ms a fix against 0.03 ms after).
+    summary["us_per_fix"] = flights.groupby("method", sort=False)["us_per_fix"].median().to_numpy()
     summary["n_flights"] = flights.groupby("method", sort=False).size().to_numpy()
     summary["causal"] = flights.groupby("method", sort=False)["causal"].all().to_numpy()
     if baseline in set(summary["method"]):

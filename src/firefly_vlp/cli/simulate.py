@@ -89,7 +89,8 @@ REAL_NOTE = (
 
 #: Under both: what the columns mean.
 COLUMNS_NOTE = (
-    " evals/fix: forward-model evaluations per fix; µs/fix: wall time per fix on this machine; "
+    " evals/fix: forward-model evaluations per fix; µs/fix: wall time per fix on this machine (the "
+    "median over flights); "
     "improvement: (B − A) / B of the mean error, B the baseline's."
 )
 

@@ -21,8 +21,10 @@ Sections (``--skip`` takes their names):
 * ``lofo``: ``firefly evaluate`` of the 8 real flights with the 5 causal methods and
   ``--calibration loo`` in a fresh process (CPU and wall: the issue's row), then the same
   leave-one-flight-out ``evaluate`` in this process (5 methods, and all 6);
-* ``jit``: every method on one synthetic flight in a fresh process, on an empty compiled-kernel
-  cache (what the first run after an install pays: numba compiles) and on the warm one;
+* ``jit``: the first run's compile, per module (``firefly demo`` on a fresh copy of the package:
+  :mod:`_compile_times`), then every method on one synthetic flight in a fresh process, on an
+  empty compiled-kernel cache (what the first run after an install pays: numba compiles) and on
+  the warm one;
 * ``simulator``: flight-seconds simulated per CPU-second with 4 LEDs (the paper's scenario), the
   receiver-noise set-up of a scenario (4 and 16 LEDs), and the peak memory of one
   ``--sim-memory-s`` flight with 16 LEDs (a fresh process; its peak RSS less the same process's
@@ -217,6 +219,10 @@ def demo_section() -> None:
 
 def jit_section() -> None:
     print("\n## compiled kernels: first run on an empty cache (compiles) and on a warm one, fresh processes")
+    sys.path.insert(0, str(Path(__file__).parent))
+    from _compile_times import print_first_run_compile
+
+    print_first_run_compile()
     code = (
         "import numpy as np; from firefly_vlp.localize import METHODS, get_localizer, locate_per_epoch; "
         "from firefly_vlp import DirectReadings, SimulationParams, simulate_flight; "

@@ -24,7 +24,6 @@ from enum import Enum
 
 import numpy as np
 
-from firefly_vlp.localize.compiled.barometer_screen import median
 from firefly_vlp.localize.fusion.init import fixes_at
 from firefly_vlp.localize.fusion.models import B
 from firefly_vlp.localize.fusion.params import FusionParams
@@ -175,7 +174,18 @@ class StepDetector:
 def _median_of(values: deque[float]) -> float:
     """``np.median`` of a few floats, bit for bit, by the barometer screen's compiled median
     (at every barometer sample: without numpy's overhead on five values, ~20 µs)."""
+    from firefly_vlp.localize.compiled.barometer_screen import median  # numba: imported on first use
+
     return median(np.fromiter(values, dtype=float, count=len(values)), 0, len(values))
+
+
+def climb_step(readings: deque[float], offset_m: float, coast_z_m: float, prm: FusionParams) -> float:
+    """The step in the barometer's zero seen at the end of the accelerometer's coast from the
+    pad (``FusionParams.climb_check``): the barometer's height (the median of the last
+    ``readings`` less the offset ``offset_m``) less the accelerometer's ``coast_z_m``, if at
+    least ``baro_jump_m``; else 0."""
+    level = float(np.median(np.fromiter(readings, dtype=float))) - offset_m - coast_z_m
+    return level if abs(level) >= prm.baro_jump_m else 0.0
 
 
 def reanchor(
@@ -235,6 +245,7 @@ __all__ = [
     "BarometerGuard",
     "StepDetector",
     "Verdict",
+    "climb_step",
     "explains_better",
     "height_reset",
     "outside_ellipse",

@@ -59,6 +59,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from firefly_vlp.errors import InputError
+from firefly_vlp.localize.compiled.arguments import read_only
 from firefly_vlp.localize.inputs import InputParams
 from firefly_vlp.testbed import FloatArray
 
@@ -220,13 +221,13 @@ class HeightFilter:
             self._record,
             self._meta,
             self._params,
-            np.ascontiguousarray(kinds, dtype=np.int64),
-            np.ascontiguousarray(index, dtype=np.int64),
-            np.ascontiguousarray(times, dtype=float),
-            np.ascontiguousarray(acceleration_z_mps2, dtype=float),
-            np.ascontiguousarray(attitude_rad, dtype=float).reshape(-1, 3),
-            np.ascontiguousarray(barometer_m, dtype=float),
-            np.ascontiguousarray(indirect_h_m, dtype=float),
+            read_only(kinds, np.int64),  # read-only views: one specialisation for every caller's arrays
+            read_only(index, np.int64),
+            read_only(times),
+            read_only(acceleration_z_mps2),
+            read_only(attitude_rad).reshape(-1, 3),
+            read_only(barometer_m),
+            read_only(indirect_h_m),
             last_attitude_rad,
             height,
             fault,

@@ -148,11 +148,14 @@ class Noise:
         Missing readings (NaN or ≤ 0) leak nothing; a clipped one leaks at least what it reads.
         """
         readings = np.asarray(readings_w, dtype=float)
-        floor2 = np.full(readings.shape, self.floor_w**2)
-        if self._leakage2 is not None:
-            light = np.where(_present(readings), readings, 0.0)
-            floor2 = floor2 + light**2 @ self._leakage2.T
-        return np.sqrt(floor2)
+        return self._floor_w(readings, _present(readings))
+
+    def _floor_w(self, readings: FloatArray, present: np.ndarray) -> FloatArray:
+        """:meth:`reading_floor_w` of float readings and which of them are present."""
+        if self._leakage2 is None:
+            return np.sqrt(np.full(readings.shape, self.floor_w**2))
+        light = np.where(present, readings, 0.0)
+        return np.sqrt(light**2 @ self._leakage2.T + self.floor_w**2)
 
     def reading_log_std(self, readings_w: FloatArray, log_std: float | None = None) -> FloatArray:
         """Standard deviation of log P for measured readings (..., L): ``log_std`` (default this
@@ -162,7 +165,7 @@ class Noise:
         readings = np.asarray(readings_w, dtype=float)
         valid = _present(readings)
         spread = self.log_std if log_std is None else log_std
-        relative = self.reading_floor_w(readings) / np.where(valid, readings, 1.0)
+        relative = self._floor_w(readings, valid) / np.where(valid, readings, 1.0)
         return np.where(valid, np.sqrt(spread**2 + relative**2), np.inf)
 
     def expected_reading_w(self, power_w: FloatArray) -> FloatArray:

@@ -26,7 +26,6 @@ Availability, in the evaluation's summary, is the share of epochs with an ``ok``
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Protocol
 
@@ -251,11 +250,23 @@ def weak_geometry(testbed: Testbed, usable: np.ndarray) -> np.ndarray:
     return on_one_line(testbed.led_positions_m[:, :2], use)
 
 
-@functools.lru_cache(maxsize=1024)
+#: :func:`_weak_pattern`'s answers for the last testbed (found by identity: hashing a testbed
+#: at every streamed epoch cost more than the answer), by pattern.
+_weak_patterns: list[tuple[Testbed, dict[bytes, bool]]] = []
+
+
 def _weak_pattern(testbed: Testbed, usable: bytes) -> bool:
     """:func:`weak_geometry` of one epoch's usable LEDs (as the bytes of an (L,) bool array)."""
-    use = np.frombuffer(usable, dtype=bool)[None, :]
-    return bool(on_one_line(testbed.led_positions_m[:, :2], use)[0])
+    if not _weak_patterns or _weak_patterns[0][0] is not testbed:
+        _weak_patterns[:] = [(testbed, {})]
+    known = _weak_patterns[0][1]
+    weak = known.get(usable)
+    if weak is None:
+        if len(known) >= 1024:  # bounded, whatever the LEDs' count
+            known.clear()
+        use = np.frombuffer(usable, dtype=bool)[None, :]
+        weak = known[usable] = bool(on_one_line(testbed.led_positions_m[:, :2], use)[0])
+    return weak
 
 
 def estimates_from_fixes(log: FlightLog, position_m: FloatArray, evals: np.ndarray) -> Estimates:

@@ -148,7 +148,7 @@ def drift_reference(
     if not sweep.any():  # no Indirect-H at these epochs (3 in 4 streamed ones): no heights to gate
         return np.full(n, np.nan), evals
     ih = np.full((n, 3), np.nan)
-    ih[sweep], evals[sweep] = indirect_h_fix(testbed, power_w[sweep], params.indirect_h)
+    ih[sweep], evals[sweep] = indirect_h_fix(testbed, power_w[sweep], params.indirect_h, usable=usable[sweep])
     with np.errstate(invalid="ignore"):
         weakest = np.min(np.where(usable, power_w, np.inf), axis=-1)
     trusted = weakest >= params.drift_min_snr * testbed.noise.floor_w
@@ -227,12 +227,14 @@ class FireflyStream(StreamingLocalizer):
         usable = self.testbed.noise.usable(power_w)
         sweep = (self._epochs + np.arange(len(power_w))) % p.indirect_h_every == 0
         self._epochs += len(power_w)
-        return _Prepared(*drift_reference(self.testbed, power_w, usable, p, sweep))
+        return _Prepared(*drift_reference(self.testbed, power_w, usable, p, sweep), usable)
 
     def _step(self, t_s: float, power_w: FloatArray, prepared: Any) -> Any:
-        ih_z, ih_evals = prepared
-        z_m, fault = self._height.epoch(t_s, ih_z)
-        return z_m, self._attitude, fault, ih_evals
+        # One epoch: its steps as a one-row table, the shape _estimates takes in batch too.
+        z_m, fault = self._height.epoch(t_s, float(prepared.ih_z[0]))
+        return _Steps(
+            np.array([z_m]), self._attitude[None, :], np.array([fault]), prepared.ih_evals, prepared.usable
+        )
 
     def _step_table(
         self,
@@ -258,46 +260,61 @@ class FireflyStream(StreamingLocalizer):
             last,
         )
         self._attitude = last
-        return _Steps(z, attitude, faults, prepared.ih_evals)
+        return _Steps(z, attitude, faults, prepared.ih_evals, prepared.usable)
 
     def _estimates(self, t_s: FloatArray, power_w: FloatArray, steps: Sequence[Any]) -> Estimates:
-        if not isinstance(steps, _Steps):  # epoch by epoch: (z, attitude, fault, evaluations) each
-            z, attitude, faults, ih_evals = zip(*steps, strict=True) if steps else ((),) * 4
-            steps = _Steps(
-                np.array(z, dtype=float),
-                np.array(attitude, dtype=float).reshape(-1, 3),
-                np.array(faults, dtype=bool),
-                np.array(ih_evals, dtype=int),
-            )
-        usable = self.testbed.noise.usable(power_w)
+        if not isinstance(steps, _Steps):  # epoch by epoch: the epochs' one-row steps, joined
+            steps = _Steps.joined(steps, self.testbed.n_leds)
         tilt = steps.attitude if self.params.tilt_correction else None
-        pos, _, evals = fixes(self.testbed, power_w, usable, steps.z_m, tilt, steps.ih_evals)
+        pos, _, evals = fixes(self.testbed, power_w, steps.usable, steps.z_m, tilt, steps.ih_evals)
         # Not a fix from readings far below the floor or outside the room; degraded while a
         # sensor fault is suspected or the LEDs are on one line (localize.base).
-        return self.held(t_s, power_w, pos, evals, steps.faults, usable=usable)
+        return self.held(t_s, power_w, pos, evals, steps.faults, usable=steps.usable)
 
 
 class _Prepared(Sequence[Any]):
-    """The epochs' Indirect-H heights (n,) and evaluations (n,); item i is epoch i's pair."""
+    """The epochs' Indirect-H heights (n,) and evaluations (n,), and their usable readings
+    (n, L) (``Noise.usable``, computed once per epoch); item i is epoch i's, as a one-row one."""
 
-    def __init__(self, ih_z: FloatArray, ih_evals: np.ndarray) -> None:
-        self.ih_z, self.ih_evals = ih_z, ih_evals
+    def __init__(self, ih_z: FloatArray, ih_evals: np.ndarray, usable: np.ndarray) -> None:
+        self.ih_z, self.ih_evals, self.usable = ih_z, ih_evals, usable
 
     def __len__(self) -> int:
         return len(self.ih_z)
 
     def __getitem__(self, i: Any) -> Any:
-        return float(self.ih_z[i]), int(self.ih_evals[i])
+        rows = slice(i, i + 1)
+        return _Prepared(self.ih_z[rows], self.ih_evals[rows], self.usable[rows])
 
 
 class _Steps(Sequence[Any]):
     """The epochs' steps: fused heights (n,), attitudes (n, 3), fault flags (n,), Indirect-H
-    evaluations (n,)."""
+    evaluations (n,), usable readings (n, L)."""
 
     def __init__(
-        self, z_m: FloatArray, attitude: FloatArray, faults: np.ndarray, ih_evals: np.ndarray
+        self,
+        z_m: FloatArray,
+        attitude: FloatArray,
+        faults: np.ndarray,
+        ih_evals: np.ndarray,
+        usable: np.ndarray,
     ) -> None:
         self.z_m, self.attitude, self.faults, self.ih_evals = z_m, attitude, faults, ih_evals
+        self.usable = usable
+
+    @classmethod
+    def joined(cls, steps: Sequence[_Steps], n_leds: int) -> _Steps:
+        """The epochs' steps (each a :class:`_Steps`) as one, in order."""
+        if len(steps) == 1:
+            return steps[0]
+        if not steps:
+            empty = np.zeros(0)
+            none = np.zeros((0, n_leds), dtype=bool)
+            return cls(empty, np.zeros((0, 3)), empty.astype(bool), empty.astype(int), none)
+        return cls(*(np.concatenate(parts) for parts in zip(*(s.parts() for s in steps), strict=True)))
+
+    def parts(self) -> tuple[FloatArray, FloatArray, np.ndarray, np.ndarray, np.ndarray]:
+        return self.z_m, self.attitude, self.faults, self.ih_evals, self.usable
 
     def __len__(self) -> int:
         return len(self.z_m)

@@ -173,38 +173,28 @@ def sweep_evaluations(testbed: Testbed, params: IndirectHParams) -> int:
 
 
 def _fix_chunk(
-    testbed: Testbed,
-    scale: FloatArray,
-    ok: np.ndarray,
-    params: IndirectHParams,
-    grid_m: FloatArray,
-    grid_reference_m: FloatArray,
-    range_m: tuple[float, float],
+    testbed: Testbed, scale: FloatArray, ok: np.ndarray, params: IndirectHParams, setup: _SweepSetup
 ) -> tuple[FloatArray, FloatArray]:
-    """Best cost (n,) and fix (n, 3) of a few epochs: the exhaustive or the fast search.
-
-    ``grid_m`` is the fine grid (exhaustive) or the coarse one (fast search), with eq. 3 at the
-    reference powers on it; ``range_m`` the lowest and highest candidate heights.
-    """
+    """Best cost (n,) and fix (n, 3) of a few epochs: the exhaustive or the fast search, on
+    ``setup``'s grids (:func:`_sweep_setup`)."""
     if params.coarse_step_m is None:
-        cost, xy = _sweep(testbed, scale, ok, grid_m, grid_reference_m)
-        return _best(cost, xy, grid_m)
+        cost, xy = _sweep(testbed, scale, ok, setup.grid_m, setup.grid_reference_m)
+        return _best(cost, xy, setup.grid_m)
     # The coarse sweep, its lowest local minima and their refinement, row by row in one kernel.
-    from firefly_vlp.localize.compiled import model, sweep  # numba: imported on first use
-    from firefly_vlp.localize.trilateration import TINY_W
+    from firefly_vlp.localize.compiled import sweep  # numba: imported on first use
 
+    assert setup.refine_m is not None and setup.refine_reference_m is not None
     n = len(scale)
     cost, pos = np.empty(n), np.empty((n, 3))
     sweep.fast_search_rows(
-        model.model_arrays(testbed, TINY_W),
+        testbed.led_positions_m,
         np.ascontiguousarray(scale, dtype=float),
         np.ascontiguousarray(ok, dtype=bool),
         np.ascontiguousarray(linear_ls_gain(testbed.led_positions_m[:, :2], ok)),
-        grid_m,
-        grid_reference_m,
-        _refinement_offsets(params),
-        range_m[0],
-        range_m[1],
+        setup.grid_m,
+        setup.grid_reference_m,
+        setup.refine_m,
+        setup.refine_reference_m,
         params.candidates,
         cost,
         pos,
@@ -243,20 +233,51 @@ class _SweepSetup:
     reference_height_m: float  # the candidate farthest from the LED plane
     reference_m: FloatArray  # (L,) eq. 3 at the reference powers there
     ends_ok: np.ndarray  # (L,) LEDs with finite distances at both ends of the fine grid
-    range_m: tuple[float, float]  # the lowest and highest candidate heights
     evaluations: int  # per fix
+    #: The fast search's fine heights about each coarse one (H, R) and eq. 3 at the reference
+    #: powers there (H, R, L) (:func:`~firefly_vlp.localize.compiled.sweep.refinement_grid`;
+    #: about twice the fine grid's size); None for the exhaustive sweep.
+    refine_m: FloatArray | None
+    refine_reference_m: FloatArray | None
 
 
-@functools.lru_cache(maxsize=32)
+#: The last (testbed, settings, setup) :func:`_sweep_setup` gave: a streamed epoch asks again for
+#: the same objects, and this finds them by identity (hashing a testbed costs more than a sweep's
+#: set-up around its kernel).
+_last_setup: list[tuple[Testbed, IndirectHParams, _SweepSetup]] = []
+
+
 def _sweep_setup(testbed: Testbed, params: IndirectHParams) -> _SweepSetup:
     """The :class:`_SweepSetup` of ``testbed`` and ``params`` (cached; never written, and left
     writable: the compiled kernels take one kind of array, and a read-only one would be
     compiled again for it)."""
+    if _last_setup and _last_setup[0][0] is testbed and _last_setup[0][1] is params:
+        return _last_setup[0][2]
+    setup = _built_setup(testbed, params)
+    _last_setup[:] = [(testbed, params, setup)]
+    return setup
+
+
+@functools.lru_cache(maxsize=32)
+def _built_setup(testbed: Testbed, params: IndirectHParams) -> _SweepSetup:
+    """:func:`_sweep_setup`, cached by value."""
     fine, coarse = candidate_heights(testbed, params)
     grid = fine if coarse is None else coarse
     # Any height gives the same scale; the one farthest from the LED plane is the best conditioned.
     h0 = float(fine[-1] if testbed.led_side == 1 else fine[0])
     ends = _reference_distance(testbed, fine[[0, -1]])  # (2, L)
+    refine = refine_reference = None
+    if coarse is not None:
+        from firefly_vlp.localize.compiled import model, sweep  # numba: imported on first use
+        from firefly_vlp.localize.trilateration import TINY_W
+
+        offsets = _refinement_offsets(params)
+        top = height_range(testbed, params.min_height_m, "indirect-h")[1]
+        refine = np.empty((len(grid), len(offsets)))
+        refine_reference = np.empty((len(grid), len(offsets), testbed.n_leds))
+        sweep.refinement_grid(
+            model.model_arrays(testbed, TINY_W), grid, offsets, float(fine[0]), top, refine, refine_reference
+        )
     return _SweepSetup(
         fine_m=fine,
         grid_m=grid,
@@ -264,22 +285,29 @@ def _sweep_setup(testbed: Testbed, params: IndirectHParams) -> _SweepSetup:
         reference_height_m=h0,
         reference_m=_reference_distance(testbed, np.asarray(h0)),
         ends_ok=np.all(np.isfinite(ends), axis=0),
-        range_m=(float(fine[0]), height_range(testbed, params.min_height_m, "indirect-h")[1]),
         evaluations=sweep_evaluations(testbed, params),
+        refine_m=refine,
+        refine_reference_m=refine_reference,
     )
 
 
 def indirect_h_fix(
-    testbed: Testbed, power_w: FloatArray, params: IndirectHParams | None = None
+    testbed: Testbed,
+    power_w: FloatArray,
+    params: IndirectHParams | None = None,
+    *,
+    usable: np.ndarray | None = None,
 ) -> tuple[FloatArray, np.ndarray]:
     """Indirect-H positions (n, 3) and evaluations per epoch (n,) from powers (n, L).
 
     Epochs with fewer than three usable LEDs give NaN and zero evaluations.  Epochs are swept a
     chunk at a time (``_CHUNK_EVALUATIONS`` candidate heights × epochs), so memory stays bounded.
+    ``usable`` (n, L) is the readings' ``Noise.usable`` when the caller has it.
     """
     params = params or IndirectHParams()
     power_w = np.atleast_2d(np.asarray(power_w, dtype=float))
-    usable = testbed.noise.usable(power_w)
+    if usable is None:
+        usable = testbed.noise.usable(power_w)
     setup = _sweep_setup(testbed, params)
     # Every candidate lies on the LEDs' lit side and d(K, h) grows with the distance to their
     # plane, so a distance finite at the lowest and the highest candidate is finite at all of
@@ -293,9 +321,7 @@ def indirect_h_fix(
     per_chunk = max(1, _CHUNK_EVALUATIONS // setup.evaluations)
     for lo in range(0, n, per_chunk):
         part = slice(lo, lo + per_chunk)
-        cost[part], pos[part] = _fix_chunk(
-            testbed, scale[part], ok[part], params, setup.grid_m, setup.grid_reference_m, setup.range_m
-        )
+        cost[part], pos[part] = _fix_chunk(testbed, scale[part], ok[part], params, setup)
     good = np.isfinite(cost) & (usable.sum(-1) >= 3)
     pos = np.where(good[:, None], pos, np.nan)
     return pos, np.where(good, setup.evaluations, 0)

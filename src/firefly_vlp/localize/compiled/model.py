@@ -39,8 +39,14 @@ def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
     (L,), eq. 1's constants (L,), the field of view's cosine, the model's power floor, the
     room's extent in x and y (2,), the sign that turns the body's up axis into b = −n (+1
     for a photodiode facing down, −1 facing up: ``Photodiode.facing``, as in the channel), and
-    eq. 1b's diffuse terms D_i (L,)."""
-    return (
+    eq. 1b's diffuse terms D_i (L,).
+
+    The tuple of the last testbed asked for is kept (per ``tiny_w``) and found again by identity:
+    a streamed epoch asks for it several times."""
+    last = _last_models.get(tiny_w)
+    if last is not None and last[0] is testbed:
+        return last[1]
+    model = (
         testbed.led_positions_m,
         testbed.led_normals,
         testbed.lambertian_orders,
@@ -51,6 +57,12 @@ def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
         -1.0 if testbed.photodiode.facing == "up" else 1.0,
         testbed.diffuse_powers_w,
     )
+    _last_models[tiny_w] = (testbed, model)
+    return model
+
+
+#: :func:`model_arrays`' last testbed and its tuple, per model power floor.
+_last_models: dict[float, tuple[Testbed, tuple]] = {}
 
 
 @jit

@@ -92,31 +92,56 @@ def sweep_rows(
 
 
 @jit
-def fast_search_rows(
+def refinement_grid(
     model: tuple,
+    grid: np.ndarray,
+    offsets: np.ndarray,
+    lowest_m: float,
+    top_m: float,
+    heights_out: np.ndarray,
+    reference_out: np.ndarray,
+) -> None:
+    """The fast search's fine heights about every coarse height: ``grid`` (H,) plus ``offsets``
+    (R,), clipped to [``lowest_m``, ``top_m``], into ``heights_out`` (H, R), and eq. 3 at the
+    reference powers there into ``reference_out`` (H, R, L).  Built once per testbed and settings
+    (:func:`~firefly_vlp.localize.indirect_h._sweep_setup`): the refinement at each fix then looks
+    its heights up instead of inverting the channel at each of them again."""
+    anchors = model[0]
+    for k in range(grid.shape[0]):
+        for r in range(offsets.shape[0]):
+            h = min(max(grid[k] + offsets[r], lowest_m), top_m)
+            heights_out[k, r] = h
+            for i in range(anchors.shape[0]):
+                reference_w = total_power_w(model[3][i], model[8][i])  # the reading of line of sight K_i
+                reference_out[k, r, i] = parallel_distance(model, i, reference_w, h)
+
+
+@jit
+def fast_search_rows(
+    anchors: np.ndarray,
     scale: np.ndarray,
     ok: np.ndarray,
     gain: np.ndarray,
     grid: np.ndarray,
     grid_reference: np.ndarray,
-    offsets: np.ndarray,
-    lowest_m: float,
-    top_m: float,
+    refine: np.ndarray,
+    refine_reference: np.ndarray,
     candidates: int,
     cost_out: np.ndarray,
     pos_out: np.ndarray,
 ) -> None:
     """Indirect-H's fast search (:mod:`~firefly_vlp.localize.indirect_h`), row by row: the coarse
     sweep over ``grid`` (H,) (eq. 3 at the reference powers there, (H, L)), then the fine sweep
-    at ``offsets`` (R,) about each of the ``candidates`` lowest local minima of the coarse costs
-    (ranked by cost, the lower height first where costs tie; the best one repeated where there
-    are fewer), clipped to [``lowest_m``, ``top_m``]; the lowest fine cost (the first where they
-    tie).  ``scale``, ``ok`` (n, L) and ``gain`` (n, 2, L) as for :func:`sweep_rows`.  Writes the
-    best cost (n,) and fix (n, 3)."""
-    anchors = model[0]
+    about each of the ``candidates`` lowest local minima of the coarse costs (ranked by cost, the
+    lower height first where costs tie; the best one repeated where there are fewer) at the
+    heights ``refine`` (H, R) holds for that coarse height (eq. 3 at the reference powers there,
+    ``refine_reference`` (H, R, L): :func:`refinement_grid`); the lowest fine cost (the first
+    where they tie).  ``anchors`` (L, 3); ``scale``, ``ok`` (n, L) and ``gain`` (n, 2, L) as for
+    :func:`sweep_rows`.  Writes the best cost (n,) and fix (n, 3)."""
     n_leds = anchors.shape[0]
     anchor_sq = anchor_squares(anchors)
-    n_grid, n_local = grid.shape[0], candidates * offsets.shape[0]
+    n_grid, n_refine = grid.shape[0], refine.shape[1]
+    n_local = candidates * n_refine
     cost = np.empty(n_grid)
     xy = np.empty((n_grid, 2))
     key = np.empty(n_grid)
@@ -147,12 +172,10 @@ def fast_search_rows(
         for j in range(max(min(n_min, candidates), 1), candidates):
             picked[j] = picked[0]
         for j in range(candidates):
-            for r in range(offsets.shape[0]):
-                h = min(max(grid[picked[j]] + offsets[r], lowest_m), top_m)
-                local[j * offsets.shape[0] + r] = h
+            for r in range(n_refine):
+                local[j * n_refine + r] = refine[picked[j], r]
                 for i in range(n_leds):
-                    reference_w = total_power_w(model[3][i], model[8][i])  # the reading of line of sight K_i
-                    local_reference[j * offsets.shape[0] + r, i] = parallel_distance(model, i, reference_w, h)
+                    local_reference[j * n_refine + r, i] = refine_reference[picked[j], r, i]
         _sweep_row(
             scale[row], ok[row], local, local_reference, gain[row], anchors, anchor_sq, local_cost, local_xy
         )

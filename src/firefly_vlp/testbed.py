@@ -165,8 +165,8 @@ class Noise:
         readings = np.asarray(readings_w, dtype=float)
         valid = _present(readings)
         spread = self.log_std if log_std is None else log_std
-        relative = self._floor_w(readings, valid) / np.where(valid, readings, 1.0)
-        return np.where(valid, np.sqrt(spread**2 + relative**2), np.inf)
+        floor = self._floor_w(readings, valid)
+        return np.where(valid, reading_log_std(spread**2, floor, np.where(valid, readings, 1.0)), np.inf)
 
     def expected_reading_w(self, power_w: FloatArray) -> FloatArray:
         """Mean reading (W) for channel power ``power_w``: sqrt(M² + floor²).
@@ -176,6 +176,13 @@ class Noise:
         drone on the pad, far from every LED, reads the floor, not zero.
         """
         return expected_reading_w(np.asarray(power_w, dtype=float), self.floor_w)
+
+
+def reading_log_std(log_var: Any, floor_w: Any, reading_w: Any) -> Any:
+    """:meth:`Noise.reading_log_std`'s sqrt(σ² + (F / P)²) from σ² (``log_var``), a reading's
+    floor F and the reading P, for arrays or floats (the compiled kernels compile it from this
+    source)."""
+    return np.sqrt(log_var + (floor_w / reading_w) ** 2)
 
 
 def expected_reading_w(power_w: Any, floor_w: Any) -> Any:

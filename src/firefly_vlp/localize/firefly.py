@@ -57,7 +57,7 @@ from firefly_vlp.localize.trilateration import (
     ML_MAX_ITERATIONS,
     ML_TOLERANCE_M,
     TINY_W,
-    ml_inputs,
+    solve_readings,
 )
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray, Testbed
@@ -104,7 +104,7 @@ def trilaterate_twice(
     from firefly_vlp.localize.compiled import model, solve  # numba: imported on first use
 
     z = np.ascontiguousarray(z_m, dtype=float)
-    log_p, inv_sigma = ml_inputs(testbed, power_w, usable)
+    power, usable, floor = solve_readings(testbed, power_w, usable)
     n = len(z)
     tilted = attitude_rad is not None
     attitude = np.ascontiguousarray(attitude_rad, dtype=float) if tilted else np.zeros((n, 3))
@@ -117,10 +117,10 @@ def trilaterate_twice(
     # solve, the tilt-aware one from there (rows without a fix stay NaN).
     solve.trilaterate_rows(
         model.model_arrays(testbed, TINY_W),
-        np.ascontiguousarray(power_w, dtype=float),
-        np.ascontiguousarray(usable, dtype=bool),
-        log_p,
-        inv_sigma,
+        power,
+        usable,
+        floor,
+        testbed.noise.log_std**2,
         z,
         attitude,
         tilted,

@@ -129,7 +129,21 @@ def ml_2d(
 def ml_inputs(testbed: Testbed, power_w: FloatArray, usable: np.ndarray) -> tuple[FloatArray, FloatArray]:
     """The solve's log powers (n, L) (0 where not usable) and weights 1/σ (n, L) (0 where not
     usable), at the measured powers: every lit LED's leakage counts in the floors, a clipped or
-    left-out one's too."""
-    log_p = np.log(np.where(usable, power_w, 1.0))
-    inv_sigma = usable / testbed.noise.reading_log_std(power_w)
-    return np.ascontiguousarray(log_p), np.ascontiguousarray(inv_sigma)
+    left-out one's too (σ as :meth:`~firefly_vlp.testbed.Noise.reading_log_std`; computed by
+    :func:`~firefly_vlp.localize.compiled.solve.ml_inputs_row`, which the compiled solves call too)."""
+    from firefly_vlp.localize.compiled import solve  # numba: imported on first use
+
+    power, usable, floor = solve_readings(testbed, power_w, usable)
+    log_p, inv_sigma = np.empty(power.shape), np.empty(power.shape)
+    solve.ml_inputs_rows(power, usable, floor, testbed.noise.log_std**2, log_p, inv_sigma)
+    return log_p, inv_sigma
+
+
+def solve_readings(
+    testbed: Testbed, power_w: FloatArray, usable: np.ndarray
+) -> tuple[FloatArray, np.ndarray, FloatArray]:
+    """Readings (n, L) as the compiled solves take them: the powers, which are usable, and each
+    reading's floor (:meth:`~firefly_vlp.testbed.Noise.reading_floor_w`), contiguous."""
+    power = np.ascontiguousarray(power_w, dtype=float)
+    floor = np.ascontiguousarray(testbed.noise.reading_floor_w(power))
+    return power, np.ascontiguousarray(usable, dtype=bool), floor

@@ -32,6 +32,7 @@ parallel_distance_power = jit(channel.parallel_distance_power)
 distance_from_power = jit(channel.distance_from_power)
 up_axis_components = jit(channel.up_axis_components)
 expected_reading_w = jit(_testbed.expected_reading_w)  # a reading's mean: sqrt(M² + floor²)
+reading_log_std = jit(_testbed.reading_log_std)  # a reading's log spread: sqrt(σ² + (F / P)²)
 
 
 def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:

@@ -14,6 +14,7 @@ from firefly_vlp.localize.compiled.model import (
     lambertian_gradient,
     led_power,
     parallel_distance,
+    reading_log_std,
     up_axis_components,
 )
 
@@ -161,6 +162,41 @@ def ml_rows(
 
 
 @jit
+def ml_inputs_row(
+    power: np.ndarray,
+    usable: np.ndarray,
+    floor: np.ndarray,
+    log_var: float,
+    log_p_out: np.ndarray,
+    inv_sigma_out: np.ndarray,
+) -> None:
+    """One epoch's solve inputs (:func:`~firefly_vlp.localize.trilateration.ml_inputs`): log P
+    and 1/σ (L,) of its usable readings (0 for the others), σ the reading's log spread from σ²
+    ``log_var`` and its floor (:meth:`~firefly_vlp.testbed.Noise.reading_log_std`)."""
+    for i in range(power.shape[0]):
+        if usable[i]:
+            log_p_out[i] = math.log(power[i])
+            inv_sigma_out[i] = 1.0 / reading_log_std(log_var, floor[i], power[i])
+        else:
+            log_p_out[i] = 0.0
+            inv_sigma_out[i] = 0.0
+
+
+@jit
+def ml_inputs_rows(
+    power: np.ndarray,
+    usable: np.ndarray,
+    floor: np.ndarray,
+    log_var: float,
+    log_p_out: np.ndarray,
+    inv_sigma_out: np.ndarray,
+) -> None:
+    """:func:`ml_inputs_row` for every row (n, L)."""
+    for row in range(power.shape[0]):
+        ml_inputs_row(power[row], usable[row], floor[row], log_var, log_p_out[row], inv_sigma_out[row])
+
+
+@jit
 def ls_gain_row(anchors_xy: np.ndarray, ok: np.ndarray, gain: np.ndarray) -> None:
     """Eq. 5 as a matrix G = (AᵀA)⁻¹·Aᵀ (2, L) for one epoch (see
     :func:`~firefly_vlp.localize.trilateration.linear_ls_gain`), written into ``gain``; NaN where
@@ -202,8 +238,8 @@ def trilaterate_rows(
     model: tuple,
     power: np.ndarray,
     usable: np.ndarray,
-    log_p: np.ndarray,
-    inv_sigma: np.ndarray,
+    floor: np.ndarray,
+    log_var: float,
     z: np.ndarray,
     attitude: np.ndarray,
     tilted: bool,
@@ -218,9 +254,10 @@ def trilaterate_rows(
     """Firefly steps 2 and 3 (:func:`~firefly_vlp.localize.firefly.trilaterate_twice`), row by
     row: the parallel-model ranges (eq. 3) at the height, eq. 5's start from them (the room's
     centre where it fails), the level solve, then (``tilted``) the tilt-aware solve with the
-    receiver's up axis from ``attitude`` (n, 3), started there.  Powers and usable LEDs (n, L),
-    the solve's log powers and weights (n, L), heights (n,).  Rows with fewer than three usable
-    LEDs or no height are left as they are."""
+    receiver's up axis from ``attitude`` (n, 3), started there.  Powers, usable LEDs and the
+    readings' floors (n, L) with σ² ``log_var`` (the solve's log powers and weights,
+    :func:`ml_inputs_row`), heights (n,).  Rows with fewer than three usable LEDs or no height
+    are left as they are."""
     leds = model[0]
     n_leds = leds.shape[0]
     anchors_xy = np.ascontiguousarray(leds[:, :2])
@@ -233,6 +270,8 @@ def trilaterate_rows(
     r2 = np.empty(n_leds)
     ranged = np.empty(n_leds, dtype=np.bool_)
     up = np.empty(3)
+    log_p = np.empty(n_leds)
+    inv_sigma = np.empty(n_leds)
     centre_x, centre_y = 0.5 * model[6][0], 0.5 * model[6][1]
     for row in range(power.shape[0]):
         count = 0
@@ -240,6 +279,7 @@ def trilaterate_rows(
             count += 1 if usable[row, i] else 0
         if count < 3 or not math.isfinite(z[row]):
             continue
+        ml_inputs_row(power[row], usable[row], floor[row], log_var, log_p, inv_sigma)
         for i in range(n_leds):
             d = parallel_distance(model, i, power[row, i], z[row])
             dz = z[row] - leds[i, 2]
@@ -262,8 +302,8 @@ def trilaterate_rows(
         for solve in range(2 if tilted else 1):
             x, y, solve_evals, cost = _ml_row(
                 model,
-                log_p[row],
-                inv_sigma[row],
+                log_p,
+                inv_sigma,
                 z[row],
                 level if solve == 0 else up,
                 x,

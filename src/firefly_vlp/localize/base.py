@@ -27,7 +27,7 @@ Availability, in the evaluation's summary, is the share of epochs with an ``ok``
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -169,7 +169,14 @@ def measured(testbed: Testbed, power_w: FloatArray) -> np.ndarray:
 def _counted(testbed: Testbed, power_w: FloatArray, usable: np.ndarray) -> np.ndarray:
     """:func:`measured` from the readings (n, L) and which of them are usable (n, L)."""
     with np.errstate(invalid="ignore"):
-        return usable & (line_of_sight_power(testbed, power_w) >= FAINT_FRACTION * testbed.noise.floor_w)
+        return counts(usable, line_of_sight_power(testbed, power_w), testbed.noise.floor_w)
+
+
+def counts(usable: Any, line_of_sight_w: Any, floor_w: Any) -> Any:
+    """:func:`measured`'s rule: a usable reading whose line-of-sight part is at least
+    :data:`FAINT_FRACTION` of the floor (arrays or, compiled, scalars: the compiled screen
+    compiles it from this source)."""
+    return usable & (line_of_sight_w >= FAINT_FRACTION * floor_w)
 
 
 def screened_fixes(testbed: Testbed, power_w: FloatArray, position_m: FloatArray) -> FloatArray:
@@ -178,25 +185,26 @@ def screened_fixes(testbed: Testbed, power_w: FloatArray, position_m: FloatArray
     at which the forward model (level receiver) misses the readings by :data:`MAX_MODEL_MISS`."""
     from firefly_vlp.localize.compiled import screen  # numba: imported on first use
 
+    power = np.asarray(power_w, dtype=float)
     fix = np.empty((len(position_m), 3))
-    screen.screen_rows(*_screen_inputs(testbed, power_w, measured(testbed, power_w), position_m), fix)
+    screen.screen_rows(*_screen_inputs(testbed, power, testbed.noise.usable(power), position_m), fix)
     return fix
 
 
 def _screen_inputs(
-    testbed: Testbed, power_w: FloatArray, counted: np.ndarray, position_m: FloatArray
+    testbed: Testbed, power_w: FloatArray, usable: np.ndarray, position_m: FloatArray
 ) -> tuple[tuple, float, FloatArray, np.ndarray, FloatArray, FloatArray, float, float]:
     """The compiled screen's inputs (:func:`~firefly_vlp.localize.compiled.screen.screen_rows`):
-    the forward model (level receiver), the floor, the readings and which count, the positions,
-    the room and its margin, the largest miss in log.  (Compiled: numpy's per-call cost on one
-    row was most of a streamed epoch's.)"""
+    the forward model (level receiver), the floor, the readings and which are usable (the
+    screen counts them by :func:`counts`), the positions, the room and its margin, the largest
+    miss in log.  (Compiled: numpy's per-call cost on one row was most of a streamed epoch's.)"""
     from firefly_vlp.localize.compiled import model  # numba: imported on first use
 
     return (
         model.model_arrays(testbed, 0.0),
         float(testbed.noise.floor_w),
         np.ascontiguousarray(power_w, dtype=float),
-        np.ascontiguousarray(counted),
+        np.ascontiguousarray(usable, dtype=bool),
         np.ascontiguousarray(position_m, dtype=float),
         np.asarray(testbed.room_m, dtype=float),
         ROOM_MARGIN_M,
@@ -306,7 +314,7 @@ def screened_estimates(
         np.empty((len(power), 3)),
         np.empty(len(power), dtype=np.int64),
     )
-    screen.screen_rows(*_screen_inputs(testbed, power, _counted(testbed, power, usable), position_m), fix)
+    screen.screen_rows(*_screen_inputs(testbed, power, usable, position_m), fix)
     screen.hold_rows(fix, np.ascontiguousarray(flagged), before, held, status)
     return Estimates(
         t_s=t_s, position_m=held, evals=evals, n_leds=usable.sum(-1), status=_STATUS_NAMES[status]

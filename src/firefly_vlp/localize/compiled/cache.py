@@ -19,7 +19,7 @@ _PACKAGE = Path(__file__).resolve().parents[2]  # src/firefly_vlp
 #: The modules whose functions are compiled by name elsewhere (``jit(channel.lambertian_w)``,
 #: ``jit(inputs.debias_step)``); every other compiled function lives in a module that uses the
 #: compiler (the word ``jit``; "jitter" is not it).
-COMPILED_FROM = ("channel.py", "testbed.py", "localize/inputs.py")
+COMPILED_FROM = ("channel.py", "testbed.py", "localize/inputs.py", "localize/base.py")
 
 _USES_THE_COMPILER = re.compile(r"\bjit\b")
 

@@ -8,7 +8,10 @@ import math
 
 import numpy as np
 
-from firefly_vlp.localize.compiled.model import expected_reading_w, jit, led_power
+from firefly_vlp.localize import base
+from firefly_vlp.localize.compiled.model import direct_power_w, expected_reading_w, jit, led_power
+
+counts = jit(base.counts)  # the readings that count towards a fix (base.measured's rule)
 
 
 @jit
@@ -51,7 +54,7 @@ def screen_rows(
     model: tuple,
     floor_w: float,
     power_w: np.ndarray,
-    counted: np.ndarray,
+    usable: np.ndarray,
     position_m: np.ndarray,
     room_m: np.ndarray,
     margin_m: float,
@@ -60,9 +63,15 @@ def screen_rows(
 ) -> None:
     """:func:`~firefly_vlp.localize.base.screened_fixes` row by row: each row's position
     (n, 3) into ``fix_out``, or NaN where it lies outside the room (0..``room_m`` (3,)) by more
-    than ``margin_m``, fewer than three readings are ``counted`` (n, L), or the forward model
-    misses them (:func:`model_miss_rows`) by more than ``max_log_miss`` (in log)."""
-    n, n_leds = counted.shape
+    than ``margin_m``, fewer than three of the ``usable`` readings (n, L) count
+    (:func:`~firefly_vlp.localize.base.counts`, of their line-of-sight parts), or the forward
+    model misses those (:func:`model_miss_rows`) by more than ``max_log_miss`` (in log)."""
+    n, n_leds = usable.shape
+    diffuse = model[8]
+    counted = np.empty((n, n_leds), dtype=np.bool_)
+    for r in range(n):
+        for i in range(n_leds):
+            counted[r, i] = counts(usable[r, i], direct_power_w(power_w[r, i], diffuse[i]), floor_w)
     good = np.zeros(n, dtype=np.bool_)
     for r in range(n):
         inside = True

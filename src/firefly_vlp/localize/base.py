@@ -255,6 +255,10 @@ def weak_geometry(testbed: Testbed, usable: np.ndarray) -> np.ndarray:
     use = np.atleast_2d(np.asarray(usable, dtype=bool))
     if len(use) == 1:  # a streamed epoch: one of few patterns, each decided once
         return np.array([_weak_pattern(testbed, use[0].tobytes())])
+    if use.ndim == 2 and use.shape[1] <= 62:  # a flight: its few patterns, each decided once
+        codes = use @ (1 << np.arange(use.shape[1], dtype=np.int64))
+        _, first, inverse = np.unique(codes, return_index=True, return_inverse=True)
+        return np.array([_weak_pattern(testbed, use[i].tobytes()) for i in first], dtype=bool)[inverse]
     return on_one_line(testbed.led_positions_m[:, :2], use)
 
 

@@ -147,8 +147,13 @@ def drift_reference(
     evals = np.zeros(n, dtype=int)
     if not sweep.any():  # no Indirect-H at these epochs (3 in 4 streamed ones): no heights to gate
         return np.full(n, np.nan), evals
-    ih = np.full((n, 3), np.nan)
-    ih[sweep], evals[sweep] = indirect_h_fix(testbed, power_w[sweep], params.indirect_h, usable=usable[sweep])
+    if sweep.all():  # e.g. a streamed epoch with its Indirect-H run
+        ih, evals = indirect_h_fix(testbed, power_w, params.indirect_h, usable=usable)
+    else:
+        ih = np.full((n, 3), np.nan)
+        ih[sweep], evals[sweep] = indirect_h_fix(
+            testbed, power_w[sweep], params.indirect_h, usable=usable[sweep]
+        )
     with np.errstate(invalid="ignore"):
         weakest = np.min(np.where(usable, power_w, np.inf), axis=-1)
     trusted = weakest >= params.drift_min_snr * testbed.noise.floor_w

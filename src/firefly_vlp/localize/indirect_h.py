@@ -110,19 +110,36 @@ def _reference_distance(testbed: Testbed, heights_m: FloatArray) -> FloatArray:
 
 
 def _distance_scale(
-    testbed: Testbed, power_w: FloatArray, reference_height_m: float, reference_m: FloatArray | None = None
-) -> FloatArray:
-    """Each reading's eq. 3 distance per unit reference distance, the same at every height: (n, L).
+    testbed: Testbed,
+    power_w: FloatArray,
+    reference_height_m: float,
+    reference_m: FloatArray,
+    keep: np.ndarray,
+) -> tuple[FloatArray, np.ndarray]:
+    """Each reading's eq. 3 distance per unit reference distance, the same at every height, and
+    the LEDs that enter: (n, L) each.
 
     Eq. 3 is a power law in the power, d ∝ Pr^(−1/(m+3)), so d(Pr, h) = s·d(K, h) with
     s = d(Pr, h0) / d(K, h0) for any h0: a sweep needs the channel's inversion once per epoch
-    and once per candidate height, not once per pair.  ``reference_m`` (L,) is d(K, h0) when the
-    caller has it already.
+    and once per candidate height, not once per pair.  ``reference_m`` (L,) is d(K, h0); the
+    LEDs that enter are those ``keep`` (1 or n, L) with a finite scale, and the others' scale
+    is 0 (:func:`~firefly_vlp.localize.compiled.sweep.distance_scale_rows`).
     """
-    h0 = np.asarray(reference_height_m, dtype=float)
-    reference = _reference_distance(testbed, h0) if reference_m is None else reference_m
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return parallel_distance(testbed, power_w, h0) / reference
+    from firefly_vlp.localize.compiled import model, sweep  # numba: imported on first use
+    from firefly_vlp.localize.trilateration import TINY_W
+
+    power = np.ascontiguousarray(power_w, dtype=float)
+    scale, ok = np.empty(power.shape), np.empty(power.shape, dtype=bool)
+    sweep.distance_scale_rows(
+        model.model_arrays(testbed, TINY_W),
+        power,
+        float(reference_height_m),
+        np.ascontiguousarray(reference_m, dtype=float),
+        np.ascontiguousarray(np.atleast_2d(keep), dtype=bool),
+        scale,
+        ok,
+    )
+    return scale, ok
 
 
 def _best(cost: FloatArray, xy: FloatArray, heights_m: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -215,9 +232,10 @@ def indirect_h_costs(
     heights = np.asarray(heights_m, dtype=float)
     heights_2d = np.atleast_2d(heights)  # (1 or n, H)
     reference_ok = np.all(np.isfinite(_reference_distance(testbed, heights_2d)), axis=1)  # (1 or n, L)
-    scale = _distance_scale(testbed, power, float(heights.max()))
-    ok = testbed.noise.usable(power) & np.isfinite(scale) & reference_ok
-    cost, xy = _sweep(testbed, np.where(ok, scale, 0.0), ok, heights)
+    h0 = float(heights.max())
+    keep = testbed.noise.usable(power) & reference_ok
+    scale, ok = _distance_scale(testbed, power, h0, _reference_distance(testbed, np.asarray(h0)), keep)
+    cost, xy = _sweep(testbed, scale, ok, heights)
     h = np.broadcast_to(heights_2d, cost.shape)
     return cost, np.concatenate([xy, h[..., None]], axis=-1)
 
@@ -312,9 +330,9 @@ def indirect_h_fix(
     # Every candidate lies on the LEDs' lit side and d(K, h) grows with the distance to their
     # plane, so a distance finite at the lowest and the highest candidate is finite at all of
     # them: the LEDs that enter are the same at every height.
-    scale = _distance_scale(testbed, power_w, setup.reference_height_m, setup.reference_m)
-    ok = usable & np.isfinite(scale) & setup.ends_ok
-    scale = np.where(ok, scale, 0.0)
+    scale, ok = _distance_scale(
+        testbed, power_w, setup.reference_height_m, setup.reference_m, usable & setup.ends_ok
+    )
 
     n = len(power_w)
     cost, pos = np.full(n, np.inf), np.full((n, 3), np.nan)

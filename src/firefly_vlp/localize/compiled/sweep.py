@@ -92,6 +92,31 @@ def sweep_rows(
 
 
 @jit
+def distance_scale_rows(
+    model: tuple,
+    power: np.ndarray,
+    reference_height_m: float,
+    reference: np.ndarray,
+    keep: np.ndarray,
+    scale_out: np.ndarray,
+    ok_out: np.ndarray,
+) -> None:
+    """Each reading's eq. 3 distance per unit reference distance
+    (:func:`~firefly_vlp.localize.indirect_h._distance_scale`), row by row: d(P, h0) / d(K, h0)
+    for the powers (n, L) at ``reference_height_m`` h0, ``reference`` (L,) d(K, h0).  The LEDs
+    that enter (into ``ok_out`` (n, L)) are those ``keep`` (1 or n, L) with a finite scale;
+    ``scale_out`` (n, L) is 0 for the others."""
+    shared = keep.shape[0] == 1
+    for row in range(power.shape[0]):
+        k_row = 0 if shared else row
+        for i in range(power.shape[1]):
+            s = parallel_distance(model, i, power[row, i], reference_height_m) / reference[i]
+            ok = keep[k_row, i] and math.isfinite(s)
+            ok_out[row, i] = ok
+            scale_out[row, i] = s if ok else 0.0
+
+
+@jit
 def refinement_grid(
     model: tuple,
     grid: np.ndarray,

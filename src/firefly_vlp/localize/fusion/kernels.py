@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from firefly_vlp.localize.compiled.height import beyond, clip_acceleration, debias_step, is_fresh
+from firefly_vlp.localize.compiled.linalg import solve
 from firefly_vlp.localize.compiled.model import (
     expected_reading_w,
     jit,
@@ -174,6 +175,27 @@ def scalar_update(x: np.ndarray, cov: np.ndarray, h: np.ndarray, innovation: flo
 
 
 @jit
+def keep_in_room(x: np.ndarray, cov: np.ndarray, low: np.ndarray, high: np.ndarray, bound_var: float) -> None:
+    """In place: a position outside its bounds ``low``, ``high`` (3,) (the room; the LED plane
+    above) projected onto them, each a measurement "coordinate = bound" of variance
+    ``bound_var`` that moves the correlated states along (a barometer that reads the drone above
+    the ceiling has its offset moved), then clipped, the speed into a bound it sits on zeroed."""
+    for axis in range(3):
+        value = x[axis]
+        bound = min(max(value, low[axis]), high[axis])
+        if bound != value:
+            h = np.zeros(DIM)
+            h[axis] = 1.0
+            scalar_update(x, cov, h, bound - value, cov[axis, axis] + bound_var)
+    for axis in range(3):
+        value = x[axis]
+        if value <= low[axis]:
+            x[axis], x[3 + axis] = min(low[axis], high[axis]), max(x[3 + axis], 0.0)
+        elif value >= high[axis]:
+            x[axis], x[3 + axis] = high[axis], min(x[3 + axis], 0.0)
+
+
+@jit
 def power_update(
     model: tuple,
     floor_w: float,
@@ -225,7 +247,7 @@ def power_update(
         rows = np.nonzero(keep)[0]
         hk = np.ascontiguousarray(h[rows])
         s = hk @ cov @ hk.T + np.diag(r_var[rows])
-        gain = np.linalg.solve(s, hk @ cov).T
+        gain = solve(s, hk @ cov).T  # np.linalg.solve's bits, compiled in a fraction of its time
         if hold_vertical:
             gain[2, :] = 0.0
             gain[5, :] = 0.0
@@ -237,8 +259,11 @@ def power_update(
         new_cov = a @ cov @ a.T + gain @ np.diag(r_var[rows]) @ gain.T
     else:
         new_cov = cov - gain @ hk @ cov
-    x[:] = new_x
-    cov[:, :] = 0.5 * (new_cov + new_cov.T)
+    # Element by element: a slice copy compiles numba's formatted shape-mismatch error (seconds).
+    for i in range(DIM):
+        x[i] = new_x[i]
+        for j in range(DIM):
+            cov[i, j] = 0.5 * (new_cov[i, j] + new_cov[j, i])
     return int(keep.sum()), gated, spent
 
 

@@ -26,9 +26,8 @@ Availability, in the evaluation's summary, is the share of epochs with an ``ok``
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, fields
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -170,7 +169,14 @@ def measured(testbed: Testbed, power_w: FloatArray) -> np.ndarray:
 def _counted(testbed: Testbed, power_w: FloatArray, usable: np.ndarray) -> np.ndarray:
     """:func:`measured` from the readings (n, L) and which of them are usable (n, L)."""
     with np.errstate(invalid="ignore"):
-        return usable & (line_of_sight_power(testbed, power_w) >= FAINT_FRACTION * testbed.noise.floor_w)
+        return counts(usable, line_of_sight_power(testbed, power_w), testbed.noise.floor_w)
+
+
+def counts(usable: Any, line_of_sight_w: Any, floor_w: Any) -> Any:
+    """:func:`measured`'s rule: a usable reading whose line-of-sight part is at least
+    :data:`FAINT_FRACTION` of the floor (arrays or, compiled, scalars: the compiled screen
+    compiles it from this source)."""
+    return usable & (line_of_sight_w >= FAINT_FRACTION * floor_w)
 
 
 def screened_fixes(testbed: Testbed, power_w: FloatArray, position_m: FloatArray) -> FloatArray:
@@ -179,25 +185,26 @@ def screened_fixes(testbed: Testbed, power_w: FloatArray, position_m: FloatArray
     at which the forward model (level receiver) misses the readings by :data:`MAX_MODEL_MISS`."""
     from firefly_vlp.localize.compiled import screen  # numba: imported on first use
 
+    power = np.asarray(power_w, dtype=float)
     fix = np.empty((len(position_m), 3))
-    screen.screen_rows(*_screen_inputs(testbed, power_w, measured(testbed, power_w), position_m), fix)
+    screen.screen_rows(*_screen_inputs(testbed, power, testbed.noise.usable(power), position_m), fix)
     return fix
 
 
 def _screen_inputs(
-    testbed: Testbed, power_w: FloatArray, counted: np.ndarray, position_m: FloatArray
+    testbed: Testbed, power_w: FloatArray, usable: np.ndarray, position_m: FloatArray
 ) -> tuple[tuple, float, FloatArray, np.ndarray, FloatArray, FloatArray, float, float]:
     """The compiled screen's inputs (:func:`~firefly_vlp.localize.compiled.screen.screen_rows`):
-    the forward model (level receiver), the floor, the readings and which count, the positions,
-    the room and its margin, the largest miss in log.  (Compiled: numpy's per-call cost on one
-    row was most of a streamed epoch's.)"""
+    the forward model (level receiver), the floor, the readings and which are usable (the
+    screen counts them by :func:`counts`), the positions, the room and its margin, the largest
+    miss in log.  (Compiled: numpy's per-call cost on one row was most of a streamed epoch's.)"""
     from firefly_vlp.localize.compiled import model  # numba: imported on first use
 
     return (
         model.model_arrays(testbed, 0.0),
         float(testbed.noise.floor_w),
         np.ascontiguousarray(power_w, dtype=float),
-        np.ascontiguousarray(counted),
+        np.ascontiguousarray(usable, dtype=bool),
         np.ascontiguousarray(position_m, dtype=float),
         np.asarray(testbed.room_m, dtype=float),
         ROOM_MARGIN_M,
@@ -248,14 +255,30 @@ def weak_geometry(testbed: Testbed, usable: np.ndarray) -> np.ndarray:
     use = np.atleast_2d(np.asarray(usable, dtype=bool))
     if len(use) == 1:  # a streamed epoch: one of few patterns, each decided once
         return np.array([_weak_pattern(testbed, use[0].tobytes())])
+    if use.ndim == 2 and use.shape[1] <= 62:  # a flight: its few patterns, each decided once
+        codes = use @ (1 << np.arange(use.shape[1], dtype=np.int64))
+        _, first, inverse = np.unique(codes, return_index=True, return_inverse=True)
+        return np.array([_weak_pattern(testbed, use[i].tobytes()) for i in first], dtype=bool)[inverse]
     return on_one_line(testbed.led_positions_m[:, :2], use)
 
 
-@functools.lru_cache(maxsize=1024)
+#: :func:`_weak_pattern`'s answers for the last testbed (found by identity: hashing a testbed
+#: at every streamed epoch cost more than the answer), by pattern.
+_weak_patterns: list[tuple[Testbed, dict[bytes, bool]]] = []
+
+
 def _weak_pattern(testbed: Testbed, usable: bytes) -> bool:
     """:func:`weak_geometry` of one epoch's usable LEDs (as the bytes of an (L,) bool array)."""
-    use = np.frombuffer(usable, dtype=bool)[None, :]
-    return bool(on_one_line(testbed.led_positions_m[:, :2], use)[0])
+    if not _weak_patterns or _weak_patterns[0][0] is not testbed:
+        _weak_patterns[:] = [(testbed, {})]
+    known = _weak_patterns[0][1]
+    weak = known.get(usable)
+    if weak is None:
+        if len(known) >= 1024:  # bounded, whatever the LEDs' count
+            known.clear()
+        use = np.frombuffer(usable, dtype=bool)[None, :]
+        weak = known[usable] = bool(on_one_line(testbed.led_positions_m[:, :2], use)[0])
+    return weak
 
 
 def estimates_from_fixes(log: FlightLog, position_m: FloatArray, evals: np.ndarray) -> Estimates:
@@ -295,7 +318,7 @@ def screened_estimates(
         np.empty((len(power), 3)),
         np.empty(len(power), dtype=np.int64),
     )
-    screen.screen_rows(*_screen_inputs(testbed, power, _counted(testbed, power, usable), position_m), fix)
+    screen.screen_rows(*_screen_inputs(testbed, power, usable, position_m), fix)
     screen.hold_rows(fix, np.ascontiguousarray(flagged), before, held, status)
     return Estimates(
         t_s=t_s, position_m=held, evals=evals, n_leds=usable.sum(-1), status=_STATUS_NAMES[status]

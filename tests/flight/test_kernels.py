@@ -43,3 +43,31 @@ def test_gusts_oscillation_and_attitude_are_the_numpy_formulas_to_the_bit() -> N
     expected = np.stack([np.arctan2(-fy, np.hypot(fx, f[:, 2])), np.arctan2(fx, f[:, 2]), psi], axis=-1)
     assert attitude_for_thrust(f, psi).tobytes() == expected.tobytes()
     assert attitude_for_thrust(f[0], psi[0]).shape == (3,)
+
+
+def test_a_pose_at_the_receivers_windows_steps_its_sines_and_stays_the_direct_one() -> None:
+    """At the ADC's windows the disturbances' sines are carried along each window by angle
+    addition: within rounding of the direct pose, the same for any split into whole windows, and
+    direct (to the bit) wherever the times are not on the windows' grid."""
+    from firefly_vlp.flight import PaperRoute, fly
+    from firefly_vlp.receiver.adc import SamplingSchedule, sample_times_s
+
+    motion = fly(PaperRoute(), Quadrotor(), np.random.default_rng(2))
+    sampling = SamplingSchedule.firmware()
+    windows = (sampling.samples_per_window, sampling.sample_rate_hz)
+    t = sample_times_s(sampling, 20.0)
+    position, direct = motion.pose(t)
+    stepped_position, stepped = motion.pose(t, windows=windows)
+    assert stepped_position.tobytes() == position.tobytes()
+    assert np.abs(stepped - direct).max() < 1e-14 and not np.array_equal(stepped, direct)
+    split = np.concatenate(
+        [motion.pose(part, windows=windows)[1] for part in np.split(t, [64 * 7, 64 * 100])]
+    )
+    assert split.tobytes() == stepped.tobytes()
+    # Off the grid (a shifted sample, a part-window, sensor stamps): the direct sines.
+    t_off = t[: 64 * 3].copy()
+    t_off[64 + 5] += 1e-7
+    off = motion.pose(t_off, windows=windows)[1]
+    assert off[64:128].tobytes() == motion.pose(t_off[64:128])[1].tobytes()
+    assert off[:64].tobytes() == stepped[:64].tobytes()
+    assert motion.pose(t[:100], windows=windows)[1][64:].tobytes() == direct[64:100].tobytes()

@@ -12,7 +12,11 @@ operations in the same order as the numpy and scipy code it replaced, so the sam
   last interval for t = x[-1]), then, in local time s, the sum of c·s^j·(falling factorial) from
   the lowest power up;
 * the gust's K sines per axis summed in order, the oscillation's one sine per axis;
-* eq. 2's arctangents of the yawed specific thrust.
+* eq. 2's arctangents of the yawed specific thrust;
+* eqs. 1, 2 and 4 together in one pass (:func:`flown`), with one exception to "the same bits":
+  at the receiver's windows (times N samples 1/fs apart) the sines are taken once per window
+  and carried along it by angle addition, which agrees with the direct sines to a few units in
+  the last place (the ADC's quantisation leaves the readings' bits as they were).
 
 Compiled on first use and cached on disk with the localizers' kernels
 (:mod:`firefly_vlp.localize.compiled`, whose source hash includes this file).
@@ -68,21 +72,40 @@ def polynomial_held(c: np.ndarray, x: np.ndarray, t: np.ndarray) -> tuple[np.nda
 
 
 @jit
+def sine_sum(frequency_hz: np.ndarray, phase_rad: np.ndarray, axis: int, t: float) -> float:
+    """Σ_k sin(2π·f[k, axis]·t + ϕ[k, axis]) at one time, summed in k's order."""
+    two_pi = 2 * np.pi
+    total = math.sin(two_pi * frequency_hz[0, axis] * t + phase_rad[0, axis])
+    for k in range(1, frequency_hz.shape[0]):
+        total += math.sin(two_pi * frequency_hz[k, axis] * t + phase_rad[k, axis])
+    return total
+
+
+@jit
 def sum_of_sines(
     t: np.ndarray, frequency_hz: np.ndarray, phase_rad: np.ndarray, amplitude: float
 ) -> np.ndarray:
     """amplitude · Σ_k sin(2π·f[k, a]·t + ϕ[k, a]) (n, A) at ``t`` (n,), for f, ϕ (K, A)."""
     n = t.size
-    n_sines, axes = frequency_hz.shape
+    axes = frequency_hz.shape[1]
     out = np.empty((n, axes))
-    two_pi = 2 * np.pi
     for i in range(n):
         for a in range(axes):
-            total = math.sin(two_pi * frequency_hz[0, a] * t[i] + phase_rad[0, a])
-            for k in range(1, n_sines):
-                total += math.sin(two_pi * frequency_hz[k, a] * t[i] + phase_rad[k, a])
-            out[i, a] = amplitude * total
+            out[i, a] = amplitude * sine_sum(frequency_hz, phase_rad, a, t[i])
     return out
+
+
+@jit
+def roll_pitch_for_thrust(fx: float, fy: float, fz: float, psi: float) -> tuple[float, float]:
+    """Eq. 2: roll and pitch whose body z axis is along the specific thrust (fx, fy, fz), for yaw
+    ``psi``.  At zero yaw cos ψ = 1 and sin ψ = ψ (±0) without calling them: libm's own values."""
+    if psi == 0.0:
+        c, s = 1.0, psi
+    else:
+        c, s = math.cos(psi), math.sin(psi)
+    gx = c * fx + s * fy
+    gy = -s * fx + c * fy
+    return math.atan2(-gy, math.hypot(gx, fz)), math.atan2(gx, fz)
 
 
 @jit
@@ -92,11 +115,103 @@ def thrust_attitude(f: np.ndarray, psi: np.ndarray) -> np.ndarray:
     n = f.shape[0]
     out = np.empty((n, 3))
     for i in range(n):
-        c, s = math.cos(psi[i]), math.sin(psi[i])
-        fx = c * f[i, 0] + s * f[i, 1]
-        fy = -s * f[i, 0] + c * f[i, 1]
-        fz = f[i, 2]
-        out[i, 0] = math.atan2(-fy, math.hypot(fx, fz))
-        out[i, 1] = math.atan2(fx, fz)
+        out[i, 0], out[i, 1] = roll_pitch_for_thrust(f[i, 0], f[i, 1], f[i, 2], psi[i])
         out[i, 2] = psi[i]
     return out
+
+
+@jit
+def flown(
+    t: np.ndarray,
+    acceleration: np.ndarray,
+    yaw: np.ndarray,
+    weight: np.ndarray,
+    gust_frequency_hz: np.ndarray,
+    gust_phase_rad: np.ndarray,
+    gust_amplitude: float,
+    oscillation_frequency_hz: float,
+    oscillation_amplitude: float,
+    oscillation_phase_rad: np.ndarray,
+    gravity: float,
+    samples_per_window: int,
+    sample_rate_hz: float,
+    attitude: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The specific thrust f (n, 3), eq. 1 with the gust (eq. 3) faded by ``weight`` (n,), and,
+    when ``attitude``, roll, pitch, yaw (n, 3): eq. 2 for f plus the faded oscillation (eq. 4),
+    at ``t`` (n,) for the trajectory's ``acceleration`` (n, 3) and ``yaw`` (n,); the operations
+    of the numpy code of :class:`~.quadrotor.FlightMotion` in its order.
+
+    Times that come in windows of ``samples_per_window`` samples ``1/sample_rate_hz`` apart
+    (t[w·N + j] = t[w·N] + j/fs, as the receiver's sample times are made) have each sine taken
+    once per window, at its first sample, and carried along the window by angle addition,
+    sin(α + β_j) = sin α·cos β_j + cos α·sin β_j, with β_j = 2π·f·j/fs tabled once: 2 of the
+    window's N·(2K + 2) sines per sine instead of N, equal to the direct sines within a few
+    units in the last place.  Any other window, and ``samples_per_window`` 1, is direct.
+    """
+    n = t.size
+    n_gust = gust_frequency_hz.shape[0]
+    n_sines = 2 * n_gust + 2  # the gust's per axis, then the oscillation's roll and pitch
+    frequency = np.empty(n_sines)
+    phase = np.empty(n_sines)
+    for a in range(2):
+        for k in range(n_gust):
+            frequency[a * n_gust + k] = gust_frequency_hz[k, a]
+            phase[a * n_gust + k] = gust_phase_rad[k, a]
+        frequency[2 * n_gust + a] = oscillation_frequency_hz
+        phase[2 * n_gust + a] = oscillation_phase_rad[a]
+    two_pi = 2 * np.pi
+    window = max(samples_per_window, 1)
+    offset = np.empty(window)
+    cos_step = np.empty((window, n_sines))
+    sin_step = np.empty((window, n_sines))
+    for j in range(window):
+        offset[j] = j / sample_rate_hz
+        for k in range(n_sines):
+            beta = two_pi * frequency[k] * offset[j]
+            cos_step[j, k] = math.cos(beta)
+            sin_step[j, k] = math.sin(beta)
+    sin_anchor = np.empty(n_sines)
+    cos_anchor = np.empty(n_sines)
+    value = np.empty(n_sines)
+    thrust = np.empty((n, 3))
+    out = np.empty((n, 3))
+    lo = 0
+    while lo < n:
+        hi = min(lo + window, n)
+        on_grid = window > 1 and hi - lo == window
+        for j in range(hi - lo if on_grid else 0):
+            if t[lo + j] != t[lo] + offset[j]:
+                on_grid = False
+                break
+        if on_grid:
+            for k in range(n_sines):
+                alpha = two_pi * frequency[k] * t[lo] + phase[k]
+                sin_anchor[k] = math.sin(alpha)
+                cos_anchor[k] = math.cos(alpha)
+        for i in range(lo, hi):
+            if on_grid:
+                for k in range(n_sines):
+                    value[k] = sin_anchor[k] * cos_step[i - lo, k] + cos_anchor[k] * sin_step[i - lo, k]
+                gx, gy = float(value[0]), float(value[n_gust])
+                for k in range(1, n_gust):
+                    gx += value[k]
+                    gy += value[n_gust + k]
+                ox, oy = float(value[2 * n_gust]), float(value[2 * n_gust + 1])
+            else:
+                gx = sine_sum(gust_frequency_hz, gust_phase_rad, 0, t[i])
+                gy = sine_sum(gust_frequency_hz, gust_phase_rad, 1, t[i])
+                ox = math.sin(two_pi * oscillation_frequency_hz * t[i] + oscillation_phase_rad[0])
+                oy = math.sin(two_pi * oscillation_frequency_hz * t[i] + oscillation_phase_rad[1])
+            w = weight[i]
+            fx = acceleration[i, 0] + 0.0 - (gust_amplitude * gx) * w  # (eq. 1), as numpy added it
+            fy = acceleration[i, 1] + 0.0 - (gust_amplitude * gy) * w
+            fz = acceleration[i, 2] + gravity - 0.0 * w
+            thrust[i, 0], thrust[i, 1], thrust[i, 2] = fx, fy, fz
+            if attitude:
+                roll, pitch = roll_pitch_for_thrust(fx, fy, fz, yaw[i])  # (eq. 2)
+                out[i, 0] = roll + (oscillation_amplitude * ox) * w  # (eq. 4)
+                out[i, 1] = pitch + (oscillation_amplitude * oy) * w
+                out[i, 2] = yaw[i] + 0.0 * w
+        lo = hi
+    return thrust, out

@@ -131,8 +131,23 @@ class GroundContact:
         return cls(liftoff_s=-math.inf, touchdown_s=math.inf, pad_height_m=-math.inf)
 
 
-#: Samples of the lift-off and touchdown search evaluated at once.
+#: Samples of the lift-off and touchdown search evaluated at once: the first chunk from each end,
+#: then twice as many each time up to the last (a flight usually rests for a few seconds only, so
+#: the search mostly ends in its first chunks; memory is bounded by the last).
+_CONTACT_FIRST_CHUNK = 1 << 10
 _CONTACT_CHUNK = 1 << 14
+
+
+def _chunks_from_the_ends(n: int) -> tuple[list[slice], list[slice]]:
+    """Slices covering range(n) in growing chunks: from the start forwards, and from the end
+    backwards (each listed in search order)."""
+    forward, backward = [], []
+    lo, hi, size = 0, n, _CONTACT_FIRST_CHUNK
+    while lo < n:
+        forward.append(slice(lo, min(lo + size, n)))
+        backward.append(slice(max(hi - size, 0), hi))
+        lo, hi, size = lo + size, hi - size, min(2 * size, _CONTACT_CHUNK)
+    return forward, [c for c in backward if c.start < c.stop]
 
 
 def _moved(trajectory: Trajectory, t_s: FloatArray, rest_m: FloatArray, tolerance_m: float) -> np.ndarray:
@@ -166,17 +181,15 @@ def ground_contact(
     # The first sample that moved from the start and the last that moved from the end, searched
     # a chunk of samples at a time from each end (a long flight's samples are never all held,
     # and the search stops at lift-off and touchdown).
-    chunks = [slice(lo, lo + _CONTACT_CHUNK) for lo in range(0, n, _CONTACT_CHUNK)]
+    forward, backward = _chunks_from_the_ends(n)
     moved_from_start = next(
-        (c.start + hits[0] for c in chunks if (hits := _moved(trajectory, t[c], first, tolerance_m)).size),
+        (c.start + hits[0] for c in forward if (hits := _moved(trajectory, t[c], first, tolerance_m)).size),
         None,
     )
     if moved_from_start is None:
         return GroundContact(liftoff_s=math.inf, touchdown_s=math.inf, pad_height_m=float(first[2]))
     moved_from_end = next(
-        c.start + hits[-1]
-        for c in reversed(chunks)
-        if (hits := _moved(trajectory, t[c], last, tolerance_m)).size
+        c.start + hits[-1] for c in backward if (hits := _moved(trajectory, t[c], last, tolerance_m)).size
     )
     liftoff = float(t[moved_from_start - 1]) if at_rest(0) else -math.inf
     touchdown = float(t[moved_from_end + 1]) if at_rest(-1) else math.inf
@@ -285,11 +298,20 @@ class FlightMotion:
         t = np.asarray(t_s, dtype=float).ravel()
         return self._attitude(t, self.kinematics(t), self.airborne_weight(t))
 
-    def pose(self, t_s: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """True position (n, 3) m and attitude (n, 3) rad at ``t_s`` (n,), testbed frame."""
+    def pose(
+        self, t_s: ArrayLike, *, windows: tuple[int, float] | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """True position (n, 3) m and attitude (n, 3) rad at ``t_s`` (n,), testbed frame.
+
+        ``windows`` = (N, fs) says the times come in windows of N samples 1/fs apart, as the
+        receiver's (:func:`~firefly_vlp.receiver.adc.sample_times_s`): the disturbances' sines
+        are then taken once per window and carried along it by angle addition (the same
+        attitude within a few units in the last place, at a twentieth of the sines; a window
+        not on that grid is computed directly).  Without it every sine is taken at every time.
+        """
         t = np.asarray(t_s, dtype=float).ravel()
         kinematics = self.kinematics(t)
-        return kinematics.position_m, self._attitude(t, kinematics, self.airborne_weight(t))
+        return kinematics.position_m, self._attitude(t, kinematics, self.airborne_weight(t), windows)
 
     def motor_level(self, t_s: ArrayLike) -> FloatArray:
         """m (n,), eq. 5: 0 with the motors off, about 1 at hover."""
@@ -298,15 +320,49 @@ class FlightMotion:
         return self.motors_on(t) * thrust  # (eq. 5)
 
     # The trajectory and the airborne weight are evaluated once per call and shared (the
-    # receiver chain asks for a pose at every 1 kHz sample).
+    # receiver chain asks for a pose at every 1 kHz sample); eqs. 1, 2 and 4 in one compiled
+    # pass over the times (:func:`firefly_vlp.flight.kernels.flown`).
+
+    def _flown(
+        self,
+        t: FloatArray,
+        kinematics: Kinematics,
+        weight: FloatArray,
+        windows: tuple[int, float] | None,
+        attitude: bool,
+    ) -> tuple[FloatArray, FloatArray]:
+        from firefly_vlp.flight.kernels import flown  # compiled on first use
+
+        d = self.disturbances
+        samples, rate = (1, 1.0) if windows is None else (int(windows[0]), float(windows[1]))
+        return flown(
+            t,
+            np.ascontiguousarray(kinematics.acceleration_mps2, dtype=float),
+            np.ascontiguousarray(kinematics.yaw_rad, dtype=float),
+            np.ascontiguousarray(weight, dtype=float),
+            d.gust_frequency_hz,
+            d.gust_phase_rad,
+            d.gust_amplitude_mps2,
+            d.oscillation_frequency_hz,
+            d.oscillation_amplitude_rad,
+            d.oscillation_phase_rad,
+            GRAVITY_MPS2,
+            samples,
+            rate,
+            attitude,
+        )
 
     def _thrust(self, t: FloatArray, kinematics: Kinematics, weight: FloatArray) -> FloatArray:
-        gust = self.disturbances.gust_mps2(t) * weight[:, None]
-        return kinematics.acceleration_mps2 + np.array([0.0, 0.0, GRAVITY_MPS2]) - gust  # (eq. 1)
+        return self._flown(t, kinematics, weight, None, False)[0]  # (eq. 1)
 
-    def _attitude(self, t: FloatArray, kinematics: Kinematics, weight: FloatArray) -> FloatArray:
-        wobble = self.disturbances.oscillation_rad(t) * weight[:, None]
-        return attitude_for_thrust(self._thrust(t, kinematics, weight), kinematics.yaw_rad) + wobble
+    def _attitude(
+        self,
+        t: FloatArray,
+        kinematics: Kinematics,
+        weight: FloatArray,
+        windows: tuple[int, float] | None = None,
+    ) -> FloatArray:
+        return self._flown(t, kinematics, weight, windows, True)[1]  # (eqs. 2 and 4)
 
     def height_above_pad_m(self, t_s: ArrayLike) -> FloatArray:
         """|z − pad height| (n,); infinite without a pad."""

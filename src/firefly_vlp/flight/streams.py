@@ -52,9 +52,12 @@ class SensorStreams:
             "truth": self.truth,
         }
 
-    def pose(self, t_s: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """True position (n, 3) m and attitude (n, 3) rad at any times ``t_s`` (n,)."""
-        return self.motion.pose(t_s)
+    def pose(
+        self, t_s: ArrayLike, *, windows: tuple[int, float] | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """True position (n, 3) m and attitude (n, 3) rad at any times ``t_s`` (n,); ``windows``
+        as :meth:`FlightMotion.pose`'s."""
+        return self.motion.pose(t_s, windows=windows)
 
     def flight_log(self, *, name: str, testbed: Testbed, power: Stream) -> FlightLog:
         """A FlightLog of these streams and the given power readings; the take-off height is

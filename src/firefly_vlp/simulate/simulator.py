@@ -159,7 +159,14 @@ def simulate_flight(
     flight_rng, receiver_rng = rng.spawn(2)
     sim = simulate_sensors(trajectory, params.quadrotor, params.sensors, rng=flight_rng)
     duration = trajectory.end_s - trajectory.start_s
-    power = synthesise_power(params, sim.pose, trajectory.start_s, duration, receiver_rng)
+    windows = None
+    if isinstance(params.receiver, ChainParams):  # asked at the ADC's windows: say so
+        windows = (params.receiver.sampling.samples_per_window, params.receiver.sampling.sample_rate_hz)
+
+    def pose(t_s: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return sim.pose(t_s, windows=windows)
+
+    power = synthesise_power(params, pose, trajectory.start_s, duration, receiver_rng)
     return sim.flight_log(name=name, testbed=params.testbed, power=power)
 
 

@@ -47,16 +47,20 @@ class SamplingSchedule:
 
     def __post_init__(self) -> None:
         rate = self.sample_rate_hz
-        if isinstance(rate, bool) or not isinstance(rate, numbers.Real) or not (
-            0 < rate <= MAX_SAMPLE_RATE_HZ
+        if (
+            isinstance(rate, bool)
+            or not isinstance(rate, numbers.Real)
+            or not (0 < rate <= MAX_SAMPLE_RATE_HZ)
         ):
             raise InputError(
                 f"sampling sample_rate_hz must be positive and at most {MAX_SAMPLE_RATE_HZ:g}, got {rate}"
             )
         object.__setattr__(self, "sample_rate_hz", float(rate))
         window = self.samples_per_window
-        if isinstance(window, bool) or not isinstance(window, numbers.Integral) or not (
-            4 <= window <= MAX_SAMPLES_PER_WINDOW
+        if (
+            isinstance(window, bool)
+            or not isinstance(window, numbers.Integral)
+            or not (4 <= window <= MAX_SAMPLES_PER_WINDOW)
         ):
             raise InputError(
                 f"sampling samples_per_window must be an integer from 4 to {MAX_SAMPLES_PER_WINDOW}, "

@@ -93,25 +93,30 @@ class PhotodiodeAmplifier:
         return 1.0 / complex(1.0, frequency_hz / self.bandwidth_hz)
 
 
+def one_pole_ends(duty_cycle: float, period_over_tau: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Eq. 5: the steady response's levels y0 (at switch-on) and y1 (at switch-off) for a = T/τ
+    (any shape; a = inf gives 0 and 1)."""
+    a = np.asarray(period_over_tau, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        y1 = np.expm1(-a * duty_cycle) / np.expm1(-a)  # (eq. 5)
+        y0 = y1 * np.exp(-a * (1.0 - duty_cycle))
+    return y0, y1
+
+
 def one_pole_square_wave(u_cycles: FloatArray, duty_cycle: float, period_over_tau: FloatArray) -> FloatArray:
     """Eqs. 4–5: steady-state one-pole response of a 0/1 square wave at phase ``u_cycles``.
 
     ``u_cycles`` (..., L), ``period_over_tau`` a = T/τ per LED (L,) or broadcastable; ``a = inf``
-    gives the square wave itself.
+    gives the square wave itself.  (Compiled: :func:`firefly_vlp.receiver.compiled.one_pole_level`.)
     """
+    from firefly_vlp.receiver.compiled import one_pole_levels  # compiled on first use
+
     u = np.asarray(u_cycles, dtype=float)
     a = np.asarray(period_over_tau, dtype=float)
-    on = u < duty_cycle
-    if np.all(np.isinf(a)):
-        return on.astype(float)
-    with np.errstate(over="ignore", invalid="ignore"):
-        y1 = np.expm1(-a * duty_cycle) / np.expm1(-a)  # (eq. 5)
-        y0 = y1 * np.exp(-a * (1.0 - duty_cycle))
-        # One exponential per sample: the rising edge's while on, the falling edge's while off.
-        decay = np.exp(np.where(on, -a * u, -a * (u - duty_cycle)))
-        level = np.where(on, 1.0 - (1.0 - y0) * decay, y1 * decay)  # (eq. 4)
-    square = on.astype(float)
-    return np.where(np.isinf(a), square, level)
+    shape = np.broadcast_shapes(u.shape, a.shape)
+    y0, y1 = one_pole_ends(duty_cycle, a)
+    flat = [np.ascontiguousarray(np.broadcast_to(x, shape)).ravel() for x in (u, a, y0, y1)]
+    return one_pole_levels(flat[0], duty_cycle, flat[1], flat[2], flat[3]).reshape(shape)
 
 
 def output_voltage_v(
@@ -122,4 +127,4 @@ def output_voltage_v(
     return np.clip(v, 0.0, amplifier.saturation_v)  # (eq. 3)
 
 
-__all__ = ["PhotodiodeAmplifier", "one_pole_square_wave", "output_voltage_v"]
+__all__ = ["PhotodiodeAmplifier", "one_pole_ends", "one_pole_square_wave", "output_voltage_v"]

@@ -104,14 +104,26 @@ def fundamental_fraction(duty_cycle: float) -> float:
     return 2.0 * math.sin(math.pi * duty_cycle) / (math.pi * duty_cycle)
 
 
+#: Phases are snapped to 1/PHASE_GRID cycles (2^-24: 1 ns at 60 Hz) so that a sample falling
+#: exactly on an edge — coherent sampling at zero phase — is on or off the same way in every
+#: window, whatever the rounding of t.
+PHASE_GRID = _PHASE_GRID
+
+
+def phase_offsets_cycles(waves: SquareWaves, testbed: Testbed) -> FloatArray:
+    """(L,) each LED's phase φ_i/(2π) in cycles (eq. 1)."""
+    return waves.phases_rad(testbed) / (2 * math.pi)
+
+
 def phase_cycles(waves: SquareWaves, testbed: Testbed, t_s: FloatArray) -> FloatArray:
-    """Eq. 1: each LED's phase u in [0, 1) cycles at times ``t_s`` (n,) -> (n, L)."""
-    t = np.asarray(t_s, dtype=float)[..., None]
-    cycles = waves.frequencies_hz(testbed) * t + waves.phases_rad(testbed) / (2 * math.pi)  # (eq. 1)
-    # Snap to 2^-24 cycles (1 ns at 60 Hz) so that a sample falling exactly on an edge — coherent
-    # sampling at zero phase — is on or off the same way in every window, whatever the rounding of t.
-    cycles = np.round(cycles * _PHASE_GRID) / _PHASE_GRID
-    return np.asarray(cycles - np.floor(cycles), dtype=float)
+    """Eq. 1: each LED's phase u in [0, 1) cycles at times ``t_s`` (n,) -> (n, L), snapped to
+    1/:data:`PHASE_GRID` cycles.  (Compiled: :func:`firefly_vlp.receiver.compiled.wrapped_phase`.)"""
+    from firefly_vlp.receiver.compiled import phases  # compiled on first use
+
+    t = np.asarray(t_s, dtype=float)
+    frequency = np.ascontiguousarray(waves.frequencies_hz(testbed), dtype=float)
+    u = phases(frequency, phase_offsets_cycles(waves, testbed), np.ascontiguousarray(t.ravel()), PHASE_GRID)
+    return u.reshape(*t.shape, frequency.size)
 
 
 def square_wave(u_cycles: FloatArray, duty_cycle: float) -> FloatArray:
@@ -119,9 +131,14 @@ def square_wave(u_cycles: FloatArray, duty_cycle: float) -> FloatArray:
     return (np.asarray(u_cycles) < duty_cycle).astype(float)  # (eq. 2)
 
 
+def on_level_divisor(testbed: Testbed, duty_cycle: float) -> float:
+    """Eq. 3's γ·D: a channel power P_i over it is the square wave's on-level."""
+    return testbed.photodiode.gain * duty_cycle
+
+
 def peak_power_w(channel_power_w: FloatArray, testbed: Testbed, duty_cycle: float) -> FloatArray:
     """Eq. 3: the square wave's on-level P_i/(γD) (W) for channel powers P_i (..., L)."""
-    return np.asarray(channel_power_w, dtype=float) / (testbed.photodiode.gain * duty_cycle)  # (eq. 3)
+    return np.asarray(channel_power_w, dtype=float) / on_level_divisor(testbed, duty_cycle)  # (eq. 3)
 
 
 def optical_power_w(
@@ -133,11 +150,14 @@ def optical_power_w(
 
 
 __all__ = [
+    "PHASE_GRID",
     "SquareWaves",
     "frequency_ids_hz",
     "fundamental_fraction",
+    "on_level_divisor",
     "optical_power_w",
     "peak_power_w",
     "phase_cycles",
+    "phase_offsets_cycles",
     "square_wave",
 ]

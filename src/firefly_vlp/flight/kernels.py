@@ -72,6 +72,39 @@ def polynomial_held(c: np.ndarray, x: np.ndarray, t: np.ndarray) -> tuple[np.nda
 
 
 @jit
+def smoothstep_at(u: float) -> float:
+    """Eq. 2 of trajectory at one point: S(clip(u, 0, 1)) = x³·(10 − 15x + 6x²), powers as
+    numpy's ``x**3`` and ``x**2``."""
+    x = min(max(u, 0.0), 1.0)
+    return x**3.0 * (10.0 - 15.0 * x + 6.0 * x**2.0)
+
+
+@jit
+def smoothsteps(u: np.ndarray) -> np.ndarray:
+    """:func:`smoothstep_at` over a flat array."""
+    out = np.empty(u.size)
+    for i in range(u.size):
+        out[i] = smoothstep_at(u[i])
+    return out
+
+
+@jit
+def fade_at(t: float, rise_s: float, fall_s: float, ramp_s: float) -> float:
+    """S((t − rise)/ramp)·S((fall − t)/ramp): 0 before ``rise_s`` and after ``fall_s``, 1
+    between them once ``ramp_s`` has passed (the motors' ramp, the disturbances' fade)."""
+    return smoothstep_at((t - rise_s) / ramp_s) * smoothstep_at((fall_s - t) / ramp_s)
+
+
+@jit
+def fades(t: np.ndarray, rise_s: float, fall_s: float, ramp_s: float) -> np.ndarray:
+    """:func:`fade_at` over a flat array of times."""
+    out = np.empty(t.size)
+    for i in range(t.size):
+        out[i] = fade_at(t[i], rise_s, fall_s, ramp_s)
+    return out
+
+
+@jit
 def sine_sum(frequency_hz: np.ndarray, phase_rad: np.ndarray, axis: int, t: float) -> float:
     """Σ_k sin(2π·f[k, axis]·t + ϕ[k, axis]) at one time, summed in k's order."""
     two_pi = 2 * np.pi
@@ -125,7 +158,9 @@ def flown(
     t: np.ndarray,
     acceleration: np.ndarray,
     yaw: np.ndarray,
-    weight: np.ndarray,
+    liftoff_s: float,
+    touchdown_s: float,
+    blend_s: float,
     gust_frequency_hz: np.ndarray,
     gust_phase_rad: np.ndarray,
     gust_amplitude: float,
@@ -137,8 +172,9 @@ def flown(
     sample_rate_hz: float,
     attitude: bool,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The specific thrust f (n, 3), eq. 1 with the gust (eq. 3) faded by ``weight`` (n,), and,
-    when ``attitude``, roll, pitch, yaw (n, 3): eq. 2 for f plus the faded oscillation (eq. 4),
+    """The specific thrust f (n, 3), eq. 1 with the gust (eq. 3) faded in over ``blend_s`` after
+    lift-off and out before touchdown (:func:`fade_at`: the airborne weight), and, when
+    ``attitude``, roll, pitch, yaw (n, 3): eq. 2 for f plus the faded oscillation (eq. 4),
     at ``t`` (n,) for the trajectory's ``acceleration`` (n, 3) and ``yaw`` (n,); the operations
     of the numpy code of :class:`~.quadrotor.FlightMotion` in its order.
 
@@ -203,7 +239,7 @@ def flown(
                 gy = sine_sum(gust_frequency_hz, gust_phase_rad, 1, t[i])
                 ox = math.sin(two_pi * oscillation_frequency_hz * t[i] + oscillation_phase_rad[0])
                 oy = math.sin(two_pi * oscillation_frequency_hz * t[i] + oscillation_phase_rad[1])
-            w = weight[i]
+            w = fade_at(t[i], liftoff_s, touchdown_s, blend_s)
             fx = acceleration[i, 0] + 0.0 - (gust_amplitude * gx) * w  # (eq. 1), as numpy added it
             fy = acceleration[i, 1] + 0.0 - (gust_amplitude * gy) * w
             fz = acceleration[i, 2] + gravity - 0.0 * w

@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.flight.trajectory import Kinematics, Trajectory, smoothstep
+from firefly_vlp.flight.trajectory import Kinematics, Trajectory
 from firefly_vlp.testbed import FloatArray
 
 GRAVITY_MPS2 = 9.80665
@@ -275,28 +275,29 @@ class FlightMotion:
 
     def airborne_weight(self, t_s: ArrayLike) -> FloatArray:
         """0 on the pad, 1 in the air: a smoothstep over ``airborne_blend_s`` at lift-off and landing."""
-        t = np.asarray(t_s, dtype=float).ravel()
-        blend = self.quadrotor.airborne_blend_s
+        from firefly_vlp.flight.kernels import fades  # compiled on first use
+
+        t = np.ascontiguousarray(t_s, dtype=float).ravel()
         g = self.ground
-        return smoothstep((t - g.liftoff_s) / blend) * smoothstep((g.touchdown_s - t) / blend)
+        return fades(t, g.liftoff_s, g.touchdown_s, self.quadrotor.airborne_blend_s)
 
     def motors_on(self, t_s: ArrayLike) -> FloatArray:
         """Motor ramp (n,): 0 off, 1 spinning (module docstring)."""
-        t = np.asarray(t_s, dtype=float).ravel()
+        from firefly_vlp.flight.kernels import fades  # compiled on first use
+
+        t = np.ascontiguousarray(t_s, dtype=float).ravel()
         q, g = self.quadrotor, self.ground
-        on = smoothstep((t - (g.liftoff_s - q.spin_up_lead_s)) / q.spin_up_s)
-        off = smoothstep((g.touchdown_s + q.spin_down_lag_s - t) / q.spin_up_s)
-        return on * off
+        return fades(t, g.liftoff_s - q.spin_up_lead_s, g.touchdown_s + q.spin_down_lag_s, q.spin_up_s)
 
     def specific_thrust_mps2(self, t_s: ArrayLike) -> FloatArray:
         """f (n, 3), eq. 1, with the gust faded in the air."""
         t = np.asarray(t_s, dtype=float).ravel()
-        return self._thrust(t, self.kinematics(t), self.airborne_weight(t))
+        return self._flown(t, self.kinematics(t), None, attitude=False)[0]
 
     def attitude_rad(self, t_s: ArrayLike) -> FloatArray:
         """True roll, pitch, yaw (n, 3): eq. 2 for f plus the oscillation (eq. 4) in the air."""
         t = np.asarray(t_s, dtype=float).ravel()
-        return self._attitude(t, self.kinematics(t), self.airborne_weight(t))
+        return self._flown(t, self.kinematics(t), None, attitude=True)[1]
 
     def pose(
         self, t_s: ArrayLike, *, windows: tuple[int, float] | None = None
@@ -311,35 +312,38 @@ class FlightMotion:
         """
         t = np.asarray(t_s, dtype=float).ravel()
         kinematics = self.kinematics(t)
-        return kinematics.position_m, self._attitude(t, kinematics, self.airborne_weight(t), windows)
+        return kinematics.position_m, self._flown(t, kinematics, windows, attitude=True)[1]
 
-    def motor_level(self, t_s: ArrayLike) -> FloatArray:
-        """m (n,), eq. 5: 0 with the motors off, about 1 at hover."""
+    def motor_level(self, t_s: ArrayLike, kinematics: Kinematics | None = None) -> FloatArray:
+        """m (n,), eq. 5: 0 with the motors off, about 1 at hover; ``kinematics`` the
+        trajectory's at ``t_s`` when the caller has them already."""
         t = np.asarray(t_s, dtype=float).ravel()
-        thrust = np.linalg.norm(self.specific_thrust_mps2(t), axis=1) / GRAVITY_MPS2
-        return self.motors_on(t) * thrust  # (eq. 5)
+        at = self.kinematics(t) if kinematics is None else kinematics
+        thrust = self._flown(t, at, None, attitude=False)[0]
+        return self.motors_on(t) * (np.linalg.norm(thrust, axis=1) / GRAVITY_MPS2)  # (eq. 5)
 
-    # The trajectory and the airborne weight are evaluated once per call and shared (the
-    # receiver chain asks for a pose at every 1 kHz sample); eqs. 1, 2 and 4 in one compiled
-    # pass over the times (:func:`firefly_vlp.flight.kernels.flown`).
+    def height_above_pad_m(self, t_s: ArrayLike, kinematics: Kinematics | None = None) -> FloatArray:
+        """|z − pad height| (n,); infinite without a pad; ``kinematics`` as :meth:`motor_level`'s."""
+        z = (self.kinematics(t_s) if kinematics is None else kinematics).position_m[:, 2]
+        return np.abs(z - self.ground.pad_height_m)
 
     def _flown(
-        self,
-        t: FloatArray,
-        kinematics: Kinematics,
-        weight: FloatArray,
-        windows: tuple[int, float] | None,
-        attitude: bool,
+        self, t: FloatArray, kinematics: Kinematics, windows: tuple[int, float] | None, *, attitude: bool
     ) -> tuple[FloatArray, FloatArray]:
+        """Eq. 1's f (n, 3) and, with ``attitude``, eqs. 2 and 4's attitude (n, 3), in one
+        compiled pass over the times (:func:`firefly_vlp.flight.kernels.flown`; the trajectory
+        is evaluated once per call and shared: the receiver asks for a pose at every sample)."""
         from firefly_vlp.flight.kernels import flown  # compiled on first use
 
-        d = self.disturbances
+        d, g = self.disturbances, self.ground
         samples, rate = (1, 1.0) if windows is None else (int(windows[0]), float(windows[1]))
         return flown(
-            t,
+            np.ascontiguousarray(t, dtype=float),
             np.ascontiguousarray(kinematics.acceleration_mps2, dtype=float),
             np.ascontiguousarray(kinematics.yaw_rad, dtype=float),
-            np.ascontiguousarray(weight, dtype=float),
+            g.liftoff_s,
+            g.touchdown_s,
+            self.quadrotor.airborne_blend_s,
             d.gust_frequency_hz,
             d.gust_phase_rad,
             d.gust_amplitude_mps2,
@@ -351,23 +355,6 @@ class FlightMotion:
             rate,
             attitude,
         )
-
-    def _thrust(self, t: FloatArray, kinematics: Kinematics, weight: FloatArray) -> FloatArray:
-        return self._flown(t, kinematics, weight, None, False)[0]  # (eq. 1)
-
-    def _attitude(
-        self,
-        t: FloatArray,
-        kinematics: Kinematics,
-        weight: FloatArray,
-        windows: tuple[int, float] | None = None,
-    ) -> FloatArray:
-        return self._flown(t, kinematics, weight, windows, True)[1]  # (eqs. 2 and 4)
-
-    def height_above_pad_m(self, t_s: ArrayLike) -> FloatArray:
-        """|z − pad height| (n,); infinite without a pad."""
-        z = self.kinematics(t_s).position_m[:, 2]
-        return np.abs(z - self.ground.pad_height_m)
 
 
 def fly(

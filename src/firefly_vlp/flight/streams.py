@@ -85,21 +85,23 @@ def sense(
     t_state = sample_times(sensors.state_clock, start, end, state_clock_rng)
     t_baro = sample_times(sensors.barometer_clock, start, end, baro_clock_rng)
 
+    at_acc = motion.kinematics(t_acc)  # the trajectory once per clock, shared by its sensors
     acceleration = measure_acceleration(
         sensors.accelerometer,
-        motion.kinematics(t_acc).acceleration_mps2,
-        motion.motor_level(t_acc),
+        at_acc.acceleration_mps2,
+        motion.motor_level(t_acc, at_acc),
         sensors.acceleration_clock.rate_hz,
         acc_rng,
     )
     position, attitude = motion.pose(t_state)
     attitude_estimate = measure_attitude(sensors.attitude, attitude, att_rng)
+    at_baro = motion.kinematics(t_baro)
     barometer = measure_barometer(
         sensors.barometer,
         t_baro,
-        motion.kinematics(t_baro).position_m[:, 2],
-        motion.motor_level(t_baro),
-        motion.height_above_pad_m(t_baro),
+        at_baro.position_m[:, 2],
+        motion.motor_level(t_baro, at_baro),
+        motion.height_above_pad_m(t_baro, at_baro),
         baro_rng,
     )
     out = SensorStreams(

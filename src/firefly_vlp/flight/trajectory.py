@@ -76,9 +76,12 @@ _HERMITE5 = np.array(
 
 
 def smoothstep(u: ArrayLike) -> FloatArray:
-    """Eq. 2: 0 → 1 for u in [0, 1] (clipped outside), zero slope and curvature at both ends."""
-    x = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
-    return x**3 * (10.0 - 15.0 * x + 6.0 * x**2)
+    """Eq. 2: 0 → 1 for u in [0, 1] (clipped outside), zero slope and curvature at both ends.
+    (Compiled: :func:`firefly_vlp.flight.kernels.smoothstep_at`.)"""
+    from firefly_vlp.flight.kernels import smoothsteps  # compiled on first use
+
+    x = np.asarray(u, dtype=float)
+    return smoothsteps(np.ascontiguousarray(x.ravel())).reshape(x.shape)
 
 
 def quintic_hermite_coefficients(

@@ -555,10 +555,18 @@ def test_bad_inputs_raise_one_clear_input_error() -> None:
         PhotodiodeAmplifier(supply_v=1.3)
 
 
+@pytest.mark.parametrize("noise_block", ["whole", "row by row"])
 @pytest.mark.parametrize("chunk_windows", [1, 7, 256])
-def test_the_chain_in_chunks_reads_the_whole_flights_bytes(chunk_windows: int) -> None:
+def test_the_chain_in_chunks_reads_the_whole_flights_bytes(
+    chunk_windows: int, noise_block: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Chunk by chunk, with the powers asked for at each chunk's sample times: the same readings
-    and window times, to the bit, as one pass over the flight, and the generator left alike."""
+    and window times, to the bit, as one pass over the flight, and the generator left alike,
+    whether the noise is drawn as one block (a short flight) or row by row (a long one)."""
+    from firefly_vlp.receiver import chain
+
+    if noise_block == "row by row":
+        monkeypatch.setattr(chain, "NOISE_BLOCK_BYTES", 0)
     testbed = Testbed.firefly_logs()
     params = ChainParams.firmware()
     t = sample_times_s(params.sampling, 3.0)  # 35 windows: chunks of 7 divide it, of 256 do not

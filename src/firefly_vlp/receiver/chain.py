@@ -143,7 +143,10 @@ def _check_inputs(
             f"receiver channel_power_w must have shape {(t.size, testbed.n_leds)} (samples, LEDs), "
             f"got {power.shape}"
         )
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(power)) and np.all(power >= 0)):
+    # Finite and >= 0 by their extremes (NaN fails every comparison): no (n, L) temporaries.
+    if t.size and not (
+        -math.inf < t.min() and t.max() < math.inf and power.min() >= 0 and power.max() < math.inf
+    ):
         raise InputError("receiver sample_times_s and channel_power_w must be finite, powers >= 0")
     nyquist = params.sampling.sample_rate_hz / 2
     frequencies = params.waves.frequencies_hz(testbed)
@@ -258,6 +261,9 @@ def _readings(
 #: 64 samples hold 1 MB per LED-sized array with 16 LEDs, whatever the flight's length (256
 #: gave the same readings and 10 MB more at the peak of a 1 h flight with 16 LEDs).
 CHUNK_WINDOWS = 128
+#: The largest noise block (bytes) the chunked chain draws at once, as the whole-flight chain
+#: does: 16 MiB, the (4, n) normals of about 11 minutes at the firmware's 762 samples/s.
+NOISE_BLOCK_BYTES = 1 << 24
 
 
 def demodulated_power_in_chunks(
@@ -275,9 +281,11 @@ def demodulated_power_in_chunks(
     chunk of ADC samples, not the flight's.
 
     The whole-flight chain draws its noise as one (4, n) block (:data:`NOISE_ROWS` rows, one
-    per source); here each row is read by its own copy of ``rng``, set at that row's start by a
-    pass that draws and drops the rows before it (normals take a varying number of raw draws,
-    so a generator cannot jump there), chunk by chunk.  ``rng`` ends where the block would leave it.
+    per source).  Up to :data:`NOISE_BLOCK_BYTES` so does this; past it each row is read by its
+    own copy of ``rng``, set at that row's start by a pass that draws and drops the rows before
+    it (normals take a varying number of raw draws, so a generator cannot jump there), chunk by
+    chunk: twice the draws, for memory bounded by the chunk and that block.  ``rng`` ends where
+    the block would leave it.
     """
     t = np.asarray(sample_times_s, dtype=float)
     n = params.sampling.samples_per_window
@@ -286,16 +294,23 @@ def demodulated_power_in_chunks(
             f"receiver sample_times_s must be flat, whole windows of {n} samples; got shape {t.shape}"
         )
     step = max(1, chunk_windows) * n
+    block = None
     rows = []
-    for _ in range(NOISE_ROWS):
-        rows.append(copy.deepcopy(rng))
-        for lo in range(0, t.size, step):  # past this row, to the next one's start
-            rng.standard_normal(min(step, t.size - lo))
+    if NOISE_ROWS * t.size * 8 <= NOISE_BLOCK_BYTES:  # a short flight: the whole chain's block
+        block = rng.standard_normal((NOISE_ROWS, t.size))
+    else:
+        for _ in range(NOISE_ROWS):
+            rows.append(copy.deepcopy(rng))
+            for lo in range(0, t.size, step):  # past this row, to the next one's start
+                rng.standard_normal(min(step, t.size - lo))
     epoch_t, readings = [], []
     for lo in range(0, t.size, step):
         t_chunk = t[lo : lo + step]
         t_chunk, power = _check_inputs(params, testbed, t_chunk, channel_power_w(t_chunk))
-        draws = np.stack([row.standard_normal(t_chunk.size) for row in rows])
+        if block is not None:
+            draws = block[:, lo : lo + step]
+        else:
+            draws = np.stack([row.standard_normal(t_chunk.size) for row in rows])
         e, r = _readings(params, testbed, t_chunk, _voltage_v(params, testbed, t_chunk, power, draws))
         epoch_t.append(e)
         readings.append(r)

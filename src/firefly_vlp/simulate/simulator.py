@@ -38,7 +38,7 @@ from firefly_vlp.flight import Quadrotor, SensorSuite, check_inside_room, simula
 from firefly_vlp.flight.trajectory import Trajectory
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.receiver import ChainParams
-from firefly_vlp.receiver.chain import CHUNK_WINDOWS
+from firefly_vlp.receiver.chain import CHUNK_WINDOWS, NOISE_BLOCK_BYTES, NOISE_ROWS
 from firefly_vlp.simulate.direct_readings import DirectReadings, direct_power
 from firefly_vlp.simulate.full_chain import chain_power
 from firefly_vlp.testbed import FloatArray, Testbed
@@ -116,6 +116,8 @@ def simulation_bytes(params: SimulationParams, durations_s: Sequence[float]) -> 
     samples_per_s, readings_per_s, at_once = _rates_per_s(params.receiver)
     samples = float(durations.max()) * samples_per_s
     work = min(samples, at_once) * (_BYTES_PER_ADC_SAMPLE + 64 * n_leds) + samples * _BYTES_PER_FLIGHT_SAMPLE
+    if isinstance(params.receiver, ChainParams):  # a short flight's noise, drawn as one block
+        work += min(samples * NOISE_ROWS * 8, NOISE_BLOCK_BYTES)
     sensors = params.sensors
     sensor_per_s = (
         sensors.acceleration_clock.rate_hz + sensors.state_clock.rate_hz + sensors.barometer_clock.rate_hz

@@ -71,3 +71,12 @@ def test_a_pose_at_the_receivers_windows_steps_its_sines_and_stays_the_direct_on
     assert off[64:128].tobytes() == motion.pose(t_off[64:128])[1].tobytes()
     assert off[:64].tobytes() == stepped[:64].tobytes()
     assert motion.pose(t[:100], windows=windows)[1][64:].tobytes() == direct[64:100].tobytes()
+
+
+def test_the_smoothstep_and_the_fades_are_the_numpy_formula_to_the_bit() -> None:
+    from firefly_vlp.flight.trajectory import smoothstep
+
+    u = np.concatenate([np.random.default_rng(7).uniform(-0.5, 1.5, 3000), [-1e300, -0.0, 0.0, 1.0, 2.0]])
+    x = np.clip(u, 0.0, 1.0)
+    assert smoothstep(u).tobytes() == (x**3 * (10.0 - 15.0 * x + 6.0 * x**2)).tobytes()
+    assert smoothstep(u.reshape(-1, 1)).shape == (u.size, 1)

@@ -74,9 +74,15 @@ def polynomial_held(c: np.ndarray, x: np.ndarray, t: np.ndarray) -> tuple[np.nda
 @jit
 def smoothstep_at(u: float) -> float:
     """Eq. 2 of trajectory at one point: S(clip(u, 0, 1)) = x³·(10 − 15x + 6x²), powers as
-    numpy's ``x**3`` and ``x**2``."""
-    x = min(max(u, 0.0), 1.0)
-    return x**3.0 * (10.0 - 15.0 * x + 6.0 * x**2.0)
+    numpy's ``x**3`` and ``x**2``.  At the ends, where a flight spends most of its samples, S is
+    0 and 1 exactly without the powers."""
+    if u < 0.0:
+        return 0.0
+    if u == 0.0:
+        return u  # ±0, as (±0)³·10
+    if u >= 1.0:
+        return 1.0
+    return u**3.0 * (10.0 - 15.0 * u + 6.0 * u**2.0)
 
 
 @jit

@@ -110,7 +110,7 @@ def evaluate_held(pp: PPoly, t_s: ArrayLike) -> tuple[FloatArray, FloatArray, Fl
     Returns the arrays flattened over the shape of ``t_s`` and that shape.
     """
     t = np.asarray(t_s, dtype=float)
-    if not np.all(np.isfinite(t)):
+    if t.size and not (-np.inf < t.min() and t.max() < np.inf):  # NaN fails both
         raise InputError("trajectory times t_s must be finite")
     from firefly_vlp.flight.kernels import polynomial_held  # compiled on first use
 

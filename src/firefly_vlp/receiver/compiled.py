@@ -27,9 +27,10 @@ _PAIRWISE_BLOCK = 128
 
 @jit
 def wrapped_phase(frequency_hz: float, phase_cycles: float, t: float, grid: float) -> float:
-    """Eq. 1 of transmitters at one time: frac(f·t + φ/(2π)), the cycles snapped to 1/``grid``."""
+    """Eq. 1 of transmitters at one time: frac(f·t + φ/(2π)), the cycles snapped to 1/``grid``
+    (a power of 2, so that multiplying by 1/grid is dividing by it, to the bit)."""
     cycles = frequency_hz * t + phase_cycles  # (eq. 1)
-    cycles = np.round(cycles * grid) / grid
+    cycles = np.round(cycles * grid) * (1.0 / grid)
     return cycles - np.floor(cycles)
 
 

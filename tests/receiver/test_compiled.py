@@ -4,12 +4,22 @@ of the numpy arithmetic it replaced."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from firefly_vlp.receiver import PhotodiodeAmplifier, SquareWaves, one_pole_square_wave, phase_cycles
-from firefly_vlp.receiver.compiled import led_light_w, pairwise_sum
+from firefly_vlp.receiver import (
+    ChainParams,
+    PhotodiodeAmplifier,
+    SquareWaves,
+    one_pole_square_wave,
+    output_voltage_v,
+    phase_cycles,
+    photodiode_voltage_v,
+    sample_times_s,
+)
+from firefly_vlp.receiver.compiled import IN_ORDER_SUM_MAX, led_light_w
 from firefly_vlp.receiver.photodiode import one_pole_ends
 from firefly_vlp.receiver.transmitters import PHASE_GRID
 from firefly_vlp.testbed import Testbed
@@ -47,26 +57,43 @@ def test_phases_and_one_pole_levels_are_the_numpy_formulas_to_the_bit() -> None:
     assert square.tobytes() == (u < 0.4).astype(float).tobytes()
 
 
-@pytest.mark.parametrize("n_leds", [1, 4, 16, 200])
+@pytest.mark.parametrize("n_leds", [1, 4, 7])
 def test_the_leds_light_is_numpys_on_levels_times_levels_summed_as_numpy_sums(n_leds: int) -> None:
     rng = np.random.default_rng(n_leds)
     t = np.sort(rng.uniform(0.0, 600.0, 500))
     power = rng.uniform(0.0, 1e-5, (t.size, n_leds)) * 10.0 ** rng.integers(-3, 1, (t.size, n_leds))
     frequency = rng.uniform(10.0, 490.0, n_leds)
     phase = rng.uniform(0.0, 2 * math.pi, n_leds)
-    amplifier = PhotodiodeAmplifier.firefly_deck()
-    a = 1.0 / (frequency * amplifier.time_constant_s)
+    a = 1.0 / (frequency * PhotodiodeAmplifier.firefly_deck().time_constant_s)
     a[::3] = np.inf
     duty, divisor = 0.5, 4 / math.pi * 0.5
     y0, y1 = one_pole_ends(duty, a)
-    light = led_light_w(t, power, frequency, phase / (2 * math.pi), PHASE_GRID, duty, a, y0, y1, divisor)
-    levels = _numpy_levels(_numpy_phase(frequency, phase, t), duty, a)
-    assert light.tobytes() == (power / divisor * levels).sum(axis=-1).tobytes()
+    total = led_light_w(t, power, frequency, phase / (2 * math.pi), PHASE_GRID, duty, a, y0, y1, divisor)
+    light = power / divisor * _numpy_levels(_numpy_phase(frequency, phase, t), duty, a)
+    assert total.tobytes() == light.sum(axis=-1).tobytes()
 
 
-def test_the_pairwise_sum_is_numpys_at_every_length() -> None:
-    rng = np.random.default_rng(1)
-    for n in (0, 1, 7, 8, 9, 127, 128, 129, 200, 1000, 4099):
-        x = rng.uniform(0.0, 1.0, n) * 10.0 ** rng.integers(-9, 0, n)
-        padded = np.concatenate([[3.0], x, [5.0]])
-        assert pairwise_sum(padded, 1, n) == x.sum()
+@pytest.mark.parametrize("n_leds", [4, IN_ORDER_SUM_MAX + 1, 16])
+def test_the_chains_voltage_is_the_numpy_formulas_with_few_leds_and_many(n_leds: int) -> None:
+    """Up to 7 LEDs the compiled pass, beyond it per LED and numpy's sum: the same bits."""
+    paper = Testbed.paper()
+    leds = tuple(
+        replace(paper.leds[0], frequency_hz=20.0 + 28.0 * k, position_m=(0.1 * k, 0.5, 0.0))
+        for k in range(n_leds)
+    )
+    testbed = replace(paper, leds=leds)
+    rng = np.random.default_rng(n_leds)
+    params = ChainParams.firmware().noiseless()
+    params = replace(params, waves=params.waves.with_random_phases(rng, n_leds))
+    t = sample_times_s(params.sampling, 1.0)
+    power = rng.uniform(1e-7, 1e-5, (t.size, n_leds))
+    volts = photodiode_voltage_v(params, testbed, t, power, rng)
+    amp, duty = params.amplifier, params.waves.duty_cycle
+    frequency = params.waves.frequencies_hz(testbed)
+    levels = _numpy_levels(
+        _numpy_phase(frequency, params.waves.phases_rad(testbed), t),
+        duty,
+        1.0 / (frequency * amp.time_constant_s),
+    )
+    total = (power / (testbed.photodiode.gain * duty) * levels).sum(axis=-1)
+    assert volts.tobytes() == output_voltage_v(amp, total + 0.0, np.zeros(t.size)).tobytes()

@@ -286,10 +286,7 @@ def fit_calibration(
         if jackknife:
             n = len(logs)
             thetas = np.array(
-                [
-                    _fit_led(base, i, *_without(per_flight, out), fit_order, fit_diffuse)[0]
-                    for out in range(n)
-                ]
+                [_fit_led(base, i, *_without(per_flight, out), fit_order, fit_diffuse)[0] for out in range(n)]
             )
             se = np.sqrt((n - 1) / n * np.sum((thetas - thetas.mean(0)) ** 2, axis=0))
             method = f"jackknife over {n} flights"

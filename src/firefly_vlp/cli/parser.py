@@ -292,9 +292,7 @@ def build_parser() -> argparse.ArgumentParser:
         "firefly_vlp.sweep.spec)",
     )
     p.add_argument("file", help="the sweep file (TOML)")
-    p.add_argument(
-        "--out", required=True, help="the sweep's folder: created, or resumed if it is a sweep's"
-    )
+    p.add_argument("--out", required=True, help="the sweep's folder: created, or resumed if it is a sweep's")
     p.add_argument(
         "--scheduler", help="tcp://HOST:PORT of a running Dask scheduler (default: a LocalCluster)"
     )

@@ -41,6 +41,7 @@ def polynomial_held(c: np.ndarray, x: np.ndarray, t: np.ndarray) -> tuple[np.nda
     value = np.empty((n, dims))
     rate = np.empty((n, dims))
     curvature = np.empty((n, dims))
+    power = np.empty(k)  # s^kp by repeated products, as scipy builds them for each sum
     start, end = x[0], x[m]
     j = 0
     for i in range(n):
@@ -49,22 +50,18 @@ def polynomial_held(c: np.ndarray, x: np.ndarray, t: np.ndarray) -> tuple[np.nda
         if not (x[j] <= ti < x[j + 1]):  # times come sorted: mostly the last interval again
             j = min(max(np.searchsorted(x, ti, side="right") - 1, 0), m - 1)
         s = ti - x[j]
+        power[0] = 1.0
+        for kp in range(1, k):
+            power[kp] = power[kp - 1] * s
         for d in range(dims):
             res0, res1, res2 = 0.0, 0.0, 0.0
-            z0, z1, z2 = 1.0, 1.0, 1.0
             for kp in range(k):
                 coefficient = c[k - kp - 1, j, d]
-                res0 = res0 + coefficient * z0 * 1.0
-                if kp < k - 1:
-                    z0 *= s
+                res0 = res0 + coefficient * power[kp]
                 if kp >= 1:
-                    res1 = res1 + coefficient * z1 * float(kp)
-                    if kp < k - 1:
-                        z1 *= s
+                    res1 = res1 + coefficient * power[kp - 1] * float(kp)
                 if kp >= 2:
-                    res2 = res2 + coefficient * z2 * (float(kp) * float(kp - 1))
-                    if kp < k - 1:
-                        z2 *= s
+                    res2 = res2 + coefficient * power[kp - 2] * (float(kp) * float(kp - 1))
             value[i, d] = res0
             rate[i, d] = res1 if inside else 0.0
             curvature[i, d] = res2 if inside else 0.0
@@ -83,15 +80,6 @@ def smoothstep_at(u: float) -> float:
     if u >= 1.0:
         return 1.0
     return u**3.0 * (10.0 - 15.0 * u + 6.0 * u**2.0)
-
-
-@jit
-def smoothsteps(u: np.ndarray) -> np.ndarray:
-    """:func:`smoothstep_at` over a flat array."""
-    out = np.empty(u.size)
-    for i in range(u.size):
-        out[i] = smoothstep_at(u[i])
-    return out
 
 
 @jit
@@ -167,12 +155,11 @@ def flown(
     liftoff_s: float,
     touchdown_s: float,
     blend_s: float,
-    gust_frequency_hz: np.ndarray,
-    gust_phase_rad: np.ndarray,
+    frequency_hz: np.ndarray,
+    phase_rad: np.ndarray,
+    n_gust: int,
     gust_amplitude: float,
-    oscillation_frequency_hz: float,
     oscillation_amplitude: float,
-    oscillation_phase_rad: np.ndarray,
     gravity: float,
     samples_per_window: int,
     sample_rate_hz: float,
@@ -180,28 +167,21 @@ def flown(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The specific thrust f (n, 3), eq. 1 with the gust (eq. 3) faded in over ``blend_s`` after
     lift-off and out before touchdown (:func:`fade_at`: the airborne weight), and, when
-    ``attitude``, roll, pitch, yaw (n, 3): eq. 2 for f plus the faded oscillation (eq. 4),
-    at ``t`` (n,) for the trajectory's ``acceleration`` (n, 3) and ``yaw`` (n,); the operations
-    of the numpy code of :class:`~.quadrotor.FlightMotion` in its order.
+    ``attitude``, roll, pitch, yaw (n, 3): eq. 2 for f plus the faded oscillation (eq. 4), at
+    ``t`` (n,) for the trajectory's ``acceleration`` (n, 3) and ``yaw`` (n,); the operations of
+    the numpy code of :class:`~.quadrotor.FlightMotion` in its order.  The sines' frequencies
+    and phases (S,) are the gust's ``n_gust`` for x, its ``n_gust`` for y, then the
+    oscillation's for roll and pitch (:meth:`.quadrotor.Disturbances.sines`).
 
     Times that come in windows of ``samples_per_window`` samples ``1/sample_rate_hz`` apart
     (t[w·N + j] = t[w·N] + j/fs, as the receiver's sample times are made) have each sine taken
     once per window, at its first sample, and carried along the window by angle addition,
     sin(α + β_j) = sin α·cos β_j + cos α·sin β_j, with β_j = 2π·f·j/fs tabled once: 2 of the
-    window's N·(2K + 2) sines per sine instead of N, equal to the direct sines within a few
-    units in the last place.  Any other window, and ``samples_per_window`` 1, is direct.
+    window's N sines per sine, equal to the direct sines within a few units in the last place.
+    Any other window, and ``samples_per_window`` 1, is direct.
     """
     n = t.size
-    n_gust = gust_frequency_hz.shape[0]
-    n_sines = 2 * n_gust + 2  # the gust's per axis, then the oscillation's roll and pitch
-    frequency = np.empty(n_sines)
-    phase = np.empty(n_sines)
-    for a in range(2):
-        for k in range(n_gust):
-            frequency[a * n_gust + k] = gust_frequency_hz[k, a]
-            phase[a * n_gust + k] = gust_phase_rad[k, a]
-        frequency[2 * n_gust + a] = oscillation_frequency_hz
-        phase[2 * n_gust + a] = oscillation_phase_rad[a]
+    n_sines = frequency_hz.size
     two_pi = 2 * np.pi
     window = max(samples_per_window, 1)
     offset = np.empty(window)
@@ -210,50 +190,44 @@ def flown(
     for j in range(window):
         offset[j] = j / sample_rate_hz
         for k in range(n_sines):
-            beta = two_pi * frequency[k] * offset[j]
+            beta = two_pi * frequency_hz[k] * offset[j]
             cos_step[j, k] = math.cos(beta)
             sin_step[j, k] = math.sin(beta)
     sin_anchor = np.empty(n_sines)
     cos_anchor = np.empty(n_sines)
-    value = np.empty(n_sines)
+    value = np.empty(n_sines)  # each sine at sample i
     thrust = np.empty((n, 3))
     out = np.empty((n, 3))
-    lo = 0
-    while lo < n:
-        hi = min(lo + window, n)
-        on_grid = window > 1 and hi - lo == window
-        for j in range(hi - lo if on_grid else 0):
-            if t[lo + j] != t[lo] + offset[j]:
-                on_grid = False
-                break
-        if on_grid:
-            for k in range(n_sines):
-                alpha = two_pi * frequency[k] * t[lo] + phase[k]
+    on_grid = False
+    for i in range(n):
+        j = i % window
+        if j == 0:  # a window starts: on the grid?  Then its anchors.
+            on_grid = window > 1 and i + window <= n
+            for m in range(window if on_grid else 0):
+                if t[i + m] != t[i] + offset[m]:
+                    on_grid = False
+            for k in range(n_sines if on_grid else 0):
+                alpha = two_pi * frequency_hz[k] * t[i] + phase_rad[k]
                 sin_anchor[k] = math.sin(alpha)
                 cos_anchor[k] = math.cos(alpha)
-        for i in range(lo, hi):
-            if on_grid:
-                for k in range(n_sines):
-                    value[k] = sin_anchor[k] * cos_step[i - lo, k] + cos_anchor[k] * sin_step[i - lo, k]
-                gx, gy = float(value[0]), float(value[n_gust])
-                for k in range(1, n_gust):
-                    gx += value[k]
-                    gy += value[n_gust + k]
-                ox, oy = float(value[2 * n_gust]), float(value[2 * n_gust + 1])
-            else:
-                gx = sine_sum(gust_frequency_hz, gust_phase_rad, 0, t[i])
-                gy = sine_sum(gust_frequency_hz, gust_phase_rad, 1, t[i])
-                ox = math.sin(two_pi * oscillation_frequency_hz * t[i] + oscillation_phase_rad[0])
-                oy = math.sin(two_pi * oscillation_frequency_hz * t[i] + oscillation_phase_rad[1])
-            w = fade_at(t[i], liftoff_s, touchdown_s, blend_s)
-            fx = acceleration[i, 0] + 0.0 - (gust_amplitude * gx) * w  # (eq. 1), as numpy added it
-            fy = acceleration[i, 1] + 0.0 - (gust_amplitude * gy) * w
-            fz = acceleration[i, 2] + gravity - 0.0 * w
-            thrust[i, 0], thrust[i, 1], thrust[i, 2] = fx, fy, fz
-            if attitude:
-                roll, pitch = roll_pitch_for_thrust(fx, fy, fz, yaw[i])  # (eq. 2)
-                out[i, 0] = roll + (oscillation_amplitude * ox) * w  # (eq. 4)
-                out[i, 1] = pitch + (oscillation_amplitude * oy) * w
-                out[i, 2] = yaw[i] + 0.0 * w
-        lo = hi
+        if on_grid:
+            for k in range(n_sines):
+                value[k] = sin_anchor[k] * cos_step[j, k] + cos_anchor[k] * sin_step[j, k]
+        else:
+            for k in range(n_sines):
+                value[k] = math.sin(two_pi * frequency_hz[k] * t[i] + phase_rad[k])
+        gx, gy = float(value[0]), float(value[n_gust])  # (eq. 3), summed in k's order
+        for k in range(1, n_gust):
+            gx += value[k]
+            gy += value[n_gust + k]
+        w = fade_at(t[i], liftoff_s, touchdown_s, blend_s)
+        fx = acceleration[i, 0] + 0.0 - (gust_amplitude * gx) * w  # (eq. 1), as numpy added it
+        fy = acceleration[i, 1] + 0.0 - (gust_amplitude * gy) * w
+        fz = acceleration[i, 2] + gravity - 0.0 * w
+        thrust[i, 0], thrust[i, 1], thrust[i, 2] = fx, fy, fz
+        if attitude:
+            roll, pitch = roll_pitch_for_thrust(fx, fy, fz, yaw[i])  # (eq. 2)
+            out[i, 0] = roll + (oscillation_amplitude * value[2 * n_gust]) * w  # (eq. 4)
+            out[i, 1] = pitch + (oscillation_amplitude * value[2 * n_gust + 1]) * w
+            out[i, 2] = yaw[i] + 0.0 * w
     return thrust, out

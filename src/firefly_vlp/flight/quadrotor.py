@@ -38,6 +38,7 @@ where it starts and the first it rests where it ends (:func:`ground_contact`).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -213,6 +214,19 @@ class Disturbances:
     oscillation_amplitude_rad: float
     oscillation_phase_rad: FloatArray  # (2,): roll, pitch
 
+    @functools.cached_property
+    def sines(self) -> tuple[FloatArray, FloatArray]:
+        """Every sine's frequency (Hz) and phase (rad), (2K + 2,): the gust's K for x, its K
+        for y, then the oscillation's for roll and pitch (as :func:`.kernels.flown` takes them)."""
+        f, phase = self.gust_frequency_hz, self.gust_phase_rad
+        oscillation = np.full(2, float(self.oscillation_frequency_hz))
+        return (
+            np.ascontiguousarray(np.concatenate([f[:, 0], f[:, 1], oscillation]), dtype=float),
+            np.ascontiguousarray(
+                np.concatenate([phase[:, 0], phase[:, 1], self.oscillation_phase_rad]), dtype=float
+            ),
+        )
+
     def gust_mps2(self, t_s: FloatArray) -> FloatArray:
         """Gust specific force w (n, 3) at ``t_s`` (n,), horizontal (eq. 3)."""
         from firefly_vlp.flight.kernels import sum_of_sines  # compiled on first use
@@ -344,12 +358,10 @@ class FlightMotion:
             g.liftoff_s,
             g.touchdown_s,
             self.quadrotor.airborne_blend_s,
-            d.gust_frequency_hz,
-            d.gust_phase_rad,
+            *d.sines,
+            len(d.gust_frequency_hz),
             d.gust_amplitude_mps2,
-            d.oscillation_frequency_hz,
             d.oscillation_amplitude_rad,
-            d.oscillation_phase_rad,
             GRAVITY_MPS2,
             samples,
             rate,

@@ -78,10 +78,11 @@ _HERMITE5 = np.array(
 def smoothstep(u: ArrayLike) -> FloatArray:
     """Eq. 2: 0 → 1 for u in [0, 1] (clipped outside), zero slope and curvature at both ends.
     (Compiled: :func:`firefly_vlp.flight.kernels.smoothstep_at`.)"""
-    from firefly_vlp.flight.kernels import smoothsteps  # compiled on first use
+    from firefly_vlp.flight.kernels import fades  # compiled on first use
 
     x = np.asarray(u, dtype=float)
-    return smoothsteps(np.ascontiguousarray(x.ravel())).reshape(x.shape)
+    # S(u) is the fade that rises at 0 over 1 and never falls: S((u - 0)/1)·S(∞) = S(u)·1.
+    return fades(np.ascontiguousarray(x.ravel()), 0.0, np.inf, 1.0).reshape(x.shape)
 
 
 def quintic_hermite_coefficients(

@@ -46,8 +46,6 @@ ROUND_TRIP: dict[str, Any] = (
 METADATA = "flight.toml"
 
 
-
-
 def write_flight(log: FlightLog, folder: str | Path, *, force: bool = False) -> Path:
     """Write ``log`` as a canonical flight folder (an existing folder only if it is empty or our
     own output, or with ``force``: the policy of :mod:`firefly_vlp.io.outputs`)."""

@@ -75,8 +75,20 @@ from firefly_vlp.receiver.demodulate import (
     search_bins,
 )
 from firefly_vlp.receiver.noise import ReceiverNoise, shot_noise_std_v, thermal_noise_std_v
-from firefly_vlp.receiver.photodiode import PhotodiodeAmplifier, one_pole_ends, output_voltage_v
-from firefly_vlp.receiver.transmitters import PHASE_GRID, SquareWaves, on_level_divisor, phase_offsets_cycles
+from firefly_vlp.receiver.photodiode import (
+    PhotodiodeAmplifier,
+    one_pole_ends,
+    one_pole_square_wave,
+    output_voltage_v,
+)
+from firefly_vlp.receiver.transmitters import (
+    PHASE_GRID,
+    SquareWaves,
+    on_level_divisor,
+    peak_power_w,
+    phase_cycles,
+    phase_offsets_cycles,
+)
 from firefly_vlp.testbed import FloatArray, Testbed
 
 
@@ -187,28 +199,31 @@ def _voltage_v(
     """Eqs. 1–3 at checked sample times (n,) and powers (n, L), with the noise ``draws`` (4, n)."""
     noise, amp = params.noise, params.amplifier
     jitter_z, shot_z, thermal_z, electronics_z = draws
-    from firefly_vlp.receiver.compiled import led_light_w  # compiled on first use
+    from firefly_vlp.receiver.compiled import IN_ORDER_SUM_MAX, led_light_w  # compiled on first use
 
     t_sampled = t + noise.sample_jitter_s * jitter_z
     frequency = np.ascontiguousarray(params.waves.frequencies_hz(testbed), dtype=float)
     duty = params.waves.duty_cycle
     with np.errstate(divide="ignore"):  # an instantaneous amplifier (tau = 0) has T/tau = inf
         period_over_tau = 1.0 / (frequency * amp.time_constant_s)
-    y0, y1 = one_pole_ends(duty, period_over_tau)
-    # Eq. 1 summed over the LEDs, in one compiled pass: phases, one-pole levels, on-levels.
-    led_w = led_light_w(
-        t_sampled,
-        np.ascontiguousarray(power, dtype=float),
-        frequency,
-        phase_offsets_cycles(params.waves, testbed),
-        PHASE_GRID,
-        duty,
-        period_over_tau,
-        y0,
-        y1,
-        on_level_divisor(testbed, duty),
-    )
-    total_w = led_w + ambient_power_w(params.ambient, t_sampled, amp)  # (eq. 2)
+    if testbed.n_leds <= IN_ORDER_SUM_MAX:  # eq. 1 summed over the LEDs in one compiled pass
+        y0, y1 = one_pole_ends(duty, period_over_tau)
+        total_w = led_light_w(
+            t_sampled,
+            np.ascontiguousarray(power, dtype=float),
+            frequency,
+            phase_offsets_cycles(params.waves, testbed),
+            PHASE_GRID,
+            duty,
+            period_over_tau,
+            y0,
+            y1,
+            on_level_divisor(testbed, duty),
+        )
+    else:  # many LEDs: per LED, then numpy's pairwise sum over them
+        levels = one_pole_square_wave(phase_cycles(params.waves, testbed, t_sampled), duty, period_over_tau)
+        total_w = (peak_power_w(power, testbed, duty) * levels).sum(axis=-1)  # (eq. 1)
+    total_w = total_w + ambient_power_w(params.ambient, t_sampled, amp)  # (eq. 2)
     bandwidth = noise.bandwidth_for(params.sampling.sample_rate_hz)
     noise_v = np.zeros(t.size)
     if noise.shot:

@@ -587,6 +587,11 @@ def test_the_chain_in_chunks_reads_the_whole_flights_bytes(
         assert a.tobytes() == b.tobytes()
     assert max(asked) == min(chunk_windows, 35) * params.sampling.samples_per_window
     assert whole_rng.random() == chunk_rng.random()
+    # With the sample times made a chunk at a time as well.
+    over = chain.demodulated_power_over(
+        params, testbed, 3.0, power_at, np.random.default_rng(11), chunk_windows=chunk_windows
+    )
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(whole, over, strict=True))
 
 
 def test_the_receivers_noise_is_measured_once_per_receiver_not_per_led_layout() -> None:

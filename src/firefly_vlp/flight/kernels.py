@@ -197,7 +197,7 @@ def flown(
     cos_anchor = np.empty(n_sines)
     value = np.empty(n_sines)  # each sine at sample i
     thrust = np.empty((n, 3))
-    out = np.empty((n, 3))
+    out = np.empty((n if attitude else 0, 3))
     on_grid = False
     for i in range(n):
         j = i % window

@@ -93,6 +93,7 @@ def sense(
         sensors.acceleration_clock.rate_hz,
         acc_rng,
     )
+    del at_acc  # a long flight's: not held while the other clocks are read
     position, attitude = motion.pose(t_state)
     attitude_estimate = measure_attitude(sensors.attitude, attitude, att_rng)
     at_baro = motion.kinematics(t_baro)

@@ -96,16 +96,26 @@ class SamplingSchedule:
         return self.sample_rate_hz / self.samples_per_window
 
 
-def sample_times_s(schedule: SamplingSchedule, duration_s: float, *, start_s: float = 0.0) -> FloatArray:
+def window_count(schedule: SamplingSchedule, duration_s: float) -> int:
+    """How many windows end within ``duration_s`` of the first one's start."""
+    if not (duration_s >= 0 and math.isfinite(duration_s)):
+        raise InputError(f"sampling duration_s must be finite and >= 0, got {duration_s}")
+    return max(0, math.floor((duration_s - schedule.window_s) / schedule.epoch_period_s + 1e-9) + 1)
+
+
+def sample_times_s(
+    schedule: SamplingSchedule, duration_s: float, *, start_s: float = 0.0, windows: slice | None = None
+) -> FloatArray:
     """Eq. 1: the sample times (s) of every window that ends within ``duration_s`` of ``start_s``.
 
     Returns a flat (n_windows·N,) array, window after window, so the channel can be evaluated at
     exactly these times; 25 s at the firmware schedule gives 297 windows × 64 samples.
+    ``windows`` (a slice of the window numbers) returns only those windows' times: the same
+    values as that part of the whole array, without making the whole.
     """
-    if not (duration_s >= 0 and math.isfinite(duration_s)):
-        raise InputError(f"sampling duration_s must be finite and >= 0, got {duration_s}")
-    n_windows = max(0, math.floor((duration_s - schedule.window_s) / schedule.epoch_period_s + 1e-9) + 1)
-    starts = start_s + schedule.epoch_period_s * np.arange(n_windows)
+    n_windows = window_count(schedule, duration_s)
+    numbers = np.arange(n_windows) if windows is None else np.arange(n_windows)[windows]
+    starts = start_s + schedule.epoch_period_s * numbers
     offsets = np.arange(schedule.samples_per_window) / schedule.sample_rate_hz
     return (starts[:, None] + offsets).reshape(-1)  # (eq. 1)
 
@@ -148,4 +158,4 @@ def digitise_v(adc: Adc, voltage_v: FloatArray) -> FloatArray:
     return np.asarray(np.clip(np.asarray(voltage_v, dtype=float), 0.0, adc.full_scale_v), dtype=float)
 
 
-__all__ = ["Adc", "SamplingSchedule", "adc_codes", "digitise_v", "sample_times_s"]
+__all__ = ["Adc", "SamplingSchedule", "adc_codes", "digitise_v", "sample_times_s", "window_count"]

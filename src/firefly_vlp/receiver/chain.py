@@ -64,7 +64,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.receiver.adc import Adc, SamplingSchedule, digitise_v
+from firefly_vlp.receiver.adc import Adc, SamplingSchedule, digitise_v, sample_times_s, window_count
 from firefly_vlp.receiver.ambient import AmbientLight, ambient_power_w
 from firefly_vlp.receiver.demodulate import (
     BinPicking,
@@ -308,19 +308,55 @@ def demodulated_power_in_chunks(
         raise InputError(
             f"receiver sample_times_s must be flat, whole windows of {n} samples; got shape {t.shape}"
         )
-    step = max(1, chunk_windows) * n
+    return _in_chunks(params, testbed, t.size, lambda lo, hi: t[lo:hi], channel_power_w, rng, chunk_windows)
+
+
+def demodulated_power_over(
+    params: ChainParams,
+    testbed: Testbed,
+    duration_s: float,
+    channel_power_w: Callable[[FloatArray], FloatArray],
+    rng: np.random.Generator,
+    *,
+    start_s: float = 0.0,
+    chunk_windows: int = CHUNK_WINDOWS,
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`demodulated_power_in_chunks` at ``sample_times_s(params.sampling, duration_s,
+    start_s=start_s)``, the times made a chunk at a time too: the same readings, to the bit,
+    without the flight's sample times in memory (22 MB an hour at the firmware's rate)."""
+    n = params.sampling.samples_per_window
+    size = window_count(params.sampling, duration_s) * n
+
+    def times(lo: int, hi: int) -> FloatArray:
+        return sample_times_s(params.sampling, duration_s, start_s=start_s, windows=slice(lo // n, hi // n))
+
+    return _in_chunks(params, testbed, size, times, channel_power_w, rng, chunk_windows)
+
+
+def _in_chunks(
+    params: ChainParams,
+    testbed: Testbed,
+    size: int,
+    times: Callable[[int, int], FloatArray],
+    channel_power_w: Callable[[FloatArray], FloatArray],
+    rng: np.random.Generator,
+    chunk_windows: int,
+) -> tuple[FloatArray, FloatArray]:
+    """The chunked chain over ``size`` samples (whole windows), ``times(lo, hi)`` giving samples
+    lo … hi − 1's times (:func:`demodulated_power_in_chunks`)."""
+    step = max(1, chunk_windows) * params.sampling.samples_per_window
     block = None
     rows = []
-    if NOISE_ROWS * t.size * 8 <= NOISE_BLOCK_BYTES:  # a short flight: the whole chain's block
-        block = rng.standard_normal((NOISE_ROWS, t.size))
+    if NOISE_ROWS * size * 8 <= NOISE_BLOCK_BYTES:  # a short flight: the whole chain's block
+        block = rng.standard_normal((NOISE_ROWS, size))
     else:
         for _ in range(NOISE_ROWS):
             rows.append(copy.deepcopy(rng))
-            for lo in range(0, t.size, step):  # past this row, to the next one's start
-                rng.standard_normal(min(step, t.size - lo))
+            for lo in range(0, size, step):  # past this row, to the next one's start
+                rng.standard_normal(min(step, size - lo))
     epoch_t, readings = [], []
-    for lo in range(0, t.size, step):
-        t_chunk = t[lo : lo + step]
+    for lo in range(0, size, step):
+        t_chunk = times(lo, min(lo + step, size))
         t_chunk, power = _check_inputs(params, testbed, t_chunk, channel_power_w(t_chunk))
         if block is not None:
             draws = block[:, lo : lo + step]
@@ -338,5 +374,6 @@ __all__ = [
     "ChainParams",
     "demodulated_power",
     "demodulated_power_in_chunks",
+    "demodulated_power_over",
     "photodiode_voltage_v",
 ]

@@ -22,7 +22,8 @@ from collections.abc import Callable
 import numpy as np
 
 from firefly_vlp.log import Stream
-from firefly_vlp.receiver import ChainParams, demodulated_power_in_chunks, sample_times_s
+from firefly_vlp.receiver import ChainParams
+from firefly_vlp.receiver.chain import demodulated_power_over
 from firefly_vlp.testbed import FloatArray, Testbed
 
 
@@ -40,15 +41,13 @@ def chain_power(
     tuned for ``testbed`` (its LEDs' frequency IDs and read-out scale)."""
     from firefly_vlp.simulate.compiled import channel_powers  # numba: imported when first needed
 
-    t = sample_times_s(receiver.sampling, duration_s, start_s=start_s)
-
     def channel_w(t_chunk: FloatArray) -> FloatArray:
         position, attitude = pose(t_chunk)
         return channel_powers(light, position, attitude)  # the one forward model, compiled
 
     # A chunk of windows at a time: memory is bounded by a chunk, not the flight (the readings
     # are the whole-flight chain's, to the bit).
-    epoch_t, reading = demodulated_power_in_chunks(receiver, testbed, t, channel_w, rng)
+    epoch_t, reading = demodulated_power_over(receiver, testbed, duration_s, channel_w, rng, start_s=start_s)
     epoch_t = np.round(epoch_t * 1000.0) / 1000.0  # the log's millisecond clock
     return Stream(epoch_t, reading)
 

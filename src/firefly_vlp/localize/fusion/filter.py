@@ -9,6 +9,7 @@ its own measurement model; a power epoch reports an estimate.  The batch path
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,14 +20,15 @@ from firefly_vlp.localize.base import (
     STATUS_DEGRADED,
     STATUS_NONE,
     STATUS_OK,
+    _counted,
     check_layout,
-    measured,
     weak_geometry,
 )
 from firefly_vlp.localize.fusion.guards import (
     BarometerGuard,
     StepDetector,
     Verdict,
+    climb_step,
     explains_better,
     height_reset,
     outside_ellipse,
@@ -46,19 +48,20 @@ from firefly_vlp.localize.fusion.models import (
 )
 from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.localize.inputs import debias, implausible, is_fresh
-from firefly_vlp.localize.liftoff import RESTING, SPINNING, LiftoffDetector
+from firefly_vlp.localize.liftoff import AIRBORNE, RESTING, SPINNING, LiftoffDetector
 from firefly_vlp.testbed import Testbed
 
 
 @dataclass(frozen=True)
 class FusionFix:
     """The filter's answer at one power epoch: position (3,) and its covariance (3, 3), NaN
-    before the first horizontal fix; status "ok" | "degraded" | "none"; model evaluations."""
+    before the first horizontal fix; status "ok" | "degraded" | "none"; evaluations; usable LEDs."""
 
     position_m: np.ndarray
     position_cov_m2: np.ndarray
     status: str
     evals: int
+    n_leds: int
 
 
 class FusionFilter:
@@ -79,7 +82,6 @@ class FusionFilter:
         room = np.asarray(testbed.room_m, dtype=float)
         self._lo = np.array([0.0, 0.0, low_z])
         self._hi = np.array([room[0], room[1], high_z])
-        self._lo_m, self._hi_m = self._lo.tolist(), self._hi.tolist()
         self._z0 = takeoff_height_m if takeoff_height_m is not None else 0.5 * room[2]
         self.x, self.cov = initial_state(room, self._z0, takeoff_height_m is not None, prm)
         from firefly_vlp.localize.fusion import kernels  # numba: imported on first use
@@ -113,6 +115,10 @@ class FusionFilter:
         use_detector = prm.use_liftoff_detector and takeoff_height_m is not None
         self._liftoff = LiftoffDetector(prm.liftoff) if use_detector else None
         self._steps = StepDetector(prm)
+        self._climb_readings: deque[float] = deque(maxlen=max(prm.climb_check_samples, 1))
+        self._climb_checked = not prm.climb_check  # the climb's barometer against the accelerometer
+        self._pad_offset = math.nan  # the barometer's offset as the drone left the pad ...
+        self._told_offset = 0.0  # ... and the steps in it told since
         self._step_t = -math.inf  # the latest step in the barometer's zero told by the detector
         #: How many times the filter has overruled its own state (a horizontal re-initialisation,
         #: a height reset, a barometer re-anchor): decisions, not measurements (the smoother
@@ -136,14 +142,40 @@ class FusionFilter:
     def _advance(self, t_s: float) -> None:
         """Predict to ``t_s`` (eq. 10-11), with the acceleration held while fresh (the step
         split where it goes stale), then the pad's bound; nothing on the first sample."""
-        if self._kernels.advance(self._s, self.x, self.cov, t_s, self._q):  # in place
-            self._keep_above_pad()
+        if self._kernels.advance(self._s, self.x, self.cov, t_s, self._q) and self._pad_m is not None:
+            self._keep_above_pad()  # (in place; off the pad, nothing to bound)
 
     def _reanchor(self, innovations: list[float]) -> None:
         """The barometer's zero stepped by what ``innovations`` measure (guards.reanchor)."""
         b = self.x[B]
         self.x, self.cov = reanchor(self.x, self.cov, innovations, self.params)
         self._steps.shift(self.x[B] - b)  # the innovations it keeps are against the old zero
+        self._told_offset += self.x[B] - b
+        self.resets += 1
+
+    def _check_the_climb(self, t_s: float, reading: float) -> None:
+        """The barometer ``liftoff.coast_s`` after lift-off against the accelerometer's own
+        climb from the pad (``FusionParams.climb_check``): a step in its zero hidden in the
+        propwash dip's tail is re-anchored, and the height measured as the accelerometer's."""
+        assert self._liftoff is not None
+        self._climb_readings.append(reading)
+        if self._liftoff.coasting:
+            return
+        self._climb_checked = True
+        coast_z = self._z0 + self._liftoff.coast_m
+        if not math.isfinite(self._pad_offset) or self._guard.spell_open or self._steps.watching:
+            return  # no barometer sample while the motors spun; or a spell, which arbitrates itself
+        step = climb_step(self._climb_readings, self._pad_offset + self._told_offset, coast_z, self.params)
+        if not step:
+            return
+        before = self.x[2] + self.x[B]
+        self.x, self.cov = reanchor(self.x, self.cov, [step, step], self.params)  # its spread
+        self.x[B] = self._pad_offset + self._told_offset + step  # measured from the pad's offset
+        value, h = bound_measurement(self.x, 2)
+        s = self.cov[2, 2] + self.params.climb_coast_std_m**2
+        self._kernels.scalar_update(self.x, self.cov, h, coast_z - value, s)  # in place
+        self._steps.shift(self.x[2] + self.x[B] - before)
+        self._step_t = t_s
         self.resets += 1
 
     def fault_suspected(self, t_s: float) -> bool:
@@ -165,21 +197,9 @@ class FusionFilter:
         self._kernels.scalar_update(self.x, self.cov, h, bound - value, s)  # in place
 
     def _keep_in_room(self) -> None:
-        """Project a position outside the room (or below the LEDs) onto its bound, as the pad's
-        projection does (a barometer that reads the drone above the ceiling has its offset
-        moved), then clip, with the speed into a bound it sits on zeroed."""
-        for axis in range(3):
-            value, low, high = float(self.x[axis]), self._lo_m[axis], self._hi_m[axis]
-            bound = min(max(value, low), high)
-            if bound != value:
-                self._project(axis, bound)
-        x = self.x
-        for axis in range(3):
-            value, low, high = float(x[axis]), self._lo_m[axis], self._hi_m[axis]
-            if value <= low:
-                x[axis], x[3 + axis] = min(low, high), max(x[3 + axis], 0.0)
-            elif value >= high:
-                x[axis], x[3 + axis] = high, min(x[3 + axis], 0.0)
+        """Keep the position in the room and below the LEDs (kernels.keep_in_room: projected
+        onto a bound, as the pad's projection does, then clipped)."""
+        self._kernels.keep_in_room(self.x, self.cov, self._lo, self._hi, self.params.pad_std_m**2)  # in place
 
     @property
     def on_pad(self) -> bool:
@@ -212,8 +232,10 @@ class FusionFilter:
     @property
     def imu_compiled(self) -> bool:
         """Whether an IMU sample is the compiled event functions' alone (kernels.imu_run):
-        once the pad no longer bounds the state, when only the vertical axis is driven."""
-        return self._pad_m is None and not self.params.use_horizontal_acceleration
+        once the pad no longer bounds the state and the lift-off detector's accelerometer climb
+        is over (``FusionParams.climb_check``), when only the vertical axis is driven."""
+        coasting = self._liftoff is not None and not self._climb_checked and self._liftoff.coasting
+        return self._pad_m is None and not self.params.use_horizontal_acceleration and not coasting
 
     def acceleration(self, t_s: float, acceleration_mps2: np.ndarray) -> None:
         """A world-frame, gravity-removed acceleration (3,) m/s², bias removed as it comes."""
@@ -265,11 +287,21 @@ class FusionFilter:
             phase = self._liftoff.at(t_s)
             if phase == SPINNING or t_s < self._liftoff.liftoff_t_s + prm.propwash_s:
                 self._steps.forget()
+                if phase == SPINNING:
+                    self._pad_offset, self._told_offset = float(x[B]), 0.0
                 return  # the propwash dip
+            if not self._climb_checked and phase == AIRBORNE:
+                self._check_the_climb(t_s, reading)
+                x, cov = self.x, self.cov
+                predicted, h = barometer_measurement(x)
+                innovation = reading - predicted
+                s = h @ cov @ h + prm.baro_std_m**2
+                inside = innovation**2 <= prm.gate_sigma**2 * s
         held, step = self._steps.take(innovation, t_s, float(self._s[self._kernels.S_KNOCK_T]))
         if step:
             # The step, as measured from baro_step_after samples (reanchor takes a run's first half).
             self.x, self.cov = reanchor(x, cov, [step] * (2 * prm.baro_step_after), prm)
+            self._told_offset += step
             self.resets += 1
             self._step_t = t_s
         if held:
@@ -324,9 +356,8 @@ class FusionFilter:
         # Strong: the LED's line of sight (the reading less the room's diffuse light, channel
         # eq. 1b) above the receiver's noise floor (the 2D solve weights leakage itself).
         strong = usable & (line_of_sight_power(testbed, power) >= prm.min_snr * testbed.noise.floor_w)
-        apart = False
-        fix = None
-        if strong.sum() >= 3:
+        apart, fix, n_strong = False, None, int(strong.sum())
+        if n_strong >= 3:
             lost = self._off_in_a_row >= prm.lost_after_epochs or t_s - self._last_power_t > prm.max_coast_s
             uncertain = _largest_std_xy(self.cov) > prm.init_xy_std_m
             # The epoch's own 2D fix only where it is needed: to (re-)initialise, and while a
@@ -354,7 +385,7 @@ class FusionFilter:
             in_place=True,
             hold_vertical=hold,
         )
-        if prm.fix_when_few_trusted and self._initialised and used < 3 and strong.sum() >= 3:
+        if prm.fix_when_few_trusted and self._initialised and used < 3 and n_strong >= 3:
             # Fewer than three LEDs within the trusted angle (low over the LEDs): the horizontal
             # state would coast on one or two; the epoch's own 2D fix, from every strong LED,
             # is taken in as a measurement of x and y instead (when it lies within the ellipse).
@@ -373,18 +404,18 @@ class FusionFilter:
         self._doubt = gated >= 1 or self._off_in_a_row > 0
         self._last_power_t = t_s
         self._keep_in_room()
-        evals = spent + spent_init
+        evals, n_leds = spent + spent_init, int(usable.sum())
         if not self._initialised:
-            return FusionFix(np.full(3, np.nan), np.full((3, 3), np.nan), STATUS_NONE, evals)
+            return FusionFix(np.full(3, np.nan), np.full((3, 3), np.nan), STATUS_NONE, evals, n_leds)
         cov_p = self.cov[P, P].copy()
         degraded = (
             used < 3
             or np.trace(cov_p) > prm.degraded_trace_m2
             or self.fault_suspected(t_s)
-            or int(measured(testbed, power).sum()) < 3
+            or int(_counted(testbed, power, usable).sum()) < 3  # base.measured
             or self._weak_geometry(usable)
         )
-        return FusionFix(self.x[P].copy(), cov_p, STATUS_DEGRADED if degraded else STATUS_OK, evals)
+        return FusionFix(self.x[P].copy(), cov_p, STATUS_DEGRADED if degraded else STATUS_OK, evals, n_leds)
 
 
 def _largest_std_xy(cov: np.ndarray) -> float:

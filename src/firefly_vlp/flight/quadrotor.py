@@ -38,6 +38,7 @@ where it starts and the first it rests where it ends (:func:`ground_contact`).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -45,7 +46,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.flight.trajectory import Kinematics, Trajectory, smoothstep
+from firefly_vlp.flight.trajectory import Kinematics, Trajectory
 from firefly_vlp.testbed import FloatArray
 
 GRAVITY_MPS2 = 9.80665
@@ -131,8 +132,23 @@ class GroundContact:
         return cls(liftoff_s=-math.inf, touchdown_s=math.inf, pad_height_m=-math.inf)
 
 
-#: Samples of the lift-off and touchdown search evaluated at once.
+#: Samples of the lift-off and touchdown search evaluated at once: the first chunk from each end,
+#: then twice as many each time up to the last (a flight usually rests for a few seconds only, so
+#: the search mostly ends in its first chunks; memory is bounded by the last).
+_CONTACT_FIRST_CHUNK = 1 << 10
 _CONTACT_CHUNK = 1 << 14
+
+
+def _chunks_from_the_ends(n: int) -> tuple[list[slice], list[slice]]:
+    """Slices covering range(n) in growing chunks: from the start forwards, and from the end
+    backwards (each listed in search order)."""
+    forward, backward = [], []
+    lo, hi, size = 0, n, _CONTACT_FIRST_CHUNK
+    while lo < n:
+        forward.append(slice(lo, min(lo + size, n)))
+        backward.append(slice(max(hi - size, 0), hi))
+        lo, hi, size = lo + size, hi - size, min(2 * size, _CONTACT_CHUNK)
+    return forward, [c for c in backward if c.start < c.stop]
 
 
 def _moved(trajectory: Trajectory, t_s: FloatArray, rest_m: FloatArray, tolerance_m: float) -> np.ndarray:
@@ -166,17 +182,15 @@ def ground_contact(
     # The first sample that moved from the start and the last that moved from the end, searched
     # a chunk of samples at a time from each end (a long flight's samples are never all held,
     # and the search stops at lift-off and touchdown).
-    chunks = [slice(lo, lo + _CONTACT_CHUNK) for lo in range(0, n, _CONTACT_CHUNK)]
+    forward, backward = _chunks_from_the_ends(n)
     moved_from_start = next(
-        (c.start + hits[0] for c in chunks if (hits := _moved(trajectory, t[c], first, tolerance_m)).size),
+        (c.start + hits[0] for c in forward if (hits := _moved(trajectory, t[c], first, tolerance_m)).size),
         None,
     )
     if moved_from_start is None:
         return GroundContact(liftoff_s=math.inf, touchdown_s=math.inf, pad_height_m=float(first[2]))
     moved_from_end = next(
-        c.start + hits[-1]
-        for c in reversed(chunks)
-        if (hits := _moved(trajectory, t[c], last, tolerance_m)).size
+        c.start + hits[-1] for c in backward if (hits := _moved(trajectory, t[c], last, tolerance_m)).size
     )
     liftoff = float(t[moved_from_start - 1]) if at_rest(0) else -math.inf
     touchdown = float(t[moved_from_end + 1]) if at_rest(-1) else math.inf
@@ -199,6 +213,19 @@ class Disturbances:
     oscillation_frequency_hz: float
     oscillation_amplitude_rad: float
     oscillation_phase_rad: FloatArray  # (2,): roll, pitch
+
+    @functools.cached_property
+    def sines(self) -> tuple[FloatArray, FloatArray]:
+        """Every sine's frequency (Hz) and phase (rad), (2K + 2,): the gust's K for x, its K
+        for y, then the oscillation's for roll and pitch (as :func:`.kernels.flown` takes them)."""
+        f, phase = self.gust_frequency_hz, self.gust_phase_rad
+        oscillation = np.full(2, float(self.oscillation_frequency_hz))
+        return (
+            np.ascontiguousarray(np.concatenate([f[:, 0], f[:, 1], oscillation]), dtype=float),
+            np.ascontiguousarray(
+                np.concatenate([phase[:, 0], phase[:, 1], self.oscillation_phase_rad]), dtype=float
+            ),
+        )
 
     def gust_mps2(self, t_s: FloatArray) -> FloatArray:
         """Gust specific force w (n, 3) at ``t_s`` (n,), horizontal (eq. 3)."""
@@ -262,56 +289,84 @@ class FlightMotion:
 
     def airborne_weight(self, t_s: ArrayLike) -> FloatArray:
         """0 on the pad, 1 in the air: a smoothstep over ``airborne_blend_s`` at lift-off and landing."""
-        t = np.asarray(t_s, dtype=float).ravel()
-        blend = self.quadrotor.airborne_blend_s
+        from firefly_vlp.flight.kernels import fades  # compiled on first use
+
+        t = np.ascontiguousarray(t_s, dtype=float).ravel()
         g = self.ground
-        return smoothstep((t - g.liftoff_s) / blend) * smoothstep((g.touchdown_s - t) / blend)
+        return fades(t, g.liftoff_s, g.touchdown_s, self.quadrotor.airborne_blend_s)
 
     def motors_on(self, t_s: ArrayLike) -> FloatArray:
         """Motor ramp (n,): 0 off, 1 spinning (module docstring)."""
-        t = np.asarray(t_s, dtype=float).ravel()
+        from firefly_vlp.flight.kernels import fades  # compiled on first use
+
+        t = np.ascontiguousarray(t_s, dtype=float).ravel()
         q, g = self.quadrotor, self.ground
-        on = smoothstep((t - (g.liftoff_s - q.spin_up_lead_s)) / q.spin_up_s)
-        off = smoothstep((g.touchdown_s + q.spin_down_lag_s - t) / q.spin_up_s)
-        return on * off
+        return fades(t, g.liftoff_s - q.spin_up_lead_s, g.touchdown_s + q.spin_down_lag_s, q.spin_up_s)
 
     def specific_thrust_mps2(self, t_s: ArrayLike) -> FloatArray:
         """f (n, 3), eq. 1, with the gust faded in the air."""
         t = np.asarray(t_s, dtype=float).ravel()
-        return self._thrust(t, self.kinematics(t), self.airborne_weight(t))
+        return self._flown(t, self.kinematics(t), None, attitude=False)[0]
 
     def attitude_rad(self, t_s: ArrayLike) -> FloatArray:
         """True roll, pitch, yaw (n, 3): eq. 2 for f plus the oscillation (eq. 4) in the air."""
         t = np.asarray(t_s, dtype=float).ravel()
-        return self._attitude(t, self.kinematics(t), self.airborne_weight(t))
+        return self._flown(t, self.kinematics(t), None, attitude=True)[1]
 
-    def pose(self, t_s: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """True position (n, 3) m and attitude (n, 3) rad at ``t_s`` (n,), testbed frame."""
+    def pose(
+        self, t_s: ArrayLike, *, windows: tuple[int, float] | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """True position (n, 3) m and attitude (n, 3) rad at ``t_s`` (n,), testbed frame.
+
+        ``windows`` = (N, fs) says the times come in windows of N samples 1/fs apart, as the
+        receiver's (:func:`~firefly_vlp.receiver.adc.sample_times_s`): the disturbances' sines
+        are then taken once per window and carried along it by angle addition (the same
+        attitude within a few units in the last place, at a twentieth of the sines; a window
+        not on that grid is computed directly).  Without it every sine is taken at every time.
+        """
         t = np.asarray(t_s, dtype=float).ravel()
         kinematics = self.kinematics(t)
-        return kinematics.position_m, self._attitude(t, kinematics, self.airborne_weight(t))
+        return kinematics.position_m, self._flown(t, kinematics, windows, attitude=True)[1]
 
-    def motor_level(self, t_s: ArrayLike) -> FloatArray:
-        """m (n,), eq. 5: 0 with the motors off, about 1 at hover."""
+    def motor_level(self, t_s: ArrayLike, kinematics: Kinematics | None = None) -> FloatArray:
+        """m (n,), eq. 5: 0 with the motors off, about 1 at hover; ``kinematics`` the
+        trajectory's at ``t_s`` when the caller has them already."""
         t = np.asarray(t_s, dtype=float).ravel()
-        thrust = np.linalg.norm(self.specific_thrust_mps2(t), axis=1) / GRAVITY_MPS2
-        return self.motors_on(t) * thrust  # (eq. 5)
+        at = self.kinematics(t) if kinematics is None else kinematics
+        thrust = self._flown(t, at, None, attitude=False)[0]
+        return self.motors_on(t) * (np.linalg.norm(thrust, axis=1) / GRAVITY_MPS2)  # (eq. 5)
 
-    # The trajectory and the airborne weight are evaluated once per call and shared (the
-    # receiver chain asks for a pose at every 1 kHz sample).
-
-    def _thrust(self, t: FloatArray, kinematics: Kinematics, weight: FloatArray) -> FloatArray:
-        gust = self.disturbances.gust_mps2(t) * weight[:, None]
-        return kinematics.acceleration_mps2 + np.array([0.0, 0.0, GRAVITY_MPS2]) - gust  # (eq. 1)
-
-    def _attitude(self, t: FloatArray, kinematics: Kinematics, weight: FloatArray) -> FloatArray:
-        wobble = self.disturbances.oscillation_rad(t) * weight[:, None]
-        return attitude_for_thrust(self._thrust(t, kinematics, weight), kinematics.yaw_rad) + wobble
-
-    def height_above_pad_m(self, t_s: ArrayLike) -> FloatArray:
-        """|z − pad height| (n,); infinite without a pad."""
-        z = self.kinematics(t_s).position_m[:, 2]
+    def height_above_pad_m(self, t_s: ArrayLike, kinematics: Kinematics | None = None) -> FloatArray:
+        """|z − pad height| (n,); infinite without a pad; ``kinematics`` as :meth:`motor_level`'s."""
+        z = (self.kinematics(t_s) if kinematics is None else kinematics).position_m[:, 2]
         return np.abs(z - self.ground.pad_height_m)
+
+    def _flown(
+        self, t: FloatArray, kinematics: Kinematics, windows: tuple[int, float] | None, *, attitude: bool
+    ) -> tuple[FloatArray, FloatArray]:
+        """Eq. 1's f (n, 3) and, with ``attitude``, eqs. 2 and 4's attitude (n, 3), in one
+        compiled pass over the times (:func:`firefly_vlp.flight.kernels.flown`; the trajectory
+        is evaluated once per call and shared: the receiver asks for a pose at every sample)."""
+        from firefly_vlp.flight.kernels import flown  # compiled on first use
+
+        d, g = self.disturbances, self.ground
+        samples, rate = (1, 1.0) if windows is None else (int(windows[0]), float(windows[1]))
+        return flown(
+            np.ascontiguousarray(t, dtype=float),
+            np.ascontiguousarray(kinematics.acceleration_mps2, dtype=float),
+            np.ascontiguousarray(kinematics.yaw_rad, dtype=float),
+            g.liftoff_s,
+            g.touchdown_s,
+            self.quadrotor.airborne_blend_s,
+            *d.sines,
+            len(d.gust_frequency_hz),
+            d.gust_amplitude_mps2,
+            d.oscillation_amplitude_rad,
+            GRAVITY_MPS2,
+            samples,
+            rate,
+            attitude,
+        )
 
 
 def fly(

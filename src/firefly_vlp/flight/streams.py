@@ -52,9 +52,12 @@ class SensorStreams:
             "truth": self.truth,
         }
 
-    def pose(self, t_s: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """True position (n, 3) m and attitude (n, 3) rad at any times ``t_s`` (n,)."""
-        return self.motion.pose(t_s)
+    def pose(
+        self, t_s: ArrayLike, *, windows: tuple[int, float] | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """True position (n, 3) m and attitude (n, 3) rad at any times ``t_s`` (n,); ``windows``
+        as :meth:`FlightMotion.pose`'s."""
+        return self.motion.pose(t_s, windows=windows)
 
     def flight_log(self, *, name: str, testbed: Testbed, power: Stream) -> FlightLog:
         """A FlightLog of these streams and the given power readings; the take-off height is
@@ -82,21 +85,24 @@ def sense(
     t_state = sample_times(sensors.state_clock, start, end, state_clock_rng)
     t_baro = sample_times(sensors.barometer_clock, start, end, baro_clock_rng)
 
+    at_acc = motion.kinematics(t_acc)  # the trajectory once per clock, shared by its sensors
     acceleration = measure_acceleration(
         sensors.accelerometer,
-        motion.kinematics(t_acc).acceleration_mps2,
-        motion.motor_level(t_acc),
+        at_acc.acceleration_mps2,
+        motion.motor_level(t_acc, at_acc),
         sensors.acceleration_clock.rate_hz,
         acc_rng,
     )
+    del at_acc  # a long flight's: not held while the other clocks are read
     position, attitude = motion.pose(t_state)
     attitude_estimate = measure_attitude(sensors.attitude, attitude, att_rng)
+    at_baro = motion.kinematics(t_baro)
     barometer = measure_barometer(
         sensors.barometer,
         t_baro,
-        motion.kinematics(t_baro).position_m[:, 2],
-        motion.motor_level(t_baro),
-        motion.height_above_pad_m(t_baro),
+        at_baro.position_m[:, 2],
+        motion.motor_level(t_baro, at_baro),
+        motion.height_above_pad_m(t_baro, at_baro),
         baro_rng,
     )
     out = SensorStreams(

@@ -76,9 +76,13 @@ _HERMITE5 = np.array(
 
 
 def smoothstep(u: ArrayLike) -> FloatArray:
-    """Eq. 2: 0 → 1 for u in [0, 1] (clipped outside), zero slope and curvature at both ends."""
-    x = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
-    return x**3 * (10.0 - 15.0 * x + 6.0 * x**2)
+    """Eq. 2: 0 → 1 for u in [0, 1] (clipped outside), zero slope and curvature at both ends.
+    (Compiled: :func:`firefly_vlp.flight.kernels.smoothstep_at`.)"""
+    from firefly_vlp.flight.kernels import fades  # compiled on first use
+
+    x = np.asarray(u, dtype=float)
+    # S(u) is the fade that rises at 0 over 1 and never falls: S((u - 0)/1)·S(∞) = S(u)·1.
+    return fades(np.ascontiguousarray(x.ravel()), 0.0, np.inf, 1.0).reshape(x.shape)
 
 
 def quintic_hermite_coefficients(
@@ -107,7 +111,7 @@ def evaluate_held(pp: PPoly, t_s: ArrayLike) -> tuple[FloatArray, FloatArray, Fl
     Returns the arrays flattened over the shape of ``t_s`` and that shape.
     """
     t = np.asarray(t_s, dtype=float)
-    if not np.all(np.isfinite(t)):
+    if t.size and not (-np.inf < t.min() and t.max() < np.inf):  # NaN fails both
         raise InputError("trajectory times t_s must be finite")
     from firefly_vlp.flight.kernels import polynomial_held  # compiled on first use
 

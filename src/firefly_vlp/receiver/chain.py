@@ -64,7 +64,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.receiver.adc import Adc, SamplingSchedule, digitise_v
+from firefly_vlp.receiver.adc import Adc, SamplingSchedule, digitise_v, sample_times_s, window_count
 from firefly_vlp.receiver.ambient import AmbientLight, ambient_power_w
 from firefly_vlp.receiver.demodulate import (
     BinPicking,
@@ -75,8 +75,20 @@ from firefly_vlp.receiver.demodulate import (
     search_bins,
 )
 from firefly_vlp.receiver.noise import ReceiverNoise, shot_noise_std_v, thermal_noise_std_v
-from firefly_vlp.receiver.photodiode import PhotodiodeAmplifier, one_pole_square_wave, output_voltage_v
-from firefly_vlp.receiver.transmitters import SquareWaves, peak_power_w, phase_cycles
+from firefly_vlp.receiver.photodiode import (
+    PhotodiodeAmplifier,
+    one_pole_ends,
+    one_pole_square_wave,
+    output_voltage_v,
+)
+from firefly_vlp.receiver.transmitters import (
+    PHASE_GRID,
+    SquareWaves,
+    on_level_divisor,
+    peak_power_w,
+    phase_cycles,
+    phase_offsets_cycles,
+)
 from firefly_vlp.testbed import FloatArray, Testbed
 
 
@@ -143,7 +155,10 @@ def _check_inputs(
             f"receiver channel_power_w must have shape {(t.size, testbed.n_leds)} (samples, LEDs), "
             f"got {power.shape}"
         )
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(power)) and np.all(power >= 0)):
+    # Finite and >= 0 by their extremes (NaN fails every comparison): no (n, L) temporaries.
+    if t.size and not (
+        -math.inf < t.min() and t.max() < math.inf and power.min() >= 0 and power.max() < math.inf
+    ):
         raise InputError("receiver sample_times_s and channel_power_w must be finite, powers >= 0")
     nyquist = params.sampling.sample_rate_hz / 2
     frequencies = params.waves.frequencies_hz(testbed)
@@ -184,13 +199,31 @@ def _voltage_v(
     """Eqs. 1–3 at checked sample times (n,) and powers (n, L), with the noise ``draws`` (4, n)."""
     noise, amp = params.noise, params.amplifier
     jitter_z, shot_z, thermal_z, electronics_z = draws
+    from firefly_vlp.receiver.compiled import IN_ORDER_SUM_MAX, led_light_w  # compiled on first use
+
     t_sampled = t + noise.sample_jitter_s * jitter_z
-    u = phase_cycles(params.waves, testbed, t_sampled)
+    frequency = np.ascontiguousarray(params.waves.frequencies_hz(testbed), dtype=float)
+    duty = params.waves.duty_cycle
     with np.errstate(divide="ignore"):  # an instantaneous amplifier (tau = 0) has T/tau = inf
-        period_over_tau = 1.0 / (params.waves.frequencies_hz(testbed) * amp.time_constant_s)
-    levels = one_pole_square_wave(u, params.waves.duty_cycle, period_over_tau)
-    led_w = peak_power_w(power, testbed, params.waves.duty_cycle) * levels  # (eq. 1)
-    total_w = led_w.sum(axis=-1) + ambient_power_w(params.ambient, t_sampled, amp)  # (eq. 2)
+        period_over_tau = 1.0 / (frequency * amp.time_constant_s)
+    if testbed.n_leds <= IN_ORDER_SUM_MAX:  # eq. 1 summed over the LEDs in one compiled pass
+        y0, y1 = one_pole_ends(duty, period_over_tau)
+        total_w = led_light_w(
+            t_sampled,
+            np.ascontiguousarray(power, dtype=float),
+            frequency,
+            phase_offsets_cycles(params.waves, testbed),
+            PHASE_GRID,
+            duty,
+            period_over_tau,
+            y0,
+            y1,
+            on_level_divisor(testbed, duty),
+        )
+    else:  # many LEDs: per LED, then numpy's pairwise sum over them
+        levels = one_pole_square_wave(phase_cycles(params.waves, testbed, t_sampled), duty, period_over_tau)
+        total_w = (peak_power_w(power, testbed, duty) * levels).sum(axis=-1)  # (eq. 1)
+    total_w = total_w + ambient_power_w(params.ambient, t_sampled, amp)  # (eq. 2)
     bandwidth = noise.bandwidth_for(params.sampling.sample_rate_hz)
     noise_v = np.zeros(t.size)
     if noise.shot:
@@ -243,6 +276,9 @@ def _readings(
 #: 64 samples hold 1 MB per LED-sized array with 16 LEDs, whatever the flight's length (256
 #: gave the same readings and 10 MB more at the peak of a 1 h flight with 16 LEDs).
 CHUNK_WINDOWS = 128
+#: The largest noise block (bytes) the chunked chain draws at once, as the whole-flight chain
+#: does: 16 MiB, the (4, n) normals of about 11 minutes at the firmware's 762 samples/s.
+NOISE_BLOCK_BYTES = 1 << 24
 
 
 def demodulated_power_in_chunks(
@@ -260,9 +296,11 @@ def demodulated_power_in_chunks(
     chunk of ADC samples, not the flight's.
 
     The whole-flight chain draws its noise as one (4, n) block (:data:`NOISE_ROWS` rows, one
-    per source); here each row is read by its own copy of ``rng``, set at that row's start by a
-    pass that draws and drops the rows before it (normals take a varying number of raw draws,
-    so a generator cannot jump there), chunk by chunk.  ``rng`` ends where the block would leave it.
+    per source).  Up to :data:`NOISE_BLOCK_BYTES` so does this; past it each row is read by its
+    own copy of ``rng``, set at that row's start by a pass that draws and drops the rows before
+    it (normals take a varying number of raw draws, so a generator cannot jump there), chunk by
+    chunk: twice the draws, for memory bounded by the chunk and that block.  ``rng`` ends where
+    the block would leave it.
     """
     t = np.asarray(sample_times_s, dtype=float)
     n = params.sampling.samples_per_window
@@ -270,17 +308,60 @@ def demodulated_power_in_chunks(
         raise InputError(
             f"receiver sample_times_s must be flat, whole windows of {n} samples; got shape {t.shape}"
         )
-    step = max(1, chunk_windows) * n
+    return _in_chunks(params, testbed, t.size, lambda lo, hi: t[lo:hi], channel_power_w, rng, chunk_windows)
+
+
+def demodulated_power_over(
+    params: ChainParams,
+    testbed: Testbed,
+    duration_s: float,
+    channel_power_w: Callable[[FloatArray], FloatArray],
+    rng: np.random.Generator,
+    *,
+    start_s: float = 0.0,
+    chunk_windows: int = CHUNK_WINDOWS,
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`demodulated_power_in_chunks` at ``sample_times_s(params.sampling, duration_s,
+    start_s=start_s)``, the times made a chunk at a time too: the same readings, to the bit,
+    without the flight's sample times in memory (22 MB an hour at the firmware's rate)."""
+    n = params.sampling.samples_per_window
+    size = window_count(params.sampling, duration_s) * n
+
+    def times(lo: int, hi: int) -> FloatArray:
+        return sample_times_s(params.sampling, duration_s, start_s=start_s, windows=slice(lo // n, hi // n))
+
+    return _in_chunks(params, testbed, size, times, channel_power_w, rng, chunk_windows)
+
+
+def _in_chunks(
+    params: ChainParams,
+    testbed: Testbed,
+    size: int,
+    times: Callable[[int, int], FloatArray],
+    channel_power_w: Callable[[FloatArray], FloatArray],
+    rng: np.random.Generator,
+    chunk_windows: int,
+) -> tuple[FloatArray, FloatArray]:
+    """The chunked chain over ``size`` samples (whole windows), ``times(lo, hi)`` giving samples
+    lo … hi − 1's times (:func:`demodulated_power_in_chunks`)."""
+    step = max(1, chunk_windows) * params.sampling.samples_per_window
+    block = None
     rows = []
-    for _ in range(NOISE_ROWS):
-        rows.append(copy.deepcopy(rng))
-        for lo in range(0, t.size, step):  # past this row, to the next one's start
-            rng.standard_normal(min(step, t.size - lo))
+    if NOISE_ROWS * size * 8 <= NOISE_BLOCK_BYTES:  # a short flight: the whole chain's block
+        block = rng.standard_normal((NOISE_ROWS, size))
+    else:
+        for _ in range(NOISE_ROWS):
+            rows.append(copy.deepcopy(rng))
+            for lo in range(0, size, step):  # past this row, to the next one's start
+                rng.standard_normal(min(step, size - lo))
     epoch_t, readings = [], []
-    for lo in range(0, t.size, step):
-        t_chunk = t[lo : lo + step]
+    for lo in range(0, size, step):
+        t_chunk = times(lo, min(lo + step, size))
         t_chunk, power = _check_inputs(params, testbed, t_chunk, channel_power_w(t_chunk))
-        draws = np.stack([row.standard_normal(t_chunk.size) for row in rows])
+        if block is not None:
+            draws = block[:, lo : lo + step]
+        else:
+            draws = np.stack([row.standard_normal(t_chunk.size) for row in rows])
         e, r = _readings(params, testbed, t_chunk, _voltage_v(params, testbed, t_chunk, power, draws))
         epoch_t.append(e)
         readings.append(r)
@@ -293,5 +374,6 @@ __all__ = [
     "ChainParams",
     "demodulated_power",
     "demodulated_power_in_chunks",
+    "demodulated_power_over",
     "photodiode_voltage_v",
 ]

@@ -9,6 +9,7 @@ import math
 import numpy as np
 
 from firefly_vlp.localize import base
+from firefly_vlp.localize.compiled.barometer_screen import median
 from firefly_vlp.localize.compiled.model import direct_power_w, expected_reading_w, jit, led_power
 
 counts = jit(base.counts)  # the readings that count towards a fix (base.measured's rule)
@@ -43,10 +44,8 @@ def model_miss_rows(
                 e = expected_reading_w(m, floor_w)
                 miss[k] = abs(math.log(power_w[r, i] / e)) if e > 0 else math.inf
                 k += 1
-        if k:
-            ordered = np.sort(miss[:k])
-            half = k // 2
-            miss_out[r] = ordered[half] if k % 2 else (ordered[half - 1] + ordered[half]) / 2
+        if k:  # no miss is NaN (a counted reading is finite and > 0; E <= 0 or NaN gives inf)
+            miss_out[r] = median(miss, 0, k)  # np.median's bits, for a fraction of np.sort's compile
 
 
 @jit

@@ -163,13 +163,8 @@ def measured(testbed: Testbed, power_w: FloatArray) -> np.ndarray:
     """Readings (n, L) that count towards a fix: usable, and their line of sight (the reading
     less the room's diffuse light, channel eq. 1b) not far below the noise floor."""
     power = np.asarray(power_w, dtype=float)
-    return _counted(testbed, power, testbed.noise.usable(power))
-
-
-def _counted(testbed: Testbed, power_w: FloatArray, usable: np.ndarray) -> np.ndarray:
-    """:func:`measured` from the readings (n, L) and which of them are usable (n, L)."""
     with np.errstate(invalid="ignore"):
-        return counts(usable, line_of_sight_power(testbed, power_w), testbed.noise.floor_w)
+        return counts(testbed.noise.usable(power), line_of_sight_power(testbed, power), testbed.noise.floor_w)
 
 
 def counts(usable: Any, line_of_sight_w: Any, floor_w: Any) -> Any:

@@ -20,8 +20,8 @@ from firefly_vlp.localize.base import (
     STATUS_DEGRADED,
     STATUS_NONE,
     STATUS_OK,
-    _counted,
     check_layout,
+    counts,
     weak_geometry,
 )
 from firefly_vlp.localize.fusion.guards import (
@@ -211,10 +211,6 @@ class FusionFilter(TakeoffPad):
         if not math.isfinite(self._baro_first):
             self._baro_first = float(altitude_m)
         reading = float(altitude_m) - self._baro_first + self._z0
-        predicted, h = barometer_measurement(x)
-        innovation = reading - predicted
-        s = h @ cov @ h + prm.baro_std_m**2
-        inside = innovation**2 <= prm.gate_sigma**2 * s
         phase = None
         if self._liftoff is not None:
             self._liftoff.barometer(t_s, float(altitude_m))
@@ -225,12 +221,12 @@ class FusionFilter(TakeoffPad):
                     self._pad_offset, self._told_offset = float(x[B]), 0.0
                 return  # the propwash dip
             if not self._climb_checked and phase == AIRBORNE:
-                self._check_the_climb(t_s, reading)
+                self._check_the_climb(t_s, reading)  # (may re-anchor: the state taken after it)
                 x, cov = self.x, self.cov
-                predicted, h = barometer_measurement(x)
-                innovation = reading - predicted
-                s = h @ cov @ h + prm.baro_std_m**2
-                inside = innovation**2 <= prm.gate_sigma**2 * s
+        predicted, h = barometer_measurement(x)
+        innovation = reading - predicted
+        s = h @ cov @ h + prm.baro_std_m**2
+        inside = innovation**2 <= prm.gate_sigma**2 * s
         held, step = self._steps.take(innovation, t_s, float(self._s[self._kernels.S_KNOCK_T]))
         if step:
             # The step, as measured from baro_step_after samples (reanchor takes a run's first half).
@@ -289,7 +285,8 @@ class FusionFilter(TakeoffPad):
         spent_init = 0
         # Strong: the LED's line of sight (the reading less the room's diffuse light, channel
         # eq. 1b) above the receiver's noise floor (the 2D solve weights leakage itself).
-        strong = usable & (line_of_sight_power(testbed, power) >= prm.min_snr * testbed.noise.floor_w)
+        line_of_sight = line_of_sight_power(testbed, power)
+        strong = usable & (line_of_sight >= prm.min_snr * testbed.noise.floor_w)
         apart, fix, n_strong = False, None, int(strong.sum())
         if n_strong >= 3:
             lost = self._off_in_a_row >= prm.lost_after_epochs or t_s - self._last_power_t > prm.max_coast_s
@@ -346,7 +343,7 @@ class FusionFilter(TakeoffPad):
             used < 3
             or np.trace(cov_p) > prm.degraded_trace_m2
             or self.fault_suspected(t_s)
-            or int(_counted(testbed, power, usable).sum()) < 3  # base.measured
+            or int(counts(usable, line_of_sight, testbed.noise.floor_w).sum()) < 3  # base.measured
             or self._weak_geometry(usable)
         )
         return FusionFix(self.x[P].copy(), cov_p, STATUS_DEGRADED if degraded else STATUS_OK, evals, n_leds)

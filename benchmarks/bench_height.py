@@ -25,10 +25,11 @@ the leave-one-flight-out calibration of the real flights too.  Parts:
   clean flight's same 3 s, the recovery time, and whether every fix of the fault's first 0.5 s
   was "degraded".
 * ``usd``: Bitcraze's ``flow_carpet_log01`` (another drone's barometer, 50 Hz; IMU 1 kHz) lit
-  with the ``firefly-logs`` testbed for each seed (``simulate --onto``), uncalibrated: mean
-  error and height MAE of fusion, fusion learning the LEDs' common gain and order in flight
-  (:data:`LEARNT_LEDS`, as for a testbed nobody calibrated), firefly and indirect-h, per seed
-  and on average.
+  with the ``firefly-logs`` testbed for each seed (``simulate --onto``): mean error and height
+  MAE of fusion, fusion learning the LEDs' common gain and order in flight (:data:`LEARNT_LEDS`,
+  as for a testbed nobody calibrated), firefly and indirect-h, per seed and on average; twice,
+  uncalibrated (the estimators believe the testbed's nominal LEDs) and with the LEDs known (the
+  estimators given the LEDs as the synthesis lit them: a perfect calibration).
 """
 
 from __future__ import annotations
@@ -215,20 +216,26 @@ def part_usd(seeds: Sequence[int], methods: list[Localizer]) -> None:
     if flight is None:
         return
     params = load_scenario("firefly-logs").params
+    assert params.true_testbed is not None
     lit = [
         dataclasses.replace(simulate_onto(flight, params, np.random.default_rng(seed)), name=f"seed {seed}")
         for seed in seeds
     ]
-    result = evaluate(lit, methods)
-    print("\n## Bitcraze flow_carpet_log01 lit with firefly-logs (uncalibrated), cm: mean / height MAE\n")
-    names = [log.name for log in lit]
-    print("| method | " + " | ".join(names) + " | mean over seeds |")
-    print("|---|" + "---|" * (len(names) + 1))
-    for m in methods:
-        rows = result.flights[result.flights["method"] == m.name]
-        cells = [f"{100 * r.mean_m:.2f} / {100 * r.height_mae_m:.2f}" for r in rows.itertuples()]
-        cells.append(f"{100 * rows['mean_m'].mean():.2f} / {100 * rows['height_mae_m'].mean():.2f}")
-        print(f"| {m.name} | " + " | ".join(cells) + " |")
+    known = [dataclasses.replace(log, testbed=params.true_testbed) for log in lit]
+    for title, logs in (
+        ("uncalibrated: the testbed as the estimators believe it", lit),
+        ("LEDs known: the testbed as lit (a perfect calibration)", known),
+    ):
+        result = evaluate(logs, methods)
+        print(f"\n## Bitcraze flow_carpet_log01 lit with firefly-logs, {title}; cm: mean / height MAE\n")
+        names = [log.name for log in logs]
+        print("| method | " + " | ".join(names) + " | mean over seeds |")
+        print("|---|" + "---|" * (len(names) + 1))
+        for m in methods:
+            rows = result.flights[result.flights["method"] == m.name]
+            cells = [f"{100 * r.mean_m:.2f} / {100 * r.height_mae_m:.2f}" for r in rows.itertuples()]
+            cells.append(f"{100 * rows['mean_m'].mean():.2f} / {100 * rows['height_mae_m'].mean():.2f}")
+            print(f"| {m.name} | " + " | ".join(cells) + " |", flush=True)
 
 
 def _setting(text: str) -> tuple[str, object]:

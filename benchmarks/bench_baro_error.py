@@ -1,7 +1,7 @@
 """Issue 17's height error taken apart: the barometer's and the accelerometer's errors against the
 truth on the eight real flights, and where in the flight fusion's height error lies.
 
-Run: python benchmarks/bench_baro_error.py [--part baro,acc,phases]
+Run: python benchmarks/bench_baro_error.py [--part baro,acc,phases,oracle]
 
 (needs the real flights, via FIREFLY_FLIGHTS_DIR or ../shared/data/firefly-flights).  Every
 figure is in flight: from 0.5 s after the truth's lift-off (first 3 cm above the take-off
@@ -20,6 +20,15 @@ height), with the truth above 0.3 m.
   (the 2 s after lift-off, climb and descent by the true vertical speed beyond ±0.15 m/s,
   manoeuvres by a horizontal speed beyond 0.25 m/s, hover otherwise): mean (bias) and mean
   absolute error (cm).
+* ``oracle`` (not in the default run): a diagnostic of what the barometer's drift costs, never a
+  method.  Fusion, leave-one-flight-out calibrated with the Lambertian model (``loo``) and with
+  the diffuse term (``loo-diffuse``, channel eq. 1b), on the flights as logged and with the
+  barometer's own per-flight drift (the slope of ``baro``'s line, measured against the truth)
+  taken out from the truth's lift-off on: mean / macro-max / height MAE (cm) per group.  The
+  Lambertian calibration's powers read the height low on every flight
+  (``benchmarks/bench_pattern.py``: -8 to -11 cm at the true x, y; the diffuse model's +4 cm),
+  which the barometer's upward drift on t2, t4, t5 and t8 partly cancels: without the drift the
+  Lambertian fusion is worse, the diffuse one much better.
 """
 
 from __future__ import annotations
@@ -31,11 +40,17 @@ from scipy.ndimage import uniform_filter1d
 from scipy.optimize import least_squares
 
 from _timing import real_flights  # benchmarks/ is on sys.path when a script runs
-from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs, score
+from firefly_vlp.analysis.evaluate import (
+    LEAVE_ONE_OUT,
+    LEAVE_ONE_OUT_DIFFUSE,
+    calibrated_logs,
+    flight_stats,
+    score,
+)
 from firefly_vlp.localize import get_localizer
 from firefly_vlp.localize.fusion import FusionParams
 from firefly_vlp.log import FlightLog
-from firefly_vlp.simulate.faults import true_liftoff_s
+from firefly_vlp.simulate.faults import barometer_ramp, true_liftoff_s
 
 GROUPS = {"t1-t4": ("t1", "t2", "t3", "t4"), "t5-t8": ("t5", "t6", "t7", "t8")}
 LAGS_S = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 3.0)
@@ -184,6 +199,37 @@ def part_phases(logs: list[FlightLog]) -> None:
         print(f"| {short(log)} | " + " | ".join(cells) + " |")
 
 
+def without_drift(log: FlightLog) -> FlightLog:
+    """``log`` with its barometer's drift (the slope of its in-flight error's line against the
+    truth, :func:`baro_error`) taken out from the truth's lift-off on: an oracle."""
+    t, e, _ = baro_error(log)
+    slope = np.polyfit(t - t[0], e, 1)[0]
+    (baro,) = log.require("barometer", by="this benchmark")
+    lift = true_liftoff_s(log)
+    span = float(baro.t_s[-1]) - lift
+    return barometer_ramp(log, lift, span, -slope * span)
+
+
+def part_oracle(logs: list[FlightLog]) -> None:
+    fusion = get_localizer("fusion")
+    print("\n## Fusion with the barometer's drift taken out by the truth (an oracle, a diagnostic)\n")
+    print("cells: mean / macro-max / height MAE (cm), leave-one-flight-out\n")
+    print("| calibration | barometer | " + " | ".join(GROUPS) + " | all eight |")
+    print("|---|---|" + "---|" * (len(GROUPS) + 1))
+    for label, mode in (("loo", LEAVE_ONE_OUT), ("loo-diffuse", LEAVE_ONE_OUT_DIFFUSE)):
+        calibrated = calibrated_logs(logs, mode)
+        dedrifted = [without_drift(x) for x in calibrated]
+        for baro, flights in (("as logged", calibrated), ("drift out", dedrifted)):
+            stats = {short(x): flight_stats(score(fusion.locate(x), x)) for x in flights}
+            cells = []
+            for members in (*GROUPS.values(), tuple(stats)):
+                rows = [stats[m] for m in members]
+                keys = ("mean_m", "max_m", "height_mae_m")
+                mean, top, h = (CM * np.mean([r[k] for r in rows]) for k in keys)
+                cells.append(f"{mean:.2f} / {top:.2f} / {h:.2f}")
+            print(f"| {label} | {baro} | " + " | ".join(cells) + " |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", default="baro,acc,phases")
@@ -198,6 +244,8 @@ def main() -> None:
         part_acc(logs)
     if "phases" in parts:
         part_phases(calibrated_logs(logs, LEAVE_ONE_OUT))
+    if "oracle" in parts:
+        part_oracle(logs)
 
 
 if __name__ == "__main__":

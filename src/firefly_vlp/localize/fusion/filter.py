@@ -34,6 +34,7 @@ from firefly_vlp.localize.fusion.guards import (
     reanchor,
 )
 from firefly_vlp.localize.fusion.init import fix_xy, initial_state, initialise_xy
+from firefly_vlp.localize.fusion.manoeuvre import ManoeuvreLevel
 from firefly_vlp.localize.fusion.models import (
     BAROMETER_ROW,
     B,
@@ -102,6 +103,8 @@ class FusionFilter(TakeoffPad):
         )
         self._q = np.array([prm.max_hold_s, *process_arguments(prm), *limits], dtype=float)  # kernels.Q_*
         self._baro_first = math.nan
+        # q_h scaled to the flight's manoeuvring (FusionParams.manoeuvre_ref_mps2).
+        self._manoeuvre = ManoeuvreLevel(prm.manoeuvre_ref_mps2) if prm.manoeuvre_ref_mps2 > 0 else None
         self._guard = BarometerGuard(prm)
         self._last_epoch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._last_power_t = -math.inf
@@ -277,6 +280,10 @@ class FusionFilter(TakeoffPad):
 
     def power(self, t_s: float, power_w: np.ndarray) -> FusionFix:
         """A received-power epoch (L,) W (NaN: no reading): the update, and the estimate."""
+        if self._manoeuvre is not None:  # q_h from here on (the prediction to t_s included)
+            k = self._kernels
+            level = self._manoeuvre.update(t_s, self._s[k.S_ATT : k.S_ATT + 3])
+            self._q[k.Q_PROCESS + 1] = self.params.horizontal_acc_density * max(1.0, level)
         self._advance(t_s)
         prm, testbed = self.params, self.testbed
         power = np.asarray(power_w, dtype=float)

@@ -37,6 +37,16 @@ class FusionParams(InputParams):
     horizontal_acc_density: float = 0.25
     horizontal_velocity_time_s: float = 1.0
     use_horizontal_acceleration: bool = False
+    #: q_h scaled to the flight: at each power epoch q_h × max(1, level / ``manoeuvre_ref_mps2``),
+    #: level the drone's sideways acceleration measured from its attitude
+    #: (:mod:`~firefly_vlp.localize.fusion.manoeuvre`; 0 turns it off).  q_h and τ were chosen on
+    #: flights at 0.22-0.26 m/s; a drone that manoeuvres harder outruns that model, and the
+    #: horizontal lag then pulls the height (the powers barely inform it near 1.5 m): on
+    #: Bitcraze's uSD flight (0.33 m/s median, level 0.40 m/s²) fusion's height fell 0.3 m
+    #: below the truth.  The reference, 0.19 m/s², is the largest in-flight level of t1-t4 (0.186;
+    #: 0.14-0.16 on average), so that the model chosen on them is kept wherever the drone
+    #: manoeuvres no harder than they did; checked on t5-t8 (levels up to 0.2, t6's spike 0.36).
+    manoeuvre_ref_mps2: float = 0.19
     baro_std_m: float = 0.2
     baro_drift_std_m_per_sqrt_s: float = 0.03
     power_log_std: float = 1.0
@@ -212,6 +222,7 @@ class FusionParams(InputParams):
         for name in positive:
             check_number(f"fusion {name}", getattr(self, name))
         check_number("fusion baro_drift_std_m_per_sqrt_s", self.baro_drift_std_m_per_sqrt_s, allow_low=True)
+        check_number("fusion manoeuvre_ref_mps2", self.manoeuvre_ref_mps2, allow_low=True)
         check_number("fusion pad_margin_m", self.pad_margin_m, allow_low=True)
         check_number("fusion propwash_s", self.propwash_s, allow_low=True)
         check_number("fusion power_gain_std", self.power_gain_std, allow_low=True)

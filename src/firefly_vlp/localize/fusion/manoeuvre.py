@@ -1,0 +1,61 @@
+"""How hard the drone manoeuvres sideways, measured from its own attitude, to scale fusion's
+horizontal motion model to the flight (``FusionParams.manoeuvre_ref_mps2``).
+
+A quadrotor accelerates sideways by tilting: its horizontal acceleration is g·(u_x, u_y)/u_z,
+u the body's up axis in the world.  At each power epoch that acceleration is band-passed
+(a first-order low-pass of :data:`SHORT_S` less one of :data:`LONG_S`: the manoeuvres, without
+the attitude estimate's own slow offset or its sample noise) and its mean square is averaged over
+:data:`MEAN_S`.  Its root, relative to a reference level, says how much more the drone
+manoeuvres than the flights the motion model's density was chosen on.
+
+Why (issue 17, ``benchmarks/bench_usd.py``): fusion's horizontal motion model (a Gauss-Markov
+velocity of stationary spread 0.18 m/s) was chosen on the real flights, which fly at 0.22-0.26
+m/s (median).  Bitcraze's uSD flight flies at 0.33 m/s (median), 0.78 m/s (90th percentile):
+the filter's speed lagged (0.13 against 0.42 m/s rms on a synthetic circle), its horizontal
+position ran ~18 cm behind, and since the powers of m ≈ 7 LEDs hardly change with height near
+1.5 m, the powers' best height at the lagged position was 0.3 m low, which the barometer's
+offset then followed.  This level is 0.14-0.18 m/s² on the real flights t1-t8 (mean in flight)
+and 0.40 m/s² on the uSD flight.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from firefly_vlp.attitude import STANDARD_GRAVITY_MPS2
+from firefly_vlp.channel import up_axis_components
+
+#: The band-pass's time constants (s) and the mean square's averaging time (s).
+SHORT_S, LONG_S, MEAN_S = 0.5, 5.0, 10.0
+
+
+class ManoeuvreLevel:
+    """The running manoeuvring level (see the module docstring), relative to ``reference_mps2``;
+    it starts at the reference."""
+
+    def __init__(self, reference_mps2: float) -> None:
+        self._reference = reference_mps2
+        self._t = math.nan
+        self._fast = np.zeros(2)
+        self._slow = np.zeros(2)
+        self._mean_square = reference_mps2**2
+
+    def update(self, t_s: float, attitude_rad: np.ndarray) -> float:
+        """Take the attitude (roll, pitch, yaw rad) at ``t_s``; the level ÷ the reference."""
+        up = up_axis_components(float(attitude_rad[0]), float(attitude_rad[1]), float(attitude_rad[2]))
+        sideways = STANDARD_GRAVITY_MPS2 * np.array([up[0], up[1]]) / up[2]
+        if math.isnan(self._t):
+            self._fast, self._slow = sideways.copy(), sideways.copy()
+        else:
+            dt = max(t_s - self._t, 0.0)
+            self._fast += (sideways - self._fast) * -math.expm1(-dt / SHORT_S)
+            self._slow += (sideways - self._slow) * -math.expm1(-dt / LONG_S)
+            band = self._fast - self._slow
+            self._mean_square += (float(band @ band) - self._mean_square) * -math.expm1(-dt / MEAN_S)
+        self._t = t_s
+        return math.sqrt(self._mean_square) / self._reference
+
+
+__all__ = ["LONG_S", "MEAN_S", "SHORT_S", "ManoeuvreLevel"]

@@ -20,7 +20,9 @@ KERNEL_MODULES = (
     "firefly_vlp.localize.compiled.height_state",
     "firefly_vlp.localize.compiled.barometer_screen",
     "firefly_vlp.localize.compiled.linalg",
+    "firefly_vlp.localize.compiled.rts",
     "firefly_vlp.localize.fusion.kernels",
+    "firefly_vlp.localize.fusion.events",
 )
 
 

@@ -48,7 +48,6 @@ from firefly_vlp.localize.fusion import (
     FusionResult,
     FusionStream,
     fusion_result,
-    transition_matrix,
 )
 from firefly_vlp.localize.streaming import replay
 from firefly_vlp.log import FlightLog
@@ -71,23 +70,26 @@ def rts_smooth(
     its filtered estimate and the pass starts afresh there).  Returns the smoothed states
     (n, d) and covariances (n, d, d).
     """
-    n = len(x_post)
+    from firefly_vlp.localize.compiled.rts import rts_pass  # numba: imported on first use
+
+    # C = P_k|k Fᵀ P_k+1|k⁻¹ is a solve against the (symmetric) predicted covariance, on the
+    # states it holds uncertain: a state of zero variance (a model term left out, such as
+    # fusion's LED errors by default) is known and correlated with none, its gain nil.
     x_s = np.array(x_post, dtype=float)
     p_s = np.array(p_post, dtype=float)
-    for k in range(n - 2, -1, -1):
-        if breaks is not None and breaks[k + 1]:
-            continue
-        # C = P_k|k Fᵀ P_k+1|k⁻¹, as a solve against the (symmetric) predicted covariance, on
-        # the states it holds uncertain: a state of zero variance (a model term left out, such
-        # as fusion's LED errors by default) is known and correlated with none, its gain nil.
-        prior = p_prior[k + 1]
-        active = np.diag(prior) > 0
-        c = np.zeros_like(prior)
-        c[:, active] = np.linalg.solve(prior[np.ix_(active, active)], (f[k + 1] @ p_post[k])[active]).T
-        x_s[k] = x_post[k] + c @ (x_s[k + 1] - x_prior[k + 1])
-        p = p_post[k] + c @ (p_s[k + 1] - p_prior[k + 1]) @ c.T
-        p_s[k] = 0.5 * (p + p.T)
+    rts_pass(
+        *(_writable(a) for a in (x_prior, p_prior, x_post, p_post, f)),  # one specialisation
+        _writable(np.zeros(len(x_s), dtype=bool) if breaks is None else breaks, bool),
+        x_s,
+        p_s,
+    )
     return x_s, p_s
+
+
+def _writable(values: FloatArray, dtype: type = float) -> np.ndarray:
+    """``values`` as a C-contiguous, writable ``dtype`` array (itself when it is one): the
+    kernel's one specialisation, whose products share those of fusion's kernels."""
+    return np.require(values, dtype, ["C", "W"])
 
 
 class _RecordingFilter(FusionFilter):
@@ -110,6 +112,8 @@ class _RecordingFilter(FusionFilter):
     def _keep_above_pad(self) -> None:
         if self._predicting:
             self._prior, self._predicting = (self.x.copy(), self.cov.copy()), False
+        if not self.on_pad:
+            return  # nothing bounds the state any more (TakeoffPad._keep_above_pad)
         before = self.x.copy()
         super()._keep_above_pad()
         self.updated = self.updated or not np.array_equal(before, self.x)
@@ -144,16 +148,19 @@ class FusionSmoother:
             np.array(column) for column in zip(*forward.records, strict=True)
         )
         dt = np.diff(t, prepend=t[0])
-        f = np.stack([transition_matrix(step, self.params) for step in dt])
+        from firefly_vlp.localize.fusion import kernels  # numba: imported on first use
+
+        prm = self.params  # the steps' F (models.transition_matrix), all at once
+        f = kernels.transitions(dt, prm.horizontal_velocity_time_s, prm.power_common_time_s)
         breaks = np.diff(resets, prepend=0) > 0  # the steps at which the filter overruled itself
         x_s, p_s = rts_smooth(x_prior, p_prior, x_post, p_post, f, breaks)
         x_s[:, :3] = forward.recording.clip(x_s[:, :3])
         n = len(filtered)
         position = np.full((n, 3), np.nan)
         cov = np.full((n, 3, 3), np.nan)
-        for i, k in enumerate(forward.epoch_records):
-            if np.all(np.isfinite(filtered.position_m[i])):  # the filter has a horizontal fix
-                position[i], cov[i] = x_s[k, :3], p_s[k, :3, :3]
+        fixed = np.all(np.isfinite(filtered.position_m), axis=1)  # the filter has a horizontal fix
+        records = np.asarray(forward.epoch_records, dtype=int)[fixed]
+        position[fixed], cov[fixed] = x_s[records, :3], p_s[records, :3, :3]
         return fusion_result(log, position, cov, filtered.status.astype(object), filtered.evals)
 
     def streaming(self, testbed: Testbed, takeoff_height_m: float | None = None) -> None:

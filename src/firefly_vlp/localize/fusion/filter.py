@@ -83,13 +83,13 @@ class FusionFilter(TakeoffPad):
         self._hi = np.array([room[0], room[1], high_z])
         self._z0 = takeoff_height_m if takeoff_height_m is not None else 0.5 * room[2]
         self.x, self.cov = initial_state(room, self._z0, takeoff_height_m is not None, prm)
-        from firefly_vlp.localize.fusion import kernels  # numba: imported on first use
+        from firefly_vlp.localize.fusion import events, kernels  # numba: imported on first use
 
-        self._kernels = kernels
+        self._kernels, self._events = kernels, events
         self._model = model_arrays(testbed)
-        # The IMU's state, as the compiled event functions take it (kernels.S_*): the held
+        # The IMU's state, as the compiled event functions take it (events.S_*): the held
         # acceleration, the state's time, the inputs' times, the vertical bias, the attitude.
-        k = kernels
+        k = events
         self._s = np.zeros(k.S_SIZE)
         self._s[[k.S_T, k.S_ACC_T, k.S_FAULT_T]] = math.nan  # no sample yet
         self._s[k.S_KNOCK_T] = -math.inf  # the latest strong (not implausible) vertical acceleration
@@ -100,7 +100,7 @@ class FusionFilter(TakeoffPad):
             prm.max_acceleration_mps2,
             prm.knock_mps2,
         )
-        self._q = np.array([prm.max_hold_s, *process_arguments(prm), *limits], dtype=float)  # kernels.Q_*
+        self._q = np.array([prm.max_hold_s, *process_arguments(prm), *limits], dtype=float)  # events.Q_*
         self._baro_first = math.nan
         self._guard = BarometerGuard(prm)
         self._last_epoch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -136,7 +136,7 @@ class FusionFilter(TakeoffPad):
     def _advance(self, t_s: float) -> None:
         """Predict to ``t_s`` (eq. 10-11), with the acceleration held while fresh (the step
         split where it goes stale), then the pad's bound; nothing on the first sample."""
-        if self._kernels.advance(self._s, self.x, self.cov, t_s, self._q) and self._pad_m is not None:
+        if self._events.advance(self._s, self.x, self.cov, t_s, self._q) and self._pad_m is not None:
             self._keep_above_pad()  # (in place; off the pad, nothing to bound)
 
     def _reanchor(self, innovations: list[float]) -> None:
@@ -155,7 +155,7 @@ class FusionFilter(TakeoffPad):
             self._guard.spell_open
             or self._steps.watching
             or is_fresh(t_s, self._step_t, hold)
-            or is_fresh(t_s, float(self._s[self._kernels.S_FAULT_T]), hold)
+            or is_fresh(t_s, float(self._s[self._events.S_FAULT_T]), hold)
         )
 
     def _keep_in_room(self) -> None:
@@ -165,7 +165,7 @@ class FusionFilter(TakeoffPad):
 
     @property
     def imu_compiled(self) -> bool:
-        """Whether an IMU sample is the compiled event functions' alone (kernels.imu_run):
+        """Whether an IMU sample is the compiled event functions' alone (events.imu_run):
         once the pad no longer bounds the state and the lift-off detector's accelerometer climb
         is over (``FusionParams.climb_check``), when only the vertical axis is driven."""
         coasting = self._liftoff is not None and not self._climb_checked and self._liftoff.coasting
@@ -173,7 +173,7 @@ class FusionFilter(TakeoffPad):
 
     def acceleration(self, t_s: float, acceleration_mps2: np.ndarray) -> None:
         """A world-frame, gravity-removed acceleration (3,) m/s², bias removed as it comes."""
-        k, s = self._kernels, self._s
+        k, s = self._events, self._s
         if self.imu_compiled:
             k.on_vertical_acceleration(s, self.x, self.cov, t_s, float(acceleration_mps2[2]), self._q)
             return
@@ -196,7 +196,7 @@ class FusionFilter(TakeoffPad):
 
     def attitude(self, t_s: float, attitude_rad: np.ndarray) -> None:
         """Roll, pitch, yaw (3,) rad: used by the power updates that follow."""
-        k = self._kernels
+        k = self._events
         if self._pad_m is None:
             a = attitude_rad
             k.on_attitude(self._s, self.x, self.cov, t_s, float(a[0]), float(a[1]), float(a[2]), self._q)
@@ -227,7 +227,7 @@ class FusionFilter(TakeoffPad):
         innovation = reading - predicted
         s = h @ cov @ h + prm.baro_std_m**2
         inside = innovation**2 <= prm.gate_sigma**2 * s
-        held, step = self._steps.take(innovation, t_s, float(self._s[self._kernels.S_KNOCK_T]))
+        held, step = self._steps.take(innovation, t_s, float(self._s[self._events.S_KNOCK_T]))
         if step:
             # The step, as measured from baro_step_after samples (reanchor takes a run's first half).
             self.x, self.cov = reanchor(x, cov, [step] * (2 * prm.baro_step_after), prm)
@@ -280,7 +280,7 @@ class FusionFilter(TakeoffPad):
         self._advance(t_s)
         prm, testbed = self.params, self.testbed
         power = np.asarray(power_w, dtype=float)
-        attitude = self._s[self._kernels.S_ATT : self._kernels.S_ATT + 3].copy()
+        attitude = self._s[self._events.S_ATT : self._events.S_ATT + 3].copy()
         usable = testbed.noise.usable(power)
         spent_init = 0
         # Strong: the LED's line of sight (the reading less the room's diffuse light, channel

@@ -87,9 +87,9 @@ class FusionStream(StreamingLocalizer):
     ) -> Sequence[Any]:
         """The events in order, as one sample at a time (the base's parts), except that a run of
         IMU samples the compiled event functions take alone (``FusionFilter.imu_compiled``) is
-        handed to their compiled loop whole (:func:`~firefly_vlp.localize.fusion.kernels.imu_run`)."""
+        handed to their compiled loop whole (:func:`~firefly_vlp.localize.fusion.events.imu_run`)."""
         flt = self.filter
-        k = flt._kernels
+        k = flt._events
         codes_of = {"acceleration": k.EV_ACCELERATION, "attitude": k.EV_ATTITUDE}
         codes = np.array([codes_of.get(name, k.EV_OTHER) for name in names], dtype=np.int64)[kinds]
         stream = dict(zip(names, values, strict=True))

@@ -30,6 +30,7 @@ class TakeoffPad:
     cov: np.ndarray
     resets: int
     _kernels: ModuleType
+    _events: ModuleType
     _s: np.ndarray
     _z0: float
     _pad_m: float | None
@@ -45,7 +46,7 @@ class TakeoffPad:
     @property
     def _t(self) -> float:
         """The state's time (NaN before the first sample)."""
-        return float(self._s[self._kernels.S_T])
+        return float(self._s[self._events.S_T])
 
     def _check_the_climb(self, t_s: float, reading: float) -> None:
         """The barometer ``liftoff.coast_s`` after lift-off against the accelerometer's own

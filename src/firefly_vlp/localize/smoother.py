@@ -77,8 +77,12 @@ def rts_smooth(
     # fusion's LED errors by default) is known and correlated with none, its gain nil.
     x_s = np.array(x_post, dtype=float)
     p_s = np.array(p_post, dtype=float)
-    rts_pass(
-        *(_writable(a) for a in (x_prior, p_prior, x_post, p_post, f)),  # one specialisation
+    rts_pass(  # writable C arrays: one specialisation
+        _writable(x_prior),
+        _writable(p_prior),
+        _writable(x_post),
+        _writable(p_post),
+        _writable(f),
         _writable(np.zeros(len(x_s), dtype=bool) if breaks is None else breaks, bool),
         x_s,
         p_s,

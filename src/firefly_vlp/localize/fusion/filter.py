@@ -281,7 +281,7 @@ class FusionFilter(TakeoffPad):
     def power(self, t_s: float, power_w: np.ndarray) -> FusionFix:
         """A received-power epoch (L,) W (NaN: no reading): the update, and the estimate."""
         if self._manoeuvre is not None:  # q_h from here on (the prediction to t_s included)
-            k = self._kernels
+            k = self._events
             level = self._manoeuvre.update(t_s, self._s[k.S_ATT : k.S_ATT + 3])
             self._q[k.Q_PROCESS + 1] = self.params.horizontal_acc_density * max(1.0, level)
         self._advance(t_s)

@@ -3,14 +3,15 @@ synthesised onto a flight from another barometer.
 
 Run: python benchmarks/bench_height.py [--part real,faults,issue11,usd] [--seeds 1,2,3]
                                        [--method fusion ...] [--set name=value ...]
-                                       [--calibration loo|loo-diffuse]
+                                       [--calibration loo|loo-diffuse|none]
 
 (needs the real flights, via FIREFLY_FLIGHTS_DIR or ../shared/data/firefly-flights, and for
 ``usd`` Bitcraze's uSD flight with its motion capture, via CRAZYFLIE_USD_DIR or
 ../shared/data/crazyflie-usd).  ``--set`` changes fusion's parameters (``FusionParams``) for
 every fusion method of the run, to compare settings; the figures of the closing note are those
 of the defaults.  ``--calibration loo-diffuse`` fits each LED's diffuse term (channel eq. 1b) in
-the leave-one-flight-out calibration of the real flights too.  Parts:
+the leave-one-flight-out calibration of the real flights too; ``--calibration none`` scores ``real``
+and ``faults`` on the flights as logged (uncalibrated).  Parts:
 
 * ``real``: the eight real flights, leave-one-flight-out calibrated, mean / macro-max / height
   MAE per method over t1-t4 (where fusion's parameters are chosen), t5-t8 (where they are
@@ -92,12 +93,14 @@ def localizers(methods: Sequence[str], settings: dict[str, object]) -> list[Loca
     ]
 
 
-def part_real(logs: list[FlightLog], methods: list[Localizer]) -> None:
+def part_real(
+    logs: list[FlightLog], methods: list[Localizer], calibration: str = "leave-one-flight-out"
+) -> None:
     result = evaluate(logs, methods)
     flights = result.flights.assign(
         short=[name.removeprefix("logcurve_") for name in result.flights["flight"]]
     )
-    print("\n## Eight real flights, leave-one-flight-out calibration (cm: mean / macro-max / height MAE)\n")
+    print(f"\n## Eight real flights, {calibration} calibration (cm: mean / macro-max / height MAE)\n")
     groups = present({**GROUPS, "all eight": tuple(short(log) for log in logs)}, map(short, logs))
     print("| method | " + " | ".join(groups) + " |")
     print("|---|" + "---|" * len(groups))
@@ -141,10 +144,10 @@ def height_faults() -> dict[str, Callable[[FlightLog], FlightLog]]:
     }
 
 
-def part_faults(logs: list[FlightLog], fusion: Localizer) -> None:
+def part_faults(logs: list[FlightLog], fusion: Localizer, calibration: str = "leave-one-flight-out") -> None:
     clean = {short(log): flight_stats(score(fusion.locate(log), log)) for log in logs}
     groups = present({**GROUPS, "all eight": tuple(clean)}, clean)
-    print(f"\n## Barometer faults, {fusion.name}, leave-one-flight-out calibration\n")
+    print(f"\n## Barometer faults, {fusion.name}, {calibration} calibration\n")
     print("cells: macro mean faulty / clean (cm) = ratio; worst flight's ratio; target ratio <= 1.5\n")
     print("| fault | " + " | ".join(groups) + " |")
     print("|---|" + "---|" * len(groups))
@@ -257,7 +260,7 @@ def main() -> None:
     )
     parser.add_argument("--set", action="append", default=[], type=_setting, metavar="NAME=VALUE")
     parser.add_argument("--flights", default="", help="real and faults on these flights only (t1,t2,...)")
-    parser.add_argument("--calibration", choices=("loo", "loo-diffuse"), default="loo")
+    parser.add_argument("--calibration", choices=("loo", "loo-diffuse", "none"), default="loo")
     args = parser.parse_args()
     parts = set(args.part.split(","))
     settings = dict(args.set)
@@ -270,12 +273,13 @@ def main() -> None:
         else:
             wanted = set(args.flights.split(",")) - {""}
             mode = LEAVE_ONE_OUT_DIFFUSE if args.calibration == "loo-diffuse" else LEAVE_ONE_OUT
-            loo = calibrated_logs(logs, mode)
+            loo = logs if args.calibration == "none" else calibrated_logs(logs, mode)
             chosen = [log for log in loo if not wanted or short(log) in wanted]
+            title = {"none": "no", "loo": "leave-one-flight-out"}.get(args.calibration, args.calibration)
             if "real" in parts:
-                part_real(chosen, methods)
+                part_real(chosen, methods, title)
             if "faults" in parts:
-                part_faults(chosen, fusion)
+                part_faults(chosen, fusion, title)
             if "issue11" in parts:
                 part_issue11(logs, fusion)
     if "usd" in parts:

@@ -33,27 +33,43 @@ SHORT_S, LONG_S, MEAN_S = 0.5, 5.0, 10.0
 
 class ManoeuvreLevel:
     """The running manoeuvring level (see the module docstring), relative to ``reference_mps2``;
-    it starts at the reference."""
+    it starts at the reference.  Plain floats: it runs once per power epoch, beside fusion's
+    compiled updates."""
 
     def __init__(self, reference_mps2: float) -> None:
         self._reference = reference_mps2
         self._t = math.nan
-        self._fast = np.zeros(2)
-        self._slow = np.zeros(2)
+        self._fast = [0.0, 0.0]
+        self._slow = [0.0, 0.0]
         self._mean_square = reference_mps2**2
+        self._dt = math.nan  # the last step and its three filter coefficients
+        self._gains = (0.0, 0.0, 0.0)
 
     def update(self, t_s: float, attitude_rad: np.ndarray) -> float:
         """Take the attitude (roll, pitch, yaw rad) at ``t_s``; the level ÷ the reference."""
-        up = up_axis_components(float(attitude_rad[0]), float(attitude_rad[1]), float(attitude_rad[2]))
-        sideways = STANDARD_GRAVITY_MPS2 * np.array([up[0], up[1]]) / up[2]
+        roll, pitch, yaw = attitude_rad.tolist()
+        ux, uy, uz = (float(c) for c in up_axis_components(roll, pitch, yaw))
+        gx, gy = STANDARD_GRAVITY_MPS2 * ux / uz, STANDARD_GRAVITY_MPS2 * uy / uz
+        fast, slow = self._fast, self._slow
         if math.isnan(self._t):
-            self._fast, self._slow = sideways.copy(), sideways.copy()
+            fast[0] = slow[0] = gx
+            fast[1] = slow[1] = gy
         else:
             dt = max(t_s - self._t, 0.0)
-            self._fast += (sideways - self._fast) * -math.expm1(-dt / SHORT_S)
-            self._slow += (sideways - self._slow) * -math.expm1(-dt / LONG_S)
-            band = self._fast - self._slow
-            self._mean_square += (float(band @ band) - self._mean_square) * -math.expm1(-dt / MEAN_S)
+            if dt != self._dt:  # the epochs' steps repeat: their coefficients once
+                self._dt = dt
+                self._gains = (
+                    -math.expm1(-dt / SHORT_S),
+                    -math.expm1(-dt / LONG_S),
+                    -math.expm1(-dt / MEAN_S),
+                )
+            k_fast, k_slow, k_mean = self._gains
+            fast[0] += (gx - fast[0]) * k_fast
+            fast[1] += (gy - fast[1]) * k_fast
+            slow[0] += (gx - slow[0]) * k_slow
+            slow[1] += (gy - slow[1]) * k_slow
+            band2 = (fast[0] - slow[0]) ** 2 + (fast[1] - slow[1]) ** 2
+            self._mean_square += (band2 - self._mean_square) * k_mean
         self._t = t_s
         return math.sqrt(self._mean_square) / self._reference
 

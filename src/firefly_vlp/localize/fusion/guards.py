@@ -202,16 +202,21 @@ def reanchor(
 
 def height_reset(x: np.ndarray, cov: np.ndarray, z_m: float, std_m: float) -> tuple[np.ndarray, np.ndarray]:
     """The height set to the barometer's, z = reading − b (σ ``std_m`` for the reading), its
-    speed zeroed.  The new height inherits the offset's uncertainty, against it: var z = σ² +
-    P_bb and cov(z, b) = −P_bb; its other correlations are reset."""
+    speed zeroed (spread 0.3 m/s).  The new height is that function of the barometer's offset,
+    so its covariance is the offset's, against it: var z = σ² + P_bb and cov(z, s) = −cov(b, s)
+    for every other state s (the old height's correlations go with it; zeroing them instead
+    left the covariance indefinite wherever b was correlated with the position or the LEDs'
+    states), so that the barometer's predicted reading z + b is as uncertain as the reading."""
     x = x.copy()
     x[2], x[5] = z_m, 0.0
     cov = cov.copy()
-    p_bb = cov[B, B]
+    against = -cov[B]  # cov(z, ·) = −cov(b, ·), with the states as they are
+    against[[2, 5]] = 0.0
     cov[[2, 5], :] = 0.0
     cov[:, [2, 5]] = 0.0
-    cov[2, 2], cov[5, 5] = std_m**2 + p_bb, 0.3**2
-    cov[2, B] = cov[B, 2] = -p_bb
+    cov[2, :] = against
+    cov[:, 2] = against
+    cov[2, 2], cov[5, 5] = std_m**2 - against[B], 0.3**2
     return x, cov
 
 

@@ -55,6 +55,7 @@ from typing import Any
 
 import numpy as np
 
+from firefly_vlp.optics import Photodiode
 from firefly_vlp.testbed import FloatArray, Testbed
 
 
@@ -165,11 +166,15 @@ def lambertian_gradient(pr_w: Any, m: Any, a: Any, va_m: Any, b: Any, vb_m: Any,
     return pr_w * (m * a / va_m + b / vb_m - (m + 3) * v_m / d2_m2)
 
 
-def _lambertian(
-    testbed: Testbed, d: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray, leds: slice = slice(None)
+def _lambertian(testbed: Testbed, d: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray) -> FloatArray:
+    """Eq. 1 for a testbed's LEDs, (..., L)."""
+    return _lambertian_of(testbed.power_constants_w, testbed.lambertian_orders, d, cos_psi, cos_theta)
+
+
+def _lambertian_of(
+    k_w: FloatArray, m: FloatArray, d: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray
 ) -> FloatArray:
-    """Eq. 1 for a testbed's LEDs ``leds``, (..., L)."""
-    k_w, m = testbed.power_constants_w[leds], testbed.lambertian_orders[leds]
+    """Eq. 1 for LEDs of scales ``k_w`` and orders ``m`` (L,), (..., L)."""
     with np.errstate(invalid="ignore", divide="ignore"):
         return lambertian_w(k_w, lambertian_pattern(m, cos_psi), cos_theta, d)
 
@@ -189,12 +194,35 @@ def power_from_geometry(
     testbed: Testbed, d: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray, leds: slice = slice(None)
 ) -> FloatArray:
     """Eq. 1 with its cut, and eq. 1b, from :func:`geometry`'s d, cos ψ, cos θ (..., L) for the
-    LEDs ``leds`` of ``testbed`` (the geometry's columns for them): for a caller that varies only
-    the LEDs' gains, orders and diffuse terms at fixed poses (the calibration's fit), the
-    geometry computed once."""
-    seen = _visible(testbed, cos_psi, cos_theta)
-    direct = np.where(seen, _lambertian(testbed, d, cos_psi, cos_theta, leds), 0.0)
-    return total_power_w(direct, testbed.diffuse_powers_w[leds])
+    LEDs ``leds`` of ``testbed`` (the geometry's columns for them)."""
+    return leds_power_from_geometry(
+        testbed.photodiode,
+        testbed.power_constants_w[leds],
+        testbed.lambertian_orders[leds],
+        testbed.diffuse_powers_w[leds],
+        d,
+        cos_psi,
+        cos_theta,
+    )
+
+
+def leds_power_from_geometry(
+    photodiode: Photodiode,
+    k_w: FloatArray,
+    m: FloatArray,
+    diffuse_w: FloatArray,
+    d: FloatArray,
+    cos_psi: FloatArray,
+    cos_theta: FloatArray,
+) -> FloatArray:
+    """:func:`power_from_geometry` for LEDs given by their scales K
+    (:func:`~firefly_vlp.optics.power_constant_w`), orders and diffuse terms (L,) instead of a
+    testbed's: for a caller that varies only an LED's gain, order and diffuse term at fixed
+    poses (the calibration's fit), with the geometry computed once and no testbed made (and
+    checked) for every trial value."""
+    seen = visible(cos_psi, cos_theta, np.cos(photodiode.fov_half_angle_rad))
+    direct = np.where(seen, _lambertian_of(k_w, m, d, cos_psi, cos_theta), 0.0)
+    return total_power_w(direct, diffuse_w)
 
 
 def received_power_gradient(

@@ -89,3 +89,11 @@ class Photodiode:
             )
         object.__setattr__(self, "fov_half_angle_rad", fov)
         object.__setattr__(self, "gain", check_number("photodiode gain", self.gain))
+
+
+def power_constant_w(pt_w: float, gain: float, lambertian_order: float, photodiode: Photodiode) -> float:
+    """K = Pt · g · g_pd · (m+1)/(2π) · Ar, eq. 1's scale (W·m²) for an LED of transmit power
+    ``pt_w``, gain ``gain`` and order ``lambertian_order`` seen by ``photodiode``: the one place
+    it is written (:attr:`~firefly_vlp.testbed.Testbed.power_constants_w`, and the calibration's
+    trial values of one LED)."""
+    return pt_w * gain * photodiode.gain * (lambertian_order + 1) / (2 * math.pi) * photodiode.area_m2

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from firefly_vlp.errors import InputError, check_number
 from firefly_vlp.limits import MAX_ROOM_SIDE_M
-from firefly_vlp.optics import Led, Photodiode, number_vector
+from firefly_vlp.optics import Led, Photodiode, number_vector, power_constant_w
 
 FloatArray = NDArray[np.float64]
 
@@ -295,12 +295,7 @@ class Testbed:
     def power_constants_w(self) -> FloatArray:
         """(L,) K_i = Pt · gain_i · gain_pd · (m+1)/(2π) · Ar: the channel's scale per LED (W·m²)."""
         pd = self.photodiode
-        return _frozen(
-            [
-                led.pt_w * led.gain * pd.gain * (led.lambertian_order + 1) / (2 * math.pi) * pd.area_m2
-                for led in self.leds
-            ]
-        )
+        return _frozen([power_constant_w(led.pt_w, led.gain, led.lambertian_order, pd) for led in self.leds])
 
     def with_led_gains(self, gains: FloatArray | tuple[float, ...]) -> Testbed:
         """A copy whose LED gains are replaced by ``gains`` (one per LED)."""

@@ -35,12 +35,13 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from firefly_vlp.channel import geometry, power_from_geometry, received_power
+from firefly_vlp.channel import geometry, leds_power_from_geometry, received_power
 from firefly_vlp.errors import InputError
 from firefly_vlp.io.outputs import write_file
 from firefly_vlp.io.tables import read_toml
 from firefly_vlp.io.toml_write import dumps as toml_dumps
 from firefly_vlp.log import FlightLog
+from firefly_vlp.optics import power_constant_w
 from firefly_vlp.testbed import FloatArray, Testbed
 
 FORMAT = "firefly-vlp calibration 1"
@@ -170,15 +171,19 @@ def _fit_led(
     column = slice(i, i + 1)
     d, cos_psi, cos_theta = d[:, column], cos_psi[:, column], cos_theta[:, column]
 
+    photodiode, noise = base.photodiode, base.noise
+
     def residual(theta: FloatArray) -> FloatArray:
+        # LED i with the trial gain, order and diffuse term, through the one model (no trial
+        # Led or Testbed: made and checked at every call, they were half of the fit's time).
+        gain = float(np.exp(theta[0]))
         order = float(theta[1]) if fit_order else led.lambertian_order
-        diffuse = float(theta[-1]) * _DIFFUSE_UNIT_W if fit_diffuse else led.diffuse_w
-        led_i = dataclasses.replace(
-            led, gain=float(np.exp(theta[0])), lambertian_order=order, diffuse_w=max(diffuse, 0.0)
+        diffuse = max(float(theta[-1]) * _DIFFUSE_UNIT_W if fit_diffuse else led.diffuse_w, 0.0)
+        k_w = np.array([power_constant_w(led.pt_w, gain, order, photodiode)])
+        pr = leds_power_from_geometry(
+            photodiode, k_w, np.array([order]), np.array([diffuse]), d, cos_psi, cos_theta
         )
-        trial = dataclasses.replace(base, leds=(*base.leds[:i], led_i, *base.leds[i + 1 :]))
-        pr = power_from_geometry(trial, d, cos_psi, cos_theta, column)
-        model = trial.noise.expected_reading_w(pr)[:, 0]
+        model = noise.expected_reading_w(pr)[:, 0]
         return np.log(np.maximum(model, 1e-300)) - log_p
 
     start = [np.log(led.gain)] + ([led.lambertian_order] if fit_order else [])

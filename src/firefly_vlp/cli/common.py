@@ -57,6 +57,7 @@ def load_flights(paths: Sequence[str], args: argparse.Namespace | None = None) -
     each file once, and flights of one name get a suffix (with a warning) so that tables and
     reports tell them apart."""
     from firefly_vlp.io import load_mapping, open_flight
+    from firefly_vlp.io.firefly_mat import reading_mat_files
 
     for i, a in enumerate(paths):
         for b in paths[:i]:
@@ -69,11 +70,12 @@ def load_flights(paths: Sequence[str], args: argparse.Namespace | None = None) -
             f"--mocap {mocap}: gives the truth of one flight, but {len(paths)} flights are given"
         )
     logs = []
-    for path in paths:
-        loaded = open_flight(path, mapping=mapping, mocap=mocap)
-        if loaded.alignment is not None and not getattr(args, "quiet", False):
-            print(loaded.alignment.describe())
-        logs.append(loaded.log)
+    with reading_mat_files():  # one reader child for every MATLAB file, not one each
+        for path in paths:
+            loaded = open_flight(path, mapping=mapping, mocap=mocap)
+            if loaded.alignment is not None and not getattr(args, "quiet", False):
+                print(loaded.alignment.describe())
+            logs.append(loaded.log)
     return _unique_names(paths, logs)
 
 

@@ -21,9 +21,12 @@ yaw' = yaw − 90° (the log's yaw starts near 90°), so the take-off pad is at 
 
 from __future__ import annotations
 
+import contextlib
+import faulthandler
 import multiprocessing
 import types
 import warnings
+from collections.abc import Iterator
 from multiprocessing.connection import Connection
 from pathlib import Path
 
@@ -104,32 +107,93 @@ def _matio() -> types.ModuleType:
     return matio
 
 
-def _parse_in_child(path: Path, conn: Connection) -> None:
-    conn.send(_parse_tables(path))
+def _parse_in_child(conn: Connection) -> None:
+    """The forked reader: parses each path it is sent and sends the result back, until None.  A
+    crash of it is one error line (:class:`_Reader`), without a fault handler's stack dump."""
+    faulthandler.disable()
+    while (path := conn.recv()) is not None:
+        conn.send(_parse_tables(path))
     conn.close()
+
+
+class _Reader:
+    """A forked child that parses the files it is sent, one at a time."""
+
+    def __init__(self) -> None:
+        _matio()  # imported once, here: the forked child has it loaded already
+        ctx = multiprocessing.get_context("fork")
+        self.conn, theirs = ctx.Pipe()
+        self.child = ctx.Process(target=_parse_in_child, args=(theirs,), daemon=True)
+        self.child.start()
+        theirs.close()
+        self.closed = False
+
+    def parse(self, path: Path) -> dict[str, np.ndarray] | str:
+        """The child's :func:`_parse_tables` of ``path``; an InputError if it crashed on it."""
+        try:
+            self.conn.send(path)
+            return self.conn.recv()
+        except (EOFError, BrokenPipeError):
+            self.close()
+            raise InputError(
+                f"{path}: not a readable MATLAB file (the reader crashed, exit {self.child.exitcode}): "
+                "damaged or truncated"
+            ) from None
+
+    def close(self, *, kill: bool = False) -> None:
+        """End the child: asked to when it is idle, killed when the caller is unwinding."""
+        if self.closed:
+            return
+        self.closed = True
+        if kill:
+            self.child.kill()
+        else:
+            with contextlib.suppress(OSError):
+                self.conn.send(None)
+        self.conn.close()
+        self.child.join()
+
+
+class _Shared:
+    """:func:`reading_mat_files`' state: the blocks open and the child they share (once forked)."""
+
+    blocks = 0
+    reader: _Reader | None = None
+
+
+@contextlib.contextmanager
+def reading_mat_files() -> Iterator[None]:
+    """Inside the block, the files are parsed by one forked child (forked at the first file, again
+    after a crash), not each by a child of its own: forking the whole interpreter per file was
+    most of the time it took to read the eight real flights (0.3 of 0.4 s CPU)."""
+    _Shared.blocks += 1
+    unwinding = True
+    try:
+        yield
+        unwinding = False
+    finally:
+        _Shared.blocks -= 1
+        if not _Shared.blocks and _Shared.reader is not None:
+            _Shared.reader.close(kill=unwinding)
+            _Shared.reader = None
 
 
 def _read_tables(path: Path) -> dict[str, np.ndarray]:
     """Parse in a forked child where the platform allows: the MATLAB readers (mat-io and scipy
-    alike) can crash the interpreter on a damaged file, and a crash must become an error line."""
+    alike) can crash the interpreter on a damaged file, and a crash must become an error line.
+    One child per file, or one for every file of a :func:`reading_mat_files` block."""
     if "fork" not in multiprocessing.get_all_start_methods():
         result = _parse_tables(path)
+    elif _Shared.blocks:
+        if _Shared.reader is None or _Shared.reader.closed:
+            _Shared.reader = _Reader()
+        result = _Shared.reader.parse(path)
     else:
-        _matio()  # imported once, here: each forked child has it loaded already
-        ctx = multiprocessing.get_context("fork")
-        receive, send = ctx.Pipe(duplex=False)
-        child = ctx.Process(target=_parse_in_child, args=(path, send), daemon=True)
-        child.start()
-        send.close()
+        reader = _Reader()
         try:
-            result = receive.recv()
-        except EOFError:
-            child.join()
-            raise InputError(
-                f"{path}: not a readable MATLAB file (the reader crashed, exit {child.exitcode}): "
-                "damaged or truncated"
-            ) from None
-        child.join()
+            result = reader.parse(path)
+        finally:
+            reader.close()
     if isinstance(result, str):
         raise InputError(f"{path}: {result}")
     return result

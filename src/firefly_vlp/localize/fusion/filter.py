@@ -63,6 +63,35 @@ class FusionFix:
     n_leds: int
 
 
+@dataclass(frozen=True)
+class EpochReadings:
+    """What a power epoch's update takes from its readings alone (:func:`epoch_readings`):
+    the usable readings (L,) bool, their line-of-sight parts (L,) W (channel eq. 1b), and how
+    many readings are usable, strong (above ``min_snr`` × the floor) and count towards a fix
+    (:func:`~firefly_vlp.localize.base.counts`)."""
+
+    usable: np.ndarray
+    line_of_sight_w: np.ndarray
+    n_usable: int
+    n_strong: int
+    n_counted: int
+
+
+def epoch_readings(testbed: Testbed, power_w: np.ndarray, min_snr: float) -> list[EpochReadings]:
+    """:class:`EpochReadings` of epochs (n, L), all at once (element by element: the same bits
+    for one epoch as for many)."""
+    power = np.asarray(power_w, dtype=float)
+    usable = testbed.noise.usable(power)
+    # Strong: the LED's line of sight (the reading less the room's diffuse light, channel
+    # eq. 1b) above the receiver's noise floor (the 2D solve weights leakage itself).
+    line_of_sight = line_of_sight_power(testbed, power)
+    floor = testbed.noise.floor_w
+    n_strong = (usable & (line_of_sight >= min_snr * floor)).sum(-1).tolist()
+    n_counted = counts(usable, line_of_sight, floor).sum(-1).tolist()  # base.measured's rule
+    rows = zip(usable, line_of_sight, usable.sum(-1).tolist(), n_strong, n_counted, strict=True)
+    return [EpochReadings(*row) for row in rows]
+
+
 class FusionFilter(TakeoffPad):
     """The fusion filter's recursive state, taking samples one at a time in time order.
 
@@ -275,19 +304,18 @@ class FusionFilter(TakeoffPad):
         self._kernels.scalar_update(x, cov, BAROMETER_ROW, innovation, s)  # in place (x is self.x)
         self._keep_above_pad()
 
-    def power(self, t_s: float, power_w: np.ndarray) -> FusionFix:
-        """A received-power epoch (L,) W (NaN: no reading): the update, and the estimate."""
+    def power(self, t_s: float, power_w: np.ndarray, readings: EpochReadings | None = None) -> FusionFix:
+        """A received-power epoch (L,) W (NaN: no reading): the update, and the estimate.
+        ``readings``: the epoch's :func:`epoch_readings`, when the caller has them."""
         self._advance(t_s)
         prm, testbed = self.params, self.testbed
         power = np.asarray(power_w, dtype=float)
+        if readings is None:
+            readings = epoch_readings(testbed, power[None], prm.min_snr)[0]
         attitude = self._s[self._events.S_ATT : self._events.S_ATT + 3].copy()
-        usable = testbed.noise.usable(power)
+        usable, n_strong = readings.usable, readings.n_strong
         spent_init = 0
-        # Strong: the LED's line of sight (the reading less the room's diffuse light, channel
-        # eq. 1b) above the receiver's noise floor (the 2D solve weights leakage itself).
-        line_of_sight = line_of_sight_power(testbed, power)
-        strong = usable & (line_of_sight >= prm.min_snr * testbed.noise.floor_w)
-        apart, fix, n_strong = False, None, int(strong.sum())
+        apart, fix = False, None
         if n_strong >= 3:
             lost = self._off_in_a_row >= prm.lost_after_epochs or t_s - self._last_power_t > prm.max_coast_s
             uncertain = _largest_std_xy(self.cov) > prm.init_xy_std_m
@@ -335,15 +363,15 @@ class FusionFilter(TakeoffPad):
         self._doubt = gated >= 1 or self._off_in_a_row > 0
         self._last_power_t = t_s
         self._keep_in_room()
-        evals, n_leds = spent + spent_init, int(usable.sum())
+        evals, n_leds = spent + spent_init, readings.n_usable
         if not self._initialised:
             return FusionFix(np.full(3, np.nan), np.full((3, 3), np.nan), STATUS_NONE, evals, n_leds)
         cov_p = self.cov[P, P].copy()
         degraded = (
             used < 3
-            or np.trace(cov_p) > prm.degraded_trace_m2
+            or (cov_p[0, 0] + cov_p[1, 1]) + cov_p[2, 2] > prm.degraded_trace_m2  # np.trace's order
             or self.fault_suspected(t_s)
-            or int(counts(usable, line_of_sight, testbed.noise.floor_w).sum()) < 3  # base.measured
+            or readings.n_counted < 3  # base.measured
             or self._weak_geometry(usable)
         )
         return FusionFix(self.x[P].copy(), cov_p, STATUS_DEGRADED if degraded else STATUS_OK, evals, n_leds)
@@ -356,4 +384,4 @@ def _largest_std_xy(cov: np.ndarray) -> float:
     return math.sqrt(0.5 * (a + c) + math.hypot(0.5 * (a - c), b))
 
 
-__all__ = ["FusionFilter", "FusionFix"]
+__all__ = ["EpochReadings", "FusionFilter", "FusionFix", "epoch_readings"]

@@ -19,6 +19,7 @@ of it.  Resting on the pad, where the height is known, a short run off the gate 
 from __future__ import annotations
 
 import math
+import statistics
 from collections import deque
 from enum import Enum
 
@@ -172,11 +173,10 @@ class StepDetector:
 
 
 def _median_of(values: deque[float]) -> float:
-    """``np.median`` of a few floats, bit for bit, by the barometer screen's compiled median
-    (at every barometer sample: without numpy's overhead on five values, ~20 µs)."""
-    from firefly_vlp.localize.compiled.barometer_screen import median  # numba: imported on first use
-
-    return median(np.fromiter(values, dtype=float, count=len(values)), 0, len(values))
+    """``np.median`` of a few floats, bit for bit (the middle value, or the mean of the two
+    middle ones, NaN if any is: ``statistics.median``'s rule), at every barometer sample
+    without numpy's overhead on five values (~20 µs) or a compiled call's (~3 µs)."""
+    return math.nan if any(v != v for v in values) else float(statistics.median(values))
 
 
 def climb_step(readings: deque[float], offset_m: float, coast_z_m: float, prm: FusionParams) -> float:

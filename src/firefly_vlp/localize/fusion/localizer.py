@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from firefly_vlp.localize.base import Estimates
-from firefly_vlp.localize.fusion.filter import FusionFilter, FusionFix
+from firefly_vlp.localize.fusion.filter import FusionFilter, FusionFix, epoch_readings
 from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.localize.streaming import StreamingLocalizer, replay
 from firefly_vlp.log import FlightLog
@@ -73,8 +73,12 @@ class FusionStream(StreamingLocalizer):
     def _on_barometer(self, t_s: float, altitude_m: FloatArray) -> None:
         self.filter.barometer(t_s, float(altitude_m[0]))
 
+    def _prepare(self, power_w: FloatArray) -> Sequence[Any]:
+        """Each epoch's :class:`~firefly_vlp.localize.fusion.filter.EpochReadings`, at once."""
+        return epoch_readings(self.testbed, power_w, self.filter.params.min_snr)
+
     def _step(self, t_s: float, power_w: FloatArray, prepared: Any) -> FusionFix:
-        return self.filter.power(t_s, power_w)
+        return self.filter.power(t_s, power_w, prepared)
 
     def _step_table(
         self,

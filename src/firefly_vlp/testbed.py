@@ -136,9 +136,15 @@ class Noise:
         receiver clips, below its ceiling (:attr:`saturation_w`)."""
         readings = np.asarray(readings_w, dtype=float)
         ok = _present(readings)
-        if self.saturation_w:
-            ok &= readings < np.asarray(self.saturation_w)
+        if self._saturation_w is not None:
+            ok &= readings < self._saturation_w
         return ok
+
+    @cached_property
+    def _saturation_w(self) -> FloatArray | None:
+        """:attr:`saturation_w` as an array, or None where the receiver does not clip: built
+        once per noise (every epoch's :meth:`usable` asks)."""
+        return _frozen(list(self.saturation_w)) if self.saturation_w else None
 
     def reading_floor_w(self, readings_w: FloatArray) -> FloatArray:
         """Each reading's floor (W), (..., L) -> (..., L): sqrt(floor² + Σ_j≠i (κ_ij·P_j)²).

@@ -14,16 +14,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from firefly_vlp.channel import line_of_sight_power
 from firefly_vlp.layout import height_range, parallel_side
 from firefly_vlp.localize.base import (
     STATUS_DEGRADED,
     STATUS_NONE,
     STATUS_OK,
     check_layout,
-    counts,
     weak_geometry,
 )
+from firefly_vlp.localize.compiled.arguments import read_only
 from firefly_vlp.localize.fusion.guards import (
     BarometerGuard,
     StepDetector,
@@ -77,18 +76,26 @@ class EpochReadings:
     n_counted: int
 
 
+#: A receiver that does not clip: no ceilings.
+_NO_CEILINGS = read_only(np.zeros(0))
+
+
 def epoch_readings(testbed: Testbed, power_w: np.ndarray, min_snr: float) -> list[EpochReadings]:
-    """:class:`EpochReadings` of epochs (n, L), all at once (element by element: the same bits
-    for one epoch as for many)."""
-    power = np.asarray(power_w, dtype=float)
-    usable = testbed.noise.usable(power)
-    # Strong: the LED's line of sight (the reading less the room's diffuse light, channel
-    # eq. 1b) above the receiver's noise floor (the 2D solve weights leakage itself).
-    line_of_sight = line_of_sight_power(testbed, power)
-    floor = testbed.noise.floor_w
-    n_strong = (usable & (line_of_sight >= min_snr * floor)).sum(-1).tolist()
-    n_counted = counts(usable, line_of_sight, floor).sum(-1).tolist()  # base.measured's rule
-    rows = zip(usable, line_of_sight, usable.sum(-1).tolist(), n_strong, n_counted, strict=True)
+    """:class:`EpochReadings` of epochs (n, L), all at once (:func:`.kernels.epoch_readings`).
+
+    Strong: the LED's line of sight (the reading less the room's diffuse light, channel eq. 1b)
+    above ``min_snr`` × the receiver's noise floor (the 2D solve weights leakage itself)."""
+    from firefly_vlp.localize.fusion.kernels import epoch_readings as readings_of  # numba
+
+    power = read_only(power_w)
+    noise = testbed.noise
+    usable = np.empty(power.shape, dtype=bool)
+    line_of_sight = np.empty(power.shape)
+    tallies = np.empty((len(power), 3), dtype=np.int64)
+    ceilings = _NO_CEILINGS if noise._saturation_w is None else noise._saturation_w
+    diffuse, floor = read_only(testbed.diffuse_powers_w), noise.floor_w
+    readings_of(power, ceilings, diffuse, floor, min_snr * floor, usable, line_of_sight, tallies)
+    rows = zip(usable, line_of_sight, *tallies.T.tolist(), strict=True)
     return [EpochReadings(*row) for row in rows]
 
 

@@ -8,7 +8,8 @@ arithmetic, which :mod:`.models` documents and the filter calls.
   eq. 1 and eq. 2 compiled from :mod:`~firefly_vlp.channel`'s source) and the noise's
   expected reading (:func:`~firefly_vlp.testbed.expected_reading_w`, compiled from its source);
 * :func:`power_update`: the gated iterated EKF update with one epoch's powers;
-* :func:`scalar_update`: the Kalman update with one scalar measurement.
+* :func:`scalar_update`: the Kalman update with one scalar measurement;
+* :func:`epoch_readings`: what a power epoch's update takes from its readings alone.
 
 The IMU's event functions are :mod:`.events`'.  Imported on first use (by
 :class:`~firefly_vlp.localize.fusion.FusionFilter` and the model functions), not with the
@@ -21,8 +22,10 @@ import math
 
 import numpy as np
 
+from firefly_vlp import testbed as _testbed
 from firefly_vlp.localize.compiled.linalg import solve
 from firefly_vlp.localize.compiled.model import (
+    direct_power_w,
     expected_reading_w,
     jit,
     lambertian_gradient,
@@ -30,6 +33,9 @@ from firefly_vlp.localize.compiled.model import (
     up_axis_components,
     visible,
 )
+from firefly_vlp.localize.compiled.screen import counts
+
+present = jit(_testbed._present)  # a reading exists: finite and positive (Noise.usable's rule)
 
 #: The state's dimension: position (3), velocity (3), barometer offset, the LEDs' common gain
 #: (log) and order errors.
@@ -278,3 +284,37 @@ def power_update(
         for j in range(DIM):
             cov[i, j] = 0.5 * (new_cov[i, j] + new_cov[j, i])
     return int(keep.sum()), gated, spent
+
+
+@jit
+def epoch_readings(
+    power: np.ndarray,
+    ceilings_w: np.ndarray,
+    diffuse_w: np.ndarray,
+    floor_w: float,
+    strong_w: float,
+    usable: np.ndarray,
+    line_of_sight: np.ndarray,
+    tallies: np.ndarray,
+) -> None:
+    """Into ``usable`` and ``line_of_sight`` (n, L) and ``tallies`` (n, 3), for the readings
+    ``power`` (n, L): each reading usable (``Noise.usable``: it exists and, where the receiver
+    clips, lies below its ceiling ``ceilings_w`` (L,; empty: none)), its line-of-sight part
+    (channel eq. 1b inverted, with the diffuse terms ``diffuse_w``), and per epoch how many
+    are usable, strong (line of sight at least ``strong_w``) and count towards a fix
+    (``base.counts`` with the noise floor ``floor_w``)."""
+    clips = ceilings_w.shape[0] > 0
+    for k in range(power.shape[0]):
+        n_usable = n_strong = n_counted = 0
+        for i in range(power.shape[1]):
+            reading = power[k, i]
+            ok = present(reading) and not (clips and not reading < ceilings_w[i])
+            direct = direct_power_w(reading, diffuse_w[i])
+            usable[k, i], line_of_sight[k, i] = ok, direct
+            if ok:
+                n_usable += 1
+                if direct >= strong_w:
+                    n_strong += 1
+            if counts(ok, direct, floor_w):
+                n_counted += 1
+        tallies[k, 0], tallies[k, 1], tallies[k, 2] = n_usable, n_strong, n_counted

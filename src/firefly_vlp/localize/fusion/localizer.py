@@ -13,7 +13,7 @@ import numpy as np
 from firefly_vlp.localize.base import Estimates
 from firefly_vlp.localize.fusion.filter import FusionFilter, FusionFix, epoch_readings
 from firefly_vlp.localize.fusion.params import FusionParams
-from firefly_vlp.localize.streaming import StreamingLocalizer, replay
+from firefly_vlp.localize.streaming import EpochEstimate, StreamingLocalizer, replay
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray, Testbed
 
@@ -63,6 +63,18 @@ class FusionStream(StreamingLocalizer):
         super().__init__(testbed, localizer.name)
         self.filter = flt
         self.position_cov_m2 = np.zeros((0, 3, 3))
+
+    def take(self, stream: str, t_s: float, values: FloatArray) -> EpochEstimate | None:
+        """The base's (a sample taken in, in time order; a power epoch prepared and stepped),
+        except that an epoch's estimate is made from its fix directly: :meth:`_estimates`'
+        fields for one epoch, without its arrays of one row."""
+        if stream != "power":
+            return super().take(stream, t_s, values)
+        t = self._take_time(t_s, stream)
+        fix = self._step(t, values, self._prepare(values[None])[0])
+        cov = fix.position_cov_m2
+        self.position_cov_m2 = cov[None]
+        return EpochEstimate(t, fix.position_m, fix.evals, fix.n_leds, fix.status, position_std_m(cov))
 
     def _on_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
         self.filter.acceleration(t_s, acceleration_mps2)

@@ -22,7 +22,6 @@ from firefly_vlp.localize.base import (
     check_layout,
     weak_geometry,
 )
-from firefly_vlp.localize.compiled.arguments import read_only
 from firefly_vlp.localize.fusion.guards import (
     BarometerGuard,
     StepDetector,
@@ -46,6 +45,7 @@ from firefly_vlp.localize.fusion.models import (
 )
 from firefly_vlp.localize.fusion.pad import TakeoffPad
 from firefly_vlp.localize.fusion.params import FusionParams
+from firefly_vlp.localize.fusion.readings import EpochReadings, epoch_readings
 from firefly_vlp.localize.inputs import debias, implausible, is_fresh
 from firefly_vlp.localize.liftoff import AIRBORNE, RESTING, SPINNING, LiftoffDetector
 from firefly_vlp.testbed import Testbed
@@ -61,43 +61,6 @@ class FusionFix:
     status: str
     evals: int
     n_leds: int
-
-
-@dataclass(frozen=True)
-class EpochReadings:
-    """What a power epoch's update takes from its readings alone (:func:`epoch_readings`):
-    the usable readings (L,) bool, their line-of-sight parts (L,) W (channel eq. 1b), and how
-    many readings are usable, strong (above ``min_snr`` × the floor) and count towards a fix
-    (:func:`~firefly_vlp.localize.base.counts`)."""
-
-    usable: np.ndarray
-    line_of_sight_w: np.ndarray
-    n_usable: int
-    n_strong: int
-    n_counted: int
-
-
-#: A receiver that does not clip: no ceilings.
-_NO_CEILINGS = read_only(np.zeros(0))
-
-
-def epoch_readings(testbed: Testbed, power_w: np.ndarray, min_snr: float) -> list[EpochReadings]:
-    """:class:`EpochReadings` of epochs (n, L), all at once (:func:`.kernels.epoch_readings`).
-
-    Strong: the LED's line of sight (the reading less the room's diffuse light, channel eq. 1b)
-    above ``min_snr`` × the receiver's noise floor (the 2D solve weights leakage itself)."""
-    from firefly_vlp.localize.fusion.kernels import epoch_readings as readings_of  # numba
-
-    power = read_only(power_w)
-    noise = testbed.noise
-    usable = np.empty(power.shape, dtype=bool)
-    line_of_sight = np.empty(power.shape)
-    tallies = np.empty((len(power), 3), dtype=np.int64)
-    ceilings = _NO_CEILINGS if noise._saturation_w is None else noise._saturation_w
-    diffuse, floor = read_only(testbed.diffuse_powers_w), noise.floor_w
-    readings_of(power, ceilings, diffuse, floor, min_snr * floor, usable, line_of_sight, tallies)
-    rows = zip(usable, line_of_sight, *tallies.T.tolist(), strict=True)
-    return [EpochReadings(*row) for row in rows]
 
 
 class FusionFilter(TakeoffPad):
@@ -398,4 +361,4 @@ def _largest_std_xy(cov: np.ndarray) -> float:
     return math.sqrt(0.5 * (a + c) + math.hypot(0.5 * (a - c), b))
 
 
-__all__ = ["EpochReadings", "FusionFilter", "FusionFix", "epoch_readings"]
+__all__ = ["FusionFilter", "FusionFix"]

@@ -11,8 +11,9 @@ from typing import Any
 import numpy as np
 
 from firefly_vlp.localize.base import Estimates
-from firefly_vlp.localize.fusion.filter import FusionFilter, FusionFix, epoch_readings
+from firefly_vlp.localize.fusion.filter import FusionFilter, FusionFix
 from firefly_vlp.localize.fusion.params import FusionParams
+from firefly_vlp.localize.fusion.readings import epoch_readings
 from firefly_vlp.localize.streaming import EpochEstimate, StreamingLocalizer, replay
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray, Testbed
@@ -86,7 +87,7 @@ class FusionStream(StreamingLocalizer):
         self.filter.barometer(t_s, float(altitude_m[0]))
 
     def _prepare(self, power_w: FloatArray) -> Sequence[Any]:
-        """Each epoch's :class:`~firefly_vlp.localize.fusion.filter.EpochReadings`, at once."""
+        """Each epoch's :class:`~firefly_vlp.localize.fusion.readings.EpochReadings`, at once."""
         return epoch_readings(self.testbed, power_w, self.filter.params.min_snr)
 
     def _step(self, t_s: float, power_w: FloatArray, prepared: Any) -> FusionFix:

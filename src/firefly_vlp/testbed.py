@@ -142,8 +142,7 @@ class Noise:
 
     @cached_property
     def _saturation_w(self) -> FloatArray | None:
-        """:attr:`saturation_w` as an array, or None where the receiver does not clip: built
-        once per noise (every epoch's :meth:`usable` asks)."""
+        """:attr:`saturation_w` as an array (None: no clipping), built once per noise."""
         return _frozen(list(self.saturation_w)) if self.saturation_w else None
 
     def reading_floor_w(self, readings_w: FloatArray) -> FloatArray:

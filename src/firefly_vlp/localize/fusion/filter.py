@@ -14,14 +14,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from firefly_vlp.channel import line_of_sight_power
 from firefly_vlp.layout import height_range, parallel_side
 from firefly_vlp.localize.base import (
     STATUS_DEGRADED,
     STATUS_NONE,
     STATUS_OK,
     check_layout,
-    counts,
     weak_geometry,
 )
 from firefly_vlp.localize.fusion.guards import (
@@ -47,6 +45,7 @@ from firefly_vlp.localize.fusion.models import (
 )
 from firefly_vlp.localize.fusion.pad import TakeoffPad
 from firefly_vlp.localize.fusion.params import FusionParams
+from firefly_vlp.localize.fusion.readings import EpochReadings, epoch_readings
 from firefly_vlp.localize.inputs import debias, implausible, is_fresh
 from firefly_vlp.localize.liftoff import AIRBORNE, RESTING, SPINNING, LiftoffDetector
 from firefly_vlp.testbed import Testbed
@@ -278,8 +277,9 @@ class FusionFilter(TakeoffPad):
         self._kernels.scalar_update(x, cov, BAROMETER_ROW, innovation, s)  # in place (x is self.x)
         self._keep_above_pad()
 
-    def power(self, t_s: float, power_w: np.ndarray) -> FusionFix:
-        """A received-power epoch (L,) W (NaN: no reading): the update, and the estimate."""
+    def power(self, t_s: float, power_w: np.ndarray, readings: EpochReadings | None = None) -> FusionFix:
+        """A received-power epoch (L,) W (NaN: no reading): the update, and the estimate.
+        ``readings``: the epoch's :func:`epoch_readings`, when the caller has them."""
         if self._manoeuvre is not None:  # q_h from here on (the prediction to t_s included)
             k = self._events
             level = self._manoeuvre.update(t_s, self._s[k.S_ATT : k.S_ATT + 3])
@@ -287,14 +287,12 @@ class FusionFilter(TakeoffPad):
         self._advance(t_s)
         prm, testbed = self.params, self.testbed
         power = np.asarray(power_w, dtype=float)
+        if readings is None:
+            readings = epoch_readings(testbed, power[None], prm.min_snr)[0]
         attitude = self._s[self._events.S_ATT : self._events.S_ATT + 3].copy()
-        usable = testbed.noise.usable(power)
+        usable, n_strong = readings.usable, readings.n_strong
         spent_init = 0
-        # Strong: the LED's line of sight (the reading less the room's diffuse light, channel
-        # eq. 1b) above the receiver's noise floor (the 2D solve weights leakage itself).
-        line_of_sight = line_of_sight_power(testbed, power)
-        strong = usable & (line_of_sight >= prm.min_snr * testbed.noise.floor_w)
-        apart, fix, n_strong = False, None, int(strong.sum())
+        apart, fix = False, None
         if n_strong >= 3:
             lost = self._off_in_a_row >= prm.lost_after_epochs or t_s - self._last_power_t > prm.max_coast_s
             uncertain = _largest_std_xy(self.cov) > prm.init_xy_std_m
@@ -342,15 +340,15 @@ class FusionFilter(TakeoffPad):
         self._doubt = gated >= 1 or self._off_in_a_row > 0
         self._last_power_t = t_s
         self._keep_in_room()
-        evals, n_leds = spent + spent_init, int(usable.sum())
+        evals, n_leds = spent + spent_init, readings.n_usable
         if not self._initialised:
             return FusionFix(np.full(3, np.nan), np.full((3, 3), np.nan), STATUS_NONE, evals, n_leds)
         cov_p = self.cov[P, P].copy()
         degraded = (
             used < 3
-            or np.trace(cov_p) > prm.degraded_trace_m2
+            or (cov_p[0, 0] + cov_p[1, 1]) + cov_p[2, 2] > prm.degraded_trace_m2  # np.trace's order
             or self.fault_suspected(t_s)
-            or int(counts(usable, line_of_sight, testbed.noise.floor_w).sum()) < 3  # base.measured
+            or readings.n_counted < 3  # base.measured
             or self._weak_geometry(usable)
         )
         return FusionFix(self.x[P].copy(), cov_p, STATUS_DEGRADED if degraded else STATUS_OK, evals, n_leds)

@@ -13,7 +13,8 @@ import numpy as np
 from firefly_vlp.localize.base import Estimates
 from firefly_vlp.localize.fusion.filter import FusionFilter, FusionFix
 from firefly_vlp.localize.fusion.params import FusionParams
-from firefly_vlp.localize.streaming import StreamingLocalizer, replay
+from firefly_vlp.localize.fusion.readings import epoch_readings
+from firefly_vlp.localize.streaming import EpochEstimate, StreamingLocalizer, replay
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray, Testbed
 
@@ -64,6 +65,18 @@ class FusionStream(StreamingLocalizer):
         self.filter = flt
         self.position_cov_m2 = np.zeros((0, 3, 3))
 
+    def take(self, stream: str, t_s: float, values: FloatArray) -> EpochEstimate | None:
+        """The base's (a sample taken in, in time order; a power epoch prepared and stepped),
+        except that an epoch's estimate is made from its fix directly: :meth:`_estimates`'
+        fields for one epoch, without its arrays of one row."""
+        if stream != "power":
+            return super().take(stream, t_s, values)
+        t = self._take_time(t_s, stream)
+        fix = self._step(t, values, self._prepare(values[None])[0])
+        cov = fix.position_cov_m2
+        self.position_cov_m2 = cov[None]
+        return EpochEstimate(t, fix.position_m, fix.evals, fix.n_leds, fix.status, position_std_m(cov))
+
     def _on_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
         self.filter.acceleration(t_s, acceleration_mps2)
 
@@ -73,8 +86,12 @@ class FusionStream(StreamingLocalizer):
     def _on_barometer(self, t_s: float, altitude_m: FloatArray) -> None:
         self.filter.barometer(t_s, float(altitude_m[0]))
 
+    def _prepare(self, power_w: FloatArray) -> Sequence[Any]:
+        """Each epoch's :class:`~firefly_vlp.localize.fusion.readings.EpochReadings`, at once."""
+        return epoch_readings(self.testbed, power_w, self.filter.params.min_snr)
+
     def _step(self, t_s: float, power_w: FloatArray, prepared: Any) -> FusionFix:
-        return self.filter.power(t_s, power_w)
+        return self.filter.power(t_s, power_w, prepared)
 
     def _step_table(
         self,

@@ -20,8 +20,15 @@ eq. 8.6)::
 
 The filter's decisions are taken as they were made: the pass does not cross a step at which
 the filter re-initialised its horizontal state, reset its height or re-anchored the barometer
-(``FusionFilter.resets`` counts them), so that a jump the filter made because it judged its
-past wrong is not smoothed into that past; the pad projection is smoothed through, and the
+(``FusionFilter.resets`` counts them), nor one at which it brought a position that had left the
+room back into it (``FusionFilter._keep_in_room``), so that a jump the filter made because it
+judged its state wrong is not smoothed into the past.  The room's bound is a truncation, not a
+measurement: on the real flights it acts at touch-down, where the landing's impact integrated
+from the accelerometer has taken the height 1.2 m below the floor (t6 at 188.45 s, t7 at
+90.4 s); smoothed through, that 1.2 m correction of z, with the barometer's offset moved 0.6 m
+against it, reached back ~15 s into the flight and took the height 15-60 cm low (t6 LOFO:
+17.9 cm mean against fusion's 12.6; 11.0 cm with the pass stopped there).  The pad projection
+is smoothed through (it is the pad's measurement, made while the drone sits on it), and the
 smoothed positions are kept inside the bounds the filter keeps its state in.  Memory: about
 2 kB per updating sample (states, covariances, transitions and the smoothed copies: some
 200 MB for an hour at the logs' 30 updates per second).
@@ -121,6 +128,12 @@ class _RecordingFilter(FusionFilter):
         before = self.x.copy()
         super()._keep_above_pad()
         self.updated = self.updated or not np.array_equal(before, self.x)
+
+    def _keep_in_room(self) -> None:
+        before = self.x.copy()
+        super()._keep_in_room()
+        if not np.array_equal(before, self.x):
+            self.resets += 1  # the state had left the room: not smoothed across (module docstring)
 
     def record(self) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
         """(time, prior state, prior covariance, posterior state, posterior covariance, resets

@@ -10,6 +10,7 @@ import pytest
 from firefly_vlp.analysis.evaluate import evaluate, markdown_table
 from firefly_vlp.errors import InputError
 from firefly_vlp.flight import PaperRoute
+from firefly_vlp.layout import height_range
 from firefly_vlp.localize import FusionParams, get_localizer, is_causal, streaming_localizer
 from firefly_vlp.localize.fusion import Fusion, FusionFilter, FusionStream, transition_matrix
 from firefly_vlp.localize.smoother import rts_smooth
@@ -129,3 +130,24 @@ def test_smoother_improves_on_the_filter_where_the_model_holds(flights) -> None:
     smoothed = get_localizer("fusion-smoother").locate(log)
     np.testing.assert_allclose(smoothed.position_m[-1], fusion.position_m[-1], atol=1e-9)
     np.testing.assert_array_equal(smoothed.status, fusion.status)
+
+
+def test_smoother_does_not_cross_the_room_bound() -> None:
+    # A landing's impact integrated from the accelerometer (here 9 m/s² down over the last
+    # second) takes the height below the floor: the filter brings it back into the room, a
+    # truncation the model does not contain, and the pass stops there: the smoothed estimates
+    # before it are those of the flight cut just before it (on t6 the pass across it took the
+    # height 15-60 cm low over the last 15 s).
+    log = simulate_flight(PAPER_DIRECT, PaperRoute(), np.random.default_rng(5))
+    acc = log.acceleration
+    values = acc.values.copy()
+    values[acc.t_s > acc.t_s[-1] - 1.0, 2] -= 9.0
+    hit = dataclasses.replace(log, acceleration=Stream(acc.t_s, values))
+    low_z = height_range(hit.testbed, 0.01, "fusion")[0]
+    z = get_localizer("fusion").locate(hit).position_m[:, 2]
+    floor = np.flatnonzero(z == low_z)
+    assert floor.size  # the impact reached the floor
+    t_clip = float(hit.power.t_s[floor[0]])
+    full = get_localizer("fusion-smoother").locate(hit).position_m
+    cut = get_localizer("fusion-smoother").locate(hit.until(t_clip - 1e-6)).position_m
+    np.testing.assert_array_equal(full[: floor[0]], cut)

@@ -237,6 +237,9 @@ def power_update(
     n = log_p.shape[0]
     if not usable.any():
         return 0, 0, 0
+    # Products by numba's @ (the BLAS numpy's @ calls: the same bits); the element-wise sums,
+    # gathers and copies in loops, which compile in a fraction of the time array expressions,
+    # fancy indexing and slice copies take (numba's generic machinery for a few additions).
     up = np.empty(3)
     up[0], up[1], up[2] = up_axis_components(attitude[0], attitude[1], attitude[2])
     log_e = np.empty(n)
@@ -246,39 +249,76 @@ def power_update(
     keep = usable.copy()
     gated = 0
     spent = 0
-    new_x = x
+    new_x = x.copy()
+    step = np.empty(DIM)
+    innovation = np.empty(n)
+    rows = np.empty(n, dtype=np.int64)
+    k = 0
     hk = np.zeros((0, DIM))
     gain = np.zeros((DIM, 0))
     for it in range(iterations):
         power_model(model, floor_w, tiny_w, x_i, up, log_e, h, cos_psi)
         spent += 1
         # IEKF: linearise at x_i, innovation relative to the prior.
-        innovation = log_p - log_e - h @ (x - x_i)
+        for j in range(DIM):
+            step[j] = x[j] - x_i[j]
+        moved = h @ step
+        for i in range(n):
+            innovation[i] = log_p[i] - log_e[i] - moved[i]
         if it == 0:
             for i in range(n):
                 hc = h[i] @ cov
-                s_ii = (hc * h[i]).sum() + r_var[i]
+                s_ii = 0.0
+                for j in range(DIM):
+                    s_ii += hc[j] * h[i, j]
+                s_ii += r_var[i]
                 trusted = usable[i] and cos_psi[i] >= cos_trusted
                 keep[i] = trusted and innovation[i] ** 2 <= gate_sigma**2 * s_ii
                 gated += 1 if trusted and not keep[i] else 0
             if not keep.any():
                 return 0, gated, spent
-        rows = np.nonzero(keep)[0]
-        hk = np.ascontiguousarray(h[rows])
-        s = hk @ cov @ hk.T + np.diag(r_var[rows])
-        gain = solve(s, hk @ cov).T  # np.linalg.solve's bits, compiled in a fraction of its time
+        k = 0
+        for i in range(n):
+            if keep[i]:
+                rows[k] = i
+                k += 1
+        hk = np.empty((k, DIM))
+        kept = np.empty(k)
+        for a in range(k):
+            kept[a] = innovation[rows[a]]
+            for j in range(DIM):
+                hk[a, j] = h[rows[a], j]
+        hp = hk @ cov
+        s = hp @ hk.T
+        for a in range(k):
+            for b in range(k):
+                s[a, b] += r_var[rows[a]] if a == b else 0.0  # + diag(R), as numpy adds it
+        gain = solve(s, hp).T  # np.linalg.solve's bits, compiled in a fraction of its time
         if hold_vertical:
-            gain[2, :] = 0.0
-            gain[5, :] = 0.0
-            gain[_B, :] = 0.0
-        new_x = x + gain @ innovation[rows]
-        x_i = new_x
+            for a in range(k):
+                gain[2, a] = gain[5, a] = gain[_B, a] = 0.0
+        moved = gain @ kept
+        for j in range(DIM):
+            new_x[j] = x[j] + moved[j]
+            x_i[j] = new_x[j]
     if hold_vertical:
-        a = np.eye(DIM) - gain @ hk
-        new_cov = a @ cov @ a.T + gain @ np.diag(r_var[rows]) @ gain.T
+        r_kept = np.zeros((k, k))
+        for a in range(k):
+            r_kept[a, a] = r_var[rows[a]]
+        a_matrix = gain @ hk
+        for i in range(DIM):
+            for j in range(DIM):
+                a_matrix[i, j] = (1.0 if i == j else 0.0) - a_matrix[i, j]  # I − K H
+        new_cov = a_matrix @ cov @ a_matrix.T
+        noise = gain @ r_kept @ gain.T
+        for i in range(DIM):
+            for j in range(DIM):
+                new_cov[i, j] += noise[i, j]
     else:
-        new_cov = cov - gain @ hk @ cov
-    # Element by element: a slice copy compiles numba's formatted shape-mismatch error (seconds).
+        new_cov = gain @ hk @ cov
+        for i in range(DIM):
+            for j in range(DIM):
+                new_cov[i, j] = cov[i, j] - new_cov[i, j]
     for i in range(DIM):
         x[i] = new_x[i]
         for j in range(DIM):

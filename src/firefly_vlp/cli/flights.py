@@ -109,6 +109,14 @@ def cmd_locate(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    from firefly_vlp.cli.warmup import warming
+
+    methods = check_methods(args.method or ["firefly", "indirect-h"])
+    with warming(methods, calibrated=args.calibration is not None):  # a first run's kernels
+        return _evaluate(args, methods)
+
+
+def _evaluate(args: argparse.Namespace, methods: list[str]) -> int:
     from firefly_vlp.analysis.evaluate import (
         LEAVE_ONE_OUT,
         LEAVE_ONE_OUT_DIFFUSE,
@@ -122,7 +130,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from firefly_vlp.simulate.scenario import load_scenario
 
     say = silent if args.quiet else print
-    methods = check_methods(args.method or ["firefly", "indirect-h"])
     if bool(args.flights) == bool(args.scenario):
         raise InputError("evaluate takes flights, or --scenario to simulate them, not both or neither")
     if args.seed is not None:

@@ -96,6 +96,14 @@ COLUMNS_NOTE = (
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    from firefly_vlp.cli.warmup import warming
+
+    methods = [m for m in METHODS if is_causal(get_localizer(m))]  # the real-time methods
+    with warming(methods, calibrated=True):  # a first run's kernels compiled on the other cores
+        return _demo(args, methods)
+
+
+def _demo(args: argparse.Namespace, methods: list[str]) -> int:
     from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, MIN_TRUE_HEIGHT_M, evaluate, markdown_table
     from firefly_vlp.io.outputs import check_output
     from firefly_vlp.limits import MAX_FLIGHTS, check_count, check_seed
@@ -113,7 +121,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from firefly_vlp.simulate.scenario import load_scenario
 
     check_report_folder(out, force=args.force)  # refuse now, not after the evaluation
-    methods = [m for m in METHODS if is_causal(get_localizer(m))]  # the real-time methods
     scenario = load_scenario("paper")
     logs = scenario.simulate(flights=args.flights, seed=args.seed)
     print(

@@ -131,6 +131,7 @@ def purge_stale_kernels(package: Path = _PACKAGE) -> bool:
         str(source.relative_to(package)): sources_digest(depends, package)
         for source, depends in kernel_dependencies(package).items()
     }
+    _CHECKED[package] = digests
     stamp = package / "__pycache__" / "kernel-sources.json"
     try:
         stamped = json.loads(stamp.read_text(encoding="ascii"))
@@ -151,3 +152,40 @@ def purge_stale_kernels(package: Path = _PACKAGE) -> bool:
     except OSError:
         return False
     return bool(stale)
+
+
+#: Per package, the digests (file: hash of it and its kernel dependencies) its last
+#: :func:`purge_stale_kernels` in this process checked the cache against.
+_CHECKED: dict[Path, dict[str, str]] = {}
+
+
+def checked_sources(package: Path = _PACKAGE) -> dict[str, str]:
+    """:func:`purge_stale_kernels` once per process (before any kernel loads); the digests of
+    ``package``'s files of compiled functions that it checked (name relative to ``package``:
+    hash of its sources and its kernel dependencies')."""
+    if package not in _CHECKED:
+        purge_stale_kernels(package)
+    return _CHECKED[package]
+
+
+def cache_folder(package: Path = _PACKAGE) -> Path | None:
+    """Where numba caches ``package``'s kernels (``NUMBA_CACHE_DIR``, else the ``__pycache__``
+    beside each source: the package's own), or None where it cannot be written (numba then
+    falls back to a per-user folder this module does not track)."""
+    chosen = os.environ.get("NUMBA_CACHE_DIR", "")
+    folder = Path(chosen) if chosen else package / "__pycache__"
+    probe = folder if folder.is_dir() else package
+    return folder if os.access(probe, os.W_OK) else None
+
+
+def cached_indexes(package: Path = _PACKAGE) -> int:
+    """How many of numba's cache index files (one per compiled function: ``*.nbi``) the cache
+    holds for ``package``'s files of compiled functions."""
+    stems = {Path(name).stem for name in checked_sources(package)}
+    chosen = os.environ.get("NUMBA_CACHE_DIR", "")
+    if chosen:
+        found = Path(chosen).rglob("*.nbi")
+    else:
+        folders = {(package / name).parent / "__pycache__" for name in checked_sources(package)}
+        found = (path for folder in folders for path in folder.glob("*.nbi"))
+    return sum(1 for path in found if path.name.split(".", 1)[0] in stems)

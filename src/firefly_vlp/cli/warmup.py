@@ -1,0 +1,250 @@
+"""A first run's kernels compiled on the other cores while the command runs.
+
+On a first run (no kernel cache yet, or one a source edit made stale) numba compiles each kernel
+when the command first calls it, one after the other on one core: ``firefly demo`` spends four
+fifths of its first run so.  Where the process may use more than one core, :func:`warming`
+starts up to :data:`MAX_CHILDREN` child processes (one per other core) that run the command's
+own code on a small simulated campaign (:data:`FLIGHTS` flights of the paper scenario) with its
+methods in the opposite order.  Each child thus compiles, and numba caches on disk, the kernels
+that the command reaches last while the command compiles those it reaches first; when the
+command reaches a kernel a child has cached, numba finds it in the cache (a dispatcher with
+``cache=True`` looks a new signature up on disk at its first call) and loads it instead of
+compiling it.  No list of kernels or signatures is kept: the children call what the command
+calls.  They write nothing but numba's cache and, once done, a stamp in it
+(:data:`STAMP`) that says the job's kernels are cached for these sources, so a later run
+starts none.  The command's results do not depend on them: a kernel loaded from the cache is the
+machine code numba would have compiled.
+
+Off on one core, when the job's stamp is current, where the cache cannot be written, and with
+``FIREFLY_WARMUP=0``.  A child ends with the command: it is stopped when the command ends,
+however it ends; it ends itself if the command's process dies (Linux ``PR_SET_PDEATHSIG``, and
+its standard input, a pipe from the command, closing); and it runs at a lower priority
+(:data:`NICE`), so it takes only a core that is free.  It dies at once on SIGTERM or SIGINT
+except while numba writes a cache file (a few milliseconds), so it never leaves half a file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+#: The variable that turns the warm-up off (``0``, ``no``, ``off``, ``false``).
+ENVIRONMENT = "FIREFLY_WARMUP"
+#: At most this many children, whatever the cores.
+MAX_CHILDREN = 3
+#: The simulated flights a child runs the methods on (leave-one-out calibration needs two).
+FLIGHTS = 2
+#: The children's niceness: they take a core only where it is free.
+NICE = 10
+#: The stamp's name in the cache folder.
+STAMP = "firefly-warm.json"
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _off() -> bool:
+    return os.environ.get(ENVIRONMENT, "").strip().lower() in ("0", "no", "off", "false")
+
+
+def _job_key(methods: Sequence[str], calibrated: bool) -> str:
+    return f"evaluate {','.join(methods)} {'loo' if calibrated else 'none'}"
+
+
+def _state() -> tuple[Path, str, int] | None:
+    """(the stamp's path, a hash of the kernels' sources, the cached index files), or None where
+    the cache cannot be written."""
+    from firefly_vlp.localize.compiled import cache
+
+    folder = cache.cache_folder()
+    if folder is None:
+        return None
+    sources = hashlib.sha256(json.dumps(cache.checked_sources(), sort_keys=True).encode()).hexdigest()
+    return folder / STAMP, sources, cache.cached_indexes()
+
+
+def _read_stamp(path: Path) -> dict:
+    try:
+        stamp = json.loads(path.read_text(encoding="ascii"))
+    except (OSError, ValueError):
+        return {}
+    return stamp if isinstance(stamp, dict) else {}
+
+
+def is_warm(key: str, state: tuple[Path, str, int]) -> bool:
+    """The job ``key``'s kernels are cached: its stamp names today's sources, and the cache
+    holds as many index files as when it was written."""
+    path, sources, indexes = state
+    entry = _read_stamp(path).get(key)
+    if not isinstance(entry, dict) or entry.get("sources") != sources:
+        return False
+    return indexes >= entry.get("indexes", 1 << 30)
+
+
+def mark_warm(key: str) -> None:
+    """Stamp the job ``key``'s kernels as cached (best effort: a stamp not written only means a
+    warm-up that finds everything cached)."""
+    state = _state()
+    if state is None:
+        return
+    path, sources, indexes = state
+    stamp = _read_stamp(path)
+    stamp[key] = {"sources": sources, "indexes": indexes}
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    with contextlib.suppress(OSError):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(json.dumps(stamp, indent=0, sort_keys=True), encoding="ascii")
+        os.replace(tmp, path)
+    with contextlib.suppress(OSError):
+        tmp.unlink(missing_ok=True)
+
+
+class Warmup:
+    """The running children of one command's warm-up."""
+
+    def __init__(self, key: str, children: list[subprocess.Popen[bytes]]) -> None:
+        self.key = key
+        self.children = children
+
+    def stop(self) -> None:
+        """End every child still running (SIGTERM; SIGKILL if one has not ended 5 s later)."""
+        for child in self.children:
+            if child.poll() is None:
+                with contextlib.suppress(ProcessLookupError):
+                    child.terminate()
+        for child in self.children:
+            try:
+                child.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                child.kill()
+                child.wait()
+            with contextlib.suppress(OSError):
+                if child.stdin is not None:
+                    child.stdin.close()
+
+
+def start(methods: Sequence[str], *, calibrated: bool) -> Warmup | None:
+    """Start the children that compile ``methods``' kernels (run on simulated flights, with
+    leave-one-out calibration if ``calibrated``), or None where the warm-up is off or useless
+    (one core, one method, the kernels cached)."""
+    methods = list(dict.fromkeys(methods))
+    extra = min(_cores() - 1, MAX_CHILDREN, len(methods) - 1)
+    if _off() or extra < 1:
+        return None
+    key = _job_key(methods, calibrated)
+    state = _state()
+    if state is None or is_warm(key, state):
+        return None
+    backwards = methods[::-1]  # the command runs them in order: the children from the end
+    children = []
+    for k in range(extra):
+        argv = [sys.executable, "-m", "firefly_vlp.cli.warmup", "--parent", str(os.getpid())]
+        argv += ["--key", key, "--calibrated" if calibrated else "--uncalibrated", *backwards[k::extra]]
+        with contextlib.suppress(OSError):
+            children.append(
+                subprocess.Popen(
+                    argv, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+                )
+            )
+    return Warmup(key, children) if children else None
+
+
+@contextlib.contextmanager
+def warming(methods: Sequence[str], *, calibrated: bool) -> Iterator[Warmup | None]:
+    """:func:`start`, the children stopped when the block ends however it ends; a block that
+    ends normally has called every kernel of the job, so its stamp is written."""
+    warmup = start(methods, calibrated=calibrated)
+    try:
+        yield warmup
+    finally:
+        if warmup is not None:
+            warmup.stop()
+    if warmup is not None:
+        mark_warm(warmup.key)
+
+
+# --- the child ------------------------------------------------------------------------------
+
+_ENDING = (signal.SIGTERM, signal.SIGINT)
+
+
+def _die_with(parent: int) -> None:
+    """End this process when ``parent`` dies: the kernel's parent-death signal (Linux) and a
+    thread that waits for the end of standard input (the parent's pipe)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:
+        os._exit(0)  # the parent died before the signal was asked for
+
+    def watch() -> None:
+        with contextlib.suppress(OSError, ValueError):
+            sys.stdin.buffer.read()
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _cache_writes_whole() -> None:
+    """Hold SIGTERM and SIGINT while numba writes a cache entry (their default action, death,
+    comes right after it); numba writes each file under a temporary name and renames it."""
+    from numba.core import caching
+
+    save = caching.Cache.save_overload
+
+    def save_whole(self: object, sig: object, data: object) -> None:
+        signal.pthread_sigmask(signal.SIG_BLOCK, _ENDING)
+        try:
+            save(self, sig, data)  # type: ignore[arg-type]
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, _ENDING)
+
+    caching.Cache.save_overload = save_whole  # type: ignore[method-assign]
+
+
+def child(argv: Sequence[str]) -> int:
+    """(The child.)  Run the methods on :data:`FLIGHTS` simulated flights, in the order given."""
+    parser = argparse.ArgumentParser(prog="firefly_vlp.cli.warmup")
+    parser.add_argument("--parent", type=int, required=True)
+    parser.add_argument("--key", required=True)
+    parser.add_argument("--calibrated", dest="calibrated", action="store_true")
+    parser.add_argument("--uncalibrated", dest="calibrated", action="store_false")
+    parser.add_argument("methods", nargs="+")
+    args = parser.parse_args(argv)
+    # Every thread started from here on (numpy's, the watcher) holds the ending signals: they
+    # reach this main thread, which takes their default action but while numba writes.
+    signal.pthread_sigmask(signal.SIG_BLOCK, _ENDING)
+    for number in _ENDING:
+        signal.signal(number, signal.SIG_DFL)
+    _die_with(args.parent)
+    with contextlib.suppress(OSError):
+        os.nice(NICE)
+    from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, evaluate
+    from firefly_vlp.simulate.scenario import load_scenario
+
+    _cache_writes_whole()
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _ENDING)
+    logs = load_scenario("paper").simulate(flights=FLIGHTS, seed=1)
+    evaluate(logs, args.methods, calibration=LEAVE_ONE_OUT if args.calibrated else None)
+    if len(args.methods) == len(args.key.split()[1].split(",")):  # the whole job was this child's
+        mark_warm(args.key)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(child(sys.argv[1:]))

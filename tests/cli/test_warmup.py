@@ -55,14 +55,16 @@ def test_off_on_one_core_with_one_method_with_the_variable_and_once_stamped(
         assert warmup.start(METHODS, calibrated=True) is None
     assert started == []
     monkeypatch.delenv(warmup.ENVIRONMENT)
-    assert warmup.start(METHODS, calibrated=True) is not None  # cold: one child, methods backwards
-    assert len(started) == 1 and started[0][-2:] == ["pso", "firefly"]
-    warmup.mark_warm(warmup._job_key(METHODS, True))
+    assert warmup.start(METHODS, calibrated=True) is not None  # cold: a child, the others backwards
+    assert len(started) == 1 and started[0][-2:] == ["--calibrated", "pso"]
+    warmup.mark_warm([warmup._key("pso", True)])  # the first method's kernels the command compiles
     assert warmup.start(METHODS, calibrated=True) is None  # stamped for these sources
-    assert warmup.start(METHODS, calibrated=False) is not None  # another job: not stamped
+    assert warmup.start(METHODS, calibrated=False) is not None  # uncalibrated: not stamped
+    assert warmup.start(["fusion", *METHODS], calibrated=True) is not None
+    assert started[-1][-2:] == ["--calibrated", "firefly"]  # the stamped one left out
     (cold / "compiled_x").mkdir()
     (cold / "compiled_x" / "solve.k-1.py311.nbi").write_text("")
-    warmup.mark_warm(warmup._job_key(METHODS, True))  # stamped with one index file cached
+    warmup.mark_warm([warmup._key("pso", True)])  # stamped with one index file cached
     assert warmup.start(METHODS, calibrated=True) is None
     (cold / "compiled_x" / "solve.k-1.py311.nbi").unlink()  # a cache emptied by hand: cold again
     assert warmup.start(METHODS, calibrated=True) is not None

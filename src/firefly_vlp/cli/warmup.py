@@ -11,11 +11,11 @@ command reaches a kernel a child has cached, numba finds it in the cache (a disp
 ``cache=True`` looks a new signature up on disk at its first call) and loads it instead of
 compiling it.  No list of kernels or signatures is kept: the children call what the command
 calls.  They write nothing but numba's cache and, once done, a stamp in it
-(:data:`STAMP`) that says the job's kernels are cached for these sources, so a later run
-starts none.  The command's results do not depend on them: a kernel loaded from the cache is the
+(:data:`STAMP`) that says which methods' kernels are cached for these sources, so a later
+run starts none for them.  The command's results do not depend on them: a kernel loaded from the cache is the
 machine code numba would have compiled.
 
-Off on one core, when the job's stamp is current, where the cache cannot be written, and with
+Off on one core, when every method but the first is stamped, where the cache cannot be written, and with
 ``FIREFLY_WARMUP=0``.  A child ends with the command: it is stopped when the command ends,
 however it ends; it ends itself if the command's process dies (Linux ``PR_SET_PDEATHSIG``, and
 its standard input, a pipe from the command, closing); and it runs at a lower priority
@@ -60,8 +60,9 @@ def _off() -> bool:
     return os.environ.get(ENVIRONMENT, "").strip().lower() in ("0", "no", "off", "false")
 
 
-def _job_key(methods: Sequence[str], calibrated: bool) -> str:
-    return f"evaluate {','.join(methods)} {'loo' if calibrated else 'none'}"
+def _key(method: str, calibrated: bool) -> str:
+    """A method's entry in the stamp (its kernels, calibrated or not)."""
+    return f"{method} {'loo' if calibrated else 'none'}"
 
 
 def _state() -> tuple[Path, str, int] | None:
@@ -85,8 +86,8 @@ def _read_stamp(path: Path) -> dict:
 
 
 def is_warm(key: str, state: tuple[Path, str, int]) -> bool:
-    """The job ``key``'s kernels are cached: its stamp names today's sources, and the cache
-    holds as many index files as when it was written."""
+    """The kernels of the stamp's entry ``key`` are cached: the entry names today's sources,
+    and the cache holds as many index files as when it was written."""
     path, sources, indexes = state
     entry = _read_stamp(path).get(key)
     if not isinstance(entry, dict) or entry.get("sources") != sources:
@@ -94,15 +95,15 @@ def is_warm(key: str, state: tuple[Path, str, int]) -> bool:
     return indexes >= entry.get("indexes", 1 << 30)
 
 
-def mark_warm(key: str) -> None:
-    """Stamp the job ``key``'s kernels as cached (best effort: a stamp not written only means a
+def mark_warm(keys: Sequence[str]) -> None:
+    """Stamp the entries ``keys`` as cached (best effort: a stamp not written only means a
     warm-up that finds everything cached)."""
     state = _state()
     if state is None:
         return
     path, sources, indexes = state
     stamp = _read_stamp(path)
-    stamp[key] = {"sources": sources, "indexes": indexes}
+    stamp.update({key: {"sources": sources, "indexes": indexes} for key in keys})
     tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
     with contextlib.suppress(OSError):
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -113,10 +114,10 @@ def mark_warm(key: str) -> None:
 
 
 class Warmup:
-    """The running children of one command's warm-up."""
+    """The running children of one command's warm-up, and the stamp's entries of its methods."""
 
-    def __init__(self, key: str, children: list[subprocess.Popen[bytes]]) -> None:
-        self.key = key
+    def __init__(self, keys: list[str], children: list[subprocess.Popen[bytes]]) -> None:
+        self.keys = keys
         self.children = children
 
     def stop(self) -> None:
@@ -137,35 +138,36 @@ class Warmup:
 
 
 def start(methods: Sequence[str], *, calibrated: bool) -> Warmup | None:
-    """Start the children that compile ``methods``' kernels (run on simulated flights, with
-    leave-one-out calibration if ``calibrated``), or None where the warm-up is off or useless
-    (one core, one method, the kernels cached)."""
+    """Start the children that compile the kernels of ``methods`` (run in this order on
+    flights with leave-one-out calibration if ``calibrated``), or None where the warm-up is off
+    or cannot help: one core, or no method but the first one's kernels uncached (a child would
+    compile them as the command does, at the same time)."""
     methods = list(dict.fromkeys(methods))
-    extra = min(_cores() - 1, MAX_CHILDREN, len(methods) - 1)
-    if _off() or extra < 1:
+    if _off() or _cores() < 2 or len(methods) < 2:
         return None
-    key = _job_key(methods, calibrated)
     state = _state()
-    if state is None or is_warm(key, state):
+    if state is None:
         return None
-    backwards = methods[::-1]  # the command runs them in order: the children from the end
+    # The command runs the methods in order: the children the others, backwards.
+    backwards = [m for m in methods[:0:-1] if not is_warm(_key(m, calibrated), state)]
+    extra = min(_cores() - 1, MAX_CHILDREN, len(backwards))
     children = []
     for k in range(extra):
         argv = [sys.executable, "-m", "firefly_vlp.cli.warmup", "--parent", str(os.getpid())]
-        argv += ["--key", key, "--calibrated" if calibrated else "--uncalibrated", *backwards[k::extra]]
+        argv += ["--calibrated" if calibrated else "--uncalibrated", *backwards[k::extra]]
         with contextlib.suppress(OSError):
             children.append(
                 subprocess.Popen(
                     argv, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
                 )
             )
-    return Warmup(key, children) if children else None
+    return Warmup([_key(m, calibrated) for m in methods], children) if children else None
 
 
 @contextlib.contextmanager
 def warming(methods: Sequence[str], *, calibrated: bool) -> Iterator[Warmup | None]:
     """:func:`start`, the children stopped when the block ends however it ends; a block that
-    ends normally has called every kernel of the job, so its stamp is written."""
+    ends normally has called every kernel of its methods, so they are stamped."""
     warmup = start(methods, calibrated=calibrated)
     try:
         yield warmup
@@ -173,7 +175,7 @@ def warming(methods: Sequence[str], *, calibrated: bool) -> Iterator[Warmup | No
         if warmup is not None:
             warmup.stop()
     if warmup is not None:
-        mark_warm(warmup.key)
+        mark_warm(warmup.keys)
 
 
 # --- the child ------------------------------------------------------------------------------
@@ -221,7 +223,6 @@ def child(argv: Sequence[str]) -> int:
     """(The child.)  Run the methods on :data:`FLIGHTS` simulated flights, in the order given."""
     parser = argparse.ArgumentParser(prog="firefly_vlp.cli.warmup")
     parser.add_argument("--parent", type=int, required=True)
-    parser.add_argument("--key", required=True)
     parser.add_argument("--calibrated", dest="calibrated", action="store_true")
     parser.add_argument("--uncalibrated", dest="calibrated", action="store_false")
     parser.add_argument("methods", nargs="+")
@@ -241,8 +242,7 @@ def child(argv: Sequence[str]) -> int:
     signal.pthread_sigmask(signal.SIG_UNBLOCK, _ENDING)
     logs = load_scenario("paper").simulate(flights=FLIGHTS, seed=1)
     evaluate(logs, args.methods, calibration=LEAVE_ONE_OUT if args.calibrated else None)
-    if len(args.methods) == len(args.key.split()[1].split(",")):  # the whole job was this child's
-        mark_warm(args.key)
+    mark_warm([_key(m, args.calibrated) for m in args.methods])
     return 0
 
 

@@ -29,6 +29,26 @@ from firefly_vlp.simulate.direct_readings import DirectReadings
 from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 from firefly_vlp.testbed import Testbed
 
+# The suite runs on every core through pytest-xdist (pyproject's ``-n auto``; the hook below);
+# the commands' first-run warm-up children (cli.warmup) would only take CPU from the other
+# workers.  Its own tests turn it on where they test it.
+os.environ["FIREFLY_WARMUP"] = "0"
+
+
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
+    """``-n auto``: one worker per core this process may use; none (the tests run in this
+    process) on one core, or where the run names its tests or a ``-k`` (a few tests start
+    faster without workers).  Each test file goes whole to one worker (``--dist loadfile``), so
+    a module's fixtures (the real flights' evaluations) are computed once."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    whole_suite = config.args_source == pytest.Config.ArgsSource.TESTPATHS or all(
+        Path(arg).resolve() == Path(__file__).parent for arg in config.args
+    )
+    if cores < 2 or not whole_suite or config.option.keyword:
+        return 0
+    return cores
+
+
 #: The paper's testbed read by the direct-readings receiver (no receiver chain).
 PAPER_DIRECT = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
 

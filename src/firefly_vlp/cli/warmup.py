@@ -45,6 +45,8 @@ MAX_CHILDREN = 3
 FLIGHTS = 2
 #: The children's niceness: they take a core only where it is free.
 NICE = 10
+#: The variables that set the children's BLAS and OpenMP threads.
+_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 #: The stamp's name in the cache folder.
 STAMP = "firefly-warm.json"
 
@@ -151,6 +153,8 @@ def start(methods: Sequence[str], *, calibrated: bool) -> Warmup | None:
     # The command runs the methods in order: the children the others, backwards.
     backwards = [m for m in methods[:0:-1] if not is_warm(_key(m, calibrated), state)]
     extra = min(_cores() - 1, MAX_CHILDREN, len(backwards))
+    # One thread each (a core's worth): no BLAS thread that could take a signal held in a write.
+    env = {**os.environ, **dict.fromkeys(_THREADS, "1")}
     children = []
     for k in range(extra):
         argv = [sys.executable, "-m", "firefly_vlp.cli.warmup", "--parent", str(os.getpid())]
@@ -158,7 +162,7 @@ def start(methods: Sequence[str], *, calibrated: bool) -> Warmup | None:
         with contextlib.suppress(OSError):
             children.append(
                 subprocess.Popen(
-                    argv, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+                    argv, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env
                 )
             )
     return Warmup([_key(m, calibrated) for m in methods], children) if children else None

@@ -19,6 +19,7 @@ of it.  Resting on the pad, where the height is known, a short run off the gate 
 from __future__ import annotations
 
 import math
+import statistics
 from collections import deque
 from enum import Enum
 
@@ -172,11 +173,10 @@ class StepDetector:
 
 
 def _median_of(values: deque[float]) -> float:
-    """``np.median`` of a few floats, bit for bit, by the barometer screen's compiled median
-    (at every barometer sample: without numpy's overhead on five values, ~20 µs)."""
-    from firefly_vlp.localize.compiled.barometer_screen import median  # numba: imported on first use
-
-    return median(np.fromiter(values, dtype=float, count=len(values)), 0, len(values))
+    """``np.median`` of a few floats, bit for bit (the middle value, or the mean of the two
+    middle ones, NaN if any is: ``statistics.median``'s rule), at every barometer sample
+    without numpy's overhead on five values (~20 µs) or a compiled call's (~3 µs)."""
+    return math.nan if any(v != v for v in values) else float(statistics.median(values))
 
 
 def climb_step(readings: deque[float], offset_m: float, coast_z_m: float, prm: FusionParams) -> float:
@@ -202,16 +202,21 @@ def reanchor(
 
 def height_reset(x: np.ndarray, cov: np.ndarray, z_m: float, std_m: float) -> tuple[np.ndarray, np.ndarray]:
     """The height set to the barometer's, z = reading − b (σ ``std_m`` for the reading), its
-    speed zeroed.  The new height inherits the offset's uncertainty, against it: var z = σ² +
-    P_bb and cov(z, b) = −P_bb; its other correlations are reset."""
+    speed zeroed (spread 0.3 m/s).  The new height is that function of the barometer's offset,
+    so its covariance is the offset's, against it: var z = σ² + P_bb and cov(z, s) = −cov(b, s)
+    for every other state s (the old height's correlations go with it; zeroing them instead
+    left the covariance indefinite wherever b was correlated with the position or the LEDs'
+    states), so that the barometer's predicted reading z + b is as uncertain as the reading."""
     x = x.copy()
     x[2], x[5] = z_m, 0.0
     cov = cov.copy()
-    p_bb = cov[B, B]
+    against = -cov[B]  # cov(z, ·) = −cov(b, ·), with the states as they are
+    against[[2, 5]] = 0.0
     cov[[2, 5], :] = 0.0
     cov[:, [2, 5]] = 0.0
-    cov[2, 2], cov[5, 5] = std_m**2 + p_bb, 0.3**2
-    cov[2, B] = cov[B, 2] = -p_bb
+    cov[2, :] = against
+    cov[:, 2] = against
+    cov[2, 2], cov[5, 5] = std_m**2 - against[B], 0.3**2
     return x, cov
 
 

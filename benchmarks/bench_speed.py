@@ -64,13 +64,15 @@ FLOPS_PER_EVALUATION_PER_LED = {
     "fusion": 65,
     "fusion-smoother": 65,
 }
-#: Fusion's EKF algebra, counted from its kernels (7 states): a prediction at every sample
-#: (F·x 98, F·P over F's 10 non-zeros ~ 140, (F·P)·Fᵀ 686, Q ~ 30: ~ 1000); a scalar
-#: update (barometer, a bound: ~ 200); per IEKF iteration with k LEDs kept, H·P·Hᵀ, the k × k
-#: solve and the gain (~ 2·7·7·k + 2·7·k² + k³ + 2·7·7·k: ~ 1300 for k = 4).
-FUSION_PREDICT_FLOPS = 1000
-FUSION_SCALAR_UPDATE_FLOPS = 200
-FUSION_ITERATION_FLOPS_PER_LED = 325
+#: Fusion's EKF algebra, counted from its kernels (9 states: fusion/models.DIM): a prediction
+#: at every sample (F·x 162, F·P over F's ~12 non-zeros ~ 216, (F·P)·Fᵀ 1458, Q ~ 40: ~ 1870);
+#: a scalar update (barometer, a bound: P·hᵀ, the gain, the covariance's rank-one update and
+#: its symmetrisation: ~ 490); per IEKF iteration with k LEDs kept, H·P·Hᵀ, the k × k solve
+#: and the gain (~ 2·9·9·k + 2·9·k² + k³ + 2·9·9·k: ~ 1650 for k = 4, ~ 412 per LED).  (Until
+#: session 5 these were counted for 7 states, 1000 / 200 / 325, which the state had outgrown.)
+FUSION_PREDICT_FLOPS = 1870
+FUSION_SCALAR_UPDATE_FLOPS = 490
+FUSION_ITERATION_FLOPS_PER_LED = 412
 
 
 def fusion_algebra_flops(log, evals_per_fix: float) -> float:

@@ -36,17 +36,24 @@ os.environ["FIREFLY_WARMUP"] = "0"
 
 
 def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
-    """``-n auto``: one worker per core this process may use; none (the tests run in this
-    process) on one core, or where the run names its tests or a ``-k`` (a few tests start
-    faster without workers).  Each test file goes whole to one worker (``--dist loadfile``), so
-    a module's fixtures (the real flights' evaluations) are computed once."""
+    """``-n auto``: one worker per core this process may use (at most :data:`MAX_WORKERS`);
+    none (the tests run in this process) on one core, or where the run names its tests or a
+    ``-k`` (a few tests start faster without workers).  Each test file goes whole to one
+    worker (``--dist loadfile``), so a module's fixtures (the real flights' evaluations) are
+    computed once."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     whole_suite = config.args_source == pytest.Config.ArgsSource.TESTPATHS or all(
         Path(arg).resolve() == Path(__file__).parent for arg in config.args
     )
     if cores < 2 or not whole_suite or config.option.keyword:
         return 0
-    return cores
+    return min(cores, MAX_WORKERS)
+
+
+#: At most this many workers: each compiles (or loads) the kernels its files call and holds the
+#: session fixtures (the real flights, their evaluations) in its own memory, so more than a few
+#: cost more than they save on this suite.
+MAX_WORKERS = 4
 
 
 #: The paper's testbed read by the direct-readings receiver (no receiver chain).

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import io
 import multiprocessing
+import os
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +14,7 @@ import pytest
 import scipy.io
 
 from firefly_vlp.errors import InputError
+from firefly_vlp.io import firefly_mat
 from firefly_vlp.io.firefly_mat import _read_tables, _Shared, reading_mat_files
 
 pytestmark = pytest.mark.skipif(
@@ -19,20 +22,31 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-def _mat_files(tmp_path: Path) -> tuple[Path, Path]:
+def _mat_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> tuple[Path, Path]:
     """A MATLAB file that is not a Firefly flight (the reader says so), and one that crashes the
-    reader (a damaged variable header, found by fuzzing: test_io's)."""
+    reader.  A damaged file (test_io's, found by fuzzing) crashes mat-io's C code or not
+    depending on what memory it reads, so here the crash is made certain: the forked child's
+    parse of that file dies by SIGSEGV, as a crash in C code would."""
     buf = io.BytesIO()
     scipy.io.savemat(buf, {"xyzrpy": np.ones((3, 7))})
-    data = buf.getvalue()
     plain, damaged = tmp_path / "plain.mat", tmp_path / "damaged.mat"
-    plain.write_bytes(data)
-    damaged.write_bytes(data[:0xB5] + b"G8" + data[0xC5:])
+    plain.write_bytes(buf.getvalue())
+    damaged.write_bytes(buf.getvalue())
+    parse = firefly_mat._parse_tables
+
+    def crashing_on_damaged(path: Path) -> dict[str, np.ndarray] | str:
+        if Path(path) == damaged:
+            os.kill(os.getpid(), signal.SIGSEGV)
+        return parse(path)
+
+    monkeypatch.setattr(firefly_mat, "_parse_tables", crashing_on_damaged)  # the child forks after
     return plain, damaged
 
 
-def test_one_child_reads_every_file_of_a_block_and_a_crash_names_its_file(tmp_path: Path) -> None:
-    plain, damaged = _mat_files(tmp_path)
+def test_one_child_reads_every_file_of_a_block_and_a_crash_names_its_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    plain, damaged = _mat_files(tmp_path, monkeypatch)
     children = []
     with reading_mat_files():
         for path in (plain, plain, damaged, plain):
@@ -50,8 +64,8 @@ def test_one_child_reads_every_file_of_a_block_and_a_crash_names_its_file(tmp_pa
     assert _Shared.reader is None and _Shared.blocks == 0
 
 
-def test_outside_a_block_each_file_has_its_own_child(tmp_path: Path) -> None:
-    plain, damaged = _mat_files(tmp_path)
+def test_outside_a_block_each_file_has_its_own_child(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    plain, damaged = _mat_files(tmp_path, monkeypatch)
     for path, reason in ((damaged, "the reader crashed"), (plain, "not a Firefly flight")):
         with pytest.raises(InputError, match=reason):
             _read_tables(path)

@@ -23,11 +23,11 @@ from firefly_vlp.localize.compiled.height_state import (
     push_window,
     window_starts,
 )
-from firefly_vlp.localize.compiled.model import jit
+from firefly_vlp.localize.compiled.model import jit, jitable
 
 
-@jit
-def median(values: np.ndarray, start: int, n: int) -> float:
+@jitable
+def window_median(values: np.ndarray, start: int, n: int) -> float:
     """``float(np.median(values[start : start + n]))``, bit for bit (the middle value, or the
     mean of the two middle ones; NaN if any is)."""
     ordered = np.empty(n)
@@ -44,7 +44,11 @@ def median(values: np.ndarray, start: int, n: int) -> float:
     return ordered[half] if n % 2 else (ordered[half - 1] + ordered[half]) / 2
 
 
-@jit
+#: :func:`window_median` with an entry from Python (fusion's barometer guard, at every sample).
+median = jit(window_median)
+
+
+@jitable
 def step_at(residuals: np.ndarray, k: float) -> float:
     """The Theil-Sen line through ``residuals`` (one per sample, indices 0, 1, ...) at index ``k``."""
     n = len(residuals)
@@ -54,14 +58,14 @@ def step_at(residuals: np.ndarray, k: float) -> float:
         for j in range(i + 1, n):
             slopes[p] = (residuals[j] - residuals[i]) / (j - i)
             p += 1
-    slope = median(slopes, 0, len(slopes))
+    slope = window_median(slopes, 0, len(slopes))
     detrended = np.empty(n)
     for i in range(n):
         detrended[i] = residuals[i] - slope * i
-    return median(detrended, 0, n) + slope * k
+    return window_median(detrended, 0, n) + slope * k
 
 
-@jit
+@jitable
 def arm_screen(s: np.ndarray, baro_m: float, lit: bool, params: np.ndarray) -> bool:
     """Whether the barometer screen opens spells from this raw reading on (updating the readings
     it keeps until then): armed, once and for good, at the first reading after ``lit`` (
@@ -73,7 +77,7 @@ def arm_screen(s: np.ndarray, baro_m: float, lit: bool, params: np.ndarray) -> b
     m = int(params[P_STEP_AFTER])
     push_window(s, N_RECENT, recent, m, baro_m)
     if lit and int(s[N_RECENT]) == m:
-        centre = median(s, recent, m)
+        centre = window_median(s, recent, m)
         spread = abs(s[recent] - centre)  # Python's max: the first of equals, NaN only first
         for k in range(1, m):
             d = abs(s[recent + k] - centre)
@@ -86,7 +90,7 @@ def arm_screen(s: np.ndarray, baro_m: float, lit: bool, params: np.ndarray) -> b
     return False
 
 
-@jit
+@jitable
 def _take_reading(s: np.ndarray, reading: float, zero: float, known: bool, params: np.ndarray) -> None:
     """The window if the reading is taken in: ``reading`` appended to the window, its ``zero``
     to theirs (or theirs emptied, if the zero is not known)."""
@@ -124,7 +128,7 @@ def screen_barometer(
         _take_reading(s, reading, zero, known, params)
         s[N_SPELL], s[BARO_CLEARED] = 0, 0
         return True, reading
-    reference = median(s, zeros, n_zeros)
+    reference = window_median(s, zeros, n_zeros)
     residual = zero - reference  # the reading against the height the accelerometer carried on
     inside = abs(residual) <= fault_m
     if not n_spell:
@@ -150,7 +154,7 @@ def screen_barometer(
         # drone, and is taken in as it reads: the window starts again from its latest readings.
         half = n_spell // 2
         s[N_SPELL], s[BARO_CLEARED] = 0, 0
-        if abs(median(s, spell + half, n_spell - half) - median(s, spell, half)) > fault_m:
+        if abs(window_median(s, spell + half, n_spell - half) - window_median(s, spell, half)) > fault_m:
             kept = min(n, n_spell)
             for k in range(kept):
                 s[window + k] = s[readings + n_spell - kept + k]

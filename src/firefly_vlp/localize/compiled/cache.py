@@ -23,7 +23,7 @@ _PACKAGE = Path(__file__).resolve().parents[2]  # src/firefly_vlp
 #: The modules whose functions are compiled by name elsewhere (``jit(channel.lambertian_w)``,
 #: ``jit(inputs.debias_step)``, ``jit(base.counts)``) or inside other modules' kernels
 #: (:mod:`.pcg64`'s intrinsics); every other compiled function lives in a module that uses the
-#: compiler (the word ``jit``; "jitter" is not it).
+#: compiler (the word ``jit`` or ``jitable``; "jitter" is not it).
 COMPILED_FROM = (
     "channel.py",
     "testbed.py",
@@ -32,7 +32,7 @@ COMPILED_FROM = (
     "localize/compiled/pcg64.py",
 )
 
-_USES_THE_COMPILER = re.compile(r"\bjit\b")
+_USES_THE_COMPILER = re.compile(r"\bjit(?:able)?\b")
 
 
 def kernel_sources(package: Path = _PACKAGE, texts: dict[Path, str] | None = None) -> list[Path]:

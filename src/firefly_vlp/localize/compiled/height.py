@@ -55,15 +55,15 @@ from firefly_vlp.localize.compiled.height_state import (
     copy_row,
     window_starts,
 )
-from firefly_vlp.localize.compiled.model import jit
+from firefly_vlp.localize.compiled.model import jit, jitable
 
-debias_step = jit(inputs.debias_step)
-clip_acceleration = jit(inputs.clip_acceleration)
-is_fresh = jit(inputs.is_fresh)
-beyond = jit(inputs.beyond)
+debias_step = jitable(inputs.debias_step)
+clip_acceleration = jitable(inputs.clip_acceleration)
+is_fresh = jitable(inputs.is_fresh)
+beyond = jitable(inputs.beyond)
 
 
-@jit
+@jitable
 def advanced(s: np.ndarray, t_s: float, params: np.ndarray) -> tuple[float, float]:
     """Height and vertical speed carried from the state's time to ``t_s`` (eq. 7-8), with the
     inputs held: the acceleration and gains, zero for inputs gone stale (``is_fresh``), and no
@@ -94,7 +94,7 @@ def advanced(s: np.ndarray, t_s: float, params: np.ndarray) -> tuple[float, floa
     return z, v
 
 
-@jit
+@jitable
 def on_acceleration(s: np.ndarray, t_s: float, a_z_mps2: float, params: np.ndarray) -> None:
     """Take in a raw vertical acceleration sample (m/s², world frame, gravity removed).
 
@@ -109,7 +109,7 @@ def on_acceleration(s: np.ndarray, t_s: float, a_z_mps2: float, params: np.ndarr
     s[ACC_BIAS_SUM], s[ACC_BIAS_COUNT], s[ACC_T] = total, count, t_s
 
 
-@jit
+@jitable
 def on_attitude(s: np.ndarray, t_s: float, roll_rad: float, pitch_rad: float, params: np.ndarray) -> None:
     """Take in an attitude sample: it opens or closes the drift correction's tilt gate."""
     z, v = advanced(s, t_s, params)
@@ -118,7 +118,7 @@ def on_attitude(s: np.ndarray, t_s: float, roll_rad: float, pitch_rad: float, pa
     s[LEVEL] = 1.0 if abs(roll_rad) < gate and abs(pitch_rad) < gate else 0.0
 
 
-@jit
+@jitable
 def on_barometer(state: np.ndarray, t_s: float, baro_m: float, params: np.ndarray) -> tuple[bool, bool]:
     """Take in a barometer altitude (m, any offset): screened first (:func:`screen_barometer`),
     then its moving average's change, and eq. 9.  Returns (a spell opened: its replay starts
@@ -153,7 +153,7 @@ def on_barometer(state: np.ndarray, t_s: float, baro_m: float, params: np.ndarra
     return False, had_spell and s[BARO_OFFSET] != old_offset  # a step: re-anchored
 
 
-@jit
+@jitable
 def on_epoch(s: np.ndarray, t_s: float, indirect_h_m: float, params: np.ndarray) -> float:
     """Take in a power epoch's Indirect-H height (NaN if none) and report the fused height,
     clipped to [0, ceiling]; NaN until the filter has started (at the take-off height, or else
@@ -170,7 +170,7 @@ def on_epoch(s: np.ndarray, t_s: float, indirect_h_m: float, params: np.ndarray)
     return min(max(z, 0.0), params[P_CEILING]) if math.isfinite(z) else math.nan
 
 
-@jit
+@jitable
 def fault_suspected(s: np.ndarray, t_s: float, params: np.ndarray) -> bool:
     """Is a sensor fault suspected at ``t_s``: a barometer spell open, or an implausible
     acceleration within ``max_hold_s``?  (The epoch's fix is then "degraded".)"""

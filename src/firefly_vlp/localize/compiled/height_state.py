@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from firefly_vlp.localize.compiled.model import jit
+from firefly_vlp.localize.compiled.model import jitable
 
 #: Event kinds (the record's first column; the dispatch's ``kind``).
 ACCELERATION, ATTITUDE, BAROMETER, EPOCH = 0, 1, 2, 3
@@ -36,7 +36,7 @@ N_WINDOW, N_ZEROS, N_SPELL, N_RECENT = 18, 19, 20, 21
 N_SCALARS = 22
 
 
-@jit
+@jitable
 def window_starts(params: np.ndarray) -> tuple[int, int, int, int, int, int]:
     """Where the windows start in a state row, and the row's length: the barometer window and
     its zeros (``baro_average_samples`` each), the open spell's residuals and readings and the
@@ -50,7 +50,7 @@ def window_starts(params: np.ndarray) -> tuple[int, int, int, int, int, int]:
     return window, zeros, spell, readings, recent, recent + m
 
 
-@jit
+@jitable
 def push_window(s: np.ndarray, count_at: int, start: int, size: int, value: float) -> None:
     """Append ``value`` to the window at ``start`` (capacity ``size``, count at ``count_at``),
     keeping its last ``size`` values: ``(*window, value)[-size:]``."""
@@ -64,7 +64,7 @@ def push_window(s: np.ndarray, count_at: int, start: int, size: int, value: floa
     s[start + size - 1] = value
 
 
-@jit
+@jitable
 def copy_row(source: np.ndarray, target: np.ndarray) -> None:
     for k in range(source.shape[0]):
         target[k] = source[k]

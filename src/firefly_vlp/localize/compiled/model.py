@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numba
+import numba.extending
 import numpy as np
 
 from firefly_vlp import channel
@@ -23,6 +24,15 @@ purge_stale_kernels()  # before any kernel loads (numba checks a cache against o
 
 #: IEEE arithmetic (a division by zero gives inf or NaN, as numpy's), compiled once per install.
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+#: The same arithmetic for a function that only kernels call (a kernel's helper): compiled
+#: inside the kernels that call it, without an entry from Python (no CPython or C wrapper to
+#: build and optimise for each helper), once per argument type whatever constants its callers
+#: pass (a dispatcher compiles again for each literal int: ``median(v, 0, n)``), and not cached
+#: on its own (the kernels' caches hold its code; a cache of its own would also share its file
+#: name with a ``jit`` entry of the same function).  From Python it is the plain function.  A
+#: first run compiles each helper in about half the time of a ``jit`` one.
+jitable = numba.extending.register_jitable(nogil=True, error_model="numpy", no_cfunc_wrapper=True)
 
 lambertian_pattern = jit(channel.lambertian_pattern)
 lambertian_w = jit(channel.lambertian_w)

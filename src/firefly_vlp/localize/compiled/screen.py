@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from firefly_vlp.localize import base
-from firefly_vlp.localize.compiled.barometer_screen import median
+from firefly_vlp.localize.compiled.barometer_screen import window_median
 from firefly_vlp.localize.compiled.model import direct_power_w, expected_reading_w, jit, led_power
 
 counts = jit(base.counts)  # the readings that count towards a fix (base.measured's rule)
@@ -45,7 +45,7 @@ def model_miss_rows(
                 miss[k] = abs(math.log(power_w[r, i] / e)) if e > 0 else math.inf
                 k += 1
         if k:  # no miss is NaN (a counted reading is finite and > 0; E <= 0 or NaN gives inf)
-            miss_out[r] = median(miss, 0, k)  # np.median's bits, for a fraction of np.sort's compile
+            miss_out[r] = window_median(miss, 0, k)  # np.median's bits, for a fraction of np.sort's compile
 
 
 @jit

@@ -9,6 +9,17 @@ from pathlib import Path
 import numba
 
 from firefly_vlp.localize.compiled.cache import kernel_dependencies, kernel_sources, purge_stale_kernels
+from firefly_vlp.localize.compiled.model import HELPERS
+
+
+def _compiled(value: object) -> bool:
+    """A kernel (a dispatcher) or a helper compiled inside kernels (``model.jitable``)."""
+    return isinstance(value, numba.core.registry.CPUDispatcher) or (callable(value) and value in HELPERS)
+
+
+def _function(value: object):  # type: ignore[no-untyped-def]
+    return getattr(value, "py_func", value)
+
 
 KERNEL_MODULES = (
     "firefly_vlp.localize.compiled.model",
@@ -32,21 +43,21 @@ def test_every_compiled_function_is_in_a_hashed_source() -> None:
     for name in KERNEL_MODULES:
         module = importlib.import_module(name)
         for value in vars(module).values():
-            if isinstance(value, numba.core.registry.CPUDispatcher):
+            if _compiled(value):
                 seen += 1
-                assert Path(value.py_func.__code__.co_filename).resolve() in sources, value
+                assert Path(_function(value).__code__.co_filename).resolve() in sources, value
     assert seen >= 20
 
 
-def _callees(function: numba.core.registry.CPUDispatcher) -> set[numba.core.registry.CPUDispatcher]:
+def _callees(function: object) -> set[object]:
     """The compiled functions ``function`` names: its globals, and their attributes (``model.f``)."""
     found = set()
-    scope = function.py_func.__globals__
-    names = function.py_func.__code__.co_names
+    scope = _function(function).__globals__
+    names = _function(function).__code__.co_names
     for name in names:
         value = scope.get(name)
         candidates = [value] + [getattr(value, n, None) for n in names if isinstance(value, type(numba))]
-        found.update(c for c in candidates if isinstance(c, numba.core.registry.CPUDispatcher))
+        found.update(c for c in candidates if _compiled(c))
     return found
 
 
@@ -56,13 +67,13 @@ def test_every_compiled_function_it_calls_is_among_a_kernel_files_dependencies()
     for name in (*KERNEL_MODULES, "firefly_vlp.flight.kernels", "firefly_vlp.simulate.compiled"):
         module = importlib.import_module(name)
         for value in vars(module).values():
-            if not isinstance(value, numba.core.registry.CPUDispatcher):
+            if not _compiled(value):
                 continue
-            if value.py_func.__module__ != name:
+            if _function(value).__module__ != name:
                 continue  # compiled here from another file's function: that file's
-            own = Path(value.py_func.__code__.co_filename).resolve()
+            own = Path(_function(value).__code__.co_filename).resolve()
             for callee in _callees(value):
-                where = Path(callee.py_func.__code__.co_filename).resolve()
+                where = Path(_function(callee).__code__.co_filename).resolve()
                 assert where in {p.resolve() for p in dependencies[own]}, (value, callee)
                 checked += 1
     assert checked >= 40

@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from firefly_vlp.localize.compiled.model import jit
+from firefly_vlp.localize.compiled.model import jit, jitable
 
 
 @jit
@@ -68,7 +68,7 @@ def polynomial_held(c: np.ndarray, x: np.ndarray, t: np.ndarray) -> tuple[np.nda
     return value, rate, curvature
 
 
-@jit
+@jitable
 def smoothstep_at(u: float) -> float:
     """Eq. 2 of trajectory at one point: S(clip(u, 0, 1)) = x³·(10 − 15x + 6x²), powers as
     numpy's ``x**3`` and ``x**2``.  At the ends, where a flight spends most of its samples, S is
@@ -82,7 +82,7 @@ def smoothstep_at(u: float) -> float:
     return u**3.0 * (10.0 - 15.0 * u + 6.0 * u**2.0)
 
 
-@jit
+@jitable
 def fade_at(t: float, rise_s: float, fall_s: float, ramp_s: float) -> float:
     """S((t − rise)/ramp)·S((fall − t)/ramp): 0 before ``rise_s`` and after ``fall_s``, 1
     between them once ``ramp_s`` has passed (the motors' ramp, the disturbances' fade)."""
@@ -98,7 +98,7 @@ def fades(t: np.ndarray, rise_s: float, fall_s: float, ramp_s: float) -> np.ndar
     return out
 
 
-@jit
+@jitable
 def sine_sum(frequency_hz: np.ndarray, phase_rad: np.ndarray, axis: int, t: float) -> float:
     """Σ_k sin(2π·f[k, axis]·t + ϕ[k, axis]) at one time, summed in k's order."""
     two_pi = 2 * np.pi
@@ -122,7 +122,7 @@ def sum_of_sines(
     return out
 
 
-@jit
+@jitable
 def roll_pitch_for_thrust(fx: float, fy: float, fz: float, psi: float) -> tuple[float, float]:
     """Eq. 2: roll and pitch whose body z axis is along the specific thrust (fx, fy, fz), for yaw
     ``psi``.  At zero yaw cos ψ = 1 and sin ψ = ψ (±0) without calling them: libm's own values."""

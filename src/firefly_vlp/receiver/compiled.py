@@ -19,13 +19,13 @@ import math
 
 import numpy as np
 
-from firefly_vlp.localize.compiled.model import jit
+from firefly_vlp.localize.compiled.model import jit, jitable
 
 #: numpy sums fewer values than this in order (``add.reduce`` of a row); more, pairwise.
 IN_ORDER_SUM_MAX = 7
 
 
-@jit
+@jitable
 def wrapped_phase(frequency_hz: float, phase_cycles: float, t: float, grid: float) -> float:
     """Eq. 1 of transmitters at one time: frac(f·t + φ/(2π)), the cycles snapped to 1/``grid``
     (a power of 2, so that multiplying by 1/grid is dividing by it, to the bit)."""
@@ -34,7 +34,7 @@ def wrapped_phase(frequency_hz: float, phase_cycles: float, t: float, grid: floa
     return cycles - np.floor(cycles)
 
 
-@jit
+@jitable
 def one_pole_level(u: float, duty_cycle: float, a: float, y0: float, y1: float) -> float:
     """Eqs. 4–5 of photodiode at phase ``u``: the one-pole's steady response to the 0/1 square
     wave, for a = T/τ and the levels y0, y1 of eq. 5 (:func:`.photodiode.one_pole_ends`);

@@ -10,6 +10,8 @@ copy of the equations.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
 
 import numba
 import numba.extending
@@ -32,19 +34,31 @@ jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 #: on its own (the kernels' caches hold its code; a cache of its own would also share its file
 #: name with a ``jit`` entry of the same function).  From Python it is the plain function.  A
 #: first run compiles each helper in about half the time of a ``jit`` one.
-jitable = numba.extending.register_jitable(nogil=True, error_model="numpy", no_cfunc_wrapper=True)
+_as_helper = numba.extending.register_jitable(nogil=True, error_model="numpy", no_cfunc_wrapper=True)
 
-lambertian_pattern = jit(channel.lambertian_pattern)
-lambertian_w = jit(channel.lambertian_w)
-lambertian_gradient = jit(channel.lambertian_gradient)
-total_power_w = jit(channel.total_power_w)
-direct_power_w = jit(channel.direct_power_w)
-visible = jit(channel.visible)
-parallel_distance_power = jit(channel.parallel_distance_power)
-distance_from_power = jit(channel.distance_from_power)
-up_axis_components = jit(channel.up_axis_components)
-expected_reading_w = jit(_testbed.expected_reading_w)  # a reading's mean: sqrt(M² + floor²)
-reading_log_std = jit(_testbed.reading_log_std)  # a reading's log spread: sqrt(σ² + (F / P)²)
+#: The functions compiled as helpers (:func:`jitable`), for the kernel cache's tests.
+HELPERS: set[Callable[..., Any]] = set()
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def jitable(function: _F) -> _F:
+    """``function`` (returned as it is) compiled as a helper where kernels call it."""
+    HELPERS.add(function)
+    return cast(_F, _as_helper(function))
+
+
+lambertian_pattern = jitable(channel.lambertian_pattern)
+lambertian_w = jitable(channel.lambertian_w)
+lambertian_gradient = jitable(channel.lambertian_gradient)
+total_power_w = jitable(channel.total_power_w)
+direct_power_w = jitable(channel.direct_power_w)
+visible = jitable(channel.visible)
+parallel_distance_power = jitable(channel.parallel_distance_power)
+distance_from_power = jitable(channel.distance_from_power)
+up_axis_components = jitable(channel.up_axis_components)
+expected_reading_w = jitable(_testbed.expected_reading_w)  # a reading's mean: sqrt(M² + floor²)
+reading_log_std = jitable(_testbed.reading_log_std)  # a reading's log spread: sqrt(σ² + (F / P)²)
 
 
 def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
@@ -78,7 +92,7 @@ def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
 _last_models: dict[float, tuple[Testbed, tuple]] = {}
 
 
-@jit
+@jitable
 def led_power(
     model: tuple, i: int, x: float, y: float, z: float, up: np.ndarray
 ) -> tuple[float, float, float, float, float, float, float, float]:
@@ -91,7 +105,7 @@ def led_power(
     return pr, vx, vy, vz, d, cos_psi, cos_theta, direct
 
 
-@jit
+@jitable
 def led_geometry(
     model: tuple, i: int, x: float, y: float, z: float, up: np.ndarray
 ) -> tuple[float, float, float, float, float, float]:
@@ -107,7 +121,7 @@ def led_geometry(
     return vx, vy, vz, d, cos_psi, cos_theta
 
 
-@jit
+@jitable
 def power_from_geometry(
     constant_w: float,
     order: float,
@@ -127,7 +141,7 @@ def power_from_geometry(
     return total_power_w(direct, diffuse_w), direct
 
 
-@jit
+@jitable
 def parallel_distance(model: tuple, i: int, power_w: float, z: float) -> float:
     """Eq. 3 for LED i's power ``power_w`` (:func:`~firefly_vlp.channel.parallel_distance`: of
     its line-of-sight part): NaN where it has none."""
@@ -136,12 +150,12 @@ def parallel_distance(model: tuple, i: int, power_w: float, z: float) -> float:
     return distance_from_power(ratio, model[2][i]) if ratio > 0 else math.nan
 
 
-@jit
+@jitable
 def clip(value: float, lo: float, hi: float) -> float:
     return min(max(value, lo), hi)
 
 
-@jit
+@jitable
 def anchor_squares(anchors: np.ndarray) -> np.ndarray:
     out = np.empty(anchors.shape[0])
     for i in range(anchors.shape[0]):

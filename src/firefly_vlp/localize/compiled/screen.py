@@ -10,12 +10,12 @@ import numpy as np
 
 from firefly_vlp.localize import base
 from firefly_vlp.localize.compiled.barometer_screen import window_median
-from firefly_vlp.localize.compiled.model import direct_power_w, expected_reading_w, jit, led_power
+from firefly_vlp.localize.compiled.model import direct_power_w, expected_reading_w, jit, jitable, led_power
 
-counts = jit(base.counts)  # the readings that count towards a fix (base.measured's rule)
+counts = jitable(base.counts)  # the readings that count towards a fix (base.measured's rule)
 
 
-@jit
+@jitable
 def model_miss_rows(
     model: tuple,
     floor_w: float,

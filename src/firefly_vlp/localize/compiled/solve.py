@@ -11,6 +11,7 @@ import numpy as np
 from firefly_vlp.localize.compiled.model import (
     clip,
     jit,
+    jitable,
     lambertian_gradient,
     led_power,
     parallel_distance,
@@ -21,7 +22,7 @@ from firefly_vlp.localize.compiled.model import (
 _MAX_FLOAT = np.finfo(np.float64).max
 
 
-@jit
+@jitable
 def _cost_and_jac(
     model: tuple,
     x: float,
@@ -57,7 +58,7 @@ def _cost_and_jac(
     return cost
 
 
-@jit
+@jitable
 def _finite_step(value: float) -> float:
     """np.nan_to_num of one step component: NaN -> 0, ±inf -> ± the largest float."""
     if math.isnan(value):
@@ -67,7 +68,7 @@ def _finite_step(value: float) -> float:
     return value
 
 
-@jit
+@jitable
 def _ml_row(
     model: tuple,
     log_p: np.ndarray,
@@ -161,7 +162,7 @@ def ml_rows(
             xy_out[row, 0], xy_out[row, 1], evals_out[row], cost_out[row] = x, y, evals, cost
 
 
-@jit
+@jitable
 def ml_inputs_row(
     power: np.ndarray,
     usable: np.ndarray,
@@ -196,7 +197,7 @@ def ml_inputs_rows(
         ml_inputs_row(power[row], usable[row], floor[row], log_var, log_p_out[row], inv_sigma_out[row])
 
 
-@jit
+@jitable
 def ls_gain_row(anchors_xy: np.ndarray, ok: np.ndarray, gain: np.ndarray) -> None:
     """Eq. 5 as a matrix G = (AᵀA)⁻¹·Aᵀ (2, L) for one epoch (see
     :func:`~firefly_vlp.localize.trilateration.linear_ls_gain`), written into ``gain``; NaN where

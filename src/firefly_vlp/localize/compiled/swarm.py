@@ -16,6 +16,7 @@ import numpy as np
 
 from firefly_vlp.localize.compiled.model import (
     jit,
+    jitable,
     lambertian_w,
     led_geometry,
     total_power_w,
@@ -28,13 +29,13 @@ from firefly_vlp.localize.compiled.vector_pow import pow_positive
 _TO_UNIT = 1.0 / 9007199254740992.0
 
 
-@jit
+@jitable
 def _unit(raw: np.uint64) -> float:
     """numpy's ``Generator.random`` from one raw 64-bit output: (raw >> 11)·2⁻⁵³."""
     return float(raw >> np.uint64(11)) * _TO_UNIT
 
 
-@jit
+@jitable
 def _fitness(
     model: tuple,
     position: np.ndarray,

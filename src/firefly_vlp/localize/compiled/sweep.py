@@ -7,10 +7,10 @@ import math
 
 import numpy as np
 
-from firefly_vlp.localize.compiled.model import anchor_squares, jit, parallel_distance, total_power_w
+from firefly_vlp.localize.compiled.model import anchor_squares, jit, jitable, parallel_distance, total_power_w
 
 
-@jit
+@jitable
 def _sweep_row(
     scale: np.ndarray,
     ok: np.ndarray,

@@ -8,7 +8,8 @@ arithmetic, which :mod:`.models` documents and the filter calls.
   eq. 1 and eq. 2 compiled from :mod:`~firefly_vlp.channel`'s source) and the noise's
   expected reading (:func:`~firefly_vlp.testbed.expected_reading_w`, compiled from its source);
 * :func:`power_update`: the gated iterated EKF update with one epoch's powers;
-* :func:`scalar_update`: the Kalman update with one scalar measurement.
+* :func:`scalar_update`: the Kalman update with one scalar measurement;
+* :func:`epoch_readings`: what a power epoch's update takes from its readings alone.
 
 The IMU's event functions are :mod:`.events`'.  Imported on first use (by
 :class:`~firefly_vlp.localize.fusion.FusionFilter` and the model functions), not with the
@@ -21,8 +22,10 @@ import math
 
 import numpy as np
 
+from firefly_vlp import testbed as _testbed
 from firefly_vlp.localize.compiled.linalg import solve
 from firefly_vlp.localize.compiled.model import (
+    direct_power_w,
     expected_reading_w,
     jit,
     lambertian_gradient,
@@ -30,6 +33,9 @@ from firefly_vlp.localize.compiled.model import (
     up_axis_components,
     visible,
 )
+from firefly_vlp.localize.compiled.screen import counts
+
+present = jit(_testbed._present)  # a reading exists: finite and positive (Noise.usable's rule)
 
 #: The state's dimension: position (3), velocity (3), barometer offset, the LEDs' common gain
 #: (log) and order errors.
@@ -231,6 +237,9 @@ def power_update(
     n = log_p.shape[0]
     if not usable.any():
         return 0, 0, 0
+    # Products by numba's @ (the BLAS numpy's @ calls: the same bits); the element-wise sums,
+    # gathers and copies in loops, which compile in a fraction of the time array expressions,
+    # fancy indexing and slice copies take (numba's generic machinery for a few additions).
     up = np.empty(3)
     up[0], up[1], up[2] = up_axis_components(attitude[0], attitude[1], attitude[2])
     log_e = np.empty(n)
@@ -240,41 +249,112 @@ def power_update(
     keep = usable.copy()
     gated = 0
     spent = 0
-    new_x = x
+    new_x = x.copy()
+    step = np.empty(DIM)
+    innovation = np.empty(n)
+    rows = np.empty(n, dtype=np.int64)
+    k = 0
     hk = np.zeros((0, DIM))
     gain = np.zeros((DIM, 0))
     for it in range(iterations):
         power_model(model, floor_w, tiny_w, x_i, up, log_e, h, cos_psi)
         spent += 1
         # IEKF: linearise at x_i, innovation relative to the prior.
-        innovation = log_p - log_e - h @ (x - x_i)
+        for j in range(DIM):
+            step[j] = x[j] - x_i[j]
+        moved = h @ step
+        for i in range(n):
+            innovation[i] = log_p[i] - log_e[i] - moved[i]
         if it == 0:
             for i in range(n):
                 hc = h[i] @ cov
-                s_ii = (hc * h[i]).sum() + r_var[i]
+                s_ii = 0.0
+                for j in range(DIM):
+                    s_ii += hc[j] * h[i, j]
+                s_ii += r_var[i]
                 trusted = usable[i] and cos_psi[i] >= cos_trusted
                 keep[i] = trusted and innovation[i] ** 2 <= gate_sigma**2 * s_ii
                 gated += 1 if trusted and not keep[i] else 0
             if not keep.any():
                 return 0, gated, spent
-        rows = np.nonzero(keep)[0]
-        hk = np.ascontiguousarray(h[rows])
-        s = hk @ cov @ hk.T + np.diag(r_var[rows])
-        gain = solve(s, hk @ cov).T  # np.linalg.solve's bits, compiled in a fraction of its time
+        k = 0
+        for i in range(n):
+            if keep[i]:
+                rows[k] = i
+                k += 1
+        hk = np.empty((k, DIM))
+        kept = np.empty(k)
+        for a in range(k):
+            kept[a] = innovation[rows[a]]
+            for j in range(DIM):
+                hk[a, j] = h[rows[a], j]
+        hp = hk @ cov
+        s = hp @ hk.T
+        for a in range(k):
+            for b in range(k):
+                s[a, b] += r_var[rows[a]] if a == b else 0.0  # + diag(R), as numpy adds it
+        gain = solve(s, hp).T  # np.linalg.solve's bits, compiled in a fraction of its time
         if hold_vertical:
-            gain[2, :] = 0.0
-            gain[5, :] = 0.0
-            gain[_B, :] = 0.0
-        new_x = x + gain @ innovation[rows]
-        x_i = new_x
+            for a in range(k):
+                gain[2, a] = gain[5, a] = gain[_B, a] = 0.0
+        moved = gain @ kept
+        for j in range(DIM):
+            new_x[j] = x[j] + moved[j]
+            x_i[j] = new_x[j]
     if hold_vertical:
-        a = np.eye(DIM) - gain @ hk
-        new_cov = a @ cov @ a.T + gain @ np.diag(r_var[rows]) @ gain.T
+        r_kept = np.zeros((k, k))
+        for a in range(k):
+            r_kept[a, a] = r_var[rows[a]]
+        a_matrix = gain @ hk
+        for i in range(DIM):
+            for j in range(DIM):
+                a_matrix[i, j] = (1.0 if i == j else 0.0) - a_matrix[i, j]  # I − K H
+        new_cov = a_matrix @ cov @ a_matrix.T
+        noise = gain @ r_kept @ gain.T
+        for i in range(DIM):
+            for j in range(DIM):
+                new_cov[i, j] += noise[i, j]
     else:
-        new_cov = cov - gain @ hk @ cov
-    # Element by element: a slice copy compiles numba's formatted shape-mismatch error (seconds).
+        new_cov = gain @ hk @ cov
+        for i in range(DIM):
+            for j in range(DIM):
+                new_cov[i, j] = cov[i, j] - new_cov[i, j]
     for i in range(DIM):
         x[i] = new_x[i]
         for j in range(DIM):
             cov[i, j] = 0.5 * (new_cov[i, j] + new_cov[j, i])
     return int(keep.sum()), gated, spent
+
+
+@jit
+def epoch_readings(
+    power: np.ndarray,
+    ceilings_w: np.ndarray,
+    diffuse_w: np.ndarray,
+    floor_w: float,
+    strong_w: float,
+    usable: np.ndarray,
+    line_of_sight: np.ndarray,
+    tallies: np.ndarray,
+) -> None:
+    """Into ``usable`` and ``line_of_sight`` (n, L) and ``tallies`` (n, 3), for the readings
+    ``power`` (n, L): each reading usable (``Noise.usable``: it exists and, where the receiver
+    clips, lies below its ceiling ``ceilings_w`` (L,; empty: none)), its line-of-sight part
+    (channel eq. 1b inverted, with the diffuse terms ``diffuse_w``), and per epoch how many
+    are usable, strong (line of sight at least ``strong_w``) and count towards a fix
+    (``base.counts`` with the noise floor ``floor_w``)."""
+    clips = ceilings_w.shape[0] > 0
+    for k in range(power.shape[0]):
+        n_usable = n_strong = n_counted = 0
+        for i in range(power.shape[1]):
+            reading = power[k, i]
+            ok = present(reading) and not (clips and not reading < ceilings_w[i])
+            direct = direct_power_w(reading, diffuse_w[i])
+            usable[k, i], line_of_sight[k, i] = ok, direct
+            if ok:
+                n_usable += 1
+                if direct >= strong_w:
+                    n_strong += 1
+            if counts(ok, direct, floor_w):
+                n_counted += 1
+        tallies[k, 0], tallies[k, 1], tallies[k, 2] = n_usable, n_strong, n_counted

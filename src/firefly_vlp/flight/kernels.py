@@ -31,6 +31,23 @@ import numpy as np
 from firefly_vlp.localize.compiled.model import jit, jitable
 
 
+@jitable
+def _count_at_or_below(x: np.ndarray, value: float) -> int:
+    """``np.searchsorted(x, value, side="right")`` for ascending ``x``: how many of x are <= value
+    (all of them for a NaN, which numpy sorts last), by bisection (a fraction of the compile of
+    numba's generic searchsorted)."""
+    if value != value:
+        return x.shape[0]
+    lo, hi = 0, x.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if x[mid] <= value:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
 @jit
 def polynomial_held(c: np.ndarray, x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Value, first and second derivative (n, D) at ``t`` (n,) of the piecewise polynomial with
@@ -48,7 +65,7 @@ def polynomial_held(c: np.ndarray, x: np.ndarray, t: np.ndarray) -> tuple[np.nda
         inside = start <= t[i] <= end
         ti = min(max(t[i], start), end)
         if not (x[j] <= ti < x[j + 1]):  # times come sorted: mostly the last interval again
-            j = min(max(np.searchsorted(x, ti, side="right") - 1, 0), m - 1)
+            j = min(max(_count_at_or_below(x, ti) - 1, 0), m - 1)
         s = ti - x[j]
         power[0] = 1.0
         for kp in range(1, k):

@@ -72,8 +72,8 @@ def _fitness(
                 out[j] += diff * diff  # (eq. 7)
 
 
-@jit
-def draws(states: np.ndarray, raw_draws: np.ndarray, e: int, step: int, units: np.ndarray) -> None:
+@jitable
+def epoch_draws(states: np.ndarray, raw_draws: np.ndarray, e: int, step: int, units: np.ndarray) -> None:
     """Epoch e's uniform draws of one step (the start's, step 0, or an iteration's) into
     ``units`` (2, 3, P), [half, axis, particle], from the epoch's PCG64 state (``states`` (m, 4),
     :func:`~.pcg64.states_of`; advanced in place) when ``states`` has rows, else from its raw
@@ -97,6 +97,10 @@ def draws(states: np.ndarray, raw_draws: np.ndarray, e: int, step: int, units: n
                     units[half, k, j] = _unit(r[half, j, k])
 
 
+#: :func:`epoch_draws` with an entry from Python (its test).
+draws = jit(epoch_draws)
+
+
 @jit
 def swarm_rows(
     model: tuple,
@@ -116,7 +120,7 @@ def swarm_rows(
 ) -> None:
     """The particle swarm of :func:`~firefly_vlp.localize.pso._swarm` (eq. 8-9), epoch by epoch:
     targets Pr/Pt (m, L), usable LEDs (m, L), transmit powers (L,), each epoch's uniform draws
-    (:func:`draws`: its PCG64 state (m, 4), or its raw outputs (m, iterations + 1, 2, P, 3)),
+    (:func:`epoch_draws`: its PCG64 state (m, 4), or its raw outputs (m, iterations + 1, 2, P, 3)),
     the box.  Writes the swarm bests (m, 3)."""
     x = np.empty((3, n_particles))
     v = np.empty((3, n_particles))
@@ -128,7 +132,7 @@ def swarm_rows(
     level = np.array([0.0, 0.0, 1.0])
     swarm_best = np.empty(3)
     for e in range(target.shape[0]):
-        draws(states, raw_draws, e, 0, units)
+        epoch_draws(states, raw_draws, e, 0, units)
         for k in range(3):
             for j in range(n_particles):
                 x[k, j] = lower[k] + (upper[k] - lower[k]) * units[0, k, j]
@@ -139,7 +143,7 @@ def swarm_rows(
         for k in range(3):
             swarm_best[k] = best_x[k, g]
         for it in range(1, iterations + 1):
-            draws(states, raw_draws, e, it, units)
+            epoch_draws(states, raw_draws, e, it, units)
             for k in range(3):
                 sb, lo, hi, vm = swarm_best[k], lower[k], upper[k], v_max[k]
                 for j in range(n_particles):

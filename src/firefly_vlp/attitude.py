@@ -22,8 +22,12 @@ import math
 
 import numpy as np
 
-from firefly_vlp.flight.quadrotor import GRAVITY_MPS2 as STANDARD_GRAVITY_MPS2
 from firefly_vlp.testbed import FloatArray
+
+#: Standard gravity (m/s²): the 1 g the accelerometer reads at rest and a quadrotor's thrust
+#: holds up (``flight.quadrotor.GRAVITY_MPS2`` is this); here, not in ``flight``, so that the
+#: localizers that need it do not import the simulator's flight package.
+STANDARD_GRAVITY_MPS2 = 9.80665
 
 #: Gains of the Crazyflie's complementary estimator (2·0.4 and 2·0.001).
 KP, KI = 0.8, 0.002

@@ -32,3 +32,16 @@ def test_version_is_the_clis_own(capsys: pytest.CaptureFixture[str]) -> None:
 def test_other_commands_go_to_the_cli(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["locate", "no-such-flight.mat", "--method", "firefly", "--out", "x.csv"]) == 2
     assert "no-such-flight.mat" in capsys.readouterr().err
+
+
+def test_the_cli_imports_neither_scipy_nor_numba_nor_the_simulator() -> None:
+    """Every command pays ``import firefly_vlp.cli``: scipy (calibration, trajectories), numba
+    (the kernels) and the simulator's flight package are imported where a command needs them."""
+    heavy = ("scipy", "numba", "firefly_vlp.flight", "matplotlib")
+    code = (
+        "import sys; import firefly_vlp.cli; "
+        f"loaded = [m for m in {heavy!r} if m in sys.modules]; "
+        "assert not loaded, f'imported: {loaded}'"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert run.returncode == 0, run.stderr

@@ -45,11 +45,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from firefly_vlp.attitude import STANDARD_GRAVITY_MPS2 as GRAVITY_MPS2
 from firefly_vlp.errors import InputError
 from firefly_vlp.flight.trajectory import Kinematics, Trajectory
 from firefly_vlp.testbed import FloatArray
-
-GRAVITY_MPS2 = 9.80665
 
 
 def attitude_for_thrust(specific_thrust_mps2: ArrayLike, yaw_rad: ArrayLike = 0.0) -> FloatArray:

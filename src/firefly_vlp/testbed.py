@@ -136,12 +136,12 @@ class Noise:
         receiver clips, below its ceiling (:attr:`saturation_w`)."""
         readings = np.asarray(readings_w, dtype=float)
         ok = _present(readings)
-        if self._saturation_w is not None:
-            ok &= readings < self._saturation_w
+        if self.ceilings_w is not None:
+            ok &= readings < self.ceilings_w
         return ok
 
     @cached_property
-    def _saturation_w(self) -> FloatArray | None:
+    def ceilings_w(self) -> FloatArray | None:
         """:attr:`saturation_w` as an array (None: no clipping), built once per noise."""
         return _frozen(list(self.saturation_w)) if self.saturation_w else None
 

@@ -44,7 +44,7 @@ def window_median(values: np.ndarray, start: int, n: int) -> float:
     return ordered[half] if n % 2 else (ordered[half - 1] + ordered[half]) / 2
 
 
-#: :func:`window_median` with an entry from Python (fusion's barometer guard, at every sample).
+#: :func:`window_median` with an entry from Python (its bit-for-bit test against ``np.median``).
 median = jit(window_median)
 
 

@@ -43,7 +43,7 @@ def epoch_readings(testbed: Testbed, power_w: np.ndarray, min_snr: float) -> lis
     usable = np.empty(power.shape, dtype=bool)
     line_of_sight = np.empty(power.shape)
     tallies = np.empty((len(power), 3), dtype=np.int64)
-    ceilings = _NO_CEILINGS if noise._saturation_w is None else noise._saturation_w
+    ceilings = _NO_CEILINGS if noise.ceilings_w is None else noise.ceilings_w
     diffuse, floor = read_only(testbed.diffuse_powers_w), noise.floor_w
     readings_of(power, ceilings, diffuse, floor, min_snr * floor, usable, line_of_sight, tallies)
     rows = zip(usable, line_of_sight, *tallies.T.tolist(), strict=True)

@@ -25,13 +25,30 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def child(out_json: str, argv: list[str]) -> None:
-    """(In the fresh process.)  Run the CLI with ``argv`` under the compile listener; write to
-    ``out_json`` the CPU seconds per module, each top-level kernel's signature count, the total."""
+    """(In the fresh process.)  Run the CLI with ``argv`` under the compile listeners; write to
+    ``out_json`` the CPU seconds per module, per function and per phase (numba's passes and
+    LLVM's: each less the time of what is nested in it), each compiled function's signature
+    count (a kernel's entry from Python, or a helper compiled inside kernels), the total."""
+    import numba.core.codegen as codegen
     import numba.core.event as event
 
     by_module: dict[str, float] = defaultdict(float)
+    by_function: dict[str, float] = defaultdict(float)
     signatures: dict[str, int] = defaultdict(int)
+    helper_signatures: dict[str, list[str]] = defaultdict(list)
+    phases: dict[str, float] = defaultdict(float)
     stack: list[list[float]] = []  # [start CPU, CPU of the compiles nested in it]
+    phase_stack: list[list] = []  # [phase, start CPU, CPU of the phases nested in it]
+
+    def enter(phase: str) -> None:
+        phase_stack.append([phase, time.process_time(), 0.0])
+
+    def leave() -> None:
+        phase, start, nested = phase_stack.pop()
+        spent = time.process_time() - start
+        phases[phase] += spent - nested
+        if phase_stack:
+            phase_stack[-1][2] += spent
 
     class Listener(event.Listener):
         def on_start(self, ev: event.Event) -> None:
@@ -41,17 +58,64 @@ def child(out_json: str, argv: list[str]) -> None:
             start, nested = stack.pop()
             spent = time.process_time() - start
             function = ev.data["dispatcher"].py_func
+            name = f"{function.__module__}.{function.__qualname__}"
             by_module[function.__module__] += spent - nested
+            by_function[name] += spent - nested
             if stack:
                 stack[-1][1] += spent
+                helper_signatures[name].append(str(ev.data["args"]))
             else:  # called from Python: a kernel's entry, one compile per signature
-                signatures[f"{function.__module__}.{function.__qualname__}"] += 1
+                signatures[name] += 1
 
+    class Passes(event.Listener):
+        def on_start(self, ev: event.Event) -> None:
+            enter(ev.data["name"].split(" [")[0])
+
+        def on_end(self, ev: event.Event) -> None:
+            leave()
+
+    def kind(library: object) -> str:
+        """A kernel's library (it has an entry from Python) or a helper's (linked into kernels)."""
+        module = library._final_module  # type: ignore[attr-defined]
+        entry = any(
+            f.name.startswith(("_ZN7cpython", "cfunc.")) for f in module.functions if not f.is_declaration
+        )
+        return "kernel" if entry else "helper"
+
+    def timed(cls: type, method: str, phase: str, by_kind: bool = False) -> None:
+        original = getattr(cls, method)
+
+        def wrapper(self: object, *args: object, **kwargs: object) -> object:
+            enter(f"{phase} ({kind(self)}s)" if by_kind else phase)
+            try:
+                return original(self, *args, **kwargs)
+            finally:
+                leave()
+
+        setattr(cls, method, wrapper)
+
+    timed(codegen.CPUCodeLibrary, "add_ir_module", "llvm: IR text, parse, function passes")
+    timed(codegen.CPUCodeLibrary, "_optimize_functions", "llvm: function passes")
+    timed(codegen.CPUCodeLibrary, "finalize", "llvm: link, verify", by_kind=True)
+    timed(codegen.CPUCodeLibrary, "_optimize_final_module", "llvm: module passes (O3)", by_kind=True)
+    timed(codegen.JITCodeLibrary, "_finalize_specific", "llvm: machine code", by_kind=True)
     event.register("numba:compile", Listener())
+    event.register("numba:run_pass", Passes())
     from firefly_vlp.cli import main
 
     status = main(argv)
-    Path(out_json).write_text(json.dumps({"modules": by_module, "signatures": signatures, "status": status}))
+    Path(out_json).write_text(
+        json.dumps(
+            {
+                "modules": by_module,
+                "functions": by_function,
+                "signatures": signatures,
+                "helper_signatures": helper_signatures,
+                "phases": phases,
+                "status": status,
+            }
+        )
+    )
 
 
 def first_run_compile(root: Path = ROOT) -> dict:
@@ -83,7 +147,7 @@ def first_run_compile(root: Path = ROOT) -> dict:
     return figures
 
 
-def print_first_run_compile(root: Path = ROOT) -> None:
+def print_first_run_compile(root: Path = ROOT, verbose: bool = False) -> None:
     figures = first_run_compile(root)
     ours: dict[str, float] = {}
     numba_own = 0.0
@@ -105,10 +169,27 @@ def print_first_run_compile(root: Path = ROOT) -> None:
     print(
         f"  {kernels} kernels entered from Python; compiled for more than one signature: {several or 'none'}"
     )
+    if verbose:
+        print("by phase (CPU s, each less what is nested in it):")
+        for phase, seconds in sorted(figures["phases"].items(), key=lambda item: -item[1]):
+            if seconds >= 0.05:
+                print(f"  {seconds:6.2f} s  {phase}")
+        print("by function (CPU s; signatures compiled inside kernels, where more than one):")
+        for name, seconds in sorted(figures["functions"].items(), key=lambda item: -item[1]):
+            inner = figures["helper_signatures"].get(name, [])
+            if seconds >= 0.1 or len(inner) > 1:
+                print(
+                    f"  {seconds:6.2f} s  {name}  [{len(inner)} inside]"
+                    if inner
+                    else f"  {seconds:6.2f} s  {name}"
+                )
+                for args in sorted(set(inner)) if len(set(inner)) > 1 else ():
+                    print(f"             {args}")
 
 
 if __name__ == "__main__":
     if sys.argv[1:2] == ["--child"]:
         child(sys.argv[2], sys.argv[3:])
     else:
-        print_first_run_compile(Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT)
+        trees = [arg for arg in sys.argv[1:] if arg != "--verbose"]
+        print_first_run_compile(Path(trees[0]) if trees else ROOT, verbose="--verbose" in sys.argv)

@@ -37,16 +37,19 @@ def child(out_json: str, argv: list[str]) -> None:
     signatures: dict[str, int] = defaultdict(int)
     helper_signatures: dict[str, list[str]] = defaultdict(list)
     phases: dict[str, float] = defaultdict(float)
+    libraries: dict[str, float] = defaultdict(float)  # LLVM's module passes and machine code, per library
     stack: list[list[float]] = []  # [start CPU, CPU of the compiles nested in it]
     phase_stack: list[list] = []  # [phase, start CPU, CPU of the phases nested in it]
 
     def enter(phase: str) -> None:
         phase_stack.append([phase, time.process_time(), 0.0])
 
-    def leave() -> None:
+    def leave(library: str | None = None) -> None:
         phase, start, nested = phase_stack.pop()
         spent = time.process_time() - start
         phases[phase] += spent - nested
+        if library is not None:
+            libraries[library] += spent - nested
         if phase_stack:
             phase_stack[-1][2] += spent
 
@@ -90,7 +93,7 @@ def child(out_json: str, argv: list[str]) -> None:
             try:
                 return original(self, *args, **kwargs)
             finally:
-                leave()
+                leave(f"{self.name} ({kind(self)})" if by_kind else None)  # type: ignore[attr-defined]
 
         setattr(cls, method, wrapper)
 
@@ -112,6 +115,7 @@ def child(out_json: str, argv: list[str]) -> None:
                 "signatures": signatures,
                 "helper_signatures": helper_signatures,
                 "phases": phases,
+                "libraries": libraries,
                 "status": status,
             }
         )
@@ -174,6 +178,9 @@ def print_first_run_compile(root: Path = ROOT, verbose: bool = False) -> None:
         for phase, seconds in sorted(figures["phases"].items(), key=lambda item: -item[1]):
             if seconds >= 0.05:
                 print(f"  {seconds:6.2f} s  {phase}")
+        print("LLVM's link, module passes and machine code by library (CPU s):")
+        for name, seconds in sorted(figures["libraries"].items(), key=lambda item: -item[1])[:30]:
+            print(f"  {seconds:6.2f} s  {name}")
         print("by function (CPU s; signatures compiled inside kernels, where more than one):")
         for name, seconds in sorted(figures["functions"].items(), key=lambda item: -item[1]):
             inner = figures["helper_signatures"].get(name, [])

@@ -75,3 +75,45 @@ def test_asking_a_linked_only_library_for_a_function_finishes_it() -> None:
     assert library._linked_only
     assert library.get_pointer_to_function(name) != 0
     assert not library._linked_only
+
+
+def _compiles(module: str) -> list[object]:
+    """The functions numba compiled (one per compile) for a kernel of ``module`` calling a helper
+    (``leaf``) both directly and through another helper."""
+
+    def leaf(v: float) -> float:
+        return v * v + 1.0
+
+    def middle(v: float) -> float:
+        return leaf(v) / 2.0
+
+    def kernel(v: float) -> float:
+        return leaf(v) + middle(v)
+
+    options = {
+        "nogil": True,
+        "error_model": "numpy",
+        "no_cfunc_wrapper": True,
+    }  # model.jitable's, model.jit's
+    for function in (leaf, middle, kernel):
+        function.__module__ = module
+    for function in (leaf, middle):
+        numba.extending.register_jitable(**options)(function)
+    compiles: list[object] = []
+
+    class Count(numba.core.event.Listener):
+        def on_start(self, ev: numba.core.event.Event) -> None:
+            compiles.append(ev.data["dispatcher"].py_func.__name__)
+
+        def on_end(self, ev: numba.core.event.Event) -> None:
+            pass
+
+    with numba.core.event.install_listener("numba:compile", Count()):
+        assert numba.njit(**options)(kernel)(3.0) == 10.0 + 5.0
+    return compiles
+
+
+def test_a_helper_called_by_a_kernel_and_by_a_helper_compiles_once() -> None:
+    assert linking.install()
+    assert _compiles("firefly_vlp._linking_probe") == ["kernel", "leaf", "middle"]
+    assert _compiles("someone_elses_code") == ["kernel", "leaf", "middle", "leaf"]  # numba's own

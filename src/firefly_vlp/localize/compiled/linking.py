@@ -7,7 +7,8 @@ function only other compiled functions call: a kernel's helper (:func:`.model.ji
 numba's own implementation of ``np.empty`` or ``np.dot`` for one signature.  Such a library is
 only ever linked into the libraries of its callers (its functions become ``linkonce_odr`` copies
 there), which optimise it again at O3 with the rest of the kernel and emit the kernel's machine
-code.  Its own O3 pass and machine code are never used: a third of a first run's compile.
+code.  Its own O3 pass and machine code are never used (nor are its function passes needed:
+its kernels' O3 pipeline simplifies each function before inlining it).
 
 :func:`install` makes numba leave that work out for the libraries created while one of this
 package's functions compiles, when the library defines no entry (neither numba's CPython wrapper
@@ -17,18 +18,29 @@ address (then as numba does it).  Everything else (a kernel's own library, and w
 outside this package's compiles: a user's own numba code) is numba's as it is.  A kernel's machine
 code then comes from the same IR through the same O3 pipeline, once instead of after a first O3
 of each helper's part: the same arithmetic (no fast-math: LLVM may not reorder a floating-point
-operation), checked bit for bit by the kernels' tests.
+operation), checked bit for bit (``tests/localize/test_kernel_linking.py``, and every method's
+estimates on the real flights against numba's own path).
 
 A helper's environment (the pointer numba fills with the function's ``Environment``) is set once
 a module that defines it is in numba's execution engine: the first kernel that links the helper.
+
+And a helper compiled once for all its callers: numba compiles a helper (an ``overload``, what
+``register_jitable`` makes) again for each set of its caller's compile flags, so a helper called
+both from a kernel and from another helper (which differ in having a CPython entry only) is typed,
+lowered and optimised twice, for the same arguments.  The entries a caller has do not change how
+its helpers compile (numba passes a caller's error model, fast-math, runtime and inlining flags on
+to its helpers, never its entries): during this package's compiles, a helper (ours, or numba's
+own such as ``np.empty``'s) is compiled once per argument types and the rest of its caller's
+flags.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from numba.core import codegen, event
+from numba.core import codegen, event, targetconfig
 from numba.core.compiler_lock import require_global_compiler_lock
+from numba.core.typing import templates
 
 #: Our functions' modules (a compile of one of them marks the libraries created meanwhile).
 PACKAGE = "firefly_vlp."
@@ -44,6 +56,7 @@ _compiling: list[bool] = []  # per compile in progress (nested): is it one of ou
 _ours = 0  # how many of the compiles in progress are ours (numba compiles under one lock)
 _pending_envs: dict[str, Any] = {}  # environments whose pointer no module in the engine defines yet
 _installed: list[codegen.JITCPUCodegen] = []
+_numbas_get_impl: Any = None  # numba's _OverloadFunctionTemplate._get_impl
 
 
 class _OurCompiles(event.Listener):
@@ -60,26 +73,36 @@ class _OurCompiles(event.Listener):
         _ours -= _compiling.pop()
 
 
+def _only_linked(module: Any) -> bool:
+    """A library's own functions (before its callees are linked in) are compiled Python
+    functions (numba's mangled names), none an entry: not numba's runtime library, no callback."""
+    names = [fn.name for fn in module.functions if not fn.is_declaration]
+    return bool(names) and all(
+        n.startswith(COMPILED_PREFIX) and not n.startswith(ENTRY_PREFIXES) for n in names
+    )
+
+
 class LinkedLibrary(codegen.JITCodeLibrary):
     """numba's library of JIT code; one created during this package's compile that has no entry
     is finished for linking only (:mod:`this module <.linking>`): one whose own functions are all
-    compiled Python functions without an entry (:meth:`_only_linked`)."""
+    compiled Python functions without an entry (:func:`_only_linked`); its function passes are
+    left to its kernels too."""
 
     def __init__(self, codegen: codegen.JITCPUCodegen, name: str) -> None:
         super().__init__(codegen, name)
         self._ours = _ours > 0
         self._linked_only = False
 
-    def _only_linked(self) -> bool:
-        """Its own functions (before its callees are linked in) are compiled Python functions
-        (numba's mangled names), none an entry: not numba's runtime library, no callback."""
-        names = [fn.name for fn in self._final_module.functions if not fn.is_declaration]
-        return bool(names) and all(
-            n.startswith(COMPILED_PREFIX) and not n.startswith(ENTRY_PREFIXES) for n in names
-        )
+    def _optimize_functions(self, ll_module: Any) -> None:
+        """numba's function passes over a module added to the library, except for a helper's
+        own (its kernels' O3 pipeline simplifies each function before it inlines it)."""
+        if self._ours and _only_linked(ll_module):
+            ll_module.data_layout = self._codegen._data_layout  # as numba's
+            return
+        super()._optimize_functions(ll_module)
 
     def finalize(self) -> None:
-        if not self._ours or not self._only_linked():
+        if not self._ours or not _only_linked(self._final_module):
             super().finalize()
             return
         require_global_compiler_lock()
@@ -160,8 +183,39 @@ def install() -> bool:
         return False  # another target or another library already: left as it is
     if not all(hasattr(codegen.JITCodeLibrary, name) for name in _NUMBAS):
         return False
+    if not all(hasattr(templates._OverloadFunctionTemplate, name) for name in ("_build_impl", "_get_impl")):
+        return False
+    if not hasattr(targetconfig.ConfigStack, "top_or_none"):
+        return False
+    global _numbas_get_impl
+    _numbas_get_impl = templates._OverloadFunctionTemplate._get_impl
+    templates._OverloadFunctionTemplate._get_impl = _get_impl  # type: ignore[method-assign]
     cg._library_class = LinkedLibrary
     cg.set_env = _set_env.__get__(cg)  # type: ignore[method-assign]
     event.register("numba:compile", _OurCompiles())
     _installed.append(cg)
     return True
+
+
+#: The caller's flags that do not change how a helper compiles: its own entries (numba's
+#: ``CPUTargetOptions.finalize`` hands its helpers ``nrt``, ``fastmath``, ``error_model`` and
+#: ``forceinline``, nothing else).
+_ENTRY_FLAGS = ("no_cpython_wrapper", "no_cfunc_wrapper")
+
+
+def _get_impl(self: Any, args: tuple, kws: dict) -> Any:
+    """numba's ``_OverloadFunctionTemplate._get_impl``: during one of this package's compiles,
+    keyed on the caller's flags without its entries."""
+    if not _ours:
+        return _numbas_get_impl(self, args, kws)
+    flags = targetconfig.ConfigStack.top_or_none()
+    if flags is not None:
+        flags = flags.copy()
+        for name in _ENTRY_FLAGS:
+            setattr(flags, name, True)
+    cache_key = self.context, tuple(args), tuple(kws.items()), flags
+    try:
+        return self._impl_cache[cache_key]
+    except KeyError:
+        pass
+    return self._build_impl(cache_key, args, kws)

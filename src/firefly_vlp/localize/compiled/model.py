@@ -26,8 +26,11 @@ from firefly_vlp.testbed import Testbed
 checked_sources()  # purged before any kernel loads (numba checks a cache against one file only)
 linking.install()  # helpers optimised once, inside their kernels, before any kernel compiles
 
-#: IEEE arithmetic (a division by zero gives inf or NaN, as numpy's), compiled once per install.
-jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+#: IEEE arithmetic (a division by zero gives inf or NaN, as numpy's), compiled once per install;
+#: called from Python and from other kernels, never through a C function pointer (so without
+#: the C wrapper numba otherwise builds, optimises and turns into machine code for each).
+_NO_C_ENTRY: dict[str, Any] = {"no_cfunc_wrapper": True}  # (an option numba's type stubs leave out)
+jit = numba.njit(cache=True, nogil=True, error_model="numpy", **_NO_C_ENTRY)
 
 #: The same arithmetic for a function that only kernels call (a kernel's helper): compiled
 #: inside the kernels that call it, without an entry from Python (no CPython or C wrapper to

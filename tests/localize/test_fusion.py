@@ -171,3 +171,19 @@ def test_a_filter_knocked_off_horizontally_finds_its_way_back(every_epoch: bool)
     if not every_epoch:
         full = Fusion(params=FusionParams(fix_every_epoch=True)).locate(log).evals_per_fix
         assert np.mean(evals) < 0.5 * full
+
+
+def test_the_barometer_error_states_are_sized_by_the_parameters_and_reduce_to_the_nine(
+    synthetic_log: FlightLog,
+) -> None:
+    """Off (the default) the filter has nine states; on, eleven (the offset's drift rate and
+    the barometer's wander).  With both spreads negligible the eleven-state filter is the
+    nine-state one: the same estimates to well below a millimetre."""
+    off = FusionParams()
+    negligible = FusionParams(baro_rate_std_mps=1e-9, baro_wander_std_m=1e-9)
+    assert FusionFilter(synthetic_log.testbed, off, 0.2).x.shape == (9,)
+    assert FusionFilter(synthetic_log.testbed, negligible, 0.2).cov.shape == (11, 11)
+    nine = Fusion(params=off).locate(synthetic_log)
+    eleven = Fusion(params=negligible).locate(synthetic_log)
+    assert np.array_equal(nine.status, eleven.status)
+    np.testing.assert_allclose(eleven.position_m, nine.position_m, atol=1e-6)

@@ -50,22 +50,25 @@ def test_a_re_anchoring_moves_the_step_detectors_memory_and_is_no_step() -> None
     assert _taken(unshifted, (0.03 * rng.standard_normal(10)).tolist(), 1.0)  # the bug it guards
 
 
-def test_a_height_reset_puts_the_drone_where_the_barometer_reads_it() -> None:
-    """After a reset to the barometer's height z = reading − b, the filter predicts that very
-    reading (z + b), as uncertain as the reading alone, whatever the offset's own uncertainty
-    and correlations (they move the height against it), and its covariance stays one."""
+@pytest.mark.parametrize("baro_states", [False, True])
+def test_a_height_reset_puts_the_drone_where_the_barometer_reads_it(baro_states: bool) -> None:
+    """After a reset to the barometer's height z = reading − b (− w, with the barometer's
+    error states), the filter predicts that very reading, as uncertain as the reading alone,
+    whatever the error states' own uncertainty and correlations (they move the height against
+    them), and its covariance stays one."""
     from firefly_vlp.localize.fusion.guards import height_reset
-    from firefly_vlp.localize.fusion.models import DIM, B, barometer_measurement
+    from firefly_vlp.localize.fusion.models import DIM, DIM_BARO, barometer_error, barometer_measurement
 
+    n = DIM_BARO if baro_states else DIM
     rng = np.random.default_rng(3)
-    a = rng.normal(size=(DIM, DIM))
-    cov = a @ a.T * 0.01 + np.eye(DIM) * 1e-3  # every state uncertain and correlated
-    x = rng.normal(size=DIM) * 0.1
+    a = rng.normal(size=(n, n))
+    cov = a @ a.T * 0.01 + np.eye(n) * 1e-3  # every state uncertain and correlated
+    x = rng.normal(size=n) * 0.1
     reading, std = 1.3, 0.2
-    z = reading - x[B]
+    z = reading - barometer_error(x)
     x2, cov2 = height_reset(x, cov, z, std)
     predicted, h = barometer_measurement(x2)
-    assert predicted == pytest.approx(reading)
+    assert predicted == pytest.approx(reading) and len(h) == n
     assert h @ cov2 @ h == pytest.approx(std**2)
     assert x2[5] == 0.0 and np.allclose(cov2, cov2.T)
     assert np.all(np.linalg.eigvalsh(cov2) > -1e-12)  # still a covariance

@@ -12,8 +12,12 @@ from firefly_vlp.layout import height_range
 from firefly_vlp.localize.fusion import FusionParams, transition_matrix
 from firefly_vlp.localize.fusion.models import (
     DIM,
+    DIM_BARO,
+    B,
     C,
+    D,
     M,
+    W,
     barometer_measurement,
     bound_measurement,
     horizontal_update,
@@ -39,17 +43,30 @@ def numeric_jacobian(f, x: np.ndarray, step: float = STEP) -> np.ndarray:  # typ
     return np.stack(columns, axis=-1)
 
 
-def random_state(testbed: Testbed, rng: np.random.Generator) -> np.ndarray:
+def random_state(testbed: Testbed, rng: np.random.Generator, n: int = DIM) -> np.ndarray:
+    """A state of size ``n`` (DIM, or DIM_BARO with the barometer's drift rate and wander)."""
     low, high = height_range(testbed, 0.3, "test")
     room = np.asarray(testbed.room_m)
-    x = np.zeros(DIM)
+    x = np.zeros(n)
     x[:2] = rng.uniform(0.2, room[:2] - 0.2)
     x[2] = rng.uniform(low, high)
     x[3:6] = rng.normal(0.0, 0.5, 3)
     x[6] = rng.normal(0.0, 0.2)
     x[C] = rng.normal(0.0, 0.3)  # the LEDs' common gain (log) and order errors
     x[M] = rng.uniform(-3.0, 0.5)
+    if n > W:
+        x[D] = rng.normal(0.0, 0.02)  # the barometer offset's drift rate and its wander
+        x[W] = rng.normal(0.0, 0.1)
     return x
+
+
+#: The barometer's error states on (their sizes: FusionParams' docstring, measured on t1-t4).
+BARO_STATES = {
+    "baro_rate_std_mps": 0.018,
+    "baro_rate_walk_mps_per_sqrt_s": 0.003,
+    "baro_wander_std_m": 0.107,
+    "baro_wander_time_s": 0.87,
+}
 
 
 def clear_of_the_edges(testbed: Testbed, x: np.ndarray, up: np.ndarray, step: float) -> bool:
@@ -135,24 +152,26 @@ def test_the_leds_common_errors_are_a_testbed_of_other_gains_and_orders() -> Non
         np.testing.assert_allclose(value, np.log(np.sqrt(m**2 + testbed.noise.floor_w**2)), rtol=1e-9)
 
 
-@pytest.mark.parametrize("horizontal", [False, True])
-def test_the_process_model_jacobian_is_the_transition_matrix(horizontal: bool) -> None:
+@pytest.mark.parametrize(("horizontal", "baro_states"), [(False, False), (True, False), (False, True)])
+def test_the_process_model_jacobian_is_the_transition_matrix(horizontal: bool, baro_states: bool) -> None:
     """∂f/∂x of the prediction's mean is F(dt), and ∂f/∂a the kinematic input (dt²/2, dt) on the
-    driven axes; the mean's covariance is F P Fᵀ + Q."""
-    prm = FusionParams(use_horizontal_acceleration=horizontal)
+    driven axes; the mean's covariance is F P Fᵀ + Q (with the barometer's error states too)."""
+    prm = FusionParams(use_horizontal_acceleration=horizontal, **(BARO_STATES if baro_states else {}))
+    n = DIM_BARO if baro_states else DIM
     rng = np.random.default_rng(4)
     for dt in (0.001, 0.01, 0.05, 0.7):
-        x = random_state(Testbed.paper(), rng)
+        x = random_state(Testbed.paper(), rng, n)
         a = rng.normal(0.0, 2.0, 3)
-        mean = lambda s, a=a, dt=dt: predict(s, np.zeros((DIM, DIM)), a, dt, prm)[0]  # noqa: E731
+        mean = lambda s, a=a, dt=dt: predict(s, np.zeros((n, n)), a, dt, prm)[0]  # noqa: E731
         f = transition_matrix(dt, prm)
+        assert f.shape == (n, n)
         np.testing.assert_allclose(numeric_jacobian(mean, x), f, atol=1e-8)
-        by_input = numeric_jacobian(lambda u, x=x, dt=dt: predict(x, np.zeros((DIM, DIM)), u, dt, prm)[0], a)
-        expected = np.zeros((DIM, 3))
+        by_input = numeric_jacobian(lambda u, x=x, dt=dt: predict(x, np.zeros((n, n)), u, dt, prm)[0], a)
+        expected = np.zeros((n, 3))
         for axis in [0, 1, 2] if horizontal else [2]:
             expected[axis, axis], expected[3 + axis, axis] = dt * dt / 2, dt
         np.testing.assert_allclose(by_input, expected, atol=1e-8)
-        cov = np.diag(rng.uniform(0.01, 1.0, DIM))
+        cov = np.diag(rng.uniform(0.01, 1.0, n))
         np.testing.assert_allclose(predict(x, cov, a, dt, prm)[1], f @ cov @ f.T + process_noise(dt, prm))
 
 
@@ -171,12 +190,41 @@ def test_the_vertical_process_noise_is_white_acceleration_integrated() -> None:
     assert np.all(np.linalg.eigvalsh(q) >= -1e-15)
 
 
-def test_the_barometer_and_bound_models_jacobians() -> None:
+def test_the_barometer_error_states_are_a_drifting_offset_and_a_gauss_markov_wander() -> None:
+    """The offset b integrates its drift rate ḃ, a random walk of σ_ḃ (Q's (b, ḃ) block is
+    ∫₀^dt Φ(s) [0, 1]ᵀ σ_ḃ² [0, 1] Φ(s)ᵀ ds beside b's own walk); the wander w is Gauss-Markov:
+    its variance, predicted from zero, tends to σ_w², and it decays by e^(−dt/τ_w)."""
+    prm = FusionParams(**BARO_STATES)
+    dt = 0.3
+    s = np.linspace(0.0, dt, 20001)
+    g = np.stack([s, np.ones_like(s)])
+    exact = np.trapezoid(g[:, None, :] * g[None, :, :] * prm.baro_rate_walk_mps_per_sqrt_s**2, s, axis=-1)
+    exact[0, 0] += prm.baro_drift_std_m_per_sqrt_s**2 * dt
+    q = process_noise(dt, prm)
+    np.testing.assert_allclose(q[np.ix_([B, D], [B, D])], exact, rtol=1e-6)
+    assert np.all(np.linalg.eigvalsh(q) >= -1e-15)
+    f = transition_matrix(dt, prm)
+    assert f[B, D] == dt and f[W, W] == pytest.approx(math.exp(-dt / prm.baro_wander_time_s))
+    x, cov = np.zeros(DIM_BARO), np.zeros((DIM_BARO, DIM_BARO))
+    for _ in range(100):  # 30 s, some 34 time constants
+        x, cov = predict(x, cov, np.zeros(3), dt, prm)
+    assert cov[W, W] == pytest.approx(prm.baro_wander_std_m**2, rel=1e-9)
+    # The nine states' model is the eleven's first nine rows and columns (the rate's walk
+    # apart, which adds to the offset's variance), and off the filter has nine states.
+    off, wander = FusionParams(), FusionParams(baro_wander_std_m=0.1)
+    assert not off.baro_states and wander.baro_states
+    np.testing.assert_array_equal(transition_matrix(dt, wander)[:DIM, :DIM], transition_matrix(dt, off))
+    np.testing.assert_array_equal(process_noise(dt, wander)[:DIM, :DIM], process_noise(dt, off))
+    assert process_noise(dt, off).shape == (DIM, DIM)
+
+
+@pytest.mark.parametrize("n", [DIM, DIM_BARO])
+def test_the_barometer_and_bound_models_jacobians(n: int) -> None:
     rng = np.random.default_rng(5)
     for _ in range(5):
-        x = random_state(Testbed.ceiling(), rng)
+        x = random_state(Testbed.ceiling(), rng, n)
         value, row = barometer_measurement(x)
-        assert value == pytest.approx(x[2] + x[6])
+        assert value == pytest.approx(x[2] + x[B] + (x[W] if n > W else 0.0)) and len(row) == n
         np.testing.assert_allclose(numeric_jacobian(lambda s: barometer_measurement(s)[0], x), row, atol=1e-9)
         for axis in range(3):
             value, row = bound_measurement(x, axis)
@@ -235,26 +283,28 @@ def test_the_2d_fix_update_moves_the_horizontal_state_only() -> None:
     np.testing.assert_allclose(kc, block - gain @ h @ block, atol=1e-12)
 
 
-def test_a_held_power_update_moves_neither_the_height_nor_the_barometer_offset() -> None:
+@pytest.mark.parametrize("n", [DIM, DIM_BARO])
+def test_a_held_power_update_moves_neither_the_height_nor_the_barometer_offset(n: int) -> None:
     """The powers' update while the barometer is suspect (``hold_vertical``): the height, its
-    speed and the barometer's offset and their variances stay as they were, however they
+    speed and the barometer's offset (its drift rate and wander too, where the state has them)
+    and their variances stay as they were, however they
     correlate; the horizontal state moves as without the hold when nothing correlates with the
     vertical; the covariance stays symmetric positive."""
     testbed = Testbed.firefly_logs()
     rng = np.random.default_rng(22)
-    x = random_state(testbed, rng)
+    x = random_state(testbed, rng, n)
     x[C] = x[M] = 0.0
     x[2] = 1.2
-    prm = FusionParams()
+    prm = FusionParams(**(BARO_STATES if n > W else {}))
     attitude = np.zeros(3)
     truth = x[:3] + np.array([0.2, -0.1, 0.3])
     up = receiver_up_axis(attitude)
     log_e, _ = power_measurement(testbed, np.concatenate([truth, x[3:]]), up)
     power = np.exp(log_e)
     usable = testbed.noise.usable(power)
-    a = rng.normal(size=(DIM, DIM))
-    cov = a @ a.T / DIM * 0.05 + 0.01 * np.eye(DIM)
-    vertical = [2, 5, 6]
+    a = rng.normal(size=(n, n))
+    cov = a @ a.T / n * 0.05 + 0.01 * np.eye(n)
+    vertical = [2, 5, B, D, W] if n > W else [2, 5, B]
     inputs = (testbed, x, cov, power, usable, attitude, prm)
     held_x, held_cov, used, _, _ = power_update(*inputs, hold_vertical=True)
     assert used >= 3

@@ -168,7 +168,8 @@ class FusionSmoother:
         from firefly_vlp.localize.fusion import kernels  # numba: imported on first use
 
         prm = self.params  # the steps' F (models.transition_matrix), all at once
-        f = kernels.transitions(dt, prm.horizontal_velocity_time_s, prm.power_common_time_s)
+        tau = (prm.horizontal_velocity_time_s, prm.power_common_time_s, prm.baro_wander_time_s)
+        f = kernels.transitions(dt, *tau, x_prior.shape[1])
         breaks = np.diff(resets, prepend=0) > 0  # the steps at which the filter overruled itself
         x_s, p_s = rts_smooth(x_prior, p_prior, x_post, p_post, f, breaks)
         x_s[:, :3] = forward.recording.clip(x_s[:, :3])

@@ -26,9 +26,9 @@ from firefly_vlp.localize.fusion.kernels import predict
 #: acceleration and of the latest strong one (``knock_mps2``); the vertical bias's running sum
 #: and count (inputs.debias); the latest attitude (3,).
 S_A, S_T, S_ACC_T, S_FAULT_T, S_KNOCK_T, S_SUM_Z, S_COUNT, S_ATT, S_SIZE = 0, 3, 4, 5, 6, 7, 8, 9, 12
-#: The parameters' layout: max_hold_s, the process model's seven (models.process_arguments),
+#: The parameters' layout: max_hold_s, the process model's ten (models.process_arguments),
 #: whether the horizontal acceleration drives the state, and the input rules' limits.
-Q_HOLD, Q_PROCESS, Q_HORIZONTAL, Q_IMPLAUSIBLE, Q_BIAS_N, Q_MAX_ACC, Q_KNOCK = 0, 1, 8, 9, 10, 11, 12
+Q_HOLD, Q_PROCESS, Q_HORIZONTAL, Q_IMPLAUSIBLE, Q_BIAS_N, Q_MAX_ACC, Q_KNOCK = 0, 1, 11, 12, 13, 14, 15
 #: The event codes of :func:`imu_run`'s table.
 EV_ACCELERATION, EV_ATTITUDE, EV_OTHER = 0, 1, 2
 
@@ -65,6 +65,9 @@ def advance(s: np.ndarray, x: np.ndarray, cov: np.ndarray, t_s: float, q: np.nda
                 q[p + 4],
                 q[p + 5],
                 q[p + 6],
+                q[p + 7],
+                q[p + 8],
+                q[p + 9],
                 horizontal,
             )
             t = end

@@ -34,9 +34,9 @@ from firefly_vlp.localize.fusion.guards import (
 from firefly_vlp.localize.fusion.init import fix_xy, initial_state, initialise_xy
 from firefly_vlp.localize.fusion.manoeuvre import ManoeuvreLevel
 from firefly_vlp.localize.fusion.models import (
-    BAROMETER_ROW,
     B,
     P,
+    barometer_error,
     barometer_measurement,
     horizontal_update,
     model_arrays,
@@ -243,13 +243,13 @@ class FusionFilter(TakeoffPad):
             if verdict is Verdict.REANCHOR:
                 self._reanchor(run)
             if verdict is Verdict.USE:
-                self._kernels.scalar_update(self.x, self.cov, BAROMETER_ROW, innovation, s)  # in place
+                self._kernels.scalar_update(self.x, self.cov, h, innovation, s)  # in place
                 self._keep_above_pad()
             return
         if (
             self._liftoff is None
             and self._pad_m is not None
-            and reading - x[B] < self._pad_m - prm.pad_hold_sigma * prm.baro_std_m
+            and reading - barometer_error(x) < self._pad_m - prm.pad_hold_sigma * prm.baro_std_m
         ):
             verdict, run = self._guard.below_the_pad(innovation)  # the spin-up dip, or a step
             if verdict is Verdict.REANCHOR:
@@ -261,7 +261,7 @@ class FusionFilter(TakeoffPad):
             # filter's height ran off (a knock integrated) and gates the barometer out.
             # The LEDs arbitrate: the height at which the latest epoch's 2D solve
             # explains the powers better is the one believed.
-            baro_height = reading - x[B]
+            baro_height = reading - barometer_error(x)
             epoch = self._last_epoch if t_s - self._last_power_t <= prm.max_coast_s else None
             # A height outside the room is no candidate, however the powers fit it.
             in_room = self._lo[2] <= baro_height <= self._hi[2]
@@ -274,7 +274,7 @@ class FusionFilter(TakeoffPad):
             return
         if verdict is Verdict.DROP:
             return
-        self._kernels.scalar_update(x, cov, BAROMETER_ROW, innovation, s)  # in place (x is self.x)
+        self._kernels.scalar_update(x, cov, h, innovation, s)  # in place (x is self.x)
         self._keep_above_pad()
 
     def power(self, t_s: float, power_w: np.ndarray, readings: EpochReadings | None = None) -> FusionFix:

@@ -26,7 +26,7 @@ from enum import Enum
 import numpy as np
 
 from firefly_vlp.localize.fusion.init import fixes_at
-from firefly_vlp.localize.fusion.models import B
+from firefly_vlp.localize.fusion.models import B, W
 from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.testbed import Testbed
 
@@ -201,22 +201,26 @@ def reanchor(
 
 
 def height_reset(x: np.ndarray, cov: np.ndarray, z_m: float, std_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """The height set to the barometer's, z = reading − b (σ ``std_m`` for the reading), its
-    speed zeroed (spread 0.3 m/s).  The new height is that function of the barometer's offset,
-    so its covariance is the offset's, against it: var z = σ² + P_bb and cov(z, s) = −cov(b, s)
-    for every other state s (the old height's correlations go with it; zeroing them instead
-    left the covariance indefinite wherever b was correlated with the position or the LEDs'
-    states), so that the barometer's predicted reading z + b is as uncertain as the reading."""
+    """The height set to the barometer's, z = reading − e (e the barometer's error the state
+    holds: b, or b + w with the wander; σ ``std_m`` for the reading), its speed zeroed (spread
+    0.3 m/s).  The new height is that function of the barometer's error states, so its
+    covariance is theirs, against them: var z = σ² + var e and cov(z, s) = −cov(e, s) for
+    every other state s (the old height's correlations go with it; zeroing them instead left
+    the covariance indefinite wherever b was correlated with the position or the LEDs'
+    states), so that the barometer's predicted reading z + e is as uncertain as the reading."""
     x = x.copy()
     x[2], x[5] = z_m, 0.0
     cov = cov.copy()
-    against = -cov[B]  # cov(z, ·) = −cov(b, ·), with the states as they are
+    wander = len(x) > W
+    # cov(z, ·) = −cov(e, ·), with the states as they are.
+    against = -(cov[B] + cov[W]) if wander else -cov[B]
     against[[2, 5]] = 0.0
     cov[[2, 5], :] = 0.0
     cov[:, [2, 5]] = 0.0
     cov[2, :] = against
     cov[:, 2] = against
-    cov[2, 2], cov[5, 5] = std_m**2 - against[B], 0.3**2
+    var_e = -(against[B] + against[W]) if wander else -against[B]
+    cov[2, 2], cov[5, 5] = std_m**2 + var_e, 0.3**2
     return x, cov
 
 

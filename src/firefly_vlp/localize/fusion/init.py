@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from firefly_vlp.localize.firefly import trilaterate_twice
-from firefly_vlp.localize.fusion.models import DIM, P
+from firefly_vlp.localize.fusion.models import P, state_dim
 from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.testbed import Testbed
 
@@ -23,10 +23,12 @@ def initial_state(
     """The prior: at rest mid-room at the take-off height ``z0_m`` (known to
     ``initial_z_std_m`` when the log gives it, to the room's height when not)."""
     z0_std = prm.initial_z_std_m if takeoff_known else room_m[2]
-    x = np.zeros(DIM)
+    x = np.zeros(state_dim(prm))
     x[P] = [*(0.5 * room_m[:2]), z0_m]
     common = [prm.power_gain_std**2, prm.power_order_std**2]  # the LEDs' common errors' priors
-    cov = np.diag([prm.initial_xy_std_m**2] * 2 + [z0_std**2] + [0.1**2] * 3 + [0.05**2] + common)
+    # The barometer's drift rate and wander, where the state has them: their stationary spreads.
+    baro = [prm.baro_rate_std_mps**2, prm.baro_wander_std_m**2] if prm.baro_states else []
+    cov = np.diag([prm.initial_xy_std_m**2] * 2 + [z0_std**2] + [0.1**2] * 3 + [0.05**2] + common + baro)
     return x, cov
 
 

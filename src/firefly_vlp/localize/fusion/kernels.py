@@ -38,23 +38,32 @@ from firefly_vlp.localize.compiled.screen import counts
 present = jit(_testbed._present)  # a reading exists: finite and positive (Noise.usable's rule)
 
 #: The state's dimension: position (3), velocity (3), barometer offset, the LEDs' common gain
-#: (log) and order errors.
+#: (log) and order errors; with the barometer's error states (``FusionParams.baro_states``)
+#: its drift rate and wander too (:data:`DIM_BARO`).  The kernels take the size from the
+#: arrays they are given (``x.shape[0]``), so a filter without those states keeps the nine.
 DIM = 9
+DIM_BARO = 11
 _B = 6
 _C = 7
 _M = 8
+_D = 9
+_W = 10
 #: The lowest Lambertian order the order error may bring an LED to.
 _LOWEST_ORDER = 0.5
 
 
 @jit
-def transition(dt: float, tau_s: float, tau_c: float) -> np.ndarray:
-    """F over ``dt`` for the horizontal velocity's time constant ``tau_s`` and the LEDs'
-    common errors' ``tau_c`` (inf: constants) (see models)."""
+def transition(dt: float, tau_s: float, tau_c: float, tau_w: float, n: int) -> np.ndarray:
+    """F (n, n) over ``dt`` for the horizontal velocity's time constant ``tau_s``, the LEDs'
+    common errors' ``tau_c`` (inf: constants) and, for a state of :data:`DIM_BARO`, the
+    barometer wander's ``tau_w`` (see models)."""
     phi = math.exp(-dt / tau_s)
-    f = np.eye(DIM)
+    f = np.eye(n)
     f[2, 5] = dt
     f[_C, _C] = f[_M, _M] = math.exp(-dt / tau_c)
+    if n > _W:
+        f[_B, _D] = dt  # the offset integrates its drift rate
+        f[_W, _W] = math.exp(-dt / tau_w)
     for axis in range(2):
         f[axis, 3 + axis] = tau_s * (1 - phi)
         f[3 + axis, 3 + axis] = phi
@@ -62,24 +71,36 @@ def transition(dt: float, tau_s: float, tau_c: float) -> np.ndarray:
 
 
 @jit
-def transitions(dt: np.ndarray, tau_s: float, tau_c: float) -> np.ndarray:
-    """:func:`transition` over each of the steps ``dt`` (n,): (n, DIM, DIM)."""
-    f = np.empty((dt.shape[0], DIM, DIM))
+def transitions(dt: np.ndarray, tau_s: float, tau_c: float, tau_w: float, n: int) -> np.ndarray:
+    """:func:`transition` over each of the steps ``dt`` (k,): (k, n, n)."""
+    f = np.empty((dt.shape[0], n, n))
     for k in range(dt.shape[0]):
-        f_k = transition(dt[k], tau_s, tau_c)
-        for i in range(DIM):  # element by element: a slice copy compiles numba's shape error
-            for j in range(DIM):
+        f_k = transition(dt[k], tau_s, tau_c, tau_w, n)
+        for i in range(n):  # element by element: a slice copy compiles numba's shape error
+            for j in range(n):
                 f[k, i, j] = f_k[i, j]
     return f
 
 
 @jit
 def process_noise(
-    dt: float, q_h: float, q_z: float, sigma_b: float, sigma_c: float, sigma_m: float, tau_c: float
+    dt: float,
+    q_h: float,
+    q_z: float,
+    sigma_b: float,
+    sigma_c: float,
+    sigma_m: float,
+    tau_c: float,
+    sigma_d: float,
+    sigma_w: float,
+    tau_w: float,
+    n: int,
 ) -> np.ndarray:
-    """Q over ``dt`` (see models): white acceleration of density q_h, q_h, q_z; σ_b²·dt; the
-    LEDs' common gain and order errors' Gauss-Markov σ²·(1 − e^(−2dt/τ_c)), σ = σ_c, σ_m."""
-    q = np.zeros((DIM, DIM))
+    """Q (n, n) over ``dt`` (see models): white acceleration of density q_h, q_h, q_z; σ_b²·dt;
+    the LEDs' common gain and order errors' Gauss-Markov σ²·(1 − e^(−2dt/τ_c)), σ = σ_c, σ_m;
+    for a state of :data:`DIM_BARO`, the barometer drift rate's random walk σ_d (integrated
+    into the offset as an acceleration is into a position) and its wander's σ_w²·(1 − e^(−2dt/τ_w))."""
+    q = np.zeros((n, n))
     for axis in range(3):
         density = q_z if axis == 2 else q_h
         q_a = density**2
@@ -89,6 +110,11 @@ def process_noise(
     q[_B, _B] = sigma_b**2 * dt
     q[_C, _C] = sigma_c**2 * -math.expm1(-2 * dt / tau_c)
     q[_M, _M] = sigma_m**2 * -math.expm1(-2 * dt / tau_c)
+    if n > _W:
+        q[_B, _B] += sigma_d**2 * dt**3 / 3
+        q[_B, _D] = q[_D, _B] = sigma_d**2 * dt**2 / 2
+        q[_D, _D] = sigma_d**2 * dt
+        q[_W, _W] = sigma_w**2 * -math.expm1(-2 * dt / tau_w)
     return q
 
 
@@ -105,14 +131,19 @@ def predict(
     sigma_c: float,
     sigma_m: float,
     tau_c: float,
+    sigma_d: float,
+    sigma_w: float,
+    tau_w: float,
     horizontal: bool,
 ) -> None:
-    """In place: x ← F x + the held acceleration's kinematics on the driven axes, P ← F P Fᵀ + Q."""
-    f = transition(dt, tau_s, tau_c)
+    """In place: x ← F x + the held acceleration's kinematics on the driven axes, P ← F P Fᵀ + Q
+    (the state's size that of ``x``)."""
+    n = x.shape[0]
+    f = transition(dt, tau_s, tau_c, tau_w, n)
     x_old = x.copy()
-    for i in range(DIM):
+    for i in range(n):
         total = 0.0
-        for k in range(DIM):
+        for k in range(n):
             total += f[i, k] * x_old[k]
         x[i] = total
     for axis in (2, 0, 1):
@@ -120,17 +151,17 @@ def predict(
             x[axis] += 0.5 * a[axis] * dt * dt
             x[3 + axis] += a[axis] * dt
     # F P Fᵀ + Q, in loops: small matrices, where a BLAS call costs more than its arithmetic.
-    fp = np.zeros((DIM, DIM))
-    for i in range(DIM):
-        for k in range(DIM):
+    fp = np.zeros((n, n))
+    for i in range(n):
+        for k in range(n):
             if f[i, k] != 0.0:
-                for j in range(DIM):
+                for j in range(n):
                     fp[i, j] += f[i, k] * cov[k, j]
-    q = process_noise(dt, q_h, q_z, sigma_b, sigma_c, sigma_m, tau_c)
-    for i in range(DIM):
-        for j in range(DIM):
+    q = process_noise(dt, q_h, q_z, sigma_b, sigma_c, sigma_m, tau_c, sigma_d, sigma_w, tau_w, n)
+    for i in range(n):
+        for j in range(n):
             total = 0.0
-            for k in range(DIM):
+            for k in range(n):
                 total += fp[i, k] * f[j, k]
             cov[i, j] = total + q[i, j]
 
@@ -146,7 +177,7 @@ def power_model(
     jacobian: np.ndarray,
     cos_psi: np.ndarray,
 ) -> None:
-    """Into ``log_expected`` (L,), ``jacobian`` (L, DIM) and ``cos_psi`` (L,): log E_i at state
+    """Into ``log_expected`` (L,), ``jacobian`` (L, state size) and ``cos_psi`` (L,): log E_i at state
     ``x`` for the receiver's up axis ``up``, its Jacobian (∇ log E = M·∇M / E², ∇M that of the
     line-of-sight part: the diffuse term does not move), and each LED's emission cosine.
     E = max(sqrt(M² + floor²), ``tiny_w``).
@@ -159,7 +190,7 @@ def power_model(
     for i in range(log_expected.shape[0]):
         pr, vx, vy, vz, d, c_psi, c_theta, direct = led_power(model, i, x[0], x[1], x[2], up)
         cos_psi[i] = c_psi
-        for k in range(DIM):
+        for k in range(jacobian.shape[1]):
             jacobian[i, k] = 0.0
         seen = visible(c_psi, c_theta, model[4])
         order = max(orders[i] + x[_M], _LOWEST_ORDER)
@@ -187,9 +218,10 @@ def scalar_update(x: np.ndarray, cov: np.ndarray, h: np.ndarray, innovation: flo
     its innovation variance s = h P hᵀ + r."""
     gain = cov @ h / s
     hp = h @ cov
-    for i in range(DIM):
+    dim = x.shape[0]
+    for i in range(dim):
         x[i] += gain[i] * innovation
-        for j in range(DIM):
+        for j in range(dim):
             cov[i, j] -= gain[i] * hp[j]
 
 
@@ -199,11 +231,12 @@ def keep_in_room(x: np.ndarray, cov: np.ndarray, low: np.ndarray, high: np.ndarr
     above) projected onto them, each a measurement "coordinate = bound" of variance
     ``bound_var`` that moves the correlated states along (a barometer that reads the drone above
     the ceiling has its offset moved), then clipped, the speed into a bound it sits on zeroed."""
+    dim = x.shape[0]
     for axis in range(3):
         value = x[axis]
         bound = min(max(value, low[axis]), high[axis])
         if bound != value:
-            h = np.zeros(DIM)
+            h = np.zeros(dim)
             h[axis] = 1.0
             scalar_update(x, cov, h, bound - value, cov[axis, axis] + bound_var)
     for axis in range(3):
@@ -233,8 +266,9 @@ def power_update(
     """In place, the gated iterated EKF update (see models.power_update) of ``x`` and ``cov``
     at the receiver's ``attitude``: (LEDs used, LEDs gated out among the trusted, model
     evaluations).  ``hold_vertical``: a Schmidt update that moves neither the height, its speed
-    nor the barometer's offset (their gain rows zeroed, the covariance in Joseph form)."""
-    n = log_p.shape[0]
+    nor the barometer's offset (nor its drift rate and wander, where the state has them; their
+    gain rows zeroed, the covariance in Joseph form)."""
+    n, dim = log_p.shape[0], x.shape[0]
     if not usable.any():
         return 0, 0, 0
     # Products by numba's @ (the BLAS numpy's @ calls: the same bits); the element-wise sums,
@@ -243,24 +277,24 @@ def power_update(
     up = np.empty(3)
     up[0], up[1], up[2] = up_axis_components(attitude[0], attitude[1], attitude[2])
     log_e = np.empty(n)
-    h = np.zeros((n, DIM))
+    h = np.zeros((n, dim))
     cos_psi = np.empty(n)
     x_i = x.copy()
     keep = usable.copy()
     gated = 0
     spent = 0
     new_x = x.copy()
-    step = np.empty(DIM)
+    step = np.empty(dim)
     innovation = np.empty(n)
     rows = np.empty(n, dtype=np.int64)
     k = 0
-    hk = np.zeros((0, DIM))
-    gain = np.zeros((DIM, 0))
+    hk = np.zeros((0, dim))
+    gain = np.zeros((dim, 0))
     for it in range(iterations):
         power_model(model, floor_w, tiny_w, x_i, up, log_e, h, cos_psi)
         spent += 1
         # IEKF: linearise at x_i, innovation relative to the prior.
-        for j in range(DIM):
+        for j in range(dim):
             step[j] = x[j] - x_i[j]
         moved = h @ step
         for i in range(n):
@@ -269,7 +303,7 @@ def power_update(
             for i in range(n):
                 hc = h[i] @ cov
                 s_ii = 0.0
-                for j in range(DIM):
+                for j in range(dim):
                     s_ii += hc[j] * h[i, j]
                 s_ii += r_var[i]
                 trusted = usable[i] and cos_psi[i] >= cos_trusted
@@ -282,11 +316,11 @@ def power_update(
             if keep[i]:
                 rows[k] = i
                 k += 1
-        hk = np.empty((k, DIM))
+        hk = np.empty((k, dim))
         kept = np.empty(k)
         for a in range(k):
             kept[a] = innovation[rows[a]]
-            for j in range(DIM):
+            for j in range(dim):
                 hk[a, j] = h[rows[a], j]
         hp = hk @ cov
         s = hp @ hk.T
@@ -297,8 +331,10 @@ def power_update(
         if hold_vertical:
             for a in range(k):
                 gain[2, a] = gain[5, a] = gain[_B, a] = 0.0
+                if dim > _W:  # the barometer's drift rate and wander too
+                    gain[_D, a] = gain[_W, a] = 0.0
         moved = gain @ kept
-        for j in range(DIM):
+        for j in range(dim):
             new_x[j] = x[j] + moved[j]
             x_i[j] = new_x[j]
     if hold_vertical:
@@ -306,22 +342,22 @@ def power_update(
         for a in range(k):
             r_kept[a, a] = r_var[rows[a]]
         a_matrix = gain @ hk
-        for i in range(DIM):
-            for j in range(DIM):
+        for i in range(dim):
+            for j in range(dim):
                 a_matrix[i, j] = (1.0 if i == j else 0.0) - a_matrix[i, j]  # I − K H
         new_cov = a_matrix @ cov @ a_matrix.T
         noise = gain @ r_kept @ gain.T
-        for i in range(DIM):
-            for j in range(DIM):
+        for i in range(dim):
+            for j in range(dim):
                 new_cov[i, j] += noise[i, j]
     else:
         new_cov = gain @ hk @ cov
-        for i in range(DIM):
-            for j in range(DIM):
+        for i in range(dim):
+            for j in range(dim):
                 new_cov[i, j] = cov[i, j] - new_cov[i, j]
-    for i in range(DIM):
+    for i in range(dim):
         x[i] = new_x[i]
-        for j in range(DIM):
+        for j in range(dim):
             cov[i, j] = 0.5 * (new_cov[i, j] + new_cov[j, i])
     return int(keep.sum()), gated, spent
 

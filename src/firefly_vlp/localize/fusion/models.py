@@ -3,6 +3,11 @@
 State x = [p (3), v (3), b, c, Δm] (:data:`P`, :data:`V`, :data:`B`, :data:`C`, :data:`M`;
 :data:`DIM` = 9): position, velocity, the barometer's zero offset, and the LEDs' common gain
 error (log) and Lambertian order error (the two a calibration fits, here learnt in flight).
+With the barometer's error states on (:attr:`FusionParams.baro_states`) two more follow,
+[..., ḃ, w] (:data:`D`, :data:`W`; :data:`DIM_BARO` = 11): the offset's drift rate and the
+barometer's wander (its error is then b + w + white noise: an offset that drifts, a
+Gauss-Markov wander of about a second, and per-sample noise).  The state's size is
+:func:`state_dim`'s; off, the filter is the nine-state one, bit for bit and as fast.
 
 * Process (eq. 10-11): x ← F(dt)·x + inputs, P ← F P Fᵀ + Q(dt) (:func:`transition_matrix`,
   :func:`process_noise`, :func:`predict`); F is also the mean's Jacobian.
@@ -10,7 +15,7 @@ error (log) and Lambertian order error (the two a calibration fits, here learnt 
   channel's eq. 1 and 2, compiled from :mod:`~firefly_vlp.channel`'s source):
   :func:`power_measurement`.
 * Received power from LEDs of gain e^c and order m_i + Δm (:func:`power_measurement`).
-* Barometer: y = p_z + b (:func:`barometer_measurement`).
+* Barometer: y = p_z + b (+ w) (:func:`barometer_measurement`).
 * Bounds (the take-off pad, the room, the LED plane): a coordinate measured,
   :func:`bound_measurement`.
 
@@ -31,8 +36,16 @@ from firefly_vlp.localize.trilateration import TINY_W
 from firefly_vlp.testbed import FloatArray, Testbed
 
 #: State layout: position, velocity, barometer offset, the LEDs' common gain (log) and order
-#: errors; the state's dimension.
+#: errors; the state's dimension; the barometer's drift rate and wander (the state's last two
+#: where it has them) and that state's dimension.
 P, V, B, C, M, DIM = slice(0, 3), slice(3, 6), 6, 7, 8, 9
+D, W, DIM_BARO = 9, 10, 11
+
+
+def state_dim(prm: FusionParams) -> int:
+    """The state's size for ``prm``: :data:`DIM_BARO` with the barometer's error states
+    (:attr:`FusionParams.baro_states`), else :data:`DIM`."""
+    return DIM_BARO if prm.baro_states else DIM
 
 
 def _kernels():
@@ -53,22 +66,33 @@ def transition_matrix(dt: float, prm: FusionParams) -> np.ndarray:
     """F of eq. 10-11 over ``dt`` (the acceleration enters as an input, not through F).
 
     Vertical: p_z ← p_z + v_z·dt; horizontal: v ← φ·v, p ← p + τ·(1 − φ)·v, φ = e^(−dt/τ); b
-    constant; c ← e^(−dt/τ_c)·c.  It depends on the step's length only, and F(dt₁)·F(dt₂) =
-    F(dt₁ + dt₂).
+    constant (b ← b + ḃ·dt with the barometer's error states, and w ← e^(−dt/τ_w)·w);
+    c ← e^(−dt/τ_c)·c (and Δm).  It depends on the step's length only, and F(dt₁)·F(dt₂) =
+    F(dt₁ + dt₂).  Its size is :func:`state_dim`'s.
     """
-    return _kernels().transition(float(dt), prm.horizontal_velocity_time_s, prm.power_common_time_s)
+    return _kernels().transition(
+        float(dt),
+        prm.horizontal_velocity_time_s,
+        prm.power_common_time_s,
+        prm.baro_wander_time_s,
+        state_dim(prm),
+    )
 
 
 def process_noise(dt: float, prm: FusionParams) -> np.ndarray:
     """Q over ``dt`` (eq. 11): continuous white acceleration on each axis (densities q_h, q_h,
-    q_z) integrated over the step, a random-walk barometer offset, and the LEDs' common gain
-    and order errors as Gauss-Markov processes (σ_c, σ_m, τ_c)."""
-    return _kernels().process_noise(float(dt), *process_arguments(prm)[1:7])
+    q_z) integrated over the step, a random-walk barometer offset, the LEDs' common gain
+    and order errors as Gauss-Markov processes (σ_c, σ_m, τ_c), and with the barometer's error
+    states its drift rate's random walk (σ_ḃ) and its wander (σ_w, τ_w)."""
+    return _kernels().process_noise(float(dt), *process_arguments(prm)[1:10], state_dim(prm))
 
 
-def process_arguments(prm: FusionParams) -> tuple[float, float, float, float, float, float, float, bool]:
+def process_arguments(
+    prm: FusionParams,
+) -> tuple[float, float, float, float, float, float, float, float, float, float, bool]:
     """The process model's parameters in the order the kernels take them (after dt): τ, q_h,
-    q_z, σ_b, σ_c, σ_m, τ_c and whether the horizontal acceleration drives the state."""
+    q_z, σ_b, σ_c, σ_m, τ_c, σ_ḃ, σ_w, τ_w and whether the horizontal acceleration drives
+    the state."""
     return (
         prm.horizontal_velocity_time_s,
         prm.horizontal_acc_density,
@@ -77,6 +101,9 @@ def process_arguments(prm: FusionParams) -> tuple[float, float, float, float, fl
         prm.power_gain_std,
         prm.power_order_std,
         prm.power_common_time_s,
+        prm.baro_rate_walk_mps_per_sqrt_s,
+        prm.baro_wander_std_m,
+        prm.baro_wander_time_s,
         prm.use_horizontal_acceleration,
     )
 
@@ -93,7 +120,7 @@ def predict(
 
 def power_measurement(testbed: Testbed, x: np.ndarray, up_axis: FloatArray) -> tuple[np.ndarray, np.ndarray]:
     """Received power's model in log space (eq. 12): log E_i (L,) at state ``x`` for a receiver
-    whose up axis is ``up_axis`` (3,), and its Jacobian (L, DIM).
+    whose up axis is ``up_axis`` (3,), and its Jacobian (L, len(x)).
 
     E_i = sqrt(M_i(p)² + floor²) is the FFT bin's mean reading
     (:meth:`~firefly_vlp.testbed.Noise.expected_reading_w`) of the channel power M_i (eq. 1,
@@ -101,7 +128,7 @@ def power_measurement(testbed: Testbed, x: np.ndarray, up_axis: FloatArray) -> t
     floor a reading says little, and its gradient says so too.
     """
     n = testbed.n_leds
-    log_expected, jacobian, cos_psi = np.empty(n), np.empty((n, DIM)), np.empty(n)
+    log_expected, jacobian, cos_psi = np.empty(n), np.empty((n, len(x))), np.empty(n)
     _kernels().power_model(
         model_arrays(testbed),
         testbed.noise.floor_w,
@@ -116,19 +143,31 @@ def power_measurement(testbed: Testbed, x: np.ndarray, up_axis: FloatArray) -> t
 
 
 def barometer_measurement(x: np.ndarray) -> tuple[float, np.ndarray]:
-    """The barometer's model (relative altitude): y = p_z + b, and its Jacobian (DIM,)."""
+    """The barometer's model (relative altitude): y = p_z + b (+ w where the state has the
+    wander), and its Jacobian (len(x),)."""
+    if len(x) > W:
+        return float(x[2] + x[B] + x[W]), BAROMETER_ROW_BARO
     return float(x[2] + x[B]), BAROMETER_ROW
 
 
-#: ∂y/∂x of the barometer's model: constant.
+def barometer_error(x: np.ndarray) -> float:
+    """The barometer's error the state holds: its offset b (+ its wander w where the state has
+    it), the reading less the height."""
+    return float(x[B] + x[W]) if len(x) > W else float(x[B])
+
+
+#: ∂y/∂x of the barometer's model: constant (the nine-state filter's, and that with the
+#: barometer's error states).
 BAROMETER_ROW = np.zeros(DIM)
 BAROMETER_ROW[2] = BAROMETER_ROW[B] = 1.0
+BAROMETER_ROW_BARO = np.zeros(DIM_BARO)
+BAROMETER_ROW_BARO[2] = BAROMETER_ROW_BARO[B] = BAROMETER_ROW_BARO[W] = 1.0
 
 
 def bound_measurement(x: np.ndarray, axis: int) -> tuple[float, np.ndarray]:
     """A bound's model (the pad, a wall, the floor or ceiling): the position coordinate
-    ``axis`` (0-2; or a speed, 3-5, held at zero on the pad), and its Jacobian (DIM,)."""
-    h = np.zeros(DIM)
+    ``axis`` (0-2; or a speed, 3-5, held at zero on the pad), and its Jacobian (len(x),)."""
+    h = np.zeros(len(x))
     h[axis] = 1.0
     return float(x[axis]), h
 
@@ -136,7 +175,7 @@ def bound_measurement(x: np.ndarray, axis: int) -> tuple[float, np.ndarray]:
 def scalar_update(
     x: np.ndarray, cov: np.ndarray, h: np.ndarray, innovation: float, s: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Kalman update with one scalar measurement of row ``h`` (DIM,): its innovation and its
+    """Kalman update with one scalar measurement of row ``h`` (len(x),): its innovation and its
     innovation variance s = h P hᵀ + r."""
     x, cov = np.array(x, dtype=float), np.array(cov, dtype=float)
     _kernels().scalar_update(x, cov, np.ascontiguousarray(h, dtype=float), float(innovation), float(s))
@@ -187,7 +226,8 @@ def power_update(
     ``model``: :func:`model_arrays` of the testbed, when the caller keeps it; ``in_place``:
     update ``x`` and ``cov`` themselves (C-contiguous float arrays) rather than copies;
     ``hold_vertical``: a Schmidt update that moves neither the height, its speed nor the
-    barometer's offset (while the barometer is suspect: ``FusionParams.hold_height_on_suspect``).
+    barometer's offset, nor its drift rate and wander (while the barometer is suspect:
+    ``FusionParams.hold_height_on_suspect``).
     """
     log_p = np.log(np.where(usable, power, 1.0))
     # At the readings, so fixed over the iterations; every lit LED's leakage, a clipped one's too.
@@ -214,12 +254,17 @@ def power_update(
 
 __all__ = [
     "BAROMETER_ROW",
+    "BAROMETER_ROW_BARO",
     "DIM",
+    "DIM_BARO",
     "B",
     "C",
+    "D",
     "M",
     "P",
     "V",
+    "W",
+    "barometer_error",
     "barometer_measurement",
     "bound_measurement",
     "horizontal_update",
@@ -230,5 +275,6 @@ __all__ = [
     "process_arguments",
     "process_noise",
     "scalar_update",
+    "state_dim",
     "transition_matrix",
 ]

@@ -17,7 +17,7 @@ from types import ModuleType
 import numpy as np
 
 from firefly_vlp.localize.fusion.guards import BarometerGuard, StepDetector, climb_step, reanchor
-from firefly_vlp.localize.fusion.models import B, bound_measurement
+from firefly_vlp.localize.fusion.models import B, barometer_measurement, bound_measurement
 from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.localize.liftoff import RESTING, SPINNING, LiftoffDetector
 
@@ -63,13 +63,13 @@ class TakeoffPad:
         step = climb_step(self._climb_readings, self._pad_offset + self._told_offset, coast_z, self.params)
         if not step:
             return
-        before = self.x[2] + self.x[B]
+        before = barometer_measurement(self.x)[0]  # z + b (+ w)
         self.x, self.cov = reanchor(self.x, self.cov, [step, step], self.params)  # its spread
         self.x[B] = self._pad_offset + self._told_offset + step  # measured from the pad's offset
         value, h = bound_measurement(self.x, 2)
         s = self.cov[2, 2] + self.params.climb_coast_std_m**2
         self._kernels.scalar_update(self.x, self.cov, h, coast_z - value, s)  # in place
-        self._steps.shift(self.x[2] + self.x[B] - before)
+        self._steps.shift(barometer_measurement(self.x)[0] - before)
         self._step_t = t_s
         self.resets += 1
 

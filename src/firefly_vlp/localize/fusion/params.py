@@ -49,6 +49,20 @@ class FusionParams(InputParams):
     manoeuvre_ref_mps2: float = 0.19
     baro_std_m: float = 0.2
     baro_drift_std_m_per_sqrt_s: float = 0.03
+    #: The barometer's error beyond its offset b (heightp's port of realz's states): b drifts
+    #: at a rate ḃ whose prior spread is ``baro_rate_std_mps`` and which walks by
+    #: ``baro_rate_walk_mps_per_sqrt_s``, and a wander w, Gauss-Markov of spread
+    #: ``baro_wander_std_m`` and time constant ``baro_wander_time_s``, comes on top of the
+    #: per-sample noise ``baro_std_m``.  Measured against the truth on t1-t4 in flight
+    #: (``benchmarks/bench_baro_error.py --part baro``: the barometer less the true height, less
+    #: each flight's own line, its structure function fitted by σ_n² + σ_w²(1 − e^(−τ/τ_w))):
+    #: wander σ_w = 0.107 m, τ_w = 0.87 s; the lines' drift rates −0.002, +0.025, +0.003,
+    #: +0.027 m/s (rms 0.018).  The same on t5-t8: 0.095 m, 0.63 s, rms 0.010 m/s.  All 0 (the
+    #: default) leaves both states out: the filter then has nine states (:attr:`baro_states`).
+    baro_rate_std_mps: float = 0.0
+    baro_rate_walk_mps_per_sqrt_s: float = 0.0
+    baro_wander_std_m: float = 0.0
+    baro_wander_time_s: float = 1.0
     power_log_std: float = 1.0
     #: The LEDs' common errors, learnt in flight (the two things a calibration fits, common to
     #: all LEDs): the gain e^c (``power_gain_std``: the prior and stationary spread of c) and the
@@ -205,6 +219,7 @@ class FusionParams(InputParams):
             "horizontal_acc_density",
             "horizontal_velocity_time_s",
             "baro_std_m",
+            "baro_wander_time_s",
             "initial_xy_std_m",
             "initial_z_std_m",
             "gate_sigma",
@@ -227,6 +242,8 @@ class FusionParams(InputParams):
         check_number("fusion propwash_s", self.propwash_s, allow_low=True)
         check_number("fusion power_gain_std", self.power_gain_std, allow_low=True)
         check_number("fusion power_order_std", self.power_order_std, allow_low=True)
+        for name in ("baro_rate_std_mps", "baro_rate_walk_mps_per_sqrt_s", "baro_wander_std_m"):
+            check_number(f"fusion {name}", getattr(self, name), allow_low=True)
         if not math.isinf(self.power_common_time_s):
             check_number("fusion power_common_time_s", self.power_common_time_s)
         if self.baro_step_after < 0:
@@ -241,6 +258,13 @@ class FusionParams(InputParams):
         )
         if min(counts) < 1:
             raise InputError("fusion iteration and sample counts must be >= 1")
+
+    @property
+    def baro_states(self) -> bool:
+        """Whether the state carries the barometer's drift rate and wander (any of their
+        spreads above 0): eleven states, else nine."""
+        spreads = (self.baro_rate_std_mps, self.baro_rate_walk_mps_per_sqrt_s, self.baro_wander_std_m)
+        return max(spreads) > 0
 
 
 __all__ = ["FusionParams"]

@@ -4,8 +4,13 @@ listener on numba's compile events that charges each compile's CPU time, less th
 compiles nested in it, to the module of the function compiled (numba's own library code, such as
 its ``np.linalg`` or ``np.sort``, under numba's modules).
 
-Run alone: ``python benchmarks/_compile_times.py [TREE]`` (TREE: another checkout's root, to
-compare; by default this one), or through ``bench_speed.py --only jit``.
+With ``--verbose``, also where the compile goes: per phase (numba's passes; LLVM's IR text and
+parsing, function passes, linking, module passes and machine code, split between kernels'
+libraries, which have an entry from Python, and helpers'), the LLVM time of each library, and
+per compiled function with the signatures it was compiled for inside kernels.
+
+Run alone: ``python benchmarks/_compile_times.py [TREE] [--verbose]`` (TREE: another checkout's
+root, to compare; by default this one), or through ``bench_speed.py --only jit``.
 """
 
 from __future__ import annotations

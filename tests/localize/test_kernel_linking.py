@@ -4,7 +4,6 @@ is for functions of other modules."""
 
 from __future__ import annotations
 
-import ctypes
 import math
 
 import numba
@@ -68,26 +67,14 @@ def test_a_helper_of_ours_is_linked_only_with_the_same_bits_as_numbas_own_path()
 
 def test_asking_a_linked_only_library_for_a_function_finishes_it() -> None:
     assert linking.install()
-
-    def helper(v: float) -> float:  # with numba's C wrapper, as numba's own overloads have one
-        return v * 2.0
-
-    def kernel(v: float) -> float:
-        return helper(v) + 1.0
-
-    helper.__module__ = kernel.__module__ = "firefly_vlp._linking_probe"
-    numba.extending.register_jitable(helper)
-    compiled = numba.njit(kernel)
-    assert compiled(2.0) == 5.0
-    (library,) = (lib for lib in _linked_libraries(compiled) if lib.name.endswith("helper"))
-    assert library._linked_only
-    names = [fn.name for fn in library._final_module.functions if not fn.is_declaration]
-    c_entry = next(name for name in names if name.startswith("cfunc."))
+    kernel = _kernel_of("firefly_vlp._linking_probe")
+    kernel(np.ones(2), np.ones(2), np.ones(2))
+    library = next(library for library in _linked_libraries(kernel) if library._linked_only)
+    name = next(fn.name for fn in library._final_module.functions if not fn.is_declaration)
     assert library.get_pointer_to_function("no such function") == 0
     assert library._linked_only
-    address = library.get_pointer_to_function(c_entry)
-    assert address != 0 and not library._linked_only
-    assert ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_double)(address)(4.0) == 8.0  # its machine code
+    assert library.get_pointer_to_function(name) != 0
+    assert not library._linked_only
 
 
 def _compiles(module: str) -> list[object]:

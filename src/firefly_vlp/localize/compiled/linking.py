@@ -11,12 +11,11 @@ code.  Its own O3 pass and machine code are never used (nor are its function pas
 its kernels' O3 pipeline simplifies each function before inlining it).
 
 :func:`install` makes numba leave that work out for the libraries created while one of this
-package's functions compiles, when the library has no entry from Python (numba's CPython wrapper,
-whose address numba asks for at once): such a library is finished for linking only (its callees
-linked in, checked), and its module is optimised and turned into machine code only if something
-asks it for a function's address (then as numba does it: a C wrapper's, say).  Everything else
-(a kernel's own library, and whatever compiles outside this package's compiles: a user's own
-numba code) is numba's as it is.  A kernel's machine
+package's functions compiles, when the library defines no entry (neither numba's CPython wrapper
+nor a C one): such a library is finished for linking only (its callees linked in, checked), and
+its module is optimised and turned into machine code only if something asks it for a function's
+address (then as numba does it).  Everything else (a kernel's own library, and whatever compiles
+outside this package's compiles: a user's own numba code) is numba's as it is.  A kernel's machine
 code then comes from the same IR through the same O3 pipeline, once instead of after a first O3
 of each helper's part: the same arithmetic (no fast-math: LLVM may not reorder a floating-point
 operation), checked bit for bit (``tests/localize/test_kernel_linking.py``, and every method's
@@ -46,15 +45,12 @@ from numba.core.typing import templates
 #: Our functions' modules (a compile of one of them marks the libraries created meanwhile).
 PACKAGE = "firefly_vlp."
 
-#: numba's CPython wrapper of a compiled function (``cpython::`` in the mangled name): the entry
-#: numba asks a library's address of as soon as it is compiled (its dispatcher's), so a library
-#: with one is finished as numba does it.
-PYTHON_ENTRY_PREFIX = "_ZN7cpython"
+#: An entry of a library from outside compiled code: numba's CPython wrapper (``cpython::`` in
+#: the mangled name) or a C callback's (``cfunc.``).
+ENTRY_PREFIXES = ("_ZN7cpython", "cfunc.")
 
-#: How numba names a compiled Python function (mangled) and its C wrapper (which numba's own
-#: overloads, such as ``np.empty``'s, have; asked for its address, a library finished for
-#: linking only is finished then).
-COMPILED_PREFIXES = ("_ZN", "cfunc._ZN")
+#: How numba's mangled name of a compiled Python function begins.
+COMPILED_PREFIX = "_ZN"
 
 _compiling: list[bool] = []  # per compile in progress (nested): is it one of ours
 _ours = 0  # how many of the compiles in progress are ours (numba compiles under one lock)
@@ -79,18 +75,17 @@ class _OurCompiles(event.Listener):
 
 def _only_linked(module: Any) -> bool:
     """A library's own functions (before its callees are linked in) are compiled Python
-    functions (numba's mangled names, or their C wrappers), none numba's CPython wrapper: not
-    numba's runtime library, not a dispatcher's entry."""
+    functions (numba's mangled names), none an entry: not numba's runtime library, no callback."""
     names = [fn.name for fn in module.functions if not fn.is_declaration]
     return bool(names) and all(
-        n.startswith(COMPILED_PREFIXES) and not n.startswith(PYTHON_ENTRY_PREFIX) for n in names
+        n.startswith(COMPILED_PREFIX) and not n.startswith(ENTRY_PREFIXES) for n in names
     )
 
 
 class LinkedLibrary(codegen.JITCodeLibrary):
     """numba's library of JIT code; one created during this package's compile that has no entry
-    from Python is finished for linking only (:mod:`this module <.linking>`): one whose own functions are all
-    compiled Python functions or their C wrappers (:func:`_only_linked`); its function passes are
+    is finished for linking only (:mod:`this module <.linking>`): one whose own functions are all
+    compiled Python functions without an entry (:func:`_only_linked`); its function passes are
     left to its kernels too."""
 
     def __init__(self, codegen: codegen.JITCPUCodegen, name: str) -> None:

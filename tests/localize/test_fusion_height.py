@@ -20,6 +20,8 @@ from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs, score
 from firefly_vlp.flight import Barometer, PaperRoute, SensorSuite
 from firefly_vlp.localize import get_localizer
 from firefly_vlp.localize.base import STATUS_OK
+from firefly_vlp.localize.fusion import Fusion, FusionFilter, FusionParams, FusionStream
+from firefly_vlp.localize.streaming import replay
 from firefly_vlp.log import FlightLog
 from firefly_vlp.simulate.direct_readings import DirectReadings
 from firefly_vlp.simulate.faults import barometer_ramp, barometer_step, true_liftoff_s
@@ -117,3 +119,49 @@ def test_issue_17_barometer_faults_on_the_real_flights(real_t1_t4: list[FlightLo
     assert faulty.mean() <= 1.5 * clean.mean(), (faulty, clean)
     if fault in PER_FLIGHT:
         assert np.all(faulty <= 1.5 * clean), faulty / clean
+
+
+class _HeightsAtBarometer(FusionStream):
+    """Fusion's streaming form, keeping the time and the filter's height after each barometer
+    sample."""
+
+    heights: list[tuple[float, float]]
+
+    def _on_barometer(self, t_s: float, altitude_m: np.ndarray) -> None:
+        super()._on_barometer(t_s, altitude_m)
+        self.heights.append((t_s, float(self.filter.x[2])))
+
+
+def _landing(log: FlightLog, params: FusionParams) -> tuple[np.ndarray, float]:
+    """The filter's (time, height) after each barometer sample of ``log``, and when it told a
+    touch-down (NaN: none)."""
+    flt = FusionFilter(log.testbed, params, log.takeoff_height_m)
+    stream = _HeightsAtBarometer(Fusion(params=params), log.testbed, flt)
+    stream.heights = []
+    replay(log, stream)
+    return np.array(stream.heights), flt.touchdown_t_s
+
+
+@pytest.mark.skipif(len(PATHS) != 8, reason=f"the eight real Firefly logs are not in {FLIGHTS}")
+def test_a_touch_down_puts_the_drone_back_on_its_pad(real_logs: dict[str, FlightLog]) -> None:
+    """t2, t6 and t7 end with a landing on the pad (the others end in the air).  With the
+    touch-down detector the landing is told within 0.3 s of the truth's reaching the pad and the
+    filter's height stays within 0.1 m of the pad from then on; without it, the fall and impact
+    took the height to the floor and below (t6, t7: 0.2 m or more below the pad at the
+    barometer samples) or left it 0.4 m above the pad (t2).  No flight
+    tells a touch-down in the air."""
+    for name, log in real_logs.items():
+        assert log.truth is not None and log.takeoff_height_m is not None
+        pad, t_true, z_true = log.takeoff_height_m, log.truth.t_s, log.truth.values[:, 2]
+        landed = (t_true > true_liftoff_s(log) + 2.0) & (z_true < pad + 0.03)
+        heights, told = _landing(log, FusionParams())
+        if not landed.any():
+            assert np.isnan(told), name
+            continue
+        touchdown = float(t_true[landed][0])
+        assert abs(told - touchdown) <= 0.3, (name, told, touchdown)
+        after = heights[heights[:, 0] >= touchdown + 0.1, 1]
+        assert len(after) and np.all(np.abs(after - pad) <= 0.1), (name, after.min(), after.max())
+        without, _ = _landing(log, FusionParams(use_touchdown_detector=False))
+        off = np.abs(without[without[:, 0] >= touchdown + 0.1, 1] - pad)
+        assert off.max() > 0.15, (name, off.max())  # the bug the detector fixes

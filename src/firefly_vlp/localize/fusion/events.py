@@ -24,11 +24,16 @@ from firefly_vlp.localize.fusion.kernels import predict
 #: The IMU state's layout: the held acceleration (3,), debiased and clipped; the state's time
 #: (NaN before the first sample); the times of the latest plausible and implausible
 #: acceleration and of the latest strong one (``knock_mps2``); the vertical bias's running sum
-#: and count (inputs.debias); the latest attitude (3,).
-S_A, S_T, S_ACC_T, S_FAULT_T, S_KNOCK_T, S_SUM_Z, S_COUNT, S_ATT, S_SIZE = 0, 3, 4, 5, 6, 7, 8, 9, 12
+#: and count (inputs.debias); the latest attitude (3,); the vertical acceleration's shake (its
+#: exponentially weighted mean and variance, the time of its latest sample: :func:`track_shake`)
+#: and the latest time it passed the touch-down level (or an implausible sample came).
+S_A, S_T, S_ACC_T, S_FAULT_T, S_KNOCK_T, S_SUM_Z, S_COUNT, S_ATT = 0, 3, 4, 5, 6, 7, 8, 9
+S_SHAKE_MEAN, S_SHAKE_VAR, S_SHAKE_T, S_IMPACT_T, S_SIZE = 12, 13, 14, 15, 16
 #: The parameters' layout: max_hold_s, the process model's ten (models.process_arguments),
-#: whether the horizontal acceleration drives the state, and the input rules' limits.
+#: whether the horizontal acceleration drives the state, the input rules' limits, and the
+#: touch-down detector's shake time constant and level (``FusionParams.touchdown_shake_*``).
 Q_HOLD, Q_PROCESS, Q_HORIZONTAL, Q_IMPLAUSIBLE, Q_BIAS_N, Q_MAX_ACC, Q_KNOCK = 0, 1, 11, 12, 13, 14, 15
+Q_SHAKE_TAU, Q_SHAKE_LEVEL = 16, 17
 #: The event codes of :func:`imu_run`'s table.
 EV_ACCELERATION, EV_ATTITUDE, EV_OTHER = 0, 1, 2
 
@@ -76,13 +81,36 @@ def advance(s: np.ndarray, x: np.ndarray, cov: np.ndarray, t_s: float, q: np.nda
 
 
 @jit
+def track_shake(s: np.ndarray, t_s: float, a_z_mps2: float, q: np.ndarray) -> None:
+    """The vertical acceleration's shake, for the touch-down detector: its mean and variance
+    weighted exponentially over time (time constant ``q[Q_SHAKE_TAU]``: weight
+    α = 1 − e^(−dt/τ) for a sample dt after the last; v ← (1 − α)(v + α·d²), d the sample's
+    difference from the mean), the time kept whenever the spread passes ``q[Q_SHAKE_LEVEL]``."""
+    last = s[S_SHAKE_T]
+    if math.isnan(last):
+        s[S_SHAKE_MEAN], s[S_SHAKE_T] = a_z_mps2, t_s
+        return
+    if not t_s > last:
+        return
+    alpha = -math.expm1(-(t_s - last) / q[Q_SHAKE_TAU])
+    d = a_z_mps2 - s[S_SHAKE_MEAN]
+    s[S_SHAKE_MEAN] += alpha * d
+    s[S_SHAKE_VAR] = (1.0 - alpha) * (s[S_SHAKE_VAR] + alpha * d * d)
+    s[S_SHAKE_T] = t_s
+    if s[S_SHAKE_VAR] > q[Q_SHAKE_LEVEL] ** 2:
+        s[S_IMPACT_T] = t_s
+
+
+@jit
 def take_vertical_acceleration(s: np.ndarray, t_s: float, a_z_mps2: float, q: np.ndarray) -> bool:
     """Take in a raw vertical acceleration (m/s²) when only that axis drives the state: an
-    implausible one (``inputs.implausible``) is a fault, only its time kept (False); else
-    debiased and clipped (``inputs.debias``) and held, a strong one's time kept."""
+    implausible one (``inputs.implausible``) is a fault, only its time kept (also as an impact's,
+    for the touch-down detector) (False); else debiased and clipped (``inputs.debias``) and
+    held, a strong one's time kept, and its shake tracked (:func:`track_shake`)."""
     if beyond(a_z_mps2, q[Q_IMPLAUSIBLE]):
-        s[S_FAULT_T] = t_s
+        s[S_FAULT_T] = s[S_IMPACT_T] = t_s
         return False
+    track_shake(s, t_s, a_z_mps2, q)
     debiased, total, count = debias_step(s[S_SUM_Z], s[S_COUNT], a_z_mps2, q[Q_BIAS_N])
     s[S_A + 2] = clip_acceleration(debiased, q[Q_MAX_ACC])
     s[S_SUM_Z], s[S_COUNT], s[S_ACC_T] = total, count, t_s

@@ -93,12 +93,16 @@ class FusionFilter(TakeoffPad):
         self._s = np.zeros(k.S_SIZE)
         self._s[[k.S_T, k.S_ACC_T, k.S_FAULT_T]] = math.nan  # no sample yet
         self._s[k.S_KNOCK_T] = -math.inf  # the latest strong (not implausible) vertical acceleration
+        self._s[k.S_SHAKE_T] = math.nan
+        self._s[k.S_IMPACT_T] = -math.inf  # the latest shake past the touch-down level, or impact
         self._acc_sum = np.zeros(3)  # the running bias's sum (inputs.debias) of all three axes
         limits = (
             prm.implausible_acceleration_mps2,
             prm.acc_bias_samples,
             prm.max_acceleration_mps2,
             prm.knock_mps2,
+            prm.touchdown_shake_time_s,
+            prm.touchdown_shake_mps2,
         )
         self._q = np.array([prm.max_hold_s, *process_arguments(prm), *limits], dtype=float)  # events.Q_*
         self._baro_first = math.nan
@@ -115,6 +119,11 @@ class FusionFilter(TakeoffPad):
         # The pad's phases from the accelerometer and barometer (FusionParams.use_liftoff_detector).
         use_detector = prm.use_liftoff_detector and takeoff_height_m is not None
         self._liftoff = LiftoffDetector(prm.liftoff) if use_detector else None
+        self._touchdown = use_detector and prm.use_touchdown_detector
+        self._impact_seen = -math.inf  # the latest impact the touch-down detector has looked at
+        self._landing = False  # touched down, the landing's shake not yet settled
+        #: When the drone touched down (its latest landing, NaN before), told by the detector.
+        self.touchdown_t_s = math.nan
         self._steps = StepDetector(prm)
         self._climb_readings: deque[float] = deque(maxlen=max(prm.climb_check_samples, 1))
         self._climb_checked = not prm.climb_check  # the climb's barometer against the accelerometer
@@ -184,17 +193,19 @@ class FusionFilter(TakeoffPad):
         prm = self.params
         if prm.use_horizontal_acceleration:
             if np.any(implausible(a, prm)):
-                s[k.S_FAULT_T] = t_s  # a knock or a sensor fault: neither integrated nor in the bias
+                # A knock or a sensor fault: neither integrated nor in the bias (an impact too).
+                s[k.S_FAULT_T] = s[k.S_IMPACT_T] = t_s
                 return
+            k.track_shake(s, t_s, float(a[2]), self._q)
             if self._liftoff is not None:
-                self._liftoff.acceleration(t_s, a)
+                self._feed_liftoff(t_s, a)
             held, self._acc_sum, count = debias(self._acc_sum, int(s[k.S_COUNT]), a, prm)
             s[k.S_A : k.S_A + 3], s[k.S_COUNT], s[k.S_ACC_T] = held, count, t_s
             if abs(held[2]) > prm.knock_mps2:
                 s[k.S_KNOCK_T] = t_s
         # Only the vertical axis is driven: its bias alone, as the compiled path takes it.
         elif k.take_vertical_acceleration(s, t_s, float(a[2]), self._q) and self._liftoff is not None:
-            self._liftoff.acceleration(t_s, a)
+            self._feed_liftoff(t_s, a)
 
     def attitude(self, t_s: float, attitude_rad: np.ndarray) -> None:
         """Roll, pitch, yaw (3,) rad: used by the power updates that follow."""
@@ -209,6 +220,8 @@ class FusionFilter(TakeoffPad):
     def barometer(self, t_s: float, altitude_m: float) -> None:
         """A barometer altitude (m, any offset): relative to the first, from the take-off height."""
         self._advance(t_s)
+        if self._touchdown and self._pad_m is None and self._s[self._events.S_IMPACT_T] > self._impact_seen:
+            self._check_touchdown(t_s)
         prm, x, cov = self.params, self.x, self.cov
         if not math.isfinite(self._baro_first):
             self._baro_first = float(altitude_m)
@@ -217,11 +230,11 @@ class FusionFilter(TakeoffPad):
         if self._liftoff is not None:
             self._liftoff.barometer(t_s, float(altitude_m))
             phase = self._liftoff.at(t_s)
-            if phase == SPINNING or t_s < self._liftoff.liftoff_t_s + prm.propwash_s:
+            if phase == SPINNING or self._landing or t_s < self._liftoff.liftoff_t_s + prm.propwash_s:
                 self._steps.forget()
                 if phase == SPINNING:
                     self._pad_offset, self._told_offset = float(x[B]), 0.0
-                return  # the propwash dip
+                return  # the propwash dip (at a touch-down, its shake's too)
             if not self._climb_checked and phase == AIRBORNE:
                 self._check_the_climb(t_s, reading)  # (may re-anchor: the state taken after it)
                 x, cov = self.x, self.cov
@@ -285,6 +298,8 @@ class FusionFilter(TakeoffPad):
             level = self._manoeuvre.update(t_s, self._s[k.S_ATT : k.S_ATT + 3])
             self._q[k.Q_PROCESS + 1] = self.params.horizontal_acc_density * max(1.0, level)
         self._advance(t_s)
+        if self._touchdown and self._pad_m is None and self._s[self._events.S_IMPACT_T] > self._impact_seen:
+            self._check_touchdown(t_s)
         prm, testbed = self.params, self.testbed
         power = np.asarray(power_w, dtype=float)
         if readings is None:

@@ -16,10 +16,17 @@ from types import ModuleType
 
 import numpy as np
 
-from firefly_vlp.localize.fusion.guards import BarometerGuard, StepDetector, climb_step, reanchor
+from firefly_vlp.localize.fusion.guards import (
+    BarometerGuard,
+    StepDetector,
+    climb_step,
+    explains_better,
+    reanchor,
+)
 from firefly_vlp.localize.fusion.models import B, barometer_measurement, bound_measurement
 from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.localize.liftoff import RESTING, SPINNING, LiftoffDetector
+from firefly_vlp.testbed import Testbed
 
 
 class TakeoffPad:
@@ -35,6 +42,12 @@ class TakeoffPad:
     _z0: float
     _pad_m: float | None
     _liftoff: LiftoffDetector | None
+    _impact_seen: float
+    _landing: bool
+    touchdown_t_s: float
+    testbed: Testbed
+    _last_epoch: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+    _last_power_t: float
     _guard: BarometerGuard
     _steps: StepDetector
     _climb_readings: deque[float]
@@ -73,6 +86,39 @@ class TakeoffPad:
         self._step_t = t_s
         self.resets += 1
 
+    def _check_touchdown(self, t_s: float) -> None:
+        """An impact or a shake past the touch-down level since the last look
+        (``FusionParams.use_touchdown_detector``): a touch-down if the drone is near its pad
+        (the filter's height within ``touchdown_margin_m`` of it, or the latest epoch's powers
+        explained better at the pad's height); then it is on the pad again."""
+        assert self._liftoff is not None
+        prm = self.params
+        self._impact_seen = float(self._s[self._events.S_IMPACT_T])
+        if not t_s >= self._liftoff.liftoff_t_s + prm.liftoff.coast_s:
+            return  # the climb's own shake
+        near = abs(self.x[2] - self._z0) <= prm.touchdown_margin_m
+        epoch = self._last_epoch if t_s - self._last_power_t <= prm.max_coast_s else None
+        pad_fits = epoch is not None and explains_better(self.testbed, self._z0, self.x[2], *epoch)
+        if not (near or pad_fits):
+            return
+        self.x, self.cov = on_the_pad(self.x, self.cov, self._z0, prm.initial_z_std_m, prm.pad_std_m)
+        self._pad_m = self._z0
+        self._liftoff = LiftoffDetector(prm.liftoff)  # the pad's phases, afresh
+        self._landing = True
+        self.touchdown_t_s = t_s
+        self.resets += 1
+
+    def _feed_liftoff(self, t_s: float, acceleration_mps2: np.ndarray) -> None:
+        """An acceleration into the lift-off detector, unless it is the landing's own shake
+        (``touchdown_settle_s`` from its latest sample past the touch-down level): its bounces
+        would pass for a climb."""
+        assert self._liftoff is not None
+        if self._landing:
+            if t_s - self._s[self._events.S_IMPACT_T] < self.params.touchdown_settle_s:
+                return
+            self._landing = False
+        self._liftoff.acceleration(t_s, acceleration_mps2)
+
     def _project(self, axis: int, bound: float) -> None:
         """The state updated with the measurement "coordinate ``axis`` is ``bound``" of spread
         ``pad_std_m``, moving the correlated states along."""
@@ -109,4 +155,18 @@ class TakeoffPad:
             self._project(2, self._pad_m)
 
 
-__all__ = ["TakeoffPad"]
+def on_the_pad(
+    x: np.ndarray, cov: np.ndarray, pad_m: float, z_std_m: float, v_std_mps: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The state of a drone that has touched down on its pad: the height the pad's (spread
+    ``z_std_m``), the vertical speed zero (spread ``v_std_mps``), their correlations gone (a
+    decision, not a measurement: what the fall and impact integrated is dropped)."""
+    x, cov = x.copy(), cov.copy()
+    x[2], x[5] = pad_m, 0.0
+    cov[[2, 5], :] = 0.0
+    cov[:, [2, 5]] = 0.0
+    cov[2, 2], cov[5, 5] = z_std_m**2, v_std_mps**2
+    return x, cov
+
+
+__all__ = ["TakeoffPad", "on_the_pad"]

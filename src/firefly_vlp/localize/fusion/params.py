@@ -196,6 +196,31 @@ class FusionParams(InputParams):
     liftoff: LiftoffParams = field(default_factory=LiftoffParams)
     propwash_s: float = 0.3
     pad_reanchor_after: int = 5
+    #: Touch-down (with the lift-off detector, from ``liftoff.coast_s`` after lift-off on):
+    #: the vertical acceleration's shake (its spread, weighted exponentially over
+    #: ``touchdown_shake_time_s``) beyond ``touchdown_shake_mps2``, or an implausible sample
+    #: (an impact beyond ``implausible_acceleration_mps2``), while the drone is near its pad:
+    #: the filter's height within ``touchdown_margin_m`` of it, or the latest power epoch (at
+    #: most ``max_coast_s`` old) explained better at the pad's height than at the filter's (the
+    #: LEDs arbitrate, as for a suspect barometer).  The drone is then on its pad again: the
+    #: height set to it (known to ``initial_z_std_m``, its speed zero), the pad's phases told
+    #: afresh by a new lift-off detector (a drone that takes off again is followed).  Without
+    #: The landing's own shake (until ``touchdown_settle_s`` after its last sample past the
+    #: level) is kept from the new lift-off detector, whose climb rule its bounces would pass
+    #: (the landings' shake lasts 0.3-0.6 s on t2, t6 and t7).  Without
+    #: it the landing's fall and impact were integrated (the impact's samples beyond 3 g are
+    #: dropped, the fall's are not): the height went 1.2 m below the floor on t6 and t7 before
+    #: the room's bound clipped it, and on t2 it stayed 0.5 m above the pad after touch-down.
+    #: The level: 1.6 × the largest in-flight shake of t1-t4 (0.63 m/s², t1; t2's touch-down,
+    #: the only one in t1-t4, passes it 0.05 s after the truth reaches the pad, with the
+    #: filter's height 0.46 m above the pad and the LEDs not deciding: hence the margin); checked on
+    #: t5-t8 (in flight at most 0.69 m/s², t7's climb; t6 and t7 tell their landings 0.22 and
+    #: 0.25 s before the truth reaches the pad, as the motors stop 0.1 m above it).
+    use_touchdown_detector: bool = True
+    touchdown_shake_mps2: float = 1.0
+    touchdown_shake_time_s: float = 0.1
+    touchdown_margin_m: float = 0.5
+    touchdown_settle_s: float = 0.5
     #: Without the lift-off detector (``use_liftoff_detector = False``), the take-off pad (when
     #: the log gives its height z₀): the drone cannot be below it.  Until
     #: the height estimate first rises ``pad_margin_m`` above it, a barometer sample that puts
@@ -233,12 +258,16 @@ class FusionParams(InputParams):
             "baro_step_spread_m",
             "knock_mps2",
             "climb_coast_std_m",
+            "touchdown_shake_mps2",
+            "touchdown_shake_time_s",
+            "touchdown_settle_s",
         )
         for name in positive:
             check_number(f"fusion {name}", getattr(self, name))
         check_number("fusion baro_drift_std_m_per_sqrt_s", self.baro_drift_std_m_per_sqrt_s, allow_low=True)
         check_number("fusion manoeuvre_ref_mps2", self.manoeuvre_ref_mps2, allow_low=True)
         check_number("fusion pad_margin_m", self.pad_margin_m, allow_low=True)
+        check_number("fusion touchdown_margin_m", self.touchdown_margin_m, allow_low=True)
         check_number("fusion propwash_s", self.propwash_s, allow_low=True)
         check_number("fusion power_gain_std", self.power_gain_std, allow_low=True)
         check_number("fusion power_order_std", self.power_order_std, allow_low=True)

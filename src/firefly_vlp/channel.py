@@ -127,10 +127,35 @@ def _visible(testbed: Testbed, cos_psi: FloatArray, cos_theta: FloatArray) -> Fl
 
 
 def lambertian_pattern(m: Any, cos_psi: Any) -> Any:
-    """Eq. 1's radiation pattern of an LED of order m, |cos ψ|^m (arrays or, compiled, floats):
-    the one place it is written.  PSO's kernel raises the same |cos ψ| to the same m with its
-    own vectorised power (:mod:`~firefly_vlp.localize.compiled.vector_pow`), not libm's."""
+    """The Lambertian radiation pattern of an LED of order m, |cos ψ|^m (arrays or, compiled,
+    floats): the one place it is written; :func:`led_pattern` with no shoulder.  PSO's kernel
+    raises the same |cos ψ| to the same m with its own vectorised power
+    (:mod:`~firefly_vlp.localize.compiled.vector_pow`), not libm's."""
     return abs(cos_psi) ** m
+
+
+def pattern_shoulder(a: Any, cos_psi: Any) -> Any:
+    """Eq. 1's shoulder on the Lambertian pattern, exp(a·(1 − |cos ψ|)²) (arrays or, compiled,
+    floats): the one place it is written.  1 on the LED's axis, and exactly 1 everywhere for
+    a = 0 (the plain Lambertian)."""
+    u = 1.0 - abs(cos_psi)
+    return np.exp(a * (u * u))
+
+
+def led_pattern(m: Any, a: Any, cos_psi: Any) -> Any:
+    """Eq. 1's radiation pattern of an LED of order m and shoulder a, f(ψ) = |cos ψ|^m ·
+    exp(a·(1 − |cos ψ|)²) (:func:`lambertian_pattern` times :func:`pattern_shoulder`; arrays
+    or floats; for a = 0 the Lambertian's own bits)."""
+    return lambertian_pattern(m, cos_psi) * pattern_shoulder(a, cos_psi)
+
+
+def local_order(m: Any, a: Any, cos_psi: Any) -> Any:
+    """The pattern's local order μ = cos ψ · d log f / d cos ψ = m − 2a·|cos ψ|·(1 − |cos ψ|)
+    (:func:`led_pattern`; arrays or floats): what eq. 2 and eq. 3's refinement take in place of
+    m (exactly m for a = 0).  μ ≥ 0 (a pattern that never rises off the axis) where a ≤ 2m
+    (``Led.pattern_shape``'s bound)."""
+    c = abs(cos_psi)
+    return m - 2.0 * a * (c * (1.0 - c))
 
 
 def lambertian_w(k_w: Any, pattern: Any, cos_theta: Any, d_m: Any) -> Any:
@@ -168,15 +193,23 @@ def lambertian_gradient(pr_w: Any, m: Any, a: Any, va_m: Any, b: Any, vb_m: Any,
 
 def _lambertian(testbed: Testbed, d: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray) -> FloatArray:
     """Eq. 1 for a testbed's LEDs, (..., L)."""
-    return _lambertian_of(testbed.power_constants_w, testbed.lambertian_orders, d, cos_psi, cos_theta)
+    return _lambertian_of(
+        testbed.power_constants_w, testbed.lambertian_orders, testbed.pattern_shapes, d, cos_psi, cos_theta
+    )
+
+
+def _pattern_of(m: FloatArray, a: FloatArray, cos_psi: FloatArray) -> FloatArray:
+    """Eq. 1's pattern for LEDs of orders ``m`` and shoulders ``a`` (L,), (..., L): the
+    Lambertian alone (its own bits, no exp) where no LED has a shoulder."""
+    return led_pattern(m, a, cos_psi) if np.any(a) else lambertian_pattern(m, cos_psi)
 
 
 def _lambertian_of(
-    k_w: FloatArray, m: FloatArray, d: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray
+    k_w: FloatArray, m: FloatArray, a: FloatArray, d: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray
 ) -> FloatArray:
-    """Eq. 1 for LEDs of scales ``k_w`` and orders ``m`` (L,), (..., L)."""
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return lambertian_w(k_w, lambertian_pattern(m, cos_psi), cos_theta, d)
+    """Eq. 1 for LEDs of scales ``k_w``, orders ``m`` and shoulders ``a`` (L,), (..., L)."""
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        return lambertian_w(k_w, _pattern_of(m, a, cos_psi), cos_theta, d)
 
 
 def received_power(
@@ -203,6 +236,7 @@ def power_from_geometry(
         d,
         cos_psi,
         cos_theta,
+        testbed.pattern_shapes[leds],
     )
 
 
@@ -214,14 +248,16 @@ def leds_power_from_geometry(
     d: FloatArray,
     cos_psi: FloatArray,
     cos_theta: FloatArray,
+    shape: FloatArray | None = None,
 ) -> FloatArray:
     """:func:`power_from_geometry` for LEDs given by their scales K
-    (:func:`~firefly_vlp.optics.power_constant_w`), orders and diffuse terms (L,) instead of a
-    testbed's: for a caller that varies only an LED's gain, order and diffuse term at fixed
-    poses (the calibration's fit), with the geometry computed once and no testbed made (and
-    checked) for every trial value."""
+    (:func:`~firefly_vlp.optics.power_constant_w`), orders, diffuse terms and pattern shoulders
+    (L,; ``None``: none) instead of a testbed's: for a caller that varies only an LED's gain,
+    order, diffuse term and shoulder at fixed poses (the calibration's fit), with the geometry
+    computed once and no testbed made (and checked) for every trial value."""
     seen = visible(cos_psi, cos_theta, np.cos(photodiode.fov_half_angle_rad))
-    direct = np.where(seen, _lambertian_of(k_w, m, d, cos_psi, cos_theta), 0.0)
+    a = np.zeros_like(m) if shape is None else shape
+    direct = np.where(seen, _lambertian_of(k_w, m, a, d, cos_psi, cos_theta), 0.0)
     return total_power_w(direct, diffuse_w)
 
 
@@ -242,14 +278,14 @@ def received_power_gradient(
     up = receiver_up_axis(attitude_rad, p.shape[:-1]) if up_axis is None else up_axis
     v, d, cos_psi, cos_theta = geometry(testbed, p, attitude_rad, up_axis=up)
     visible = _visible(testbed, cos_psi, cos_theta)
-    m = testbed.lambertian_orders
     a = testbed.led_normals
     b = (-up if testbed.photodiode.facing == "up" else up)[..., None, :]  # −n, as in geometry
     pr = _lambertian(testbed, d, cos_psi, cos_theta)
     with np.errstate(invalid="ignore", divide="ignore"):
+        m = local_order(testbed.lambertian_orders, testbed.pattern_shapes, cos_psi)  # (..., L)
         va = (cos_psi * d)[..., None]
         vb = (cos_theta * d)[..., None]
-        grad = lambertian_gradient(pr[..., None], m[:, None], a, va, b, vb, v, d[..., None] ** 2)
+        grad = lambertian_gradient(pr[..., None], m[..., None], a, va, b, vb, v, d[..., None] ** 2)
     pr = total_power_w(np.where(visible, pr, 0.0), testbed.diffuse_powers_w)
     grad = np.where(visible[..., None], grad, 0.0)
     return pr, grad
@@ -263,11 +299,14 @@ def parallel_distance(testbed: Testbed, power_w: FloatArray, height_m: FloatArra
     gives NaN (zero: an infinite distance).
     """
     h = np.asarray(height_m, dtype=float)[..., None] - testbed.led_positions_m[:, 2]
-    m = testbed.lambertian_orders
-    with np.errstate(invalid="ignore", divide="ignore"):
+    m, a = testbed.lambertian_orders, testbed.pattern_shapes
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         direct = line_of_sight_power(testbed, power_w)
         ratio = parallel_distance_power(testbed.power_constants_w, m, h, direct)
-        return distance_from_power(np.where(ratio > 0, ratio, np.nan), m)
+        d = distance_from_power(np.where(ratio > 0, ratio, np.nan), m)
+        if np.any(a):
+            d = np.where(a != 0, shouldered_distance(d, m, a, h), d)
+        return d
 
 
 def parallel_distance_power(k_w: Any, m: Any, h_m: Any, p_w: Any) -> Any:
@@ -283,6 +322,26 @@ def distance_from_power(d_power: Any, m: Any) -> Any:
     return d_power ** (1.0 / (m + 3))
 
 
+#: Newton steps of :func:`shouldered_distance` (from the Lambertian's distance, each squares
+#: the error: the distance is exact to the bit after four at the real flights' shoulders).
+SHOULDER_STEPS = 6
+
+
+def shouldered_distance(lambertian_d_m: Any, m: Any, a: Any, h_m: Any) -> Any:
+    """Eq. 3 for an LED with a shoulder a (:func:`led_pattern`): the distance d that solves
+    (m+3)·log(d/d₀) = a·(1 − |h|/d)², d₀ the Lambertian's eq. 3 distance of the same power
+    (:func:`distance_from_power`), by :data:`SHOULDER_STEPS` Newton steps in log d from d₀ (the
+    slope is −(μ+3), μ the :func:`local_order` at cos ψ = |h|/d: never flat while a ≤ 2m).
+    Arrays or, compiled, floats; NaN in, NaN out."""
+    log_d0 = np.log(lambertian_d_m)
+    log_d = log_d0
+    for _ in range(SHOULDER_STEPS):
+        c = abs(h_m) / np.exp(log_d)
+        u = 1.0 - c
+        log_d = log_d + ((m + 3) * (log_d0 - log_d) + a * (u * u)) / (local_order(m, a, c) + 3)
+    return np.exp(log_d)
+
+
 def tilted_distance(
     testbed: Testbed, power_w: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray
 ) -> FloatArray:
@@ -290,10 +349,10 @@ def tilted_distance(
     whose line-of-sight part (:func:`line_of_sight_power`) is negative gives NaN (zero: an
     infinite distance)."""
     m = testbed.lambertian_orders
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         ratio = (
             testbed.power_constants_w
-            * np.abs(cos_psi) ** m
+            * _pattern_of(m, testbed.pattern_shapes, np.asarray(cos_psi, dtype=float))
             * np.asarray(cos_theta, dtype=float)
             / line_of_sight_power(testbed, power_w)
         )

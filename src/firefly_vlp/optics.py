@@ -35,6 +35,9 @@ class Led:
     LED's light reaches the photodiode with off the room's walls, floor and ceiling: the same
     wherever the drone is (:mod:`~firefly_vlp.channel`, eq. 1b); 0 (the default) is a room
     without reflections, the plain Lambertian channel.  Calibration estimates it.
+    ``pattern_shape`` is the shoulder a of the LED's radiation pattern
+    |cos ψ|^m·exp(a·(1 − |cos ψ|)²) (:func:`~firefly_vlp.channel.led_pattern`); 0 (the default)
+    is the plain Lambertian cos^m.  Calibration estimates it (``firefly calibrate --pattern``).
     """
 
     position_m: tuple[float, float, float]
@@ -44,6 +47,7 @@ class Led:
     gain: float = 1.0
     normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
     diffuse_w: float = 0.0
+    pattern_shape: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position_m", number_vector("LED position_m", self.position_m))
@@ -54,6 +58,12 @@ class Led:
         object.__setattr__(self, "lambertian_order", order)
         object.__setattr__(self, "gain", check_number("LED gain", self.gain))
         object.__setattr__(self, "diffuse_w", check_number("LED diffuse_w", self.diffuse_w, allow_low=True))
+        shape = check_number("LED pattern_shape", self.pattern_shape, low=-math.inf)
+        if shape > 2 * order:  # the pattern would rise off the axis somewhere (channel.led_pattern)
+            raise InputError(
+                f"LED pattern_shape must be at most 2 × lambertian_order ({2 * order:g}), got {shape!r}"
+            )
+        object.__setattr__(self, "pattern_shape", shape)
         normal = number_vector("LED normal", self.normal)
         norm = math.sqrt(sum(c * c for c in normal))
         if norm == 0:

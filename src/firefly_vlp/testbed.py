@@ -287,6 +287,12 @@ class Testbed:
         return _frozen([led.lambertian_order for led in self.leds])
 
     @cached_property
+    def pattern_shapes(self) -> FloatArray:
+        """(L,) the shoulders a of the LEDs' radiation patterns (channel :func:`led_pattern`; 0:
+        the plain Lambertian)."""
+        return _frozen([led.pattern_shape for led in self.leds])
+
+    @cached_property
     def diffuse_powers_w(self) -> FloatArray:
         """(L,) the LEDs' diffuse (reflected) power at the photodiode, D_i (W): channel eq. 1b."""
         return _frozen([led.diffuse_w for led in self.leds])

@@ -94,6 +94,7 @@ class Calibration:
     flights: tuple[str, ...] = ()
     fit: tuple[LedFit, ...] = ()
     diffuse_w: tuple[float, ...] = ()
+    pattern_shapes: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         if len(self.gains) != len(self.lambertian_orders):
@@ -108,19 +109,27 @@ class Calibration:
             raise InputError("calibration: one diffuse_w per LED, or none")
         if not all(np.isfinite(self.diffuse_w)) or min(self.diffuse_w, default=0.0) < 0:
             raise InputError(f"calibration: diffuse_w must be finite and >= 0, got {self.diffuse_w}")
+        if self.pattern_shapes and len(self.pattern_shapes) != len(self.gains):
+            raise InputError("calibration: one pattern_shape per LED, or none")
+        for a, m in zip(self.pattern_shapes, self.lambertian_orders, strict=False):
+            if not (np.isfinite(a) and a <= 2 * m):
+                raise InputError(f"calibration: pattern_shape must be finite and <= 2 x the order, got {a}")
 
     def apply(self, testbed: Testbed) -> Testbed:
-        """``testbed`` with these gains, orders and (if any) diffuse terms (the LED count must
-        match)."""
+        """``testbed`` with these gains, orders and (if any) diffuse terms and pattern shoulders
+        (the LED count must match)."""
         if len(self.gains) != testbed.n_leds:
             raise InputError(
                 f"calibration is for {len(self.gains)} LEDs, the testbed {testbed.name!r} has "
                 f"{testbed.n_leds}"
             )
         diffuse = self.diffuse_w or testbed.diffuse_powers_w
+        shapes = self.pattern_shapes or testbed.pattern_shapes
         leds = tuple(
-            dataclasses.replace(led, gain=g, lambertian_order=m, diffuse_w=float(d))
-            for led, g, m, d in zip(testbed.leds, self.gains, self.lambertian_orders, diffuse, strict=True)
+            dataclasses.replace(led, gain=g, lambertian_order=m, diffuse_w=float(d), pattern_shape=float(a))
+            for led, g, m, d, a in zip(
+                testbed.leds, self.gains, self.lambertian_orders, diffuse, shapes, strict=True
+            )
         )
         return dataclasses.replace(testbed, leds=leds)
 
@@ -158,9 +167,10 @@ def _fit_led(
     power: FloatArray,
     fit_order: bool,
     fit_diffuse: bool,
+    fit_pattern: bool = False,
 ) -> tuple[FloatArray, FloatArray, Callable[[FloatArray], FloatArray]]:
-    """Eq. 13 for LED i on the usable readings given: (θ = [log g, (m), (D / µW)], residuals,
-    residual fn)."""
+    """Eq. 13 for LED i on the usable readings given: (θ = [log g, (m), (a), (D / µW)],
+    residuals, residual fn); a, the pattern's shoulder, is kept at most 2m (``Led.pattern_shape``)."""
     ok = base.noise.usable(power)[:, i]
     if ok.sum() < 10:
         raise InputError(f"calibration: LED {i + 1} has only {int(ok.sum())} usable readings")
@@ -179,18 +189,27 @@ def _fit_led(
         gain = float(np.exp(theta[0]))
         order = float(theta[1]) if fit_order else led.lambertian_order
         diffuse = max(float(theta[-1]) * _DIFFUSE_UNIT_W if fit_diffuse else led.diffuse_w, 0.0)
+        shape = _shape(theta, order, fit_order) if fit_pattern else led.pattern_shape
         k_w = np.array([power_constant_w(led.pt_w, gain, order, photodiode)])
         pr = leds_power_from_geometry(
-            photodiode, k_w, np.array([order]), np.array([diffuse]), d, cos_psi, cos_theta
+            photodiode, k_w, np.array([order]), np.array([diffuse]), d, cos_psi, cos_theta, np.array([shape])
         )
         model = noise.expected_reading_w(pr)[:, 0]
         return np.log(np.maximum(model, 1e-300)) - log_p
 
     start = [np.log(led.gain)] + ([led.lambertian_order] if fit_order else [])
+    start += [led.pattern_shape] if fit_pattern else []
     start += [led.diffuse_w / _DIFFUSE_UNIT_W] if fit_diffuse else []
     lower = [-np.inf] + [0.0] * (len(start) - 1)
+    if fit_pattern:
+        lower[2 if fit_order else 1] = -np.inf
     fit = least_squares(residual, np.array(start), loss="soft_l1", f_scale=0.3, bounds=(lower, np.inf))
     return fit.x, fit.fun, residual
+
+
+def _shape(theta: FloatArray, order: float, fit_order: bool) -> float:
+    """The pattern's shoulder a in θ (after log g and, if fitted, m), at most 2m."""
+    return min(float(theta[2 if fit_order else 1]), 2.0 * order)
 
 
 def _gauss_newton_se(
@@ -258,12 +277,14 @@ def fit_calibration(
     *,
     fit_order: bool = True,
     fit_diffuse: bool = False,
+    fit_pattern: bool = False,
     min_true_height_m: float = 0.5,
     quality: bool = False,
 ) -> Calibration:
     """Eq. 13 on ``logs`` (which need ground truth and share one testbed layout): each LED's
     gain, its Lambertian order unless ``fit_order`` is false, and its diffuse term (channel
-    eq. 1b) if ``fit_diffuse``; what is not fitted is kept as the testbed has it.
+    eq. 1b) if ``fit_diffuse``, and its pattern's shoulder (channel :func:`led_pattern`) if
+    ``fit_pattern``; what is not fitted is kept as the testbed has it.
 
     ``quality=True`` also measures each LED's fit (:class:`LedFit`): the residual spread, and
     standard errors by jackknife over the flights (refitting once per flight left out) when
@@ -279,20 +300,20 @@ def fit_calibration(
         _, pos_k, att_k, power_k = truth_samples(log, min_true_height_m)
         per_flight.append((pos_k, att_k, power_k))
     pos, att, power = _without(per_flight, -1)
-    gains, orders, diffuse, fits = [], [], [], []
+    gains, orders, diffuse, shapes, fits = [], [], [], [], []
+    how = (fit_order, fit_diffuse, fit_pattern)
     jackknife = quality and len(logs) >= JACKKNIFE_MIN_FLIGHTS
     for i, led in enumerate(base.leds):
-        theta, r, residual = _fit_led(base, i, pos, att, power, fit_order, fit_diffuse)
+        theta, r, residual = _fit_led(base, i, pos, att, power, *how)
         gains.append(float(np.exp(theta[0])))
         orders.append(float(theta[1]) if fit_order else float(led.lambertian_order))
+        shapes.append(_shape(theta, orders[-1], fit_order) if fit_pattern else float(led.pattern_shape))
         diffuse.append(float(theta[-1]) * _DIFFUSE_UNIT_W if fit_diffuse else float(led.diffuse_w))
         if not quality:
             continue
         if jackknife:
             n = len(logs)
-            thetas = np.array(
-                [_fit_led(base, i, *_without(per_flight, out), fit_order, fit_diffuse)[0] for out in range(n)]
-            )
+            thetas = np.array([_fit_led(base, i, *_without(per_flight, out), *how)[0] for out in range(n)])
             se = np.sqrt((n - 1) / n * np.sum((thetas - thetas.mean(0)) ** 2, axis=0))
             method = f"jackknife over {n} flights"
         else:
@@ -304,6 +325,7 @@ def fit_calibration(
         flights=tuple(log.name for log in logs),
         fit=tuple(fits),
         diffuse_w=tuple(diffuse) if fit_diffuse else (),
+        pattern_shapes=tuple(shapes) if fit_pattern else (),
     )
 
 
@@ -313,11 +335,14 @@ def write_calibration(calibration: Calibration, path: str | Path, *, force: bool
         "format": FORMAT,
         "flights": list(calibration.flights),
         "led": [
-            {"gain": g, "lambertian_order": m} | ({"diffuse_w": d} if calibration.diffuse_w else {})
-            for g, m, d in zip(
+            {"gain": g, "lambertian_order": m}
+            | ({"diffuse_w": d} if calibration.diffuse_w else {})
+            | ({"pattern_shape": a} if calibration.pattern_shapes else {})
+            for g, m, d, a in zip(
                 calibration.gains,
                 calibration.lambertian_orders,
                 calibration.diffuse_w or [0.0] * len(calibration.gains),
+                calibration.pattern_shapes or [0.0] * len(calibration.gains),
                 strict=True,
             )
         ],
@@ -338,7 +363,9 @@ def read_calibration(path: str | Path) -> Calibration:
     if not isinstance(leds, list) or not all(isinstance(led, dict) for led in leds):
         raise InputError(f"{path}: needs [[led]] tables with gain and lambertian_order")
     with_diffuse = bool(leds) and "diffuse_w" in leds[0]
+    with_shape = bool(leds) and "pattern_shape" in leds[0]
     keys = {"gain", "lambertian_order"} | ({"diffuse_w"} if with_diffuse else set())
+    keys |= {"pattern_shape"} if with_shape else set()
     for k, led in enumerate(leds):
         if set(led) != keys:
             raise InputError(f"{path}: led {k + 1} must have exactly {', '.join(sorted(keys))}, as led 1")
@@ -350,6 +377,7 @@ def read_calibration(path: str | Path) -> Calibration:
         flights=tuple(str(f) for f in table.get("flights", [])),
         fit=_read_fit(path, table.get("fit", [])),
         diffuse_w=tuple(float(led["diffuse_w"]) for led in leds) if with_diffuse else (),
+        pattern_shapes=tuple(float(led["pattern_shape"]) for led in leds) if with_shape else (),
     )
 
 

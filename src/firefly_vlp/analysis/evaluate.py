@@ -112,6 +112,15 @@ class CampaignResult:
 LEAVE_ONE_OUT = "leave-one-flight-out"
 #: The same, with each LED's diffuse term (channel eq. 1b) fitted beside its gain and order.
 LEAVE_ONE_OUT_DIFFUSE = "leave-one-flight-out-diffuse"
+#: The same, with each LED's pattern shoulder (channel ``led_pattern``) fitted beside its gain
+#: and order.
+LEAVE_ONE_OUT_PATTERN = "leave-one-flight-out-pattern"
+#: The leave-one-flight-out modes and what each fits beside the gains and orders.
+LEAVE_ONE_OUT_MODES = {
+    LEAVE_ONE_OUT: {},
+    LEAVE_ONE_OUT_DIFFUSE: {"fit_diffuse": True},
+    LEAVE_ONE_OUT_PATTERN: {"fit_pattern": True},
+}
 
 
 def calibrated_logs(logs: Sequence[FlightLog], calibration: Calibration | str | None) -> list[FlightLog]:
@@ -119,21 +128,22 @@ def calibrated_logs(logs: Sequence[FlightLog], calibration: Calibration | str | 
 
     ``None``: as they are; a :class:`Calibration`: applied to every flight;
     ``LEAVE_ONE_OUT``: each flight calibrated on all the others, never on itself
-    (``LEAVE_ONE_OUT_DIFFUSE``: with the LEDs' diffuse terms fitted too).
+    (``LEAVE_ONE_OUT_DIFFUSE``: with the LEDs' diffuse terms fitted too;
+    ``LEAVE_ONE_OUT_PATTERN``: with their patterns' shoulders).
     """
     if calibration is None:
         return list(logs)
     if isinstance(calibration, Calibration):
         return [log.with_testbed(calibration.apply(log.testbed)) for log in logs]
-    if calibration not in (LEAVE_ONE_OUT, LEAVE_ONE_OUT_DIFFUSE):
+    if calibration not in LEAVE_ONE_OUT_MODES:
         raise InputError(f"unknown calibration mode {calibration!r}")
-    diffuse = calibration == LEAVE_ONE_OUT_DIFFUSE
+    fits = LEAVE_ONE_OUT_MODES[calibration]
     if len(logs) < 2:
         raise InputError("leave-one-flight-out calibration needs at least two flights")
     out = []
     for k, log in enumerate(logs):
         others = [other for j, other in enumerate(logs) if j != k]
-        out.append(log.with_testbed(fit_calibration(others, fit_diffuse=diffuse).apply(log.testbed)))
+        out.append(log.with_testbed(fit_calibration(others, **fits).apply(log.testbed)))
     return out
 
 
@@ -145,6 +155,10 @@ def calibration_mode(calibration: Calibration | str | None) -> str:
         return f"calibration fitted on {', '.join(calibration.flights) or 'unnamed flights'}"
     if calibration == LEAVE_ONE_OUT_DIFFUSE:
         return "leave-one-flight-out calibration with diffuse terms (each flight calibrated on the others)"
+    if calibration == LEAVE_ONE_OUT_PATTERN:
+        return (
+            "leave-one-flight-out calibration with pattern shoulders (each flight calibrated on the others)"
+        )
     return "leave-one-flight-out calibration (each flight calibrated on the others)"
 
 

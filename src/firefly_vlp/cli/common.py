@@ -133,7 +133,7 @@ def check_methods(methods: Sequence[str]) -> list[str]:
 
 def calibration_option(value: str | None) -> Calibration | str | None:
     from firefly_vlp.analysis.calibrate import read_calibration
-    from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, LEAVE_ONE_OUT_DIFFUSE
+    from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, LEAVE_ONE_OUT_DIFFUSE, LEAVE_ONE_OUT_PATTERN
 
     if value is None:
         return None
@@ -141,6 +141,8 @@ def calibration_option(value: str | None) -> Calibration | str | None:
         return LEAVE_ONE_OUT
     if value in ("loo-diffuse", LEAVE_ONE_OUT_DIFFUSE):
         return LEAVE_ONE_OUT_DIFFUSE
+    if value in ("loo-pattern", LEAVE_ONE_OUT_PATTERN):
+        return LEAVE_ONE_OUT_PATTERN
     return read_calibration(value)
 
 

@@ -62,7 +62,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     out = check_output(args.out, "file", inputs=args.flights, force=args.force)
     logs = load_flights(args.flights, args)
     calibration = fit_calibration(
-        logs, fit_order=not args.gain_only, fit_diffuse=args.diffuse and not args.gain_only, quality=True
+        logs,
+        fit_order=not args.gain_only,
+        fit_diffuse=args.diffuse and not args.gain_only,
+        fit_pattern=args.pattern and not args.gain_only,
+        quality=True,
     )
     write_calibration(calibration, out, force=args.force)
     se_method = calibration.fit[0].se_method if calibration.fit else "none"
@@ -71,13 +75,16 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         f"({se_method}); spread: 1.4826·MAD of log(reading / model)"
     )
     diffuse_w = calibration.diffuse_w or (math.nan,) * len(calibration.gains)  # NaN: not fitted
-    per_led = zip(calibration.gains, calibration.lambertian_orders, diffuse_w, calibration.fit, strict=True)
-    for i, (g, m, d, f) in enumerate(per_led):
+    shapes = calibration.pattern_shapes or (math.nan,) * len(calibration.gains)
+    orders = calibration.lambertian_orders
+    per_led = zip(calibration.gains, orders, diffuse_w, shapes, calibration.fit, strict=True)
+    for i, (g, m, d, a, f) in enumerate(per_led):
         order = f"{m:.2f}" if args.gain_only else f"{m:.2f} ± {f.order_se:.2f}"
         diffuse = "" if math.isnan(d) else f"diffuse {1e6 * d:.3f} ± {1e6 * f.diffuse_se_w:.3f} µW, "
+        shoulder = "" if math.isnan(a) else f"pattern shoulder {a:.2f}, "
         print(
             f"LED {i + 1}: gain {g:.3f} ± {g * f.gain_rel_se:.3f}, Lambertian order {order}, "
-            f"{diffuse}residual spread {f.residual_log_spread:.3f} (log), {f.readings} readings"
+            f"{diffuse}{shoulder}residual spread {f.residual_log_spread:.3f} (log), {f.readings} readings"
         )
     for f in calibration.fit:
         if f.warning:
@@ -87,7 +94,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def cmd_locate(args: argparse.Namespace) -> int:
-    from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, LEAVE_ONE_OUT_DIFFUSE, calibrated_logs
+    from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT_MODES, calibrated_logs
     from firefly_vlp.io import write_estimates
     from firefly_vlp.io.outputs import check_output
 
@@ -96,7 +103,7 @@ def cmd_locate(args: argparse.Namespace) -> int:
     localizer = get_localizer(args.method)
     out = check_output(args.out, "file", inputs=[args.flight, args.calibration], force=args.force)
     calibration = calibration_option(args.calibration)
-    if calibration in (LEAVE_ONE_OUT, LEAVE_ONE_OUT_DIFFUSE):
+    if calibration in LEAVE_ONE_OUT_MODES:
         raise InputError("locate takes a calibration file; leave-one-flight-out is an evaluate mode")
     log = calibrated_logs(load_flights([args.flight], args), calibration)[0]
     estimates = localizer.locate(log)
@@ -118,8 +125,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def _evaluate(args: argparse.Namespace, methods: list[str]) -> int:
     from firefly_vlp.analysis.evaluate import (
-        LEAVE_ONE_OUT,
-        LEAVE_ONE_OUT_DIFFUSE,
+        LEAVE_ONE_OUT_MODES,
         MIN_TRUE_HEIGHT_M,
         calibration_mode,
         evaluate,
@@ -135,7 +141,7 @@ def _evaluate(args: argparse.Namespace, methods: list[str]) -> int:
     if args.seed is not None:
         check_seed("--seed", args.seed)
     scenario = load_scenario(args.scenario) if args.scenario else None
-    modes = (None, "loo", "loo-diffuse", LEAVE_ONE_OUT, LEAVE_ONE_OUT_DIFFUSE)
+    modes = (None, "loo", "loo-diffuse", "loo-pattern", *LEAVE_ONE_OUT_MODES)
     calibration_file = None if args.calibration in modes else args.calibration
     inputs = [*args.flights, calibration_file, *scenario_inputs(args.scenario, scenario)]
     # Every output refused now, not after the evaluation.

@@ -116,7 +116,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--calibration",
         help="a CAL.toml from `firefly calibrate`, or `loo` for "
         "leave-one-flight-out calibration (each flight calibrated on the others; `loo-diffuse`: "
-        "with each LED's diffuse term fitted too, channel eq. 1b)",
+        "with each LED's diffuse term fitted too, channel eq. 1b; `loo-pattern`: with each LED's "
+        "pattern shoulder fitted too, channel led_pattern)",
     )
     p.add_argument(
         "--report",
@@ -179,6 +180,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--diffuse",
         action="store_true",
         help="fit each LED's diffuse term too (channel eq. 1b: the room's reflected light)",
+    )
+    p.add_argument(
+        "--pattern",
+        action="store_true",
+        help="fit each LED's pattern shoulder too (|cos ψ|^m·exp(a·(1 − |cos ψ|)²), channel led_pattern)",
     )
     p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_calibrate)

@@ -21,6 +21,7 @@ Epochs are swept a few at a time so that the work arrays stay a few MB on any fl
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass, field
 
@@ -96,17 +97,39 @@ def _sweep(
         np.ascontiguousarray(reference),
         np.ascontiguousarray(gain),
         anchors,
+        _shoulders(testbed),
         cost,
         xy,
     )
     return cost, xy
 
 
+def _shoulders(testbed: Testbed) -> FloatArray:
+    """The LEDs' orders and pattern shoulders (2, L), as the sweep kernels take them."""
+    return np.stack([testbed.lambertian_orders, testbed.pattern_shapes])
+
+
+def _lambertian_part(testbed: Testbed) -> Testbed:
+    """``testbed`` with its LEDs' pattern shoulders taken off (channel ``led_pattern``): the
+    Lambertian part whose eq. 3 factors as d(P, h) = s·d(K, h); the sweeps refine each
+    shouldered LED's distance at each height from it (``channel.shouldered_distance``)."""
+    if not np.any(testbed.pattern_shapes):
+        return testbed
+    return _shoulder_free(testbed)
+
+
+@functools.lru_cache(maxsize=8)
+def _shoulder_free(testbed: Testbed) -> Testbed:
+    leds = tuple(dataclasses.replace(led, pattern_shape=0.0) for led in testbed.leds)
+    return dataclasses.replace(testbed, leds=leds)
+
+
 def _reference_distance(testbed: Testbed, heights_m: FloatArray) -> FloatArray:
     """Eq. 3 at the heights (...) for the reference powers K_i (the channel's scale, as a line of
-    sight: the reading of it adds the diffuse term, eq. 1b): (..., L)."""
+    sight: the reading of it adds the diffuse term, eq. 1b), of the LEDs' Lambertian part
+    (:func:`_lambertian_part`): (..., L)."""
     reference_w = total_power_w(testbed.power_constants_w, testbed.diffuse_powers_w)
-    return parallel_distance(testbed, reference_w, heights_m)
+    return parallel_distance(_lambertian_part(testbed), reference_w, heights_m)
 
 
 def _distance_scale(
@@ -123,7 +146,9 @@ def _distance_scale(
     s = d(Pr, h0) / d(K, h0) for any h0: a sweep needs the channel's inversion once per epoch
     and once per candidate height, not once per pair.  ``reference_m`` (L,) is d(K, h0); the
     LEDs that enter are those ``keep`` (1 or n, L) with a finite scale, and the others' scale
-    is 0 (:func:`~firefly_vlp.localize.compiled.sweep.distance_scale_rows`).
+    is 0 (:func:`~firefly_vlp.localize.compiled.sweep.distance_scale_rows`).  Of the LEDs'
+    Lambertian part (:func:`_lambertian_part`): a pattern with a shoulder is no power law, and
+    the sweep refines such an LED's distance at each height.
     """
     from firefly_vlp.localize.compiled import model, sweep  # numba: imported on first use
     from firefly_vlp.localize.trilateration import TINY_W
@@ -131,7 +156,7 @@ def _distance_scale(
     power = np.ascontiguousarray(power_w, dtype=float)
     scale, ok = np.empty(power.shape), np.empty(power.shape, dtype=bool)
     sweep.distance_scale_rows(
-        model.model_arrays(testbed, TINY_W),
+        model.model_arrays(_lambertian_part(testbed), TINY_W),
         power,
         float(reference_height_m),
         np.ascontiguousarray(reference_m, dtype=float),
@@ -213,6 +238,7 @@ def _fix_chunk(
         setup.refine_m,
         setup.refine_reference_m,
         params.candidates,
+        _shoulders(testbed),
         cost,
         pos,
     )
@@ -294,7 +320,13 @@ def _built_setup(testbed: Testbed, params: IndirectHParams) -> _SweepSetup:
         refine = np.empty((len(grid), len(offsets)))
         refine_reference = np.empty((len(grid), len(offsets), testbed.n_leds))
         sweep.refinement_grid(
-            model.model_arrays(testbed, TINY_W), grid, offsets, float(fine[0]), top, refine, refine_reference
+            model.model_arrays(_lambertian_part(testbed), TINY_W),
+            grid,
+            offsets,
+            float(fine[0]),
+            top,
+            refine,
+            refine_reference,
         )
     return _SweepSetup(
         fine_m=fine,

@@ -1,7 +1,8 @@
 """The kernels' shared parts: the compiler's settings, the channel's equations compiled, the
 testbed as the kernels take it, and one LED's received power.
 
-The forward model is the channel's own eq. 1, 1b and 2 (:func:`~firefly_vlp.channel.lambertian_pattern`,
+The forward model is the channel's own eq. 1, 1b and 2 (:func:`~firefly_vlp.channel.led_pattern`,
+:func:`~firefly_vlp.channel.local_order`,
 :func:`~firefly_vlp.channel.lambertian_w`, :func:`~firefly_vlp.channel.total_power_w`,
 :func:`~firefly_vlp.channel.lambertian_gradient`), compiled here from the same source: no second
 copy of the equations.
@@ -49,6 +50,10 @@ def jitable(function: _F) -> _F:
 
 
 lambertian_pattern = jitable(channel.lambertian_pattern)
+pattern_shoulder = jitable(channel.pattern_shoulder)
+led_pattern = jitable(channel.led_pattern)
+local_order = jitable(channel.local_order)
+shouldered_distance = jitable(channel.shouldered_distance)
 lambertian_w = jitable(channel.lambertian_w)
 lambertian_gradient = jitable(channel.lambertian_gradient)
 total_power_w = jitable(channel.total_power_w)
@@ -65,8 +70,9 @@ def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
     """The testbed as the kernels take it: LED positions (L, 3), axes (L, 3), Lambertian orders
     (L,), eq. 1's constants (L,), the field of view's cosine, the model's power floor, the
     room's extent in x and y (2,), the sign that turns the body's up axis into b = −n (+1
-    for a photodiode facing down, −1 facing up: ``Photodiode.facing``, as in the channel), and
-    eq. 1b's diffuse terms D_i (L,).
+    for a photodiode facing down, −1 facing up: ``Photodiode.facing``, as in the channel),
+    eq. 1b's diffuse terms D_i (L,), and the patterns' shoulders a_i (L,;
+    :func:`~firefly_vlp.channel.led_pattern`).
 
     The tuple of the last testbed asked for is kept (per ``tiny_w``) and found again by identity:
     a streamed epoch asks for it several times."""
@@ -83,6 +89,7 @@ def model_arrays(testbed: Testbed, tiny_w: float) -> tuple:
         np.asarray(testbed.room_m[:2], dtype=float),
         -1.0 if testbed.photodiode.facing == "up" else 1.0,
         testbed.diffuse_powers_w,
+        testbed.pattern_shapes,
     )
     _last_models[tiny_w] = (testbed, model)
     return model
@@ -101,7 +108,9 @@ def led_power(
     part (eq. 1 alone: what eq. 2's gradient takes), as :func:`~firefly_vlp.channel.received_power`
     computes them (the same operations in the same order, so the same bits)."""
     vx, vy, vz, d, cos_psi, cos_theta = led_geometry(model, i, x, y, z, up)
-    pr, direct = power_from_geometry(model[3][i], model[2][i], model[8][i], model[4], d, cos_psi, cos_theta)
+    pr, direct = power_from_geometry(
+        model[3][i], model[2][i], model[8][i], model[4], d, cos_psi, cos_theta, model[9][i]
+    )
     return pr, vx, vy, vz, d, cos_psi, cos_theta, direct
 
 
@@ -130,14 +139,19 @@ def power_from_geometry(
     d: float,
     cos_psi: float,
     cos_theta: float,
+    shape: float,
 ) -> tuple[float, float]:
     """:func:`led_power`'s power of an LED from its geometry: eq. 1 with its cut and eq. 1b, and
-    its line-of-sight part (eq. 1 alone), for the LED's constant, order and diffuse term
-    (``model[3][i]``, ``model[2][i]``, ``model[8][i]``) and the field of view's cosine (``model[4]``).
-    Scalars, not the model: a kernel takes the arrays out of the model once, outside its loops
-    (an array taken out of the tuple inside an inner loop costs a reference count each time)."""
+    its line-of-sight part (eq. 1 alone), for the LED's constant, order, diffuse term and
+    shoulder (``model[3][i]``, ``model[2][i]``, ``model[8][i]``, ``model[9][i]``) and the field
+    of view's cosine (``model[4]``).  Scalars, not the model: a kernel takes the arrays out of
+    the model once, outside its loops (an array taken out of the tuple inside an inner loop
+    costs a reference count each time)."""
     seen = visible(cos_psi, cos_theta, fov_cos)
-    direct = lambertian_w(constant_w, lambertian_pattern(order, cos_psi), cos_theta, d) if seen else 0.0
+    direct = 0.0
+    if seen:
+        pattern = led_pattern(order, shape, cos_psi) if shape != 0.0 else lambertian_pattern(order, cos_psi)
+        direct = lambertian_w(constant_w, pattern, cos_theta, d)
     return total_power_w(direct, diffuse_w), direct
 
 
@@ -146,8 +160,12 @@ def parallel_distance(model: tuple, i: int, power_w: float, z: float) -> float:
     """Eq. 3 for LED i's power ``power_w`` (:func:`~firefly_vlp.channel.parallel_distance`: of
     its line-of-sight part): NaN where it has none."""
     direct = direct_power_w(power_w, model[8][i])
-    ratio = parallel_distance_power(model[3][i], model[2][i], z - model[0][i, 2], direct)
-    return distance_from_power(ratio, model[2][i]) if ratio > 0 else math.nan
+    h, m, a = z - model[0][i, 2], model[2][i], model[9][i]
+    ratio = parallel_distance_power(model[3][i], m, h, direct)
+    if not ratio > 0:
+        return math.nan
+    d = distance_from_power(ratio, m)
+    return shouldered_distance(d, m, a, h) if a != 0.0 else d
 
 
 @jitable

@@ -14,6 +14,7 @@ from firefly_vlp.localize.compiled.model import (
     jitable,
     lambertian_gradient,
     led_power,
+    local_order,
     parallel_distance,
     reading_log_std,
     up_axis_components,
@@ -36,18 +37,19 @@ def _cost_and_jac(
 ) -> float:
     """Weighted residuals r (L,), their Jacobian (2, L) (written in place) and the cost at (x, y, z).
 
-    r_i = (log P_i − log M_i)/σ_i with M the channel (eq. 1, 1b) and ∇ log M = ∇M / M (eq. 2, the
-    gradient of M's line-of-sight part); an LED outside the field of view, or behind, has no
-    line of sight and no gradient, and a power M at or below the model's floor is taken as it.
-    ``model`` is :func:`model_arrays`' tuple.
+    r_i = (log P_i − log M_i)/σ_i with M the channel (eq. 1, 1b) and ∇ log M = ∇M / M (eq. 2 at
+    the pattern's local order, the gradient of M's line-of-sight part); an LED outside the field
+    of view, or behind, has no line of sight and no gradient, and a power M at or below the
+    model's floor is taken as it.  ``model`` is :func:`model_arrays`' tuple.
     """
-    normals, orders, tiny_w = model[1], model[2], model[5]
+    normals, orders, tiny_w, shapes = model[1], model[2], model[5], model[9]
     cost = 0.0
     for i in range(normals.shape[0]):
         pr, vx, vy, _, d, cos_psi, cos_theta, direct = led_power(model, i, x, y, z, up)
         gx, gy, log_m = 0.0, 0.0, math.log(max(pr, tiny_w))
         if pr > tiny_w and direct > 0:
-            m, va, vb, d2 = orders[i], cos_psi * d, cos_theta * d, d * d
+            va, vb, d2 = cos_psi * d, cos_theta * d, d * d
+            m = local_order(orders[i], shapes[i], cos_psi)  # eq. 2's order: the pattern's local one
             b = model[7]  # as in led_power
             gx = lambertian_gradient(direct, m, normals[i, 0], va, b * up[0], vb, vx, d2) / pr
             gy = lambertian_gradient(direct, m, normals[i, 1], va, b * up[1], vb, vy, d2) / pr

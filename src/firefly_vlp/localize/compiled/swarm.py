@@ -19,6 +19,7 @@ from firefly_vlp.localize.compiled.model import (
     jitable,
     lambertian_w,
     led_geometry,
+    pattern_shoulder,
     total_power_w,
     visible,
 )
@@ -48,25 +49,31 @@ def _fitness(
     """PSO's eq. 7 at positions (3, P), level receiver, into ``out`` (P,): Σ over the usable
     LEDs, in order, of (H_i − Pr_i/Pt_i)².  One loop over the particles per LED, with no call
     and no branch, so the compiler vectorises it (four particles at a time): the geometry
-    (:func:`~.model.led_geometry`); eq. 1's pattern |cos ψ|^m (``channel.lambertian_pattern``)
+    (:func:`~.model.led_geometry`); eq. 1's pattern |cos ψ|^m (``channel.lambertian_pattern``,
+    times its shoulder where the LED has one: ``channel.led_pattern``)
     raised by :func:`~.vector_pow.pow_positive` (libm's ``pow``, a call, kept the loop scalar
     and was 60 % of its time; this one is within ~30 ulp of it, not to the bit); the cut as a
     select (the pattern is computed at every particle, used where the LED is seen); eq. 1b and
     the residual."""
     n = position.shape[1]
-    orders, constants, fov_cos, diffuse = model[2], model[3], model[4], model[8]
+    orders, constants, fov_cos, diffuse, shapes = model[2], model[3], model[4], model[8], model[9]
     for j in range(n):
         out[j] = 0.0
     for i in range(target.shape[0]):
         if usable[i]:  # (the others add 0)
             k_w, m, diffuse_w, pt_w, target_i = constants[i], orders[i], diffuse[i], pt[i], target[i]
+            a = shapes[i]
+            shaped = a != 0.0
             for j in range(n):
                 _, _, _, d, cos_psi, cos_theta = led_geometry(
                     model, i, position[0, j], position[1, j], position[2, j], level
                 )
                 seen = visible(cos_psi, cos_theta, fov_cos)
                 # (eq. 1: a pattern where the LED is not seen, even NaN, is not used)
-                direct = lambertian_w(k_w, pow_positive(abs(cos_psi), m), cos_theta, d)
+                pattern = pow_positive(abs(cos_psi), m)
+                if shaped:  # (eq. 1's shoulder, channel.led_pattern; the same for every particle)
+                    pattern *= pattern_shoulder(a, cos_psi)
+                direct = lambertian_w(k_w, pattern, cos_theta, d)
                 diff = total_power_w(direct if seen else 0.0, diffuse_w) / pt_w  # (eq. 1b)
                 diff -= target_i
                 out[j] += diff * diff  # (eq. 7)

@@ -7,7 +7,14 @@ import math
 
 import numpy as np
 
-from firefly_vlp.localize.compiled.model import anchor_squares, jit, jitable, parallel_distance, total_power_w
+from firefly_vlp.localize.compiled.model import (
+    anchor_squares,
+    jit,
+    jitable,
+    parallel_distance,
+    shouldered_distance,
+    total_power_w,
+)
 
 
 @jitable
@@ -19,11 +26,15 @@ def _sweep_row(
     gain: np.ndarray,
     anchors: np.ndarray,
     anchor_sq: np.ndarray,
+    shoulders: np.ndarray,
     cost_out: np.ndarray,
     xy_out: np.ndarray,
 ) -> None:
     """One epoch's sweep: eq. 3, 5 and 6 at each height (H,), with eq. 3 at the reference powers
-    there (H, L) and eq. 5's matrix (2, L); writes costs (H,) and fixes (H, 2)."""
+    there (H, L) and eq. 5's matrix (2, L); writes costs (H,) and fixes (H, 2).  ``shoulders``
+    (2, L): the LEDs' orders and pattern shoulders; where an LED has a shoulder, ``scale`` and
+    ``reference`` are its Lambertian part's, and its distance is refined at each height
+    (``channel.shouldered_distance``)."""
     n_leds = scale.shape[0]
     count = 0.0
     for i in range(n_leds):
@@ -39,6 +50,8 @@ def _sweep_row(
             dz = h - anchors[i, 2]
             q[i] = dz * dz + anchor_sq[i]  # (h − z_i)² + |x_i|²
             d[i] = scale[i] * reference[k, i]  # eq. 3
+            if shoulders[1, i] != 0.0:
+                d[i] = shouldered_distance(d[i], shoulders[0, i], shoulders[1, i], dz)
             rhs = d[i] * d[i] - q[i]  # eq. 5's right-hand side, up to terms that cancel
             x += rhs * gain[0, i]
             y += rhs * gain[1, i]
@@ -64,6 +77,7 @@ def sweep_rows(
     reference: np.ndarray,
     gain: np.ndarray,
     anchors: np.ndarray,
+    shoulders: np.ndarray,
     cost_out: np.ndarray,
     xy_out: np.ndarray,
 ) -> None:
@@ -72,7 +86,7 @@ def sweep_rows(
     ``scale`` (n, L) eq. 3's distance per reference distance (0 for the LEDs that do not enter),
     ``ok`` (n, L) the LEDs that enter, ``heights`` (1 or n, H) with ``reference`` (1 or n, H, L)
     eq. 3 at the reference powers there, ``gain`` (n, 2, L) eq. 5's matrix per row, ``anchors``
-    (L, 3).  Writes costs (n, H) (inf where there is no fix) and fixes (n, H, 2).
+    (L, 3), ``shoulders`` (2, L) the LEDs' orders and shoulders (:func:`_sweep_row`).  Writes costs (n, H) (inf where there is no fix) and fixes (n, H, 2).
     """
     shared = heights.shape[0] == 1
     anchor_sq = anchor_squares(anchors)
@@ -86,6 +100,7 @@ def sweep_rows(
             gain[row],
             anchors,
             anchor_sq,
+            shoulders,
             cost_out[row],
             xy_out[row],
         )
@@ -152,6 +167,7 @@ def fast_search_rows(
     refine: np.ndarray,
     refine_reference: np.ndarray,
     candidates: int,
+    shoulders: np.ndarray,
     cost_out: np.ndarray,
     pos_out: np.ndarray,
 ) -> None:
@@ -161,8 +177,8 @@ def fast_search_rows(
     lower height first where costs tie; the best one repeated where there are fewer) at the
     heights ``refine`` (H, R) holds for that coarse height (eq. 3 at the reference powers there,
     ``refine_reference`` (H, R, L): :func:`refinement_grid`); the lowest fine cost (the first
-    where they tie).  ``anchors`` (L, 3); ``scale``, ``ok`` (n, L) and ``gain`` (n, 2, L) as for
-    :func:`sweep_rows`.  Writes the best cost (n,) and fix (n, 3)."""
+    where they tie).  ``anchors`` (L, 3); ``scale``, ``ok`` (n, L), ``gain`` (n, 2, L) and
+    ``shoulders`` (2, L) as for :func:`sweep_rows`.  Writes the best cost (n,) and fix (n, 3)."""
     n_leds = anchors.shape[0]
     anchor_sq = anchor_squares(anchors)
     n_grid, n_refine = grid.shape[0], refine.shape[1]
@@ -176,7 +192,7 @@ def fast_search_rows(
     local_cost = np.empty(n_local)
     local_xy = np.empty((n_local, 2))
     for row in range(scale.shape[0]):
-        _sweep_row(scale[row], ok[row], grid, grid_reference, gain[row], anchors, anchor_sq, cost, xy)
+        _sweep_row(scale[row], ok[row], grid, grid_reference, gain[row], anchors, anchor_sq, shoulders, cost, xy)
         n_min = 0
         for k in range(n_grid):
             lower_left = k == 0 or cost[k] <= cost[k - 1]
@@ -202,7 +218,16 @@ def fast_search_rows(
                 for i in range(n_leds):
                     local_reference[j * n_refine + r, i] = refine_reference[picked[j], r, i]
         _sweep_row(
-            scale[row], ok[row], local, local_reference, gain[row], anchors, anchor_sq, local_cost, local_xy
+            scale[row],
+            ok[row],
+            local,
+            local_reference,
+            gain[row],
+            anchors,
+            anchor_sq,
+            shoulders,
+            local_cost,
+            local_xy,
         )
         first = np.argmin(local_cost)
         cost_out[row] = local_cost[first]

@@ -30,6 +30,7 @@ from firefly_vlp.localize.compiled.model import (
     jit,
     lambertian_gradient,
     led_power,
+    local_order,
     up_axis_components,
     visible,
 )
@@ -155,7 +156,7 @@ def power_model(
     to all LEDs, what a calibration fits): the line-of-sight part e^c·M_d(p; m)·cos^Δm ψ·
     (m + Δm + 1)/(m + 1) (the order kept above ``_LOWEST_ORDER``) plus the diffuse term as it
     is; ∇M is eq. 2 at the order m + Δm."""
-    normals, orders, sign = model[1], model[2], model[7]
+    normals, orders, sign, shapes = model[1], model[2], model[7], model[9]
     for i in range(log_expected.shape[0]):
         pr, vx, vy, vz, d, c_psi, c_theta, direct = led_power(model, i, x[0], x[1], x[2], up)
         cos_psi[i] = c_psi
@@ -171,10 +172,11 @@ def power_model(
         log_expected[i] = math.log(expected)
         if seen:
             va, vb, d2 = c_psi * d, c_theta * d, d * d
+            mu = local_order(order, shapes[i], c_psi)  # eq. 2's order: the pattern's local one
             scale = pr / expected**2
             v = (vx, vy, vz)
             for k in range(3):
-                grad = lambertian_gradient(direct, order, normals[i, k], va, sign * up[k], vb, v[k], d2)
+                grad = lambertian_gradient(direct, mu, normals[i, k], va, sign * up[k], vb, v[k], d2)
                 jacobian[i, k] = grad * scale
             jacobian[i, _C] = direct * scale
             if orders[i] + x[_M] > _LOWEST_ORDER:

@@ -46,8 +46,7 @@ import numpy as np
 from _timing import real_flights  # benchmarks/ is on sys.path when a script runs
 from firefly_vlp.analysis.evaluate import (
     LEAVE_ONE_OUT,
-    LEAVE_ONE_OUT_DIFFUSE,
-    LEAVE_ONE_OUT_PATTERN,
+    LEAVE_ONE_OUT_NAMES,
     calibrated_logs,
     evaluate,
     flight_stats,
@@ -261,7 +260,7 @@ def main() -> None:
     )
     parser.add_argument("--set", action="append", default=[], type=_setting, metavar="NAME=VALUE")
     parser.add_argument("--flights", default="", help="real and faults on these flights only (t1,t2,...)")
-    parser.add_argument("--calibration", choices=("loo", "loo-diffuse", "loo-pattern", "none"), default="loo")
+    parser.add_argument("--calibration", choices=(*LEAVE_ONE_OUT_NAMES, "none"), default="loo")
     args = parser.parse_args()
     parts = set(args.part.split(","))
     settings = dict(args.set)
@@ -273,10 +272,8 @@ def main() -> None:
             print("the eight real flights are not there: real, faults and issue11 skipped")
         else:
             wanted = set(args.flights.split(",")) - {""}
-            mode = {"loo-diffuse": LEAVE_ONE_OUT_DIFFUSE, "loo-pattern": LEAVE_ONE_OUT_PATTERN}.get(
-                args.calibration, LEAVE_ONE_OUT
-            )
-            loo = logs if args.calibration == "none" else calibrated_logs(logs, mode)
+            mode = LEAVE_ONE_OUT_NAMES.get(args.calibration)
+            loo = logs if mode is None else calibrated_logs(logs, mode)
             chosen = [log for log in loo if not wanted or short(log) in wanted]
             title = {"none": "no", "loo": "leave-one-flight-out"}.get(args.calibration, args.calibration)
             if "real" in parts:

@@ -24,12 +24,7 @@ import numpy as np
 
 from _timing import real_flights  # benchmarks/ is on sys.path when a script runs
 from firefly_vlp.analysis.calibrate import truth_samples
-from firefly_vlp.analysis.evaluate import (
-    LEAVE_ONE_OUT,
-    LEAVE_ONE_OUT_DIFFUSE,
-    LEAVE_ONE_OUT_PATTERN,
-    calibrated_logs,
-)
+from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT_NAMES, calibrated_logs
 from firefly_vlp.analysis.residuals import Residuals, binned_mean, power_heights, power_residuals
 from firefly_vlp.log import FlightLog
 
@@ -139,7 +134,7 @@ def height_table(logs: Sequence[FlightLog]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--calibration", choices=("loo", "loo-diffuse", "loo-pattern", "none"), default="loo")
+    parser.add_argument("--calibration", choices=(*LEAVE_ONE_OUT_NAMES, "none"), default="loo")
     parser.add_argument("--flights", default="", help="comma-separated short names (default: all eight)")
     args = parser.parse_args()
     logs = real_flights()
@@ -148,13 +143,7 @@ def main() -> None:
     if args.flights:
         wanted = set(args.flights.split(","))
         logs = [log for log in logs if short(log.name) in wanted]
-    modes = {
-        "loo": LEAVE_ONE_OUT,
-        "loo-diffuse": LEAVE_ONE_OUT_DIFFUSE,
-        "loo-pattern": LEAVE_ONE_OUT_PATTERN,
-        "none": None,
-    }
-    scored = calibrated_logs(logs, modes[args.calibration])
+    scored = calibrated_logs(logs, LEAVE_ONE_OUT_NAMES.get(args.calibration))
     tables(power_residuals(scored))
     height_table(scored)
 

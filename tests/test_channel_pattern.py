@@ -128,9 +128,9 @@ def test_compiled_twins_follow_the_shoulder() -> None:
 def test_every_method_inverts_the_shouldered_model(method: str) -> None:
     """Readings of shouldered LEDs, exact: each method finds the drone when its testbed has the
     shoulders, and misses by far more when it takes the LEDs as Lambertian."""
+    from firefly_vlp.analysis.evaluate import score
     from firefly_vlp.flight import PaperRoute
     from firefly_vlp.localize import get_localizer
-    from firefly_vlp.analysis.evaluate import score
     from firefly_vlp.simulate.direct_readings import DirectReadings
     from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
 
@@ -142,5 +142,4 @@ def test_every_method_inverts_the_shouldered_model(method: str) -> None:
     right = np.linalg.norm(score(localizer.locate(log), log).error_xyz_m, axis=-1)
     wrong_log = log.with_testbed(_shouldered(Testbed.paper(), shapes=(0.0,) * 4))
     wrong = np.linalg.norm(score(localizer.locate(wrong_log), wrong_log).error_xyz_m, axis=-1)
-    print(method, right.mean(), wrong.mean())
     assert right.mean() < 0.75 * wrong.mean()

@@ -144,3 +144,28 @@ def test_a_calibration_with_diffuse_terms_round_trips_and_older_files_still_read
     )
     with pytest.raises(InputError, match="diffuse_w must be finite and >= 0"):
         Calibration(gains=TRUE.gains, lambertian_orders=TRUE.lambertian_orders, diffuse_w=(-1e-7,) * 4)
+
+
+# --- the pattern's shoulder (channel led_pattern) ---------------------------------------------------
+
+
+def test_fit_recovers_a_pattern_shoulder_and_round_trips_it(tmp_path: Path) -> None:
+    shapes = (20.0, 12.0, 0.0, 25.0)  # the real flights' fits are 21-27 at orders 13.5-15
+    true = Calibration(gains=TRUE.gains, lambertian_orders=(14.0, 12.0, 10.0, 14.0), pattern_shapes=shapes)
+    nominal = Testbed.paper()
+    params = SimulationParams(testbed=nominal, true_testbed=true.apply(nominal), receiver=DirectReadings())
+    logs = [
+        simulate_flight(params, PaperRoute(), rng, name=f"p{k}")
+        for k, rng in enumerate(np.random.default_rng(6).spawn(2))
+    ]
+    fitted = fit_calibration(logs, fit_pattern=True)
+    np.testing.assert_allclose(fitted.pattern_shapes, shapes, atol=3.0)
+    np.testing.assert_allclose(fitted.gains, TRUE.gains, rtol=0.05)
+    # The Lambertian alone takes the shoulder for a broader pattern: the shouldered LEDs' orders low.
+    lambertian = fit_calibration(logs)
+    assert lambertian.pattern_shapes == ()
+    assert lambertian.lambertian_orders[0] < 14.0 - 2 and lambertian.lambertian_orders[3] < 14.0 - 2
+    assert read_calibration(write_calibration(fitted, tmp_path / "p.toml")) == fitted
+    assert fitted.apply(nominal).pattern_shapes.tolist() == list(fitted.pattern_shapes)
+    with pytest.raises(InputError, match="pattern_shape must be finite and <= 2 x the order"):
+        Calibration(gains=(1.0,) * 3, lambertian_orders=(1.0,) * 3, pattern_shapes=(3.0, 0.0, 0.0))

@@ -115,6 +115,12 @@ def test_calibrate_prints_and_stores_the_fit_quality(
     assert printed.out.count(" µW, residual spread") == 4 and "diffuse " in printed.out
     table = tomllib.loads(out.read_text())
     assert all(led["diffuse_w"] >= 0 for led in table["led"]) and "diffuse_se_w" in table["fit"][0]
+    # --pattern: each LED's pattern shoulder (channel led_pattern) fitted, printed and stored too.
+    assert main(["calibrate", str(flight_folder), "--out", str(out), "--pattern", "--force"]) == 0
+    printed = capsys.readouterr()
+    assert printed.out.count("pattern shoulder ") == 4 and "diffuse " not in printed.out
+    table = tomllib.loads(out.read_text())
+    assert all("pattern_shape" in led and "diffuse_w" not in led for led in table["led"])
 
 
 def test_bounds_states_its_noise_and_adds_the_model_error_bound(

@@ -115,11 +115,21 @@ LEAVE_ONE_OUT_DIFFUSE = "leave-one-flight-out-diffuse"
 #: The same, with each LED's pattern shoulder (channel ``led_pattern``) fitted beside its gain
 #: and order.
 LEAVE_ONE_OUT_PATTERN = "leave-one-flight-out-pattern"
+#: The same, with both each LED's pattern shoulder and its diffuse term fitted.
+LEAVE_ONE_OUT_PATTERN_DIFFUSE = "leave-one-flight-out-pattern-diffuse"
 #: The leave-one-flight-out modes and what each fits beside the gains and orders.
 LEAVE_ONE_OUT_MODES = {
     LEAVE_ONE_OUT: {},
     LEAVE_ONE_OUT_DIFFUSE: {"fit_diffuse": True},
     LEAVE_ONE_OUT_PATTERN: {"fit_pattern": True},
+    LEAVE_ONE_OUT_PATTERN_DIFFUSE: {"fit_pattern": True, "fit_diffuse": True},
+}
+#: The command line's short names of the leave-one-flight-out modes.
+LEAVE_ONE_OUT_NAMES = {
+    "loo": LEAVE_ONE_OUT,
+    "loo-diffuse": LEAVE_ONE_OUT_DIFFUSE,
+    "loo-pattern": LEAVE_ONE_OUT_PATTERN,
+    "loo-pattern-diffuse": LEAVE_ONE_OUT_PATTERN_DIFFUSE,
 }
 
 
@@ -129,7 +139,8 @@ def calibrated_logs(logs: Sequence[FlightLog], calibration: Calibration | str | 
     ``None``: as they are; a :class:`Calibration`: applied to every flight;
     ``LEAVE_ONE_OUT``: each flight calibrated on all the others, never on itself
     (``LEAVE_ONE_OUT_DIFFUSE``: with the LEDs' diffuse terms fitted too;
-    ``LEAVE_ONE_OUT_PATTERN``: with their patterns' shoulders).
+    ``LEAVE_ONE_OUT_PATTERN``: with their patterns' shoulders; ``LEAVE_ONE_OUT_PATTERN_DIFFUSE``:
+    with both).
     """
     if calibration is None:
         return list(logs)
@@ -155,9 +166,11 @@ def calibration_mode(calibration: Calibration | str | None) -> str:
         return f"calibration fitted on {', '.join(calibration.flights) or 'unnamed flights'}"
     if calibration == LEAVE_ONE_OUT_DIFFUSE:
         return "leave-one-flight-out calibration with diffuse terms (each flight calibrated on the others)"
-    if calibration == LEAVE_ONE_OUT_PATTERN:
+    if calibration in (LEAVE_ONE_OUT_PATTERN, LEAVE_ONE_OUT_PATTERN_DIFFUSE):
+        extra = " and diffuse terms" if calibration == LEAVE_ONE_OUT_PATTERN_DIFFUSE else ""
         return (
-            "leave-one-flight-out calibration with pattern shoulders (each flight calibrated on the others)"
+            f"leave-one-flight-out calibration with pattern shoulders{extra} (each flight calibrated "
+            "on the others)"
         )
     return "leave-one-flight-out calibration (each flight calibrated on the others)"
 

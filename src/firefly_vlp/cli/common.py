@@ -133,16 +133,14 @@ def check_methods(methods: Sequence[str]) -> list[str]:
 
 def calibration_option(value: str | None) -> Calibration | str | None:
     from firefly_vlp.analysis.calibrate import read_calibration
-    from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, LEAVE_ONE_OUT_DIFFUSE, LEAVE_ONE_OUT_PATTERN
+    from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT_MODES, LEAVE_ONE_OUT_NAMES
 
     if value is None:
         return None
-    if value in ("loo", LEAVE_ONE_OUT):
-        return LEAVE_ONE_OUT
-    if value in ("loo-diffuse", LEAVE_ONE_OUT_DIFFUSE):
-        return LEAVE_ONE_OUT_DIFFUSE
-    if value in ("loo-pattern", LEAVE_ONE_OUT_PATTERN):
-        return LEAVE_ONE_OUT_PATTERN
+    if value in LEAVE_ONE_OUT_NAMES:
+        return LEAVE_ONE_OUT_NAMES[value]
+    if value in LEAVE_ONE_OUT_MODES:
+        return value
     return read_calibration(value)
 
 

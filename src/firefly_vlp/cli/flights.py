@@ -126,6 +126,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def _evaluate(args: argparse.Namespace, methods: list[str]) -> int:
     from firefly_vlp.analysis.evaluate import (
         LEAVE_ONE_OUT_MODES,
+        LEAVE_ONE_OUT_NAMES,
         MIN_TRUE_HEIGHT_M,
         calibration_mode,
         evaluate,
@@ -141,7 +142,7 @@ def _evaluate(args: argparse.Namespace, methods: list[str]) -> int:
     if args.seed is not None:
         check_seed("--seed", args.seed)
     scenario = load_scenario(args.scenario) if args.scenario else None
-    modes = (None, "loo", "loo-diffuse", "loo-pattern", *LEAVE_ONE_OUT_MODES)
+    modes = (None, *LEAVE_ONE_OUT_NAMES, *LEAVE_ONE_OUT_MODES)
     calibration_file = None if args.calibration in modes else args.calibration
     inputs = [*args.flights, calibration_file, *scenario_inputs(args.scenario, scenario)]
     # Every output refused now, not after the evaluation.

@@ -15,7 +15,7 @@ from firefly_vlp.localize import get_localizer
 
 def cmd_live(args: argparse.Namespace) -> int:
     from firefly_vlp.analysis.calibrate import Calibration
-    from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT
+    from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT_MODES
     from firefly_vlp.io import load_mapping, write_flight
     from firefly_vlp.live import EXTRA_HINT, load_testbed
 
@@ -41,7 +41,7 @@ def cmd_live(args: argparse.Namespace) -> int:
     mapping = load_mapping(args.mapping)
     testbed = load_testbed(args.testbed or mapping.testbed)
     calibration = calibration_option(args.calibration)
-    if calibration == LEAVE_ONE_OUT:
+    if calibration in LEAVE_ONE_OUT_MODES:
         raise InputError("live takes a calibration file; leave-one-flight-out is an evaluate mode")
     room = calibration.apply(testbed) if isinstance(calibration, Calibration) else testbed
     takeoff = mapping.frame.takeoff_height_m if args.takeoff_height is None else args.takeoff_height

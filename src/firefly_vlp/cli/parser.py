@@ -117,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="a CAL.toml from `firefly calibrate`, or `loo` for "
         "leave-one-flight-out calibration (each flight calibrated on the others; `loo-diffuse`: "
         "with each LED's diffuse term fitted too, channel eq. 1b; `loo-pattern`: with each LED's "
-        "pattern shoulder fitted too, channel led_pattern)",
+        "pattern shoulder fitted too, channel led_pattern; `loo-pattern-diffuse`: with both)",
     )
     p.add_argument(
         "--report",

@@ -86,7 +86,8 @@ def sweep_rows(
     ``scale`` (n, L) eq. 3's distance per reference distance (0 for the LEDs that do not enter),
     ``ok`` (n, L) the LEDs that enter, ``heights`` (1 or n, H) with ``reference`` (1 or n, H, L)
     eq. 3 at the reference powers there, ``gain`` (n, 2, L) eq. 5's matrix per row, ``anchors``
-    (L, 3), ``shoulders`` (2, L) the LEDs' orders and shoulders (:func:`_sweep_row`).  Writes costs (n, H) (inf where there is no fix) and fixes (n, H, 2).
+    (L, 3), ``shoulders`` (2, L) the LEDs' orders and shoulders (:func:`_sweep_row`).  Writes
+    costs (n, H) (inf where there is no fix) and fixes (n, H, 2).
     """
     shared = heights.shape[0] == 1
     anchor_sq = anchor_squares(anchors)
@@ -192,7 +193,9 @@ def fast_search_rows(
     local_cost = np.empty(n_local)
     local_xy = np.empty((n_local, 2))
     for row in range(scale.shape[0]):
-        _sweep_row(scale[row], ok[row], grid, grid_reference, gain[row], anchors, anchor_sq, shoulders, cost, xy)
+        _sweep_row(
+            scale[row], ok[row], grid, grid_reference, gain[row], anchors, anchor_sq, shoulders, cost, xy
+        )
         n_min = 0
         for k in range(n_grid):
             lower_left = k == 0 or cost[k] <= cost[k - 1]

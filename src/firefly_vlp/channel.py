@@ -2,7 +2,19 @@
 
 Lambertian emitter of order m, photodiode of area Ar (DESIGN.md, "Channel"): the line of sight::
 
-    P_LOS = Pt·g_i·g_pd · (m+1)/(2π) · cos^m(ψ) · Ar · cos(θ) / d²      (eq. 1)
+    P_LOS = Pt·g_i·g_pd · (m+1)/(2π) · f(ψ) · Ar · cos(θ) / d²          (eq. 1)
+
+with the LED's radiation pattern f(ψ) = cos^m(ψ) · exp(a·(1 − cos ψ)²) (:func:`led_pattern`): the
+Lambertian cos^m(ψ) when its shoulder a is 0 (``Led.pattern_shape``, the default; then the same
+bits, no exp taken).  The shoulder is what the real LEDs' pattern asks for off the axis
+(``benchmarks/bench_pattern.py --calibration loo-pattern``, leave-one-flight-out): fitted with
+each LED's gain and order (``fit_calibration(fit_pattern=True)``), a = 21-27 at m = 13.5-15 (the
+datasheet's 14, where the Lambertian fit puts 6.5-7.7), the mean residual at the true pose within
+±0.12 at 0-40° (the Lambertian's +0.46 at 0-10°, −0.19 at 20-30°) and its robust spread 0.505 →
+0.411 on t1-t4 (chosen on), 0.520 → 0.418 on t5-t8 (checked on).  What the pattern leaves (+0.35
+at 40-50°, a trend with distance at a fixed angle) is the diffuse term's below; fitted together
+(``loo-pattern-diffuse``) they are the model the fusion's barometer states need.  a ≤ 2m keeps the
+pattern falling off the axis (its local order :func:`local_order` ≥ 0).
 
 zero when the receiver is behind the LED (cos ψ ≤ 0) or outside its field of view (θ > Θc),
 plus the LED's light off the room's surfaces, a power D_i the same wherever the drone is
@@ -27,9 +39,11 @@ does not model; and on the pad the photodiode reads less than D_i (its view is b
 With v = p_r − p_led, a the LED axis and b = −n the reversed photodiode normal in the world,
 cos ψ = v·a/d and cos θ = v·b/d (b = R·e_z for a photodiode facing down, along body −z;
 b = −R·e_z for one facing up, along body +z: ``Photodiode.facing``), so eq. 1 is
-K·(v·a)^m·(v·b)/d^(m+3) and its gradient is::
+K·(v·a)^m·(v·b)/d^(m+3) (times the shoulder) and its gradient is::
 
-    ∇_p Pr = Pr · [m·a/(v·a) + b/(v·b) − (m+3)·v/d²]                 (eq. 2)
+    ∇_p Pr = Pr · [μ·a/(v·a) + b/(v·b) − (μ+3)·v/d²]                 (eq. 2)
+
+with μ the pattern's local order cos ψ·d log f/d cos ψ (:func:`local_order`; m for the Lambertian).
 
 Distance inversions used by the trilateration steps of Firefly (paper §III), of a reading's
 line-of-sight part Pr − D_i (:func:`direct_power_w`; no distance where it is not positive):
@@ -40,9 +54,12 @@ line-of-sight part Pr − D_i (:func:`direct_power_w`; no distance where it is n
 
       d = [K·|h|^(m+1) / Pr]^(1/(m+3))                                (eq. 3)
 
+  for the Lambertian; with a shoulder, refined from it by a few Newton steps
+  (:func:`shouldered_distance`);
+
 * tilt-corrected, with cos ψ and cos θ known from a previous estimate::
 
-      d = sqrt(K·cos^m(ψ)·cos(θ) / Pr)                                (eq. 4)
+      d = sqrt(K·f(ψ)·cos(θ) / Pr)                                    (eq. 4)
 
 Attitude is roll, pitch, yaw (rad), intrinsic ZYX: R = Rz(yaw)·Ry(pitch)·Rx(roll), body to world.
 The photodiode looks along body −z or body +z (``Photodiode.facing``); "up axis" below is body
@@ -186,8 +203,10 @@ def line_of_sight_power(testbed: Testbed, power_w: FloatArray) -> FloatArray:
 
 
 def lambertian_gradient(pr_w: Any, m: Any, a: Any, va_m: Any, b: Any, vb_m: Any, v_m: Any, d2_m2: Any) -> Any:
-    """Eq. 2: ∇_p Pr (one component, or arrays of them) from Pr, the LED axis a, the receiver's
-    reversed normal b, v = p − p_led, v·a, v·b and d²: the one place it is written (as eq. 1)."""
+    """Eq. 2: ∇_p Pr (one component, or arrays of them) from Pr, the pattern's local order ``m``
+    (μ, :func:`local_order`: the Lambertian's m where the LED has no shoulder), the LED axis a,
+    the receiver's reversed normal b, v = p − p_led, v·a, v·b and d²: the one place it is written
+    (as eq. 1)."""
     return pr_w * (m * a / va_m + b / vb_m - (m + 3) * v_m / d2_m2)
 
 

@@ -167,5 +167,5 @@ def test_fit_recovers_a_pattern_shoulder_and_round_trips_it(tmp_path: Path) -> N
     assert lambertian.lambertian_orders[0] < 14.0 - 2 and lambertian.lambertian_orders[3] < 14.0 - 2
     assert read_calibration(write_calibration(fitted, tmp_path / "p.toml")) == fitted
     assert fitted.apply(nominal).pattern_shapes.tolist() == list(fitted.pattern_shapes)
-    with pytest.raises(InputError, match="pattern_shape must be finite and <= 2 x the order"):
+    with pytest.raises(InputError, match="one pattern_shape per LED, each finite and <= 2 x its order"):
         Calibration(gains=(1.0,) * 3, lambertian_orders=(1.0,) * 3, pattern_shapes=(3.0, 0.0, 0.0))

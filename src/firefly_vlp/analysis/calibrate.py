@@ -1,4 +1,5 @@
-"""Per-LED calibration from flights with ground truth: gain, Lambertian order, diffuse term.
+"""Per-LED calibration from flights with ground truth: gain, Lambertian order, diffuse term,
+pattern shoulder.
 
 Real LEDs are not the datasheet's Lambertian emitters, the on-board FFT reads the higher
 frequency IDs low (DESIGN.md; the logs' README), and a real room reflects.  For each LED i we
@@ -20,7 +21,8 @@ true pose from 0.51 to 0.30 on t1-t4 (where the model was chosen) and from 0.52 
 0.28-0.32 µW, orders 16-22, fitted on t1-t4 or on t5-t8 alike).  The
 localizers, whose parameters were chosen with the Lambertian calibration, do not all gain from
 it yet (README, "Real flights"), so it is fitted only when asked for (``fit_diffuse``,
-``firefly calibrate --diffuse``, ``--calibration loo-diffuse``).
+``firefly calibrate --diffuse``, ``--calibration loo-diffuse``); the pattern's shoulder (channel
+``led_pattern``; ``fit_pattern``, ``--pattern``, ``loo-pattern``, ``loo-pattern-diffuse``) too.
 
 A :class:`Calibration` applies to any testbed with the same number of LEDs and is stored as TOML.
 """
@@ -109,11 +111,12 @@ class Calibration:
             raise InputError("calibration: one diffuse_w per LED, or none")
         if not all(np.isfinite(self.diffuse_w)) or min(self.diffuse_w, default=0.0) < 0:
             raise InputError(f"calibration: diffuse_w must be finite and >= 0, got {self.diffuse_w}")
-        if self.pattern_shapes and len(self.pattern_shapes) != len(self.gains):
-            raise InputError("calibration: one pattern_shape per LED, or none")
-        for a, m in zip(self.pattern_shapes, self.lambertian_orders, strict=False):
-            if not (np.isfinite(a) and a <= 2 * m):
-                raise InputError(f"calibration: pattern_shape must be finite and <= 2 x the order, got {a}")
+        shapes = zip(self.pattern_shapes, self.lambertian_orders, strict=False)
+        if self.pattern_shapes and (
+            len(self.pattern_shapes) != len(self.gains)
+            or not all(np.isfinite(a) and a <= 2 * m for a, m in shapes)
+        ):
+            raise InputError("calibration: one pattern_shape per LED, each finite and <= 2 x its order")
 
     def apply(self, testbed: Testbed) -> Testbed:
         """``testbed`` with these gains, orders and (if any) diffuse terms and pattern shoulders
@@ -200,9 +203,7 @@ def _fit_led(
     start = [np.log(led.gain)] + ([led.lambertian_order] if fit_order else [])
     start += [led.pattern_shape] if fit_pattern else []
     start += [led.diffuse_w / _DIFFUSE_UNIT_W] if fit_diffuse else []
-    lower = [-np.inf] + [0.0] * (len(start) - 1)
-    if fit_pattern:
-        lower[2 if fit_order else 1] = -np.inf
+    lower = [-np.inf] + [0.0] * fit_order + [-np.inf] * fit_pattern + [0.0] * fit_diffuse
     fit = least_squares(residual, np.array(start), loss="soft_l1", f_scale=0.3, bounds=(lower, np.inf))
     return fit.x, fit.fun, residual
 

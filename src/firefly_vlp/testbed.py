@@ -288,8 +288,7 @@ class Testbed:
 
     @cached_property
     def pattern_shapes(self) -> FloatArray:
-        """(L,) the shoulders a of the LEDs' radiation patterns (channel :func:`led_pattern`; 0:
-        the plain Lambertian)."""
+        """(L,) the LEDs' pattern shoulders a (channel ``led_pattern``; 0: the Lambertian)."""
         return _frozen([led.pattern_shape for led in self.leds])
 
     @cached_property

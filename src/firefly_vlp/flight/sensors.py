@@ -207,11 +207,12 @@ def gauss_markov(t_s: FloatArray, std: float, time_s: float, rng: np.random.Gene
         return xi
     decay = np.exp(-np.diff(t_s) / time_s)
     gain = std * np.sqrt(1.0 - decay**2)
-    x = np.empty(len(t_s))
-    x[0] = std * xi[0]
-    for k in range(1, len(t_s)):  # a recursion: each step needs the one before
-        x[k] = decay[k - 1] * x[k - 1] + gain[k - 1] * xi[k]  # (eq. 5)
-    return x
+    # A recursion: each step needs the one before.  On Python floats (the same IEEE double
+    # products and sums as numpy's scalars, a tenth of their cost per step).
+    x = [float(std * xi[0])]
+    for d, g, z in zip(decay.tolist(), gain.tolist(), xi[1:].tolist(), strict=True):
+        x.append(d * x[-1] + g * z)  # (eq. 5)
+    return np.array(x)
 
 
 def random_walk(t_s: FloatArray, rate_per_rts: float, rng: np.random.Generator) -> FloatArray:

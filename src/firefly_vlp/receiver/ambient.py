@@ -60,8 +60,14 @@ def ambient_power_w(
     ambient: AmbientLight, t_s: FloatArray, amplifier: PhotodiodeAmplifier | None = None
 ) -> FloatArray:
     """Eq. 1 at times ``t_s`` (n,) -> (n,) W; with ``amplifier``, as seen through its bandwidth."""
+    t = np.asarray(t_s, dtype=float)
+    finite = t.size == 0 or (-math.inf < t.min() and t.max() < math.inf)  # NaN fails both
+    if ambient.flicker_w == 0 and math.copysign(1.0, ambient.dc_w) > 0 and finite:
+        # No flicker: eq. 1 is P_dc + (±0), which is P_dc to the bit, without the cosines
+        # (the default dark room).
+        return np.full(t.shape, ambient.dc_w)
     gain = 1.0 + 0.0j if amplifier is None else amplifier.sinusoid_response(ambient.flicker_hz)
-    phase = 2 * math.pi * ambient.flicker_hz * np.asarray(t_s, dtype=float) + ambient.flicker_phase_rad
+    phase = 2 * math.pi * ambient.flicker_hz * t + ambient.flicker_phase_rad
     return ambient.dc_w + ambient.flicker_w * abs(gain) * np.cos(phase + np.angle(gain))  # (eq. 1)
 
 

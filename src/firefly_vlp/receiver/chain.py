@@ -66,28 +66,23 @@ import numpy as np
 from firefly_vlp.errors import InputError
 from firefly_vlp.receiver.adc import Adc, SamplingSchedule, digitise_v, sample_times_s, window_count
 from firefly_vlp.receiver.ambient import AmbientLight, ambient_power_w
+from firefly_vlp.receiver.constants import ChainConstants, chain_constants
 from firefly_vlp.receiver.demodulate import (
     BinPicking,
     amplitude_spectrum,
-    nominal_bins,
     pick_bins,
-    readout_scale,
-    search_bins,
 )
-from firefly_vlp.receiver.noise import ReceiverNoise, shot_noise_std_v, thermal_noise_std_v
+from firefly_vlp.receiver.noise import ReceiverNoise, shot_noise_std_v
 from firefly_vlp.receiver.photodiode import (
     PhotodiodeAmplifier,
-    one_pole_ends,
     one_pole_square_wave,
     output_voltage_v,
 )
 from firefly_vlp.receiver.transmitters import (
     PHASE_GRID,
     SquareWaves,
-    on_level_divisor,
     peak_power_w,
     phase_cycles,
-    phase_offsets_cycles,
 )
 from firefly_vlp.testbed import FloatArray, Testbed
 
@@ -160,18 +155,6 @@ def _check_inputs(
         -math.inf < t.min() and t.max() < math.inf and power.min() >= 0 and power.max() < math.inf
     ):
         raise InputError("receiver sample_times_s and channel_power_w must be finite, powers >= 0")
-    nyquist = params.sampling.sample_rate_hz / 2
-    frequencies = params.waves.frequencies_hz(testbed)
-    if np.any(frequencies >= nyquist):
-        raise InputError(
-            f"receiver: LED frequencies {frequencies.tolist()} Hz must be below the Nyquist {nyquist} Hz"
-        )
-    spacing = params.sampling.bin_spacing_hz
-    if np.any(frequencies < spacing):
-        raise InputError(
-            f"receiver: LED frequencies {frequencies.tolist()} Hz must be at least the FFT's bin "
-            f"spacing, sampling sample_rate_hz / samples_per_window = {spacing:g} Hz"
-        )
     return t, power
 
 
@@ -183,10 +166,11 @@ def photodiode_voltage_v(
     rng: np.random.Generator,
 ) -> FloatArray:
     """Eqs. 1–3: the amplifier output at the sample times (V), (n,) and (n, L) -> (n,)."""
+    prepared = chain_constants(params, testbed)
     t, power = _check_inputs(params, testbed, sample_times_s, channel_power_w)
     # Always draw every stream, so that switching one source off leaves the others' draws alone
     # (the electronics' row comes last: adding it left the first three rows' draws as they were).
-    return _voltage_v(params, testbed, t, power, rng.standard_normal((NOISE_ROWS, t.size)))
+    return _voltage_v(params, testbed, t, power, rng.standard_normal((NOISE_ROWS, t.size)), prepared)
 
 
 #: The receiver's unit normal draws per sample: jitter, shot, thermal, electronics (in this order).
@@ -194,7 +178,12 @@ NOISE_ROWS = 4
 
 
 def _voltage_v(
-    params: ChainParams, testbed: Testbed, t: FloatArray, power: FloatArray, draws: FloatArray
+    params: ChainParams,
+    testbed: Testbed,
+    t: FloatArray,
+    power: FloatArray,
+    draws: FloatArray,
+    prepared: ChainConstants,
 ) -> FloatArray:
     """Eqs. 1–3 at checked sample times (n,) and powers (n, L), with the noise ``draws`` (4, n)."""
     noise, amp = params.noise, params.amplifier
@@ -202,34 +191,31 @@ def _voltage_v(
     from firefly_vlp.receiver.compiled import IN_ORDER_SUM_MAX, led_light_w  # compiled on first use
 
     t_sampled = t + noise.sample_jitter_s * jitter_z
-    frequency = np.ascontiguousarray(params.waves.frequencies_hz(testbed), dtype=float)
     duty = params.waves.duty_cycle
-    with np.errstate(divide="ignore"):  # an instantaneous amplifier (tau = 0) has T/tau = inf
-        period_over_tau = 1.0 / (frequency * amp.time_constant_s)
     if testbed.n_leds <= IN_ORDER_SUM_MAX:  # eq. 1 summed over the LEDs in one compiled pass
-        y0, y1 = one_pole_ends(duty, period_over_tau)
         total_w = led_light_w(
             t_sampled,
             np.ascontiguousarray(power, dtype=float),
-            frequency,
-            phase_offsets_cycles(params.waves, testbed),
+            prepared.frequency_hz,
+            prepared.phase_cycles,
             PHASE_GRID,
             duty,
-            period_over_tau,
-            y0,
-            y1,
-            on_level_divisor(testbed, duty),
+            prepared.period_over_tau,
+            prepared.y0,
+            prepared.y1,
+            prepared.on_level_divisor,
         )
     else:  # many LEDs: per LED, then numpy's pairwise sum over them
-        levels = one_pole_square_wave(phase_cycles(params.waves, testbed, t_sampled), duty, period_over_tau)
+        levels = one_pole_square_wave(
+            phase_cycles(params.waves, testbed, t_sampled), duty, prepared.period_over_tau
+        )
         total_w = (peak_power_w(power, testbed, duty) * levels).sum(axis=-1)  # (eq. 1)
     total_w = total_w + ambient_power_w(params.ambient, t_sampled, amp)  # (eq. 2)
-    bandwidth = noise.bandwidth_for(params.sampling.sample_rate_hz)
     noise_v = np.zeros(t.size)
     if noise.shot:
-        noise_v += shot_noise_std_v(amp, amp.responsivity_a_per_w * total_w, bandwidth) * shot_z
+        noise_v += shot_noise_std_v(amp, amp.responsivity_a_per_w * total_w, prepared.bandwidth_hz) * shot_z
     if noise.thermal:
-        noise_v += thermal_noise_std_v(amp, bandwidth, noise.temperature_k) * thermal_z
+        noise_v += prepared.thermal_std_v * thermal_z
     noise_v += noise.electronics_std_v * electronics_z
     return output_voltage_v(amp, total_w, noise_v)  # (eq. 3)
 
@@ -250,11 +236,11 @@ def demodulated_power(
     (n_windows, L), what the receiver reports (W).  ``rng`` is the only source of randomness.
     """
     volts = photodiode_voltage_v(params, testbed, sample_times_s, channel_power_w, rng)
-    return _readings(params, testbed, sample_times_s, volts)
+    return _readings(params, sample_times_s, volts, chain_constants(params, testbed))
 
 
 def _readings(
-    params: ChainParams, testbed: Testbed, sample_times_s: FloatArray, volts: FloatArray
+    params: ChainParams, sample_times_s: FloatArray, volts: FloatArray, prepared: ChainConstants
 ) -> tuple[FloatArray, FloatArray]:
     """Eqs. 4–6: each window's end time (n_windows,) and readings (n_windows, L) from the
     amplifier's output at the sample times (whole windows)."""
@@ -262,12 +248,7 @@ def _readings(
     n = sampling.samples_per_window
     windows = digitise_v(params.adc, volts).reshape(-1, n)  # (eq. 4)
     amplitude = amplitude_spectrum(windows)  # (eq. 5)
-    nominal_hz = np.array([led.frequency_hz for led in testbed.leds], dtype=float)
-    bins = search_bins(
-        params.bins, nominal_bins(nominal_hz, sampling.sample_rate_hz, n, params.bins.nominal), n
-    )
-    scale = readout_scale(testbed, params.amplifier, params.waves.duty_cycle)
-    power_w = scale * pick_bins(amplitude, bins)  # (eq. 6)
+    power_w = prepared.scale * pick_bins(amplitude, prepared.bins)  # (eq. 6)
     epoch_t_s = np.asarray(sample_times_s, dtype=float).reshape(-1, n)[:, -1] + 1.0 / sampling.sample_rate_hz
     return epoch_t_s, power_w
 
@@ -345,6 +326,7 @@ def _in_chunks(
     """The chunked chain over ``size`` samples (whole windows), ``times(lo, hi)`` giving samples
     lo … hi − 1's times (:func:`demodulated_power_in_chunks`)."""
     step = max(1, chunk_windows) * params.sampling.samples_per_window
+    prepared = chain_constants(params, testbed)
     block = None
     rows = []
     if NOISE_ROWS * size * 8 <= NOISE_BLOCK_BYTES:  # a short flight: the whole chain's block
@@ -362,7 +344,8 @@ def _in_chunks(
             draws = block[:, lo : lo + step]
         else:
             draws = np.stack([row.standard_normal(t_chunk.size) for row in rows])
-        e, r = _readings(params, testbed, t_chunk, _voltage_v(params, testbed, t_chunk, power, draws))
+        volts = _voltage_v(params, testbed, t_chunk, power, draws, prepared)
+        e, r = _readings(params, t_chunk, volts, prepared)
         epoch_t.append(e)
         readings.append(r)
     if not epoch_t:

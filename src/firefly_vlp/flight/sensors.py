@@ -207,12 +207,26 @@ def gauss_markov(t_s: FloatArray, std: float, time_s: float, rng: np.random.Gene
         return xi
     decay = np.exp(-np.diff(t_s) / time_s)
     gain = std * np.sqrt(1.0 - decay**2)
+    x = np.empty(len(t_s))
+    x[0] = std * xi[0]
     # A recursion: each step needs the one before.  On Python floats (the same IEEE double
-    # products and sums as numpy's scalars, a tenth of their cost per step).
-    x = [float(std * xi[0])]
-    for d, g, z in zip(decay.tolist(), gain.tolist(), xi[1:].tolist(), strict=True):
-        x.append(d * x[-1] + g * z)  # (eq. 5)
-    return np.array(x)
+    # products and sums as numpy's scalars, a tenth of their cost per step), a block of steps
+    # at a time (a long flight's floats are not all held at once).
+    last = float(x[0])
+    for lo in range(1, len(t_s), _RECURSION_BLOCK):
+        hi = min(lo + _RECURSION_BLOCK, len(t_s))
+        block = []
+        for d, g, z in zip(
+            decay[lo - 1 : hi - 1].tolist(), gain[lo - 1 : hi - 1].tolist(), xi[lo:hi].tolist(), strict=True
+        ):
+            last = d * last + g * z  # (eq. 5)
+            block.append(last)
+        x[lo:hi] = block
+    return x
+
+
+#: Steps of :func:`gauss_markov`'s recursion run on Python floats at once.
+_RECURSION_BLOCK = 4096
 
 
 def random_walk(t_s: FloatArray, rate_per_rts: float, rng: np.random.Generator) -> FloatArray:

@@ -80,3 +80,17 @@ def test_the_smoothstep_and_the_fades_are_the_numpy_formula_to_the_bit() -> None
     x = np.clip(u, 0.0, 1.0)
     assert smoothstep(u).tobytes() == (x**3 * (10.0 - 15.0 * x + 6.0 * x**2)).tobytes()
     assert smoothstep(u.reshape(-1, 1)).shape == (u.size, 1)
+
+
+def test_grid_times_are_numpys_linspace_to_the_bit_a_part_at_a_time() -> None:
+    """The lift-off search and the room check take their time grid a chunk at a time: each part
+    is that part of np.linspace's grid, to the bit (its lift-off time is one of them)."""
+    from firefly_vlp.flight.trajectory import grid_times
+
+    rng = np.random.default_rng(3)
+    for start, end, n in [(0.0, 29.539, 29540), (-3.5, -3.5, 7), (1e-3, 3600.0, 12345), (2.0, 2.5, 2)]:
+        whole = np.linspace(start, end, n)
+        assert grid_times(start, end, n, 0, n).tobytes() == whole.tobytes()
+        for lo in [0, n - 1, *rng.integers(0, n, 5)]:
+            hi = int(rng.integers(lo, n + 1))
+            assert grid_times(start, end, n, int(lo), hi).tobytes() == whole[lo:hi].tobytes()

@@ -47,7 +47,7 @@ from numpy.typing import ArrayLike
 
 from firefly_vlp.attitude import STANDARD_GRAVITY_MPS2 as GRAVITY_MPS2
 from firefly_vlp.errors import InputError
-from firefly_vlp.flight.trajectory import Kinematics, Trajectory
+from firefly_vlp.flight.trajectory import Kinematics, Trajectory, grid_times
 from firefly_vlp.testbed import FloatArray
 
 
@@ -168,8 +168,11 @@ def ground_contact(
     A trajectory that never moves never lifts off.
     """
     n = max(int(np.ceil((trajectory.end_s - trajectory.start_s) / step_s)) + 1, 2)
-    t = np.linspace(trajectory.start_s, trajectory.end_s, n)
-    ends = trajectory.evaluate(t[[0, -1]])
+
+    def t(lo: int, hi: int) -> FloatArray:  # np.linspace(start, end, n)[lo:hi], not all held
+        return grid_times(trajectory.start_s, trajectory.end_s, n, lo, hi)
+
+    ends = trajectory.evaluate(np.concatenate([t(0, 1), t(n - 1, n)]))
     first, last = ends.position_m
 
     def at_rest(i: int) -> bool:
@@ -183,16 +186,22 @@ def ground_contact(
     # and the search stops at lift-off and touchdown).
     forward, backward = _chunks_from_the_ends(n)
     moved_from_start = next(
-        (c.start + hits[0] for c in forward if (hits := _moved(trajectory, t[c], first, tolerance_m)).size),
+        (
+            c.start + hits[0]
+            for c in forward
+            if (hits := _moved(trajectory, t(c.start, c.stop), first, tolerance_m)).size
+        ),
         None,
     )
     if moved_from_start is None:
         return GroundContact(liftoff_s=math.inf, touchdown_s=math.inf, pad_height_m=float(first[2]))
     moved_from_end = next(
-        c.start + hits[-1] for c in backward if (hits := _moved(trajectory, t[c], last, tolerance_m)).size
+        c.start + hits[-1]
+        for c in backward
+        if (hits := _moved(trajectory, t(c.start, c.stop), last, tolerance_m)).size
     )
-    liftoff = float(t[moved_from_start - 1]) if at_rest(0) else -math.inf
-    touchdown = float(t[moved_from_end + 1]) if at_rest(-1) else math.inf
+    liftoff = float(t(moved_from_start - 1, moved_from_start)[0]) if at_rest(0) else -math.inf
+    touchdown = float(t(moved_from_end + 1, moved_from_end + 2)[0]) if at_rest(-1) else math.inf
     if math.isfinite(liftoff):
         pad = float(first[2])
     elif math.isfinite(touchdown):

@@ -129,11 +129,16 @@ def measure_acceleration(
     a = np.asarray(acceleration_mps2, dtype=float)
     acc = accelerometer
     bias = np.asarray(acc.bias_mps2) + acc.bias_std_mps2 * rng.standard_normal(3)
-    white = acc.noise_density_mps2_per_rthz * math.sqrt(rate_hz) * rng.standard_normal(a.shape)
-    vibration = (
-        np.asarray(acc.vibration_std_mps2) * np.asarray(motor_level)[:, None] * rng.standard_normal(a.shape)
-    )
-    return a + bias + white + vibration  # (eq. 2)
+    # a + b + white + vibration, summed in that order, in place (a long flight's (n, 3) arrays
+    # are not all held at once).
+    out = a + bias
+    draws = rng.standard_normal(a.shape)
+    draws *= acc.noise_density_mps2_per_rthz * math.sqrt(rate_hz)
+    out += draws  # white
+    vibration = np.asarray(acc.vibration_std_mps2) * np.asarray(motor_level)[:, None]
+    vibration *= rng.standard_normal(a.shape, out=draws)
+    out += vibration
+    return out  # (eq. 2)
 
 
 @dataclass(frozen=True, kw_only=True)

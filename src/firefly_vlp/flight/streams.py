@@ -85,15 +85,11 @@ def sense(
     t_state = sample_times(sensors.state_clock, start, end, state_clock_rng)
     t_baro = sample_times(sensors.barometer_clock, start, end, baro_clock_rng)
 
-    at_acc = motion.kinematics(t_acc)  # the trajectory once per clock, shared by its sensors
+    true_acceleration, motor_level = _acceleration_and_motor_level(motion, t_acc)
     acceleration = measure_acceleration(
-        sensors.accelerometer,
-        at_acc.acceleration_mps2,
-        motion.motor_level(t_acc, at_acc),
-        sensors.acceleration_clock.rate_hz,
-        acc_rng,
+        sensors.accelerometer, true_acceleration, motor_level, sensors.acceleration_clock.rate_hz, acc_rng
     )
-    del at_acc  # a long flight's: not held while the other clocks are read
+    del true_acceleration, motor_level  # a long flight's: not held while the other clocks are read
     position, attitude = motion.pose(t_state)
     attitude_estimate = measure_attitude(sensors.attitude, attitude, att_rng)
     at_baro = motion.kinematics(t_baro)
@@ -115,6 +111,23 @@ def sense(
     for name, stream in out.streams.items():
         validate_stream(stream, name, STREAM_WIDTHS[name])
     return out
+
+
+#: Samples of the accelerometer's clock whose kinematics are evaluated at once.
+_KINEMATICS_CHUNK = 1 << 14
+
+
+def _acceleration_and_motor_level(motion: FlightMotion, t_s: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The true acceleration (n, 3) and motor level (n,) at ``t_s``: the trajectory once per
+    time, shared by both, a chunk of times at a time (the same values: each time's own
+    arithmetic), so that a long flight's whole kinematics are never held at once."""
+    acceleration, level = np.empty((t_s.size, 3)), np.empty(t_s.size)
+    for lo in range(0, t_s.size, _KINEMATICS_CHUNK):
+        t = t_s[lo : lo + _KINEMATICS_CHUNK]
+        at = motion.kinematics(t)
+        acceleration[lo : lo + t.size] = at.acceleration_mps2
+        level[lo : lo + t.size] = motion.motor_level(t, at)
+    return acceleration, level
 
 
 def simulate_sensors(

@@ -199,6 +199,20 @@ class HermiteTrajectory:
         return kinematics_from(self._pp, t_s)
 
 
+def grid_times(start_s: float, end_s: float, n: int, lo: int, hi: int) -> FloatArray:
+    """``np.linspace(start_s, end_s, n)[lo:hi]`` (n >= 2, 0 <= lo <= hi <= n), to the bit, as
+    numpy computes it (k·step + start, the last exactly ``end_s``), without the whole grid."""
+    delta = float(np.subtract(end_s, start_s, dtype=float))
+    div = n - 1
+    step = delta / div
+    k = np.arange(lo, hi, dtype=float)
+    t = k / div * delta if step == 0 else k * step
+    t += start_s
+    if hi == n and hi > lo:
+        t[-1] = end_s
+    return t
+
+
 #: Samples of the room check evaluated at once.
 _ROOM_CHUNK = 1 << 15
 
@@ -213,12 +227,12 @@ def check_inside_room(
     """
     if not step_s > 0:
         raise InputError(f"room check step_s must be positive, got {step_s}")
-    n = int(np.ceil((trajectory.end_s - trajectory.start_s) / step_s)) + 1
-    t = np.linspace(trajectory.start_s, trajectory.end_s, max(n, 2))
+    n = max(int(np.ceil((trajectory.end_s - trajectory.start_s) / step_s)) + 1, 2)
     low = np.full(3, margin_m)
     high = np.asarray(testbed.room_m, dtype=float) - margin_m
-    for lo in range(0, t.size, _ROOM_CHUNK):  # a chunk of samples at a time: memory bounded by it
-        p = trajectory.evaluate(t[lo : lo + _ROOM_CHUNK]).position_m
+    for lo in range(0, n, _ROOM_CHUNK):  # a chunk of samples at a time: memory bounded by it
+        t = grid_times(trajectory.start_s, trajectory.end_s, n, lo, min(lo + _ROOM_CHUNK, n))
+        p = trajectory.evaluate(t).position_m
         outside = (p < low) | (p > high)
         rows = np.flatnonzero(outside.any(axis=1))
         if rows.size:
@@ -226,7 +240,6 @@ def check_inside_room(
     else:
         return
     i = int(rows[0])
-    t = t[lo:]
     axis = int(np.flatnonzero(outside[i])[0])
     below = p[i, axis] < low[axis]
     limit = low[axis] if below else high[axis]

@@ -336,7 +336,8 @@ def _in_chunks(
             rows.append(copy.deepcopy(rng))
             for lo in range(0, size, step):  # past this row, to the next one's start
                 rng.standard_normal(min(step, size - lo))
-    epoch_t, readings = [], []
+    n = params.sampling.samples_per_window  # the readings written in place: never held twice
+    epoch_t, readings = np.zeros(size // n), np.zeros((size // n, testbed.n_leds))
     for lo in range(0, size, step):
         t_chunk = times(lo, min(lo + step, size))
         t_chunk, power = _check_inputs(params, testbed, t_chunk, channel_power_w(t_chunk))
@@ -345,12 +346,9 @@ def _in_chunks(
         else:
             draws = np.stack([row.standard_normal(t_chunk.size) for row in rows])
         volts = _voltage_v(params, testbed, t_chunk, power, draws, prepared)
-        e, r = _readings(params, t_chunk, volts, prepared)
-        epoch_t.append(e)
-        readings.append(r)
-    if not epoch_t:
-        return np.zeros(0), np.zeros((0, testbed.n_leds))
-    return np.concatenate(epoch_t), np.concatenate(readings)
+        window = slice(lo // n, (lo + t_chunk.size) // n)
+        epoch_t[window], readings[window] = _readings(params, t_chunk, volts, prepared)
+    return epoch_t, readings
 
 
 __all__ = [

@@ -49,6 +49,20 @@ class FusionParams(InputParams):
     manoeuvre_ref_mps2: float = 0.19
     baro_std_m: float = 0.2
     baro_drift_std_m_per_sqrt_s: float = 0.03
+    #: The barometer's error beyond its offset b (heightp's port of realz's states): b drifts
+    #: at a rate ḃ whose prior spread is ``baro_rate_std_mps`` and which walks by
+    #: ``baro_rate_walk_mps_per_sqrt_s``, and a wander w, Gauss-Markov of spread
+    #: ``baro_wander_std_m`` and time constant ``baro_wander_time_s``, comes on top of the
+    #: per-sample noise ``baro_std_m``.  Measured against the truth on t1-t4 in flight
+    #: (``benchmarks/bench_baro_error.py --part baro``: the barometer less the true height, less
+    #: each flight's own line, its structure function fitted by σ_n² + σ_w²(1 − e^(−τ/τ_w))):
+    #: wander σ_w = 0.107 m, τ_w = 0.87 s; the lines' drift rates −0.002, +0.025, +0.003,
+    #: +0.027 m/s (rms 0.018).  The same on t5-t8: 0.095 m, 0.63 s, rms 0.010 m/s.  All 0 (the
+    #: default) leaves both states out: the filter then has nine states (:attr:`baro_states`).
+    baro_rate_std_mps: float = 0.0
+    baro_rate_walk_mps_per_sqrt_s: float = 0.0
+    baro_wander_std_m: float = 0.0
+    baro_wander_time_s: float = 1.0
     power_log_std: float = 1.0
     #: The LEDs' common errors, learnt in flight (the two things a calibration fits, common to
     #: all LEDs): the gain e^c (``power_gain_std``: the prior and stationary spread of c) and the
@@ -182,6 +196,31 @@ class FusionParams(InputParams):
     liftoff: LiftoffParams = field(default_factory=LiftoffParams)
     propwash_s: float = 0.3
     pad_reanchor_after: int = 5
+    #: Touch-down (with the lift-off detector, from ``liftoff.coast_s`` after lift-off on):
+    #: the vertical acceleration's shake (its spread, weighted exponentially over
+    #: ``touchdown_shake_time_s``) beyond ``touchdown_shake_mps2``, or an implausible sample
+    #: (an impact beyond ``implausible_acceleration_mps2``), while the drone is near its pad:
+    #: the filter's height within ``touchdown_margin_m`` of it, or the latest power epoch (at
+    #: most ``max_coast_s`` old) explained better at the pad's height than at the filter's (the
+    #: LEDs arbitrate, as for a suspect barometer).  The drone is then on its pad again: the
+    #: height set to it (known to ``initial_z_std_m``, its speed zero), the pad's phases told
+    #: afresh by a new lift-off detector (a drone that takes off again is followed).  Without
+    #: The landing's own shake (until ``touchdown_settle_s`` after its last sample past the
+    #: level) is kept from the new lift-off detector, whose climb rule its bounces would pass
+    #: (the landings' shake lasts 0.3-0.6 s on t2, t6 and t7).  Without
+    #: it the landing's fall and impact were integrated (the impact's samples beyond 3 g are
+    #: dropped, the fall's are not): the height went 1.2 m below the floor on t6 and t7 before
+    #: the room's bound clipped it, and on t2 it stayed 0.5 m above the pad after touch-down.
+    #: The level: 1.6 × the largest in-flight shake of t1-t4 (0.63 m/s², t1; t2's touch-down,
+    #: the only one in t1-t4, passes it 0.05 s after the truth reaches the pad, with the
+    #: filter's height 0.46 m above the pad and the LEDs not deciding: hence the margin); checked on
+    #: t5-t8 (in flight at most 0.69 m/s², t7's climb; t6 and t7 tell their landings 0.22 and
+    #: 0.25 s before the truth reaches the pad, as the motors stop 0.1 m above it).
+    use_touchdown_detector: bool = True
+    touchdown_shake_mps2: float = 1.0
+    touchdown_shake_time_s: float = 0.1
+    touchdown_margin_m: float = 0.5
+    touchdown_settle_s: float = 0.5
     #: Without the lift-off detector (``use_liftoff_detector = False``), the take-off pad (when
     #: the log gives its height z₀): the drone cannot be below it.  Until
     #: the height estimate first rises ``pad_margin_m`` above it, a barometer sample that puts
@@ -205,6 +244,7 @@ class FusionParams(InputParams):
             "horizontal_acc_density",
             "horizontal_velocity_time_s",
             "baro_std_m",
+            "baro_wander_time_s",
             "initial_xy_std_m",
             "initial_z_std_m",
             "gate_sigma",
@@ -218,15 +258,21 @@ class FusionParams(InputParams):
             "baro_step_spread_m",
             "knock_mps2",
             "climb_coast_std_m",
+            "touchdown_shake_mps2",
+            "touchdown_shake_time_s",
+            "touchdown_settle_s",
         )
         for name in positive:
             check_number(f"fusion {name}", getattr(self, name))
         check_number("fusion baro_drift_std_m_per_sqrt_s", self.baro_drift_std_m_per_sqrt_s, allow_low=True)
         check_number("fusion manoeuvre_ref_mps2", self.manoeuvre_ref_mps2, allow_low=True)
         check_number("fusion pad_margin_m", self.pad_margin_m, allow_low=True)
+        check_number("fusion touchdown_margin_m", self.touchdown_margin_m, allow_low=True)
         check_number("fusion propwash_s", self.propwash_s, allow_low=True)
         check_number("fusion power_gain_std", self.power_gain_std, allow_low=True)
         check_number("fusion power_order_std", self.power_order_std, allow_low=True)
+        for name in ("baro_rate_std_mps", "baro_rate_walk_mps_per_sqrt_s", "baro_wander_std_m"):
+            check_number(f"fusion {name}", getattr(self, name), allow_low=True)
         if not math.isinf(self.power_common_time_s):
             check_number("fusion power_common_time_s", self.power_common_time_s)
         if self.baro_step_after < 0:
@@ -241,6 +287,13 @@ class FusionParams(InputParams):
         )
         if min(counts) < 1:
             raise InputError("fusion iteration and sample counts must be >= 1")
+
+    @property
+    def baro_states(self) -> bool:
+        """Whether the state carries the barometer's drift rate and wander (any of their
+        spreads above 0): eleven states, else nine."""
+        spreads = (self.baro_rate_std_mps, self.baro_rate_walk_mps_per_sqrt_s, self.baro_wander_std_m)
+        return max(spreads) > 0
 
 
 __all__ = ["FusionParams"]

@@ -1,7 +1,7 @@
 """Issue 17: why fusion loses to Firefly on light synthesised onto Bitcraze's uSD flight, taken
 apart by swapping the flight's pieces for exact ones.
 
-Run: python benchmarks/bench_usd.py [--part swaps,speed,baro,circle] [--seeds 1] [--set name=value ...]
+Run: python benchmarks/bench_usd.py [--part swaps,speed,baro,settle,circle] [--seeds 1] [--set name=value ...]
 
 (needs Bitcraze's ``flow_carpet_log01`` with its motion capture, via CRAZYFLIE_USD_DIR or
 ../shared/data/crazyflie-usd; ``speed`` and ``baro`` compare with the eight real flights when
@@ -20,6 +20,10 @@ they are there, via FIREFLY_FLIGHTS_DIR).  ``--set`` changes fusion's parameters
   uSD against the real flights.
 * ``baro``: the uSD barometer less the true height in flight, as ``bench_baro_error.py --part
   baro`` prints it for the real flights.
+* ``settle``: how the barometer's zero moves after lift-off (the evidence for
+  ``FusionParams.baro_settle_s``, :mod:`~firefly_vlp.localize.fusion.settle`): the barometer less
+  the true height, its 1 s mean, and the mean rate of change of that over 3 s steps, by time since
+  the truth's lift-off (0-10, 10-20, 20-40, 40-80 s; cm/s), on the uSD flight and the real ones.
 * ``circle``: a clean synthetic flight with nothing but motion: noiseless sensors, the channel
   read exactly (5 % log error), a 0.4 m circle at 1.5 m height at 0.42 m/s over the LEDs'
   centre; fusion's and firefly's height error by 10 s.
@@ -43,6 +47,7 @@ from firefly_vlp.flight.waypoints import WaypointTrajectory
 from firefly_vlp.localize import Localizer
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.simulate.direct_readings import DirectReadings
+from firefly_vlp.simulate.faults import true_liftoff_s
 from firefly_vlp.simulate.onto import simulate_onto
 from firefly_vlp.simulate.scenario import load_scenario
 from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
@@ -160,6 +165,27 @@ def part_baro() -> None:
     )
 
 
+def part_settle() -> None:
+    flight = usd_flight()
+    logs = ([flight] if flight is not None else []) + real_flights()
+    windows, lag_s = ((0, 10), (10, 20), (20, 40), (40, 80)), 3.0
+    print("\n## The barometer's zero after lift-off: mean rate of (barometer - true height), cm/s\n")
+    print("| flight | airborne (s) | " + " | ".join(f"{a}-{b} s" for a, b in windows) + " |")
+    print("|---|---|" + "---|" * len(windows))
+    for log in logs:
+        t, e, _ = baro_error(log)
+        age = t - true_liftoff_s(log)
+        step = float(np.median(np.diff(t)))
+        mean_1s = uniform_filter1d(e, max(1, round(1.0 / step)))
+        k = round(lag_s / step)
+        rate, start = (mean_1s[k:] - mean_1s[:-k]) / lag_s, age[:-k]
+        cells = []
+        for a, b in windows:
+            inside = (start >= a) & (start < b)
+            cells.append(f"{CM * rate[inside].mean():+.1f}" if inside.sum() > k else "")
+        print(f"| {log.name} | {age[-1]:.0f} | " + " | ".join(cells) + " |")
+
+
 def part_circle(methods: list[Localizer]) -> None:
     base = load_scenario("firefly-logs").params
     assert base.true_testbed is not None
@@ -189,7 +215,7 @@ def part_circle(methods: list[Localizer]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--part", default="swaps,speed,baro,circle")
+    parser.add_argument("--part", default="swaps,speed,baro,settle,circle")
     parser.add_argument("--seeds", default="1")
     parser.add_argument("--set", action="append", default=[], type=_setting, metavar="NAME=VALUE")
     args = parser.parse_args()
@@ -201,6 +227,8 @@ def main() -> None:
         part_speed()
     if "baro" in parts:
         part_baro()
+    if "settle" in parts:
+        part_settle()
     if "circle" in parts:
         part_circle(methods)
 

@@ -14,7 +14,8 @@ replay loop), with the same estimates.
 
     vertical:    p_z ← p_z + v_z·dt + a_z·dt²/2,   v_z ← v_z + a_z·dt                (eq. 10)
     horizontal:  v ← φ·v,  p ← p + τ·(1 − φ)·v,    φ = e^(−dt/τ)
-    P ← F P Fᵀ + Q: continuous white acceleration (densities q_z, q_h), random-walk b (eq. 11)
+    P ← F P Fᵀ + Q: continuous white acceleration (densities q_z, q_h), random-walk b (eq. 11;
+                 slower once the barometer's zero has settled in flight: fusion.settle)
 
 a_z is the world-frame, gravity-removed vertical acceleration with its bias removed causally
 (as in the height filter), held between samples.  The horizontal velocity is a decaying random

@@ -46,6 +46,7 @@ from firefly_vlp.localize.fusion.models import (
 from firefly_vlp.localize.fusion.pad import TakeoffPad
 from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.localize.fusion.readings import EpochReadings, epoch_readings
+from firefly_vlp.localize.fusion.settle import offset_walk_density, settles
 from firefly_vlp.localize.inputs import debias, implausible, is_fresh
 from firefly_vlp.localize.liftoff import AIRBORNE, RESTING, SPINNING, LiftoffDetector
 from firefly_vlp.testbed import Testbed
@@ -104,6 +105,8 @@ class FusionFilter(TakeoffPad):
         self._baro_first = math.nan
         # q_h scaled to the flight's manoeuvring (FusionParams.manoeuvre_ref_mps2).
         self._manoeuvre = ManoeuvreLevel(prm.manoeuvre_ref_mps2) if prm.manoeuvre_ref_mps2 > 0 else None
+        # σ_b once the barometer's zero has settled (FusionParams.baro_settle_s), from the first epoch.
+        self._settles, self._first_power_t = settles(prm), math.nan
         self._guard = BarometerGuard(prm)
         self._last_epoch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._last_power_t = -math.inf
@@ -284,6 +287,11 @@ class FusionFilter(TakeoffPad):
             k = self._events
             level = self._manoeuvre.update(t_s, self._s[k.S_ATT : k.S_ATT + 3])
             self._q[k.Q_PROCESS + 1] = self.params.horizontal_acc_density * max(1.0, level)
+        if self._settles:  # σ_b by the time airborne (settle.py), the prediction to t_s included
+            if math.isnan(self._first_power_t):
+                self._first_power_t = t_s
+            start = self._liftoff.liftoff_t_s if self._liftoff is not None else self._first_power_t
+            self._q[self._events.Q_PROCESS + 3] = offset_walk_density(self.params, t_s - start)
         self._advance(t_s)
         prm, testbed = self.params, self.testbed
         power = np.asarray(power_w, dtype=float)

@@ -49,6 +49,16 @@ class FusionParams(InputParams):
     manoeuvre_ref_mps2: float = 0.19
     baro_std_m: float = 0.2
     baro_drift_std_m_per_sqrt_s: float = 0.03
+    #: The barometer's zero settles in flight (:mod:`~firefly_vlp.localize.fusion.settle`): from
+    #: ``baro_settle_s`` after lift-off on, the offset walks at
+    #: ``baro_settled_drift_std_m_per_sqrt_s`` instead (inf: never; the early density all flight).
+    #: 20 s: the real flights t1-t4 are 20-23 s airborne and their zero moves up to 50 cm within
+    #: them, so the model chosen on them is kept for as long as they fly.  The settled density,
+    #: chosen on Bitcraze's uSD flight (the only flight longer than 24 s; seed 1, checked on
+    #: seeds 2-3, which change the synthesised light but not that barometer), is nearly none:
+    #: its zero wanders ±15 cm about a flat level after 20 s, which ``baro_std_m`` covers.
+    baro_settle_s: float = 20.0
+    baro_settled_drift_std_m_per_sqrt_s: float = 0.003
     #: The barometer's error beyond its offset b (heightp's port of realz's states): b drifts
     #: at a rate ḃ whose prior spread is ``baro_rate_std_mps`` and which walks by
     #: ``baro_rate_walk_mps_per_sqrt_s``, and a wander w, Gauss-Markov of spread
@@ -76,8 +86,12 @@ class FusionParams(InputParams):
     #: 1 s, and (c, Δm) ≈ (0.0, −1.6).  Learning them (0.5, 1.5, 60 s, chosen on uSD seed 1)
     #: makes fusion beat Firefly's height on the uncalibrated uSD flights, but on calibrated
     #: flights the extra freedom takes the LEDs' height information the barometer needs (t2
-    #: and t4 LOFO 17.7 / 10.7 cm -> 24.4 / 19.2 cm), so it is off by default: turn it on for a
-    #: testbed that was not calibrated.
+    #: and t4 LOFO 17.7 / 10.7 cm -> 24.4 / 19.2 cm), and on the real flights uncalibrated too
+    #: (mean / max / height MAE 20.39 / 43.22 / 12.46 -> 23.60 / 49.68 / 18.72 cm; the gain
+    #: alone 25.61, the order alone 20.25 cm mean): the real barometers' zero moves fast early
+    #: in flight and only the powers bring it back.  So it is off by default.  (With the
+    #: settled barometer, ``baro_settle_s``, uSD uncalibrated seeds 1-3: 28.02 / 16.04 learnt
+    #: against 29.44 / 17.40 cm not.)
     power_gain_std: float = 0.0
     power_order_std: float = 0.0
     power_common_time_s: float = math.inf
@@ -237,6 +251,10 @@ class FusionParams(InputParams):
         for name in positive:
             check_number(f"fusion {name}", getattr(self, name))
         check_number("fusion baro_drift_std_m_per_sqrt_s", self.baro_drift_std_m_per_sqrt_s, allow_low=True)
+        settled = self.baro_settled_drift_std_m_per_sqrt_s
+        check_number("fusion baro_settled_drift_std_m_per_sqrt_s", settled, allow_low=True)
+        if self.baro_settle_s != math.inf:
+            check_number("fusion baro_settle_s", self.baro_settle_s, allow_low=True)
         check_number("fusion manoeuvre_ref_mps2", self.manoeuvre_ref_mps2, allow_low=True)
         check_number("fusion pad_margin_m", self.pad_margin_m, allow_low=True)
         check_number("fusion propwash_s", self.propwash_s, allow_low=True)

@@ -2,7 +2,19 @@
 
 Lambertian emitter of order m, photodiode of area Ar (DESIGN.md, "Channel"): the line of sight::
 
-    P_LOS = Pt·g_i·g_pd · (m+1)/(2π) · cos^m(ψ) · Ar · cos(θ) / d²      (eq. 1)
+    P_LOS = Pt·g_i·g_pd · (m+1)/(2π) · f(ψ) · Ar · cos(θ) / d²          (eq. 1)
+
+with the LED's radiation pattern f(ψ) = cos^m(ψ) · exp(a·(1 − cos ψ)²) (:func:`led_pattern`): the
+Lambertian cos^m(ψ) when its shoulder a is 0 (``Led.pattern_shape``, the default; then the same
+bits, no exp taken).  The shoulder is what the real LEDs' pattern asks for off the axis
+(``benchmarks/bench_pattern.py --calibration loo-pattern``, leave-one-flight-out): fitted with
+each LED's gain and order (``fit_calibration(fit_pattern=True)``), a = 21-27 at m = 13.5-15 (the
+datasheet's 14, where the Lambertian fit puts 6.5-7.7), the mean residual at the true pose within
+±0.12 at 0-40° (the Lambertian's +0.46 at 0-10°, −0.19 at 20-30°) and its robust spread 0.505 →
+0.411 on t1-t4 (chosen on), 0.520 → 0.418 on t5-t8 (checked on).  What the pattern leaves (+0.35
+at 40-50°, a trend with distance at a fixed angle) is the diffuse term's below; fitted together
+(``loo-pattern-diffuse``) they are the model the fusion's barometer states need.  a ≤ 2m keeps the
+pattern falling off the axis (its local order :func:`local_order` ≥ 0).
 
 zero when the receiver is behind the LED (cos ψ ≤ 0) or outside its field of view (θ > Θc),
 plus the LED's light off the room's surfaces, a power D_i the same wherever the drone is
@@ -27,9 +39,11 @@ does not model; and on the pad the photodiode reads less than D_i (its view is b
 With v = p_r − p_led, a the LED axis and b = −n the reversed photodiode normal in the world,
 cos ψ = v·a/d and cos θ = v·b/d (b = R·e_z for a photodiode facing down, along body −z;
 b = −R·e_z for one facing up, along body +z: ``Photodiode.facing``), so eq. 1 is
-K·(v·a)^m·(v·b)/d^(m+3) and its gradient is::
+K·(v·a)^m·(v·b)/d^(m+3) (times the shoulder) and its gradient is::
 
-    ∇_p Pr = Pr · [m·a/(v·a) + b/(v·b) − (m+3)·v/d²]                 (eq. 2)
+    ∇_p Pr = Pr · [μ·a/(v·a) + b/(v·b) − (μ+3)·v/d²]                 (eq. 2)
+
+with μ the pattern's local order cos ψ·d log f/d cos ψ (:func:`local_order`; m for the Lambertian).
 
 Distance inversions used by the trilateration steps of Firefly (paper §III), of a reading's
 line-of-sight part Pr − D_i (:func:`direct_power_w`; no distance where it is not positive):
@@ -40,9 +54,12 @@ line-of-sight part Pr − D_i (:func:`direct_power_w`; no distance where it is n
 
       d = [K·|h|^(m+1) / Pr]^(1/(m+3))                                (eq. 3)
 
+  for the Lambertian; with a shoulder, refined from it by a few Newton steps
+  (:func:`shouldered_distance`);
+
 * tilt-corrected, with cos ψ and cos θ known from a previous estimate::
 
-      d = sqrt(K·cos^m(ψ)·cos(θ) / Pr)                                (eq. 4)
+      d = sqrt(K·f(ψ)·cos(θ) / Pr)                                    (eq. 4)
 
 Attitude is roll, pitch, yaw (rad), intrinsic ZYX: R = Rz(yaw)·Ry(pitch)·Rx(roll), body to world.
 The photodiode looks along body −z or body +z (``Photodiode.facing``); "up axis" below is body
@@ -127,10 +144,35 @@ def _visible(testbed: Testbed, cos_psi: FloatArray, cos_theta: FloatArray) -> Fl
 
 
 def lambertian_pattern(m: Any, cos_psi: Any) -> Any:
-    """Eq. 1's radiation pattern of an LED of order m, |cos ψ|^m (arrays or, compiled, floats):
-    the one place it is written.  PSO's kernel raises the same |cos ψ| to the same m with its
-    own vectorised power (:mod:`~firefly_vlp.localize.compiled.vector_pow`), not libm's."""
+    """The Lambertian radiation pattern of an LED of order m, |cos ψ|^m (arrays or, compiled,
+    floats): the one place it is written; :func:`led_pattern` with no shoulder.  PSO's kernel
+    raises the same |cos ψ| to the same m with its own vectorised power
+    (:mod:`~firefly_vlp.localize.compiled.vector_pow`), not libm's."""
     return abs(cos_psi) ** m
+
+
+def pattern_shoulder(a: Any, cos_psi: Any) -> Any:
+    """Eq. 1's shoulder on the Lambertian pattern, exp(a·(1 − |cos ψ|)²) (arrays or, compiled,
+    floats): the one place it is written.  1 on the LED's axis, and exactly 1 everywhere for
+    a = 0 (the plain Lambertian)."""
+    u = 1.0 - abs(cos_psi)
+    return np.exp(a * (u * u))
+
+
+def led_pattern(m: Any, a: Any, cos_psi: Any) -> Any:
+    """Eq. 1's radiation pattern of an LED of order m and shoulder a, f(ψ) = |cos ψ|^m ·
+    exp(a·(1 − |cos ψ|)²) (:func:`lambertian_pattern` times :func:`pattern_shoulder`; arrays
+    or floats; for a = 0 the Lambertian's own bits)."""
+    return lambertian_pattern(m, cos_psi) * pattern_shoulder(a, cos_psi)
+
+
+def local_order(m: Any, a: Any, cos_psi: Any) -> Any:
+    """The pattern's local order μ = cos ψ · d log f / d cos ψ = m − 2a·|cos ψ|·(1 − |cos ψ|)
+    (:func:`led_pattern`; arrays or floats): what eq. 2 and eq. 3's refinement take in place of
+    m (exactly m for a = 0).  μ ≥ 0 (a pattern that never rises off the axis) where a ≤ 2m
+    (``Led.pattern_shape``'s bound)."""
+    c = abs(cos_psi)
+    return m - 2.0 * a * (c * (1.0 - c))
 
 
 def lambertian_w(k_w: Any, pattern: Any, cos_theta: Any, d_m: Any) -> Any:
@@ -161,22 +203,32 @@ def line_of_sight_power(testbed: Testbed, power_w: FloatArray) -> FloatArray:
 
 
 def lambertian_gradient(pr_w: Any, m: Any, a: Any, va_m: Any, b: Any, vb_m: Any, v_m: Any, d2_m2: Any) -> Any:
-    """Eq. 2: ∇_p Pr (one component, or arrays of them) from Pr, the LED axis a, the receiver's
-    reversed normal b, v = p − p_led, v·a, v·b and d²: the one place it is written (as eq. 1)."""
+    """Eq. 2: ∇_p Pr (one component, or arrays of them) from Pr, the pattern's local order ``m``
+    (μ, :func:`local_order`: the Lambertian's m where the LED has no shoulder), the LED axis a,
+    the receiver's reversed normal b, v = p − p_led, v·a, v·b and d²: the one place it is written
+    (as eq. 1)."""
     return pr_w * (m * a / va_m + b / vb_m - (m + 3) * v_m / d2_m2)
 
 
 def _lambertian(testbed: Testbed, d: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray) -> FloatArray:
     """Eq. 1 for a testbed's LEDs, (..., L)."""
-    return _lambertian_of(testbed.power_constants_w, testbed.lambertian_orders, d, cos_psi, cos_theta)
+    return _lambertian_of(
+        testbed.power_constants_w, testbed.lambertian_orders, testbed.pattern_shapes, d, cos_psi, cos_theta
+    )
+
+
+def _pattern_of(m: FloatArray, a: FloatArray, cos_psi: FloatArray) -> FloatArray:
+    """Eq. 1's pattern for LEDs of orders ``m`` and shoulders ``a`` (L,), (..., L): the
+    Lambertian alone (its own bits, no exp) where no LED has a shoulder."""
+    return led_pattern(m, a, cos_psi) if np.any(a) else lambertian_pattern(m, cos_psi)
 
 
 def _lambertian_of(
-    k_w: FloatArray, m: FloatArray, d: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray
+    k_w: FloatArray, m: FloatArray, a: FloatArray, d: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray
 ) -> FloatArray:
-    """Eq. 1 for LEDs of scales ``k_w`` and orders ``m`` (L,), (..., L)."""
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return lambertian_w(k_w, lambertian_pattern(m, cos_psi), cos_theta, d)
+    """Eq. 1 for LEDs of scales ``k_w``, orders ``m`` and shoulders ``a`` (L,), (..., L)."""
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        return lambertian_w(k_w, _pattern_of(m, a, cos_psi), cos_theta, d)
 
 
 def received_power(
@@ -203,6 +255,7 @@ def power_from_geometry(
         d,
         cos_psi,
         cos_theta,
+        testbed.pattern_shapes[leds],
     )
 
 
@@ -214,14 +267,16 @@ def leds_power_from_geometry(
     d: FloatArray,
     cos_psi: FloatArray,
     cos_theta: FloatArray,
+    shape: FloatArray | None = None,
 ) -> FloatArray:
     """:func:`power_from_geometry` for LEDs given by their scales K
-    (:func:`~firefly_vlp.optics.power_constant_w`), orders and diffuse terms (L,) instead of a
-    testbed's: for a caller that varies only an LED's gain, order and diffuse term at fixed
-    poses (the calibration's fit), with the geometry computed once and no testbed made (and
-    checked) for every trial value."""
+    (:func:`~firefly_vlp.optics.power_constant_w`), orders, diffuse terms and pattern shoulders
+    (L,; ``None``: none) instead of a testbed's: for a caller that varies only an LED's gain,
+    order, diffuse term and shoulder at fixed poses (the calibration's fit), with the geometry
+    computed once and no testbed made (and checked) for every trial value."""
     seen = visible(cos_psi, cos_theta, np.cos(photodiode.fov_half_angle_rad))
-    direct = np.where(seen, _lambertian_of(k_w, m, d, cos_psi, cos_theta), 0.0)
+    a = np.zeros_like(m) if shape is None else shape
+    direct = np.where(seen, _lambertian_of(k_w, m, a, d, cos_psi, cos_theta), 0.0)
     return total_power_w(direct, diffuse_w)
 
 
@@ -242,14 +297,14 @@ def received_power_gradient(
     up = receiver_up_axis(attitude_rad, p.shape[:-1]) if up_axis is None else up_axis
     v, d, cos_psi, cos_theta = geometry(testbed, p, attitude_rad, up_axis=up)
     visible = _visible(testbed, cos_psi, cos_theta)
-    m = testbed.lambertian_orders
     a = testbed.led_normals
     b = (-up if testbed.photodiode.facing == "up" else up)[..., None, :]  # −n, as in geometry
     pr = _lambertian(testbed, d, cos_psi, cos_theta)
     with np.errstate(invalid="ignore", divide="ignore"):
+        m = local_order(testbed.lambertian_orders, testbed.pattern_shapes, cos_psi)  # (..., L)
         va = (cos_psi * d)[..., None]
         vb = (cos_theta * d)[..., None]
-        grad = lambertian_gradient(pr[..., None], m[:, None], a, va, b, vb, v, d[..., None] ** 2)
+        grad = lambertian_gradient(pr[..., None], m[..., None], a, va, b, vb, v, d[..., None] ** 2)
     pr = total_power_w(np.where(visible, pr, 0.0), testbed.diffuse_powers_w)
     grad = np.where(visible[..., None], grad, 0.0)
     return pr, grad
@@ -263,11 +318,14 @@ def parallel_distance(testbed: Testbed, power_w: FloatArray, height_m: FloatArra
     gives NaN (zero: an infinite distance).
     """
     h = np.asarray(height_m, dtype=float)[..., None] - testbed.led_positions_m[:, 2]
-    m = testbed.lambertian_orders
-    with np.errstate(invalid="ignore", divide="ignore"):
+    m, a = testbed.lambertian_orders, testbed.pattern_shapes
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         direct = line_of_sight_power(testbed, power_w)
         ratio = parallel_distance_power(testbed.power_constants_w, m, h, direct)
-        return distance_from_power(np.where(ratio > 0, ratio, np.nan), m)
+        d = distance_from_power(np.where(ratio > 0, ratio, np.nan), m)
+        if np.any(a):
+            d = np.where(a != 0, shouldered_distance(d, m, a, h), d)
+        return d
 
 
 def parallel_distance_power(k_w: Any, m: Any, h_m: Any, p_w: Any) -> Any:
@@ -283,6 +341,26 @@ def distance_from_power(d_power: Any, m: Any) -> Any:
     return d_power ** (1.0 / (m + 3))
 
 
+#: Newton steps of :func:`shouldered_distance` (from the Lambertian's distance, each squares
+#: the error: the distance is exact to the bit after four at the real flights' shoulders).
+SHOULDER_STEPS = 6
+
+
+def shouldered_distance(lambertian_d_m: Any, m: Any, a: Any, h_m: Any) -> Any:
+    """Eq. 3 for an LED with a shoulder a (:func:`led_pattern`): the distance d that solves
+    (m+3)·log(d/d₀) = a·(1 − |h|/d)², d₀ the Lambertian's eq. 3 distance of the same power
+    (:func:`distance_from_power`), by :data:`SHOULDER_STEPS` Newton steps in log d from d₀ (the
+    slope is −(μ+3), μ the :func:`local_order` at cos ψ = |h|/d: never flat while a ≤ 2m).
+    Arrays or, compiled, floats; NaN in, NaN out."""
+    log_d0 = np.log(lambertian_d_m)
+    log_d = log_d0
+    for _ in range(SHOULDER_STEPS):
+        c = abs(h_m) / np.exp(log_d)
+        u = 1.0 - c
+        log_d = log_d + ((m + 3) * (log_d0 - log_d) + a * (u * u)) / (local_order(m, a, c) + 3)
+    return np.exp(log_d)
+
+
 def tilted_distance(
     testbed: Testbed, power_w: FloatArray, cos_psi: FloatArray, cos_theta: FloatArray
 ) -> FloatArray:
@@ -290,10 +368,10 @@ def tilted_distance(
     whose line-of-sight part (:func:`line_of_sight_power`) is negative gives NaN (zero: an
     infinite distance)."""
     m = testbed.lambertian_orders
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         ratio = (
             testbed.power_constants_w
-            * np.abs(cos_psi) ** m
+            * _pattern_of(m, testbed.pattern_shapes, np.asarray(cos_psi, dtype=float))
             * np.asarray(cos_theta, dtype=float)
             / line_of_sight_power(testbed, power_w)
         )

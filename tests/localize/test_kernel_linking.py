@@ -5,12 +5,20 @@ is for functions of other modules."""
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numba
 import numba.extending
 import numpy as np
+import pytest
 
 from firefly_vlp.localize.compiled import linking
+
+
+def _installed() -> None:
+    if not linking.install():
+        pytest.skip(f"numba {numba.__version__}: not among the releases linking.py was checked on")
 
 
 def _kernel_of(module: str):  # type: ignore[no-untyped-def]
@@ -51,7 +59,7 @@ def _linked_libraries(dispatcher) -> list:  # type: ignore[no-untyped-def]
 
 
 def test_a_helper_of_ours_is_linked_only_with_the_same_bits_as_numbas_own_path() -> None:
-    assert linking.install()
+    _installed()
     rng = np.random.default_rng(1)
     args = rng.uniform(0.5, 3.0, 64), rng.uniform(0.0, 1.0, 64), rng.uniform(0.2, 4.0, 64)
     ours, theirs = _kernel_of("firefly_vlp._linking_probe"), _kernel_of("someone_elses_code")
@@ -66,7 +74,7 @@ def test_a_helper_of_ours_is_linked_only_with_the_same_bits_as_numbas_own_path()
 
 
 def test_asking_a_linked_only_library_for_a_function_finishes_it() -> None:
-    assert linking.install()
+    _installed()
     kernel = _kernel_of("firefly_vlp._linking_probe")
     kernel(np.ones(2), np.ones(2), np.ones(2))
     library = next(library for library in _linked_libraries(kernel) if library._linked_only)
@@ -114,6 +122,25 @@ def _compiles(module: str) -> list[object]:
 
 
 def test_a_helper_called_by_a_kernel_and_by_a_helper_compiles_once() -> None:
-    assert linking.install()
+    _installed()
     assert _compiles("firefly_vlp._linking_probe") == ["kernel", "leaf", "middle"]
     assert _compiles("someone_elses_code") == ["kernel", "leaf", "middle", "leaf"]  # numba's own
+
+
+def test_a_numba_release_it_was_not_checked_on_is_left_as_it_is() -> None:
+    assert linking.CHECKED_NUMBA == ((0, 68),)
+    assert linking.checked("0.68.1") and linking.checked("0.68.0rc1")
+    assert not linking.checked("0.61.0") and not linking.checked("0.69.0") and not linking.checked("x.y")
+    code = (
+        "import numba; numba.__version__ = '0.61.0'\n"
+        "from numba.core import codegen\n"
+        "from numba.core.registry import cpu_target\n"
+        "from numba.core.typing import templates\n"
+        "numbas = templates._OverloadFunctionTemplate._get_impl\n"
+        "from firefly_vlp.localize.compiled import linking, model\n"
+        "assert not linking._installed and not linking.install()\n"
+        "assert cpu_target.target_context.codegen()._library_class is codegen.JITCodeLibrary\n"
+        "assert templates._OverloadFunctionTemplate._get_impl is numbas\n"
+        "assert model.lambertian_w is not None\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba
 from numba.core import codegen, event, targetconfig
 from numba.core.compiler_lock import require_global_compiler_lock
 from numba.core.typing import templates
@@ -168,11 +169,30 @@ _NUMBAS = (
 )
 
 
+#: The numba releases (major, minor) this module was checked on: it rewires numba's internals
+#: (its CPU library class, its overloads' cache key), so any other release is left as it is.
+#: To add one: ``tests/localize/test_kernel_linking.py`` passes on it, and every method's
+#: estimates on the real flights are bit-identical with and without :func:`install`.
+CHECKED_NUMBA = ((0, 68),)
+
+
+def checked(version: str) -> bool:
+    """``version`` (numba's ``__version__``) is one of :data:`CHECKED_NUMBA`'s releases."""
+    try:
+        release = tuple(int(part) for part in version.split(".")[:2])
+    except ValueError:
+        return False
+    return release in CHECKED_NUMBA
+
+
 def install() -> bool:
     """Make numba's CPU target finish this package's helpers' libraries for linking only (once
-    per process); False where this numba does not have what it needs (it is then left as it is)."""
+    per process); False on a numba release it was not checked on (:data:`CHECKED_NUMBA`) or
+    without what it needs (numba is then left as it is)."""
     if _installed:
         return True
+    if not checked(numba.__version__):
+        return False
     from numba.core.registry import cpu_target
 
     cg = cpu_target.target_context.codegen()

@@ -140,6 +140,12 @@ class HeightFilter:
     streaming form checks every pushed sample).  One call per event (:meth:`acceleration`,
     :meth:`attitude`, :meth:`barometer`, :meth:`epoch`), or a whole event table at once
     (:meth:`take_table`): the same compiled dispatch either way.
+
+    A sensor sample only changes the state that the next epoch reads, so one call queues it
+    (plain floats in lists) and the epoch takes the queue and itself in one compiled call
+    (:meth:`take_table`): the same events in the same order through the same event functions,
+    so the same bits, without a compiled call per sample.  Reading the state (:attr:`z_m` ...)
+    takes the queue in first; at most :data:`QUEUED_EVENTS` wait.
     """
 
     def __init__(
@@ -172,29 +178,70 @@ class HeightFilter:
             state[place] = value
         self._record = np.zeros((layout.MAX_REPLAY_EVENTS + 1, 4))
         self._meta = np.zeros(3, dtype=np.int64)
+        self._last_attitude = np.zeros(3)  # take_table's latest attitude (the filter reads roll, pitch)
+        # The queued sensor samples (the class docstring), as take_table takes them: each event's
+        # kind, row in its stream and time; the streams' values (attitude: roll, pitch, 0 a row).
+        self._kinds: list[int] = []
+        self._rows: list[int] = []
+        self._times: list[float] = []
+        self._acc: list[float] = []
+        self._att: list[float] = []
+        self._baro: list[float] = []
 
     def acceleration(self, t_s: float, a_z_mps2: float) -> None:
         """A raw vertical acceleration sample (m/s², world frame, gravity removed)."""
-        self._take(self._layout.ACCELERATION, t_s, a_z_mps2, 0.0)
+        self._queue(self._layout.ACCELERATION, t_s, len(self._acc))
+        self._acc.append(a_z_mps2)
 
     def attitude(self, t_s: float, roll_rad: float, pitch_rad: float) -> None:
         """An attitude sample (its roll and pitch open or close eq. 9's tilt gate)."""
-        self._take(self._layout.ATTITUDE, t_s, roll_rad, pitch_rad)
+        self._queue(self._layout.ATTITUDE, t_s, len(self._att) // 3)
+        self._att += (roll_rad, pitch_rad, 0.0)
 
     def barometer(self, t_s: float, altitude_m: float) -> None:
         """A barometer altitude (m, any offset)."""
-        self._take(self._layout.BAROMETER, t_s, altitude_m, 0.0)
+        self._queue(self._layout.BAROMETER, t_s, len(self._baro))
+        self._baro.append(altitude_m)
 
     def epoch(self, t_s: float, indirect_h_m: float) -> tuple[float, bool]:
         """A power epoch with its Indirect-H height (NaN if none): (the fused height, clipped to
         [0, ceiling], NaN until the filter has started; whether a sensor fault is suspected: a
-        barometer spell open, or an implausible acceleration within ``max_hold_s``)."""
-        return self._take(self._layout.EPOCH, t_s, indirect_h_m, 0.0)
+        barometer spell open, or an implausible acceleration within ``max_hold_s``).  The queued
+        samples are taken in first, in the same compiled call."""
+        height, fault = self.epoch_row(t_s, indirect_h_m)
+        return float(height[0]), bool(fault[0])
 
-    def _take(self, kind: int, t_s: float, value: float, other: float) -> tuple[float, bool]:
-        height, fault = self._k.take(
-            self._state, self._record, self._meta, kind, t_s, value, other, self._params
+    def epoch_row(self, t_s: float, indirect_h_m: float) -> tuple[FloatArray, np.ndarray]:
+        """:meth:`epoch`'s answer as arrays of one row: the fused height (1,), the fault flag (1,)."""
+        self._queue(self._layout.EPOCH, t_s, 0)
+        return self._flush(indirect_h_m)
+
+    def _queue(self, kind: int, t_s: float, row: int) -> None:
+        if len(self._kinds) >= QUEUED_EVENTS:
+            self._flush()
+        self._kinds.append(kind)
+        self._rows.append(row)
+        self._times.append(t_s)
+
+    def _flush(self, indirect_h_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The queued events (and an epoch with ``indirect_h_m`` as the last, if given) taken
+        in: the epoch's (fused heights, fault flags) as arrays of one row (none without one)."""
+        if not self._kinds:
+            return np.zeros(0), np.zeros(0, dtype=bool)
+        ih = [] if indirect_h_m is None else [indirect_h_m]
+        height, fault, _ = self.take_table(
+            np.array(self._kinds, dtype=np.int64),
+            np.array(self._rows, dtype=np.int64),
+            np.array(self._times),
+            np.array(self._acc),
+            np.array(self._att),
+            np.array(self._baro),
+            np.array(ih),
+            self._last_attitude,
+            queued=True,
         )
+        for events in (self._kinds, self._rows, self._times, self._acc, self._att, self._baro):
+            events.clear()
         return height, fault
 
     def take_table(
@@ -207,13 +254,18 @@ class HeightFilter:
         barometer_m: FloatArray,
         indirect_h_m: FloatArray,
         last_attitude_rad: FloatArray,
+        *,
+        queued: bool = False,
     ) -> tuple[FloatArray, np.ndarray, FloatArray]:
         """Every event of a time-ordered table (``kinds`` (m,) as :data:`EVENT_KINDS` name them,
         ``index`` (m,) each one's row in its stream, ``times`` (m,)) taken in, one after
         another: the streams' vertical accelerations (a,), attitudes (r, 3), barometer
         altitudes (b,) and the epochs' Indirect-H heights (n,).  Per epoch: (fused heights (n,),
         fault flags (n,), the latest attitude (n, 3)); ``last_attitude_rad`` (3,) is the latest
-        attitude before the table, updated."""
+        attitude before the table, updated.  (``queued``: the call that takes this filter's own
+        queue; any other call takes the queue in first.)"""
+        if not queued:
+            self._flush()
         n = len(indirect_h_m)
         height, fault, attitude = np.full(n, np.nan), np.zeros(n, dtype=bool), np.zeros((n, 3))
         self._k.take_table(
@@ -238,18 +290,25 @@ class HeightFilter:
     @property
     def z_m(self) -> float:
         """The fused height (m) at the last event taken in (NaN before the filter has started)."""
+        self._flush()
         return float(self._state[0, self._layout.Z])
 
     @property
     def a_z_mps2(self) -> float:
         """The latest debiased vertical acceleration (m/s²), held between samples."""
+        self._flush()
         return float(self._state[0, self._layout.A_Z])
 
     @property
     def acc_bias_count(self) -> int:
         """How many samples the accelerometer's bias is the mean of so far."""
+        self._flush()
         return int(self._state[0, self._layout.ACC_BIAS_COUNT])
 
+
+#: At most this many sensor samples wait in a :class:`HeightFilter`'s queue (a stream without
+#: power epochs is taken in this many at a time: memory stays bounded).
+QUEUED_EVENTS = 1024
 
 #: The event kinds of :meth:`HeightFilter.take_table`, by stream name (the compiled
 #: dispatch's codes: acceleration, attitude, barometer, power epoch).

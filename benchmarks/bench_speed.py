@@ -87,6 +87,38 @@ def fusion_algebra_flops(log, evals_per_fix: float) -> float:
         + len(log.barometer) / epochs * FUSION_SCALAR_UPDATE_FLOPS
         + evals_per_fix * n_leds * FUSION_ITERATION_FLOPS_PER_LED
     )
+
+
+def smoother_backward_flops(d: int, nonzeros_f: int) -> float:
+    """The Rauch–Tung–Striebel pass's arithmetic per recorded step (flops, compiled/rts.py), for
+    d states (all uncertain: the gain's active set is at most d) and F's non-zeros: F·P_k|k over
+    F's non-zeros (2·nnz·d); the gain's solve with d right-hand sides (LU 2/3·d³, substitution
+    2·d³); the differences x and P (d + d²); C·Δx (2·d²); C·ΔP·Cᵀ (two products, 4·d³); P_k|k
+    added (d² + d) and symmetrised (2·d²).  For d = 9 and F's 12 non-zeros: 5,580."""
+    return 2 * nonzeros_f * d + (2 / 3 + 2 + 4) * d**3 + 6 * d**2 + 2 * d
+
+
+def smoother_backward(log) -> tuple[float, int, int, float]:
+    """The smoother's backward pass on ``log``: (its recorded steps per fix, the forward pass's
+    samples that update the state (barometer, power, a pad projection), which the pass visits;
+    the state's size; F's non-zeros; the pass's own CPU time per fix (s), timed alone on the
+    recorded steps: the check of its count), from a forward pass of its own recording filter."""
+    from firefly_vlp.localize.fusion import FusionParams
+    from firefly_vlp.localize.fusion.models import transition_matrix
+    from firefly_vlp.localize.smoother import FusionSmoother, _RecordingStream, rts_smooth
+    from firefly_vlp.localize.streaming import replay
+
+    forward = _RecordingStream(FusionSmoother(), log.testbed, log.takeoff_height_m)
+    replay(log, forward)
+    t, x_prior, p_prior, x_post, p_post, resets = (np.array(c) for c in zip(*forward.records, strict=True))
+    prm = FusionParams()
+    f = np.array([transition_matrix(dt, prm) for dt in np.diff(t, prepend=t[0])])
+    breaks = np.diff(resets, prepend=0) > 0
+    seconds = cpu_best_of(3, lambda: rts_smooth(x_prior, p_prior, x_post, p_post, f, breaks))
+    nonzeros = int(np.count_nonzero(f[len(f) // 2]))
+    return len(t) / len(log.power), x_post.shape[1], nonzeros, seconds / len(log.power)
+
+
 #: The rate the arithmetic estimate assumes (flop/s).
 ARITHMETIC_RATE = 1e9
 
@@ -165,6 +197,18 @@ def localize_section() -> None:
         flops = evals * n_leds * per_led
         if name.startswith("fusion"):
             flops += fusion_algebra_flops(long_log, evals)
+        if name == "fusion-smoother":
+            # Its backward pass too (until session 6 the row counted the forward filter alone).
+            records, d, nonzeros, pass_s = smoother_backward(long_log)
+            backward = records * smoother_backward_flops(d, nonzeros)
+            print(
+                f"{'':>16} (fusion-smoother: forward {flops:.0f} + backward {backward:.0f} flop/fix: "
+                f"{records:.2f} recorded steps per fix x {smoother_backward_flops(d, nonzeros):.0f} "
+                f"for {d} states, F's {nonzeros} non-zeros; the forward count alone gives "
+                f"{ARITHMETIC_RATE / flops / batch_rate:.1f}x; the backward pass alone "
+                f"{pass_s * 1e6:.1f} us/fix = {pass_s * ARITHMETIC_RATE / backward:.1f}x its count)"
+            )
+            flops += backward
         arith_rate = ARITHMETIC_RATE / flops
         print(
             f"{name:>16} {batch_rate:12.0f} {stream_rate:13.0f} {evals:10.0f} {flops:10.0f} "

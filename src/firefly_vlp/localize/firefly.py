@@ -146,9 +146,15 @@ class FireflyStream(StreamingLocalizer):
     def take(self, stream: str, t_s: float, values: FloatArray) -> EpochEstimate | None:
         """The base's, with a power epoch's parts run on its one row directly (no table of one
         epoch's one-row parts to index and join)."""
-        if stream != "power":
-            return super().take(stream, t_s, values)
         t = self._take_time(t_s, stream)
+        if stream != "power":
+            if stream == "acceleration":  # (the sensor parts, without the base's dispatch)
+                self._height.acceleration(t, float(values[2]))
+            elif stream == "attitude":
+                self._on_attitude(t, values)
+            elif stream == "barometer":
+                self._height.barometer(t, float(values[0]))
+            return None
         power = values[None, :]
         steps = self._step(t, values, self._prepare(power))
         return _row(self._estimates(np.array([t]), power, steps))

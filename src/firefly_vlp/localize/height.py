@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -228,17 +229,15 @@ class HeightFilter:
         in: the epoch's (fused heights, fault flags) as arrays of one row (none without one)."""
         if not self._kinds:
             return np.zeros(0), np.zeros(0, dtype=bool)
-        ih = [] if indirect_h_m is None else [indirect_h_m]
-        height, fault, _ = self.take_table(
-            np.array(self._kinds, dtype=np.int64),
-            np.array(self._rows, dtype=np.int64),
-            np.array(self._times),
-            np.array(self._acc),
-            np.array(self._att),
-            np.array(self._baro),
-            np.array(ih),
+        height, fault, _ = self._dispatch(
+            _frozen(self._kinds, np.int64),
+            _frozen(self._rows, np.int64),
+            _frozen(self._times),
+            _frozen(self._acc),
+            _frozen(self._att),
+            _frozen(self._baro),
+            _frozen([] if indirect_h_m is None else [indirect_h_m]),
             self._last_attitude,
-            queued=True,
         )
         for events in (self._kinds, self._rows, self._times, self._acc, self._att, self._baro):
             events.clear()
@@ -254,18 +253,37 @@ class HeightFilter:
         barometer_m: FloatArray,
         indirect_h_m: FloatArray,
         last_attitude_rad: FloatArray,
-        *,
-        queued: bool = False,
     ) -> tuple[FloatArray, np.ndarray, FloatArray]:
         """Every event of a time-ordered table (``kinds`` (m,) as :data:`EVENT_KINDS` name them,
         ``index`` (m,) each one's row in its stream, ``times`` (m,)) taken in, one after
         another: the streams' vertical accelerations (a,), attitudes (r, 3), barometer
         altitudes (b,) and the epochs' Indirect-H heights (n,).  Per epoch: (fused heights (n,),
         fault flags (n,), the latest attitude (n, 3)); ``last_attitude_rad`` (3,) is the latest
-        attitude before the table, updated.  (``queued``: the call that takes this filter's own
-        queue; any other call takes the queue in first.)"""
-        if not queued:
-            self._flush()
+        attitude before the table, updated.  (The queued samples are taken in first.)"""
+        self._flush()
+        return self._dispatch(
+            read_only(kinds, np.int64),  # read-only views: one specialisation for every caller's arrays
+            read_only(index, np.int64),
+            read_only(times),
+            read_only(acceleration_z_mps2),
+            read_only(attitude_rad),
+            read_only(barometer_m),
+            read_only(indirect_h_m),
+            last_attitude_rad,
+        )
+
+    def _dispatch(
+        self,
+        kinds: np.ndarray,
+        index: np.ndarray,
+        times: FloatArray,
+        acceleration_z_mps2: FloatArray,
+        attitude_rad: FloatArray,
+        barometer_m: FloatArray,
+        indirect_h_m: FloatArray,
+        last_attitude_rad: FloatArray,
+    ) -> tuple[FloatArray, np.ndarray, FloatArray]:
+        """:meth:`take_table`'s compiled call, on its read-only C arrays."""
         n = len(indirect_h_m)
         height, fault, attitude = np.full(n, np.nan), np.zeros(n, dtype=bool), np.zeros((n, 3))
         self._k.take_table(
@@ -273,13 +291,13 @@ class HeightFilter:
             self._record,
             self._meta,
             self._params,
-            read_only(kinds, np.int64),  # read-only views: one specialisation for every caller's arrays
-            read_only(index, np.int64),
-            read_only(times),
-            read_only(acceleration_z_mps2),
-            read_only(attitude_rad).reshape(-1, 3),
-            read_only(barometer_m),
-            read_only(indirect_h_m),
+            kinds,
+            index,
+            times,
+            acceleration_z_mps2,
+            attitude_rad.reshape(-1, 3),
+            barometer_m,
+            indirect_h_m,
             last_attitude_rad,
             height,
             fault,
@@ -304,6 +322,13 @@ class HeightFilter:
         """How many samples the accelerometer's bias is the mean of so far."""
         self._flush()
         return int(self._state[0, self._layout.ACC_BIAS_COUNT])
+
+
+def _frozen(values: list, dtype: Any = float) -> np.ndarray:
+    """``values`` as a new read-only array (as :func:`read_only` gives a kernel its inputs)."""
+    array = np.array(values, dtype=dtype)
+    array.flags.writeable = False
+    return array
 
 
 #: At most this many sensor samples wait in a :class:`HeightFilter`'s queue (a stream without

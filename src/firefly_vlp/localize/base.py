@@ -193,27 +193,14 @@ def _screen_inputs(
     the forward model (level receiver), the floor, the readings and which are usable (the
     screen counts them by :func:`counts`), the positions, the room and its margin, the largest
     miss in log.  (Compiled: numpy's per-call cost on one row was most of a streamed epoch's.)"""
-    screen_model, floor_w, room, margin, max_log_miss = screen_settings(testbed)
-    return (
-        screen_model,
-        floor_w,
-        np.ascontiguousarray(power_w, dtype=float),
-        np.ascontiguousarray(usable, dtype=bool),
-        np.ascontiguousarray(position_m, dtype=float),
-        room,
-        margin,
-        max_log_miss,
-    )
-
-
-def screen_settings(testbed: Testbed) -> tuple[tuple, float, FloatArray, float, float]:
-    """The compiled screen's inputs that are the testbed's (:func:`_screen_inputs`): the
-    forward model (level receiver), the floor, the room and its margin, the largest miss in log."""
     from firefly_vlp.localize.compiled import model  # numba: imported on first use
 
     return (
         model.model_arrays(testbed, 0.0),
         float(testbed.noise.floor_w),
+        np.ascontiguousarray(power_w, dtype=float),
+        np.ascontiguousarray(usable, dtype=bool),
+        np.ascontiguousarray(position_m, dtype=float),
         np.asarray(testbed.room_m, dtype=float),
         ROOM_MARGIN_M,
         _MAX_LOG_MISS,
@@ -317,37 +304,17 @@ def screened_estimates(
     power = np.asarray(power_w, dtype=float)
     if usable is None:
         usable = testbed.noise.usable(power)
-    flagged = flagged_epochs(testbed, usable, degraded)
-    before = last_fix(before_m)
+    flagged = weak_geometry(testbed, usable)
+    if degraded is not None:
+        flagged = flagged | degraded
+    before = np.full(3, np.nan) if before_m is None else np.asarray(before_m, dtype=float)
     fix, held, status = (
         np.empty((len(power), 3)),
         np.empty((len(power), 3)),
         np.empty(len(power), dtype=np.int64),
     )
     screen.screen_rows(*_screen_inputs(testbed, power, usable, position_m), fix)
-    screen.hold_rows(fix, flagged, before, held, status)
-    return held_estimates(t_s, held, evals, usable, status)
-
-
-def flagged_epochs(testbed: Testbed, usable: np.ndarray, degraded: np.ndarray | None) -> np.ndarray:
-    """The epochs (n,) whose fix is "degraded": weak geometry of their usable LEDs (n, L), or
-    ``degraded`` (n,) (:func:`screened_estimates`), as the compiled hold takes them."""
-    flagged = weak_geometry(testbed, usable)
-    if degraded is not None:
-        flagged = flagged | degraded
-    return np.ascontiguousarray(flagged)
-
-
-def last_fix(before_m: FloatArray | None) -> FloatArray:
-    """The last fix before the epochs (3,), as the compiled hold takes it (NaN: none yet)."""
-    return np.full(3, np.nan) if before_m is None else np.asarray(before_m, dtype=float)
-
-
-def held_estimates(
-    t_s: FloatArray, held_m: FloatArray, evals: np.ndarray, usable: np.ndarray, status: np.ndarray
-) -> Estimates:
-    """The estimates of the compiled hold's positions (n, 3) and status codes (n,)
-    (:func:`screened_estimates`)."""
+    screen.hold_rows(fix, np.ascontiguousarray(flagged), before, held, status)
     return Estimates(
-        t_s=t_s, position_m=held_m, evals=evals, n_leds=usable.sum(-1), status=_STATUS_NAMES[status]
+        t_s=t_s, position_m=held, evals=evals, n_leds=usable.sum(-1), status=_STATUS_NAMES[status]
     )

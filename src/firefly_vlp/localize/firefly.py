@@ -49,10 +49,16 @@ import numpy as np
 from firefly_vlp.errors import InputError
 from firefly_vlp.layout import parallel_side
 from firefly_vlp.localize.base import Estimates, check_layout
-from firefly_vlp.localize.firefly_fix import fixed_estimates
 from firefly_vlp.localize.height import EVENT_KINDS, HeightFilter, HeightFilterParams
 from firefly_vlp.localize.indirect_h import IndirectHParams, indirect_h_fix
 from firefly_vlp.localize.streaming import EpochEstimate, StreamingLocalizer, _row, replay
+from firefly_vlp.localize.trilateration import (
+    ML_COST_TOLERANCE,
+    ML_MAX_ITERATIONS,
+    ML_TOLERANCE_M,
+    TINY_W,
+    solve_readings,
+)
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray, Testbed
 
@@ -77,6 +83,58 @@ class FireflyParams:
             raise InputError(f"firefly indirect_h_every must be >= 1, got {self.indirect_h_every}")
 
 
+#: Levenberg–Marquardt iterations of the level solve when the tilt-aware solve refines it.
+LEVEL_START_ITERATIONS = 5
+
+
+def trilaterate_twice(
+    testbed: Testbed,
+    power_w: FloatArray,
+    usable: np.ndarray,
+    z_m: FloatArray,
+    attitude_rad: FloatArray | None,
+) -> tuple[FloatArray, np.ndarray, FloatArray]:
+    """Firefly steps 2 and 3 at known heights: (n, 2) positions, (n,) model evaluations, and
+    (n,) the final solve's cost (the negative log-likelihood of the powers, up to a constant).
+
+    Step 2: parallel-model distances (channel eq. 3), the linear start (eq. 5), the ML solve
+    with a level receiver.  Step 3 (when ``attitude_rad`` (n, 3) is given): the ML solve with
+    the tilt-aware model, started at step 2.  Rows without a fix are NaN.
+    """
+    from firefly_vlp.localize.compiled import model, solve  # numba: imported on first use
+
+    z = np.ascontiguousarray(z_m, dtype=float)
+    power, usable, floor = solve_readings(testbed, power_w, usable)
+    n = len(z)
+    tilted = attitude_rad is not None
+    attitude = np.ascontiguousarray(attitude_rad, dtype=float) if tilted else np.zeros((n, 3))
+    # With a tilt pass to follow, the level solve is only its starting point: a few steps bring it
+    # into the tilted optimum's basin (converging it fully moved the final fixes by < 0.1 mm on
+    # the real flights and cost half the run time).
+    level_iterations = LEVEL_START_ITERATIONS if tilted else ML_MAX_ITERATIONS
+    xy, evals, cost = np.full((n, 2), np.nan), np.ones(n, dtype=np.int64), np.full(n, np.nan)
+    # Per row: parallel-model ranges (channel eq. 3) at z, the linear start (eq. 5), the level ML
+    # solve, the tilt-aware one from there (rows without a fix stay NaN).
+    solve.trilaterate_rows(
+        model.model_arrays(testbed, TINY_W),
+        power,
+        usable,
+        floor,
+        testbed.noise.log_std**2,
+        z,
+        attitude,
+        tilted,
+        level_iterations,
+        ML_MAX_ITERATIONS,
+        ML_TOLERANCE_M,
+        ML_COST_TOLERANCE,
+        xy,
+        evals,
+        cost,
+    )
+    return xy, evals, cost
+
+
 def drift_reference(
     testbed: Testbed, power_w: FloatArray, usable: np.ndarray, params: FireflyParams, sweep: np.ndarray
 ) -> tuple[FloatArray, np.ndarray]:
@@ -99,6 +157,21 @@ def drift_reference(
     weakest = np.min(np.where(usable, power_w, np.inf), axis=-1)  # (no NaN left to compare)
     trusted = weakest >= params.drift_min_snr * testbed.noise.floor_w
     return np.where(trusted, ih[:, 2], np.nan), evals
+
+
+def fixes(
+    testbed: Testbed,
+    power_w: FloatArray,
+    usable: np.ndarray,
+    z_m: FloatArray,
+    attitude_rad: FloatArray | None,
+    ih_evals: np.ndarray,
+) -> tuple[FloatArray, np.ndarray, np.ndarray]:
+    """Steps 2 and 3 at the fused heights: positions (n, 3), whether fixed (n,), evaluations (n,)."""
+    xy, fix_evals, _ = trilaterate_twice(testbed, power_w, usable, z_m, attitude_rad)
+    pos = np.concatenate([xy, np.asarray(z_m, dtype=float)[:, None]], axis=-1)
+    fixed = np.all(np.isfinite(pos), axis=-1)
+    return pos, fixed, np.where(fixed, ih_evals + fix_evals, 0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -129,7 +202,7 @@ class FireflyStream(StreamingLocalizer):
     epoch: the fused height (the height filter's compiled event functions,
     :class:`~firefly_vlp.localize.height.HeightFilter`; batch, the whole event table through
     the same compiled dispatch), the attitude then, whether a fault is suspected.  Fixed from
-    those: steps 2 and 3, screened and held (:func:`fixed_estimates`).
+    those: steps 2 and 3 (:func:`fixes`).
     """
 
     reads = ("power", "attitude", "acceleration", "barometer")
@@ -144,11 +217,11 @@ class FireflyStream(StreamingLocalizer):
         self._epochs = 0  # epochs prepared so far: Indirect-H runs at those ≡ 0 mod indirect_h_every
 
     def take(self, stream: str, t_s: float, values: FloatArray) -> EpochEstimate | None:
-        """The base's, with a power epoch's parts run on its one row directly (no table of one
-        epoch's one-row parts to index and join)."""
+        """The base's, with the sensor parts called directly and a power epoch's parts run on
+        its one row (no table of one epoch's one-row parts to index and join)."""
         t = self._take_time(t_s, stream)
         if stream != "power":
-            if stream == "acceleration":  # (the sensor parts, without the base's dispatch)
+            if stream == "acceleration":
                 self._height.acceleration(t, float(values[2]))
             elif stream == "attitude":
                 self._on_attitude(t, values)
@@ -211,21 +284,10 @@ class FireflyStream(StreamingLocalizer):
         if not isinstance(steps, _Steps):  # epoch by epoch: the epochs' one-row steps, joined
             steps = _Steps.joined(steps, self.testbed.n_leds)
         tilt = steps.attitude if self.params.tilt_correction else None
+        pos, _, evals = fixes(self.testbed, power_w, steps.usable, steps.z_m, tilt, steps.ih_evals)
         # Not a fix from readings far below the floor or outside the room; degraded while a
         # sensor fault is suspected or the LEDs are on one line (localize.base).
-        return self.remember(
-            fixed_estimates(
-                self.testbed,
-                t_s,
-                power_w,
-                steps.usable,
-                steps.z_m,
-                tilt,
-                steps.ih_evals,
-                steps.faults,
-                self._last_fix,
-            )
-        )
+        return self.held(t_s, power_w, pos, evals, steps.faults, usable=steps.usable)
 
 
 class _Prepared(Sequence[Any]):

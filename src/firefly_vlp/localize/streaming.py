@@ -196,13 +196,9 @@ class StreamingLocalizer:
         of the epochs before (:func:`~firefly_vlp.localize.base.screened_estimates`; ``usable``
         the readings' ``Noise.usable``, if the caller has it)."""
         last = self._last_fix
-        return self.remember(
-            screened_estimates(self.testbed, t_s, power_w, position_m, evals, degraded, last, usable=usable)
+        estimates = screened_estimates(
+            self.testbed, t_s, power_w, position_m, evals, degraded, last, usable=usable
         )
-
-    def remember(self, estimates: Estimates) -> Estimates:
-        """``estimates`` (the :meth:`held` ones, made by the method itself from the last fix so
-        far), their last fix kept for the epochs after them."""
         if len(estimates) and estimates.status[-1] != STATUS_NONE:
             self._last_fix = estimates.position_m[-1].copy()
         return estimates

@@ -8,8 +8,6 @@ one module per job beside what it computes:
 * :mod:`.swarm`: PSO's fitness and swarm;
 * :mod:`.screen`: the fix screen (:func:`~firefly_vlp.localize.base.screened_fixes`) and the hold
   of the last fix (:func:`~firefly_vlp.localize.base.screened_estimates`);
-* :mod:`.fixes`: Firefly's solves, screen and hold in one call
-  (:func:`~firefly_vlp.localize.firefly_fix.fixed_estimates`);
 * :mod:`.height` (with :mod:`.height_state`, its arrays, and :mod:`.barometer_screen`): Firefly's
   height filter, its event functions and their dispatch (streaming: one call per sample; batch:
   a whole event table).

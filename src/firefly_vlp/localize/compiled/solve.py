@@ -1,5 +1,5 @@
 """Firefly's solves, compiled (:mod:`~firefly_vlp.localize.trilateration`,
-:func:`~firefly_vlp.localize.firefly_fix.trilaterate_twice`): the Levenberg–Marquardt solve of one
+:func:`~firefly_vlp.localize.firefly.trilaterate_twice`): the Levenberg–Marquardt solve of one
 row, eq. 5's linear start, and steps 2-3 row by row."""
 
 from __future__ import annotations
@@ -252,7 +252,7 @@ def trilaterate_rows(
     evals_out: np.ndarray,
     cost_out: np.ndarray,
 ) -> None:
-    """Firefly steps 2 and 3 (:func:`~firefly_vlp.localize.firefly_fix.trilaterate_twice`), row by
+    """Firefly steps 2 and 3 (:func:`~firefly_vlp.localize.firefly.trilaterate_twice`), row by
     row: the parallel-model ranges (eq. 3) at the height, eq. 5's start from them (the room's
     centre where it fails), the level solve, then (``tilted``) the tilt-aware solve with the
     receiver's up axis from ``attitude`` (n, 3), started there.  Powers, usable LEDs and the

@@ -3,7 +3,7 @@ epoch's own Firefly 2D fix (at the start, after a gap, and when the filter is lo
 
 A linearised update from a far-off guess would be unsafe in the strongly curved power model,
 so the horizontal position is never found by the filter's updates alone: it is (re-)set from
-the tilt-aware 2D trilateration Firefly uses (:func:`~firefly_vlp.localize.firefly_fix.trilaterate_twice`)
+the tilt-aware 2D trilateration Firefly uses (:func:`~firefly_vlp.localize.firefly.trilaterate_twice`)
 at the filter's height.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from firefly_vlp.localize.firefly_fix import trilaterate_twice
+from firefly_vlp.localize.firefly import trilaterate_twice
 from firefly_vlp.localize.fusion.models import P, state_dim
 from firefly_vlp.localize.fusion.params import FusionParams
 from firefly_vlp.testbed import Testbed

@@ -191,17 +191,20 @@ class HeightFilter:
 
     def acceleration(self, t_s: float, a_z_mps2: float) -> None:
         """A raw vertical acceleration sample (m/s², world frame, gravity removed)."""
-        self._queue(self._layout.ACCELERATION, t_s, len(self._acc))
+        self._queue(self._layout.ACCELERATION, t_s)
+        self._rows.append(len(self._acc))
         self._acc.append(a_z_mps2)
 
     def attitude(self, t_s: float, roll_rad: float, pitch_rad: float) -> None:
         """An attitude sample (its roll and pitch open or close eq. 9's tilt gate)."""
-        self._queue(self._layout.ATTITUDE, t_s, len(self._att) // 3)
+        self._queue(self._layout.ATTITUDE, t_s)
+        self._rows.append(len(self._att) // 3)
         self._att += (roll_rad, pitch_rad, 0.0)
 
     def barometer(self, t_s: float, altitude_m: float) -> None:
         """A barometer altitude (m, any offset)."""
-        self._queue(self._layout.BAROMETER, t_s, len(self._baro))
+        self._queue(self._layout.BAROMETER, t_s)
+        self._rows.append(len(self._baro))
         self._baro.append(altitude_m)
 
     def epoch(self, t_s: float, indirect_h_m: float) -> tuple[float, bool]:
@@ -214,14 +217,16 @@ class HeightFilter:
 
     def epoch_row(self, t_s: float, indirect_h_m: float) -> tuple[FloatArray, np.ndarray]:
         """:meth:`epoch`'s answer as arrays of one row: the fused height (1,), the fault flag (1,)."""
-        self._queue(self._layout.EPOCH, t_s, 0)
+        self._queue(self._layout.EPOCH, t_s)
+        self._rows.append(0)
         return self._flush(indirect_h_m)
 
-    def _queue(self, kind: int, t_s: float, row: int) -> None:
+    def _queue(self, kind: int, t_s: float) -> None:
+        """An event's kind and time queued (a full queue taken in first); the caller appends its
+        row in its stream and its value."""
         if len(self._kinds) >= QUEUED_EVENTS:
             self._flush()
         self._kinds.append(kind)
-        self._rows.append(row)
         self._times.append(t_s)
 
     def _flush(self, indirect_h_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:

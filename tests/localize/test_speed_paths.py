@@ -228,27 +228,6 @@ def test_batch_per_epoch_and_streaming_agree_through_gaps_a_knock_and_a_drop_out
     _assert_same(_streamed(method, log), batch)
 
 
-@pytest.mark.parametrize("method", ["firefly", "fusion"])
-def test_streamed_samples_queued_past_the_bound_give_the_batch_estimates(
-    method: str, synthetic_log: FlightLog, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """The sensor samples a streaming form queues until its next epoch (Firefly's height filter)
-    or its next other sample (fusion's compiled IMU samples) are taken in a few at a time when
-    the queue is full: with a bound of 4 and the barometer and power sparse (long runs of IMU
-    samples), the same estimates as the batch replay."""
-    from firefly_vlp.localize import height
-    from firefly_vlp.localize.fusion import localizer
-
-    monkeypatch.setattr(height, "QUEUED_EVENTS", 4)
-    monkeypatch.setattr(localizer, "QUEUED_SAMPLES", 4)
-    log = dataclasses.replace(
-        synthetic_log, barometer=_every(synthetic_log.barometer, 20), power=_every(synthetic_log.power, 10)
-    )
-    batch = get_localizer(method).locate(log)
-    _assert_same(locate_per_epoch(get_localizer(method), log), batch)
-    _assert_same(_streamed(method, log), batch)
-
-
 @pytest.mark.parametrize("coarse", [None, 0.01])
 def test_indirect_h_sweep_matches_a_height_by_height_oracle(coarse: float | None) -> None:
     """The vectorised sweep against eq. 3, 5 and 6 evaluated one candidate height at a time."""

@@ -51,7 +51,7 @@ from firefly_vlp.layout import parallel_side
 from firefly_vlp.localize.base import Estimates, check_layout
 from firefly_vlp.localize.height import EVENT_KINDS, HeightFilter, HeightFilterParams
 from firefly_vlp.localize.indirect_h import IndirectHParams, indirect_h_fix
-from firefly_vlp.localize.streaming import EpochEstimate, StreamingLocalizer, _row, replay
+from firefly_vlp.localize.streaming import StreamingLocalizer, replay
 from firefly_vlp.localize.trilateration import (
     ML_COST_TOLERANCE,
     ML_MAX_ITERATIONS,
@@ -154,7 +154,8 @@ def drift_reference(
         ih[sweep], evals[sweep] = indirect_h_fix(
             testbed, power_w[sweep], params.indirect_h, usable=usable[sweep]
         )
-    weakest = np.min(np.where(usable, power_w, np.inf), axis=-1)  # (no NaN left to compare)
+    with np.errstate(invalid="ignore"):
+        weakest = np.min(np.where(usable, power_w, np.inf), axis=-1)
     trusted = weakest >= params.drift_min_snr * testbed.noise.floor_w
     return np.where(trusted, ih[:, 2], np.nan), evals
 
@@ -216,22 +217,6 @@ class FireflyStream(StreamingLocalizer):
         self._attitude = np.zeros(3)  # level until the first attitude sample
         self._epochs = 0  # epochs prepared so far: Indirect-H runs at those ≡ 0 mod indirect_h_every
 
-    def take(self, stream: str, t_s: float, values: FloatArray) -> EpochEstimate | None:
-        """The base's, with the sensor parts called directly and a power epoch's parts run on
-        its one row (no table of one epoch's one-row parts to index and join)."""
-        t = self._take_time(t_s, stream)
-        if stream != "power":
-            if stream == "acceleration":
-                self._height.acceleration(t, float(values[2]))
-            elif stream == "attitude":
-                self._on_attitude(t, values)
-            elif stream == "barometer":
-                self._height.barometer(t, float(values[0]))
-            return None
-        power = values[None, :]
-        steps = self._step(t, values, self._prepare(power))
-        return _row(self._estimates(np.array([t]), power, steps))
-
     def _on_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
         self._height.acceleration(t_s, float(acceleration_mps2[2]))
 
@@ -245,14 +230,16 @@ class FireflyStream(StreamingLocalizer):
     def _prepare(self, power_w: FloatArray) -> Sequence[Any]:
         p = self.params
         usable = self.testbed.noise.usable(power_w)
-        sweep = np.arange(self._epochs, self._epochs + len(power_w)) % p.indirect_h_every == 0
+        sweep = (self._epochs + np.arange(len(power_w))) % p.indirect_h_every == 0
         self._epochs += len(power_w)
         return _Prepared(*drift_reference(self.testbed, power_w, usable, p, sweep), usable)
 
     def _step(self, t_s: float, power_w: FloatArray, prepared: Any) -> Any:
         # One epoch: its steps as a one-row table, the shape _estimates takes in batch too.
-        z_m, fault = self._height.epoch_row(t_s, float(prepared.ih_z[0]))
-        return _Steps(z_m, self._attitude[None, :], fault, prepared.ih_evals, prepared.usable)
+        z_m, fault = self._height.epoch(t_s, float(prepared.ih_z[0]))
+        return _Steps(
+            np.array([z_m]), self._attitude[None, :], np.array([fault]), prepared.ih_evals, prepared.usable
+        )
 
     def _step_table(
         self,
@@ -301,8 +288,6 @@ class _Prepared(Sequence[Any]):
         return len(self.ih_z)
 
     def __getitem__(self, i: Any) -> Any:
-        if i == 0 and len(self) == 1:  # a streamed epoch's own
-            return self
         rows = slice(i, i + 1)
         return _Prepared(self.ih_z[rows], self.ih_evals[rows], self.usable[rows])
 

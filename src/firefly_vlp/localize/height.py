@@ -55,7 +55,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -141,12 +140,6 @@ class HeightFilter:
     streaming form checks every pushed sample).  One call per event (:meth:`acceleration`,
     :meth:`attitude`, :meth:`barometer`, :meth:`epoch`), or a whole event table at once
     (:meth:`take_table`): the same compiled dispatch either way.
-
-    A sensor sample only changes the state that the next epoch reads, so one call queues it
-    (plain floats in lists) and the epoch takes the queue and itself in one compiled call
-    (:meth:`take_table`): the same events in the same order through the same event functions,
-    so the same bits, without a compiled call per sample.  Reading the state (:attr:`z_m` ...)
-    takes the queue in first; at most :data:`QUEUED_EVENTS` wait.
     """
 
     def __init__(
@@ -179,73 +172,29 @@ class HeightFilter:
             state[place] = value
         self._record = np.zeros((layout.MAX_REPLAY_EVENTS + 1, 4))
         self._meta = np.zeros(3, dtype=np.int64)
-        self._last_attitude = np.zeros(3)  # take_table's latest attitude (the filter reads roll, pitch)
-        # The queued sensor samples (the class docstring), as take_table takes them: each event's
-        # kind, row in its stream and time; the streams' values (attitude: roll, pitch, 0 a row).
-        self._kinds: list[int] = []
-        self._rows: list[int] = []
-        self._times: list[float] = []
-        self._acc: list[float] = []
-        self._att: list[float] = []
-        self._baro: list[float] = []
 
     def acceleration(self, t_s: float, a_z_mps2: float) -> None:
         """A raw vertical acceleration sample (m/s², world frame, gravity removed)."""
-        self._queue(self._layout.ACCELERATION, t_s)
-        self._rows.append(len(self._acc))
-        self._acc.append(a_z_mps2)
+        self._take(self._layout.ACCELERATION, t_s, a_z_mps2, 0.0)
 
     def attitude(self, t_s: float, roll_rad: float, pitch_rad: float) -> None:
         """An attitude sample (its roll and pitch open or close eq. 9's tilt gate)."""
-        self._queue(self._layout.ATTITUDE, t_s)
-        self._rows.append(len(self._att) // 3)
-        self._att += (roll_rad, pitch_rad, 0.0)
+        self._take(self._layout.ATTITUDE, t_s, roll_rad, pitch_rad)
 
     def barometer(self, t_s: float, altitude_m: float) -> None:
         """A barometer altitude (m, any offset)."""
-        self._queue(self._layout.BAROMETER, t_s)
-        self._rows.append(len(self._baro))
-        self._baro.append(altitude_m)
+        self._take(self._layout.BAROMETER, t_s, altitude_m, 0.0)
 
     def epoch(self, t_s: float, indirect_h_m: float) -> tuple[float, bool]:
         """A power epoch with its Indirect-H height (NaN if none): (the fused height, clipped to
         [0, ceiling], NaN until the filter has started; whether a sensor fault is suspected: a
-        barometer spell open, or an implausible acceleration within ``max_hold_s``).  The queued
-        samples are taken in first, in the same compiled call."""
-        height, fault = self.epoch_row(t_s, indirect_h_m)
-        return float(height[0]), bool(fault[0])
+        barometer spell open, or an implausible acceleration within ``max_hold_s``)."""
+        return self._take(self._layout.EPOCH, t_s, indirect_h_m, 0.0)
 
-    def epoch_row(self, t_s: float, indirect_h_m: float) -> tuple[FloatArray, np.ndarray]:
-        """:meth:`epoch`'s answer as arrays of one row: the fused height (1,), the fault flag (1,)."""
-        self._queue(self._layout.EPOCH, t_s)
-        self._rows.append(0)
-        return self._flush(indirect_h_m)
-
-    def _queue(self, kind: int, t_s: float) -> None:
-        """An event's kind and time queued (a full queue taken in first); the caller appends its
-        row in its stream and its value."""
-        if len(self._kinds) >= QUEUED_EVENTS:
-            self._flush()
-        self._kinds.append(kind)
-        self._times.append(t_s)
-
-    def _flush(self, indirect_h_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """The queued events (and an epoch with ``indirect_h_m`` as the last, if given) taken
-        in: the epoch's (fused heights, fault flags) as arrays of one row (none without one)."""
-        if not self._kinds:
-            return np.zeros(0), np.zeros(0, dtype=bool)
-        height, fault, _ = self._dispatch(
-            _frozen(self._kinds, np.int64),
-            _frozen(self._rows, np.int64),
-            _frozen(self._times),
-            _frozen(self._acc),
-            _frozen(self._att),
-            _frozen(self._baro),
-            _frozen([] if indirect_h_m is None else [indirect_h_m]),
-            self._last_attitude,
+    def _take(self, kind: int, t_s: float, value: float, other: float) -> tuple[float, bool]:
+        height, fault = self._k.take(
+            self._state, self._record, self._meta, kind, t_s, value, other, self._params
         )
-        for events in (self._kinds, self._rows, self._times, self._acc, self._att, self._baro):
-            events.clear()
         return height, fault
 
     def take_table(
@@ -264,31 +213,7 @@ class HeightFilter:
         another: the streams' vertical accelerations (a,), attitudes (r, 3), barometer
         altitudes (b,) and the epochs' Indirect-H heights (n,).  Per epoch: (fused heights (n,),
         fault flags (n,), the latest attitude (n, 3)); ``last_attitude_rad`` (3,) is the latest
-        attitude before the table, updated.  (The queued samples are taken in first.)"""
-        self._flush()
-        return self._dispatch(
-            read_only(kinds, np.int64),  # read-only views: one specialisation for every caller's arrays
-            read_only(index, np.int64),
-            read_only(times),
-            read_only(acceleration_z_mps2),
-            read_only(attitude_rad),
-            read_only(barometer_m),
-            read_only(indirect_h_m),
-            last_attitude_rad,
-        )
-
-    def _dispatch(
-        self,
-        kinds: np.ndarray,
-        index: np.ndarray,
-        times: FloatArray,
-        acceleration_z_mps2: FloatArray,
-        attitude_rad: FloatArray,
-        barometer_m: FloatArray,
-        indirect_h_m: FloatArray,
-        last_attitude_rad: FloatArray,
-    ) -> tuple[FloatArray, np.ndarray, FloatArray]:
-        """:meth:`take_table`'s compiled call, on its read-only C arrays."""
+        attitude before the table, updated."""
         n = len(indirect_h_m)
         height, fault, attitude = np.full(n, np.nan), np.zeros(n, dtype=bool), np.zeros((n, 3))
         self._k.take_table(
@@ -296,13 +221,13 @@ class HeightFilter:
             self._record,
             self._meta,
             self._params,
-            kinds,
-            index,
-            times,
-            acceleration_z_mps2,
-            attitude_rad.reshape(-1, 3),
-            barometer_m,
-            indirect_h_m,
+            read_only(kinds, np.int64),  # read-only views: one specialisation for every caller's arrays
+            read_only(index, np.int64),
+            read_only(times),
+            read_only(acceleration_z_mps2),
+            read_only(attitude_rad).reshape(-1, 3),
+            read_only(barometer_m),
+            read_only(indirect_h_m),
             last_attitude_rad,
             height,
             fault,
@@ -313,32 +238,18 @@ class HeightFilter:
     @property
     def z_m(self) -> float:
         """The fused height (m) at the last event taken in (NaN before the filter has started)."""
-        self._flush()
         return float(self._state[0, self._layout.Z])
 
     @property
     def a_z_mps2(self) -> float:
         """The latest debiased vertical acceleration (m/s²), held between samples."""
-        self._flush()
         return float(self._state[0, self._layout.A_Z])
 
     @property
     def acc_bias_count(self) -> int:
         """How many samples the accelerometer's bias is the mean of so far."""
-        self._flush()
         return int(self._state[0, self._layout.ACC_BIAS_COUNT])
 
-
-def _frozen(values: list, dtype: Any = float) -> np.ndarray:
-    """``values`` as a new read-only array (as :func:`read_only` gives a kernel its inputs)."""
-    array = np.array(values, dtype=dtype)
-    array.flags.writeable = False
-    return array
-
-
-#: At most this many sensor samples wait in a :class:`HeightFilter`'s queue (a stream without
-#: power epochs is taken in this many at a time: memory stays bounded).
-QUEUED_EVENTS = 1024
 
 #: The event kinds of :meth:`HeightFilter.take_table`, by stream name (the compiled
 #: dispatch's codes: acceleration, attitude, barometer, power epoch).

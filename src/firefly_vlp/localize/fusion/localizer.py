@@ -56,14 +56,6 @@ class FusionStream(StreamingLocalizer):
     enough LEDs: nothing is "held"), with σ from the filter's covariance.
 
     ``position_cov_m2`` holds the (n, 3, 3) covariances of the epochs last estimated.
-
-    An IMU sample that the filter's compiled event functions take alone
-    (``FusionFilter.imu_compiled``) waits in a queue (plain floats) until the next other
-    sample, which first hands the queue to their compiled loop whole
-    (:func:`~firefly_vlp.localize.fusion.events.imu_run`, as the batch replay does): the same
-    functions on the same samples in the same order, so the same bits, without a compiled call
-    per sample.  The filter's state is therefore current after each barometer sample and power
-    epoch, or after :meth:`flush`.
     """
 
     reads = ("acceleration", "attitude", "barometer", "power")
@@ -72,73 +64,18 @@ class FusionStream(StreamingLocalizer):
         super().__init__(testbed, localizer.name)
         self.filter = flt
         self.position_cov_m2 = np.zeros((0, 3, 3))
-        # The queued IMU samples, as imu_run takes them: each one's event code, row and time; the
-        # vertical accelerations and the attitudes (three a row).  ``_queueing``: whether the
-        # filter's IMU samples are its compiled functions' alone (None: not known since the last
-        # sample the filter took in itself, which may have changed it).
-        self._codes: list[int] = []
-        self._rows: list[int] = []
-        self._times: list[float] = []
-        self._acc_z: list[float] = []
-        self._att: list[float] = []
-        self._queueing: bool | None = None
 
     def take(self, stream: str, t_s: float, values: FloatArray) -> EpochEstimate | None:
         """The base's (a sample taken in, in time order; a power epoch prepared and stepped),
-        except that an IMU sample may wait in the queue (the class docstring) and an epoch's
-        estimate is made from its fix directly: :meth:`_estimates`' fields for one epoch,
-        without its arrays of one row."""
-        t = self._take_time(t_s, stream)
-        if stream == "acceleration" or stream == "attitude":
-            if self._queueing is None:
-                self._queueing = self.filter.imu_compiled
-            if self._queueing:
-                self._queue(stream, t, values)
-                return None
-        self.flush()
-        self._queueing = None
+        except that an epoch's estimate is made from its fix directly: :meth:`_estimates`'
+        fields for one epoch, without its arrays of one row."""
         if stream != "power":
-            if (take := self._sensors.get(stream)) is not None:
-                take(t, values)
-            return None
+            return super().take(stream, t_s, values)
+        t = self._take_time(t_s, stream)
         fix = self._step(t, values, self._prepare(values[None])[0])
         cov = fix.position_cov_m2
         self.position_cov_m2 = cov[None]
         return EpochEstimate(t, fix.position_m, fix.evals, fix.n_leds, fix.status, position_std_m(cov))
-
-    def _queue(self, stream: str, t_s: float, values: FloatArray) -> None:
-        k = self.filter._events
-        if len(self._codes) >= QUEUED_SAMPLES:
-            self.flush()
-        if stream == "acceleration":
-            self._codes.append(k.EV_ACCELERATION)
-            self._rows.append(len(self._acc_z))
-            self._acc_z.append(float(values[2]))
-        else:
-            self._codes.append(k.EV_ATTITUDE)
-            self._rows.append(len(self._att) // 3)
-            self._att += (float(values[0]), float(values[1]), float(values[2]))
-        self._times.append(t_s)
-
-    def flush(self) -> None:
-        """The queued IMU samples (the class docstring) taken in by the filter."""
-        if not self._codes:
-            return
-        flt = self.filter
-        flt._events.imu_run(
-            flt._s,
-            flt.x,
-            flt.cov,
-            flt._q,
-            np.array(self._codes, dtype=np.int64),
-            np.array(self._rows, dtype=np.int64),
-            np.array(self._times),
-            np.array(self._acc_z),
-            np.array(self._att).reshape(-1, 3),
-            0,
-        )
-        for queued in (self._codes, self._rows, self._times, self._acc_z, self._att):
-            queued.clear()
 
     def _on_acceleration(self, t_s: float, acceleration_mps2: FloatArray) -> None:
         self.filter.acceleration(t_s, acceleration_mps2)
@@ -209,11 +146,6 @@ class FusionStream(StreamingLocalizer):
             np.array([fix.evals for fix in steps], dtype=int),
             np.array([fix.n_leds for fix in steps], dtype=int),
         )
-
-
-#: At most this many IMU samples wait in a :class:`FusionStream`'s queue (a stream without
-#: other samples is taken in this many at a time: memory stays bounded).
-QUEUED_SAMPLES = 1024
 
 
 def fusion_estimates(

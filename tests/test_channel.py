@@ -94,8 +94,14 @@ def test_level_receiver_sees_cos_theta_equal_to_height_over_distance() -> None:
     np.testing.assert_allclose(cos_psi, cos_theta)
 
 
-def test_power_gradient_agrees_with_finite_differences() -> None:
-    testbed = Testbed.firefly_logs()
+@pytest.mark.parametrize("shoulders", [(0.0,) * 4, (26.0, 22.0, -5.0, 30.0)])
+def test_power_gradient_agrees_with_finite_differences(shoulders: tuple[float, ...]) -> None:
+    base = Testbed.firefly_logs()  # with the real flights' shoulders too (channel.led_pattern)
+    leds = tuple(
+        dataclasses.replace(led, lambertian_order=15.0, pattern_shape=a)
+        for led, a in zip(base.leds, shoulders, strict=True)
+    )
+    testbed = dataclasses.replace(base, leds=leds)
     rng = np.random.default_rng(3)
     pos = rng.uniform([0.3, 0.3, 0.6], [1.7, 1.7, 1.8], size=(20, 3))
     att = np.radians(rng.uniform(-8, 8, size=(20, 3)))

@@ -75,18 +75,6 @@ def test_shoulder_bound_keeps_the_pattern_falling() -> None:
         Led(position_m=(0, 0, 0), frequency_hz=60.0, pt_w=1.0, lambertian_order=10.0, pattern_shape=20.5)
 
 
-def test_gradient_is_the_derivative_of_the_shouldered_power() -> None:
-    testbed = _shouldered()
-    pos, att = _poses(30, seed=1)
-    power, grad = received_power_gradient(testbed, pos, att)
-    step = 1e-6
-    for k in range(3):
-        e = np.zeros(3)
-        e[k] = step
-        numeric = (received_power(testbed, pos + e, att) - received_power(testbed, pos - e, att)) / (2 * step)
-        np.testing.assert_allclose(grad[..., k], numeric, rtol=1e-5, atol=1e-9 * power.max())
-
-
 def test_inversions_round_trip_the_shouldered_model() -> None:
     testbed = _shouldered()
     pos, att = _poses(200, seed=2)

@@ -50,33 +50,38 @@ def _fitness(
     LEDs, in order, of (H_i − Pr_i/Pt_i)².  One loop over the particles per LED, with no call
     and no branch, so the compiler vectorises it (four particles at a time): the geometry
     (:func:`~.model.led_geometry`); eq. 1's pattern |cos ψ|^m (``channel.lambertian_pattern``,
-    times its shoulder where the LED has one: ``channel.led_pattern``)
     raised by :func:`~.vector_pow.pow_positive` (libm's ``pow``, a call, kept the loop scalar
-    and was 60 % of its time; this one is within ~30 ulp of it, not to the bit); the cut as a
+    and was 60 % of its time; this one is within ~30 ulp of it, not to the bit), times its
+    shoulder where the LED has one (``channel.led_pattern``: computed in a loop of its own
+    before, 1 elsewhere, so that the vectorised loop keeps no call and no branch); the cut as a
     select (the pattern is computed at every particle, used where the LED is seen); eq. 1b and
     the residual."""
     n = position.shape[1]
     orders, constants, fov_cos, diffuse, shapes = model[2], model[3], model[4], model[8], model[9]
+    shoulder = np.ones(n)
     for j in range(n):
         out[j] = 0.0
     for i in range(target.shape[0]):
         if usable[i]:  # (the others add 0)
             k_w, m, diffuse_w, pt_w, target_i = constants[i], orders[i], diffuse[i], pt[i], target[i]
-            a = shapes[i]
-            shaped = a != 0.0
+            shaped = shapes[i] != 0.0
+            if shaped:
+                for j in range(n):
+                    cos_psi = led_geometry(model, i, position[0, j], position[1, j], position[2, j], level)[4]
+                    shoulder[j] = pattern_shoulder(shapes[i], cos_psi)
             for j in range(n):
                 _, _, _, d, cos_psi, cos_theta = led_geometry(
                     model, i, position[0, j], position[1, j], position[2, j], level
                 )
                 seen = visible(cos_psi, cos_theta, fov_cos)
                 # (eq. 1: a pattern where the LED is not seen, even NaN, is not used)
-                pattern = pow_positive(abs(cos_psi), m)
-                if shaped:  # (eq. 1's shoulder, channel.led_pattern; the same for every particle)
-                    pattern *= pattern_shoulder(a, cos_psi)
-                direct = lambertian_w(k_w, pattern, cos_theta, d)
+                direct = lambertian_w(k_w, pow_positive(abs(cos_psi), m) * shoulder[j], cos_theta, d)
                 diff = total_power_w(direct if seen else 0.0, diffuse_w) / pt_w  # (eq. 1b)
                 diff -= target_i
                 out[j] += diff * diff  # (eq. 7)
+            if shaped:
+                for j in range(n):
+                    shoulder[j] = 1.0
 
 
 @jitable

@@ -18,6 +18,35 @@ from firefly_vlp.localize.compiled.model import (
 
 
 @jitable
+def _shouldered(
+    scale: np.ndarray,
+    heights: np.ndarray,
+    reference: np.ndarray,
+    anchors: np.ndarray,
+    shoulders: np.ndarray,
+    out: np.ndarray,
+) -> bool:
+    """One epoch's eq. 3 distances at each height (H,) into ``out`` (H, L) where an LED has a
+    pattern shoulder (``shoulders`` (2, L): orders and shoulders): ``scale`` (L,) and
+    ``reference`` (H, L) are then the LEDs' Lambertian part's, and each distance is refined from
+    it (``channel.shouldered_distance``); the other LEDs' distance as it is, scale × reference.
+    False (nothing written) where no LED has a shoulder: :func:`_sweep_row` takes scale and
+    reference as they are."""
+    shaped = False
+    for i in range(shoulders.shape[1]):
+        shaped = shaped or shoulders[1, i] != 0.0
+    if not shaped:
+        return False
+    for k in range(heights.shape[0]):
+        for i in range(shoulders.shape[1]):
+            d = scale[i] * reference[k, i]
+            if shoulders[1, i] != 0.0:
+                d = shouldered_distance(d, shoulders[0, i], shoulders[1, i], heights[k] - anchors[i, 2])
+            out[k, i] = d
+    return True
+
+
+@jitable
 def _sweep_row(
     scale: np.ndarray,
     ok: np.ndarray,
@@ -26,15 +55,11 @@ def _sweep_row(
     gain: np.ndarray,
     anchors: np.ndarray,
     anchor_sq: np.ndarray,
-    shoulders: np.ndarray,
     cost_out: np.ndarray,
     xy_out: np.ndarray,
 ) -> None:
     """One epoch's sweep: eq. 3, 5 and 6 at each height (H,), with eq. 3 at the reference powers
-    there (H, L) and eq. 5's matrix (2, L); writes costs (H,) and fixes (H, 2).  ``shoulders``
-    (2, L): the LEDs' orders and pattern shoulders; where an LED has a shoulder, ``scale`` and
-    ``reference`` are its Lambertian part's, and its distance is refined at each height
-    (``channel.shouldered_distance``)."""
+    there (H, L) and eq. 5's matrix (2, L); writes costs (H,) and fixes (H, 2)."""
     n_leds = scale.shape[0]
     count = 0.0
     for i in range(n_leds):
@@ -50,8 +75,6 @@ def _sweep_row(
             dz = h - anchors[i, 2]
             q[i] = dz * dz + anchor_sq[i]  # (h − z_i)² + |x_i|²
             d[i] = scale[i] * reference[k, i]  # eq. 3
-            if shoulders[1, i] != 0.0:
-                d[i] = shouldered_distance(d[i], shoulders[0, i], shoulders[1, i], dz)
             rhs = d[i] * d[i] - q[i]  # eq. 5's right-hand side, up to terms that cancel
             x += rhs * gain[0, i]
             y += rhs * gain[1, i]
@@ -86,22 +109,24 @@ def sweep_rows(
     ``scale`` (n, L) eq. 3's distance per reference distance (0 for the LEDs that do not enter),
     ``ok`` (n, L) the LEDs that enter, ``heights`` (1 or n, H) with ``reference`` (1 or n, H, L)
     eq. 3 at the reference powers there, ``gain`` (n, 2, L) eq. 5's matrix per row, ``anchors``
-    (L, 3), ``shoulders`` (2, L) the LEDs' orders and shoulders (:func:`_sweep_row`).  Writes
-    costs (n, H) (inf where there is no fix) and fixes (n, H, 2).
+    (L, 3), ``shoulders`` (2, L) the LEDs' orders and pattern shoulders (:func:`_shouldered`).
+    Writes costs (n, H) (inf where there is no fix) and fixes (n, H, 2).
     """
     shared = heights.shape[0] == 1
     anchor_sq = anchor_squares(anchors)
+    ones = np.ones(scale.shape[1])
+    exact = np.empty(reference.shape[1:])
     for row in range(scale.shape[0]):
         h_row = 0 if shared else row
+        shaped = _shouldered(scale[row], heights[h_row], reference[h_row], anchors, shoulders, exact)
         _sweep_row(
-            scale[row],
+            ones if shaped else scale[row],
             ok[row],
             heights[h_row],
-            reference[h_row],
+            exact if shaped else reference[h_row],
             gain[row],
             anchors,
             anchor_sq,
-            shoulders,
             cost_out[row],
             xy_out[row],
         )
@@ -192,9 +217,22 @@ def fast_search_rows(
     local_reference = np.empty((n_local, n_leds))
     local_cost = np.empty(n_local)
     local_xy = np.empty((n_local, 2))
+    ones = np.ones(n_leds)
+    exact = np.empty((n_grid, n_leds))
+    local_exact = np.empty((n_local, n_leds))
     for row in range(scale.shape[0]):
+        shaped = _shouldered(scale[row], grid, grid_reference, anchors, shoulders, exact)
+        row_scale = ones if shaped else scale[row]
         _sweep_row(
-            scale[row], ok[row], grid, grid_reference, gain[row], anchors, anchor_sq, shoulders, cost, xy
+            row_scale,
+            ok[row],
+            grid,
+            exact if shaped else grid_reference,
+            gain[row],
+            anchors,
+            anchor_sq,
+            cost,
+            xy,
         )
         n_min = 0
         for k in range(n_grid):
@@ -220,18 +258,10 @@ def fast_search_rows(
                 local[j * n_refine + r] = refine[picked[j], r]
                 for i in range(n_leds):
                     local_reference[j * n_refine + r, i] = refine_reference[picked[j], r, i]
-        _sweep_row(
-            scale[row],
-            ok[row],
-            local,
-            local_reference,
-            gain[row],
-            anchors,
-            anchor_sq,
-            shoulders,
-            local_cost,
-            local_xy,
-        )
+        if shaped:
+            _shouldered(scale[row], local, local_reference, anchors, shoulders, local_exact)
+        local_ref = local_exact if shaped else local_reference
+        _sweep_row(row_scale, ok[row], local, local_ref, gain[row], anchors, anchor_sq, local_cost, local_xy)
         first = np.argmin(local_cost)
         cost_out[row] = local_cost[first]
         pos_out[row, 0], pos_out[row, 1], pos_out[row, 2] = (

@@ -96,6 +96,19 @@ def test_a_drone_left_on_its_pad_never_lifts_off() -> None:
     assert detector.at(1e6) == RESTING  # no spin-up, no time-out
 
 
+def test_after_a_landing_only_a_climb_is_a_lift_off() -> None:
+    """Without the time-out (a drone that has landed: its motors may spin on the ground), a
+    spinning drone that does not climb stays on its pad however long it spins; with it, it is
+    taken to have lifted off ``max_spin_s`` after spin-up."""
+    rng = np.random.default_rng(7)
+    for timeout in (True, False):
+        detector = LiftoffDetector(timeout=timeout)
+        for k in range(1000):  # 10 s at 100 Hz: 1 s at rest, then spinning in place
+            shake = 0.003 if k < 100 else 0.1
+            detector.acceleration(0.01 * k, rng.normal(0.0, shake, 3))
+        assert detector.at(10.0) == (AIRBORNE if timeout else SPINNING)
+
+
 @pytest.mark.skipif(len(PATHS) != 8, reason=f"the eight real Firefly logs are not in {FLIGHTS}")
 def test_lift_off_of_the_real_flights(real_logs: dict[str, FlightLog]) -> None:
     """On every real flight the motors spin up 0.5-1.3 s before the truth rises 3 cm, and

@@ -92,8 +92,11 @@ class LiftoffParams:
 class LiftoffDetector:
     """The phase of a take-off (resting, spinning, airborne) from acceleration and barometer."""
 
-    def __init__(self, params: LiftoffParams | None = None) -> None:
+    def __init__(self, params: LiftoffParams | None = None, *, timeout: bool = True) -> None:
+        """``timeout``: ``max_spin_s`` bounds the spin (False: lift-off only by the climb or the
+        barometer, as for a drone that has landed, whose motors may spin on the ground)."""
         self.params = params or LiftoffParams()
+        self._timeout = timeout
         self.phase = RESTING
         #: When the motors spun up and when the drone left the pad (NaN until then).
         self.spin_t_s = math.nan
@@ -135,7 +138,7 @@ class LiftoffDetector:
         self.phase, self.liftoff_t_s = AIRBORNE, t_s
 
     def _check_time(self, t_s: float) -> None:
-        if self.phase == SPINNING and t_s - self.spin_t_s >= self.params.max_spin_s:
+        if self._timeout and self.phase == SPINNING and t_s - self.spin_t_s >= self.params.max_spin_s:
             self._lift(t_s)
 
     def acceleration(self, t_s: float, acceleration_mps2: np.ndarray) -> None:

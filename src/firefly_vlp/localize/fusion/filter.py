@@ -228,7 +228,8 @@ class FusionFilter(TakeoffPad):
         reading = float(altitude_m) - self._baro_first + self._z0
         phase = None
         if self._liftoff is not None:
-            self._liftoff.barometer(t_s, float(altitude_m))
+            if not self._landing:  # (the landing's shake: kept from the new detector)
+                self._liftoff.barometer(t_s, float(altitude_m))
             phase = self._liftoff.at(t_s)
             if phase == SPINNING or self._landing or t_s < self._liftoff.liftoff_t_s + prm.propwash_s:
                 self._steps.forget()

@@ -103,7 +103,8 @@ class TakeoffPad:
             return
         self.x, self.cov = on_the_pad(self.x, self.cov, self._z0, prm.initial_z_std_m, prm.pad_std_m)
         self._pad_m = self._z0
-        self._liftoff = LiftoffDetector(prm.liftoff)  # the pad's phases, afresh
+        # The pad's phases, afresh: lift-off only by a climb or the barometer (no time bound).
+        self._liftoff = LiftoffDetector(prm.liftoff, timeout=False)
         self._landing = True
         self.touchdown_t_s = t_s
         self.resets += 1
@@ -141,7 +142,9 @@ class TakeoffPad:
             phase = self._liftoff.at(self._t)
             if phase == RESTING:
                 if self.x[5] != 0.0:
-                    self._project(5, 0.0)  # at rest; the height keeps its prior (initial_z_std_m)
+                    self._project(5, 0.0)  # at rest; the height keeps its prior (initial_z_std_m) ...
+                if not math.isnan(self.touchdown_t_s) and self.x[2] != self._pad_m:
+                    self._project(2, self._pad_m)  # ... but landed, that of the pad it came back to
             elif phase == SPINNING:
                 if self.x[2] < self._pad_m:
                     self._project(2, self._pad_m)

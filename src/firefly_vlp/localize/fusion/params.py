@@ -203,11 +203,15 @@ class FusionParams(InputParams):
     #: the filter's height within ``touchdown_margin_m`` of it, or the latest power epoch (at
     #: most ``max_coast_s`` old) explained better at the pad's height than at the filter's (the
     #: LEDs arbitrate, as for a suspect barometer).  The drone is then on its pad again: the
-    #: height set to it (known to ``initial_z_std_m``, its speed zero), the pad's phases told
-    #: afresh by a new lift-off detector (a drone that takes off again is followed).  Without
+    #: height set to it (known to ``initial_z_std_m``, its speed zero) and held there while it
+    #: rests, the pad's phases told afresh by a new lift-off detector without the time-out
+    #: (``LiftoffDetector(timeout=False)``: motors spinning on the ground are no lift-off; a
+    #: drone that climbs again is followed).  Without
     #: The landing's own shake (until ``touchdown_settle_s`` after its last sample past the
     #: level) is kept from the new lift-off detector, whose climb rule its bounces would pass
-    #: (the landings' shake lasts 0.3-0.6 s on t2, t6 and t7).  Without
+    #: (the landings' shake lasts 0.3-0.6 s on t2, t6 and t7), and so are its barometer
+    #: samples (the landing's propwash, as the spin-up dip; on the uSD flight they passed its
+    #: barometer-alone rule).  Without
     #: it the landing's fall and impact were integrated (the impact's samples beyond 3 g are
     #: dropped, the fall's are not): the height went 1.2 m below the floor on t6 and t7 before
     #: the room's bound clipped it, and on t2 it stayed 0.5 m above the pad after touch-down.

@@ -180,10 +180,22 @@ def test_the_barometer_error_states_are_sized_by_the_parameters_and_reduce_to_th
     the barometer's wander).  With both spreads negligible the eleven-state filter is the
     nine-state one: the same estimates to well below a millimetre."""
     off = FusionParams()
-    negligible = FusionParams(baro_rate_std_mps=1e-9, baro_wander_std_m=1e-9)
+    negligible = FusionParams(baro_rate_std_mps=1e-9, baro_wander_std_m=1e-9, baro_states_need_diffuse=False)
     assert FusionFilter(synthetic_log.testbed, off, 0.2).x.shape == (9,)
     assert FusionFilter(synthetic_log.testbed, negligible, 0.2).cov.shape == (11, 11)
     nine = Fusion(params=off).locate(synthetic_log)
     eleven = Fusion(params=negligible).locate(synthetic_log)
     assert np.array_equal(nine.status, eleven.status)
     np.testing.assert_allclose(eleven.position_m, nine.position_m, atol=1e-6)
+
+
+def test_the_barometer_error_states_need_a_diffuse_term_in_the_leds_model() -> None:
+    """The states are taken only on a testbed whose LEDs carry a diffuse term (a channel
+    calibrated beyond the bare Lambertian, whose height bias the drift rate would integrate),
+    unless ``baro_states_need_diffuse`` is False."""
+    bare = Testbed.firefly_logs()
+    diffuse = bare.with_diffuse_powers(np.full(bare.n_leds, 1e-7))
+    on = FusionParams(baro_rate_std_mps=0.018, baro_wander_std_m=0.107)
+    assert FusionFilter(bare, on, 0.2).x.shape == (9,)
+    assert FusionFilter(diffuse, on, 0.2).x.shape == (11,)
+    assert FusionFilter(bare, dataclasses.replace(on, baro_states_need_diffuse=False), 0.2).x.shape == (11,)

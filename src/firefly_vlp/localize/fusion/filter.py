@@ -44,7 +44,7 @@ from firefly_vlp.localize.fusion.models import (
     process_arguments,
 )
 from firefly_vlp.localize.fusion.pad import TakeoffPad
-from firefly_vlp.localize.fusion.params import FusionParams
+from firefly_vlp.localize.fusion.params import FusionParams, baro_states_for
 from firefly_vlp.localize.fusion.readings import EpochReadings, epoch_readings
 from firefly_vlp.localize.inputs import debias, implausible, is_fresh
 from firefly_vlp.localize.liftoff import AIRBORNE, RESTING, SPINNING, LiftoffDetector
@@ -74,7 +74,7 @@ class FusionFilter(TakeoffPad):
 
     def __init__(self, testbed: Testbed, params: FusionParams, takeoff_height_m: float | None = None) -> None:
         check_layout(testbed)  # LEDs all on one line: refused
-        prm = self.params = params
+        prm = self.params = baro_states_for(params, testbed)
         self.testbed = testbed
         parallel_side(testbed, "fusion")  # its fixes and resets are Firefly's 2D solves
         low_z, high_z = height_range(testbed, 0.01, "fusion")

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from firefly_vlp.errors import InputError, check_number
 from firefly_vlp.localize.inputs import InputParams
 from firefly_vlp.localize.liftoff import LiftoffParams
+from firefly_vlp.testbed import Testbed
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -63,6 +64,15 @@ class FusionParams(InputParams):
     baro_rate_walk_mps_per_sqrt_s: float = 0.0
     baro_wander_std_m: float = 0.0
     baro_wander_time_s: float = 1.0
+    #: The barometer's error states only where the LEDs' model reads the height without a bias
+    #: (:func:`baro_states_for`): on a testbed whose LEDs carry a fitted diffuse term (a
+    #: calibration with ``--calibration loo-diffuse`` or one that fits it), else the filter has
+    #: nine states whatever the spreads above.  The calibrated Lambertian model alone reads the
+    #: height 8-10 cm low (0.4 m low in the climb over the LEDs' centre), and the drift rate
+    #: integrates that bias: on the real flights LOFO the states lose under the Lambertian
+    #: calibration (fusion 14.27 -> 22.85 cm) and uncalibrated (20.39 -> 31.40), and pay with
+    #: the diffuse term fitted (15.47 -> 13.13).  False: wherever the spreads are set.
+    baro_states_need_diffuse: bool = True
     power_log_std: float = 1.0
     #: The LEDs' common errors, learnt in flight (the two things a calibration fits, common to
     #: all LEDs): the gain e^c (``power_gain_std``: the prior and stationary spread of c) and the
@@ -300,4 +310,13 @@ class FusionParams(InputParams):
         return max(spreads) > 0
 
 
-__all__ = ["FusionParams"]
+def baro_states_for(prm: FusionParams, testbed: Testbed) -> FusionParams:
+    """``prm`` as a filter on ``testbed`` takes it: without the barometer's error states where
+    ``baro_states_need_diffuse`` and no LED of the testbed has a diffuse term (the LEDs'
+    model is then the bare Lambertian, whose height bias the drift rate would integrate)."""
+    if not prm.baro_states or not prm.baro_states_need_diffuse or any(testbed.diffuse_powers_w > 0):
+        return prm
+    return replace(prm, baro_rate_std_mps=0.0, baro_rate_walk_mps_per_sqrt_s=0.0, baro_wander_std_m=0.0)
+
+
+__all__ = ["FusionParams", "baro_states_for"]

@@ -60,7 +60,9 @@ def random_state(testbed: Testbed, rng: np.random.Generator, n: int = DIM) -> np
     return x
 
 
-#: The barometer's error states on (their sizes: FusionParams' docstring, measured on t1-t4).
+#: The barometer's error states off (the nine-state model), and on (their sizes:
+#: FusionParams' docstring, measured on t1-t4).
+NINE = {"baro_rate_std_mps": 0.0, "baro_wander_std_m": 0.0}
 BARO_STATES = {
     "baro_rate_std_mps": 0.018,
     "baro_rate_walk_mps_per_sqrt_s": 0.003,
@@ -156,7 +158,7 @@ def test_the_leds_common_errors_are_a_testbed_of_other_gains_and_orders() -> Non
 def test_the_process_model_jacobian_is_the_transition_matrix(horizontal: bool, baro_states: bool) -> None:
     """∂f/∂x of the prediction's mean is F(dt), and ∂f/∂a the kinematic input (dt²/2, dt) on the
     driven axes; the mean's covariance is F P Fᵀ + Q (with the barometer's error states too)."""
-    prm = FusionParams(use_horizontal_acceleration=horizontal, **(BARO_STATES if baro_states else {}))
+    prm = FusionParams(use_horizontal_acceleration=horizontal, **(BARO_STATES if baro_states else NINE))
     n = DIM_BARO if baro_states else DIM
     rng = np.random.default_rng(4)
     for dt in (0.001, 0.01, 0.05, 0.7):
@@ -211,7 +213,7 @@ def test_the_barometer_error_states_are_a_drifting_offset_and_a_gauss_markov_wan
     assert cov[W, W] == pytest.approx(prm.baro_wander_std_m**2, rel=1e-9)
     # The nine states' model is the eleven's first nine rows and columns (the rate's walk
     # apart, which adds to the offset's variance), and off the filter has nine states.
-    off, wander = FusionParams(), FusionParams(baro_wander_std_m=0.1)
+    off, wander = FusionParams(**NINE), FusionParams(**NINE | {"baro_wander_std_m": 0.1})
     assert not off.baro_states and wander.baro_states
     np.testing.assert_array_equal(transition_matrix(dt, wander)[:DIM, :DIM], transition_matrix(dt, off))
     np.testing.assert_array_equal(process_noise(dt, wander)[:DIM, :DIM], process_noise(dt, off))
@@ -295,7 +297,7 @@ def test_a_held_power_update_moves_neither_the_height_nor_the_barometer_offset(n
     x = random_state(testbed, rng, n)
     x[C] = x[M] = 0.0
     x[2] = 1.2
-    prm = FusionParams(**(BARO_STATES if n > W else {}))
+    prm = FusionParams(**(BARO_STATES if n > W else NINE))
     attitude = np.zeros(3)
     truth = x[:3] + np.array([0.2, -0.1, 0.3])
     up = receiver_up_axis(attitude)

@@ -58,12 +58,18 @@ class FusionParams(InputParams):
     #: (``benchmarks/bench_baro_error.py --part baro``: the barometer less the true height, less
     #: each flight's own line, its structure function fitted by σ_n² + σ_w²(1 − e^(−τ/τ_w))):
     #: wander σ_w = 0.107 m, τ_w = 0.87 s; the lines' drift rates −0.002, +0.025, +0.003,
-    #: +0.027 m/s (rms 0.018).  The same on t5-t8: 0.095 m, 0.63 s, rms 0.010 m/s.  All 0 (the
-    #: default) leaves both states out: the filter then has nine states (:attr:`baro_states`).
-    baro_rate_std_mps: float = 0.0
+    #: +0.027 m/s (rms 0.018).  The same on t5-t8: 0.095 m, 0.63 s, rms 0.010 m/s.  All 0
+    #: leaves both states out: the filter then has nine states (:attr:`baro_states`).  On by
+    #: default (the t1-t4 figures, the rate's walk 0), but only where the LEDs' model has a
+    #: diffuse term (``baro_states_need_diffuse``): LOFO with the LEDs' pattern and diffuse
+    #: term fitted (``--calibration loo-pattern-diffuse``) fusion 15.18 / 35.94 / 10.88 ->
+    #: 12.39 / 29.12 / 7.61 cm (mean / max / height MAE; t1-t4 17.11 -> 13.26, t5-t8 13.24 ->
+    #: 11.51), the smoother 13.27 / 24.70 / 5.49, issue 17's faults at most 1.12 × on average
+    #: (the drift's worst flight 1.64 -> 1.69 ×, the −0.5 m climb step's 1.40 -> 1.43 ×).
+    baro_rate_std_mps: float = 0.018
     baro_rate_walk_mps_per_sqrt_s: float = 0.0
-    baro_wander_std_m: float = 0.0
-    baro_wander_time_s: float = 1.0
+    baro_wander_std_m: float = 0.107
+    baro_wander_time_s: float = 0.87
     #: The barometer's error states only where the LEDs' model reads the height without a bias
     #: (:func:`baro_states_for`): on a testbed whose LEDs carry a fitted diffuse term (a
     #: calibration with ``--calibration loo-diffuse`` or one that fits it), else the filter has

@@ -3,7 +3,9 @@
 State x = [p (3), v (3), b, c, Δm] — position and velocity in the testbed frame, the barometer's
 zero offset b (m), and the LEDs' common gain (log) and Lambertian order errors, learnt in flight
 for a testbed nobody calibrated (``FusionParams.power_gain_std``; by default they are left out:
-known, zero, with zero variance).  Streams are consumed in time order as they arrive; an estimate is reported
+known, zero, with zero variance); where the LEDs' model has a diffuse term, the barometer's
+drift rate ḃ and wander w follow (x = [..., ḃ, w]: ``FusionParams.baro_states_need_diffuse``).
+Streams are consumed in time order as they arrive; an estimate is reported
 at each received-power epoch, after every sample at or before it.  :class:`FusionFilter` holds
 the recursive state and takes one sample at a time; :class:`FusionStream` is fusion's streaming
 form over it (``streaming_localizer(Fusion(), ...)`` feeds it live), and the batch path is the

@@ -129,11 +129,16 @@ def measure_acceleration(
     a = np.asarray(acceleration_mps2, dtype=float)
     acc = accelerometer
     bias = np.asarray(acc.bias_mps2) + acc.bias_std_mps2 * rng.standard_normal(3)
-    white = acc.noise_density_mps2_per_rthz * math.sqrt(rate_hz) * rng.standard_normal(a.shape)
-    vibration = (
-        np.asarray(acc.vibration_std_mps2) * np.asarray(motor_level)[:, None] * rng.standard_normal(a.shape)
-    )
-    return a + bias + white + vibration  # (eq. 2)
+    # a + b + white + vibration, summed in that order, in place (a long flight's (n, 3) arrays
+    # are not all held at once).
+    out = a + bias
+    draws = rng.standard_normal(a.shape)
+    draws *= acc.noise_density_mps2_per_rthz * math.sqrt(rate_hz)
+    out += draws  # white
+    vibration = np.asarray(acc.vibration_std_mps2) * np.asarray(motor_level)[:, None]
+    vibration *= rng.standard_normal(a.shape, out=draws)
+    out += vibration
+    return out  # (eq. 2)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -209,9 +214,24 @@ def gauss_markov(t_s: FloatArray, std: float, time_s: float, rng: np.random.Gene
     gain = std * np.sqrt(1.0 - decay**2)
     x = np.empty(len(t_s))
     x[0] = std * xi[0]
-    for k in range(1, len(t_s)):  # a recursion: each step needs the one before
-        x[k] = decay[k - 1] * x[k - 1] + gain[k - 1] * xi[k]  # (eq. 5)
+    # A recursion: each step needs the one before.  On Python floats (the same IEEE double
+    # products and sums as numpy's scalars, a tenth of their cost per step), a block of steps
+    # at a time (a long flight's floats are not all held at once).
+    last = float(x[0])
+    for lo in range(1, len(t_s), _RECURSION_BLOCK):
+        hi = min(lo + _RECURSION_BLOCK, len(t_s))
+        block = []
+        for d, g, z in zip(
+            decay[lo - 1 : hi - 1].tolist(), gain[lo - 1 : hi - 1].tolist(), xi[lo:hi].tolist(), strict=True
+        ):
+            last = d * last + g * z  # (eq. 5)
+            block.append(last)
+        x[lo:hi] = block
     return x
+
+
+#: Steps of :func:`gauss_markov`'s recursion run on Python floats at once.
+_RECURSION_BLOCK = 4096
 
 
 def random_walk(t_s: FloatArray, rate_per_rts: float, rng: np.random.Generator) -> FloatArray:

@@ -144,10 +144,12 @@ def test_smoother_does_not_cross_the_room_bound() -> None:
     values[acc.t_s > acc.t_s[-1] - 1.0, 2] -= 9.0
     hit = dataclasses.replace(log, acceleration=Stream(acc.t_s, values))
     low_z = height_range(hit.testbed, 0.01, "fusion")[0]
-    z = get_localizer("fusion").locate(hit).position_m[:, 2]
+    # (Without the touch-down detector, which would put the drone back on its pad first.)
+    off = {"use_touchdown_detector": False}
+    z = get_localizer("fusion", **off).locate(hit).position_m[:, 2]
     floor = np.flatnonzero(z == low_z)
     assert floor.size  # the impact reached the floor
     t_clip = float(hit.power.t_s[floor[0]])
-    full = get_localizer("fusion-smoother").locate(hit).position_m
-    cut = get_localizer("fusion-smoother").locate(hit.until(t_clip - 1e-6)).position_m
+    full = get_localizer("fusion-smoother", **off).locate(hit).position_m
+    cut = get_localizer("fusion-smoother", **off).locate(hit.until(t_clip - 1e-6)).position_m
     np.testing.assert_array_equal(full[: floor[0]], cut)

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from firefly_vlp.errors import InputError, check_number
 from firefly_vlp.localize.inputs import InputParams
 from firefly_vlp.localize.liftoff import LiftoffParams
+from firefly_vlp.testbed import Testbed
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -67,12 +68,27 @@ class FusionParams(InputParams):
     #: (``benchmarks/bench_baro_error.py --part baro``: the barometer less the true height, less
     #: each flight's own line, its structure function fitted by σ_n² + σ_w²(1 − e^(−τ/τ_w))):
     #: wander σ_w = 0.107 m, τ_w = 0.87 s; the lines' drift rates −0.002, +0.025, +0.003,
-    #: +0.027 m/s (rms 0.018).  The same on t5-t8: 0.095 m, 0.63 s, rms 0.010 m/s.  All 0 (the
-    #: default) leaves both states out: the filter then has nine states (:attr:`baro_states`).
-    baro_rate_std_mps: float = 0.0
+    #: +0.027 m/s (rms 0.018).  The same on t5-t8: 0.095 m, 0.63 s, rms 0.010 m/s.  All 0
+    #: leaves both states out: the filter then has nine states (:attr:`baro_states`).  On by
+    #: default (the t1-t4 figures, the rate's walk 0), but only where the LEDs' model has a
+    #: diffuse term (``baro_states_need_diffuse``): LOFO with the LEDs' pattern and diffuse
+    #: term fitted (``--calibration loo-pattern-diffuse``) fusion 15.18 / 35.94 / 10.88 ->
+    #: 12.39 / 29.12 / 7.61 cm (mean / max / height MAE; t1-t4 17.11 -> 13.26, t5-t8 13.24 ->
+    #: 11.51), the smoother 13.27 / 24.70 / 5.49, issue 17's faults at most 1.12 × on average
+    #: (the drift's worst flight 1.64 -> 1.69 ×, the −0.5 m climb step's 1.40 -> 1.43 ×).
+    baro_rate_std_mps: float = 0.018
     baro_rate_walk_mps_per_sqrt_s: float = 0.0
-    baro_wander_std_m: float = 0.0
-    baro_wander_time_s: float = 1.0
+    baro_wander_std_m: float = 0.107
+    baro_wander_time_s: float = 0.87
+    #: The barometer's error states only where the LEDs' model reads the height without a bias
+    #: (:func:`baro_states_for`): on a testbed whose LEDs carry a fitted diffuse term (a
+    #: calibration with ``--calibration loo-diffuse`` or one that fits it), else the filter has
+    #: nine states whatever the spreads above.  The calibrated Lambertian model alone reads the
+    #: height 8-10 cm low (0.4 m low in the climb over the LEDs' centre), and the drift rate
+    #: integrates that bias: on the real flights LOFO the states lose under the Lambertian
+    #: calibration (fusion 14.27 -> 22.85 cm) and uncalibrated (20.39 -> 31.40), and pay with
+    #: the diffuse term fitted (15.47 -> 13.13).  False: wherever the spreads are set.
+    baro_states_need_diffuse: bool = True
     power_log_std: float = 1.0
     #: The LEDs' common errors, learnt in flight (the two things a calibration fits, common to
     #: all LEDs): the gain e^c (``power_gain_std``: the prior and stationary spread of c) and the
@@ -217,11 +233,15 @@ class FusionParams(InputParams):
     #: the filter's height within ``touchdown_margin_m`` of it, or the latest power epoch (at
     #: most ``max_coast_s`` old) explained better at the pad's height than at the filter's (the
     #: LEDs arbitrate, as for a suspect barometer).  The drone is then on its pad again: the
-    #: height set to it (known to ``initial_z_std_m``, its speed zero), the pad's phases told
-    #: afresh by a new lift-off detector (a drone that takes off again is followed).  Without
+    #: height set to it (known to ``initial_z_std_m``, its speed zero) and held there while it
+    #: rests, the pad's phases told afresh by a new lift-off detector without the time-out
+    #: (``LiftoffDetector(timeout=False)``: motors spinning on the ground are no lift-off; a
+    #: drone that climbs again is followed).  Without
     #: The landing's own shake (until ``touchdown_settle_s`` after its last sample past the
     #: level) is kept from the new lift-off detector, whose climb rule its bounces would pass
-    #: (the landings' shake lasts 0.3-0.6 s on t2, t6 and t7).  Without
+    #: (the landings' shake lasts 0.3-0.6 s on t2, t6 and t7), and so are its barometer
+    #: samples (the landing's propwash, as the spin-up dip; on the uSD flight they passed its
+    #: barometer-alone rule).  Without
     #: it the landing's fall and impact were integrated (the impact's samples beyond 3 g are
     #: dropped, the fall's are not): the height went 1.2 m below the floor on t6 and t7 before
     #: the room's bound clipped it, and on t2 it stayed 0.5 m above the pad after touch-down.
@@ -314,4 +334,13 @@ class FusionParams(InputParams):
         return max(spreads) > 0
 
 
-__all__ = ["FusionParams"]
+def baro_states_for(prm: FusionParams, testbed: Testbed) -> FusionParams:
+    """``prm`` as a filter on ``testbed`` takes it: without the barometer's error states where
+    ``baro_states_need_diffuse`` and no LED of the testbed has a diffuse term (the LEDs'
+    model is then the bare Lambertian, whose height bias the drift rate would integrate)."""
+    if not prm.baro_states or not prm.baro_states_need_diffuse or any(testbed.diffuse_powers_w > 0):
+        return prm
+    return replace(prm, baro_rate_std_mps=0.0, baro_rate_walk_mps_per_sqrt_s=0.0, baro_wander_std_m=0.0)
+
+
+__all__ = ["FusionParams", "baro_states_for"]

@@ -166,7 +166,19 @@ def photodiode_voltage_v(
     rng: np.random.Generator,
 ) -> FloatArray:
     """Eqs. 1–3: the amplifier output at the sample times (V), (n,) and (n, L) -> (n,)."""
-    prepared = chain_constants(params, testbed)
+    return _photodiode_voltage_v(
+        params, testbed, sample_times_s, channel_power_w, rng, chain_constants(params, testbed)
+    )
+
+
+def _photodiode_voltage_v(
+    params: ChainParams,
+    testbed: Testbed,
+    sample_times_s: FloatArray,
+    channel_power_w: FloatArray,
+    rng: np.random.Generator,
+    prepared: ChainConstants,
+) -> FloatArray:
     t, power = _check_inputs(params, testbed, sample_times_s, channel_power_w)
     # Always draw every stream, so that switching one source off leaves the others' draws alone
     # (the electronics' row comes last: adding it left the first three rows' draws as they were).
@@ -235,8 +247,9 @@ def demodulated_power(
     (its last sample + 1/fs: the reading exists only after its samples), and ``power_w``
     (n_windows, L), what the receiver reports (W).  ``rng`` is the only source of randomness.
     """
-    volts = photodiode_voltage_v(params, testbed, sample_times_s, channel_power_w, rng)
-    return _readings(params, sample_times_s, volts, chain_constants(params, testbed))
+    prepared = chain_constants(params, testbed)
+    volts = _photodiode_voltage_v(params, testbed, sample_times_s, channel_power_w, rng, prepared)
+    return _readings(params, sample_times_s, volts, prepared)
 
 
 def _readings(

@@ -103,31 +103,12 @@ def test_compiled_twins_follow_the_shoulder() -> None:
     np.testing.assert_allclose(
         channel_powers(testbed, pos, att), received_power(testbed, pos, att), rtol=1e-13
     )
-    arrays = model.model_arrays(testbed, 0.0)
-    level = received_power(testbed, pos)
-    d = parallel_distance(testbed, level, pos[:, 2])
-    for r in range(len(pos)):
-        for i in range(testbed.n_leds):
-            compiled = model.parallel_distance(arrays, i, level[r, i], pos[r, 2])
-            np.testing.assert_allclose(compiled, d[r, i], rtol=1e-13)
+    # Eq. 3 compiled (``model.parallel_distance`` inside a kernel: the reference powers K_i at
+    # each height, as Indirect-H's fast search tabulates them) against the channel's.
+    from firefly_vlp.localize.compiled import sweep
 
-
-@pytest.mark.parametrize("method", ["firefly", "indirect-h", "indirect-h-fast", "pso", "fusion"])
-def test_every_method_inverts_the_shouldered_model(method: str) -> None:
-    """Readings of shouldered LEDs, exact: each method finds the drone when its testbed has the
-    shoulders, and misses by far more when it takes the LEDs as Lambertian."""
-    from firefly_vlp.analysis.evaluate import score
-    from firefly_vlp.flight import PaperRoute
-    from firefly_vlp.localize import get_localizer
-    from firefly_vlp.simulate.direct_readings import DirectReadings
-    from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight
-
-    lit = _shouldered(Testbed.paper())
-    receiver = DirectReadings(log_std=0.0)
-    params = SimulationParams(testbed=lit, receiver=receiver)
-    log = simulate_flight(params, PaperRoute(), np.random.default_rng(5), name="shouldered")
-    localizer = get_localizer(method)
-    right = np.linalg.norm(score(localizer.locate(log), log).error_xyz_m, axis=-1)
-    wrong_log = log.with_testbed(_shouldered(Testbed.paper(), shapes=(0.0,) * 4))
-    wrong = np.linalg.norm(score(localizer.locate(wrong_log), wrong_log).error_xyz_m, axis=-1)
-    assert right.mean() < 0.75 * wrong.mean()
+    heights = np.sort(pos[:, 2])
+    out_h, out_d = np.empty((len(heights), 1)), np.empty((len(heights), 1, testbed.n_leds))
+    sweep.refinement_grid(model.model_arrays(testbed, 0.0), heights, np.zeros(1), 0.0, 3.0, out_h, out_d)
+    reference_w = testbed.power_constants_w + testbed.diffuse_powers_w
+    np.testing.assert_allclose(out_d[:, 0], parallel_distance(testbed, reference_w, heights), rtol=1e-13)

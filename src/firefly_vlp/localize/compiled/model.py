@@ -20,12 +20,10 @@ import numpy as np
 
 from firefly_vlp import channel
 from firefly_vlp import testbed as _testbed
-from firefly_vlp.localize.compiled import linking
 from firefly_vlp.localize.compiled.cache import checked_sources
 from firefly_vlp.testbed import Testbed
 
 checked_sources()  # purged before any kernel loads (numba checks a cache against one file only)
-linking.install()  # helpers optimised once, inside their kernels, before any kernel compiles
 
 #: IEEE arithmetic (a division by zero gives inf or NaN, as numpy's), compiled once per install;
 #: called from Python and from other kernels, never through a C function pointer (so without

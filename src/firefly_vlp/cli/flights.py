@@ -112,7 +112,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from firefly_vlp.cli.warmup import warming
 
     methods = check_methods(args.method or ["firefly", "indirect-h"])
-    with warming(methods, calibrated=args.calibration is not None):  # a first run's kernels
+    with warming(methods, calibrated=args.calibration is not None, simulates=args.scenario is not None):
         return _evaluate(args, methods)
 
 

@@ -99,7 +99,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from firefly_vlp.cli.warmup import warming
 
     methods = [m for m in METHODS if is_causal(get_localizer(m))]  # the real-time methods
-    with warming(methods, calibrated=True):  # a first run's kernels compiled on the other cores
+    with warming(methods, calibrated=True, simulates=True):  # a first run's kernels on the other cores
         return _demo(args, methods)
 
 

@@ -3,24 +3,28 @@
 On a first run (no kernel cache yet, or one a source edit made stale) numba compiles each kernel
 when the command first calls it, one after the other on one core: ``firefly demo`` spends four
 fifths of its first run so.  Where the process may use more than one core, :func:`warming`
-starts up to :data:`MAX_CHILDREN` child processes (one per other core) that run the command's
-own code on a small simulated campaign (:data:`FLIGHTS` flights of the paper scenario) with its
-methods in the opposite order.  Each child thus compiles, and numba caches on disk, the kernels
-that the command reaches last while the command compiles those it reaches first; when the
-command reaches a kernel a child has cached, numba finds it in the cache (a dispatcher with
-``cache=True`` looks a new signature up on disk at its first call) and loads it instead of
-compiling it.  No list of kernels or signatures is kept: the children call what the command
-calls.  They write nothing but numba's cache and, once done, a stamp in it
-(:data:`STAMP`) that says which methods' kernels are cached for these sources, so a later
-run starts none for them.  The command's results do not depend on them: a kernel loaded from the cache is the
-machine code numba would have compiled.
+starts up to :data:`MAX_CHILDREN` child processes (one per other core) that compile the
+command's kernels from the other end: the (kernel, signature) pairs the command will call, in
+the order of its first calls, are a recorded list (:mod:`.warmup_kernels`, kept true to the
+real calls by a test), and each child compiles (``dispatcher.compile``) the last pair that
+nobody has taken, while the command works from the first.  numba caches each on disk, and
+when the command reaches a pair a child has cached, its dispatcher finds it there (a
+dispatcher with ``cache=True`` looks a new signature up on disk at its first call) and loads
+it instead of compiling it.  The command marks each pair it reaches, and waits for a child
+that is compiling it (:mod:`.warmup_claims`); a child ends when nothing is left beyond the
+command: no pair is compiled twice, and a kernel two methods share once.  The children write
+nothing but numba's cache; the command, once done, a stamp in it (:data:`STAMP`) that says
+which jobs' kernels are cached for these sources, so a later run starts none for them.  The
+command's results do not depend on them: a kernel loaded from the cache is the machine code
+numba would have compiled.
 
-Off on one core, when every method but the first is stamped, where the cache cannot be written, and with
+Off on one core, when every job is stamped, where the cache cannot be written, and with
 ``FIREFLY_WARMUP=0``.  A child ends with the command: it is stopped when the command ends,
 however it ends; it ends itself if the command's process dies (Linux ``PR_SET_PDEATHSIG``, and
 its standard input, a pipe from the command, closing); and it runs at a lower priority
-(:data:`NICE`), so it takes only a core that is free.  It dies at once on SIGTERM or SIGINT
-except while numba writes a cache file (a few milliseconds), so it never leaves half a file.
+(:data:`NICE`) with one BLAS thread, so it takes only a core that is free.  It dies at once on
+SIGTERM or SIGINT except while numba writes a cache file (a few milliseconds), so it never
+leaves half a file.
 """
 
 from __future__ import annotations
@@ -36,13 +40,15 @@ import sys
 import threading
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from firefly_vlp.cli.warmup_claims import Claims
 
 #: The variable that turns the warm-up off (``0``, ``no``, ``off``, ``false``).
 ENVIRONMENT = "FIREFLY_WARMUP"
 #: At most this many children, whatever the cores.
 MAX_CHILDREN = 3
-#: The simulated flights a child runs the methods on (leave-one-out calibration needs two).
-FLIGHTS = 2
 #: The children's niceness: they take a core only where it is free.
 NICE = 10
 #: The variables that set the children's BLAS and OpenMP threads.
@@ -60,11 +66,6 @@ def _cores() -> int:
 
 def _off() -> bool:
     return os.environ.get(ENVIRONMENT, "").strip().lower() in ("0", "no", "off", "false")
-
-
-def _key(method: str, calibrated: bool) -> str:
-    """A method's entry in the stamp (its kernels, calibrated or not)."""
-    return f"{method} {'loo' if calibrated else 'none'}"
 
 
 def _state() -> tuple[Path, str, int] | None:
@@ -116,11 +117,18 @@ def mark_warm(keys: Sequence[str]) -> None:
 
 
 class Warmup:
-    """The running children of one command's warm-up, and the stamp's entries of its methods."""
+    """The running children of one command's warm-up, and the stamp's entries of its jobs."""
 
-    def __init__(self, keys: list[str], children: list[subprocess.Popen[bytes]]) -> None:
+    def __init__(
+        self, keys: list[str], children: list[subprocess.Popen[bytes]], hooks: contextlib.ExitStack
+    ) -> None:
         self.keys = keys
         self.children = children
+        self._hooks = hooks
+
+    def helping(self) -> bool:
+        """A child still runs."""
+        return any(child.poll() is None for child in self.children)
 
     def stop(self) -> None:
         """End every child still running (SIGTERM; SIGKILL if one has not ended 5 s later)."""
@@ -137,42 +145,72 @@ class Warmup:
             with contextlib.suppress(OSError):
                 if child.stdin is not None:
                     child.stdin.close()
+        self._hooks.close()
 
 
-def start(methods: Sequence[str], *, calibrated: bool) -> Warmup | None:
-    """Start the children that compile the kernels of ``methods`` (run in this order on
-    flights with leave-one-out calibration if ``calibrated``), or None where the warm-up is off
-    or cannot help: one core, or no method but the first one's kernels uncached (a child would
-    compile them as the command does, at the same time)."""
-    methods = list(dict.fromkeys(methods))
-    if _off() or _cores() < 2 or len(methods) < 2:
+def start(methods: Sequence[str], *, calibrated: bool, simulates: bool = False) -> Warmup | None:
+    """Start the children that compile the kernels of a command that runs ``methods`` (in this
+    order, on flights with leave-one-out calibration if ``calibrated``; on the paper scenario
+    it first simulates if ``simulates``), or None where the warm-up is off or cannot help: one
+    core, every job stamped, fewer than two kernels to compile."""
+    if _off() or _cores() < 2:
         return None
+    try:
+        from firefly_vlp.cli.warmup_claims import Claims
+    except ImportError:  # no POSIX record locks
+        return None
+    from firefly_vlp.cli import warmup_kernels
+
+    jobs = [warmup_kernels.SIMULATE] if simulates else []
+    jobs += [warmup_kernels.job(m, calibrated) for m in dict.fromkeys(methods)]
     state = _state()
-    if state is None:
+    if state is None or all(is_warm(name, state) for name in jobs):
         return None
-    # The command runs the methods in order: the children the others, backwards.
-    backwards = [m for m in methods[:0:-1] if not is_warm(_key(m, calibrated), state)]
-    extra = min(_cores() - 1, MAX_CHILDREN, len(backwards))
+    entries = warmup_kernels.order(jobs)
+    extra = min(_cores() - 1, MAX_CHILDREN, len(entries) - 1)
+    if extra < 1:
+        return None
+    hooks = contextlib.ExitStack()
+    claims = Claims.create(len(entries), state[0].parent)
+    hooks.callback(claims.close)
     # One thread each (a core's worth): no BLAS thread that could take a signal held in a write.
     env = {**os.environ, **dict.fromkeys(_THREADS, "1")}
+    argv = [sys.executable, "-m", "firefly_vlp.cli.warmup", "--parent", str(os.getpid())]
+    argv += ["--claims", str(claims.fd), *jobs]
     children = []
-    for k in range(extra):
-        argv = [sys.executable, "-m", "firefly_vlp.cli.warmup", "--parent", str(os.getpid())]
-        argv += ["--calibrated" if calibrated else "--uncalibrated", *backwards[k::extra]]
+    for _ in range(extra):
         with contextlib.suppress(OSError):
             children.append(
                 subprocess.Popen(
-                    argv, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env
+                    argv,
+                    stdin=subprocess.PIPE,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                    env=env,
+                    pass_fds=(claims.fd,),
                 )
             )
-    return Warmup([_key(m, calibrated) for m in methods], children) if children else None
+    if not children:
+        hooks.close()
+        return None
+    warmup = Warmup(jobs, children, hooks)
+    where = {(function, args): index for index, (_, function, args) in enumerate(entries)}
+
+    def reach(dispatcher: object, args: tuple) -> None:
+        index = where.get((warmup_kernels.function_name(dispatcher), tuple(repr(arg) for arg in args)))
+        if index is not None:
+            claims.reach(index, warmup.helping)
+
+    hooks.enter_context(warmup_kernels.first_calls(reach))
+    hooks.enter_context(_cache_writes_whole(claims))
+    return warmup
 
 
 @contextlib.contextmanager
-def warming(methods: Sequence[str], *, calibrated: bool) -> Iterator[Warmup | None]:
+def warming(methods: Sequence[str], *, calibrated: bool, simulates: bool = False) -> Iterator[Warmup | None]:
     """:func:`start`, the children stopped when the block ends however it ends; a block that
-    ends normally has called every kernel of its methods, so they are stamped."""
-    warmup = start(methods, calibrated=calibrated)
+    ends normally has called every kernel of its jobs, so they are stamped."""
+    warmup = start(methods, calibrated=calibrated, simulates=simulates)
     try:
         yield warmup
     finally:
@@ -206,9 +244,12 @@ def _die_with(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def _cache_writes_whole() -> None:
-    """Hold SIGTERM and SIGINT while numba writes a cache entry (their default action, death,
-    comes right after it); numba writes each file under a temporary name and renames it."""
+@contextlib.contextmanager
+def _cache_writes_whole(claims: Claims) -> Iterator[None]:
+    """Within the block, numba writes each cache entry under the claims' lock (one process at
+    a time: numba rewrites a kernel's index file whole, and two writing at once could each
+    drop the other's new signature) and with SIGTERM and SIGINT held (their default action,
+    death, comes right after it); numba writes each file under a temporary name and renames it."""
     from numba.core import caching
 
     save = caching.Cache.save_overload
@@ -216,20 +257,25 @@ def _cache_writes_whole() -> None:
     def save_whole(self: object, sig: object, data: object) -> None:
         signal.pthread_sigmask(signal.SIG_BLOCK, _ENDING)
         try:
-            save(self, sig, data)  # type: ignore[arg-type]
+            with claims.locked():
+                save(self, sig, data)  # type: ignore[arg-type]
         finally:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, _ENDING)
 
     caching.Cache.save_overload = save_whole  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        caching.Cache.save_overload = save  # type: ignore[method-assign]
 
 
 def child(argv: Sequence[str]) -> int:
-    """(The child.)  Run the methods on :data:`FLIGHTS` simulated flights, in the order given."""
+    """(The child.)  Compile the last entry of the jobs' list nobody has taken, until none is
+    left beyond the command's."""
     parser = argparse.ArgumentParser(prog="firefly_vlp.cli.warmup")
     parser.add_argument("--parent", type=int, required=True)
-    parser.add_argument("--calibrated", dest="calibrated", action="store_true")
-    parser.add_argument("--uncalibrated", dest="calibrated", action="store_false")
-    parser.add_argument("methods", nargs="+")
+    parser.add_argument("--claims", type=int, required=True)
+    parser.add_argument("jobs", nargs="+")
     args = parser.parse_args(argv)
     # Every thread started from here on (numpy's, the watcher) holds the ending signals: they
     # reach this main thread, which takes their default action but while numba writes.
@@ -239,14 +285,18 @@ def child(argv: Sequence[str]) -> int:
     _die_with(args.parent)
     with contextlib.suppress(OSError):
         os.nice(NICE)
-    from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, evaluate
-    from firefly_vlp.simulate.scenario import load_scenario
+    from firefly_vlp.cli import warmup_kernels
+    from firefly_vlp.cli.warmup_claims import Claims
 
-    _cache_writes_whole()
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, _ENDING)
-    logs = load_scenario("paper").simulate(flights=FLIGHTS, seed=1)
-    evaluate(logs, args.methods, calibration=LEAVE_ONE_OUT if args.calibrated else None)
-    mark_warm([_key(m, args.calibrated) for m in args.methods])
+    entries = warmup_kernels.order(args.jobs)
+    claims = Claims(args.claims, len(entries))
+    with _cache_writes_whole(claims):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _ENDING)
+        while (index := claims.take()) is not None:
+            with contextlib.suppress(Exception):  # not there any more: the command compiles what it calls
+                dispatcher, sig = warmup_kernels.resolve(entries[index])
+                dispatcher.compile(sig)
+            claims.done(index)
     return 0
 
 

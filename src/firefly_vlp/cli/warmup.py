@@ -38,6 +38,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -53,6 +54,10 @@ MAX_CHILDREN = 3
 NICE = 10
 #: The variables that set the children's BLAS and OpenMP threads.
 _THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+#: While the command waits for a child's kernel: the share of a core below which the children
+#: count as starved (the command compiles the kernel itself), over this many seconds.
+BUSY = 0.3
+WINDOW_S = 0.5
 #: The stamp's name in the cache folder.
 STAMP = "firefly-warm.json"
 
@@ -62,6 +67,15 @@ def _cores() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         return os.cpu_count() or 1
+
+
+def _cpu_s(pid: int) -> float | None:
+    """A process's CPU seconds so far (user and system), or None where /proc cannot tell."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
 
 
 def _off() -> bool:
@@ -120,15 +134,38 @@ class Warmup:
     """The running children of one command's warm-up, and the stamp's entries of its jobs."""
 
     def __init__(
-        self, keys: list[str], children: list[subprocess.Popen[bytes]], hooks: contextlib.ExitStack
+        self,
+        keys: list[str],
+        children: list[subprocess.Popen[bytes]],
+        claims: Claims,
+        hooks: contextlib.ExitStack,
     ) -> None:
         self.keys = keys
         self.children = children
+        self.claims = claims
         self._hooks = hooks
+        self._sample: tuple[float, float] | None = None  # (when, the children's CPU seconds)
 
     def helping(self) -> bool:
-        """A child still runs."""
-        return any(child.poll() is None for child in self.children)
+        """A child still runs, and (where the kernel tells, Linux) the children have had at
+        least :data:`BUSY` of a core over the last :data:`WINDOW_S` (on a loaded machine a
+        child at its low priority may get almost none: the command then compiles the kernel
+        it waits for itself)."""
+        running = [child for child in self.children if child.poll() is None]
+        if not running:
+            return False
+        now = time.monotonic()
+        times = [_cpu_s(child.pid) for child in running]
+        if None in times:
+            return True
+        cpu = sum(t for t in times if t is not None)
+        if self._sample is None or cpu < self._sample[1]:
+            self._sample = (now, cpu)
+        elif now - self._sample[0] >= WINDOW_S:
+            busy = (cpu - self._sample[1]) / (now - self._sample[0])
+            self._sample = (now, cpu)
+            return busy >= BUSY
+        return True
 
     def stop(self) -> None:
         """End every child still running (SIGTERM; SIGKILL if one has not ended 5 s later)."""
@@ -193,7 +230,7 @@ def start(methods: Sequence[str], *, calibrated: bool, simulates: bool = False) 
     if not children:
         hooks.close()
         return None
-    warmup = Warmup(jobs, children, hooks)
+    warmup = Warmup(jobs, children, claims, hooks)
     where = {(function, args): index for index, (_, function, args) in enumerate(entries)}
 
     def reach(dispatcher: object, args: tuple) -> None:

@@ -1,10 +1,11 @@
 """Who compiles which entry of a warm-up's list: the command, or one of its children.
 
-One byte per entry of the command's list (:func:`.warmup_kernels.order`) in a file that is
-nowhere on disk (Linux ``memfd``; elsewhere a temporary file in numba's cache folder, unlinked
-at once), shared by the command and its children (the same descriptor, ``pass_fds``) and read
-and written under a POSIX record lock (``lockf``: held per process, so it excludes the
-command's children from one another although they share one open file).
+One byte per entry of the command's list (:func:`.warmup_kernels.order`), then the last entry
+the command has reached, in a file that is nowhere on disk (Linux ``memfd``; elsewhere a
+temporary file in numba's cache folder, unlinked at once), shared by the command and its
+children (the same descriptor, ``pass_fds``) and read and written under a POSIX record lock
+(``lockf``: held per process, so it excludes the command's children from one another although
+they share one open file).
 
 - The command marks each entry it reaches (:meth:`Claims.reach`): it will compile it.  If a
   child is compiling it, the command waits for that child's cache file instead of compiling it
@@ -20,12 +21,15 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import struct
 import tempfile
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
 FREE, CHILD, DONE, COMMAND = b"\0", b"c", b"d", b"p"
+#: After the states: the last entry the command has reached.
+_REACHED = struct.Struct("<q")
 #: How long the command waits at most for a child's entry (it compiles it itself after).
 WAIT_S = 120.0
 #: How often the command looks whether a child's entry is done.
@@ -48,7 +52,7 @@ class Claims:
             folder.mkdir(parents=True, exist_ok=True)
             with tempfile.TemporaryFile(dir=folder) as file:  # unlinked at once where it can be
                 fd = os.dup(file.fileno())
-        os.pwrite(fd, FREE * size, 0)
+        os.pwrite(fd, FREE * size + _REACHED.pack(-1), 0)
         return cls(fd, size)
 
     def close(self) -> None:
@@ -65,14 +69,19 @@ class Claims:
             fcntl.lockf(self.fd, fcntl.LOCK_UN)
 
     def states(self) -> bytes:
+        """One state per entry: free, a child's, done (by a child), the command's."""
         return os.pread(self.fd, self.size, 0)
+
+    def reached(self) -> int:
+        """The last entry the command has reached (-1: none yet)."""
+        return int(_REACHED.unpack(os.pread(self.fd, _REACHED.size, self.size))[0])
 
     def _set(self, index: int, state: bytes) -> None:
         os.pwrite(self.fd, state, index)
 
     def reach(self, index: int, helping: Callable[[], bool]) -> None:
         """(The command, at its first call of entry ``index``.)  Mark it; if a child compiles
-        it, return once that child is done, or no longer ``helping`` (it ended), or after
+        it, return once that child is done, or no longer ``helping`` (it ended or is starved), or after
         :data:`WAIT_S`."""
         deadline = time.monotonic() + WAIT_S
         while True:
@@ -80,6 +89,8 @@ class Claims:
                 state = self.states()[index : index + 1]
                 if state == FREE:
                     self._set(index, COMMAND)
+                if index > self.reached():
+                    os.pwrite(self.fd, _REACHED.pack(index), self.size)
             if state != CHILD or not helping() or time.monotonic() > deadline:
                 return
             time.sleep(POLL_S)
@@ -88,9 +99,7 @@ class Claims:
         """(A child.)  The last free entry beyond the last the command has reached, marked as
         this child's; None when there is none."""
         with self.locked():
-            states = self.states()
-            first = states.rfind(COMMAND) + 1
-            index = states.rfind(FREE, first)
+            index = self.states().rfind(FREE, self.reached() + 1)
             if index < 0:
                 return None
             self._set(index, CHILD)

@@ -181,16 +181,21 @@ def record(runs: Sequence[str]) -> list[tuple[str, Entry]]:
     return [(run, entry) for run, entry in found if entry is not None]
 
 
+def record_command(runs: Sequence[str]) -> list[str]:
+    """The command that runs :func:`record` in a fresh Python process (the kernels it calls not
+    yet in memory) and prints its calls (:func:`read_calls` reads them)."""
+    return [sys.executable, "-m", "firefly_vlp.cli.warmup_kernels", "--record", *runs]
+
+
+def read_calls(text: str) -> list[tuple[str, Entry]]:
+    """The calls :func:`record_command` printed."""
+    return [(run, (kernel, function, tuple(args))) for run, (kernel, function, args) in json.loads(text)]
+
+
 def record_fresh(runs: Sequence[str]) -> list[tuple[str, Entry]]:
-    """:func:`record` in a fresh Python process (the kernels it calls not yet in memory)."""
-    done = subprocess.run(
-        [sys.executable, "-m", "firefly_vlp.cli.warmup_kernels", "--record", *runs],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
-    found = json.loads(done.stdout)
-    return [(run, (kernel, function, tuple(args))) for run, (kernel, function, args) in found]
+    """:func:`record` in a fresh Python process."""
+    done = subprocess.run(record_command(runs), check=True, capture_output=True, text=True)
+    return read_calls(done.stdout)
 
 
 def jobs() -> list[str]:

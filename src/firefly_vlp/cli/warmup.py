@@ -54,9 +54,10 @@ MAX_CHILDREN = 3
 NICE = 10
 #: The variables that set the children's BLAS and OpenMP threads.
 _THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-#: While the command waits for a child's kernel: the share of a core below which the children
-#: count as starved (the command compiles the kernel itself), over this many seconds.
-BUSY = 0.3
+#: While the command waits for a child's kernel: the children count as starved (the command
+#: compiles the kernel itself) where they get less than this fraction of the CPU the command
+#: itself got before it waited, over :data:`WINDOW_S`.
+BUSY = 0.5
 WINDOW_S = 0.5
 #: The stamp's name in the cache folder.
 STAMP = "firefly-warm.json"
@@ -145,12 +146,25 @@ class Warmup:
         self.claims = claims
         self._hooks = hooks
         self._sample: tuple[float, float] | None = None  # (when, the children's CPU seconds)
+        self._ran: tuple[float, float] | None = None  # (when, the command's CPU seconds)
+        self._share = 1.0  # the share of a core the command got between its last two kernels
+
+    def reaching(self) -> None:
+        """(The command, at the first call of a listed kernel.)  Note the share of a core it got
+        since the previous one: what a child should get while the command waits for it."""
+        now, cpu = time.monotonic(), time.process_time()
+        if self._ran is not None and now - self._ran[0] >= WINDOW_S:
+            self._share = min(1.0, (cpu - self._ran[1]) / (now - self._ran[0]))
+        self._ran = (now, cpu)
+        self._sample = None
 
     def helping(self) -> bool:
         """A child still runs, and (where the kernel tells, Linux) the children have had at
-        least :data:`BUSY` of a core over the last :data:`WINDOW_S` (on a loaded machine a
-        child at its low priority may get almost none: the command then compiles the kernel
-        it waits for itself)."""
+        least :data:`BUSY` of the command's own share of a core over the last :data:`WINDOW_S`.
+        On a loaded machine, where each session gets its share (Linux's autogroups), a child
+        gets the command's while the command waits; where the child's low priority counts
+        against every other process instead, it may get almost none, and the command then
+        compiles the kernel it waits for itself."""
         running = [child for child in self.children if child.poll() is None]
         if not running:
             return False
@@ -164,7 +178,7 @@ class Warmup:
         elif now - self._sample[0] >= WINDOW_S:
             busy = (cpu - self._sample[1]) / (now - self._sample[0])
             self._sample = (now, cpu)
-            return busy >= BUSY
+            return busy >= BUSY * self._share
         return True
 
     def stop(self) -> None:
@@ -236,6 +250,7 @@ def start(methods: Sequence[str], *, calibrated: bool, simulates: bool = False) 
     def reach(dispatcher: object, args: tuple) -> None:
         index = where.get((warmup_kernels.function_name(dispatcher), tuple(repr(arg) for arg in args)))
         if index is not None:
+            warmup.reaching()
             claims.reach(index, warmup.helping)
 
     hooks.enter_context(warmup_kernels.first_calls(reach))

@@ -44,7 +44,7 @@ from firefly_vlp.localize.fusion.models import (
     process_arguments,
 )
 from firefly_vlp.localize.fusion.pad import TakeoffPad
-from firefly_vlp.localize.fusion.params import FusionParams
+from firefly_vlp.localize.fusion.params import FusionParams, baro_states_for
 from firefly_vlp.localize.fusion.readings import EpochReadings, epoch_readings
 from firefly_vlp.localize.fusion.settle import offset_walk_density, settles
 from firefly_vlp.localize.inputs import debias, implausible, is_fresh
@@ -75,7 +75,7 @@ class FusionFilter(TakeoffPad):
 
     def __init__(self, testbed: Testbed, params: FusionParams, takeoff_height_m: float | None = None) -> None:
         check_layout(testbed)  # LEDs all on one line: refused
-        prm = self.params = params
+        prm = self.params = baro_states_for(params, testbed)
         self.testbed = testbed
         parallel_side(testbed, "fusion")  # its fixes and resets are Firefly's 2D solves
         low_z, high_z = height_range(testbed, 0.01, "fusion")
@@ -231,7 +231,8 @@ class FusionFilter(TakeoffPad):
         reading = float(altitude_m) - self._baro_first + self._z0
         phase = None
         if self._liftoff is not None:
-            self._liftoff.barometer(t_s, float(altitude_m))
+            if not self._landing:  # (the landing's shake: kept from the new detector)
+                self._liftoff.barometer(t_s, float(altitude_m))
             phase = self._liftoff.at(t_s)
             if phase == SPINNING or self._landing or t_s < self._liftoff.liftoff_t_s + prm.propwash_s:
                 self._steps.forget()

@@ -15,18 +15,19 @@ the lit LEDs' 6.5-7.7) b walked to +0.65 m and the height 0.5 m low over the las
 the per-sample noise ``baro_std_m`` covers, then holds the height's low frequencies, as Firefly's
 height filter does all flight.
 
-The clock starts at the lift-off detector's lift-off (:mod:`~firefly_vlp.localize.liftoff`), or,
-for a log without a take-off height, at the first power epoch.  The rates: ``python
+The clock starts at the lift-off detector's lift-off (:mod:`~firefly_vlp.localize.liftoff`; after
+a touch-down, the pad's new detector's next lift-off), or, for a log without a take-off height,
+at the first power epoch.  The rates: ``python
 benchmarks/bench_usd.py --part settle``.
 
 Its effect (mean / height MAE cm, before → after; ``benchmarks/bench_height.py --part usd --seeds
 1,2,3``, with ``--set baro_settle_s=inf`` for before): the uSD flight uncalibrated, fusion
-39.48 / 28.54 → 29.44 / 17.40 (Firefly 30.70 / 18.20), fusion-smoother 40.39 / 29.07 → 27.06 /
-14.16; with the LEDs known, fusion 22.81 / 14.78 → 22.43 / 13.16 (Firefly 21.07 / 13.71), the
-smoother 19.59 / 11.96 → 18.16 / 10.96.  The real flights change only in their last 0-4 s
-(mean / max / height MAE, leave-one-flight-out): fusion 14.27 / 33.26 / 9.68 → 14.27 / 32.94 /
-9.69, the smoother 14.92 / 28.87 / 8.83 → 14.40 / 28.04 / 8.48; uncalibrated, fusion 20.39 /
-43.22 / 12.46 → 19.97 / 42.47 / 12.15, the smoother 18.73 / 42.82 / 9.13 → 18.25 / 40.84 / 8.72;
+39.48 / 28.54 → 29.44 / 17.40 (Firefly 30.70 / 18.20), fusion-smoother 40.36 / 29.05 → 27.08 /
+14.18; with the LEDs known, fusion 22.81 / 14.78 → 22.43 / 13.16 (Firefly 21.07 / 13.71), the
+smoother 19.55 / 11.91 → 18.20 / 11.02.  The real flights change only in their last 0-4 s
+(mean / max / height MAE, leave-one-flight-out): fusion 14.26 / 33.26 / 9.68 → 14.26 / 32.94 /
+9.69, the smoother 14.91 / 28.93 / 8.81 → 14.40 / 28.17 / 8.48; uncalibrated, fusion 20.36 /
+43.22 / 12.43 → 19.97 / 42.47 / 12.15, the smoother 18.70 / 41.53 / 9.00 → 18.16 / 40.88 / 8.62;
 the barometer faults (``--part faults``) within ±0.02 of their ratios.  It is no check of a
 long flight on a barometer that keeps drifting: none of the flights at hand is one.  What it
 cannot do: an offset already wrong when the zero settles stays wrong, and a fast change of the

@@ -80,3 +80,11 @@ def test_a_settled_barometer_holds_the_height_a_wrong_led_model_misreads(
     held = np.abs(settled.height_error_m[late]).mean()
     assert walked > 0.3
     assert held < 0.8 * walked
+
+
+def test_without_a_take_off_height_the_offset_keeps_walking(climbing_uncalibrated: FlightLog) -> None:
+    # No lift-off to start the clock from, and the offset must be learnt from the powers alone.
+    log = dataclasses.replace(climbing_uncalibrated, takeoff_height_m=None)
+    default = get_localizer("fusion").locate(log)
+    walking = get_localizer("fusion", baro_settle_s=math.inf).locate(log)
+    np.testing.assert_array_equal(default.position_m, walking.position_m)

@@ -109,8 +109,6 @@ class FusionFilter(TakeoffPad):
         self._baro_first = math.nan
         # q_h scaled to the flight's manoeuvring (FusionParams.manoeuvre_ref_mps2).
         self._manoeuvre = ManoeuvreLevel(prm.manoeuvre_ref_mps2) if prm.manoeuvre_ref_mps2 > 0 else None
-        # σ_b once the barometer's zero has settled (FusionParams.baro_settle_s), from the first epoch.
-        self._settles, self._first_power_t = settles(prm), math.nan
         self._guard = BarometerGuard(prm)
         self._last_epoch: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._last_power_t = -math.inf
@@ -122,6 +120,8 @@ class FusionFilter(TakeoffPad):
         # The pad's phases from the accelerometer and barometer (FusionParams.use_liftoff_detector).
         use_detector = prm.use_liftoff_detector and takeoff_height_m is not None
         self._liftoff = LiftoffDetector(prm.liftoff) if use_detector else None
+        # σ_b once the barometer's zero has settled after lift-off (FusionParams.baro_settle_s).
+        self._settles = use_detector and settles(prm)
         self._touchdown = use_detector and prm.use_touchdown_detector
         self._impact_seen = -math.inf  # the latest impact the touch-down detector has looked at
         self._landing = False  # touched down, the landing's shake not yet settled
@@ -301,10 +301,8 @@ class FusionFilter(TakeoffPad):
             level = self._manoeuvre.update(t_s, self._s[k.S_ATT : k.S_ATT + 3])
             self._q[k.Q_PROCESS + 1] = self.params.horizontal_acc_density * max(1.0, level)
         if self._settles:  # σ_b by the time airborne (settle.py), the prediction to t_s included
-            if math.isnan(self._first_power_t):
-                self._first_power_t = t_s
-            start = self._liftoff.liftoff_t_s if self._liftoff is not None else self._first_power_t
-            self._q[self._events.Q_PROCESS + 3] = offset_walk_density(self.params, t_s - start)
+            lift = self._liftoff.liftoff_t_s if self._liftoff is not None else math.nan
+            self._q[self._events.Q_PROCESS + 3] = offset_walk_density(self.params, t_s - lift)
         self._advance(t_s)
         if self._touchdown and self._pad_m is None and self._s[self._events.S_IMPACT_T] > self._impact_seen:
             self._check_touchdown(t_s)

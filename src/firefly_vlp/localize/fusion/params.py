@@ -51,7 +51,8 @@ class FusionParams(InputParams):
     baro_drift_std_m_per_sqrt_s: float = 0.03
     #: The barometer's zero settles in flight (:mod:`~firefly_vlp.localize.fusion.settle`): from
     #: ``baro_settle_s`` after lift-off on, the offset walks at
-    #: ``baro_settled_drift_std_m_per_sqrt_s`` instead (inf: never; the early density all flight).
+    #: ``baro_settled_drift_std_m_per_sqrt_s`` instead (inf: never; the early density all flight;
+    #: so too without the lift-off detector, which needs the take-off height).
     #: 20 s: the real flights t1-t4 are 20-23 s airborne and their zero moves up to 50 cm within
     #: them, so the model chosen on them is kept for as long as they fly.  The settled density,
     #: chosen on Bitcraze's uSD flight (the only flight longer than 24 s; seed 1, checked on

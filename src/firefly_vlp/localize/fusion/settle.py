@@ -16,8 +16,9 @@ the per-sample noise ``baro_std_m`` covers, then holds the height's low frequenc
 height filter does all flight.
 
 The clock starts at the lift-off detector's lift-off (:mod:`~firefly_vlp.localize.liftoff`; after
-a touch-down, the pad's new detector's next lift-off), or, for a log without a take-off height,
-at the first power epoch.  The rates: ``python
+a touch-down, at the pad's new detector's next lift-off).  Without a take-off height (a log, or a
+live session, that starts in the air) there is no lift-off to start it from, and the barometer's
+offset is then learnt from the powers alone: it keeps the early density all flight.  The rates: ``python
 benchmarks/bench_usd.py --part settle``.
 
 Its effect (mean / height MAE cm, before → after; ``benchmarks/bench_height.py --part usd --seeds

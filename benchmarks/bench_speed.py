@@ -103,17 +103,14 @@ def smoother_backward(log) -> tuple[float, int, int, float]:
     samples that update the state (barometer, power, a pad projection), which the pass visits;
     the state's size; F's non-zeros; the pass's own CPU time per fix (s), timed alone on the
     recorded steps: the check of its count), from a forward pass of its own recording filter."""
-    from firefly_vlp.localize.fusion import kernels
-    from firefly_vlp.localize.smoother import FusionSmoother, _RecordingStream, rts_smooth
+    from firefly_vlp.localize.smoother import FusionSmoother, _RecordingStream, rts_smooth, step_transitions
     from firefly_vlp.localize.streaming import replay
 
     smoother = FusionSmoother()
     forward = _RecordingStream(smoother, log.testbed, log.takeoff_height_m)
     replay(log, forward)
     t, x_prior, p_prior, x_post, p_post, resets = (np.array(c) for c in zip(*forward.records, strict=True))
-    prm = smoother.params  # F as the smoother builds it, of the recorded state's size
-    tau = (prm.horizontal_velocity_time_s, prm.power_common_time_s, prm.baro_wander_time_s)
-    f = kernels.transitions(np.diff(t, prepend=t[0]), *tau, x_prior.shape[1])
+    f = step_transitions(smoother.params, t, x_prior.shape[1])  # as the smoother builds it
     breaks = np.diff(resets, prepend=0) > 0
     seconds = cpu_best_of(3, lambda: rts_smooth(x_prior, p_prior, x_post, p_post, f, breaks))
     nonzeros = int(np.count_nonzero(f[len(f) // 2]))

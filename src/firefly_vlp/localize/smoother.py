@@ -97,6 +97,15 @@ def rts_smooth(
     return x_s, p_s
 
 
+def step_transitions(params: FusionParams, t_s: FloatArray, size: int) -> FloatArray:
+    """The recorded steps' F (models.transition_matrix), all at once: (n, size, size) for the
+    steps' times ``t_s`` (n,) and a state of ``size`` (that of the recording: F[0] is unused)."""
+    from firefly_vlp.localize.fusion import kernels  # numba: imported on first use
+
+    tau = (params.horizontal_velocity_time_s, params.power_common_time_s, params.baro_wander_time_s)
+    return kernels.transitions(np.diff(t_s, prepend=t_s[0]), *tau, size)
+
+
 def _writable(values: FloatArray, dtype: type = float) -> np.ndarray:
     """``values`` as a C-contiguous, writable ``dtype`` array (itself when it is one): the
     kernel's one specialisation, whose products share those of fusion's kernels."""
@@ -164,12 +173,7 @@ class FusionSmoother:
         t, x_prior, p_prior, x_post, p_post, resets = (
             np.array(column) for column in zip(*forward.records, strict=True)
         )
-        dt = np.diff(t, prepend=t[0])
-        from firefly_vlp.localize.fusion import kernels  # numba: imported on first use
-
-        prm = self.params  # the steps' F (models.transition_matrix), all at once
-        tau = (prm.horizontal_velocity_time_s, prm.power_common_time_s, prm.baro_wander_time_s)
-        f = kernels.transitions(dt, *tau, x_prior.shape[1])
+        f = step_transitions(self.params, t, x_prior.shape[1])
         breaks = np.diff(resets, prepend=0) > 0  # the steps at which the filter overruled itself
         x_s, p_s = rts_smooth(x_prior, p_prior, x_post, p_post, f, breaks)
         x_s[:, :3] = forward.recording.clip(x_s[:, :3])

@@ -223,7 +223,7 @@ class FusionFilter(TakeoffPad):
     def barometer(self, t_s: float, altitude_m: float) -> None:
         """A barometer altitude (m, any offset): relative to the first, from the take-off height."""
         self._advance(t_s)
-        if self._touchdown and self._pad_m is None and self._s[self._events.S_IMPACT_T] > self._impact_seen:
+        if self._touchdown:
             self._check_touchdown(t_s)
         prm, x, cov = self.params, self.x, self.cov
         if not math.isfinite(self._baro_first):
@@ -305,7 +305,7 @@ class FusionFilter(TakeoffPad):
             lift = self._liftoff.liftoff_t_s if self._liftoff is not None else math.nan
             self._q[self._events.Q_PROCESS + 3] = offset_walk_density(self.params, t_s - lift)
         self._advance(t_s)
-        if self._touchdown and self._pad_m is None and self._s[self._events.S_IMPACT_T] > self._impact_seen:
+        if self._touchdown:
             self._check_touchdown(t_s)
         prm, testbed = self.params, self.testbed
         power = np.asarray(power_w, dtype=float)

@@ -92,6 +92,8 @@ class TakeoffPad:
         (the filter's height within ``touchdown_margin_m`` of it, or the latest epoch's powers
         explained better at the pad's height); then it is on the pad again."""
         assert self._liftoff is not None
+        if self._pad_m is not None or not self._s[self._events.S_IMPACT_T] > self._impact_seen:
+            return  # on the pad already, or no impact since the last look
         prm = self.params
         self._impact_seen = float(self._s[self._events.S_IMPACT_T])
         if not t_s >= self._liftoff.liftoff_t_s + prm.liftoff.coast_s:

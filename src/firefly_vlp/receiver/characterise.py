@@ -2,7 +2,8 @@
 leakage between LEDs' readings (crosstalk) and each LED's clipped ceiling (saturation), each
 through :func:`~firefly_vlp.receiver.chain.demodulated_power` and remembered per receiver chain
 and LED frequencies (:func:`receiver_view`), so a scenario's estimators can believe the noise,
-leakage and ceiling its receiver has.
+leakage and ceiling its receiver has; remembered on disk too, across runs
+(:mod:`~firefly_vlp.receiver.remembered`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 from firefly_vlp.optics import Led
 from firefly_vlp.receiver.adc import sample_times_s
 from firefly_vlp.receiver.chain import ChainParams, demodulated_power
+from firefly_vlp.receiver.remembered import remembered
 from firefly_vlp.testbed import FloatArray, Testbed
 
 
@@ -34,11 +36,15 @@ def dark_floor_w(params: ChainParams, testbed: Testbed, *, duration_s: float = 3
 @functools.lru_cache(maxsize=64)
 def _dark_floor_w(params: ChainParams, testbed: Testbed, duration_s: float, seed: int) -> float:
     """The measurement behind :func:`dark_floor_w`, on the receiver's view of the testbed."""
-    t = sample_times_s(params.sampling, duration_s)
-    _, readings = demodulated_power(
-        params, testbed, t, np.zeros((t.size, testbed.n_leds)), np.random.default_rng(seed)
-    )
-    return float(np.sqrt(np.mean(readings**2)))
+
+    def measure() -> float:
+        t = sample_times_s(params.sampling, duration_s)
+        _, readings = demodulated_power(
+            params, testbed, t, np.zeros((t.size, testbed.n_leds)), np.random.default_rng(seed)
+        )
+        return float(np.sqrt(np.mean(readings**2)))
+
+    return remembered("dark_floor_w", (params, testbed, duration_s, seed), measure, float)
 
 
 def receiver_view(testbed: Testbed) -> Testbed:
@@ -95,13 +101,17 @@ def crosstalk(params: ChainParams, testbed: Testbed, *, phases: int = 64) -> tup
 @functools.lru_cache(maxsize=64)
 def _crosstalk(params: ChainParams, testbed: Testbed, phases: int) -> tuple[tuple[float, ...], ...]:
     """The measurement behind :func:`crosstalk`, on the receiver's view of the testbed."""
-    n = testbed.n_leds
-    table = np.zeros((n, n))
-    for j in range(n):
-        readings = _lone_led_readings(params, testbed, j, 1e-6, phases) / 1e-6
-        table[:, j] = np.sqrt(np.mean(readings**2, axis=0))
-    np.fill_diagonal(table, 0.0)
-    return tuple(tuple(float(f"{v:.3g}") for v in row) for row in table)
+
+    def measure() -> tuple[tuple[float, ...], ...]:
+        n = testbed.n_leds
+        table = np.zeros((n, n))
+        for j in range(n):
+            readings = _lone_led_readings(params, testbed, j, 1e-6, phases) / 1e-6
+            table[:, j] = np.sqrt(np.mean(readings**2, axis=0))
+        np.fill_diagonal(table, 0.0)
+        return tuple(tuple(float(f"{v:.3g}") for v in row) for row in table)
+
+    return remembered("crosstalk", (params, testbed, phases), measure, _table)
 
 
 def saturation_reading_w(params: ChainParams, testbed: Testbed, *, phases: int = 64) -> tuple[float, ...]:
@@ -127,10 +137,23 @@ def _saturation_reading_w(params: ChainParams, testbed: Testbed, phases: int) ->
     quiet = params.noiseless()
     amp = quiet.amplifier
     drive_w = 100.0 * (min(amp.saturation_v, quiet.adc.full_scale_v) - amp.dark_offset_v) / amp.volts_per_watt
-    return tuple(
-        float(f"{0.99 * _lone_led_readings(params, testbed, j, drive_w, phases)[:, j].min():.3g}")
-        for j in range(testbed.n_leds)
-    )
+
+    def measure() -> tuple[float, ...]:
+        return tuple(
+            float(f"{0.99 * _lone_led_readings(params, testbed, j, drive_w, phases)[:, j].min():.3g}")
+            for j in range(testbed.n_leds)
+        )
+
+    return remembered("saturation_reading_w", (params, testbed, phases), measure, _row)
+
+
+def _row(stored: list[float]) -> tuple[float, ...]:
+    """A row of floats as JSON stored it (a list)."""
+    return tuple(float(v) for v in stored)
+
+
+def _table(stored: list[list[float]]) -> tuple[tuple[float, ...], ...]:
+    return tuple(_row(row) for row in stored)
 
 
 __all__ = ["crosstalk", "dark_floor_w", "receiver_view", "saturation_reading_w"]

@@ -155,7 +155,7 @@ def drift_reference(
             testbed, power_w[sweep], params.indirect_h, usable=usable[sweep]
         )
     with np.errstate(invalid="ignore"):
-        weakest = np.min(np.where(usable, power_w, np.inf), axis=-1)
+        weakest = np.where(usable, power_w, np.inf).min(axis=-1)
     trusted = weakest >= params.drift_min_snr * testbed.noise.floor_w
     return np.where(trusted, ih[:, 2], np.nan), evals
 
@@ -170,8 +170,9 @@ def fixes(
 ) -> tuple[FloatArray, np.ndarray, np.ndarray]:
     """Steps 2 and 3 at the fused heights: positions (n, 3), whether fixed (n,), evaluations (n,)."""
     xy, fix_evals, _ = trilaterate_twice(testbed, power_w, usable, z_m, attitude_rad)
-    pos = np.concatenate([xy, np.asarray(z_m, dtype=float)[:, None]], axis=-1)
-    fixed = np.all(np.isfinite(pos), axis=-1)
+    pos = np.empty((len(xy), 3))
+    pos[:, :2], pos[:, 2] = xy, z_m
+    fixed = np.isfinite(pos).all(axis=-1)
     return pos, fixed, np.where(fixed, ih_evals + fix_evals, 0)
 
 

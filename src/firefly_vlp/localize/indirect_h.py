@@ -113,7 +113,7 @@ def _lambertian_part(testbed: Testbed) -> Testbed:
     """``testbed`` with its LEDs' pattern shoulders taken off (channel ``led_pattern``): the
     Lambertian part whose eq. 3 factors as d(P, h) = s·d(K, h); the sweeps refine each
     shouldered LED's distance at each height from it (``channel.shouldered_distance``)."""
-    if not np.any(testbed.pattern_shapes):
+    if not testbed.pattern_shapes.any():
         return testbed
     return _shoulder_free(testbed)
 
@@ -232,13 +232,13 @@ def _fix_chunk(
         testbed.led_positions_m,
         np.ascontiguousarray(scale, dtype=float),
         np.ascontiguousarray(ok, dtype=bool),
-        np.ascontiguousarray(linear_ls_gain(testbed.led_positions_m[:, :2], ok)),
+        np.ascontiguousarray(linear_ls_gain(setup.anchors_xy_m, ok)),
         setup.grid_m,
         setup.grid_reference_m,
         setup.refine_m,
         setup.refine_reference_m,
         params.candidates,
-        _shoulders(testbed),
+        setup.shoulders,
         cost,
         pos,
     )
@@ -283,6 +283,8 @@ class _SweepSetup:
     #: about twice the fine grid's size); None for the exhaustive sweep.
     refine_m: FloatArray | None
     refine_reference_m: FloatArray | None
+    shoulders: FloatArray  # (2, L) the LEDs' orders and shoulders (:func:`_shoulders`)
+    anchors_xy_m: FloatArray  # (L, 2) the LEDs' horizontal positions, contiguous
 
 
 #: The last (testbed, settings, setup) :func:`_sweep_setup` gave: a streamed epoch asks again for
@@ -338,6 +340,8 @@ def _built_setup(testbed: Testbed, params: IndirectHParams) -> _SweepSetup:
         evaluations=sweep_evaluations(testbed, params),
         refine_m=refine,
         refine_reference_m=refine_reference,
+        shoulders=_shoulders(testbed),
+        anchors_xy_m=np.ascontiguousarray(testbed.led_positions_m[:, :2]),
     )
 
 
@@ -367,11 +371,14 @@ def indirect_h_fix(
     )
 
     n = len(power_w)
-    cost, pos = np.full(n, np.inf), np.full((n, 3), np.nan)
     per_chunk = max(1, _CHUNK_EVALUATIONS // setup.evaluations)
-    for lo in range(0, n, per_chunk):
-        part = slice(lo, lo + per_chunk)
-        cost[part], pos[part] = _fix_chunk(testbed, scale[part], ok[part], params, setup)
+    if 0 < n <= per_chunk:  # one chunk (a streamed epoch): its arrays as the kernel fills them
+        cost, pos = _fix_chunk(testbed, scale, ok, params, setup)
+    else:
+        cost, pos = np.full(n, np.inf), np.full((n, 3), np.nan)
+        for lo in range(0, n, per_chunk):
+            part = slice(lo, lo + per_chunk)
+            cost[part], pos[part] = _fix_chunk(testbed, scale[part], ok[part], params, setup)
     good = np.isfinite(cost) & (usable.sum(-1) >= 3)
     pos = np.where(good[:, None], pos, np.nan)
     return pos, np.where(good, setup.evaluations, 0)
@@ -391,4 +398,6 @@ class IndirectH:
     def streaming(self, testbed: Testbed, takeoff_height_m: float | None = None) -> EpochwiseStreaming:
         """Memoryless: each epoch's fix by :func:`indirect_h_fix` on its readings alone."""
         params = self.params
-        return EpochwiseStreaming(testbed, self.name, lambda power: indirect_h_fix(testbed, power, params))
+        return EpochwiseStreaming(
+            testbed, self.name, lambda power, usable: indirect_h_fix(testbed, power, params, usable=usable)
+        )

@@ -239,5 +239,7 @@ class Pso:
         batch path does; the generator keeps a count of its children, not the children)."""
         rng = np.random.default_rng(self.params.seed)
         return EpochwiseStreaming(
-            testbed, self.name, lambda power: pso_epochs(testbed, power, self.params, rng.spawn(len(power)))
+            testbed,
+            self.name,
+            lambda power, usable: pso_epochs(testbed, power, self.params, rng.spawn(len(power))),
         )

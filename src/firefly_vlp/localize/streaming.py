@@ -219,18 +219,23 @@ class StreamingLocalizer:
 
 class EpochwiseStreaming(StreamingLocalizer):
     """The streaming form of a memoryless method: each epoch's fix from its readings alone by
-    ``fix(power (n, L)) -> (positions (n, 3), evaluations (n,))``, the method's vectorised
-    kernel (on one row when streaming), screened and held."""
+    ``fix(power (n, L), usable (n, L)) -> (positions (n, 3), evaluations (n,))``, the method's
+    vectorised kernel (on one row when streaming; ``usable`` the readings' ``Noise.usable``,
+    computed once for the fix and the screen), screened and held."""
 
     def __init__(
-        self, testbed: Testbed, name: str, fix: Callable[[FloatArray], tuple[FloatArray, np.ndarray]]
+        self,
+        testbed: Testbed,
+        name: str,
+        fix: Callable[[FloatArray, np.ndarray], tuple[FloatArray, np.ndarray]],
     ) -> None:
         super().__init__(testbed, name)
         self._fix = fix
 
     def _estimates(self, t_s: FloatArray, power_w: FloatArray, steps: Sequence[Any]) -> Estimates:
-        position, evals = self._fix(power_w)
-        return self.held(t_s, power_w, position, evals)
+        usable = self.testbed.noise.usable(power_w)
+        position, evals = self._fix(power_w, usable)
+        return self.held(t_s, power_w, position, evals, usable=usable)
 
 
 def streaming_localizer(

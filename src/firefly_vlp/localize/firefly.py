@@ -172,7 +172,7 @@ def fixes(
     xy, fix_evals, _ = trilaterate_twice(testbed, power_w, usable, z_m, attitude_rad)
     pos = np.empty((len(xy), 3))
     pos[:, :2], pos[:, 2] = xy, z_m
-    fixed: np.ndarray = np.isfinite(pos).all(axis=-1)
+    fixed = np.all(np.isfinite(pos), axis=-1)
     return pos, fixed, np.where(fixed, ih_evals + fix_evals, 0)
 
 

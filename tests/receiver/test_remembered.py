@@ -72,3 +72,18 @@ def test_the_chains_crosstalk_and_floor_from_the_file_equal_the_measured(
     assert floor > 0 and measured[0][1] > 0
     with pytest.raises(AssertionError, match="measured again"):  # another chain is not in the file
         characterise._crosstalk.__wrapped__(ChainParams.coherent(), view, 4)
+
+
+def test_afresh_measures_as_a_first_run_and_writes_nothing(folder: Path) -> None:
+    calls = []
+
+    def measure() -> float:
+        calls.append(1)
+        return 2.0
+
+    remembered.remembered("m", (1,), measure, float)
+    before = (folder / remembered.FILE).read_bytes()
+    with remembered.afresh():
+        assert remembered.remembered("m", (1,), measure, float) == 2.0
+        remembered.remembered("m", (2,), measure, float)
+    assert len(calls) == 3 and (folder / remembered.FILE).read_bytes() == before

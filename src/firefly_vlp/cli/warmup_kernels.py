@@ -163,12 +163,14 @@ def record(runs: Sequence[str]) -> list[tuple[str, Entry]]:
     an evaluate of those methods on :data:`FLIGHTS` simulated flights) and return each first
     call (:func:`first_calls`) with the run it came in."""
     from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, evaluate
+    from firefly_vlp.receiver import remembered
     from firefly_vlp.simulate.scenario import load_scenario
 
     calls: list[tuple[str, Any, tuple]] = []
     current = [""]
     logs = None
-    with first_calls(lambda dispatcher, args: calls.append((current[0], dispatcher, args))):
+    note = first_calls(lambda dispatcher, args: calls.append((current[0], dispatcher, args)))
+    with note, remembered.afresh():  # a first run measures its receiver (nothing remembered yet)
         for run in runs:
             current[0] = run if run == SIMULATE else ""
             if logs is None or run == SIMULATE:

@@ -18,12 +18,13 @@ parsed is a miss, never an error.  At most :data:`MAX_ENTRIES` entries are kept.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
 import json
 import os
 import platform
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -54,10 +55,25 @@ def _sources() -> str:
     return _SOURCES[0]
 
 
+#: Set within :func:`afresh`: every measurement made, none read or written.
+_AFRESH: list[bool] = []
+
+
+@contextlib.contextmanager
+def afresh() -> Iterator[None]:
+    """Within the block, measure as on a first run: the file neither read nor written (the
+    warm-up's recording of a first run's kernel calls, :mod:`firefly_vlp.cli.warmup_kernels`)."""
+    _AFRESH.append(True)
+    try:
+        yield
+    finally:
+        _AFRESH.pop()
+
+
 def _path() -> Path | None:
     from firefly_vlp.localize.compiled.cache import cache_folder
 
-    folder = cache_folder()
+    folder = None if _AFRESH else cache_folder()
     return None if folder is None else folder / FILE
 
 
@@ -99,4 +115,4 @@ def remembered(name: str, key: tuple[Any, ...], measure: Callable[[], T], decode
     return value
 
 
-__all__ = ["FILE", "MAX_ENTRIES", "remembered"]
+__all__ = ["FILE", "MAX_ENTRIES", "afresh", "remembered"]

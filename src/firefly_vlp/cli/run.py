@@ -10,6 +10,7 @@ writer cleans up as on an error.
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import signal
 import sys
@@ -86,11 +87,28 @@ def _quiet_broken_pipe() -> int:
     return 141
 
 
+#: Allocations between the command's collections of cyclic garbage (Python's default: 700).  A
+#: demo's heap (numba's, matplotlib's and pandas' objects) made its 628 collections 0.28 s of a
+#: 7 s run, against 0.13 s at this threshold; its peak memory the same (349 MB).
+GC_THRESHOLD = 10_000
+
+
+@contextlib.contextmanager
+def _fewer_collections() -> Iterator[None]:
+    """Within the block, cyclic garbage collected every :data:`GC_THRESHOLD` allocations."""
+    before = gc.get_threshold()
+    gc.set_threshold(GC_THRESHOLD, *before[1:])
+    try:
+        yield
+    finally:
+        gc.set_threshold(*before)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        with _signals_raise(), warnings.catch_warnings(record=True) as caught:
+        with _signals_raise(), _fewer_collections(), warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", DataWarning)
             status = int(args.func(args))
         _say_warnings(caught, args.command)

@@ -376,8 +376,7 @@ def indirect_h_fix(
         cost, pos = _fix_chunk(testbed, scale, ok, params, setup)
     else:
         cost, pos = np.full(n, np.inf), np.full((n, 3), np.nan)
-        for lo in range(0, n, per_chunk):
-            part = slice(lo, lo + per_chunk)
+        for part in (slice(lo, lo + per_chunk) for lo in range(0, n, per_chunk)):
             cost[part], pos[part] = _fix_chunk(testbed, scale[part], ok[part], params, setup)
     good = np.isfinite(cost) & (usable.sum(-1) >= 3)
     pos = np.where(good[:, None], pos, np.nan)
@@ -397,7 +396,5 @@ class IndirectH:
 
     def streaming(self, testbed: Testbed, takeoff_height_m: float | None = None) -> EpochwiseStreaming:
         """Memoryless: each epoch's fix by :func:`indirect_h_fix` on its readings alone."""
-        params = self.params
-        return EpochwiseStreaming(
-            testbed, self.name, lambda power, usable: indirect_h_fix(testbed, power, params, usable=usable)
-        )
+        fix = functools.partial(indirect_h_fix, testbed, params=self.params)
+        return EpochwiseStreaming(testbed, self.name, lambda power, usable: fix(power, usable=usable))

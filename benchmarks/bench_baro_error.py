@@ -21,7 +21,7 @@ height), with the truth above 0.3 m.
   manoeuvres by a horizontal speed beyond 0.25 m/s, hover otherwise): mean (bias) and mean
   absolute error (cm).
 * ``oracle`` (not in the default run): a diagnostic of what the barometer's drift costs, never a
-  method.  Fusion, leave-one-flight-out calibrated with the Lambertian model (``loo``) and with
+  method.  Fusion, leave-one-flight-out calibrated with the Lambertian model (``loo-lambertian``) and with
   the diffuse term (``loo-diffuse``, channel eq. 1b), on the flights as logged and with the
   barometer's own per-flight drift (the slope of ``baro``'s line, measured against the truth)
   taken out from the truth's lift-off on: mean / macro-max / height MAE (cm) per group.  The
@@ -41,8 +41,8 @@ from scipy.optimize import least_squares
 
 from _timing import real_flights  # benchmarks/ is on sys.path when a script runs
 from firefly_vlp.analysis.evaluate import (
-    LEAVE_ONE_OUT,
     LEAVE_ONE_OUT_DIFFUSE,
+    LEAVE_ONE_OUT_LAMBERTIAN,
     calibrated_logs,
     flight_stats,
     score,
@@ -216,7 +216,7 @@ def part_oracle(logs: list[FlightLog]) -> None:
     print("cells: mean / macro-max / height MAE (cm), leave-one-flight-out\n")
     print("| calibration | barometer | " + " | ".join(GROUPS) + " | all eight |")
     print("|---|---|" + "---|" * (len(GROUPS) + 1))
-    for label, mode in (("loo", LEAVE_ONE_OUT), ("loo-diffuse", LEAVE_ONE_OUT_DIFFUSE)):
+    for label, mode in (("loo-lambertian", LEAVE_ONE_OUT_LAMBERTIAN), ("loo-diffuse", LEAVE_ONE_OUT_DIFFUSE)):
         calibrated = calibrated_logs(logs, mode)
         dedrifted = [without_drift(x) for x in calibrated]
         for baro, flights in (("as logged", calibrated), ("drift out", dedrifted)):
@@ -243,7 +243,7 @@ def main() -> None:
     if "acc" in parts:
         part_acc(logs)
     if "phases" in parts:
-        part_phases(calibrated_logs(logs, LEAVE_ONE_OUT))
+        part_phases(calibrated_logs(logs, LEAVE_ONE_OUT_LAMBERTIAN))
     if "oracle" in parts:
         part_oracle(logs)
 

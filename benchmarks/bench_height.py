@@ -3,28 +3,32 @@ synthesised onto a flight from another barometer.
 
 Run: python benchmarks/bench_height.py [--part real,faults,issue11,usd] [--seeds 1,2,3]
                                        [--method fusion ...] [--set name=value ...]
-                                       [--calibration loo|loo-diffuse|none]
+                                       [--calibration loo|loo-lambertian|loo-pattern-diffuse|...|none]
 
 (needs the real flights, via FIREFLY_FLIGHTS_DIR or ../shared/data/firefly-flights, and for
 ``usd`` Bitcraze's uSD flight with its motion capture, via CRAZYFLIE_USD_DIR or
 ../shared/data/crazyflie-usd).  ``--set`` changes fusion's parameters (``FusionParams``) for
 every fusion method of the run, to compare settings; the figures of the closing note are those
-of the defaults.  ``--calibration loo-diffuse`` fits each LED's diffuse term (channel eq. 1b) in
-the leave-one-flight-out calibration of the real flights too; ``--calibration none`` scores ``real``
-and ``faults`` on the flights as logged (uncalibrated).  Parts:
+of the defaults.  ``--calibration`` is the leave-one-flight-out calibration of the real flights:
+by default ``loo``, each method in the channel model its estimator assumes (the paper's methods
+the Lambertian, fusion and its smoother the pattern shoulder and diffuse term:
+``analysis.testbeds``), or every method in one (``loo-lambertian``, ``loo-diffuse``,
+``loo-pattern``, ``loo-pattern-diffuse``); ``none`` scores ``real``, ``faults`` and ``issue11``'s
+calibrated half on the flights as logged (uncalibrated).  ``faults`` and ``issue11`` run fusion
+on fusion's testbeds.  Parts:
 
-* ``real``: the eight real flights, leave-one-flight-out calibrated, mean / macro-max / height
-  MAE per method over t1-t4 (where fusion's parameters are chosen), t5-t8 (where they are
-  checked) and all eight.
+* ``real``: the eight real flights, leave-one-flight-out calibrated (each method's calibration
+  printed), mean / macro-max / height MAE per method over t1-t4 (where fusion's parameters are
+  chosen), t5-t8 (where they are checked) and all eight.
 * ``faults``: issue 17's barometer faults on the same calibrated flights, fusion only: a drift
   of 0.3 m over 2 s in mid-flight (then kept), a +0.6 m step 2 s before lift-off, a +0.5 m and a
   -0.5 m step 0.5 s into the climb, and the take-off height stated 0.1 m high or low.  Each
   row: the macro mean error over the flights of each group, faulty ÷ clean, and the worst
   flight's own ratio.  Lift-off is the truth's (first above the take-off height + 3 cm).
 * ``issue11``: issue 11's faults (``fault_injection.FAULTS`` plus a +0.5 m step) 10 s into t1
-  and t3, uncalibrated and leave-one-flight-out, for fusion: the 3 s after the fault against the
-  clean flight's same 3 s, the recovery time, and whether every fix of the fault's first 0.5 s
-  was "degraded".
+  and t3, uncalibrated and calibrated (``--calibration``; ``loo`` if ``none``), for fusion: the
+  3 s after the fault against the clean flight's same 3 s, the recovery time, and whether every
+  fix of the fault's first 0.5 s was "degraded".
 * ``usd``: Bitcraze's ``flow_carpet_log01`` (another drone's barometer, 50 Hz; IMU 1 kHz) lit
   with the ``firefly-logs`` testbed for each seed (``simulate --onto``): mean error and height
   MAE of fusion, fusion learning the LEDs' common gain and order in flight (:data:`LEARNT_LEDS`,
@@ -42,18 +46,13 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from _timing import real_flights  # benchmarks/ is on sys.path when a script runs
-from firefly_vlp.analysis.evaluate import (
-    LEAVE_ONE_OUT,
-    LEAVE_ONE_OUT_NAMES,
-    calibrated_logs,
-    evaluate,
-    flight_stats,
-    score,
-)
+from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, LEAVE_ONE_OUT_NAMES, evaluate, flight_stats, score
+from firefly_vlp.analysis.testbeds import calibrated_logs, scored_logs
 from firefly_vlp.localize import Localizer, get_localizer
-from firefly_vlp.localize.base import STATUS_DEGRADED
+from firefly_vlp.localize.base import STATUS_DEGRADED, channel_model
 from firefly_vlp.log import FlightLog
 from firefly_vlp.simulate.faults import (
     FAULTS,
@@ -94,14 +93,25 @@ def localizers(methods: Sequence[str], settings: dict[str, object]) -> list[Loca
 
 
 def part_real(
-    logs: list[FlightLog], methods: list[Localizer], calibration: str = "leave-one-flight-out"
+    logs: list[FlightLog],
+    methods: list[Localizer],
+    mode: str | None,
+    wanted: set[str],
+    calibration: str = "leave-one-flight-out",
 ) -> None:
-    result = evaluate(logs, methods)
-    flights = result.flights.assign(
-        short=[name.removeprefix("logcurve_") for name in result.flights["flight"]]
-    )
+    """The methods on the flights ``wanted`` (all if empty), each in its testbeds under ``mode``
+    (each fold fitted once per channel model, on all the flights but the one it scores)."""
+    scored, labels = scored_logs(logs, mode, methods)
+    chosen = [log for log in logs if not wanted or short(log) in wanted]
+    runs = [
+        evaluate([log for log in scored[m.name] if not wanted or short(log) in wanted], [m]).flights
+        for m in methods
+    ]
+    flights = pd.concat(runs, ignore_index=True)
+    flights = flights.assign(short=[name.removeprefix("logcurve_") for name in flights["flight"]])
     print(f"\n## Eight real flights, {calibration} calibration (cm: mean / macro-max / height MAE)\n")
-    groups = present({**GROUPS, "all eight": tuple(short(log) for log in logs)}, map(short, logs))
+    print("calibration per method: " + "; ".join(f"{m.name} {labels[m.name]}" for m in methods) + "\n")
+    groups = present({**GROUPS, "all eight": tuple(short(log) for log in chosen)}, map(short, chosen))
     print("| method | " + " | ".join(groups) + " |")
     print("|---|" + "---|" * len(groups))
     for m in methods:
@@ -166,14 +176,15 @@ def part_faults(logs: list[FlightLog], fusion: Localizer, calibration: str = "le
         print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
 
 
-def part_issue11(all_logs: list[FlightLog], fusion: Localizer) -> None:
+def part_issue11(all_logs: list[FlightLog], fusion: Localizer, mode: str) -> None:
     start_s = 10.0
     print(f"\n## Issue 11's faults, {fusion.name}, 10 s into the flight\n")
     columns = ["flight", "calibration", "fault", "clean 3 s (cm)", "3 s after (cm)", "ratio", "recovery (s)"]
     columns += ["degraded in first 0.5 s"]
     print("| " + " | ".join(columns) + " |")
     print("|" + "---|" * len(columns))
-    loo = dict(zip(map(short, all_logs), calibrated_logs(all_logs, LEAVE_ONE_OUT), strict=True))
+    calibrated = calibrated_logs(all_logs, mode, channel_model(fusion))
+    loo = dict(zip(map(short, all_logs), calibrated, strict=True))
     raw = {short(log): log for log in all_logs}
     for name in ("t1", "t3"):
         for calibration, log in (("none", raw[name]), ("loo", loo[name])):
@@ -273,15 +284,16 @@ def main() -> None:
         else:
             wanted = set(args.flights.split(",")) - {""}
             mode = LEAVE_ONE_OUT_NAMES.get(args.calibration)
-            loo = logs if mode is None else calibrated_logs(logs, mode)
-            chosen = [log for log in loo if not wanted or short(log) in wanted]
-            title = {"none": "no", "loo": "leave-one-flight-out"}.get(args.calibration, args.calibration)
+            title = {"none": "no", "loo": "leave-one-flight-out (each method's own channel model)"}
+            title_text = title.get(args.calibration, args.calibration)
             if "real" in parts:
-                part_real(chosen, methods, title)
+                part_real(logs, methods, mode, wanted, title_text)
             if "faults" in parts:
-                part_faults(chosen, fusion, title)
+                # Fusion on its own testbeds (its channel model's fit under a per-method mode).
+                loo = logs if mode is None else calibrated_logs(logs, mode, channel_model(fusion))
+                part_faults([log for log in loo if not wanted or short(log) in wanted], fusion, title_text)
             if "issue11" in parts:
-                part_issue11(logs, fusion)
+                part_issue11(logs, fusion, mode or LEAVE_ONE_OUT)
     if "usd" in parts:
         usd_methods = localizers(args.method or ["fusion", "firefly", "indirect-h"], settings)
         if not args.method:

@@ -1,17 +1,19 @@
 """The channel model's residuals on the real flights (issue 17): where log P − log E misses.
 
-Run: python benchmarks/bench_pattern.py [--calibration loo|loo-diffuse|none] [--flights t1,t2,...]
+Run: python benchmarks/bench_pattern.py [--calibration loo-lambertian|loo-diffuse|...|none] [--flights t1,...]
 
-(needs the real flights, via FIREFLY_FLIGHTS_DIR or ../shared/data/firefly-flights).  Each
-flight is scored with its own testbed: uncalibrated, or calibrated on the other flights of the
-run (leave-one-flight-out, ``loo``, the default; ``loo-diffuse`` fits each LED's diffuse term,
-channel eq. 1b, too).  Prints the residuals' robust spread (1.4826·MAD) and the spread of their
-part common to the LEDs of an epoch, then the mean residual at the true pose
-(:func:`firefly_vlp.analysis.residuals.power_residuals`) by emission angle for the flights of
-each half (t1-t4, where the model is chosen; t5-t8, where it is checked) and per LED; by
-distance at fixed emission angles (an additive term grows as the direct power falls, a pattern
-does not); by incidence minus emission angle on tilted epochs (the receiver's response); by
-flight; and the height the powers alone give at the true horizontal position, against the truth.
+(needs the real flights, via FIREFLY_FLIGHTS_DIR or ../shared/data/firefly-flights). Each flight is
+scored with its own testbed: uncalibrated, or calibrated on the other flights of the run
+(leave-one-flight-out, ``loo-lambertian``, the default: the paper's model, which ``loo`` fits for
+the paper's methods; ``loo-diffuse`` fits each LED's diffuse term, channel eq. 1b, too;
+``loo-pattern``, ``loo-pattern-diffuse`` the pattern's shoulder). Prints the residuals' robust
+spread (1.4826·MAD) and the spread of their part common to the LEDs of an epoch, then the mean
+residual at the true pose (:func:`firefly_vlp.analysis.residuals.power_residuals`) by emission
+angle for the flights of each half (t1-t4, where the model is chosen; t5-t8, where it is checked)
+and per LED; by distance at fixed emission angles (an additive term grows as the direct power
+falls, a pattern does not); by incidence minus emission angle on tilted epochs (the receiver's
+response); by flight; and the height the powers alone give at the true horizontal position, against
+the truth.
 """
 
 from __future__ import annotations
@@ -134,7 +136,7 @@ def height_table(logs: Sequence[FlightLog]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--calibration", choices=(*LEAVE_ONE_OUT_NAMES, "none"), default="loo")
+    parser.add_argument("--calibration", choices=(*LEAVE_ONE_OUT_NAMES, "none"), default="loo-lambertian")
     parser.add_argument("--flights", default="", help="comma-separated short names (default: all eight)")
     args = parser.parse_args()
     logs = real_flights()

@@ -26,7 +26,7 @@ def error_by_tilt(campaign: CampaignResult, method: str) -> list[str]:
     """Mean error per tilt bin of ``method`` over the campaign's flights, from its scored estimates."""
     pairs = [
         errors_with_tilt(log, score(est, log))
-        for log, est in zip(campaign.logs, campaign.estimates[method], strict=True)
+        for log, est in zip(campaign.scored_logs(method), campaign.estimates[method], strict=True)
     ]
     tilt = np.concatenate([p[0] for p in pairs])
     err = np.concatenate([p[1] for p in pairs])

@@ -26,12 +26,8 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from firefly_vlp.analysis.calibrate import (
-        Calibration,
-        fit_calibration,
-        read_calibration,
-        write_calibration,
-    )
+    from firefly_vlp.analysis.calibrate import Calibration, fit_calibration
+    from firefly_vlp.analysis.calibration_file import read_calibration, write_calibration
     from firefly_vlp.analysis.evaluate import CampaignResult, evaluate, score
     from firefly_vlp.channel import (
         parallel_distance,
@@ -57,8 +53,8 @@ __version__ = "0.1.0"
 _HOME = {
     "Calibration": "firefly_vlp.analysis.calibrate",
     "fit_calibration": "firefly_vlp.analysis.calibrate",
-    "read_calibration": "firefly_vlp.analysis.calibrate",
-    "write_calibration": "firefly_vlp.analysis.calibrate",
+    "read_calibration": "firefly_vlp.analysis.calibration_file",
+    "write_calibration": "firefly_vlp.analysis.calibration_file",
     "parallel_distance": "firefly_vlp.channel",
     "received_power": "firefly_vlp.channel",
     "received_power_gradient": "firefly_vlp.channel",

@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from firefly_vlp.analysis.calibrate import Calibration, fit_calibration, read_calibration, write_calibration
+from firefly_vlp.analysis.calibrate import Calibration, fit_calibration
+from firefly_vlp.analysis.calibration_file import read_calibration, write_calibration
 from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, calibrated_logs
 from firefly_vlp.errors import InputError
 from firefly_vlp.flight import PaperRoute

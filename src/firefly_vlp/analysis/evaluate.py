@@ -23,7 +23,19 @@ from functools import cached_property
 import numpy as np
 import pandas as pd
 
-from firefly_vlp.analysis.calibrate import Calibration, fit_calibration
+from firefly_vlp.analysis.calibrate import Calibration
+from firefly_vlp.analysis.testbeds import (  # the calibration modes, here where evaluate takes them
+    LEAVE_ONE_OUT,
+    LEAVE_ONE_OUT_DIFFUSE,
+    LEAVE_ONE_OUT_LAMBERTIAN,
+    LEAVE_ONE_OUT_MODES,
+    LEAVE_ONE_OUT_NAMES,
+    LEAVE_ONE_OUT_PATTERN,
+    LEAVE_ONE_OUT_PATTERN_DIFFUSE,
+    calibrated_logs,
+    calibration_mode,
+    scored_logs,
+)
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize import Estimates, Localizer, get_localizer
 from firefly_vlp.localize.base import STATUS_DEGRADED, STATUS_HELD, STATUS_NONE, fresh, is_causal
@@ -96,83 +108,40 @@ def flight_stats(errors: Errors) -> dict[str, float]:
 
 @dataclass(frozen=True)
 class CampaignResult:
-    """``flights``: one row per flight and method; ``summary``: one row per method (macro means).
+    """``flights``: one row per flight and method; ``summary``: one row per method (macro means);
+    each row's ``calibration`` says which calibration its method had
+    (:func:`~firefly_vlp.analysis.testbeds.calibration_label`).
 
-    ``logs`` are the flights as they were scored (calibrated, when a calibration ran) and
-    ``estimates[method][k]`` that method's estimates of ``logs[k]``: what figures are drawn from.
+    ``logs`` are the flights as given (what every method's scoring shares: names, streams,
+    truth); ``scored[method][k]`` is ``logs[k]`` in the testbed that method was scored in
+    (calibrated, when a calibration ran: methods of different channel models are scored in
+    different testbeds, :mod:`~firefly_vlp.analysis.testbeds`; methods of one calibration share
+    the flight objects), and ``estimates[method][k]`` that method's estimates of it: what
+    figures are drawn from (:meth:`scored_logs`).
     """
 
     flights: pd.DataFrame
     summary: pd.DataFrame
     logs: tuple[FlightLog, ...] = ()
     estimates: dict[str, list[Estimates]] = field(default_factory=dict)
+    scored: dict[str, tuple[FlightLog, ...]] = field(default_factory=dict)
 
+    def scored_logs(self, method: str) -> tuple[FlightLog, ...]:
+        """The flights in the testbeds ``method`` was scored in (``logs`` where not recorded)."""
+        return self.scored.get(method, self.logs)
 
-#: ``calibration`` argument of :func:`evaluate` for leave-one-flight-out calibration.
-LEAVE_ONE_OUT = "leave-one-flight-out"
-#: The same, with each LED's diffuse term (channel eq. 1b) fitted beside its gain and order.
-LEAVE_ONE_OUT_DIFFUSE = "leave-one-flight-out-diffuse"
-#: The same, with each LED's pattern shoulder (channel ``led_pattern``) fitted beside its gain
-#: and order.
-LEAVE_ONE_OUT_PATTERN = "leave-one-flight-out-pattern"
-#: The same, with both each LED's pattern shoulder and its diffuse term fitted.
-LEAVE_ONE_OUT_PATTERN_DIFFUSE = "leave-one-flight-out-pattern-diffuse"
-#: The leave-one-flight-out modes and what each fits beside the gains and orders.
-LEAVE_ONE_OUT_MODES = {
-    LEAVE_ONE_OUT: {},
-    LEAVE_ONE_OUT_DIFFUSE: {"fit_diffuse": True},
-    LEAVE_ONE_OUT_PATTERN: {"fit_pattern": True},
-    LEAVE_ONE_OUT_PATTERN_DIFFUSE: {"fit_pattern": True, "fit_diffuse": True},
-}
-#: The command line's short names of the leave-one-flight-out modes.
-LEAVE_ONE_OUT_NAMES = {
-    "loo": LEAVE_ONE_OUT,
-    "loo-diffuse": LEAVE_ONE_OUT_DIFFUSE,
-    "loo-pattern": LEAVE_ONE_OUT_PATTERN,
-    "loo-pattern-diffuse": LEAVE_ONE_OUT_PATTERN_DIFFUSE,
-}
-
-
-def calibrated_logs(logs: Sequence[FlightLog], calibration: Calibration | str | None) -> list[FlightLog]:
-    """The flights in the testbeds they are scored in.
-
-    ``None``: as they are; a :class:`Calibration`: applied to every flight;
-    ``LEAVE_ONE_OUT``: each flight calibrated on all the others, never on itself
-    (``LEAVE_ONE_OUT_DIFFUSE``: with the LEDs' diffuse terms fitted too;
-    ``LEAVE_ONE_OUT_PATTERN``: with their patterns' shoulders; ``LEAVE_ONE_OUT_PATTERN_DIFFUSE``:
-    with both).
-    """
-    if calibration is None:
-        return list(logs)
-    if isinstance(calibration, Calibration):
-        return [log.with_testbed(calibration.apply(log.testbed)) for log in logs]
-    if calibration not in LEAVE_ONE_OUT_MODES:
-        raise InputError(f"unknown calibration mode {calibration!r}")
-    fits = LEAVE_ONE_OUT_MODES[calibration]
-    if len(logs) < 2:
-        raise InputError("leave-one-flight-out calibration needs at least two flights")
-    out = []
-    for k, log in enumerate(logs):
-        others = [other for j, other in enumerate(logs) if j != k]
-        out.append(log.with_testbed(fit_calibration(others, **fits).apply(log.testbed)))
-    return out
-
-
-def calibration_mode(calibration: Calibration | str | None) -> str:
-    """A phrase saying which calibration an evaluation ran with."""
-    if calibration is None:
-        return "no calibration"
-    if isinstance(calibration, Calibration):
-        return f"calibration fitted on {', '.join(calibration.flights) or 'unnamed flights'}"
-    if calibration == LEAVE_ONE_OUT_DIFFUSE:
-        return "leave-one-flight-out calibration with diffuse terms (each flight calibrated on the others)"
-    if calibration in (LEAVE_ONE_OUT_PATTERN, LEAVE_ONE_OUT_PATTERN_DIFFUSE):
-        extra = " and diffuse terms" if calibration == LEAVE_ONE_OUT_PATTERN_DIFFUSE else ""
-        return (
-            f"leave-one-flight-out calibration with pattern shoulders{extra} (each flight calibrated "
-            "on the others)"
-        )
-    return "leave-one-flight-out calibration (each flight calibrated on the others)"
+    def testbed_groups(self) -> list[tuple[list[str], tuple[FlightLog, ...]]]:
+        """The methods grouped by the testbeds they were scored in, with those flights, in the
+        methods' order: one group when every method had the same calibration."""
+        groups: list[tuple[list[str], tuple[FlightLog, ...]]] = []
+        for method in self.estimates:
+            flights = self.scored_logs(method)
+            group = next((g for g in groups if g[1] is flights), None)
+            if group is None:
+                groups.append(([method], flights))
+            else:
+                group[0].append(method)
+        return groups
 
 
 def evaluate(
@@ -186,7 +155,9 @@ def evaluate(
 
     ``methods`` are registered names or configured localizers (:func:`get_localizer` with
     parameters), one or several; each is labelled in the tables by its ``name``, which must be
-    unique; every flight needs a name of its own.  ``progress``, if given, is called with a short
+    unique; every flight needs a name of its own.  ``calibration``: the testbeds each method is
+    scored in (:mod:`~firefly_vlp.analysis.testbeds`; ``LEAVE_ONE_OUT``: each flight calibrated on
+    the others, each method in the channel model it assumes).  ``progress``, if given, is called with a short
     label after each flight and method is done (``len(logs) · len(methods)`` calls): the CLI draws
     a progress bar with it.
     """
@@ -202,10 +173,11 @@ def evaluate(
     localizers = resolve_localizers(methods)
     names = [localizer.name for localizer in localizers]
     rows = []
-    scored = calibrated_logs(logs, calibration)
+    scored, labels = scored_logs(logs, calibration, localizers)
     estimates: dict[str, list[Estimates]] = {name: [] for name in names}
-    for log in scored:
+    for k, given in enumerate(logs):
         for name, localizer in zip(names, localizers, strict=True):
+            log = scored[name][k]
             start = time.perf_counter()
             est = localizer.locate(log)
             elapsed = time.perf_counter() - start
@@ -228,9 +200,10 @@ def evaluate(
                     "n_held": int(np.sum(est.status == STATUS_HELD)),
                     "n_none": int(np.sum(est.status == STATUS_NONE)),
                     "causal": is_causal(localizer),
+                    "calibration": labels[name],
                 }
             )
-        _check_scorable(log, rows[-len(names) :], [estimates[name][-1] for name in names])
+        _check_scorable(given, rows[-len(names) :], [estimates[name][-1] for name in names])
     flights = pd.DataFrame(rows)
     summary = flights.groupby("method", sort=False)[FLIGHT_COLUMNS].mean().reset_index()
     # The time per fix is the median over flights: a method's first flight also loads its
@@ -238,10 +211,13 @@ def evaluate(
     summary["us_per_fix"] = flights.groupby("method", sort=False)["us_per_fix"].median().to_numpy()
     summary["n_flights"] = flights.groupby("method", sort=False).size().to_numpy()
     summary["causal"] = flights.groupby("method", sort=False)["causal"].all().to_numpy()
+    summary["calibration"] = flights.groupby("method", sort=False)["calibration"].first().to_numpy()
     if baseline in set(summary["method"]):
         base = float(summary.loc[summary["method"] == baseline, "mean_m"].iloc[0])
         summary[f"improvement_over_{baseline.replace('-', '_')}"] = (base - summary["mean_m"]) / base
-    return CampaignResult(flights=flights, summary=summary, logs=tuple(scored), estimates=estimates)
+    return CampaignResult(
+        flights=flights, summary=summary, logs=tuple(logs), estimates=estimates, scored=scored
+    )
 
 
 def resolve_localizers(methods: Iterable[str | Localizer] | str | Localizer) -> list[Localizer]:
@@ -320,3 +296,27 @@ def markdown_table(result: CampaignResult) -> str:
             cells.append(f"{round(100 * r[improvement[0]], 1) + 0.0:.1f} %")  # no "-0.0"
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+__all__ = [
+    "LEAVE_ONE_OUT",
+    "LEAVE_ONE_OUT_DIFFUSE",
+    "LEAVE_ONE_OUT_LAMBERTIAN",
+    "LEAVE_ONE_OUT_MODES",
+    "LEAVE_ONE_OUT_NAMES",
+    "LEAVE_ONE_OUT_PATTERN",
+    "LEAVE_ONE_OUT_PATTERN_DIFFUSE",
+    "FLIGHT_COLUMNS",
+    "MIN_TRUE_HEIGHT_M",
+    "CampaignResult",
+    "Errors",
+    "calibrated_logs",
+    "calibration_mode",
+    "campaign_csv_texts",
+    "evaluate",
+    "flight_stats",
+    "markdown_table",
+    "method_label",
+    "resolve_localizers",
+    "score",
+]

@@ -132,7 +132,7 @@ def check_methods(methods: Sequence[str]) -> list[str]:
 
 
 def calibration_option(value: str | None) -> Calibration | str | None:
-    from firefly_vlp.analysis.calibrate import read_calibration
+    from firefly_vlp.analysis.calibration_file import read_calibration
     from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT_MODES, LEAVE_ONE_OUT_NAMES
 
     if value is None:
@@ -168,7 +168,7 @@ def progress_bar(total: int, quiet: bool, what: str) -> Iterator[Callable[[str],
 def model_log_std(calibration_path: str | None, testbed_log_std: float) -> tuple[tuple[float, ...], str]:
     """The estimators' model error for ``bounds``: the per-LED residual spread of a calibration
     file's fit, or the spread the estimators assume (the testbed's ``noise.log_std``)."""
-    from firefly_vlp.analysis.calibrate import read_calibration
+    from firefly_vlp.analysis.calibration_file import read_calibration
 
     if calibration_path is None:
         return (testbed_log_std,), f"the estimators' assumed log-power spread {testbed_log_std:g} (every LED)"

@@ -22,7 +22,7 @@ from firefly_vlp.cli.common import (
 )
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize import get_localizer, is_causal
-from firefly_vlp.localize.base import status_summary
+from firefly_vlp.localize.base import channel_model, status_summary
 from firefly_vlp.testbed import preset
 
 
@@ -56,7 +56,8 @@ def cmd_convert(args: argparse.Namespace) -> int:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from firefly_vlp.analysis.calibrate import fit_calibration, write_calibration
+    from firefly_vlp.analysis.calibrate import fit_calibration
+    from firefly_vlp.analysis.calibration_file import write_calibration
     from firefly_vlp.io.outputs import check_output
 
     out = check_output(args.out, "file", inputs=args.flights, force=args.force)
@@ -105,7 +106,8 @@ def cmd_locate(args: argparse.Namespace) -> int:
     calibration = calibration_option(args.calibration)
     if calibration in LEAVE_ONE_OUT_MODES:
         raise InputError("locate takes a calibration file; leave-one-flight-out is an evaluate mode")
-    log = calibrated_logs(load_flights([args.flight], args), calibration)[0]
+    # A file with several channel models' fits: the one this method's estimator assumes.
+    log = calibrated_logs(load_flights([args.flight], args), calibration, channel_model(localizer))[0]
     estimates = localizer.locate(log)
     write_estimates(estimates, out, force=args.force)
     # The statuses apart (localize.base): ok, degraded (a fix under a suspected fault), held, none.
@@ -164,7 +166,7 @@ def _evaluate(args: argparse.Namespace, methods: list[str]) -> int:
         source = ", ".join(args.flights)
     with progress_bar(len(logs) * len(methods), args.quiet, "evaluating") as progress:
         result = evaluate(logs, methods, calibration=calibration, progress=progress)
-    mode = calibration_mode(calibration)
+    mode = calibration_mode(calibration, [get_localizer(m) for m in methods])
     causal = bool(result.summary["causal"].all())
     causality = "causal localizers" if causal else "causal localizers but those marked (non-causal)"
     say(f"{len(logs)} flight(s), {causality}, {mode}\n")

@@ -11,6 +11,7 @@ from pathlib import Path
 from firefly_vlp.cli.common import calibration_option, load_flights
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize import get_localizer
+from firefly_vlp.localize.base import channel_model
 
 
 def cmd_live(args: argparse.Namespace) -> int:
@@ -43,7 +44,9 @@ def cmd_live(args: argparse.Namespace) -> int:
     calibration = calibration_option(args.calibration)
     if calibration in LEAVE_ONE_OUT_MODES:
         raise InputError("live takes a calibration file; leave-one-flight-out is an evaluate mode")
-    room = calibration.apply(testbed) if isinstance(calibration, Calibration) else testbed
+    # A file with several channel models' fits: the one this method's estimator assumes.
+    model = channel_model(localizer)
+    room = calibration.for_model(model).apply(testbed) if isinstance(calibration, Calibration) else testbed
     takeoff = mapping.frame.takeoff_height_m if args.takeoff_height is None else args.takeoff_height
     record = Path(args.record) if args.record else None
     logging.getLogger("cflib").addHandler(logging.NullHandler())  # cflib's own chatter stays quiet

@@ -114,10 +114,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="folder for table.md, summary.csv and flights.csv")
     p.add_argument(
         "--calibration",
-        help="a CAL.toml from `firefly calibrate`, or `loo` for "
-        "leave-one-flight-out calibration (each flight calibrated on the others; `loo-diffuse`: "
-        "with each LED's diffuse term fitted too, channel eq. 1b; `loo-pattern`: with each LED's "
-        "pattern shoulder fitted too, channel led_pattern; `loo-pattern-diffuse`: with both)",
+        help="a CAL.toml from `firefly calibrate`, or `loo` for leave-one-flight-out calibration "
+        "(each flight calibrated on the others), each method in the channel model its estimator "
+        "assumes: firefly, indirect-h, indirect-h-fast and pso the paper's Lambertian (each LED's "
+        "gain and order), fusion and fusion-smoother each LED's pattern shoulder and diffuse term "
+        "too; or every method in one model: `loo-lambertian`, `loo-diffuse` (gains, orders and "
+        "diffuse terms, channel eq. 1b), `loo-pattern` (and pattern shoulders, channel "
+        "led_pattern), `loo-pattern-diffuse` (both)",
     )
     p.add_argument(
         "--report",

@@ -104,7 +104,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace, methods: list[str]) -> int:
-    from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, MIN_TRUE_HEIGHT_M, evaluate, markdown_table
+    from firefly_vlp.analysis.evaluate import (
+        LEAVE_ONE_OUT,
+        MIN_TRUE_HEIGHT_M,
+        calibration_mode,
+        evaluate,
+        markdown_table,
+    )
     from firefly_vlp.io.outputs import check_output
     from firefly_vlp.limits import MAX_FLIGHTS, check_count, check_seed
 
@@ -133,7 +139,7 @@ def _demo(args: argparse.Namespace, methods: list[str]) -> int:
     print(markdown_table(result), end="")
     print(textwrap.fill(SIMULATED_NOTE, width=100))
     settings = {
-        "calibration": "leave-one-flight-out (each flight calibrated on the others)",
+        "calibration": calibration_mode(LEAVE_ONE_OUT, [get_localizer(m) for m in methods]),
         "localizers": "causal, default parameters",
         "scoring": f"3D error while the true height exceeds {MIN_TRUE_HEIGHT_M:g} m",
         "firefly-vlp": __version__,

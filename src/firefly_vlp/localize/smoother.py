@@ -49,6 +49,7 @@ import numpy as np
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize.base import Estimates
 from firefly_vlp.localize.fusion import (
+    Fusion,
     FusionFilter,
     FusionFix,
     FusionParams,
@@ -162,6 +163,8 @@ class FusionSmoother:
     name: str = "fusion-smoother"
     #: An estimate at t uses samples after t: only for recorded flights (not a setting).
     causal: ClassVar[bool] = False
+    #: Fusion's filter: the channel model fusion assumes (``localize.base.channel_model``).
+    channel_model: ClassVar[str] = Fusion.channel_model
 
     def locate(self, log: FlightLog) -> Estimates:
         return self.run(log).estimates

@@ -235,24 +235,40 @@ def campaign_figures(
                 )
             )
 
-        if log.truth is not None and log.power is not None and log.attitude is not None:
-            fig = new_figure(8.0, 3.8)
-            plot_power_vs_model(fig.add_subplot(), log)
-            out.append(
-                ReportFigure(
-                    f"{stem}_power",
-                    "Received power per LED against the model at the true pose, in the testbed the "
-                    "flight is scored in: the evidence for its gains and Lambertian orders.",
-                    k,
-                    fig,
-                )
-            )
+        for name, caption, scored in _power_figures(result, logs, k, stem):
+            if scored.truth is not None and scored.power is not None and scored.attitude is not None:
+                fig = new_figure(8.0, 3.8)
+                plot_power_vs_model(fig.add_subplot(), scored)
+                out.append(ReportFigure(name, caption, k, fig))
 
         traj = {m: by_method[m] for m in chosen}
         fig = new_figure(11.0, 4.6)
         plot_trajectory_3d(fig.add_subplot(1, 2, 1, projection="3d"), log, traj, legend=False)
         plot_top_view(fig.add_subplot(1, 2, 2), log, traj)
         out.append(ReportFigure(f"{stem}_trajectory", "Trajectory of the fixes: 3D and top view.", k, fig))
+    return out
+
+
+def _power_figures(
+    result: CampaignResult, logs: Sequence[FlightLog], k: int, stem: str
+) -> list[tuple[str, str, FlightLog]]:
+    """Flight k's power figures: (name, caption, the flight in the testbed drawn), one per
+    testbed its methods were scored in (methods of different channel models have different ones,
+    :mod:`~firefly_vlp.analysis.testbeds`)."""
+    caption = (
+        "Received power per LED against the model at the true pose, in the testbed the flight is "
+        "scored in{}: the evidence for its calibration (gains, orders and what else it fitted)."
+    )
+    groups = [g for g in result.testbed_groups() if len(g[1]) == len(logs)]
+    if len(groups) < 2:
+        return [(f"{stem}_power", caption.format(""), groups[0][1][k] if groups else logs[k])]
+    labels = dict(zip(result.summary["method"], result.summary.get("calibration", ()), strict=False))
+    out = []
+    for g, (methods, flights) in enumerate(groups):
+        label = str(labels.get(methods[0], g + 1))
+        out.append(
+            (f"{stem}_power_{slug(label)}", caption.format(f" by {', '.join(methods)} ({label})"), flights[k])
+        )
     return out
 
 

@@ -6,10 +6,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
+from firefly_vlp.channel import PATTERN_DIFFUSE
 from firefly_vlp.localize.base import Estimates
 from firefly_vlp.localize.fusion.filter import FusionFilter, FusionFix
 from firefly_vlp.localize.fusion.params import FusionParams
@@ -34,6 +35,9 @@ class Fusion:
 
     params: FusionParams = field(default_factory=FusionParams)
     name: str = "fusion"
+    #: The LEDs' model the filter's barometer states need (``FusionParams.baro_states``): what
+    #: the default calibration fits for it (``localize.base.channel_model``).
+    channel_model: ClassVar[str] = PATTERN_DIFFUSE
 
     def locate(self, log: FlightLog) -> Estimates:
         return self.run(log).estimates

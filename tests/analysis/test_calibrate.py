@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -170,3 +171,32 @@ def test_fit_recovers_a_pattern_shoulder_and_round_trips_it(tmp_path: Path) -> N
     assert fitted.apply(nominal).pattern_shapes.tolist() == list(fitted.pattern_shapes)
     with pytest.raises(InputError, match="one pattern_shape per LED, each finite and <= 2 x its order"):
         Calibration(gains=(1.0,) * 3, lambertian_orders=(1.0,) * 3, pattern_shapes=(3.0, 0.0, 0.0))
+
+
+# --- several channel models' fits in one calibration ----------------------------------------------
+
+
+def test_a_file_carries_each_models_fit_and_gives_each_method_its_own(tmp_path: Path) -> None:
+    from firefly_vlp.analysis.testbeds import calibration_label
+
+    logs = _flights(2)
+    lambertian = fit_calibration(logs, quality=True)
+    pattern = fit_calibration(logs, fit_pattern=True, fit_diffuse=True, quality=True)
+    both = dataclasses.replace(lambertian, others=(pattern,))
+    assert (both.model, pattern.model) == ("lambertian", "pattern-diffuse")
+    assert both.for_model("pattern-diffuse") is pattern and both.for_model("lambertian") is both
+    assert both.for_model("diffuse") is both  # a model it has no fit of: its main fit, as before
+    path = write_calibration(both, tmp_path / "both.toml")
+    back = read_calibration(path)
+    assert back.others[0].gains == pattern.gains and back.others[0].fit == pattern.fit
+    assert back.gains == lambertian.gains and back.flights == pattern.flights == back.others[0].flights
+    scored = calibrated_logs(logs, back, "pattern-diffuse")
+    assert scored[0].testbed == pattern.apply(logs[0].testbed)
+    assert calibrated_logs(logs, back)[1].testbed == lambertian.apply(logs[1].testbed)
+    assert calibration_label(back.for_model("pattern-diffuse")) == "file (pattern-diffuse) fitted on f0, f1"
+    renamed = path.read_text().replace('name = "pattern-diffuse"', 'name = "pattern"')
+    (tmp_path / "bad.toml").write_text(renamed)
+    with pytest.raises(InputError, match=r"model 1: its \[\[model.led\]\] tables fit 'pattern-diffuse'"):
+        read_calibration(tmp_path / "bad.toml")
+    with pytest.raises(InputError, match="one fit per channel model"):
+        dataclasses.replace(lambertian, others=(lambertian,))

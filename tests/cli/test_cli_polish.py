@@ -100,15 +100,25 @@ def test_calibrate_prints_and_stores_the_fit_quality(
     flight_folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "cal.toml"
-    assert main(["calibrate", str(flight_folder), "--out", str(out)]) == 0
+    assert main(["calibrate", str(flight_folder), "--out", str(out), "--lambertian-only"]) == 0
     printed = capsys.readouterr()
     assert "± one standard error (Gauss-Newton)" in printed.out
     for i in range(1, 5):
         assert f"LED {i}: gain " in printed.out and "residual spread" in printed.out
-    assert printed.out.count(" readings") == 4
+    assert printed.out.count(" readings") == 4 and "one channel model, for every method" in printed.out
     table = tomllib.loads(out.read_text())
     assert len(table["fit"]) == 4 and table["fit"][0]["readings"] > 0
-    assert "diffuse" not in printed.out and "diffuse_w" not in table["led"][0]
+    assert "diffuse" not in printed.out and "diffuse_w" not in table["led"][0] and "model" not in table
+    # By default: the Lambertian for the paper's methods and the pattern + diffuse fit for fusion's.
+    assert main(["calibrate", str(flight_folder), "--out", str(out), "--force"]) == 0
+    printed = capsys.readouterr()
+    assert printed.out.count(" readings") == 8 and "2 channel models" in printed.out
+    assert "Lambertian (gains and orders), for firefly, indirect-h, indirect-h-fast, pso:" in printed.out
+    assert ", for fusion, fusion-smoother:" in printed.out
+    table = tomllib.loads(out.read_text())
+    assert "diffuse_w" not in table["led"][0] and [m["name"] for m in table["model"]] == ["pattern-diffuse"]
+    assert all({"diffuse_w", "pattern_shape"} <= set(led) for led in table["model"][0]["led"])
+    assert len(table["model"][0]["fit"]) == 4
     # --diffuse: each LED's diffuse term (channel eq. 1b) fitted, printed and stored too.
     assert main(["calibrate", str(flight_folder), "--out", str(out), "--diffuse", "--force"]) == 0
     printed = capsys.readouterr()

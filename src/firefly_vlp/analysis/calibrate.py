@@ -119,10 +119,11 @@ class Calibration:
         return next((c for c in (self, *self.others) if c.model == model), self)
 
     def __post_init__(self) -> None:
-        if any(c.others for c in self.others) or len({c.model for c in (self, *self.others)}) <= len(
-            self.others
-        ):
+        fits = (self, *self.others)
+        if any(c.others for c in self.others) or len({c.model for c in fits}) != len(fits):
             raise InputError("calibration: one fit per channel model, none nested")
+        if any(len(c.gains) != len(self.gains) for c in self.others):
+            raise InputError("calibration: every channel model's fit has one entry per LED")
         if len(self.gains) != len(self.lambertian_orders):
             raise InputError("calibration: gains and lambertian_orders differ in length")
         if not all(np.isfinite(self.gains)) or min(self.gains) <= 0:

@@ -7,6 +7,7 @@ import math
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from firefly_vlp import __version__
 from firefly_vlp.cli.common import (
@@ -24,6 +25,9 @@ from firefly_vlp.errors import InputError
 from firefly_vlp.localize import get_localizer, is_causal
 from firefly_vlp.localize.base import channel_model, status_summary
 from firefly_vlp.testbed import preset
+
+if TYPE_CHECKING:
+    from firefly_vlp.analysis.calibrate import Calibration
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
@@ -58,7 +62,10 @@ def cmd_convert(args: argparse.Namespace) -> int:
 def cmd_calibrate(args: argparse.Namespace) -> int:
     from firefly_vlp.analysis.calibrate import fit_calibration
     from firefly_vlp.analysis.calibration_file import write_calibration
+    from firefly_vlp.analysis.testbeds import MODEL_FITS, MODEL_WORDS
+    from firefly_vlp.channel import LAMBERTIAN
     from firefly_vlp.io.outputs import check_output
+    from firefly_vlp.localize import METHODS
 
     out = check_output(args.out, "file", inputs=args.flights, force=args.force)
     logs = load_flights(args.flights, args)
@@ -69,29 +76,48 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         fit_pattern=args.pattern and not args.gain_only,
         quality=True,
     )
+    # By default, beside the Lambertian: each other model a registered method assumes, for it.
+    one = args.gain_only or args.diffuse or args.pattern or args.lambertian_only
+    assumed = {m: channel_model(get_localizer(m)) for m in METHODS}
+    models = [] if one else sorted(set(assumed.values()) - {LAMBERTIAN})
+    others = tuple(fit_calibration(logs, **MODEL_FITS[m], quality=True) for m in models)
+    calibration = replace(calibration, others=others)
     write_calibration(calibration, out, force=args.force)
     se_method = calibration.fit[0].se_method if calibration.fit else "none"
     print(
         f"per-LED fit on {len(logs)} flight(s), true height above 0.5 m; ± one standard error "
         f"({se_method}); spread: 1.4826·MAD of log(reading / model)"
     )
+    fits = (calibration, *others)
+    for fit in fits:
+        if others:  # which fit is which method's
+            users = ", ".join(m for m, model in assumed.items() if model == fit.model)
+            print(f"\n{MODEL_WORDS[fit.model]}, for {users}:")
+        _print_fit(fit, args.gain_only)
+    for fit in fits:
+        which = f"{fit.model} fit: " if others else ""
+        for f in fit.fit:
+            if f.warning:
+                print(f"firefly: warning: {which}{f.warning}", file=sys.stderr)
+    held = f"{len(fits)} channel models" if others else "one channel model, for every method"
+    print(f"wrote {out} (fitted on {len(logs)} flight(s), {held}; fit quality in its [[fit]] tables)")
+    return 0
+
+
+def _print_fit(calibration: Calibration, gain_only: bool) -> None:
+    """One fit's per-LED lines."""
     diffuse_w = calibration.diffuse_w or (math.nan,) * len(calibration.gains)  # NaN: not fitted
     shapes = calibration.pattern_shapes or (math.nan,) * len(calibration.gains)
     orders = calibration.lambertian_orders
     per_led = zip(calibration.gains, orders, diffuse_w, shapes, calibration.fit, strict=True)
     for i, (g, m, d, a, f) in enumerate(per_led):
-        order = f"{m:.2f}" if args.gain_only else f"{m:.2f} ± {f.order_se:.2f}"
+        order = f"{m:.2f}" if gain_only else f"{m:.2f} ± {f.order_se:.2f}"
         diffuse = "" if math.isnan(d) else f"diffuse {1e6 * d:.3f} ± {1e6 * f.diffuse_se_w:.3f} µW, "
         shoulder = "" if math.isnan(a) else f"pattern shoulder {a:.2f}, "
         print(
             f"LED {i + 1}: gain {g:.3f} ± {g * f.gain_rel_se:.3f}, Lambertian order {order}, "
             f"{diffuse}{shoulder}residual spread {f.residual_log_spread:.3f} (log), {f.readings} readings"
         )
-    for f in calibration.fit:
-        if f.warning:
-            print(f"firefly: warning: {f.warning}", file=sys.stderr)
-    print(f"wrote {out} (fitted on {len(logs)} flight(s); fit quality in its [[fit]] tables)")
-    return 0
 
 
 def cmd_locate(args: argparse.Namespace) -> int:

@@ -170,7 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "calibrate",
-        help="fit per-LED gain and Lambertian order (and diffuse term) on flights with truth",
+        help="fit per-LED gain and Lambertian order on flights with truth, and beside them the pattern "
+        "shoulder and diffuse term fusion assumes",
         epilog="example: firefly calibrate logcurve_t1.mat logcurve_t2.mat --out cal.toml",
     )
     p.add_argument("flights", nargs="+", help="flights with ground truth")
@@ -188,6 +189,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--pattern",
         action="store_true",
         help="fit each LED's pattern shoulder too (|cos ψ|^m·exp(a·(1 − |cos ψ|)²), channel led_pattern)",
+    )
+    p.add_argument(
+        "--lambertian-only",
+        action="store_true",
+        help="one fit for every method: the Lambertian's gains and orders (as --gain-only, --diffuse "
+        "and --pattern write one fit: theirs). By default the file carries a second fit, each LED's "
+        "gain, order, pattern shoulder and diffuse term, which `--calibration CAL.toml` gives the "
+        "methods assuming that model (fusion, fusion-smoother)",
     )
     p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_calibrate)

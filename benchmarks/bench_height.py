@@ -50,7 +50,7 @@ import pandas as pd
 
 from _timing import real_flights  # benchmarks/ is on sys.path when a script runs
 from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, LEAVE_ONE_OUT_NAMES, evaluate, flight_stats, score
-from firefly_vlp.analysis.testbeds import calibrated_logs, scored_logs
+from firefly_vlp.analysis.testbeds import calibrated_logs, scored_logs, summary_label
 from firefly_vlp.localize import Localizer, get_localizer
 from firefly_vlp.localize.base import STATUS_DEGRADED, channel_model
 from firefly_vlp.log import FlightLog
@@ -110,7 +110,8 @@ def part_real(
     flights = pd.concat(runs, ignore_index=True)
     flights = flights.assign(short=[name.removeprefix("logcurve_") for name in flights["flight"]])
     print(f"\n## Eight real flights, {calibration} calibration (cm: mean / macro-max / height MAE)\n")
-    print("calibration per method: " + "; ".join(f"{m.name} {labels[m.name]}" for m in methods) + "\n")
+    used = "; ".join(f"{m.name} {summary_label(labels[m.name])}" for m in methods)
+    print(f"calibration per method: {used}\n")
     groups = present({**GROUPS, "all eight": tuple(short(log) for log in chosen)}, map(short, chosen))
     print("| method | " + " | ".join(groups) + " |")
     print("|---|" + "---|" * len(groups))

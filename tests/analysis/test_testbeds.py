@@ -66,13 +66,14 @@ def test_each_fold_is_fitted_once_per_model_never_on_the_flight_it_scores(
     monkeypatch.setattr(testbeds, "fit_calibration", recording)
     localizers = [get_localizer(name) for name in METHODS]
     scored, labels = testbeds.scored_logs(logs, LEAVE_ONE_OUT, localizers)
-    # Two models, three folds: six fits for six methods, each on the two flights it does not score.
+    # Two models, three folds: six fits for six methods (fusion's choice of model included), each
+    # on the two flights it does not score.
     assert len(calls) == 6 and len(set(calls)) == 6
     for flights, _ in calls:
         assert len(flights) == 2
     for name in METHODS:
         model = channel_model(get_localizer(name))
-        assert labels[name] == f"loo-{model}"
+        assert labels[name] == [f"loo-{model}"] * 3
         assert scored[name] is scored["firefly" if model == LAMBERTIAN else "fusion"]  # one fit shared
         for k, log in enumerate(scored[name]):
             others = [other for j, other in enumerate(logs) if j != k]
@@ -111,7 +112,8 @@ def test_per_method_estimates_are_each_models_own_and_the_files_say_which(
 def test_the_report_draws_the_power_in_each_methods_testbed() -> None:
     from firefly_vlp.report.figures import campaign_figures
 
-    params = SimulationParams(testbed=Testbed.paper(), receiver=DirectReadings())
+    lit = Testbed.paper().with_diffuse_powers((0.3e-6,) * 4)  # a room that reflects: fusion's model wins
+    params = SimulationParams(testbed=Testbed.paper(), true_testbed=lit, receiver=DirectReadings())
     rngs = np.random.default_rng(3).spawn(2)
     logs = [simulate_flight(params, PaperRoute(), rng, name=f"f{k}") for k, rng in enumerate(rngs)]
     result = evaluate(logs, ["firefly", "fusion"], calibration=LEAVE_ONE_OUT)
@@ -128,3 +130,32 @@ def test_the_report_draws_the_power_in_each_methods_testbed() -> None:
         "01-f0_power",
         "02-f1_power",
     ]
+
+
+def test_a_fold_keeps_the_richer_model_only_where_its_own_training_flights_ask_for_it() -> None:
+    nominal = Testbed.paper()
+    gains = (0.7, 1.1, 0.8, 0.5)
+    leds = tuple(dataclasses.replace(led, gain=g) for led, g in zip(nominal.leds, gains, strict=True))
+    lit = dataclasses.replace(nominal, leds=leds)
+    params = SimulationParams(testbed=nominal, true_testbed=lit, receiver=DirectReadings())
+    rngs = np.random.default_rng(8).spawn(3)
+    logs = [simulate_flight(params, PaperRoute(), rng, name=f"f{k}") for k, rng in enumerate(rngs)]
+    # LEDs Lambertian as read: a pattern shoulder and diffuse term explain nothing more.
+    assert testbeds.fold_models(logs, PATTERN_DIFFUSE) == [LAMBERTIAN] * 3
+    scored, _ = testbeds.scored_logs(logs, LEAVE_ONE_OUT, [get_localizer("firefly"), get_localizer("fusion")])
+    assert scored["fusion"] is scored["firefly"]  # the same fits: the same flights
+    # The same light with a diffuse term on flights 1 and 2: fold 0 trains on them and keeps it.
+    assert logs[0].power is not None
+    bright = [
+        dataclasses.replace(log, power=dataclasses.replace(log.power, values=log.power.values + 0.3e-6))
+        for log in logs
+    ]
+    mixed = [logs[0], *bright[1:]]
+    assert testbeds.fold_models(mixed, PATTERN_DIFFUSE)[0] == PATTERN_DIFFUSE
+    # Fold 0's choice and fit never see flight 0: changing it changes neither.
+    scored, labels = testbeds.scored_logs(mixed, LEAVE_ONE_OUT, [get_localizer("fusion")])
+    again, labels_again = testbeds.scored_logs(
+        [bright[0], *bright[1:]], LEAVE_ONE_OUT, [get_localizer("fusion")]
+    )
+    assert again["fusion"][0].testbed == scored["fusion"][0].testbed
+    assert labels_again["fusion"][0] == labels["fusion"][0] == "loo-pattern-diffuse"

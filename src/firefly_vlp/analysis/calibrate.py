@@ -62,6 +62,12 @@ JACKKNIFE_MIN_FLIGHTS = 3
 MAD_TO_STD = 1.4826
 
 
+def robust_spread(residuals: FloatArray) -> float:
+    """1.4826 · MAD of ``residuals``: their standard deviation if normal, robust to outliers."""
+    r = np.asarray(residuals, dtype=float)
+    return MAD_TO_STD * float(np.median(np.abs(r - np.median(r))))
+
+
 @dataclass(frozen=True, kw_only=True)
 class LedFit:
     """How well one LED's gain and order are determined by the calibration flights.
@@ -247,7 +253,7 @@ def _gauss_newton_se(
     jac = np.column_stack(
         [(residual(theta + h * e) - r) / h for h, e in zip(steps, np.eye(len(theta)), strict=True)]
     )
-    spread = MAD_TO_STD * float(np.median(np.abs(r - np.median(r))))
+    spread = robust_spread(r)
     try:
         cov = spread**2 * np.linalg.inv(jac.T @ jac)
     except np.linalg.LinAlgError:
@@ -277,7 +283,7 @@ def _led_fit(
     warning = f"LED {i + 1} poorly determined: {'; '.join(reasons)}" if reasons else ""
     return LedFit(
         readings=len(r),
-        residual_log_spread=MAD_TO_STD * float(np.median(np.abs(r - np.median(r)))),
+        residual_log_spread=robust_spread(r),
         gain_rel_se=gain_rel_se,
         order_se=order_se,
         se_method=se_method,

@@ -35,6 +35,7 @@ from firefly_vlp.analysis.testbeds import (  # the calibration modes, here where
     calibrated_logs,
     calibration_mode,
     scored_logs,
+    summary_label,
 )
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize import Estimates, Localizer, get_localizer
@@ -110,7 +111,7 @@ def flight_stats(errors: Errors) -> dict[str, float]:
 class CampaignResult:
     """``flights``: one row per flight and method; ``summary``: one row per method (macro means);
     each row's ``calibration`` says which calibration its method had
-    (:func:`~firefly_vlp.analysis.testbeds.calibration_label`).
+    (:func:`~firefly_vlp.analysis.testbeds.scored_logs`; the summary's: every flight's).
 
     ``logs`` are the flights as given (what every method's scoring shares: names, streams,
     truth); ``scored[method][k]`` is ``logs[k]`` in the testbed that method was scored in
@@ -200,7 +201,7 @@ def evaluate(
                     "n_held": int(np.sum(est.status == STATUS_HELD)),
                     "n_none": int(np.sum(est.status == STATUS_NONE)),
                     "causal": is_causal(localizer),
-                    "calibration": labels[name],
+                    "calibration": labels[name][k],
                 }
             )
         _check_scorable(given, rows[-len(names) :], [estimates[name][-1] for name in names])
@@ -211,7 +212,7 @@ def evaluate(
     summary["us_per_fix"] = flights.groupby("method", sort=False)["us_per_fix"].median().to_numpy()
     summary["n_flights"] = flights.groupby("method", sort=False).size().to_numpy()
     summary["causal"] = flights.groupby("method", sort=False)["causal"].all().to_numpy()
-    summary["calibration"] = flights.groupby("method", sort=False)["calibration"].first().to_numpy()
+    summary["calibration"] = [summary_label(labels[name]) for name in summary["method"]]
     if baseline in set(summary["method"]):
         base = float(summary.loc[summary["method"] == baseline, "mean_m"].iloc[0])
         summary[f"improvement_over_{baseline.replace('-', '_')}"] = (base - summary["mean_m"]) / base
@@ -299,6 +300,7 @@ def markdown_table(result: CampaignResult) -> str:
 
 
 __all__ = [
+    "FLIGHT_COLUMNS",
     "LEAVE_ONE_OUT",
     "LEAVE_ONE_OUT_DIFFUSE",
     "LEAVE_ONE_OUT_LAMBERTIAN",
@@ -306,7 +308,6 @@ __all__ = [
     "LEAVE_ONE_OUT_NAMES",
     "LEAVE_ONE_OUT_PATTERN",
     "LEAVE_ONE_OUT_PATTERN_DIFFUSE",
-    "FLIGHT_COLUMNS",
     "MIN_TRUE_HEIGHT_M",
     "CampaignResult",
     "Errors",

@@ -101,7 +101,8 @@ assert set(MODEL_FITS) == set(MODEL_WORDS) == set(CHANNEL_MODELS)
 #: firefly-logs simulated 0.130 -> 0.080, -38 % (the same); LEDs that are Lambertian as read
 #: (simulated, read directly) 0.0510 -> 0.0510, -0 % (0.0512 -> 0.0515).  The richer model's
 #: two more parameters per LED over hundreds of readings buy nothing where the LEDs are
-#: Lambertian: the margin is far from both.
+#: Lambertian.  10 % was set between the two without tuning on any flight: every margin from
+#: 1 % to 38 % makes the same choice on every campaign above (and every fold).
 RICHER_MARGIN = 0.10
 
 

@@ -88,7 +88,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", required=True, help=f"one of: {', '.join(METHODS)} {NON_CAUSAL_NOTE}")
     _mapping_options(p)
     p.add_argument("--out", required=True, help="estimates CSV to write (t_s,x_m,y_m,z_m,...)")
-    p.add_argument("--calibration", help="a CAL.toml from `firefly calibrate`")
+    p.add_argument(
+        "--calibration",
+        help="a CAL.toml from `firefly calibrate` (the method gets the file's fit of the channel model "
+        "it assumes, where the file carries it)",
+    )
     p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_locate)
 
@@ -264,7 +268,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="MAP.toml",
         help="which log variable is which stream (default: the Firefly deck's)",
     )
-    p.add_argument("--calibration", help="a CAL.toml from `firefly calibrate`")
+    p.add_argument(
+        "--calibration",
+        help="a CAL.toml from `firefly calibrate` (the method gets the file's fit of the channel model "
+        "it assumes, where the file carries it)",
+    )
     p.add_argument(
         "--takeoff-height", type=float, help="photodiode height on the pad, m (default: the mapping's, 0.2)"
     )

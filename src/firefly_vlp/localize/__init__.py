@@ -12,9 +12,13 @@ CLI, the evaluation and the benchmarks use to their default-parameter constructo
 * ``fusion-smoother`` — fusion's filter with a Rauch–Tung–Striebel pass back over the flight:
   NOT causal (every estimate uses the whole flight), for analysing recorded flights only.
 
-:func:`is_causal` tells which is which; only causal methods stream.  Each localizer says how
-it streams (its ``streaming`` method, see :mod:`~firefly_vlp.localize.streaming`), so adding a
-method is writing its module and one line here.
+:func:`is_causal` tells which is which; only causal methods stream.  Each also says which
+channel model its estimator assumes (:func:`~firefly_vlp.localize.base.channel_model`: the
+paper's Lambertian, or fusion's and its smoother's pattern shoulder and diffuse term), the model
+the default leave-one-flight-out calibration fits for it (:mod:`firefly_vlp.analysis.testbeds`).
+Each localizer says how it streams (its ``streaming`` method, see
+:mod:`~firefly_vlp.localize.streaming`), so adding a method is writing its module and one line
+here.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from collections.abc import Callable
 from typing import Any
 
 from firefly_vlp.errors import InputError
-from firefly_vlp.localize.base import Estimates, Localizer, is_causal
+from firefly_vlp.localize.base import Estimates, Localizer, channel_model, is_causal
 from firefly_vlp.localize.firefly import Firefly, FireflyParams
 from firefly_vlp.localize.fusion import Fusion, FusionParams
 from firefly_vlp.localize.height import HeightFilterParams
@@ -108,6 +112,7 @@ __all__ = [
     "Pso",
     "PsoParams",
     "StreamingLocalizer",
+    "channel_model",
     "get_localizer",
     "indirect_h_fix",
     "is_causal",

@@ -132,7 +132,7 @@ def test_smoother_improves_on_the_filter_where_the_model_holds(flights) -> None:
     np.testing.assert_array_equal(smoothed.status, fusion.status)
 
 
-def test_smoother_does_not_cross_the_room_bound() -> None:
+def test_smoother_does_not_cross_the_room_bound(monkeypatch: pytest.MonkeyPatch) -> None:
     # A landing's impact integrated from the accelerometer (here 9 m/s² down over the last
     # second) takes the height below the floor: the filter brings it back into the room, a
     # truncation the model does not contain, and the pass stops there: the smoothed estimates
@@ -146,10 +146,20 @@ def test_smoother_does_not_cross_the_room_bound() -> None:
     low_z = height_range(hit.testbed, 0.01, "fusion")[0]
     # (Without the touch-down detector, which would put the drone back on its pad first.)
     off = {"use_touchdown_detector": False}
-    z = get_localizer("fusion", **off).locate(hit).position_m[:, 2]
-    floor = np.flatnonzero(z == low_z)
-    assert floor.size  # the impact reached the floor
-    t_clip = float(hit.power.t_s[floor[0]])
+    below: list[float] = []  # the filter's times at which its height had gone below the floor
+    keep = FusionFilter._keep_in_room
+
+    def watched(self: FusionFilter) -> None:
+        if self.x[2] < low_z:
+            below.append(self._t)
+        keep(self)
+
+    monkeypatch.setattr(FusionFilter, "_keep_in_room", watched)
+    estimates = get_localizer("fusion", **off).locate(hit)
+    assert below  # the impact reached the floor
+    first = int(np.searchsorted(estimates.t_s, below[0]))
+    assert estimates.position_m[first, 2] > low_z  # truncated at the floor, not pinned to it
+    monkeypatch.setattr(FusionFilter, "_keep_in_room", keep)
     full = get_localizer("fusion-smoother", **off).locate(hit).position_m
-    cut = get_localizer("fusion-smoother", **off).locate(hit.until(t_clip - 1e-6)).position_m
-    np.testing.assert_array_equal(full[: floor[0]], cut)
+    cut = get_localizer("fusion-smoother", **off).locate(hit.until(below[0] - 1e-6)).position_m
+    np.testing.assert_array_equal(full[:first], cut)

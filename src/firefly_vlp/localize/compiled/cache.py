@@ -30,6 +30,7 @@ COMPILED_FROM = (
     "localize/inputs.py",
     "localize/base.py",
     "localize/compiled/pcg64.py",
+    "localize/fusion/bounds.py",
 )
 
 _USES_THE_COMPILER = re.compile(r"\bjit(?:able)?\b")

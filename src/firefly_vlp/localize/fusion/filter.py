@@ -173,9 +173,9 @@ class FusionFilter(TakeoffPad):
         )
 
     def _keep_in_room(self) -> None:
-        """Keep the position in the room and below the LEDs (kernels.keep_in_room: projected
-        onto a bound, as the pad's projection does, then clipped)."""
-        self._kernels.keep_in_room(self.x, self.cov, self._lo, self._hi, self.params.pad_std_m**2)  # in place
+        """Keep the position in the room and below the LEDs (kernels.keep_in_room: truncated
+        at a bound it crossed, fusion.bounds, then clipped)."""
+        self._kernels.keep_in_room(self.x, self.cov, self._lo, self._hi)  # in place
 
     @property
     def imu_compiled(self) -> bool:

@@ -28,6 +28,7 @@ from firefly_vlp.localize.compiled.model import (
     direct_power_w,
     expected_reading_w,
     jit,
+    jitable,
     lambertian_gradient,
     led_power,
     local_order,
@@ -35,8 +36,10 @@ from firefly_vlp.localize.compiled.model import (
     visible,
 )
 from firefly_vlp.localize.compiled.screen import counts
+from firefly_vlp.localize.fusion import bounds
 
 present = jit(_testbed._present)  # a reading exists: finite and positive (Noise.usable's rule)
+bound_update = jitable(bounds.bound_update)  # a coordinate outside the room, truncated at its bound
 
 #: The state's dimension: position (3), velocity (3), barometer offset, the LEDs' common gain
 #: (log) and order errors; with the barometer's error states (``FusionParams.baro_states``)
@@ -44,11 +47,7 @@ present = jit(_testbed._present)  # a reading exists: finite and positive (Noise
 #: arrays they are given (``x.shape[0]``), so a filter without those states keeps the nine.
 DIM = 9
 DIM_BARO = 11
-_B = 6
-_C = 7
-_M = 8
-_D = 9
-_W = 10
+_B, _C, _M, _D, _W = 6, 7, 8, 9, 10
 #: The lowest Lambertian order the order error may bring an LED to.
 _LOWEST_ORDER = 0.5
 
@@ -228,19 +227,19 @@ def scalar_update(x: np.ndarray, cov: np.ndarray, h: np.ndarray, innovation: flo
 
 
 @jit
-def keep_in_room(x: np.ndarray, cov: np.ndarray, low: np.ndarray, high: np.ndarray, bound_var: float) -> None:
-    """In place: a position outside its bounds ``low``, ``high`` (3,) (the room; the LED plane
-    above) projected onto them, each a measurement "coordinate = bound" of variance
-    ``bound_var`` that moves the correlated states along (a barometer that reads the drone above
-    the ceiling has its offset moved), then clipped, the speed into a bound it sits on zeroed."""
+def keep_in_room(x: np.ndarray, cov: np.ndarray, low: np.ndarray, high: np.ndarray) -> None:
+    """In place: a coordinate outside its bounds ``low``, ``high`` (3,) (the room; the LED plane
+    above) becomes its normal truncated at the bound (:mod:`.bounds`), an update that moves the
+    correlated states along (a barometer that reads the drone above the ceiling has its offset
+    moved), then clipped, the speed into a bound it sits on zeroed."""
     dim = x.shape[0]
     for axis in range(3):
         value = x[axis]
-        bound = min(max(value, low[axis]), high[axis])
-        if bound != value:
+        if not low[axis] <= value <= high[axis] and cov[axis, axis] > 0.0:
             h = np.zeros(dim)
             h[axis] = 1.0
-            scalar_update(x, cov, h, bound - value, cov[axis, axis] + bound_var)
+            innovation, s = bound_update(value, cov[axis, axis], low[axis], high[axis])
+            scalar_update(x, cov, h, innovation, s)
     for axis in range(3):
         value = x[axis]
         if value <= low[axis]:

@@ -64,6 +64,7 @@ def test_a_state_above_the_ceiling_is_the_truncated_gaussian_not_pinned_to_the_b
     samples = rng.multivariate_normal(x, cov, size=400_000)
     inside = samples[samples[:, 2] <= HIGH[2]]
     kernels.keep_in_room(x, cov, LOW, HIGH)
+    assert x[5] == 0.0  # (its vertical speed was 0: not into the ceiling either)
     assert x[2] < HIGH[2] - 0.1
     np.testing.assert_allclose(x[[2, 6]], inside[:, [2, 6]].mean(axis=0), atol=3e-3)
     np.testing.assert_allclose(cov[np.ix_([2, 6], [2, 6])], np.cov(inside[:, [2, 6]].T), atol=5e-4)
@@ -77,3 +78,14 @@ def test_a_state_inside_the_room_is_left_as_it_is() -> None:
     before = x.copy(), cov.copy()
     kernels.keep_in_room(x, cov, LOW, HIGH)
     assert np.array_equal(x, before[0]) and np.array_equal(cov, before[1])
+
+
+def test_a_state_beyond_a_bound_does_not_keep_moving_into_it() -> None:
+    """A height that ran off upward at 2 m/s (a knock integrated) is truncated below the ceiling
+    with its climb stopped; one below the floor, its descent stopped; a speed away from the
+    bound is kept."""
+    for z, vz, kept in ((2.3, 2.0, 0.0), (-0.2, -1.0, 0.0), (2.3, -0.4, -0.4)):
+        x = np.array([1.0, 1.0, z, 0.0, 0.0, vz, 0.0, 0.0, 0.0])
+        cov = np.eye(9) * 0.04
+        kernels.keep_in_room(x, cov, LOW, HIGH)
+        assert LOW[2] < x[2] < HIGH[2] and x[5] == kept

@@ -231,7 +231,7 @@ def keep_in_room(x: np.ndarray, cov: np.ndarray, low: np.ndarray, high: np.ndarr
     """In place: a coordinate outside its bounds ``low``, ``high`` (3,) (the room; the LED plane
     above) becomes its normal truncated at the bound (:mod:`.bounds`), an update that moves the
     correlated states along (a barometer that reads the drone above the ceiling has its offset
-    moved), then clipped, the speed into a bound it sits on zeroed."""
+    moved), and its speed further into that bound is zeroed; then clipped."""
     dim = x.shape[0]
     for axis in range(3):
         value = x[axis]
@@ -240,6 +240,8 @@ def keep_in_room(x: np.ndarray, cov: np.ndarray, low: np.ndarray, high: np.ndarr
             h[axis] = 1.0
             innovation, s = bound_update(value, cov[axis, axis], low[axis], high[axis])
             scalar_update(x, cov, h, innovation, s)
+            speed = x[3 + axis]  # found beyond the bound: not moving further into it
+            x[3 + axis] = min(speed, 0.0) if value > high[axis] else max(speed, 0.0)
     for axis in range(3):
         value = x[axis]
         if value <= low[axis]:

@@ -24,16 +24,23 @@ with it (its speed, the barometer's offset) move with it, as any measurement mov
 a state found outside is truncated, once: the bound is no new information about a state inside
 it, and truncating at every epoch would push the estimate off a bound it merely approaches.
 
-Its effect (``benchmarks/bench_height.py --part real,faults``, fusion; the mechanism found on
-t3 and t4, no parameter): issue 17's faults under ``--calibration loo-pattern-diffuse``, average
-(worst flight) ratio to the clean mean, the 0.3 m drift 1.28 (1.69, t4) -> 1.17 (1.51, t4), the
-+0.5 m climb step 1.07 (1.52, t3) -> 1.03 (1.24), the -0.5 m one 1.12 (1.43, t5) -> 1.08 (1.43,
-t5; t3 1.41 -> 1.14), the rest unchanged; on t5-t8 (checked on) the drift 1.23 (1.48) -> 1.11
-(1.23).  The clean flights leave the room only at t2's landing (through the floor): LOFO
-unchanged under ``loo-pattern-diffuse`` (12.39 / 29.22 / 7.61 cm) and ``loo`` (14.26 / 32.94 /
-9.69), uncalibrated 19.97 / 42.47 / 12.15 -> 19.80 / 41.93 / 11.90 (the smoother 18.16 ->
-17.92); Bitcraze's uSD flight (``--part usd``, seeds 1-3) unchanged but fusion learning the
-LEDs uncalibrated, 28.02 / 16.04 -> 27.81 / 15.76.
+A state found beyond a bound is also not moving further into it: its speed into that bound is
+zeroed, as the projection's clip did (without it, a knock integrated upward, 2 m/s into the
+ceiling, kept climbing into it epoch after epoch and gated the barometer out:
+``tests/simulate/test_faults.py``'s knock, 1.4 x the clean error 7-11 s after it, against the
+test's 1.1 x that the clip met).
+
+Its effect (``benchmarks/bench_height.py --part real,faults``, fusion, same-run A/B against
+2b39607; the mechanism found on t3 and t4, no parameter): issue 17's faults under
+``--calibration loo-pattern-diffuse``, average (worst flight) ratio to the clean mean, the
+0.3 m drift 1.28 (1.69, t4) -> 1.11 (1.24, t3), the +0.5 m climb step 1.07 (1.52, t3) -> 1.02
+(1.16, t3), the -0.5 m one 1.12 (1.43, t5) -> 1.07 (1.43, t5; t3 1.41 -> 1.06), the rest
+unchanged (at most 1.11); on t5-t8 (checked on) the drift 1.23 (1.48) -> 1.07 (1.13).  The clean
+flights leave the room only at t2's landing (through the floor): LOFO unchanged under
+``loo-pattern-diffuse`` (12.39 / 29.22 / 7.61 cm mean / macro-max / height MAE) and ``loo``
+(14.26 / 32.94 / 9.69), uncalibrated 19.97 / 42.47 / 12.15 -> 19.75 / 41.83 / 11.83 (the
+smoother 18.16 / 40.88 / 8.62 -> 17.89 / 39.89 / 8.14); Bitcraze's uSD flight (``--part usd``,
+seeds 1-3) unchanged but fusion learning the LEDs uncalibrated, 28.02 / 16.04 -> 27.75 / 15.66.
 """
 
 from __future__ import annotations

@@ -140,6 +140,7 @@ def first_run_compile(root: Path = ROOT) -> dict:
         out = Path(folder) / "compile.json"
         env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}  # the cache beside the copy
         env["PYTHONPATH"] = str(copy)
+        env["FIREFLY_KERNEL_BUNDLE"] = "0"  # the compile itself (what the prebuilt bundle spares)
         flights = (ROOT / "../shared/data/firefly-flights").resolve()  # the demo's default, from here
         if "FIREFLY_FLIGHTS_DIR" not in env and flights.is_dir():
             env["FIREFLY_FLIGHTS_DIR"] = str(flights)

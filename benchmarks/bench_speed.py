@@ -241,15 +241,19 @@ def demo_section() -> None:
     print("\n## firefly demo: fresh processes (CPU and wall), then its parts in this process (CPU)")
     firefly = str(Path(sys.executable).with_name("firefly"))
     root = Path(__file__).parents[1]
-    with tempfile.TemporaryDirectory() as cache:
-        # Cold: an empty compiled-kernel cache, as on a fresh install (numba compiles); warm: the
-        # same cache again (it loads).  A numba-free build pays neither.
-        for label in ("cold cache", "warm cache"):
-            with tempfile.TemporaryDirectory() as out:
-                cpu, wall, _ = child_run(
-                    [firefly, "demo", "--quiet", "--out", out], cwd=root, env=_numba_cache_env(cache)
+    # Cold: an empty compiled-kernel cache, as on a fresh install (the prebuilt bundle's kernels
+    # load, the others compile; with the bundle off, numba compiles all); warm: the same cache
+    # again (it loads).  A numba-free build pays neither.
+    for bundled in ("", "0"):
+        with tempfile.TemporaryDirectory() as cache:
+            env = {**_numba_cache_env(cache), "FIREFLY_KERNEL_BUNDLE": bundled}
+            for label in ("cold cache", "warm cache"):
+                with tempfile.TemporaryDirectory() as out:
+                    cpu, wall, _ = child_run([firefly, "demo", "--quiet", "--out", out], cwd=root, env=env)
+                print(
+                    f"firefly demo --quiet ({label}{', bundle off' if bundled else ''}): "
+                    f"{cpu:.2f} s CPU, {wall:.2f} s wall"
                 )
-            print(f"firefly demo --quiet ({label}): {cpu:.2f} s CPU, {wall:.2f} s wall")
     start = time.process_time()
     logs = load_scenario("paper").simulate(flights=8, seed=1)
     print(f"  simulate the paper campaign (8 flights, set-up included): {time.process_time() - start:.2f} s")

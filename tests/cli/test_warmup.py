@@ -16,6 +16,7 @@ import pytest
 
 from conftest import run_command, spawn
 from firefly_vlp.cli import warmup
+from firefly_vlp.localize.compiled import bundle
 
 METHODS = ["firefly", "pso"]
 
@@ -36,8 +37,10 @@ def _gone(pid: int, within_s: float) -> bool:
 
 @pytest.fixture
 def cold(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    """An empty kernel cache (``NUMBA_CACHE_DIR``), the warm-up not turned off, two cores."""
+    """An empty kernel cache (``NUMBA_CACHE_DIR``), the warm-up not turned off, two cores, and no
+    prebuilt bundle (whose kernels the warm-up leaves out)."""
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv(bundle.ENVIRONMENT, "0")
     monkeypatch.delenv(warmup.ENVIRONMENT, raising=False)
     monkeypatch.setattr(warmup, "_cores", lambda: 2)
     return tmp_path

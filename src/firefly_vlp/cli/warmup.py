@@ -18,13 +18,15 @@ which jobs' kernels are cached for these sources, so a later run starts none for
 command's results do not depend on them: a kernel loaded from the cache is the machine code
 numba would have compiled.
 
-Off on one core, when every job is stamped, where the cache cannot be written, and with
-``FIREFLY_WARMUP=0``.  A child ends with the command: it is stopped when the command ends,
-however it ends; it ends itself if the command's process dies (Linux ``PR_SET_PDEATHSIG``, and
-its standard input, a pipe from the command, closing); and it runs at a lower priority
-(:data:`NICE`) with one BLAS thread, so it takes only a core that is free.  It dies at once on
-SIGTERM or SIGINT except while numba writes a cache file (a few milliseconds), so it never
-leaves half a file.
+The kernels the prebuilt bundle serves (:mod:`firefly_vlp.localize.compiled.bundle`: loaded,
+not compiled, where it matches this install and CPU) are left out of the list: on an install
+whose bundle serves every kernel no child starts.  Off on one core, when every job is stamped,
+where the cache cannot be written, and with ``FIREFLY_WARMUP=0``.  A child ends with the
+command: it is stopped when the command ends, however it ends; it ends itself if the command's
+process dies (Linux ``PR_SET_PDEATHSIG``, and its standard input, a pipe from the command,
+closing); and it runs at a lower priority (:data:`NICE`) with one BLAS thread, so it takes only
+a core that is free.  It dies at once on SIGTERM or SIGINT except while numba writes a cache
+file (a few milliseconds), so it never leaves half a file.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from firefly_vlp.cli.warmup_claims import Claims
+    from firefly_vlp.cli.warmup_kernels import Entry
 
 #: The variable that turns the warm-up off (``0``, ``no``, ``off``, ``false``).
 ENVIRONMENT = "FIREFLY_WARMUP"
@@ -199,6 +202,15 @@ class Warmup:
         self._hooks.close()
 
 
+def to_compile(jobs: Sequence[str]) -> list[Entry]:
+    """The pairs of ``jobs`` in the command's order (:func:`.warmup_kernels.order`) but those the
+    prebuilt bundle serves (the command and its children agree on it: the same install)."""
+    from firefly_vlp.cli import warmup_kernels
+    from firefly_vlp.localize.compiled import bundle
+
+    return [entry for entry in warmup_kernels.order(jobs) if not bundle.serves(entry[1], entry[2])]
+
+
 def start(methods: Sequence[str], *, calibrated: bool, simulates: bool = False) -> Warmup | None:
     """Start the children that compile the kernels of a command that runs ``methods`` (in this
     order, on flights with leave-one-out calibration if ``calibrated``; on the paper scenario
@@ -217,7 +229,7 @@ def start(methods: Sequence[str], *, calibrated: bool, simulates: bool = False) 
     state = _state()
     if state is None or all(is_warm(name, state) for name in jobs):
         return None
-    entries = warmup_kernels.order(jobs)
+    entries = to_compile(jobs)
     extra = min(_cores() - 1, MAX_CHILDREN, len(entries) - 1)
     if extra < 1:
         return None
@@ -340,7 +352,7 @@ def child(argv: Sequence[str]) -> int:
     from firefly_vlp.cli import warmup_kernels
     from firefly_vlp.cli.warmup_claims import Claims
 
-    entries = warmup_kernels.order(args.jobs)
+    entries = to_compile(args.jobs)
     claims = Claims(args.claims, len(entries))
     with _cache_writes_whole(claims):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, _ENDING)

@@ -20,6 +20,7 @@ import numpy as np
 
 from firefly_vlp import channel
 from firefly_vlp import testbed as _testbed
+from firefly_vlp.localize.compiled import bundle
 from firefly_vlp.localize.compiled.cache import checked_sources
 from firefly_vlp.testbed import Testbed
 
@@ -29,7 +30,15 @@ checked_sources()  # purged before any kernel loads (numba checks a cache agains
 #: called from Python and from other kernels, never through a C function pointer (so without
 #: the C wrapper numba otherwise builds, optimises and turns into machine code for each).
 _NO_C_ENTRY: dict[str, Any] = {"no_cfunc_wrapper": True}  # (an option numba's type stubs leave out)
-jit = numba.njit(cache=True, nogil=True, error_model="numpy", **_NO_C_ENTRY)
+_compile = numba.njit(cache=True, nogil=True, error_model="numpy", **_NO_C_ENTRY)
+
+
+def jit(function: Callable[..., Any]) -> Any:
+    """``function`` as a kernel: compiled at its first call for each argument signature and
+    cached on disk, or loaded from the prebuilt bundle where the disk cache has none
+    (:mod:`.bundle`)."""
+    return bundle.serve(_compile(function))
+
 
 #: The same arithmetic for a function that only kernels call (a kernel's helper): compiled
 #: inside the kernels that call it, without an entry from Python (no CPython or C wrapper to

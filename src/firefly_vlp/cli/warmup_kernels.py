@@ -7,7 +7,11 @@ module) records these (kernel, signature) pairs per *job*, in the order of their
 - ``simulate``: the paper scenario simulated (``firefly demo``; ``evaluate --scenario``);
 - ``<method> loo`` / ``<method> none``: ``evaluate`` of that method alone on simulated flights
   with leave-one-flight-out calibration, or none (each job recorded in a fresh process, so it
-  holds every kernel the method calls, those it shares with other methods too).
+  holds every kernel the method calls, those it shares with other methods too);
+- ``stream``: every causal method's streaming form, each sample of a simulated flight pushed
+  (what ``firefly live`` runs), for the prebuilt kernel bundle
+  (:mod:`firefly_vlp.localize.compiled.bundle`, built from every job's pairs): no command's
+  warm-up names it.
 
 A command's order is its jobs' lists joined in its own order, each pair at its first place
 (:func:`order`): ``evaluate`` calibrates every flight, then runs the methods flight by flight,
@@ -40,6 +44,8 @@ from typing import Any
 LIST = Path(__file__).with_name("warmup_kernels.json")
 #: The job of the paper scenario's simulation.
 SIMULATE = "simulate"
+#: The job of the causal methods' streaming forms.
+STREAM = "stream"
 #: The simulated flights each job is recorded on (leave-one-out calibration needs two).
 FLIGHTS = 2
 
@@ -159,10 +165,13 @@ def _entry(dispatcher: Any, args: tuple) -> Entry | None:
 
 
 def record(runs: Sequence[str]) -> list[tuple[str, Entry]]:
-    """(In a fresh process.)  Run ``runs`` in order (``simulate``, or ``METHOD[,METHOD...] loo|none``:
-    an evaluate of those methods on :data:`FLIGHTS` simulated flights) and return each first
-    call (:func:`first_calls`) with the run it came in."""
+    """(In a fresh process.)  Run ``runs`` in order (``simulate``; ``METHOD[,METHOD...] loo|none``:
+    an evaluate of those methods on :data:`FLIGHTS` simulated flights; ``stream``: the causal
+    methods' streaming forms on the first) and return each first call (:func:`first_calls`) with
+    the run it came in."""
     from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, evaluate
+    from firefly_vlp.localize import METHODS, get_localizer, is_causal
+    from firefly_vlp.localize.streaming import locate_per_epoch
     from firefly_vlp.simulate.scenario import load_scenario
 
     calls: list[tuple[str, Any, tuple]] = []
@@ -173,7 +182,12 @@ def record(runs: Sequence[str]) -> list[tuple[str, Entry]]:
             current[0] = run if run == SIMULATE else ""
             if logs is None or run == SIMULATE:
                 logs = load_scenario("paper").simulate(flights=FLIGHTS, seed=1)
-            if run != SIMULATE:
+            if run == STREAM:
+                current[0] = run
+                for method in METHODS:
+                    if is_causal(get_localizer(method)):
+                        locate_per_epoch(get_localizer(method), logs[0])
+            elif run != SIMULATE:
                 methods, mode = run.split(" ")
                 current[0] = run
                 evaluate(logs, methods.split(","), calibration=LEAVE_ONE_OUT if mode == "loo" else None)
@@ -199,10 +213,10 @@ def record_fresh(runs: Sequence[str]) -> list[tuple[str, Entry]]:
 
 
 def jobs() -> list[str]:
-    """Every job the list holds: the simulation, then each method calibrated and not."""
+    """Every job the list holds: the simulation, each method calibrated and not, the streaming."""
     from firefly_vlp.localize import METHODS
 
-    return [SIMULATE, *(job(m, calibrated) for calibrated in (True, False) for m in METHODS)]
+    return [SIMULATE, *(job(m, calibrated) for calibrated in (True, False) for m in METHODS), STREAM]
 
 
 def write(path: Path = LIST) -> dict[str, list[Entry]]:

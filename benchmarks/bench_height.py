@@ -51,8 +51,9 @@ import pandas as pd
 from _timing import real_flights  # benchmarks/ is on sys.path when a script runs
 from firefly_vlp.analysis.evaluate import LEAVE_ONE_OUT, LEAVE_ONE_OUT_NAMES, evaluate, flight_stats, score
 from firefly_vlp.analysis.testbeds import calibrated_logs, scored_logs, summary_label
+from firefly_vlp.channel_models import channel_model
 from firefly_vlp.localize import Localizer, get_localizer
-from firefly_vlp.localize.base import STATUS_DEGRADED, channel_model
+from firefly_vlp.localize.base import STATUS_DEGRADED
 from firefly_vlp.log import FlightLog
 from firefly_vlp.simulate.faults import (
     FAULTS,

@@ -75,13 +75,6 @@ import numpy as np
 from firefly_vlp.optics import Photodiode
 from firefly_vlp.testbed import FloatArray, Testbed
 
-#: The channel models an estimator can assume, named by what a calibration fits for each LED
-#: beside its gain and Lambertian order: ``lambertian``, the paper's eq. 1 alone; ``diffuse``,
-#: with the diffuse term D_i (eq. 1b); ``pattern``, with the pattern's shoulder a
-#: (:func:`led_pattern`); ``pattern-diffuse``, with both (``localize.base.channel_model``).
-LAMBERTIAN, DIFFUSE, PATTERN, PATTERN_DIFFUSE = "lambertian", "diffuse", "pattern", "pattern-diffuse"
-CHANNEL_MODELS = (LAMBERTIAN, DIFFUSE, PATTERN, PATTERN_DIFFUSE)
-
 
 def rotation_matrix(attitude_rad: FloatArray) -> FloatArray:
     """Body-to-world rotation for roll, pitch, yaw (ZYX); shape (..., 3) -> (..., 3, 3)."""

@@ -18,11 +18,10 @@ from firefly_vlp.analysis.evaluate import (
     campaign_csv_texts,
     evaluate,
 )
-from firefly_vlp.channel import LAMBERTIAN, PATTERN_DIFFUSE
+from firefly_vlp.channel_models import LAMBERTIAN, PATTERN_DIFFUSE, channel_model
 from firefly_vlp.errors import InputError
 from firefly_vlp.flight import PaperRoute
 from firefly_vlp.localize import METHODS, Estimates, get_localizer
-from firefly_vlp.localize.base import channel_model
 from firefly_vlp.log import FlightLog
 from firefly_vlp.simulate.direct_readings import DirectReadings
 from firefly_vlp.simulate.simulator import SimulationParams, simulate_flight

@@ -36,15 +36,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from firefly_vlp.channel import (
-    DIFFUSE,
-    LAMBERTIAN,
-    PATTERN,
-    PATTERN_DIFFUSE,
-    geometry,
-    leds_power_from_geometry,
-    received_power,
-)
+from firefly_vlp.channel import geometry, leds_power_from_geometry, received_power
+from firefly_vlp.channel_models import DIFFUSE, LAMBERTIAN, PATTERN, PATTERN_DIFFUSE
 from firefly_vlp.errors import InputError
 from firefly_vlp.log import FlightLog
 from firefly_vlp.optics import power_constant_w
@@ -113,14 +106,14 @@ class Calibration:
 
     @property
     def model(self) -> str:
-        """The channel model fitted (``channel.CHANNEL_MODELS``): by what this fit sets
+        """The channel model fitted (``channel_models.CHANNEL_MODELS``): by what this fit sets
         beside the gains and orders."""
         return {(False, False): LAMBERTIAN, (True, False): DIFFUSE, (False, True): PATTERN}.get(
             (bool(self.diffuse_w), bool(self.pattern_shapes)), PATTERN_DIFFUSE
         )
 
     def for_model(self, model: str) -> Calibration:
-        """The fit of channel ``model`` (a method's ``localize.base.channel_model``): this one's
+        """The fit of channel ``model`` (a method's ``channel_models.channel_model``): this one's
         or one of ``others``; this one where it carries none of that model."""
         return next((c for c in (self, *self.others) if c.model == model), self)
 

@@ -8,7 +8,7 @@
   calibrate`` writes the Lambertian and the pattern + diffuse fits), else the file's one fit;
 * :data:`LEAVE_ONE_OUT` (``loo``, the default of the demo and the benchmarks): each flight
   calibrated on all the others, never on itself, and **each method in the channel model its own
-  estimator assumes** (:func:`~firefly_vlp.localize.base.channel_model`): the paper's methods
+  estimator assumes** (:func:`~firefly_vlp.channel_models.channel_model`): the paper's methods
   (firefly, indirect-h, indirect-h-fast, pso) the paper's Lambertian eq. 1 (each LED's gain and
   order), fusion and fusion-smoother the pattern's shoulder and the diffuse term besides (channel
   ``led_pattern``, eq. 1b; what their barometer states need), each fold keeping that richer
@@ -41,9 +41,16 @@ from dataclasses import dataclass
 
 from firefly_vlp.analysis.calibrate import Calibration, fit_calibration, robust_spread
 from firefly_vlp.analysis.residuals import power_residuals
-from firefly_vlp.channel import CHANNEL_MODELS, DIFFUSE, LAMBERTIAN, PATTERN, PATTERN_DIFFUSE
+from firefly_vlp.channel_models import (
+    CHANNEL_MODELS,
+    DIFFUSE,
+    LAMBERTIAN,
+    PATTERN,
+    PATTERN_DIFFUSE,
+    channel_model,
+)
 from firefly_vlp.errors import InputError
-from firefly_vlp.localize.base import Localizer, channel_model
+from firefly_vlp.localize.base import Localizer
 from firefly_vlp.log import FlightLog
 
 #: Leave-one-flight-out, each method in the channel model it assumes (see the module docstring).

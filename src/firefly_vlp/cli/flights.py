@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from firefly_vlp import __version__
+from firefly_vlp.channel_models import channel_model
 from firefly_vlp.cli.common import (
     INPUT_SUFFIXES,
     calibration_option,
@@ -23,7 +24,7 @@ from firefly_vlp.cli.common import (
 )
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize import get_localizer, is_causal
-from firefly_vlp.localize.base import channel_model, status_summary
+from firefly_vlp.localize.base import status_summary
 from firefly_vlp.testbed import preset
 
 if TYPE_CHECKING:
@@ -63,7 +64,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from firefly_vlp.analysis.calibrate import fit_calibration
     from firefly_vlp.analysis.calibration_file import write_calibration
     from firefly_vlp.analysis.testbeds import MODEL_FITS, MODEL_WORDS
-    from firefly_vlp.channel import LAMBERTIAN
+    from firefly_vlp.channel_models import LAMBERTIAN
     from firefly_vlp.io.outputs import check_output
     from firefly_vlp.localize import METHODS
 

@@ -8,10 +8,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from firefly_vlp.channel_models import channel_model
 from firefly_vlp.cli.common import calibration_option, load_flights
 from firefly_vlp.errors import InputError
 from firefly_vlp.localize import get_localizer
-from firefly_vlp.localize.base import channel_model
 
 
 def cmd_live(args: argparse.Namespace) -> int:

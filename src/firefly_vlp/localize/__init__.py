@@ -13,7 +13,7 @@ CLI, the evaluation and the benchmarks use to their default-parameter constructo
   NOT causal (every estimate uses the whole flight), for analysing recorded flights only.
 
 :func:`is_causal` tells which is which; only causal methods stream.  Each also says which
-channel model its estimator assumes (:func:`~firefly_vlp.localize.base.channel_model`: the
+channel model its estimator assumes (:func:`~firefly_vlp.channel_models.channel_model`: the
 paper's Lambertian, or fusion's and its smoother's pattern shoulder and diffuse term), the model
 the default leave-one-flight-out calibration fits for it (:mod:`firefly_vlp.analysis.testbeds`).
 Each localizer says how it streams (its ``streaming`` method, see
@@ -27,8 +27,9 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any
 
+from firefly_vlp.channel_models import channel_model
 from firefly_vlp.errors import InputError
-from firefly_vlp.localize.base import Estimates, Localizer, channel_model, is_causal
+from firefly_vlp.localize.base import Estimates, Localizer, is_causal
 from firefly_vlp.localize.firefly import Firefly, FireflyParams
 from firefly_vlp.localize.fusion import Fusion, FusionParams
 from firefly_vlp.localize.height import HeightFilterParams

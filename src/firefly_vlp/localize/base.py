@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from firefly_vlp.channel import CHANNEL_MODELS, LAMBERTIAN, line_of_sight_power
+from firefly_vlp.channel import line_of_sight_power
 from firefly_vlp.errors import InputError
 from firefly_vlp.log import FlightLog
 from firefly_vlp.testbed import FloatArray, Testbed
@@ -157,19 +157,6 @@ def is_causal(localizer: Localizer) -> bool:
     """Whether ``localizer``'s estimate at t uses only samples at or before t (every method but
     those that say ``causal = False``, such as ``fusion-smoother``)."""
     return bool(getattr(localizer, "causal", True))
-
-
-def channel_model(localizer: Localizer) -> str:
-    """The channel model ``localizer``'s estimator assumes (one of ``channel.CHANNEL_MODELS``): the
-    one the default leave-one-flight-out calibration fits for it.  A method says so by its class
-    attribute ``channel_model`` (fusion and its smoother: ``pattern-diffuse``); one that does not
-    say, a user's own, assumes the paper's Lambertian eq. 1, as the paper's methods do."""
-    model = getattr(localizer, "channel_model", LAMBERTIAN)
-    if model not in CHANNEL_MODELS:
-        raise InputError(
-            f"method {localizer.name!r}: channel_model {model!r} is none of {', '.join(CHANNEL_MODELS)}"
-        )
-    return str(model)
 
 
 def measured(testbed: Testbed, power_w: FloatArray) -> np.ndarray:

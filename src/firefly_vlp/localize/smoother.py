@@ -163,7 +163,7 @@ class FusionSmoother:
     name: str = "fusion-smoother"
     #: An estimate at t uses samples after t: only for recorded flights (not a setting).
     causal: ClassVar[bool] = False
-    #: Fusion's filter: the channel model fusion assumes (``localize.base.channel_model``).
+    #: Fusion's filter: the channel model fusion assumes (``channel_models.channel_model``).
     channel_model: ClassVar[str] = Fusion.channel_model
 
     def locate(self, log: FlightLog) -> Estimates:

@@ -10,7 +10,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from firefly_vlp.channel import PATTERN_DIFFUSE
+from firefly_vlp.channel_models import PATTERN_DIFFUSE
 from firefly_vlp.localize.base import Estimates
 from firefly_vlp.localize.fusion.filter import FusionFilter, FusionFix
 from firefly_vlp.localize.fusion.params import FusionParams
@@ -36,7 +36,7 @@ class Fusion:
     params: FusionParams = field(default_factory=FusionParams)
     name: str = "fusion"
     #: The LEDs' model the filter's barometer states need (``FusionParams.baro_states``): what
-    #: the default calibration fits for it (``localize.base.channel_model``).
+    #: the default calibration fits for it (``channel_models.channel_model``).
     channel_model: ClassVar[str] = PATTERN_DIFFUSE
 
     def locate(self, log: FlightLog) -> Estimates:

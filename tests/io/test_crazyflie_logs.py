@@ -16,6 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_io import assert_same_flight
 
+from firefly_vlp.analysis.tilt import attitude_motion_correlation
 from firefly_vlp.channel import rotation_matrix
 from firefly_vlp.cli import main
 from firefly_vlp.errors import InputError
@@ -503,6 +504,16 @@ def flow_flight(usd_folder: Path, tmp_path_factory: pytest.TempPathFactory) -> t
     return out, buffer.getvalue()
 
 
+def test_usd_flight_attitudes_tilt_where_it_accelerates(flow_flight: tuple[Path, str]) -> None:
+    """Bitcraze's uSD flight: the attitude from its IMU and the motion capture's both tilt the
+    thrust where the motion capture's second derivative says it accelerates (+0.97 / +0.98 and
+    +0.98 / +0.99 in x / y; the paper's attitude mapping mirrored y: −0.98)."""
+    log = read_flight(flow_flight[0])
+    for attitude in (log.attitude, log.truth_attitude):
+        cx, cy = attitude_motion_correlation(log, attitude)
+        assert cx > 0.9 and cy > 0.9, (cx, cy)
+
+
 def test_converted_usd_flight_keeps_the_raw_samples(usd_folder: Path, flow_flight: tuple[Path, str]) -> None:
     out, printed = flow_flight
     assert "motion capture aligned" in printed and "residual RMS" in printed
@@ -517,11 +528,11 @@ def test_converted_usd_flight_keeps_the_raw_samples(usd_folder: Path, flow_fligh
     assert np.array_equal(log.gyroscope.t_s, gyro[:, 0] / 1e6)
     assert np.array_equal(log.gyroscope.values, np.radians(gyro[:, 1:4]))
     # Acceleration: body frame in g with gravity -> world frame m/s² without; undo it with the
-    # log's own attitude (the mapping's frame undone: roll = -pitch', pitch = -roll', yaw = yaw' + 90°).
+    # log's own attitude (the default mapping's frame leaves it as it is).
     assert np.array_equal(log.acceleration.t_s, acc[:, 0] / 1e6)
     att = log.attitude.values
     k = np.maximum(np.searchsorted(log.attitude.t_s, log.acceleration.t_s, side="right") - 1, 0)
-    att_log = np.stack([-att[k, 1], -att[k, 0], att[k, 2] + np.pi / 2], axis=-1)
+    att_log = att[k]
     world = log.acceleration.values + np.array([0.0, 0.0, STANDARD_GRAVITY_MPS2])
     body_g = np.einsum("nji,nj->ni", rotation_matrix(att_log), world) / STANDARD_GRAVITY_MPS2
     assert np.allclose(body_g, acc[:, 1:4], rtol=0, atol=1e-12)
@@ -611,8 +622,8 @@ def test_body_frame_acceleration_with_gravity_becomes_world_frame_without() -> N
     log = flight_from_samples(samples, LogMapping(), name="rest", where="test")
     assert log.acceleration is not None and log.attitude is not None
     assert np.allclose(log.acceleration.values, 0.0, atol=1e-12)
-    # The paper's frame: roll' = pitch (as logged), pitch' = -roll, yaw' = yaw - 90°.
-    assert np.allclose(np.degrees(log.attitude.values[0]), [legacy[1], -legacy[0], legacy[2] - 90.0])
+    # The true attitude: stabilizer.pitch's legacy sign undone, the frame's attitude as it is.
+    assert np.allclose(np.degrees(log.attitude.values[0]), attitude_deg)
 
 
 def test_convert_refuses_an_output_named_like_an_input(

@@ -100,8 +100,8 @@ def test_sample_conversion_is_the_mappings_and_inverts() -> None:
         np.testing.assert_allclose(exact, getattr(log, stream).values, rtol=0, atol=1e-12)
     roll, pitch, yaw = 0.1, 0.2, 0.3
     logged = to_logged(mapping, "attitude", sources["attitude"], np.array([[roll, pitch, yaw]]))[0]
-    # The paper's logs: roll' = pitch, pitch' = -roll, yaw' = yaw - 90 (degrees, pitch as logged).
-    np.testing.assert_allclose(logged, np.degrees([-pitch, roll, yaw]) + np.array([0, 0, 90]))
+    # The Firefly logs' frame: the attitude as logged, but stabilizer.pitch's inverted sign.
+    np.testing.assert_allclose(logged, np.degrees([roll, -pitch, yaw]))
     np.testing.assert_allclose(position_to_log_frame(mapping, np.array([1.5, 0.5, 1.2])), [0.5, -0.5, 1.0])
 
 

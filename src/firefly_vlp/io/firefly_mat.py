@@ -14,9 +14,11 @@ table      columns                            rate    meaning
 Time is the Crazyflie clock in ms.  Each column is the Crazyflie log variable it records
 (:data:`MAT_VARIABLES`: ``Pr1`` is ``PD_ADC.Pr_1``, ``asl`` is ``baro.asl``, ...), and the
 variables reach the FlightLog through a :class:`~firefly_vlp.io.mapping.LogMapping`, by
-default the Firefly deck's: the paper's analysis maps the log to the testbed frame as
-p = (1 + x, 1 + y, 0.2 + z) and the attitude as roll' = pitch, pitch' = −roll,
-yaw' = yaw − 90° (the log's yaw starts near 90°), so the take-off pad is at 0.2 m.
+default the Firefly deck's: the log reaches the testbed frame as p = (1 + x, 1 + y, 0.2 + z), as
+the paper's analysis maps it, so the take-off pad is at 0.2 m, and the attitude is the log's own
+(``stabilizer.pitch``'s legacy sign undone; the log's yaw starts near 90°).  The paper's analysis
+mapped the attitude as roll' = pitch, pitch' = −roll, yaw' = yaw − 90°, a mirror of the tilt that
+the flights' own motion contradicts (:mod:`~firefly_vlp.io.mapping`).
 """
 
 from __future__ import annotations

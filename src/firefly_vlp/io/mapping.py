@@ -14,8 +14,16 @@ log ``acc.x/y/z``).  A stream none of whose sources is in the log is absent (a p
 How samples become the streams (units, attitude sign, body-frame acceleration, the
 frame) is :mod:`~firefly_vlp.io.mapped_flight`.
 
-The paper's analysis of the Firefly logs is this default: origin (1, 1, 0.2), axes unchanged,
-roll' = pitch, pitch' = −roll, yaw' = yaw − 90° (with the legacy sign: ``-pitch, -roll, yaw``).
+The Firefly logs' frame is this default: origin (1, 1, 0.2), axes unchanged, and so the
+attitude unchanged too (the true ZYX roll, pitch, yaw of the log's frame, once ``legacy_pitch``
+has undone the Crazyflie's inverted ``stabilizer.pitch``).  The paper's analysis mapped the
+attitude as roll' = pitch, pitch' = −roll, yaw' = yaw − 90° (as logged): that turns the tilt by
+90° *and mirrors it*, and a mirror is no rotation.  The data say so: a quadrotor accelerates
+sideways by tilting its thrust, g·(u_x, u_y)/u_z with u its up axis, and against the truth's
+second derivative that acceleration correlates +0.91 to +0.96 in x and +0.86 to +0.95 in y on
+the eight real flights with the attitude unchanged, but −0.91 to −0.95 in x under the paper's
+mapping; on Bitcraze's uSD flight +0.97 / +0.98 (the attitude from its IMU; the motion capture's
+own +0.98 / +0.99) unchanged, +0.97 / −0.98 under it (``benchmarks/bench_attitude.py``).
 
 For a live session::
 
@@ -87,14 +95,18 @@ class FrameMapping:
     """The log's frame in the testbed frame (see the module docstring).
 
     ``axes[i]`` is the log axis (``x``, ``-y``, ...) that becomes testbed axis i;
-    ``attitude_axes[i]`` the log angle (``roll``, ``-pitch``, ...) that becomes angle i;
+    ``attitude_axes[i]`` the log angle (``roll``, ``-pitch``, ...) that becomes angle i, and
+    ``yaw_offset_deg`` is added to the yaw: axes turned by a yaw θ keep roll and pitch as they
+    are and add θ to the yaw (R' = Rz(θ)·R), so the attitude axes stay ``roll, pitch, yaw``
+    unless the log's own angles follow another convention (a swap of roll and pitch is a turn of
+    the body frame, true to first order in the tilt only; a single sign flip is a mirror);
     ``takeoff_height_m`` is the photodiode's height on the take-off pad, when known.
     """
 
     origin_m: tuple[float, float, float] = (1.0, 1.0, 0.2)
     axes: tuple[str, str, str] = ("x", "y", "z")
-    attitude_axes: tuple[str, str, str] = ("-pitch", "-roll", "yaw")
-    yaw_offset_deg: float = -90.0
+    attitude_axes: tuple[str, str, str] = ("roll", "pitch", "yaw")
+    yaw_offset_deg: float = 0.0
     takeoff_height_m: float | None = 0.2
 
     def __post_init__(self) -> None:

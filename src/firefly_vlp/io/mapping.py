@@ -25,6 +25,22 @@ the eight real flights with the attitude unchanged, but −0.91 to −0.95 in x 
 mapping; on Bitcraze's uSD flight +0.97 / +0.98 (the attitude from its IMU; the motion capture's
 own +0.98 / +0.99) unchanged, +0.97 / −0.98 under it (``benchmarks/bench_attitude.py``).
 
+The tilts are a few degrees, so the powers cannot tell the two apart (the calibrated model's
+residual spread at the true pose on epochs tilted beyond 3° is the same to three decimals either
+way), and the estimates move by tenths of a centimetre, mostly against the correct sign: the old,
+mirrored tilt was the lucky one.  Same run (``benchmarks/bench_height.py``, mean / macro-max /
+height MAE cm, old mapping -> this one): fusion under ``--calibration loo-pattern-diffuse``
+12.39 / 29.22 / 7.61 -> 12.50 / 29.37 / 7.66, ``loo`` 14.26 -> 14.33, uncalibrated 19.75 ->
+19.88; the smoother 13.28 -> 13.50, 14.40 -> 14.71, 17.89 -> 18.07; Firefly 26.55 -> 26.51,
+18.74 -> 18.88, 22.03 -> 22.17; Indirect-H 29.07 -> 28.90, 39.88 -> 40.26, uncalibrated equal;
+the uSD flight lit (``--part usd``, seeds 1-3, mean / height MAE) uncalibrated fusion 29.44 /
+17.40 -> 29.61 / 17.44, Firefly 30.70 -> 30.85; LEDs known, fusion 22.43 -> 22.47, Firefly
+21.07 -> 21.16; issue 17's faults within ±0.04 of their ratios.  With the tilt zeroed instead,
+fusion's calibrations give 12.46 (``loo-pattern-diffuse``) and 14.32 (``loo``): between the
+two signs.  It is kept for what it is, the drone's true tilt: a Crazyflie of one's own would
+otherwise get a mirrored one, and a model that uses the tilt as the thrust's direction (the
+sideways acceleration) needs its sign.
+
 For a live session::
 
     mapping = load_mapping(path_or_None)            # the Firefly deck's default for None

@@ -106,9 +106,10 @@ def test_real_log_reads_in_testbed_frame_and_si_units(flights_dir: Path, flight:
     assert np.array_equal(log.acceleration.values, acc[: n["acceleration"], 1:] * STANDARD_GRAVITY_MPS2)
     assert np.array_equal(log.truth.values, xyz[: n["truth"], 1:4] + np.array(LOG_ORIGIN_M))
     rpy = np.radians(xyz[: n["attitude"], 4:7])
-    assert np.allclose(log.attitude.values[:, 0], rpy[:, 1], rtol=0, atol=1e-12)
-    assert np.allclose(log.attitude.values[:, 1], -rpy[:, 0], rtol=0, atol=1e-12)
-    assert np.allclose(log.attitude.values[:, 2], rpy[:, 2] - np.pi / 2, rtol=0, atol=1e-12)
+    # The attitude as logged, but stabilizer.pitch's inverted legacy sign (io.mapping).
+    assert np.allclose(log.attitude.values[:, 0], rpy[:, 0], rtol=0, atol=1e-12)
+    assert np.allclose(log.attitude.values[:, 1], -rpy[:, 1], rtol=0, atol=1e-12)
+    assert np.allclose(log.attitude.values[:, 2], rpy[:, 2], rtol=0, atol=1e-12)
     assert np.array_equal(log.barometer.values[:, 0], asl[:, 1])
 
     # Plausible physical magnitudes in SI units.

@@ -32,21 +32,16 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
 
 from firefly_vlp.channel import geometry, leds_power_from_geometry, received_power
+from firefly_vlp.channel_models import DIFFUSE, LAMBERTIAN, PATTERN, PATTERN_DIFFUSE
 from firefly_vlp.errors import InputError
-from firefly_vlp.io.outputs import write_file
-from firefly_vlp.io.tables import read_toml
-from firefly_vlp.io.toml_write import dumps as toml_dumps
 from firefly_vlp.log import FlightLog
 from firefly_vlp.optics import power_constant_w
 from firefly_vlp.testbed import FloatArray, Testbed
-
-FORMAT = "firefly-vlp calibration 1"
 
 #: A gain whose standard error exceeds this fraction of it is "poorly determined".
 POOR_GAIN_REL_SE = 0.10
@@ -58,6 +53,12 @@ POOR_READINGS = 50
 JACKKNIFE_MIN_FLIGHTS = 3
 #: 1.4826 · MAD estimates the standard deviation of a normal sample, robust to outliers.
 MAD_TO_STD = 1.4826
+
+
+def robust_spread(residuals: FloatArray) -> float:
+    """1.4826 · MAD of ``residuals``: their standard deviation if normal, robust to outliers."""
+    r = np.asarray(residuals, dtype=float)
+    return MAD_TO_STD * float(np.median(np.abs(r - np.median(r))))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -89,7 +90,11 @@ class LedFit:
 class Calibration:
     """Per-LED gains, Lambertian orders and diffuse terms (W, channel eq. 1b; empty: a
     calibration that leaves them as the testbed has them), the flights they were fitted on, and
-    (when asked for, :func:`fit_calibration` ``quality=True``) each LED's fit quality."""
+    (when asked for, :func:`fit_calibration` ``quality=True``) each LED's fit quality.
+
+    ``others``: fits of other channel models on the same flights (``firefly calibrate`` fits
+    the pattern + diffuse model beside the Lambertian), each for the methods whose estimator
+    assumes that model (:meth:`for_model`); :meth:`apply` applies this one's."""
 
     gains: tuple[float, ...]
     lambertian_orders: tuple[float, ...]
@@ -97,8 +102,27 @@ class Calibration:
     fit: tuple[LedFit, ...] = ()
     diffuse_w: tuple[float, ...] = ()
     pattern_shapes: tuple[float, ...] = ()
+    others: tuple[Calibration, ...] = ()
+
+    @property
+    def model(self) -> str:
+        """The channel model fitted (``channel_models.CHANNEL_MODELS``): by what this fit sets
+        beside the gains and orders."""
+        return {(False, False): LAMBERTIAN, (True, False): DIFFUSE, (False, True): PATTERN}.get(
+            (bool(self.diffuse_w), bool(self.pattern_shapes)), PATTERN_DIFFUSE
+        )
+
+    def for_model(self, model: str) -> Calibration:
+        """The fit of channel ``model`` (a method's ``channel_models.channel_model``): this one's
+        or one of ``others``; this one where it carries none of that model."""
+        return next((c for c in (self, *self.others) if c.model == model), self)
 
     def __post_init__(self) -> None:
+        fits = (self, *self.others)
+        if any(c.others for c in self.others) or len({c.model for c in fits}) != len(fits):
+            raise InputError("calibration: one fit per channel model, none nested")
+        if any(len(c.gains) != len(self.gains) for c in self.others):
+            raise InputError("calibration: every channel model's fit has one entry per LED")
         if len(self.gains) != len(self.lambertian_orders):
             raise InputError("calibration: gains and lambertian_orders differ in length")
         if not all(np.isfinite(self.gains)) or min(self.gains) <= 0:
@@ -222,7 +246,7 @@ def _gauss_newton_se(
     jac = np.column_stack(
         [(residual(theta + h * e) - r) / h for h, e in zip(steps, np.eye(len(theta)), strict=True)]
     )
-    spread = MAD_TO_STD * float(np.median(np.abs(r - np.median(r))))
+    spread = robust_spread(r)
     try:
         cov = spread**2 * np.linalg.inv(jac.T @ jac)
     except np.linalg.LinAlgError:
@@ -252,7 +276,7 @@ def _led_fit(
     warning = f"LED {i + 1} poorly determined: {'; '.join(reasons)}" if reasons else ""
     return LedFit(
         readings=len(r),
-        residual_log_spread=MAD_TO_STD * float(np.median(np.abs(r - np.median(r)))),
+        residual_log_spread=robust_spread(r),
         gain_rel_se=gain_rel_se,
         order_se=order_se,
         se_method=se_method,
@@ -328,72 +352,3 @@ def fit_calibration(
         diffuse_w=tuple(diffuse) if fit_diffuse else (),
         pattern_shapes=tuple(shapes) if fit_pattern else (),
     )
-
-
-def write_calibration(calibration: Calibration, path: str | Path, *, force: bool = False) -> Path:
-    """Write ``calibration`` as TOML (whole or not at all; an existing file only with ``force``)."""
-    table = {
-        "format": FORMAT,
-        "flights": list(calibration.flights),
-        "led": [
-            {"gain": g, "lambertian_order": m}
-            | ({"diffuse_w": d} if calibration.diffuse_w else {})
-            | ({"pattern_shape": a} if calibration.pattern_shapes else {})
-            for g, m, d, a in zip(
-                calibration.gains,
-                calibration.lambertian_orders,
-                calibration.diffuse_w or [0.0] * len(calibration.gains),
-                calibration.pattern_shapes or [0.0] * len(calibration.gains),
-                strict=True,
-            )
-        ],
-    }
-    if calibration.fit:
-        table["fit"] = [{k: v for k, v in dataclasses.asdict(f).items() if v == v} for f in calibration.fit]
-    return write_file(Path(path), toml_dumps(table), force=force)
-
-
-def read_calibration(path: str | Path) -> Calibration:
-    """Read a calibration written by :func:`write_calibration`."""
-    path = Path(path)
-    table = read_toml(path, missing=f"{path}: no such calibration file", format_name=FORMAT)
-    unknown = sorted(set(table) - {"format", "flights", "led", "fit"})
-    if unknown:
-        raise InputError(f"{path}: unknown key {unknown[0]!r}")
-    leds = table.get("led")
-    if not isinstance(leds, list) or not all(isinstance(led, dict) for led in leds):
-        raise InputError(f"{path}: needs [[led]] tables with gain and lambertian_order")
-    with_diffuse = bool(leds) and "diffuse_w" in leds[0]
-    with_shape = bool(leds) and "pattern_shape" in leds[0]
-    keys = {"gain", "lambertian_order"} | ({"diffuse_w"} if with_diffuse else set())
-    keys |= {"pattern_shape"} if with_shape else set()
-    for k, led in enumerate(leds):
-        if set(led) != keys:
-            raise InputError(f"{path}: led {k + 1} must have exactly {', '.join(sorted(keys))}, as led 1")
-        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in led.values()):
-            raise InputError(f"{path}: led {k + 1}: {', '.join(sorted(keys))} must be numbers")
-    return Calibration(
-        gains=tuple(float(led["gain"]) for led in leds),
-        lambertian_orders=tuple(float(led["lambertian_order"]) for led in leds),
-        flights=tuple(str(f) for f in table.get("flights", [])),
-        fit=_read_fit(path, table.get("fit", [])),
-        diffuse_w=tuple(float(led["diffuse_w"]) for led in leds) if with_diffuse else (),
-        pattern_shapes=tuple(float(led["pattern_shape"]) for led in leds) if with_shape else (),
-    )
-
-
-def _read_fit(path: Path, entries: object) -> tuple[LedFit, ...]:
-    """The optional ``[[fit]]`` tables of a calibration file (fit quality, one per LED)."""
-    if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
-        raise InputError(f"{path}: fit must be [[fit]] tables")
-    fields = {f.name: f.type for f in dataclasses.fields(LedFit)}
-    out = []
-    for k, entry in enumerate(entries):
-        unknown = sorted(set(entry) - set(fields))
-        if unknown:
-            raise InputError(f"{path}: fit {k + 1}: unknown key {unknown[0]!r}")
-        try:
-            out.append(LedFit(**{"order_se": float("nan"), "warning": "", **entry}))
-        except TypeError as exc:
-            raise InputError(f"{path}: fit {k + 1}: {exc}") from None
-    return tuple(out)

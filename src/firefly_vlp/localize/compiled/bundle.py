@@ -2,13 +2,13 @@
 target and shipped as package data (:data:`BUNDLE`), so that a fresh install's first run loads
 its kernels instead of compiling them (about 30 s of one core's CPU otherwise).
 
-Each kernel (made by :mod:`.model`'s decorator) looks a new signature up in numba's on-disk cache first, as
-before; where that misses, :class:`BundledCache` takes the kernel's compiled library from the
-bundle, where the bundle holds it and this host can run it:
+Each kernel (made by :mod:`.model`'s decorator) looks a new signature up in numba's on-disk
+cache first, as before; where that misses, :class:`BundledCache` takes the kernel's compiled
+library from the bundle, where the bundle holds it and this host can run it:
 
 - the bundle was built with this install's numba, llvmlite, Python (implementation, version,
   ABI) and numpy (major.minor), for this process's target triple, and with numba's code
-  settings of this process (its optimisation level, bounds checks, debug info);
+  settings of this process (optimisation level, bounds checks, debug info, fastmath, AVX);
 - the CPU the bundle was built for asks only for features this host's CPU has (llvmlite's host
   features; AVX not turned off in numba), and numba is not told another CPU
   (``NUMBA_CPU_NAME``/``NUMBA_CPU_FEATURES``);
@@ -17,7 +17,9 @@ bundle, where the bundle holds it and this host can run it:
   its function's byte code and closure hash as numba's own cache key has them.
 
 Otherwise the kernel compiles as it always did (and numba caches it on disk): a bundle that
-does not match is ignored, never half-used, and one that cannot be read is the same as none.
+does not match this install or CPU is ignored whole, a kernel built from other sources is
+compiled (the bundle's others, from today's sources, still load), and a bundle or a member
+that cannot be read is the same as none.
 Code from the bundle is not written to numba's cache, which keeps code compiled on this host.
 ``FIREFLY_KERNEL_BUNDLE=0`` (``no``, ``off``, ``false``) turns the bundle off; a path in it
 loads that file instead of the package's (for tests).  :func:`refusal` says why a bundle is

@@ -88,7 +88,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--method", required=True, help=f"one of: {', '.join(METHODS)} {NON_CAUSAL_NOTE}")
     _mapping_options(p)
     p.add_argument("--out", required=True, help="estimates CSV to write (t_s,x_m,y_m,z_m,...)")
-    p.add_argument("--calibration", help="a CAL.toml from `firefly calibrate`")
+    p.add_argument(
+        "--calibration",
+        help="a CAL.toml from `firefly calibrate` (the method gets the file's fit of the channel model "
+        "it assumes, where the file carries it)",
+    )
     p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_locate)
 
@@ -114,10 +118,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="folder for table.md, summary.csv and flights.csv")
     p.add_argument(
         "--calibration",
-        help="a CAL.toml from `firefly calibrate`, or `loo` for "
-        "leave-one-flight-out calibration (each flight calibrated on the others; `loo-diffuse`: "
-        "with each LED's diffuse term fitted too, channel eq. 1b; `loo-pattern`: with each LED's "
-        "pattern shoulder fitted too, channel led_pattern; `loo-pattern-diffuse`: with both)",
+        help="a CAL.toml from `firefly calibrate`, or `loo` for leave-one-flight-out calibration "
+        "(each flight calibrated on the others), each method in the channel model its estimator "
+        "assumes: firefly, indirect-h, indirect-h-fast and pso the paper's Lambertian (each LED's "
+        "gain and order), fusion and fusion-smoother each LED's pattern shoulder and diffuse term "
+        "too; or every method in one model: `loo-lambertian`, `loo-diffuse` (gains, orders and "
+        "diffuse terms, channel eq. 1b), `loo-pattern` (and pattern shoulders, channel "
+        "led_pattern), `loo-pattern-diffuse` (both)",
     )
     p.add_argument(
         "--report",
@@ -167,7 +174,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "calibrate",
-        help="fit per-LED gain and Lambertian order (and diffuse term) on flights with truth",
+        help="fit per-LED gain and Lambertian order on flights with truth, and beside them the pattern "
+        "shoulder and diffuse term fusion assumes",
         epilog="example: firefly calibrate logcurve_t1.mat logcurve_t2.mat --out cal.toml",
     )
     p.add_argument("flights", nargs="+", help="flights with ground truth")
@@ -185,6 +193,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--pattern",
         action="store_true",
         help="fit each LED's pattern shoulder too (|cos ψ|^m·exp(a·(1 − |cos ψ|)²), channel led_pattern)",
+    )
+    p.add_argument(
+        "--lambertian-only",
+        action="store_true",
+        help="one fit for every method: the Lambertian's gains and orders (as --gain-only, --diffuse "
+        "and --pattern write one fit: theirs). By default the file carries a second fit, each LED's "
+        "gain, order, pattern shoulder and diffuse term, which `--calibration CAL.toml` gives the "
+        "methods assuming that model (fusion, fusion-smoother)",
     )
     p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_calibrate)
@@ -252,7 +268,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="MAP.toml",
         help="which log variable is which stream (default: the Firefly deck's)",
     )
-    p.add_argument("--calibration", help="a CAL.toml from `firefly calibrate`")
+    p.add_argument(
+        "--calibration",
+        help="a CAL.toml from `firefly calibrate` (the method gets the file's fit of the channel model "
+        "it assumes, where the file carries it)",
+    )
     p.add_argument(
         "--takeoff-height", type=float, help="photodiode height on the pad, m (default: the mapping's, 0.2)"
     )

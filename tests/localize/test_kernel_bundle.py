@@ -82,8 +82,9 @@ def _shipped() -> dict[str, Any]:
     return manifest
 
 
-def _tampered(tmp_path: Path, change: Any) -> Path:
-    """A copy of the shipped bundle whose manifest ``change(manifest)`` edited."""
+def _tampered(tmp_path: Path, change: Any, broken: str = "") -> Path:
+    """A copy of the shipped bundle whose manifest ``change(manifest)`` edited, and whose member
+    ``broken`` (if any) is cut short."""
     path = tmp_path / "kernels.zip"
     with zipfile.ZipFile(bundle.BUNDLE) as original, zipfile.ZipFile(path, "w") as copy:
         for info in original.infolist():
@@ -92,6 +93,8 @@ def _tampered(tmp_path: Path, change: Any) -> Path:
                 manifest = json.loads(data)
                 change(manifest)
                 data = json.dumps(manifest).encode()
+            if info.filename == broken:
+                data = data[: len(data) // 2]
             copy.writestr(info, data)
     return path
 
@@ -111,7 +114,7 @@ def test_a_fresh_process_on_an_empty_cache_loads_every_kernel_and_compiles_none(
     assert list(tmp_path.rglob("*.nb[ic]")) == []  # the bundle's code is not written to the cache
 
 
-def test_a_kernel_from_other_sources_is_refused_and_compiles_to_the_same_bits(tmp_path: Path) -> None:
+def test_a_kernel_from_other_sources_or_unreadable_is_compiled_to_the_same_bits(tmp_path: Path) -> None:
     manifest = _shipped()
     if bundle.refusal() is not None:
         pytest.skip(f"the bundle is refused here: {bundle.refusal()}")
@@ -120,13 +123,18 @@ def test_a_kernel_from_other_sources_is_refused_and_compiles_to_the_same_bits(tm
     def edit(manifest: dict[str, Any]) -> None:
         manifest["sources"][CHANNEL_FILE] = "0" * 64
 
+    (member,) = [k["member"] for k in manifest["kernels"] if k["function"].endswith("._channel_powers")]
     other = _tampered(tmp_path, edit)
+    (tmp_path / "broken").mkdir()
+    broken = _tampered(tmp_path / "broken", lambda manifest: None, broken=member)
     served = _probe("channel", tmp_path / "served")
     compiled = _probe("channel", tmp_path / "compiled", str(other))
+    unreadable = _probe("channel", tmp_path / "unreadable", str(broken))
     assert served["compiled"] == []  # from the bundle: built for its portable target
-    assert compiled["compiled"][0] == "_channel_powers"  # refused: compiled here, as before (and
-    # the functions numba compiles inside it: numpy's, the channel's)
-    assert compiled["digest"] == served["digest"]  # the same bits
+    for found in (compiled, unreadable):
+        assert found["compiled"][0] == "_channel_powers"  # refused: compiled here, as before (and
+        # the functions numba compiles inside it: numpy's, the channel's)
+        assert found["digest"] == served["digest"]  # the same bits
     assert list((tmp_path / "compiled").rglob("*.nbi"))  # and cached on disk as before
 
 

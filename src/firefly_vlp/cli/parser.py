@@ -122,7 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
         "(each flight calibrated on the others), each method in the channel model its estimator "
         "assumes: firefly, indirect-h, indirect-h-fast and pso the paper's Lambertian (each LED's "
         "gain and order), fusion and fusion-smoother each LED's pattern shoulder and diffuse term "
-        "too; or every method in one model: `loo-lambertian`, `loo-diffuse` (gains, orders and "
+        "too (in each fold whose training flights they fit 10 %% better than the Lambertian, else "
+        "the Lambertian); or every method in one model: `loo-lambertian`, `loo-diffuse` (gains, orders and "
         "diffuse terms, channel eq. 1b), `loo-pattern` (and pattern shoulders, channel "
         "led_pattern), `loo-pattern-diffuse` (both)",
     )

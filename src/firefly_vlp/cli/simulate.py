@@ -76,7 +76,11 @@ SIMULATED_NOTE = (
     "Ideal LEDs: the simulated campaign flies the paper's testbed as the paper models it (Lambertian "
     "order 14, equal gains, no loss of the on-board FFT at 240 and 480 Hz). With such LEDs Firefly "
     "and Indirect-H come out close; the real LEDs are neither Lambertian nor equal, and on the real "
-    "flights Firefly is far ahead. To simulate the real LEDs: firefly evaluate --scenario firefly-logs."
+    "flights Firefly is far ahead. To simulate the real LEDs: firefly evaluate --scenario firefly-logs. "
+    "Fusion is calibrated in its own channel model, each LED's pattern shoulder and diffuse term, as "
+    "on the real flights: through this receiver chain the other LEDs' leakage reads as a diffuse term "
+    "that a constant cannot follow, which costs fusion here (every method Lambertian: --calibration "
+    "loo-lambertian)."
 )
 
 #: Beside the real-flight table: how the paper's rows differ from ours.

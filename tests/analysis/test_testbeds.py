@@ -158,3 +158,9 @@ def test_a_fold_keeps_the_richer_model_only_where_its_own_training_flights_ask_f
     )
     assert again["fusion"][0].testbed == scored["fusion"][0].testbed
     assert labels_again["fusion"][0] == labels["fusion"][0] == "loo-pattern-diffuse"
+
+
+def test_a_methods_flights_calibrations_in_one_phrase() -> None:
+    assert testbeds.summary_label(["loo-lambertian"] * 3) == "loo-lambertian"
+    mixed = ["loo-pattern-diffuse", "loo-lambertian", "loo-pattern-diffuse"]
+    assert testbeds.summary_label(mixed) == "loo-pattern-diffuse on 2 flights, loo-lambertian on 1 flight"

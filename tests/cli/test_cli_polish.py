@@ -119,6 +119,15 @@ def test_calibrate_prints_and_stores_the_fit_quality(
     assert "diffuse_w" not in table["led"][0] and [m["name"] for m in table["model"]] == ["pattern-diffuse"]
     assert all({"diffuse_w", "pattern_shape"} <= set(led) for led in table["model"][0]["led"])
     assert len(table["model"][0]["fit"]) == 4
+    # --lambertian-only with a fit of another kind: one clear line, exit 2, the file untouched.
+    before = out.read_bytes()
+    assert (
+        main(
+            ["calibrate", str(flight_folder), "--out", str(out), "--lambertian-only", "--diffuse", "--force"]
+        )
+        == 2
+    )
+    assert "--lambertian-only" in capsys.readouterr().err and out.read_bytes() == before
     # --diffuse: each LED's diffuse term (channel eq. 1b) fitted, printed and stored too.
     assert main(["calibrate", str(flight_folder), "--out", str(out), "--diffuse", "--force"]) == 0
     printed = capsys.readouterr()

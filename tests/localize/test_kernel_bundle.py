@@ -177,3 +177,19 @@ def test_the_warm_up_starts_no_child_for_kernels_the_bundle_serves(
     monkeypatch.setattr(warmup, "_cores", lambda: 4)
     assert warmup.to_compile(warmup_kernels.jobs()) == []
     assert warmup.start(["firefly", "fusion"], calibrated=True, simulates=True) is None
+
+
+def test_kernels_run_as_plain_python_with_numba_off(tmp_path: Path) -> None:
+    """``NUMBA_DISABLE_JIT=1`` (numba's switch for debugging and coverage) gives plain functions,
+    which the bundle leaves as they are: the kernels import and run."""
+    code = (
+        "import numpy as np\n"
+        "from firefly_vlp.localize.fusion import kernels\n"
+        "x = np.array([0.0, 0.0, 2.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]); cov = np.eye(9) * 0.01\n"
+        "kernels.keep_in_room(x, cov, np.zeros(3), np.full(3, 2.0))\n"
+        "print(type(kernels.keep_in_room).__name__, x[2] <= 2.0, x[5])\n"
+    )
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1", "NUMBA_CACHE_DIR": str(tmp_path)}
+    done = run_command([sys.executable, "-c", code], timeout_s=120, env=env)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["function", "True", "0.0"]

@@ -7,6 +7,7 @@ import importlib
 from pathlib import Path
 
 import numba
+import pytest
 
 from firefly_vlp.localize.compiled.cache import kernel_dependencies, kernel_sources, purge_stale_kernels
 from firefly_vlp.localize.compiled.model import HELPERS
@@ -133,3 +134,29 @@ def test_a_cache_from_other_sources_is_removed_and_one_from_these_kept(tmp_path:
     (root / "channel.py").write_text("def f(x):\n    return 2 * x\n")  # a callee edited alone
     assert purge_stale_kernels(root)
     assert _kept(fresh) == {"alone"}  # every file that imports the channel, through the model too
+
+
+def test_a_cache_under_numba_cache_dir_is_checked_in_that_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With ``NUMBA_CACHE_DIR`` numba caches a file's functions in its own folder for the file's
+    directory there: a stale one is removed there, and that folder keeps its own record (a run
+    without the variable, which checks the package's ``__pycache__``, does not vouch for it)."""
+    from numba.core.caching import _CacheLocator
+
+    root = _package(tmp_path / "pkg")
+    numba_dir = tmp_path / "numba-cache"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(numba_dir))
+    folder = numba_dir / _CacheLocator.get_suitable_cache_subpath(str(root / "kernels.py"))
+    folder.mkdir(parents=True)
+    cached = [folder / f"{stem}.k-1.py311.nbi" for stem in ("kernels", "leaf", "alone")]
+    assert purge_stale_kernels(root)  # no record there yet
+    for f in cached:
+        f.write_bytes(b"cached")
+    assert not purge_stale_kernels(root) and all(f.exists() for f in cached)
+    monkeypatch.delenv("NUMBA_CACHE_DIR")
+    (root / "leaf.py").write_text("from .model import jit\n\ny = 1\n")
+    assert purge_stale_kernels(root)  # the package's own cache, checked without the variable
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(numba_dir))
+    assert purge_stale_kernels(root)  # the folder's record is its own: the edit is seen there too
+    assert [f.exists() for f in cached] == [True, False, True]

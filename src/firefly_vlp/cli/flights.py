@@ -68,6 +68,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from firefly_vlp.io.outputs import check_output
     from firefly_vlp.localize import METHODS
 
+    if args.lambertian_only and (args.gain_only or args.diffuse or args.pattern):
+        raise InputError(
+            "--lambertian-only is the Lambertian's gains and orders alone: not with --gain-only, "
+            "--diffuse or --pattern (each of which writes one fit of its own)"
+        )
     out = check_output(args.out, "file", inputs=args.flights, force=args.force)
     logs = load_flights(args.flights, args)
     calibration = fit_calibration(

@@ -24,6 +24,8 @@ import importlib.util
 import json
 import os
 import platform
+import sys
+import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar
@@ -42,9 +44,17 @@ _SOURCES: list[str] = []
 
 
 def _sources() -> str:
-    """What a cached value was computed with: the package's sources, numpy, numba, the machine."""
+    """What a cached value was computed with: the package's sources, numpy, numba, Python, the
+    machine (its architecture, the CPU features numpy picks its kernels by, the C library: a
+    cache folder shared between hosts keeps each host's values apart)."""
     if not _SOURCES:
-        digest = hashlib.sha256(f"{np.__version__} {platform.machine()}".encode())
+        try:
+            from numpy._core._multiarray_umath import __cpu_features__ as features
+        except ImportError:  # another numpy's layout: its version and the machine's name only
+            features = {}
+        cpu = ",".join(sorted(name for name, on in features.items() if on))
+        machine = f"{platform.machine()} {cpu} {platform.libc_ver()} {sys.version}"
+        digest = hashlib.sha256(f"{np.__version__} {machine}".encode())
         spec = importlib.util.find_spec("numba")  # numba's version, without importing it
         if spec is not None and spec.origin is not None:
             version = Path(spec.origin).with_name("_version.py")
@@ -105,13 +115,17 @@ def remembered(name: str, key: tuple[Any, ...], measure: Callable[[], T], decode
     entries.pop(entry, None)
     entries[entry] = value
     kept = dict(list(entries.items())[-MAX_ENTRIES:])
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    tmp: Path | None = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(json.dumps({"sources": _sources(), "entries": kept}), encoding="ascii")
+        handle, name = tempfile.mkstemp(prefix=f"{path.name}.", suffix=".tmp", dir=path.parent)
+        tmp = Path(name)  # a name of its own for each writer (processes and threads alike)
+        with os.fdopen(handle, "w", encoding="ascii") as out:
+            out.write(json.dumps({"sources": _sources(), "entries": kept}))
         os.replace(tmp, path)
     except OSError:  # a cache not written only means measuring again next time
-        tmp.unlink(missing_ok=True)
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
     return value
 
 

@@ -117,13 +117,16 @@ def compile_all(out: Path, target: str) -> dict[str, Any]:
     }
     text = json.dumps(manifest, indent=1, sort_keys=True).encode("utf-8")
     tmp = out.with_name(f"{out.name}.{os.getpid()}.tmp")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=9) as archive:
-        for member, data in [(bundle.MANIFEST, text), *members]:
-            info = zipfile.ZipInfo(member, date_time=_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            archive.writestr(info, data, compresslevel=9)
-    os.replace(tmp, out)
+    try:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=9) as archive:
+            for member, data in [(bundle.MANIFEST, text), *members]:
+                info = zipfile.ZipInfo(member, date_time=_DATE)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                info.external_attr = 0o644 << 16
+                archive.writestr(info, data, compresslevel=9)
+        os.replace(tmp, out)
+    finally:  # written whole or not at all: no half file left beside it
+        tmp.unlink(missing_ok=True)
     return manifest
 
 
@@ -183,6 +186,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--target", default=DEFAULT_TARGET, choices=[*TARGETS, "host"])
     parser.add_argument("--out", type=Path, default=None, help="where to write it (default: the package's)")
     parser.add_argument("--check", action="store_true", help="say whether it is current and used here")
+    parser.add_argument("--force", action="store_true", help="replace an existing --out file")
     parser.add_argument("--compile", type=Path, help=argparse.SUPPRESS)  # (the fresh process)
     args = parser.parse_args(argv)
     if args.compile:
@@ -198,6 +202,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.environ.setdefault(bundle.ENVIRONMENT, str(out))
         _say(f"used here: {bundle.refusal() or 'yes'}")
         return 1 if found else 0
+    if out.resolve() != bundle.BUNDLE.resolve() and out.exists() and not args.force:
+        sys.stderr.write(f"{out}: exists and is not the package's bundle: give --force to replace it\n")
+        return 2
     started = time.monotonic()
     cpu = build(out, args.target)
     size = out.stat().st_size

@@ -63,7 +63,7 @@ FORMAT = 1
 ENVIRONMENT = "FIREFLY_KERNEL_BUNDLE"
 _OFF = ("0", "no", "off", "false")
 #: numba's settings that change the code it makes (and that its own cache does not key on).
-_SETTINGS = ("OPT", "BOUNDSCHECK", "DEBUGINFO_DEFAULT", "FASTMATH", "ENABLE_AVX")
+_SETTINGS = ("OPT", "BOUNDSCHECK", "DEBUGINFO_DEFAULT", "FASTMATH", "ENABLE_AVX", "USING_SVML")
 
 
 def built_with() -> dict[str, Any]:
@@ -203,6 +203,8 @@ class BundledCache(FunctionCache):
 
 
 def serve(dispatcher: Any) -> Any:
-    """A kernel's dispatcher (``cache=True``) with :class:`BundledCache` as its cache."""
-    dispatcher._cache = BundledCache(dispatcher.py_func)
+    """A kernel's dispatcher (``cache=True``) with :class:`BundledCache` as its cache; a plain
+    function (numba's ``NUMBA_DISABLE_JIT=1``: nothing is compiled) as it is."""
+    if hasattr(dispatcher, "py_func"):
+        dispatcher._cache = BundledCache(dispatcher.py_func)
     return dispatcher

@@ -122,18 +122,44 @@ def sources_digest(sources: list[Path], package: Path = _PACKAGE) -> str:
     return digest.hexdigest()
 
 
+def _stamp_file(package: Path) -> Path:
+    """Where the digests the cache was last checked against are kept: beside the cache it
+    checks (``package``'s ``__pycache__``, or ``NUMBA_CACHE_DIR``, one stamp per package there)."""
+    chosen = os.environ.get("NUMBA_CACHE_DIR", "")
+    if not chosen:
+        return package / "__pycache__" / "kernel-sources.json"
+    tree = hashlib.sha1(str(package).encode()).hexdigest()[:16]
+    return Path(chosen) / f"kernel-sources-{tree}.json"
+
+
+def _cached_files(source: Path) -> list[Path]:
+    """numba's cache files of the functions of ``source`` (``*.nbi``, ``*.nbc``): in the
+    ``__pycache__`` beside it, or with ``NUMBA_CACHE_DIR`` in numba's folder for its directory
+    there (named by numba's own rule)."""
+    chosen = os.environ.get("NUMBA_CACHE_DIR", "")
+    if chosen:
+        from numba.core.caching import _CacheLocator  # numba's naming of its folders there
+
+        folder = Path(chosen) / _CacheLocator.get_suitable_cache_subpath(str(source))
+    else:
+        folder = source.parent / "__pycache__"
+    return list(folder.glob(f"{source.stem}.*.nb[ic]"))
+
+
 def purge_stale_kernels(package: Path = _PACKAGE) -> bool:
-    """Remove the cached kernels (``__pycache__/*.nbi``, ``*.nbc`` beside each source) of each
-    of ``package``'s files of compiled functions that was cached from other sources of itself or
-    of the files of compiled functions it imports (:func:`kernel_dependencies`) than today's;
-    True when it removed any.  A cache that cannot be written (a read-only install) is left to
-    numba: an install's files are replaced whole, never edited in place."""
+    """Remove the cached kernels (``*.nbi``, ``*.nbc``: beside each source, or under
+    ``NUMBA_CACHE_DIR``) of each of ``package``'s files of compiled functions that was cached
+    from other sources of itself or of the files of compiled functions it imports
+    (:func:`kernel_dependencies`) than today's; True when it removed any.  Each cache folder
+    keeps its own record of the sources it was checked against.  A cache that cannot be written
+    (a read-only install) is left to numba: an install's files are replaced whole, never edited
+    in place."""
     digests = {
         str(source.relative_to(package)): sources_digest(depends, package)
         for source, depends in kernel_dependencies(package).items()
     }
     _CHECKED[package] = digests
-    stamp = package / "__pycache__" / "kernel-sources.json"
+    stamp = _stamp_file(package)
     try:
         stamped = json.loads(stamp.read_text(encoding="ascii"))
     except (OSError, ValueError):
@@ -143,10 +169,9 @@ def purge_stale_kernels(package: Path = _PACKAGE) -> bool:
     stale = [name for name, digest in digests.items() if stamped.get(name) != digest]
     try:
         for name in stale:
-            source = package / name
-            for cached in (source.parent / "__pycache__").glob(f"{source.stem}.*.nb[ic]"):
+            for cached in _cached_files(package / name):
                 cached.unlink(missing_ok=True)
-        stamp.parent.mkdir(exist_ok=True)
+        stamp.parent.mkdir(parents=True, exist_ok=True)
         tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}.tmp")
         tmp.write_text(json.dumps(digests, indent=0, sort_keys=True), encoding="ascii")
         os.replace(tmp, stamp)

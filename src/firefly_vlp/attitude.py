@@ -19,9 +19,11 @@ magnetometer), starting at 0.  Samples whose specific force is far from 1 g (|f|
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
+from firefly_vlp.channel import up_axis_components
 from firefly_vlp.testbed import FloatArray
 
 #: Standard gravity (m/s²): the 1 g the accelerometer reads at rest and a quadrotor's thrust
@@ -91,3 +93,11 @@ def attitude_from_rotation(rotation: FloatArray) -> FloatArray:
     pitch = -np.arcsin(np.clip(r[..., 2, 0], -1.0, 1.0))
     yaw = np.arctan2(r[..., 1, 0], r[..., 0, 0])
     return np.stack([roll, pitch, yaw], axis=-1)
+
+
+def sideways_acceleration(roll_rad: Any, pitch_rad: Any, yaw_rad: Any) -> tuple[Any, Any]:
+    """The horizontal acceleration (x, y) m/s² of a thrust along the body's up axis u that
+    balances gravity, g·(u_x, u_y)/u_z, at the attitudes given (arrays or floats): how a
+    quadrotor accelerates sideways by tilting."""
+    ux, uy, uz = up_axis_components(roll_rad, pitch_rad, yaw_rad)
+    return STANDARD_GRAVITY_MPS2 * ux / uz, STANDARD_GRAVITY_MPS2 * uy / uz

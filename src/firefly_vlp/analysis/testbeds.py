@@ -250,10 +250,14 @@ def summary_label(labels: Sequence[str]) -> str:
     return ", ".join(f"{label} on {n} flight{'s' * (n > 1)}" for label, n in counts.items())
 
 
+def _fitted_on(calibration: Calibration) -> str:
+    """The flights a file's fit was made on, in words: ``t1, t2`` (or ``unnamed flights``)."""
+    return ", ".join(calibration.flights) or "unnamed flights"
+
+
 def calibration_label(calibration: Calibration) -> str:
     """A file's fit in a few words, for tables: ``file (lambertian) fitted on t1, t2``."""
-    fitted = ", ".join(calibration.flights) or "unnamed flights"
-    return f"file ({calibration.model}) fitted on {fitted}"
+    return f"file ({calibration.model}) fitted on {_fitted_on(calibration)}"
 
 
 def calibration_mode(calibration: Setting, localizers: Sequence[Localizer] = ()) -> str:
@@ -262,8 +266,7 @@ def calibration_mode(calibration: Setting, localizers: Sequence[Localizer] = ())
     if calibration is None:
         return "no calibration"
     if isinstance(calibration, Calibration):
-        fitted = ", ".join(calibration.flights) or "unnamed flights"
-        return f"calibration fitted on {fitted}{_per_method(calibration, localizers)}"
+        return f"calibration fitted on {_fitted_on(calibration)}{_per_method(calibration, localizers)}"
     if calibration not in LEAVE_ONE_OUT_MODES:
         raise InputError(f"unknown calibration mode {calibration!r}")
     model = LEAVE_ONE_OUT_MODES[calibration]

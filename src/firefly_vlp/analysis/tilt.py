@@ -14,8 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from firefly_vlp.attitude import STANDARD_GRAVITY_MPS2
-from firefly_vlp.channel import receiver_up_axis
+from firefly_vlp.attitude import sideways_acceleration
 from firefly_vlp.log import FlightLog, Stream
 from firefly_vlp.testbed import FloatArray
 
@@ -28,8 +27,8 @@ SMOOTH_S = 0.5
 def tilt_acceleration(attitude_rad: FloatArray) -> FloatArray:
     """The horizontal acceleration (n, 2) m/s² a thrust along the body's up axis gives at the
     attitudes (n, 3) (roll, pitch, yaw rad), the thrust balancing gravity: g·u_xy/u_z."""
-    up = receiver_up_axis(np.asarray(attitude_rad, dtype=float))
-    return STANDARD_GRAVITY_MPS2 * up[:, :2] / up[:, 2:3]
+    att = np.asarray(attitude_rad, dtype=float)
+    return np.stack(sideways_acceleration(att[:, 0], att[:, 1], att[:, 2]), axis=-1)
 
 
 def _smoothed(t_s: FloatArray, at_s: FloatArray, values: FloatArray) -> FloatArray:

@@ -39,7 +39,6 @@ FILE = "firefly-receiver-measurements.json"
 #: Entries kept (the newest); a user with more receivers than this measures some again.
 MAX_ENTRIES = 64
 
-_PACKAGE = Path(__file__).resolve().parents[1]  # src/firefly_vlp
 _SOURCES: list[str] = []
 
 
@@ -59,8 +58,9 @@ def _sources() -> str:
         if spec is not None and spec.origin is not None:
             version = Path(spec.origin).with_name("_version.py")
             digest.update(version.read_bytes() if version.is_file() else spec.origin.encode())
-        for path in sorted(_PACKAGE.rglob("*.py")):
-            digest.update(str(path.relative_to(_PACKAGE)).encode() + b"\0" + path.read_bytes() + b"\0")
+        from firefly_vlp.localize.compiled.cache import _PACKAGE, sources_digest
+
+        digest.update(sources_digest(sorted(_PACKAGE.rglob("*.py")), _PACKAGE).encode())
         _SOURCES.append(digest.hexdigest())
     return _SOURCES[0]
 
@@ -124,6 +124,8 @@ def remembered(name: str, key: tuple[Any, ...], measure: Callable[[], T], decode
             out.write(json.dumps({"sources": _sources(), "entries": kept}))
         os.replace(tmp, path)
     except OSError:  # a cache not written only means measuring again next time
+        pass
+    finally:  # however it ends (an error, an interrupt): no temporary file left behind
         if tmp is not None:
             tmp.unlink(missing_ok=True)
     return value

@@ -70,7 +70,6 @@ def _host_target() -> tuple[str, str]:
 def compile_all(out: Path, target: str) -> dict[str, Any]:
     """(In the fresh process the builder starts.)  Compile every recorded pair, write the
     bundle to ``out`` (whole), and return its manifest."""
-    import numba
     from numba.core.serialize import dumps
 
     from firefly_vlp.cli import warmup_kernels
@@ -113,7 +112,6 @@ def compile_all(out: Path, target: str) -> dict[str, Any]:
         "target": {"name": name, "features": features, "triple": triple},
         "sources": checked_sources(),
         "kernels": kernels,
-        "numba_version": numba.__version__,
     }
     text = json.dumps(manifest, indent=1, sort_keys=True).encode("utf-8")
     tmp = out.with_name(f"{out.name}.{os.getpid()}.tmp")

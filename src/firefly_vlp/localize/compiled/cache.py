@@ -167,16 +167,18 @@ def purge_stale_kernels(package: Path = _PACKAGE) -> bool:
     if stamped == digests:
         return False
     stale = [name for name, digest in digests.items() if stamped.get(name) != digest]
+    tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}.tmp")
     try:
         for name in stale:
             for cached in _cached_files(package / name):
                 cached.unlink(missing_ok=True)
         stamp.parent.mkdir(parents=True, exist_ok=True)
-        tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}.tmp")
         tmp.write_text(json.dumps(digests, indent=0, sort_keys=True), encoding="ascii")
         os.replace(tmp, stamp)
     except OSError:
         return False
+    finally:  # however it ends: no temporary file left beside the record
+        tmp.unlink(missing_ok=True)
     return bool(stale)
 
 

@@ -24,8 +24,7 @@ import math
 
 import numpy as np
 
-from firefly_vlp.attitude import STANDARD_GRAVITY_MPS2
-from firefly_vlp.channel import up_axis_components
+from firefly_vlp.attitude import sideways_acceleration
 
 #: The band-pass's time constants (s) and the mean square's averaging time (s).
 SHORT_S, LONG_S, MEAN_S = 0.5, 5.0, 10.0
@@ -47,9 +46,7 @@ class ManoeuvreLevel:
 
     def update(self, t_s: float, attitude_rad: np.ndarray) -> float:
         """Take the attitude (roll, pitch, yaw rad) at ``t_s``; the level ÷ the reference."""
-        roll, pitch, yaw = attitude_rad.tolist()
-        ux, uy, uz = (float(c) for c in up_axis_components(roll, pitch, yaw))
-        gx, gy = STANDARD_GRAVITY_MPS2 * ux / uz, STANDARD_GRAVITY_MPS2 * uy / uz
+        gx, gy = (float(c) for c in sideways_acceleration(*attitude_rad.tolist()))
         fast, slow = self._fast, self._slow
         if math.isnan(self._t):
             fast[0] = slow[0] = gx
